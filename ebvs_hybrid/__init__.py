@@ -1,0 +1,39 @@
+"""ebvs-hybrid: event-based visual servoing with features' prediction as a hybrid automaton.
+
+>>> import ebvs_hybrid
+>>> r = ebvs_hybrid.simulate("paper-5.2", strategy="predict", engine="sampled")
+>>> r.metrics["converged"]
+True
+"""
+
+from .automaton import Mode, Outcome, Strategy
+from .engines import Engine
+from .errors import EbvsError, ModelError, VVSError
+from .scenario import Scenario, load_scenario, scenario_names
+
+__all__ = [
+    "simulate", "load_scenario", "scenario_names", "Scenario", "Mode", "Strategy", "Outcome",
+    "Engine", "EbvsError", "ModelError", "VVSError",
+]
+__version__ = "0.1.0"
+
+
+def simulate(scenario, strategy="predict", engine="continuous", q0=None):
+    """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
+    (``ibvs``, ``hold``, ``predict``) on an engine (``continuous``, ``sampled``)."""
+    sc = load_scenario(scenario)
+    try:
+        strategy = Strategy(strategy)
+    except ValueError:
+        raise ModelError("strategy", strategy, "one of " + ", ".join(s.value for s in Strategy)) from None
+    try:
+        engine = Engine(engine)
+    except ValueError:
+        raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
+    if engine is Engine.SAMPLED:
+        from .engines.sampled import run_sampled
+
+        return run_sampled(sc, strategy, q0=q0)
+    from .engines.continuous import run_continuous
+
+    return run_continuous(sc, strategy, q0=q0)

@@ -1,0 +1,215 @@
+"""The hybrid automaton of event-based visual servoing (seed §3–4, DESIGN.md §4).
+
+Discrete state ``d = (mode, membership, v_last, last_uv, predictor, t_entry, first)``;
+continuous state the joints ``q``. Defined once here and used by both engines: the
+automaton knows what flows, what the guards are and what a jump does, not how time is
+integrated.
+
+- **Modes.** ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep the last command),
+  ``OFF_PREDICT`` (IBVS on predicted features). The :class:`Strategy` picks the OFF mode:
+  ``ibvs`` has none (always ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` has
+  ``OFF_PREDICT`` (seed Fig. 5).
+- **Flows** (camera twist in the camera frame, then ``q̇ = cJ(q)⁺ v_c``):
+  ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last``; OFF_PREDICT
+  ``v = -k L̂⁺(s_pred(τ) - s*)`` (eq. 6), ``τ = t - t_entry``.
+- **Guards.** The region guards of :mod:`ebvs_hybrid.regions`: every sign change is a
+  *crossing* (a jump of the event generator, ``j ← j + 1``); a crossing that flips "some
+  feature is in ON" is an *event*; the detector then picks the mode (ON iff some feature is
+  in ON; the first iteration is always ON).
+- **Resets.** → OFF_HOLD: ``v_last`` is the last ON command. → OFF_PREDICT:
+  ``cMo_s = VVS(p_s)`` on the last real features, ``cMo_e = VVS(s*)`` (once per run),
+  ``τ = 0``. → ON: nothing (the next image gives the command).
+
+Example
+-------
+>>> from ebvs_hybrid.scenario import load_scenario
+>>> sc = load_scenario("paper-5.2")
+>>> aut = Automaton(sc, Strategy.PREDICT)
+>>> aut.off_mode
+<Mode.OFF_PREDICT: 'OFF_PREDICT'>
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from .control import IBVSLaw
+from .plant import Observation, Plant
+from .prediction import FeaturePredictor
+from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
+from .vvs import estimate_pose
+
+__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "is_zeno"]
+
+
+class Mode(str, Enum):
+    ON = "ON"
+    OFF_HOLD = "OFF_HOLD"
+    OFF_PREDICT = "OFF_PREDICT"
+
+
+class Strategy(str, Enum):
+    IBVS = "ibvs"
+    HOLD = "hold"
+    PREDICT = "predict"
+
+
+class Outcome(str, Enum):
+    """How a run ends (DESIGN.md §6)."""
+
+    CONVERGED = "converged"
+    LEFT_IMAGE = "feature_left_image"
+    BEHIND_CAMERA = "point_behind_camera"
+    JOINT_LIMIT = "joint_limit"
+    SINGULARITY = "singularity"
+    LOCAL_MINIMUM = "local_minimum"
+    CAMERA_RETREAT = "camera_retreat"
+    VVS_FAILURE = "vvs_failure"
+    ZENO = "zeno"
+    NON_FINITE = "non_finite_state"
+    TIMEOUT = "timeout"
+
+
+_OFF_MODE = {Strategy.IBVS: None, Strategy.HOLD: Mode.OFF_HOLD, Strategy.PREDICT: Mode.OFF_PREDICT}
+
+# Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
+# fixed priority order when several fail at once.
+FAULTS = (
+    Outcome.BEHIND_CAMERA,
+    Outcome.LEFT_IMAGE,
+    Outcome.JOINT_LIMIT,
+    Outcome.SINGULARITY,
+    Outcome.CAMERA_RETREAT,
+)
+
+Z_MIN = 0.01  # m: a point closer than this to the camera plane is "behind the camera"
+SIGMA_SINGULAR = 1e-3  # smallest singular value of cJ below which the arm is singular
+RETREAT_FACTOR = 4.0  # mean depth beyond this × max(Z*, Z0) is a camera retreat
+V_LOCAL_MIN = 1e-4  # |v_c| below this at timeout, error above tolerance: local minimum
+
+
+@dataclass(frozen=True)
+class DiscreteState:
+    mode: Mode
+    member: np.ndarray  # (N, 2) booleans, [band, square]
+    j: int = 0
+    first: bool = True  # the first iteration is still running (forced ON)
+    v_last: np.ndarray | None = None  # last ON command (camera frame)
+    last_uv: np.ndarray | None = None  # features of the last processed image
+    predictor: FeaturePredictor | None = None
+    t_entry: float = 0.0  # when the current mode was entered
+
+    def replace(self, **kw) -> "DiscreteState":
+        return dataclasses.replace(self, **kw)
+
+
+def is_zeno(jump_times: list[float], k: int, window: float) -> bool:
+    """Accumulation test: the last ``k`` jumps all fell within ``window`` seconds."""
+    return len(jump_times) >= k and jump_times[-1] - jump_times[-k] <= window
+
+
+class Automaton:
+    """Modes, flows, guards, resets and the event detector for one scenario and strategy."""
+
+    def __init__(self, scenario, strategy: Strategy | str):
+        self.scenario = scenario
+        self.strategy = Strategy(strategy)
+        self.plant = Plant.from_scenario(scenario)
+        self.regions = scenario.regions
+        self.law = IBVSLaw(
+            scenario.camera, scenario.s_star, np.full(4, scenario.Z_star), scenario.gain, scenario.interaction
+        )
+        self._cMo_end = None
+        Z0 = self.plant.observe(scenario.q0).Z
+        self.z_retreat = RETREAT_FACTOR * max(scenario.Z_star, float(np.max(Z0)))
+
+    @property
+    def off_mode(self) -> Mode | None:
+        return _OFF_MODE[self.strategy]
+
+    # ------------------------------------------------------------------ state and flows
+    def initial_state(self, obs: Observation) -> DiscreteState:
+        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), first=True)
+
+    def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
+        """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""
+        if d.mode is Mode.ON:
+            return self.law.twist(obs.uv, obs.Z)
+        if d.mode is Mode.OFF_HOLD:
+            return d.v_last
+        P_c = d.predictor.points(t - d.t_entry)
+        return self.law.twist(self.scenario.camera.project(P_c), P_c[2])
+
+    def record_image(self, d: DiscreteState, obs: Observation, v_c: np.ndarray) -> DiscreteState:
+        """An image was processed in ON: remember its features and the command it gave."""
+        return d.replace(last_uv=obs.uv.copy(), v_last=np.array(v_c, dtype=float))
+
+    def error_inf(self, uv: np.ndarray) -> float:
+        """``‖s - s*‖∞`` in pixels."""
+        return float(np.max(np.abs(uv - self.scenario.s_star)))
+
+    def convergence_margin(self, obs: Observation) -> float:
+        """Positive once ``‖s - s*‖∞`` is below the tolerance."""
+        return self.scenario.tolerance_px - self.error_inf(obs.uv)
+
+    def fault_margins(self, q: np.ndarray, obs: Observation) -> np.ndarray:
+        """Signed margins in :data:`FAULTS` order; a negative one ends the run."""
+        J = self.scenario.robot.jacobc(q, self.scenario.eMc)
+        with np.errstate(invalid="ignore"):
+            return np.array(
+                [
+                    float(np.min(obs.Z)) - Z_MIN,
+                    float(np.min(self.scenario.camera.border_margin(obs.uv))),
+                    self.scenario.robot.limit_margin(q),
+                    float(np.linalg.svd(J, compute_uv=False)[-1]) - SIGMA_SINGULAR,
+                    self.z_retreat - float(np.mean(obs.Z)),
+                ]
+            )
+
+    # ------------------------------------------------------------------------- jumps
+    def target_mode(self, member: np.ndarray, first: bool) -> Mode:
+        """The event detector's decision."""
+        if self.off_mode is None or detect_on(member, first):
+            return Mode.ON
+        return self.off_mode
+
+    def cMo_end(self):
+        if self._cMo_end is None:
+            self._cMo_end = estimate_pose(self.scenario.camera, self.scenario.P_o, self.scenario.s_star).cMo
+        return self._cMo_end
+
+    def enter(self, d: DiscreteState, mode: Mode, t: float) -> DiscreteState:
+        """The reset map of a switch into ``mode`` at time ``t``."""
+        if mode is d.mode:
+            return d
+        if mode is Mode.OFF_PREDICT:
+            start = estimate_pose(self.scenario.camera, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
+            pred = FeaturePredictor(self.scenario.camera, self.scenario.P_o, start.cMo, self.cMo_end(), self.scenario.beta_s)
+            return d.replace(mode=mode, predictor=pred, t_entry=t)
+        return d.replace(mode=mode, predictor=None, t_entry=t)
+
+    def jump(self, d: DiscreteState, t: float, member: np.ndarray, first: bool | None = None):
+        """Apply a change of membership (and/or the end of the first iteration) at time ``t``.
+
+        Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
+        then region), ``j`` advanced by one per crossing, and each crossing's ``event`` flag
+        set when it flipped "some feature is in ON".
+        """
+        first = d.first if first is None else first
+        logged = []
+        cur = d.member.copy()
+        j = d.j
+        for i, k, direction in crossings(d.member, member):
+            before = any_on(cur)
+            cur[i, k] = member[i, k]
+            j += 1
+            logged.append(Crossing(t, j, i + 1, REGION_NAMES[k], direction, event=before != any_on(cur)))
+        mode = self.target_mode(member, first)
+        if mode is not d.mode and not logged:
+            j += 1  # a switch with no crossing (the end of the first iteration) is a jump too
+        d = d.replace(member=member.copy(), j=j, first=first)
+        return self.enter(d, mode, t), logged

@@ -1,0 +1,76 @@
+"""The IBVS control law (seed eq. 1 and eq. 6) and the choice of interaction matrix.
+
+``v_c = -k L̂⁺ (s - s*)`` with ``v_c = [v; ω]`` the camera twist in the camera frame (m/s,
+rad/s) and ``k`` a continuous-time gain in 1/s.
+
+**Gain mapping.** The seed's ``λ = 0.1`` is per iteration: each frame the error shrinks by
+about ``λ``. With a frame period ``T`` and the twist held for the whole frame, that is the
+continuous-time gain ``k = λ / T``; both engines use ``k`` (the continuous engine as the rate
+of ``ė = -k e``, the sampled one as ``e⁺ ≈ (1 - kT) e = (1 - λ) e``).
+
+Example
+-------
+>>> import numpy as np
+>>> from ebvs_hybrid.camera import PinholeCamera
+>>> cam = PinholeCamera(550, 550, 320, 240, 640, 480)
+>>> s_star = np.array([[250.0, 390, 390, 250], [170, 170, 310, 310]])
+>>> law = IBVSLaw(cam, s_star, np.full(4, 0.5), gain=2.5)
+>>> np.allclose(law.twist(s_star, np.full(4, 0.5)), 0)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from .camera import PinholeCamera
+
+__all__ = ["Interaction", "IBVSLaw"]
+
+
+class Interaction(str, Enum):
+    """Which features and depths ``L̂`` is built from (Chaumette & Hutchinson 2006, §IV)."""
+
+    CURRENT = "current"  # L(s, Z): the current (or predicted) features and depths
+    DESIRED = "desired"  # L(s*, Z*): constant
+    MEAN = "mean"  # ½ (L(s, Z) + L(s*, Z*))
+
+
+@dataclass(frozen=True)
+class IBVSLaw:
+    """Proportional IBVS on N image points: ``v_c = -k L̂⁺ (s - s*)`` (seed eq. 1)."""
+
+    camera: PinholeCamera
+    s_star: np.ndarray  # (2, N) pixels
+    Z_star: np.ndarray  # (N,) metres, depths at the desired pose
+    gain: float  # k, 1/s
+    interaction: Interaction = Interaction.CURRENT
+    _L_star: np.ndarray = field(init=False, repr=False, compare=False)
+    _L_star_pinv: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        L_star = self.camera.interaction_matrix(self.s_star, self.Z_star)
+        object.__setattr__(self, "_L_star", L_star)
+        object.__setattr__(self, "_L_star_pinv", np.linalg.pinv(L_star))
+        object.__setattr__(self, "interaction", Interaction(self.interaction))
+
+    def error(self, s: np.ndarray) -> np.ndarray:
+        """``e = s - s*`` stacked ``[u1, v1, u2, v2, …]`` (pixels)."""
+        return (np.asarray(s) - self.s_star).T.reshape(-1)
+
+    def L_hat_pinv(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """``L̂⁺`` (6, 2N) for the configured :class:`Interaction`."""
+        if self.interaction is Interaction.DESIRED:
+            return self._L_star_pinv
+        L = self.camera.interaction_matrix(s, Z)
+        if self.interaction is Interaction.MEAN:
+            L = 0.5 * (L + self._L_star)
+        return np.linalg.pinv(L)
+
+    def twist(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """The camera twist ``v_c`` (6,) in the camera frame for features ``s`` (2, N) at
+        depths ``Z`` (N,)."""
+        return -self.gain * (self.L_hat_pinv(s, Z) @ self.error(s))

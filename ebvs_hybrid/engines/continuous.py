@@ -1,0 +1,189 @@
+"""The continuous engine: a hybrid arc over ``(t, j)`` integrated by ``solve_ivp``.
+
+Flows are integrated by :func:`scipy.integrate.solve_ivp`; the region guards, the
+convergence test and the fault margins are its terminal ``events``; each located crossing
+ends the segment, the automaton's jump is applied, and integration restarts from the jump
+state. The solve_ivp pitfalls (DESIGN.md §5) and how each is handled:
+
+- *Events are only checked at step ends*, so a guard that goes in and out within one step
+  is missed: ``max_step`` is bounded (``hybrid.max_step_s``, default ``T/2``).
+- *A guard that is zero at a restart fires at once*: every guard's ``direction`` is set from
+  the discrete membership (a feature inside only watches for ``+ → -``), and at the
+  restart time a guard's value is given the sign its membership says, so a root located a
+  hair short of the boundary can neither re-fire nor hide the next crossing.
+- *Only the first of simultaneous terminal events is reported*: after every stop all
+  guards are evaluated again and every one whose sign disagrees with its membership is
+  applied at the same time, in a fixed priority order (feature, then region).
+- *Grazing contacts give zero or two crossings*, never one: membership is only ever
+  changed by sign changes, so it stays consistent with the guards after a touch.
+- *Accumulating jumps* (Zeno) end the run: ``k`` jumps within ``Δt``.
+
+Example
+-------
+>>> from ebvs_hybrid.scenario import load_scenario
+>>> r = run_continuous(load_scenario("paper-5.2"), "predict")
+>>> r.outcome
+'converged'
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
+from ..errors import VVSError
+from ..results import Recorder, SimulationResult
+
+__all__ = ["run_continuous", "segment_events"]
+
+_CONVERGED = "converged"
+
+
+def segment_events(values, member: np.ndarray, t0: float, extra=()):
+    """solve_ivp event functions for one segment.
+
+    ``values(t, y)`` returns ``(guards (N, 2), extras)``. Region guard ``(i, k)`` watches
+    ``- → +`` when the feature is outside and ``+ → -`` when inside; at ``t == t0`` its value
+    is forced to the side its membership says (the restart mask). ``extra`` lists
+    ``(index, direction)`` of further terminal events on the ``extras`` vector.
+    Each function carries ``.tag``: ``("guard", i, k)`` or ``("extra", index)``.
+    """
+    events = []
+    N = member.shape[0]
+    for i in range(N):
+        for k in range(member.shape[1]):
+            inside = bool(member[i, k])
+
+            def ev(t, y, i=i, k=k, inside=inside):
+                g = values(t, y)[0][i, k]
+                if t == t0:
+                    return abs(g) if inside else -abs(g)
+                return g
+
+            ev.terminal = True
+            ev.direction = -1.0 if inside else 1.0
+            ev.tag = ("guard", i, k)
+            events.append(ev)
+    for idx, direction in extra:
+
+        def ev(t, y, idx=idx):
+            return values(t, y)[1][idx]
+
+        ev.terminal = True
+        ev.direction = direction
+        ev.tag = ("extra", idx)
+        events.append(ev)
+    return events
+
+
+def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45") -> SimulationResult:
+    aut = Automaton(scenario, strategy)
+    plant = aut.plant
+    T = scenario.frame_period
+    q = np.array(scenario.q0 if q0 is None else q0, dtype=float)
+    obs = plant.observe(q)
+    d = aut.initial_state(obs)
+    rec = Recorder()
+    logged_all, jump_times = [], []
+    cache = {"key": None}
+
+    def observe(y):
+        key = y.tobytes()
+        if cache["key"] != key:
+            o = plant.observe(y)
+            cache.update(key=key, obs=o, guards=None, extras=None, y=y.copy())
+        return cache["obs"]
+
+    def values(t, y):
+        o = observe(y)
+        if cache["guards"] is None:
+            # extras: [convergence margin (+ when converged), fault margins...]
+            cache["guards"] = aut.regions.guards(o.uv)
+            cache["extras"] = np.concatenate([[aut.convergence_margin(o)], aut.fault_margins(y, o)])
+        return cache["guards"], cache["extras"]
+
+    extra = [(0, 1.0)] + [(1 + m, -1.0) for m in range(len(FAULTS))]
+
+    def record(t, y, d):
+        o = observe(y)
+        v = aut.twist(d, t, o) if np.all(np.isfinite(y)) else np.full(6, np.nan)
+        rec.add(t, d.j, y, o.uv, v, d.mode)
+
+    t = 0.0
+    outcome = None
+    record(t, q, d)
+    while outcome is None:
+        t_end = min(scenario.t_max, T) if d.first else scenario.t_max
+        if t >= t_end:
+            t_end = scenario.t_max
+        seg_d = d
+
+        def flow(tt, y):
+            return plant.joint_rates(y, aut.twist(seg_d, tt, observe(y)))
+
+        events = segment_events(values, d.member, t, extra)
+        sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
+        for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
+            record(tk, yk, d)
+        t, q = float(sol.t[-1]), sol.y[:, -1].copy()
+        if sol.status == -1 or not np.all(np.isfinite(q)):
+            outcome = Outcome.NON_FINITE
+            break
+        fired = [ev.tag for ev, te in zip(events, sol.t_events) if len(te)]
+        if not fired:  # reached t_end
+            if d.first and t < scenario.t_max:
+                # The first iteration (one frame) is over: the detector decides for the first time.
+                j_before = d.j
+                try:
+                    d, logged = _apply(aut, d, t, q, observe(q), None, first_done=True)
+                except VVSError:
+                    outcome = Outcome.VVS_FAILURE
+                    break
+                if d.j != j_before:
+                    jump_times.append(t)
+                    record(t, q, d)
+                continue
+            v = rec.v[-1]
+            outcome = Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
+            break
+        tag = fired[0]
+        if tag[0] == "extra":
+            outcome = Outcome.CONVERGED if tag[1] == 0 else FAULTS[tag[1] - 1]
+            break
+        j_before = d.j
+        try:
+            d, logged = _apply(aut, d, t, q, observe(q), (tag[1], tag[2]))
+        except VVSError:
+            outcome = Outcome.VVS_FAILURE
+            break
+        logged_all.extend(logged)
+        jump_times.extend([t] * (d.j - j_before))
+        record(t, q, d)
+        if is_zeno(jump_times, scenario.zeno_jumps, scenario.zeno_window):
+            outcome = Outcome.ZENO
+    t_arr, j_arr, q_arr, uv_arr, v_arr, mode_arr = rec.arrays()
+    time_on = float(np.sum(np.diff(t_arr)[mode_arr[:-1] == Mode.ON.value]))
+    res = SimulationResult(
+        scenario=scenario.name, strategy=aut.strategy.value, engine="continuous",
+        t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
+        crossings=logged_all, outcome=outcome.value, t_final=t, frame_period=T,
+        # Images: the frames the controller would have taken while ON, plus the first one.
+        images_processed=int(round(time_on / T)) + 1, frames=int(round(t / T)) + 1,
+        s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
+    )
+    res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
+    return res
+
+
+def _apply(aut: Automaton, d, t, q, obs, fired, first_done=False):
+    """The jump at a located stop: the fired guard flips (trusting its direction, not the
+    sign of a root a hair short of the boundary); every other guard whose sign disagrees
+    with its membership crossed at the same instant and flips too."""
+    g = aut.regions.guards(obs.uv)
+    member = g > 0
+    if fired is not None:
+        member[fired] = not d.member[fired]
+    if d.mode is Mode.ON:
+        d = aut.record_image(d, obs, aut.twist(d, t, obs))
+    return aut.jump(d, t, member, first=False if first_done else d.first)

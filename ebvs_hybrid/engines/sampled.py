@@ -1,0 +1,93 @@
+"""The sampled engine: the real frame loop (DESIGN.md §5).
+
+A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
+
+1. the event generator compares each feature's region membership in the *true* image with
+   frame ``k-1`` and logs the crossings; the detector picks the mode (frame 0 is always ON);
+2. faults and convergence are checked on the true image;
+3. the law gives ``v_c``: from the real image in ON (one image processed), from the held
+   command in OFF_HOLD, from the prediction at ``τ = t_k - t_entry`` in OFF_PREDICT;
+4. the robot's controller turns ``v_c`` into ``q̇ = cJ(q_k)⁺ v_c`` and holds it for the
+   frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``.
+
+Example
+-------
+>>> from ebvs_hybrid.scenario import load_scenario
+>>> r = run_sampled(load_scenario("paper-5.1"), "hold")
+>>> r.outcome
+'converged'
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
+from ..errors import VVSError
+from ..results import Recorder, SimulationResult
+
+__all__ = ["run_sampled"]
+
+
+def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
+    aut = Automaton(scenario, strategy)
+    plant = aut.plant
+    T = scenario.frame_period
+    q = np.array(scenario.q0 if q0 is None else q0, dtype=float)
+    obs = plant.observe(q)
+    d = aut.initial_state(obs)
+    rec = Recorder()
+    logged_all, jump_times = [], []
+    images = 0
+    outcome = None
+    k_max = int(np.ceil(scenario.t_max / T))
+    k = 0
+    while True:
+        t = k * T
+        if not np.all(np.isfinite(q)) or not np.all(np.isfinite(obs.P_c)):
+            outcome = Outcome.NON_FINITE
+            break
+        if k > 0:
+            member = aut.regions.membership(obs.uv)
+            if d.first or np.any(member != d.member):
+                j_before = d.j
+                try:
+                    d, logged = aut.jump(d, t, member, first=False)
+                except VVSError:
+                    outcome = Outcome.VVS_FAILURE
+                    break
+                logged_all.extend(logged)
+                jump_times.extend([t] * (d.j - j_before))
+                if is_zeno(jump_times, scenario.zeno_jumps, scenario.zeno_window):
+                    outcome = Outcome.ZENO
+                    break
+        margins = aut.fault_margins(q, obs)
+        if np.any(margins < 0):
+            outcome = FAULTS[int(np.argmax(margins < 0))]
+            break
+        v = aut.twist(d, t, obs)
+        if d.mode is Mode.ON:
+            d = aut.record_image(d, obs, v)
+            images += 1
+        rec.add(t, d.j, q, obs.uv, v, d.mode)
+        if aut.convergence_margin(obs) > 0:
+            outcome = Outcome.CONVERGED
+            break
+        if k >= k_max:
+            outcome = Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
+            break
+        q = q + T * plant.joint_rates(q, v)
+        obs = plant.observe(q)
+        k += 1
+    if outcome is not Outcome.CONVERGED and (not rec.t or rec.t[-1] != k * T):
+        # The run ended before the sample at t_k was recorded: keep the state it ended in.
+        rec.add(k * T, d.j, q, obs.uv, np.full(6, np.nan), d.mode)
+    t_arr, j_arr, q_arr, uv_arr, v_arr, mode_arr = rec.arrays()
+    res = SimulationResult(
+        scenario=scenario.name, strategy=aut.strategy.value, engine="sampled",
+        t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
+        crossings=logged_all, outcome=outcome.value, t_final=k * T, frame_period=T,
+        images_processed=images, frames=k + 1, s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
+    )
+    res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
+    return res

@@ -1,0 +1,151 @@
+"""SE(3) helpers on top of :mod:`scipy.spatial.transform`.
+
+Conventions (DESIGN.md §2): ``aMb`` is the 4×4 homogeneous pose of frame ``b`` expressed in
+frame ``a``; twists are ``[vx, vy, vz, ωx, ωy, ωz]`` (linear first), expressed in the frame
+their name says.
+
+Example
+-------
+>>> import numpy as np
+>>> T = transl(0.1, 0.0, 0.5) @ rpy2tr(0.0, 0.0, np.pi / 2)
+>>> np.allclose(inv(T) @ T, np.eye(4))
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+__all__ = [
+    "se3",
+    "transl",
+    "rpy2tr",
+    "tr2rpy",
+    "inv",
+    "skew",
+    "exp_twist",
+    "log_pose",
+    "twist_transform",
+    "interpolate",
+    "transform_points",
+]
+
+
+def se3(R: np.ndarray, t) -> np.ndarray:
+    """Build the 4×4 pose ``[[R, t], [0, 1]]``."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
+    return T
+
+
+def transl(x: float, y: float, z: float) -> np.ndarray:
+    """Pure translation."""
+    return se3(np.eye(3), (x, y, z))
+
+
+def rpy2tr(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` (radians) as a 4×4 pose, the ZYX convention of
+    the Robotics Toolbox's ``rpy2tr``."""
+    return se3(Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix(), (0.0, 0.0, 0.0))
+
+
+def tr2rpy(T: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`rpy2tr`: ``[roll, pitch, yaw]`` in radians."""
+    yaw, pitch, roll = Rotation.from_matrix(T[:3, :3]).as_euler("ZYX")
+    return np.array([roll, pitch, yaw])
+
+
+def inv(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform, ``[[Rᵀ, -Rᵀt], [0, 1]]`` (no general matrix inverse)."""
+    R = T[:3, :3]
+    t = T[:3, 3]
+    Ti = np.eye(4)
+    Ti[:3, :3] = R.T
+    Ti[:3, 3] = -R.T @ t
+    return Ti
+
+
+def skew(w) -> np.ndarray:
+    """The cross-product matrix ``[w]×`` with ``[w]× x = w × x``."""
+    wx, wy, wz = np.asarray(w, dtype=float).reshape(3)
+    return np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+
+
+def exp_twist(xi, dt: float = 1.0) -> np.ndarray:
+    """Exponential map of the twist ``xi = [v; ω]`` applied for ``dt``: the displacement
+    ``exp(dt·[ξ]^)`` of a frame moving with constant body twist ``xi`` (ViSP's
+    ``vpExponentialMap::direct``).
+
+    With ``θ = ‖ω‖dt``, ``R = exp([ω dt]×)`` and
+    ``t = (I + (1-cos θ)/θ² [ωdt]× + (θ - sin θ)/θ³ [ωdt]×²) v dt``.
+
+    >>> np.allclose(exp_twist([1, 0, 0, 0, 0, 0], 0.5)[:3, 3], [0.5, 0, 0])
+    True
+    """
+    xi = np.asarray(xi, dtype=float).reshape(6)
+    v = xi[:3] * dt
+    w = xi[3:] * dt
+    th = float(np.linalg.norm(w))
+    W = skew(w)
+    if th < 1e-9:
+        V = np.eye(3) + 0.5 * W
+    else:
+        V = np.eye(3) + (1.0 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
+    return se3(Rotation.from_rotvec(w).as_matrix(), V @ v)
+
+
+def log_pose(T: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`exp_twist` with ``dt = 1``: the twist ``[v; ω]`` with
+    ``exp_twist(log_pose(T)) == T`` (rotation angle below π)."""
+    w = Rotation.from_matrix(T[:3, :3]).as_rotvec()
+    th = float(np.linalg.norm(w))
+    W = skew(w)
+    if th < 1e-9:
+        Vinv = np.eye(3) - 0.5 * W
+    else:
+        Vinv = (
+            np.eye(3)
+            - 0.5 * W
+            + (1.0 / th**2) * (1.0 - (th * np.sin(th)) / (2.0 * (1.0 - np.cos(th)))) * (W @ W)
+        )
+    return np.concatenate([Vinv @ T[:3, 3], w])
+
+
+def twist_transform(aMb: np.ndarray) -> np.ndarray:
+    """The 6×6 matrix ``aVb`` that maps a twist expressed in frame ``b`` to the same rigid
+    motion expressed in frame ``a``: ``aVb = [[R, [t]× R], [0, R]]`` (ViSP's
+    ``vpVelocityTwistMatrix``), with ``aMb = [R, t]``."""
+    R = aMb[:3, :3]
+    V = np.zeros((6, 6))
+    V[:3, :3] = R
+    V[3:, 3:] = R
+    V[:3, 3:] = skew(aMb[:3, 3]) @ R
+    return V
+
+
+def interpolate(T0: np.ndarray, T1: np.ndarray, alpha) -> np.ndarray:
+    """Straight-line pose interpolation: translation lerp and rotation SLERP
+    (seed eq. 7–8 with the start pose at ``alpha = 0``, see DESIGN.md §4).
+
+    ``alpha`` may be a scalar (returns 4×4) or an array (returns (K, 4, 4)).
+
+    >>> T = interpolate(np.eye(4), transl(1, 0, 0), 0.25)
+    >>> float(T[0, 3])
+    0.25
+    """
+    a = np.asarray(alpha, dtype=float)
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))
+    flat = a.reshape(-1)
+    R = slerp(np.clip(flat, 0.0, 1.0)).as_matrix()
+    out = np.tile(np.eye(4), (flat.size, 1, 1))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = T0[:3, 3] + flat[:, None] * (T1[:3, 3] - T0[:3, 3])
+    return out[0] if a.ndim == 0 else out.reshape(a.shape + (4, 4))
+
+
+def transform_points(aMb: np.ndarray, P_b: np.ndarray) -> np.ndarray:
+    """Map (3, N) points from frame ``b`` to frame ``a``."""
+    P_b = np.asarray(P_b, dtype=float)
+    return aMb[:3, :3] @ P_b + aMb[:3, 3:4]

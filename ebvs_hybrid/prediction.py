@@ -1,0 +1,68 @@
+"""Features' prediction along a straight-line camera path (seed §4.2, eq. 7–10).
+
+The path goes from ``cMo_s`` (VVS on the last real image) to ``cMo_e`` (VVS on ``s*``):
+translation lerp and rotation SLERP of the target's pose in the camera frame, with the
+path parameter ``α(τ) = 1 - exp(-τ/β)`` (eq. 9), ``τ`` the time since prediction started.
+
+**Deviation from the seed.** Eq. (7)–(8) put the *end* pose at ``α = 0`` while eq. (9) gives
+``α = 0`` at ``τ = 0``, so read literally the prediction would jump to ``s*`` at once. We
+implement the text's intent (DESIGN.md §4): ``cMo(α) = [SLERP(R_s, R_e; α), t_s + α (t_e - t_s)]``,
+the start pose at ``τ = 0`` and the end pose as ``τ → ∞``. The predicted features are
+``s(τ) = pr_ξ(cMo(α(τ)) oP)`` (eq. 10).
+
+Example
+-------
+>>> import numpy as np
+>>> from ebvs_hybrid.camera import PinholeCamera
+>>> from ebvs_hybrid.geometry import transl
+>>> cam = PinholeCamera(550, 550, 320, 240, 640, 480)
+>>> P_o = np.array([[-0.05, 0.05, 0.05, -0.05], [-0.05, -0.05, 0.05, 0.05], [0, 0, 0, 0.0]])
+>>> pred = FeaturePredictor(cam, P_o, transl(0.05, 0, 0.6), transl(0, 0, 0.5), beta=0.4)
+>>> bool(np.allclose(pred.pose(0.0), transl(0.05, 0, 0.6)))
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from . import geometry as sm
+from .camera import PinholeCamera
+from .errors import ModelError
+
+__all__ = ["FeaturePredictor"]
+
+
+class FeaturePredictor:
+    """Predicted camera pose and features along the straight path ``cMo_start → cMo_end``."""
+
+    def __init__(self, camera: PinholeCamera, P_o, cMo_start, cMo_end, beta: float):
+        if not (np.isfinite(beta) and beta > 0):
+            raise ModelError("control.beta_s", beta, "a time constant > 0 s")
+        self.camera = camera
+        self.P_o = np.asarray(P_o, dtype=float)
+        self.cMo_start = np.asarray(cMo_start, dtype=float)
+        self.cMo_end = np.asarray(cMo_end, dtype=float)
+        self.beta = float(beta)
+        self._slerp = Slerp(
+            [0.0, 1.0], Rotation.from_matrix(np.stack([self.cMo_start[:3, :3], self.cMo_end[:3, :3]]))
+        )
+
+    def alpha(self, tau: float) -> float:
+        """Path parameter ``α = 1 - exp(-τ/β)`` (seed eq. 9), 0 at entry, → 1."""
+        return -np.expm1(-max(float(tau), 0.0) / self.beta)
+
+    def pose(self, tau: float) -> np.ndarray:
+        """Predicted ``cMo`` at time ``τ`` after entry (seed eq. 7–8, start pose at α = 0)."""
+        a = self.alpha(tau)
+        t = self.cMo_start[:3, 3] + a * (self.cMo_end[:3, 3] - self.cMo_start[:3, 3])
+        return sm.se3(self._slerp(a).as_matrix(), t)
+
+    def points(self, tau: float) -> np.ndarray:
+        """Predicted camera-frame points ``(3, N)``."""
+        return sm.transform_points(self.pose(tau), self.P_o)
+
+    def features(self, tau: float) -> np.ndarray:
+        """Predicted image features ``s(τ)`` ``(2, N)`` (seed eq. 10)."""
+        return self.camera.project(self.points(tau))

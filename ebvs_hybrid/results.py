@@ -1,0 +1,87 @@
+"""The record of one run: a hybrid arc over hybrid time ``(t, j)`` (HyEQ's convention).
+
+At a jump the arc holds two samples with the same ``t``: the one before (``j``) and the one
+after (``j + 1``). Arrays have a leading sample axis ``K``.
+
+Example
+-------
+>>> import ebvs_hybrid
+>>> r = ebvs_hybrid.simulate("paper-5.2", strategy="predict", engine="sampled")
+>>> r.outcome, r.q.shape[1]
+('converged', 7)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .regions import Crossing
+
+__all__ = ["SimulationResult", "Recorder"]
+
+
+@dataclass
+class SimulationResult:
+    scenario: str
+    strategy: str
+    engine: str
+    t: np.ndarray  # (K,) s
+    j: np.ndarray  # (K,) jump counter
+    q: np.ndarray  # (K, n) rad
+    features: np.ndarray  # (K, 2, N) true image features, px
+    twist: np.ndarray  # (K, 6) commanded camera twist [v; ω], camera frame, m/s and rad/s
+    mode: np.ndarray  # (K,) mode names
+    crossings: list[Crossing]
+    outcome: str
+    t_final: float
+    frame_period: float
+    images_processed: int
+    frames: int
+    s_star: np.ndarray  # (2, N)
+    tolerance_px: float
+    wMc: np.ndarray | None = None  # (K, 4, 4) camera poses, filled lazily by metrics/report
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def events(self) -> list[Crossing]:
+        """The crossings that flipped "some feature is in ON" (the seed's events)."""
+        return [c for c in self.crossings if c.event]
+
+    @property
+    def converged(self) -> bool:
+        return self.outcome == "converged"
+
+    @property
+    def metrics(self) -> dict:
+        from .metrics import compute_metrics
+
+        if "metrics" not in self.extra:
+            self.extra["metrics"] = compute_metrics(self)
+        return self.extra["metrics"]
+
+
+class Recorder:
+    """Collects samples of the arc as an engine produces them."""
+
+    def __init__(self):
+        self.t, self.j, self.q, self.uv, self.v, self.mode = [], [], [], [], [], []
+
+    def add(self, t, j, q, uv, v, mode):
+        self.t.append(float(t))
+        self.j.append(int(j))
+        self.q.append(np.array(q, dtype=float))
+        self.uv.append(np.array(uv, dtype=float))
+        self.v.append(np.array(v, dtype=float))
+        self.mode.append(mode.value if hasattr(mode, "value") else str(mode))
+
+    def arrays(self):
+        return (
+            np.array(self.t),
+            np.array(self.j, dtype=int),
+            np.array(self.q),
+            np.array(self.uv),
+            np.array(self.v),
+            np.array(self.mode),
+        )
