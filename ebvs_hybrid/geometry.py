@@ -92,7 +92,8 @@ def exp_twist(xi, dt: float = 1.0) -> np.ndarray:
     if th < 1e-9:
         V = np.eye(3) + 0.5 * W
     else:
-        V = np.eye(3) + (1.0 - np.cos(th)) / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
+        # 1 - cos θ = 2 sin²(θ/2), without the cancellation of 1 - cos θ at small θ
+        V = np.eye(3) + 2.0 * np.sin(0.5 * th) ** 2 / th**2 * W + (th - np.sin(th)) / th**3 * (W @ W)
     return se3(Rotation.from_rotvec(w).as_matrix(), V @ v)
 
 
@@ -102,13 +103,14 @@ def log_pose(T: np.ndarray) -> np.ndarray:
     w = Rotation.from_matrix(T[:3, :3]).as_rotvec()
     th = float(np.linalg.norm(w))
     W = skew(w)
-    if th < 1e-9:
-        Vinv = np.eye(3) - 0.5 * W
+    if th < 1e-5:  # series form: 1 - cos(θ) underflows relative to θ² below this
+        Vinv = np.eye(3) - 0.5 * W + (W @ W) / 12.0
     else:
         Vinv = (
             np.eye(3)
             - 0.5 * W
-            + (1.0 / th**2) * (1.0 - (th * np.sin(th)) / (2.0 * (1.0 - np.cos(th)))) * (W @ W)
+            # θ sin θ / (2 (1 - cos θ)) = (θ/2) cot(θ/2), without the cancellation of 1 - cos θ
+            + (1.0 / th**2) * (1.0 - 0.5 * th / np.tan(0.5 * th)) * (W @ W)
         )
     return np.concatenate([Vinv @ T[:3, 3], w])
 

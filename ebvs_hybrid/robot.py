@@ -153,6 +153,8 @@ class DHRobot:
         q = self._check_q(q0).copy()
         for _ in range(max_iter):
             wMc = self.fkine(q) @ eMc
+            if not np.all(np.isfinite(wMc)):
+                break
             # Body-frame error twist that takes the current frame onto the goal.
             err = sm.log_pose(sm.inv(wMc) @ T_goal)
             if np.linalg.norm(err) < tol:

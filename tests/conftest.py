@@ -1,0 +1,37 @@
+import os
+
+import matplotlib
+import pytest
+from hypothesis import settings
+
+matplotlib.use("Agg")
+
+settings.register_profile("ci", max_examples=30, deadline=None)
+settings.load_profile("ci")
+
+
+@pytest.fixture(scope="session")
+def paper51():
+    from ebvs_hybrid import load_scenario
+
+    return load_scenario("paper-5.1")
+
+
+@pytest.fixture(scope="session")
+def paper52():
+    from ebvs_hybrid import load_scenario
+
+    return load_scenario("paper-5.2")
+
+
+@pytest.fixture(scope="session")
+def paper_runs():
+    """Every paper scenario × strategy × engine, run once per test session."""
+    import ebvs_hybrid
+
+    return {
+        (sc, st, en): ebvs_hybrid.simulate(sc, strategy=st, engine=en)
+        for sc in ("paper-5.1", "paper-5.2")
+        for st in ("ibvs", "hold", "predict")
+        for en in ("continuous", "sampled")
+    }

@@ -1,0 +1,102 @@
+"""The automaton's guards, detector, resets and flows (unit and property tests)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ebvs_hybrid.automaton import Automaton, Mode, Strategy, is_zeno
+
+
+@pytest.fixture(scope="module")
+def aut_predict(paper52):
+    return Automaton(paper52, Strategy.PREDICT)
+
+
+members = arrays(bool, (4, 2))
+
+
+def test_off_mode_per_strategy(paper51):
+    assert Automaton(paper51, "ibvs").off_mode is None
+    assert Automaton(paper51, "hold").off_mode is Mode.OFF_HOLD
+    assert Automaton(paper51, "predict").off_mode is Mode.OFF_PREDICT
+
+
+@given(member=members, first=st.booleans())
+def test_detector_on_iff_some_feature_in_on_or_first(paper51, member, first):
+    for strategy in ("hold", "predict"):
+        mode = Automaton(paper51, strategy).target_mode(member, first)
+        assert (mode is Mode.ON) == (first or bool(member.any()))
+    assert Automaton(paper51, "ibvs").target_mode(member, first) is Mode.ON
+
+
+@given(before=members, after=members)
+def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before, after):
+    aut = Automaton(paper51, "hold")
+    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, first=False, v_last=np.ones(6))
+    mode_before = aut.target_mode(before, False)
+    d = d.replace(mode=mode_before)
+    d2, logged = aut.jump(d, 1.0, after)
+    assert len(logged) == int(np.sum(before != after))
+    assert [c.j for c in logged] == list(range(d.j + 1, d.j + 1 + len(logged)))
+    # An event is a crossing that flips "some feature in ON"; there is at most one net flip,
+    # and it happened iff the condition differs before and after.
+    flips = sum(c.event for c in logged)
+    assert flips % 2 == int(before.any() != after.any())
+    assert d2.mode is aut.target_mode(after, False)
+    for c in logged:
+        k = ("band", "square").index(c.region)
+        assert after[c.feature - 1, k] == (c.direction == "in")
+
+
+def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
+    aut = Automaton(paper51, "hold")
+    obs = aut.plant.observe(paper51.q0)
+    d = aut.initial_state(obs).replace(first=False)
+    v = aut.twist(d, 0.0, obs)
+    d = aut.record_image(d, obs, v)
+    off = np.zeros((4, 2), bool)
+    d2, _ = aut.jump(d, 0.5, off)
+    assert d2.mode is Mode.OFF_HOLD
+    other = aut.plant.observe(paper51.q_star)
+    assert aut.twist(d2, 3.0, other).tobytes() == v.tobytes()
+
+
+def test_predict_reset_is_continuous_at_entry(aut_predict, paper52):
+    aut = aut_predict
+    obs = aut.plant.observe(paper52.q0)
+    d = aut.initial_state(obs).replace(first=False)
+    v_on = aut.twist(d, 0.0, obs)
+    d = aut.record_image(d, obs, v_on)
+    d2, _ = aut.jump(d, 0.7, np.zeros((4, 2), bool))
+    assert d2.mode is Mode.OFF_PREDICT
+    # At entry the predicted features are the last real ones and the command is unchanged.
+    np.testing.assert_allclose(d2.predictor.features(0.0), obs.uv, atol=1e-6)
+    np.testing.assert_allclose(aut.twist(d2, 0.7, obs), v_on, atol=1e-7)
+    # Far along the path the prediction reaches s* and the command vanishes.
+    np.testing.assert_allclose(d2.predictor.features(60 * paper52.beta_s), paper52.s_star, atol=1e-6)
+    assert np.linalg.norm(aut.twist(d2, 0.7 + 60 * paper52.beta_s, obs)) < 1e-8
+
+
+def test_first_iteration_end_switch_is_a_jump_without_crossing(paper51):
+    aut = Automaton(paper51, "hold")
+    obs = aut.plant.observe(paper51.q0)
+    d = aut.initial_state(obs).replace(member=np.zeros((4, 2), bool))
+    d = aut.record_image(d, obs, aut.twist(d, 0.0, obs))
+    d2, logged = aut.jump(d, paper51.frame_period, d.member, first=False)
+    assert logged == [] and d2.mode is Mode.OFF_HOLD and d2.j == d.j + 1
+
+
+def test_fault_margins_positive_at_paper_starts(paper51, paper52):
+    for sc in (paper51, paper52):
+        aut = Automaton(sc, "ibvs")
+        assert np.all(aut.fault_margins(sc.q0, aut.plant.observe(sc.q0)) > 0)
+
+
+@given(times=st.lists(st.floats(0, 100), min_size=0, max_size=30), k=st.integers(2, 10), w=st.floats(1e-3, 5))
+def test_is_zeno_matches_definition(times, k, w):
+    times = sorted(times)
+    expected = any(times[i + k - 1] - times[i] <= w for i in range(len(times) - k + 1)) if len(times) >= k else False
+    # is_zeno looks at the most recent window only; checking it after each jump finds any window.
+    found = any(is_zeno(times[: n + 1], k, w) for n in range(len(times)))
+    assert found == expected

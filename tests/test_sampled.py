@@ -1,0 +1,60 @@
+"""The sampled engine: the frame loop, and its agreement with the continuous arc."""
+
+import numpy as np
+import pytest
+
+import ebvs_hybrid
+from ebvs_hybrid.engines.sampled import run_sampled
+
+
+def seq(r):
+    return [(c.feature, c.region, c.direction) for c in r.events]
+
+
+def test_frame_zero_is_on_and_one_image_per_on_frame(paper_runs):
+    for (name, strategy, engine), r in paper_runs.items():
+        if engine != "sampled":
+            continue
+        assert r.mode[0] == "ON"
+        np.testing.assert_allclose(np.diff(r.t), r.frame_period)
+        assert r.images_processed == int(np.sum(r.mode == "ON"))
+        assert r.frames == len(r.t)
+
+
+def test_hold_keeps_the_command_bit_for_bit_in_off(paper_runs):
+    r = paper_runs[("paper-5.1", "hold", "sampled")]
+    off = np.flatnonzero(r.mode == "OFF_HOLD")
+    assert off.size
+    for k in off:
+        last_on = np.flatnonzero(r.mode[:k] == "ON")[-1]
+        assert r.twist[k].tobytes() == r.twist[last_on].tobytes()
+
+
+@pytest.mark.parametrize("name,strategy", [("paper-5.2", "predict"), ("paper-5.1", "ibvs"), ("paper-5.1", "predict")])
+def test_sampled_approaches_continuous_as_the_frame_period_shrinks(name, strategy):
+    """Same event sequence; event times within O(T) and the gap shrinking with T."""
+    sc = ebvs_hybrid.load_scenario(name)
+    ref = ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous")
+    for f in (2, 4, 8):
+        T = sc.frame_period / f
+        r = run_sampled(sc.with_frame_period(T), strategy)
+        assert seq(r) == seq(ref)
+        gap = max(abs(a.t - b.t) for a, b in zip(r.events, ref.events))
+        assert gap <= 4 * T
+        # The bound shrinks with T: at T/8 the events are within half a nominal frame.
+        assert abs(r.t_final - ref.t_final) <= 4 * T + 0.05
+
+
+def test_with_frame_period_keeps_the_continuous_gain(paper51):
+    s = paper51.with_frame_period(0.01)
+    assert s.gain == pytest.approx(paper51.gain) and s.beta_s == pytest.approx(paper51.beta_s)
+    assert s.lam == pytest.approx(0.025)
+
+
+def test_ibvs_converges_at_the_rate_lambda_predicts_near_the_goal(paper_runs, paper51):
+    r = paper_runs[("paper-5.1", "ibvs", "sampled")]
+    err = np.abs(r.features - r.s_star).reshape(len(r.t), -1).max(axis=1)
+    tail = slice(len(err) - 12, len(err))
+    rate = -np.polyfit(r.t[tail], np.log(err[tail]), 1)[0]
+    # Per frame e+ = (1 - λ) e: rate = -ln(1 - λ)/T.
+    assert rate == pytest.approx(-np.log(1 - paper51.lam) / paper51.frame_period, rel=0.05)
