@@ -27,17 +27,26 @@ def time_in_mode(t: np.ndarray, mode: np.ndarray) -> dict:
     return {m.value: float(np.sum(dt[mode[:-1] == m.value])) for m in Mode}
 
 
-def off_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
-    """Maximal intervals ``(t_start, t_end, mode)`` spent in an OFF mode."""
+def _spans(t, mode, wanted) -> list[tuple[float, float, str]]:
     spans, start = [], None
     for k in range(len(t)):
-        off = mode[k] != Mode.ON.value
-        if off and start is None:
+        inside = wanted(mode[k])
+        if inside and start is None:
             start = k
-        if start is not None and (not off or k == len(t) - 1):
+        if start is not None and (not inside or k == len(t) - 1):
             spans.append((float(t[start]), float(t[k]), str(mode[start])))
             start = None
     return spans
+
+
+def off_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
+    """Maximal intervals ``(t_start, t_end, mode)`` spent in an OFF mode."""
+    return _spans(t, mode, lambda m: m != Mode.ON.value)
+
+
+def on_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
+    """Maximal intervals ``(t_start, t_end, "ON")`` spent in ON (a zero-length visit counts)."""
+    return _spans(t, mode, lambda m: m == Mode.ON.value)
 
 
 def border_margin(result) -> np.ndarray:

@@ -41,7 +41,6 @@ class SimulationResult:
     frames: int
     s_star: np.ndarray  # (2, N)
     tolerance_px: float
-    wMc: np.ndarray | None = None  # (K, 4, 4) camera poses, filled lazily by metrics/report
     extra: dict = field(default_factory=dict)
 
     @property

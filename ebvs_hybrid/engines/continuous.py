@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 
 from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ..errors import VVSError
+from ..metrics import on_spans
 from ..results import Recorder, SimulationResult
 
 __all__ = ["run_continuous", "segment_events"]
@@ -163,13 +164,14 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         if is_zeno(jump_times, scenario.zeno_jumps, scenario.zeno_window):
             outcome = Outcome.ZENO
     t_arr, j_arr, q_arr, uv_arr, v_arr, mode_arr = rec.arrays()
-    time_on = float(np.sum(np.diff(t_arr)[mode_arr[:-1] == Mode.ON.value]))
+    # Images: each ON span takes its frames at the scenario's rate, and at least one image
+    # (the one that showed the event that opened it, even for a span of zero length).
+    images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(t_arr, mode_arr))
     res = SimulationResult(
         scenario=scenario.name, strategy=aut.strategy.value, engine="continuous",
         t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
         crossings=logged_all, outcome=outcome.value, t_final=t, frame_period=T,
-        # Images: the frames the controller would have taken while ON, plus the first one.
-        images_processed=int(round(time_on / T)) + 1, frames=int(round(t / T)) + 1,
+        images_processed=images, frames=int(round(t / T)) + 1,
         s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
     )
     res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)

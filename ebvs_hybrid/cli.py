@@ -1,0 +1,318 @@
+"""The ``ebvs`` command.
+
+::
+
+    ebvs scenarios [--json]
+    ebvs scenario export NAME
+    ebvs simulate NAME|FILE --strategy {ibvs,hold,predict} --engine {continuous,sampled} [--json] [--out DIR]
+    ebvs demo
+
+Bad input gets one line on stderr naming the field, the value and what is allowed, and
+exit status 2; nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .automaton import Strategy
+from .engines import Engine
+from .errors import EbvsError, ModelError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit status 2."""
+
+    def error(self, message):
+        raise EbvsError(f"{message} (see '{self.prog} --help')")
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def _finite(x):
+    """JSON has no NaN: non-finite floats become null."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
+
+
+def dumps(obj) -> str:
+    return json.dumps(_finite(obj), default=_json_default)
+
+
+def write_atomic(path: Path, text: str):
+    """Write a file whole or not at all (temporary file, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def trajectory_csv(r) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    N = r.features.shape[2]
+    n = r.q.shape[1]
+    w.writerow(
+        ["t", "j", "mode"] + [f"q{i + 1}" for i in range(n)]
+        + [f"{c}{i + 1}" for i in range(N) for c in "uv"]
+        + ["vx", "vy", "vz", "wx", "wy", "wz"]
+    )
+    for k in range(len(r.t)):
+        w.writerow(
+            [repr(float(r.t[k])), int(r.j[k]), r.mode[k]]
+            + [repr(float(x)) for x in r.q[k]]
+            + [repr(float(x)) for x in r.features[k].T.reshape(-1)]
+            + [repr(float(x)) for x in r.twist[k]]
+        )
+    return buf.getvalue()
+
+
+def crossings_csv(r) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["t", "j", "feature", "region", "direction", "event"])
+    for c in r.crossings:
+        w.writerow([repr(c.t), c.j, c.feature, c.region, c.direction, int(c.event)])
+    return buf.getvalue()
+
+
+def _out_dir(value: str | None) -> Path | None:
+    if value is None:
+        return None
+    p = Path(value)
+    if p.exists() and not p.is_dir():
+        raise ModelError("--out", value, "a directory (it exists and is a file)")
+    return p
+
+
+# ----------------------------------------------------------------------------- commands
+def cmd_scenarios(a):
+    from .scenario import load_scenario, scenario_names
+
+    rows = []
+    for name in scenario_names():
+        sc = load_scenario(name)
+        rows.append({"name": name, "description": sc.description, "frame_period_s": sc.frame_period, "lambda": sc.lam})
+    if a.json:
+        print(dumps(rows))
+    else:
+        for r in rows:
+            print(f"{r['name']:<14} {r['description']}")
+    return 0
+
+
+def cmd_scenario_export(a):
+    from .scenario import load_scenario, scenario_to_toml
+
+    sys.stdout.write(scenario_to_toml(load_scenario(a.name)))
+    return 0
+
+
+def cmd_simulate(a):
+    from . import simulate
+
+    out = _out_dir(a.out)
+    r = simulate(a.scenario, strategy=a.strategy, engine=a.engine)
+    m = r.metrics
+    if out is not None:
+        write_atomic(out / "metrics.json", dumps(m) + "\n")
+        write_atomic(out / "trajectory.csv", trajectory_csv(r))
+        write_atomic(out / "crossings.csv", crossings_csv(r))
+    if a.json:
+        print(dumps(m))
+    else:
+        print(format_table([m]))
+    return 0
+
+
+TABLE_COLUMNS = [
+    ("scenario", "scenario", "{}"), ("strategy", "strategy", "{}"), ("engine", "engine", "{}"),
+    ("outcome", "outcome", "{}"), ("n_events", "events", "{}"), ("off_intervals", "OFF", "{}"),
+    ("mode_switches", "switches", "{}"), ("images_processed", "images", "{}"), ("frames", "frames", "{}"),
+    ("t_final", "t_final[s]", "{:.2f}"), ("final_error_px", "err[px]", "{:.3f}"),
+    ("min_border_margin_px", "margin[px]", "{:.1f}"),
+]
+
+
+def format_table(rows) -> str:
+    cells = [[h for _, h, _ in TABLE_COLUMNS]]
+    for m in rows:
+        cells.append([fmt.format(m[k]) if m[k] is not None else "-" for k, _, fmt in TABLE_COLUMNS])
+    widths = [max(len(r[i]) for r in cells) for i in range(len(TABLE_COLUMNS))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in cells)
+
+
+def cmd_demo(a):
+    from . import simulate
+
+    rows = []
+    for name in ("paper-5.1", "paper-5.2"):
+        for engine in ("continuous", "sampled"):
+            for strategy in Strategy:
+                rows.append(simulate(name, strategy=strategy.value, engine=engine).metrics)
+    print(format_table(rows))
+    from .report import reproduce
+
+    print(f"report: {reproduce(Path('out/reproduce'))}")
+    return 0
+
+
+def cmd_reproduce(a):
+    """Both paper experiments × all strategies: PNG figures and a self-contained report.html."""
+    from .report import reproduce
+
+    out = _out_dir(a.out)
+    print(reproduce(out, engine=a.engine))
+    return 0
+
+
+def _int_arg(field, text, lo):
+    try:
+        v = int(str(text), 10)
+    except ValueError:
+        raise ModelError(field, text, f"an integer >= {lo}") from None
+    if v < lo:
+        raise ModelError(field, text, f"an integer >= {lo}")
+    return v
+
+
+def cmd_sweep(a):
+    """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.sweep`)."""
+    import time
+
+    from .scenario import load_scenario
+    from .sweep import DaskExecutor, LocalExecutor, _check_out, _check_scale, _scenario_key, parse_strategies, sweep
+
+    n = _int_arg("--n", a.n, 1)
+    seed = _int_arg("--seed", a.seed, 0)
+    strategies = parse_strategies(a.strategies)
+    try:
+        scale = _check_scale(a.scale)
+    except ModelError:
+        raise ModelError("--scale", a.scale, "a finite number >= 0") from None
+    try:
+        _check_out(a.out)
+    except ModelError as exc:
+        raise ModelError("--out", a.out, exc.allowed) from None
+    sc = load_scenario(a.scenario)
+    key = _scenario_key(a.scenario)
+    if a.scheduler is not None and a.workers is not None:
+        raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
+    if a.scheduler is not None:
+        try:
+            executor = DaskExecutor(a.scheduler)
+        except ModelError as exc:
+            raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
+    else:
+        executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1))
+    t0 = time.perf_counter()
+    try:
+        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine)
+    finally:
+        executor.close()
+    dt = time.perf_counter() - t0
+    invalid = len({r["run"] for r in rows if r["outcome"] == "invalid_start"})
+    parts = []
+    for st in strategies:
+        valid = [r for r in rows if r["strategy"] == st and r["outcome"] != "invalid_start"]
+        k = sum(1 for r in valid if r["converged"])
+        parts.append(f"{st} {k}/{len(valid)}" + (f" ({k / len(valid):.1%})" if valid else ""))
+    print(f"{sc.name}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s); "
+          f"success {', '.join(parts)}; wrote {a.out} in {dt:.1f} s")
+    return 0
+
+
+def cmd_report(a):
+    """``ebvs report``: HTML report of a sweep file (see :mod:`ebvs_hybrid.study_report`)."""
+    from .study_report import write_report
+
+    out = write_report(a.results, a.out)
+    print(f"wrote {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ebvs", description="Event-based visual servoing with features' prediction as a hybrid automaton.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("scenarios", help="list the built-in scenarios")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_scenarios)
+    s = sub.add_parser("scenario", help="scenario files")
+    ss = s.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    e = ss.add_parser("export", help="print a built-in scenario as self-contained TOML")
+    e.add_argument("name")
+    e.set_defaults(func=cmd_scenario_export)
+    s = sub.add_parser("simulate", help="run one scenario")
+    s.add_argument("scenario", help="a built-in name or a .toml file")
+    s.add_argument("--strategy", default="predict", choices=[x.value for x in Strategy])
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
+    s.set_defaults(func=cmd_simulate)
+    s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
+    s.set_defaults(func=cmd_demo)
+    s = sub.add_parser("reproduce", help="the seed's Fig. 6-11 for both paper experiments as PNGs and report.html")
+    s.add_argument("--out", default="out/reproduce", help="directory for the PNGs and report.html (default out/reproduce)")
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.set_defaults(func=cmd_reproduce)
+    s = sub.add_parser("sweep", help="Monte Carlo sweep over perturbed initial joints (CSV or Parquet)")
+    s.add_argument("scenario", help="a built-in name or a .toml file")
+    s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")
+    s.add_argument("--seed", default="0", help="random seed (>= 0); run i depends only on (seed, i)")
+    s.add_argument("--strategies", default="ibvs,hold,predict", help="comma-separated: ibvs,hold,predict")
+    s.add_argument("--out", required=True, help="output file, .csv or .parquet")
+    s.add_argument("--scale", default="1.0", help="multiplies the scenario's joint_sigma_deg (default 1)")
+    s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine])
+    s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
+    s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
+    s.set_defaults(func=cmd_sweep)
+    s = sub.add_parser("report", help="HTML convergence / events / visibility report of a sweep file")
+    s.add_argument("results", help="a sweep file (.csv or .parquet)")
+    s.add_argument("--out", required=True, help="the HTML file to write")
+    s.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        a = build_parser().parse_args(argv)
+        return a.func(a)
+    except EbvsError as exc:
+        print(f"ebvs: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ebvs: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""The `ebvs` command: outputs, exit codes, one-line errors, nothing half-written."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ebvs_hybrid.cli import main
+from ebvs_hybrid.metrics import METRIC_KEYS
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_scenarios_json(capsys):
+    code, out, _ = run(capsys, "scenarios", "--json")
+    assert code == 0
+    names = [r["name"] for r in json.loads(out)]
+    assert "paper-5.1" in names and "paper-5.2" in names
+
+
+@pytest.mark.parametrize("engine", ["continuous", "sampled"])
+def test_simulate_json_has_exactly_the_metric_keys(capsys, engine):
+    code, out, _ = run(capsys, "simulate", "paper-5.2", "--strategy", "predict", "--engine", engine, "--json")
+    assert code == 0
+    m = json.loads(out)
+    assert tuple(m) == METRIC_KEYS
+    assert m["converged"] is True and m["n_events"] == 2 and m["off_intervals"] == 1
+    assert set(m["time_in_mode"]) == {"ON", "OFF_HOLD", "OFF_PREDICT"}
+    assert set(m["events"][0]) == {"t", "j", "feature", "region", "direction"}
+
+
+def test_export_is_accepted_unchanged(capsys, tmp_path):
+    code, out, _ = run(capsys, "scenario", "export", "paper-5.1")
+    assert code == 0
+    p = tmp_path / "s.toml"
+    p.write_text(out)
+    code, out2, _ = run(capsys, "simulate", str(p), "--strategy", "hold", "--engine", "sampled", "--json")
+    code_ref, out_ref, _ = run(capsys, "simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--json")
+    assert code == code_ref == 0
+    assert json.loads(out2) == json.loads(out_ref)
+
+
+def test_out_dir_files(capsys, tmp_path):
+    code, _, _ = run(capsys, "simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--out", str(tmp_path / "o"))
+    assert code == 0
+    files = sorted(p.name for p in (tmp_path / "o").iterdir())
+    assert files == ["crossings.csv", "metrics.json", "trajectory.csv"]
+    rows = (tmp_path / "o" / "crossings.csv").read_text().splitlines()
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert len(rows) - 1 == m["n_crossings"]
+
+
+BAD = [
+    ("simulate", "paper-5.1", "--strategy", "teleport"),
+    ("simulate", "paper-5.1", "--engine", "quantum"),
+    ("simulate", "no-such-scenario"),
+    ("simulate", "/does/not/exist.toml"),
+    ("scenario", "export", "paper-9"),
+    ("frobnicate",),
+    (),
+]
+
+
+@pytest.mark.parametrize("argv", BAD)
+def test_bad_input_is_one_line_exit_2(capsys, argv):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    assert len(err.strip().splitlines()) == 1 and err.startswith("ebvs: error: ")
+    assert "Traceback" not in err
+
+
+def test_bad_scenario_file_writes_nothing(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[control]\nlambda = -3\n')
+    code, _, err = run(capsys, "simulate", str(bad), "--out", str(tmp_path / "o"))
+    assert code == 2 and not (tmp_path / "o").exists()
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_console_script_exit_status(tmp_path):
+    """The installed `ebvs` entry point returns status 2 and no traceback on bad input."""
+    exe = [sys.executable, "-m", "ebvs_hybrid.cli"]
+    p = subprocess.run(exe + ["simulate", "paper-5.1", "--strategy", "x"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
