@@ -18,10 +18,12 @@ __all__ = [
 __version__ = "0.1.0"
 
 
-def simulate(scenario, strategy="predict", engine="continuous", q0=None):
+def simulate(scenario, strategy=None, engine="continuous", q0=None):
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
-    (``ibvs``, ``hold``, ``predict``) on an engine (``continuous``, ``sampled``)."""
+    (``ibvs``, ``hold``, ``predict``; default the scenario's own) on an engine
+    (``continuous``, ``sampled``)."""
     sc = load_scenario(scenario)
+    strategy = sc.strategy if strategy is None else strategy
     try:
         strategy = Strategy(strategy)
     except ValueError:

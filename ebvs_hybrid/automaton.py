@@ -1,6 +1,6 @@
 """The hybrid automaton of event-based visual servoing (seed §3–4, DESIGN.md §4).
 
-Discrete state ``d = (mode, membership, v_last, last_uv, predictor, t_entry, first)``;
+Discrete state ``d = (mode, membership, v_last, last_uv, predictor, t_entry, locked_until)``;
 continuous state the joints ``q``. Defined once here and used by both engines: the
 automaton knows what flows, what the guards are and what a jump does, not how time is
 integrated.
@@ -16,6 +16,11 @@ integrated.
   *crossing* (a jump of the event generator, ``j ← j + 1``); a crossing that flips "some
   feature is in ON" is an *event*; the detector then picks the mode (ON iff some feature is
   in ON; the first iteration is always ON).
+- **Dwell and hysteresis** (against chattering and Zeno, DESIGN.md §5). After every switch
+  the detector is locked for ``min_dwell`` s (the crossings are still logged; the decision
+  is taken when the lock ends); the first iteration is such a lock of one frame, in ON.
+  With hysteresis ``h`` px a feature enters a region when its guard exceeds ``+h/2`` and
+  leaves it when the guard falls below ``-h/2``.
 - **Resets.** → OFF_HOLD: ``v_last`` is the last ON command. → OFF_PREDICT:
   ``cMo_s = VVS(p_s)`` on the last real features, ``cMo_e = VVS(s*)`` (once per run),
   ``τ = 0``. → ON: nothing (the next image gives the command).
@@ -97,10 +102,11 @@ class DiscreteState:
     mode: Mode
     member: np.ndarray  # (N, 2) booleans, [band, square]
     j: int = 0
-    first: bool = True  # the first iteration is still running (forced ON)
+    locked_until: float = 0.0  # the detector keeps the mode until then (dwell, first frame)
     v_last: np.ndarray | None = None  # last ON command (camera frame)
     last_uv: np.ndarray | None = None  # features of the last processed image
     predictor: FeaturePredictor | None = None
+    pred_t0: float = 0.0  # when the running prediction started (τ = t - pred_t0)
     t_entry: float = 0.0  # when the current mode was entered
 
     def replace(self, **kw) -> "DiscreteState":
@@ -133,7 +139,7 @@ class Automaton:
 
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
-        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), first=True)
+        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.frame_period)
 
     def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
         """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""
@@ -141,7 +147,7 @@ class Automaton:
             return self.law.twist(obs.uv, obs.Z)
         if d.mode is Mode.OFF_HOLD:
             return d.v_last
-        P_c = d.predictor.points(t - d.t_entry)
+        P_c = d.predictor.points(t - d.pred_t0)
         return self.law.twist(self.scenario.camera.project(P_c), P_c[2])
 
     def record_image(self, d: DiscreteState, obs: Observation, v_c: np.ndarray) -> DiscreteState:
@@ -171,11 +177,22 @@ class Automaton:
             )
 
     # ------------------------------------------------------------------------- jumps
-    def target_mode(self, member: np.ndarray, first: bool) -> Mode:
+    def target_mode(self, member: np.ndarray, first: bool = False) -> Mode:
         """The event detector's decision."""
         if self.off_mode is None or detect_on(member, first):
             return Mode.ON
         return self.off_mode
+
+    def update_membership(self, member: np.ndarray, guards: np.ndarray) -> np.ndarray:
+        """Membership after a guard sample, with the scenario's hysteresis (a Schmitt
+        trigger of width ``h``: in above ``+h/2``, out below ``-h/2``)."""
+        h = 0.5 * self.scenario.hysteresis_px
+        return np.where(member, guards > -h, guards > h)
+
+    @staticmethod
+    def locked(d: DiscreteState, t: float) -> bool:
+        """The detector is locked (first frame, or a dwell after a switch)."""
+        return t < d.locked_until * (1 - 1e-12)
 
     def cMo_end(self):
         if self._cMo_end is None:
@@ -186,20 +203,23 @@ class Automaton:
         """The reset map of a switch into ``mode`` at time ``t``."""
         if mode is d.mode:
             return d
-        if mode is Mode.OFF_PREDICT:
+        # An ON visit of zero length (only possible with no minimum dwell) processed no
+        # image: the OFF mode resumes as if it had not happened (same held command, same
+        # running prediction).
+        resumed = d.mode is Mode.ON and t == d.t_entry and d.j > 0
+        if mode is Mode.OFF_PREDICT and not (resumed and d.predictor is not None):
             start = estimate_pose(self.scenario.camera, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
             pred = FeaturePredictor(self.scenario.camera, self.scenario.P_o, start.cMo, self.cMo_end(), self.scenario.beta_s)
-            return d.replace(mode=mode, predictor=pred, t_entry=t)
-        return d.replace(mode=mode, predictor=None, t_entry=t)
+            return d.replace(mode=mode, predictor=pred, pred_t0=t, t_entry=t)
+        return d.replace(mode=mode, t_entry=t)
 
-    def jump(self, d: DiscreteState, t: float, member: np.ndarray, first: bool | None = None):
-        """Apply a change of membership (and/or the end of the first iteration) at time ``t``.
+    def jump(self, d: DiscreteState, t: float, member: np.ndarray):
+        """Apply a change of membership (and/or the end of a detector lock) at time ``t``.
 
         Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
         then region), ``j`` advanced by one per crossing, and each crossing's ``event`` flag
         set when it flipped "some feature is in ON".
         """
-        first = d.first if first is None else first
         logged = []
         cur = d.member.copy()
         j = d.j
@@ -208,8 +228,10 @@ class Automaton:
             cur[i, k] = member[i, k]
             j += 1
             logged.append(Crossing(t, j, i + 1, REGION_NAMES[k], direction, event=before != any_on(cur)))
-        mode = self.target_mode(member, first)
+        mode = d.mode if self.locked(d, t) else self.target_mode(member)
         if mode is not d.mode and not logged:
-            j += 1  # a switch with no crossing (the end of the first iteration) is a jump too
-        d = d.replace(member=member.copy(), j=j, first=first)
-        return self.enter(d, mode, t), logged
+            j += 1  # a switch with no crossing (the end of a lock) is a jump too
+        d = d.replace(member=member.copy(), j=j)
+        if mode is not d.mode:
+            d = self.enter(d, mode, t).replace(locked_until=t + self.scenario.dwell)
+        return d, logged

@@ -135,11 +135,40 @@ def cmd_scenario_export(a):
     return 0
 
 
+def parse_number(flag: str, text: str | None, lo: float, hi: float) -> float | None:
+    """A finite number from the command line, or a one-line error naming the flag."""
+    if text is None:
+        return None
+    try:
+        val = float(text)
+    except ValueError:
+        raise ModelError(flag, text, f"a number in [{lo:g}, {hi:g}]") from None
+    if not (np.isfinite(val) and lo <= val <= hi):
+        raise ModelError(flag, text, f"a number in [{lo:g}, {hi:g}]")
+    return val
+
+
+def scenario_from_args(a):
+    """The scenario named on the command line with the hybrid overrides applied (each value
+    is validated again by the scenario itself)."""
+    from .scenario import load_scenario
+
+    sc = load_scenario(a.scenario)
+    changes = {}
+    dwell = parse_number("--min-dwell", a.min_dwell, 0.0, 3600.0)
+    if dwell is not None:
+        changes["min_dwell"] = dwell
+    hyst = parse_number("--hysteresis", a.hysteresis, 0.0, 1e4)
+    if hyst is not None:
+        changes["hysteresis_px"] = hyst
+    return sc.replace(**changes) if changes else sc
+
+
 def cmd_simulate(a):
     from . import simulate
 
     out = _out_dir(a.out)
-    r = simulate(a.scenario, strategy=a.strategy, engine=a.engine)
+    r = simulate(scenario_from_args(a), strategy=a.strategy, engine=a.engine)
     m = r.metrics
     if out is not None:
         write_atomic(out / "metrics.json", dumps(m) + "\n")
@@ -271,8 +300,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_scenario_export)
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario", help="a built-in name or a .toml file")
-    s.add_argument("--strategy", default="predict", choices=[x.value for x in Strategy])
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
+    s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)

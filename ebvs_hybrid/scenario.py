@@ -64,8 +64,11 @@ class Scenario:
     zeno_jumps: int = 50  # k jumps ...
     zeno_window: float = 0.01  # ... within Δt seconds stop the run as Zeno
     max_step: float | None = None  # continuous engine's step bound, s; None → T/2
+    min_dwell: float | None = None  # least time between mode switches, s; None → T
+    hysteresis_px: float = 0.0  # width of the guards' hysteresis, px
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
     description: str = ""
+    strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
     P_o: np.ndarray = field(init=False, repr=False, compare=False)
@@ -97,8 +100,13 @@ class Scenario:
         ]
         if self.beta is not None:
             checks.append(("control.beta_s", self.beta, 0 < self.beta <= 1000, "a time constant in (0, 1000] s"))
+        checks.append(("hybrid.hysteresis_px", self.hysteresis_px, 0 <= self.hysteresis_px < self.square_px / 2, f"a width in [0, {self.square_px / 2:g}) px"))
+        if self.min_dwell is not None:
+            checks.append(("hybrid.min_dwell_s", self.min_dwell, 0 <= self.min_dwell <= self.t_max, "a dwell in [0, t_max] s"))
         if self.max_step is not None:
             checks.append(("hybrid.max_step_s", self.max_step, 0 < self.max_step <= self.t_max, "a step in (0, t_max] s"))
+        if self.strategy not in ("ibvs", "hold", "predict"):
+            raise ModelError("strategy", self.strategy, "one of ibvs, hold, predict")
         if not (isinstance(self.zeno_jumps, int) and 2 <= self.zeno_jumps <= 100_000):
             raise ModelError("hybrid.zeno_jumps", self.zeno_jumps, "an integer in 2..100000")
         for name, val, ok, allowed in checks:
@@ -133,6 +141,11 @@ class Scenario:
         return self.beta if self.beta is not None else self.frame_period / self.lam
 
     @property
+    def dwell(self) -> float:
+        """Minimum dwell between switches (s); default one frame period, as the real loop."""
+        return self.min_dwell if self.min_dwell is not None else self.frame_period
+
+    @property
     def step_bound(self) -> float:
         return self.max_step if self.max_step is not None else self.frame_period / 2
 
@@ -155,6 +168,7 @@ class Scenario:
         f = Fields(data, "")
         name = f.string("name")
         description = f.string("description", "")
+        strategy = f.string("strategy", "predict", choices=["ibvs", "hold", "predict"])
         robot_spec = f.raw("robot", "pa10")
         robot = load_robot(robot_spec) if isinstance(robot_spec, str) else load_robot(robot_spec, "robot")
         cam_spec = f.raw("camera", "webcam-640x480")
@@ -191,6 +205,8 @@ class Scenario:
         zj = hyb.integer("zeno_jumps", 50, ge=2, le=100_000)
         zw = hyb.number("zeno_window_s", 0.01, gt=0)
         max_step = hyb.number("max_step_s", None, gt=0)
+        min_dwell = hyb.number("min_dwell_s", None, ge=0)
+        hysteresis = hyb.number("hysteresis_px", 0.0, ge=0)
         hyb.done()
         pert = f.sub("perturbation", required=False)
         sigma = pert.number("joint_sigma_deg", 2.0, ge=0)
@@ -201,7 +217,8 @@ class Scenario:
             s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0,
             band_px=band, square_px=square, lam=lam, frame_period=T, interaction=inter,
             beta=beta, tolerance_px=tol, t_max=t_max, zeno_jumps=zj, zeno_window=zw,
-            max_step=max_step, joint_sigma_deg=sigma,
+            max_step=max_step, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
+            strategy=strategy,
         )
 
     def to_dict(self) -> dict:
@@ -211,6 +228,7 @@ class Scenario:
         d = {
             "name": self.name,
             "description": self.description,
+            "strategy": self.strategy,
             "robot": robot_to_table(self.robot),
             "camera": camera_to_table(self.camera),
             "camera_mount": {"translation_m": self.eMc[:3, 3].tolist(), "rpy_deg": rpy.round(12).tolist()},
@@ -223,13 +241,15 @@ class Scenario:
             "regions": {"band_px": self.band_px, "square_px": self.square_px},
             "control": {"lambda": self.lam, "frame_period_s": self.frame_period, "interaction": self.interaction.value},
             "termination": {"tolerance_px": self.tolerance_px, "t_max_s": self.t_max},
-            "hybrid": {"zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window},
+            "hybrid": {"zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window, "hysteresis_px": self.hysteresis_px},
             "perturbation": {"joint_sigma_deg": self.joint_sigma_deg},
         }
         if self.beta is not None:
             d["control"]["beta_s"] = self.beta
         if self.max_step is not None:
             d["hybrid"]["max_step_s"] = self.max_step
+        if self.min_dwell is not None:
+            d["hybrid"]["min_dwell_s"] = self.min_dwell
         return d
 
 

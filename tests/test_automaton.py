@@ -33,9 +33,8 @@ def test_detector_on_iff_some_feature_in_on_or_first(paper51, member, first):
 @given(before=members, after=members)
 def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before, after):
     aut = Automaton(paper51, "hold")
-    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, first=False, v_last=np.ones(6))
-    mode_before = aut.target_mode(before, False)
-    d = d.replace(mode=mode_before)
+    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, locked_until=0.0, v_last=np.ones(6))
+    d = d.replace(mode=aut.target_mode(before))
     d2, logged = aut.jump(d, 1.0, after)
     assert len(logged) == int(np.sum(before != after))
     assert [c.j for c in logged] == list(range(d.j + 1, d.j + 1 + len(logged)))
@@ -52,7 +51,7 @@ def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before
 def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
     aut = Automaton(paper51, "hold")
     obs = aut.plant.observe(paper51.q0)
-    d = aut.initial_state(obs).replace(first=False)
+    d = aut.initial_state(obs).replace(locked_until=0.0)
     v = aut.twist(d, 0.0, obs)
     d = aut.record_image(d, obs, v)
     off = np.zeros((4, 2), bool)
@@ -65,7 +64,7 @@ def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
 def test_predict_reset_is_continuous_at_entry(aut_predict, paper52):
     aut = aut_predict
     obs = aut.plant.observe(paper52.q0)
-    d = aut.initial_state(obs).replace(first=False)
+    d = aut.initial_state(obs).replace(locked_until=0.0)
     v_on = aut.twist(d, 0.0, obs)
     d = aut.record_image(d, obs, v_on)
     d2, _ = aut.jump(d, 0.7, np.zeros((4, 2), bool))
@@ -78,13 +77,41 @@ def test_predict_reset_is_continuous_at_entry(aut_predict, paper52):
     assert np.linalg.norm(aut.twist(d2, 0.7 + 60 * paper52.beta_s, obs)) < 1e-8
 
 
-def test_first_iteration_end_switch_is_a_jump_without_crossing(paper51):
+def test_first_iteration_is_on_and_its_end_switch_is_a_jump_without_crossing(paper51):
     aut = Automaton(paper51, "hold")
     obs = aut.plant.observe(paper51.q0)
     d = aut.initial_state(obs).replace(member=np.zeros((4, 2), bool))
+    assert d.mode is Mode.ON and aut.locked(d, 0.5 * paper51.frame_period)
     d = aut.record_image(d, obs, aut.twist(d, 0.0, obs))
-    d2, logged = aut.jump(d, paper51.frame_period, d.member, first=False)
+    d_early, _ = aut.jump(d, 0.5 * paper51.frame_period, d.member)
+    assert d_early.mode is Mode.ON  # still the first iteration
+    d2, logged = aut.jump(d, paper51.frame_period, d.member)
     assert logged == [] and d2.mode is Mode.OFF_HOLD and d2.j == d.j + 1
+
+
+@given(dwell=st.floats(0.0, 1.0), dt=st.floats(0.0, 2.0))
+def test_min_dwell_locks_the_detector_after_a_switch(paper51, dwell, dt):
+    sc = paper51.replace(min_dwell=dwell)
+    aut = Automaton(sc, "hold")
+    obs = aut.plant.observe(sc.q0)
+    on = np.zeros((4, 2), bool)
+    on[0, 0] = True
+    d = aut.initial_state(obs).replace(member=on, locked_until=0.0)
+    d = aut.record_image(d, obs, aut.twist(d, 0.0, obs))
+    d1, _ = aut.jump(d, 1.0, np.zeros((4, 2), bool))  # E: the last feature leaves ON
+    assert d1.mode is Mode.OFF_HOLD and d1.locked_until == 1.0 + dwell
+    d2, logged = aut.jump(d1, 1.0 + dt, on)  # a feature re-enters the band
+    assert len(logged) == 1 and logged[0].event  # always logged as a crossing and an event
+    assert d2.mode is (Mode.ON if dt >= dwell else Mode.OFF_HOLD)
+
+
+@given(h=st.floats(0.0, 20.0), g=st.floats(-30, 30), inside=st.booleans())
+def test_hysteresis_is_a_schmitt_trigger(paper51, h, g, inside):
+    aut = Automaton(paper51.replace(hysteresis_px=h), "hold")
+    member = np.full((4, 2), inside)
+    new = aut.update_membership(member, np.full((4, 2), g))
+    expected = g > -h / 2 if inside else g > h / 2
+    assert np.all(new == expected)
 
 
 def test_fault_margins_positive_at_paper_starts(paper51, paper52):

@@ -88,3 +88,20 @@ def test_console_script_exit_status(tmp_path):
     exe = [sys.executable, "-m", "ebvs_hybrid.cli"]
     p = subprocess.run(exe + ["simulate", "paper-5.1", "--strategy", "x"], capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_zeno_edge_chatters_without_dwell_and_completes_with_defaults(capsys):
+    code, out, _ = run(capsys, "simulate", "zeno-edge", "--min-dwell", "0", "--json")
+    z = json.loads(out)
+    assert code == 0 and z["strategy"] == "hold" and z["outcome"] == "zeno" and z["t_final"] < 5
+    code, out, _ = run(capsys, "simulate", "zeno-edge", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["outcome"] == "converged"
+    code, out, _ = run(capsys, "simulate", "zeno-edge", "--min-dwell", "0", "--hysteresis", "5", "--json")
+    assert json.loads(out)["outcome"] == "converged"
+
+
+@pytest.mark.parametrize("flag,value", [("--min-dwell", "-1"), ("--min-dwell", "nan"), ("--hysteresis", "abc"), ("--hysteresis", "1e9")])
+def test_bad_hybrid_flags(capsys, flag, value):
+    code, out, err = run(capsys, "simulate", "zeno-edge", flag, value)
+    assert code == 2 and err.startswith(f"ebvs: error: {flag}") and len(err.strip().splitlines()) == 1

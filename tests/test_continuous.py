@@ -70,7 +70,7 @@ def test_simultaneous_crossings_are_all_applied(paper51):
 
     aut = Automaton(paper51, "hold")
     obs = aut.plant.observe(paper51.q0)
-    d = aut.initial_state(obs).replace(first=False)
+    d = aut.initial_state(obs).replace(locked_until=0.0)
     true_member = aut.regions.membership(obs.uv)
     stale = true_member.copy()
     stale[0, 1] = not stale[0, 1]

@@ -41,12 +41,13 @@ __all__ = ["run_continuous", "segment_events"]
 _CONVERGED = "converged"
 
 
-def segment_events(values, member: np.ndarray, t0: float, extra=()):
+def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: float = 0.0):
     """solve_ivp event functions for one segment.
 
     ``values(t, y)`` returns ``(guards (N, 2), extras)``. Region guard ``(i, k)`` watches
-    ``- → +`` when the feature is outside and ``+ → -`` when inside; at ``t == t0`` its value
-    is forced to the side its membership says (the restart mask). ``extra`` lists
+    ``- → +`` when the feature is outside and ``+ → -`` when inside, shifted by half the
+    hysteresis (``g - h/2`` to enter, ``g + h/2`` to leave); at ``t == t0`` its value is
+    forced to the side its membership says (the restart mask). ``extra`` lists
     ``(index, direction)`` of further terminal events on the ``extras`` vector.
     Each function carries ``.tag``: ``("guard", i, k)`` or ``("extra", index)``.
     """
@@ -55,9 +56,10 @@ def segment_events(values, member: np.ndarray, t0: float, extra=()):
     for i in range(N):
         for k in range(member.shape[1]):
             inside = bool(member[i, k])
+            shift = 0.5 * hysteresis if inside else -0.5 * hysteresis
 
-            def ev(t, y, i=i, k=k, inside=inside):
-                g = values(t, y)[0][i, k]
+            def ev(t, y, i=i, k=k, inside=inside, shift=shift):
+                g = values(t, y)[0][i, k] + shift
                 if t == t0:
                     return abs(g) if inside else -abs(g)
                 return g
@@ -115,15 +117,14 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     outcome = None
     record(t, q, d)
     while outcome is None:
-        t_end = min(scenario.t_max, T) if d.first else scenario.t_max
-        if t >= t_end:
-            t_end = scenario.t_max
+        # A locked detector (first frame, dwell) decides when the lock ends: stop there.
+        t_end = min(scenario.t_max, d.locked_until) if aut.locked(d, t) else scenario.t_max
         seg_d = d
 
         def flow(tt, y):
             return plant.joint_rates(y, aut.twist(seg_d, tt, observe(y)))
 
-        events = segment_events(values, d.member, t, extra)
+        events = segment_events(values, d.member, t, extra, scenario.hysteresis_px)
         sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
         for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
             record(tk, yk, d)
@@ -133,16 +134,17 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
             break
         fired = [ev.tag for ev, te in zip(events, sol.t_events) if len(te)]
         if not fired:  # reached t_end
-            if d.first and t < scenario.t_max:
-                # The first iteration (one frame) is over: the detector decides for the first time.
+            if t < scenario.t_max:
+                # A lock is over: the detector decides on the present membership.
                 j_before = d.j
                 try:
-                    d, logged = _apply(aut, d, t, q, observe(q), None, first_done=True)
+                    d, logged = _apply(aut, d, t, q, observe(q), None)
                 except VVSError:
                     outcome = Outcome.VVS_FAILURE
                     break
+                logged_all.extend(logged)
                 if d.j != j_before:
-                    jump_times.append(t)
+                    jump_times.extend([t] * (d.j - j_before))
                     record(t, q, d)
                 continue
             v = rec.v[-1]
@@ -178,14 +180,15 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     return res
 
 
-def _apply(aut: Automaton, d, t, q, obs, fired, first_done=False):
+def _apply(aut: Automaton, d, t, q, obs, fired):
     """The jump at a located stop: the fired guard flips (trusting its direction, not the
     sign of a root a hair short of the boundary); every other guard whose sign disagrees
     with its membership crossed at the same instant and flips too."""
-    g = aut.regions.guards(obs.uv)
-    member = g > 0
+    member = aut.update_membership(d.member, aut.regions.guards(obs.uv))
     if fired is not None:
         member[fired] = not d.member[fired]
-    if d.mode is Mode.ON:
+    if d.mode is Mode.ON and t > d.t_entry:
+        # The last command the robot received: an ON visit of zero length (possible only
+        # with no minimum dwell) delivered nothing, and the held command stays as it was.
         d = aut.record_image(d, obs, aut.twist(d, t, obs))
-    return aut.jump(d, t, member, first=False if first_done else d.first)
+    return aut.jump(d, t, member)

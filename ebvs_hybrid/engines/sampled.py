@@ -3,10 +3,11 @@
 A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
 
 1. the event generator compares each feature's region membership in the *true* image with
-   frame ``k-1`` and logs the crossings; the detector picks the mode (frame 0 is always ON);
+   frame ``k-1`` and logs the crossings; the detector picks the mode (frame 0 is always ON;
+   after a switch the mode is kept for the minimum dwell);
 2. faults and convergence are checked on the true image;
 3. the law gives ``v_c``: from the real image in ON (one image processed), from the held
-   command in OFF_HOLD, from the prediction at ``τ = t_k - t_entry`` in OFF_PREDICT;
+   command in OFF_HOLD, from the prediction at ``τ = t_k - t_0`` in OFF_PREDICT (``t_0`` its start);
 4. the robot's controller turns ``v_c`` into ``q̇ = cJ(q_k)⁺ v_c`` and holds it for the
    frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``.
 
@@ -48,11 +49,11 @@ def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
             outcome = Outcome.NON_FINITE
             break
         if k > 0:
-            member = aut.regions.membership(obs.uv)
-            if d.first or np.any(member != d.member):
+            member = aut.update_membership(d.member, aut.regions.guards(obs.uv))
+            if np.any(member != d.member) or (not aut.locked(d, t) and aut.target_mode(member) is not d.mode):
                 j_before = d.j
                 try:
-                    d, logged = aut.jump(d, t, member, first=False)
+                    d, logged = aut.jump(d, t, member)
                 except VVSError:
                     outcome = Outcome.VVS_FAILURE
                     break

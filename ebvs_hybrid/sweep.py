@@ -1,0 +1,467 @@
+"""Monte Carlo sweeps: many perturbed starts × strategies, run locally or on a dask cluster.
+
+The perturbation
+----------------
+Run ``i`` of a sweep with seed ``S`` starts from ::
+
+    q0_i = q0 + radians(dq_i),    dq_i ~ N(0, (scale · joint_sigma_deg)² · I_7)   [deg]
+
+drawn from ``np.random.default_rng(np.random.SeedSequence(S).spawn(n)[i])``. A child of
+``SeedSequence.spawn`` is identified by ``(S, i)`` alone, so run ``i``'s draw does not depend
+on ``n``, on the executor nor on the process that runs it: the first 20 runs of a 1000-run
+sweep are the 20 runs of a 20-run sweep with the same seed.
+
+The rows
+--------
+One row per (run, strategy), with exactly the columns of :data:`COLUMNS`:
+
+``run, strategy, converged, outcome, n_events, off_intervals, images_processed, t_converge,
+final_error_px, min_border_margin_px, min_inter_event_time, dq1_deg … dq7_deg, dq_norm_deg``
+
+``t_converge`` is the run's final time when it converged, NaN otherwise;
+``min_inter_event_time`` is NaN when the run had fewer than two events.
+
+A drawn start that the scenario rejects (a joint outside its limits, the target behind the
+camera or not wholly in the image: :meth:`Scenario.replace` raises
+:class:`~ebvs_hybrid.errors.ModelError`) is still a row, for every strategy, with outcome
+``"invalid_start"`` (:data:`INVALID_START`), ``converged = False``, the counts
+(``n_events``, ``off_intervals``, ``images_processed``) empty (None / null) and the float
+metrics NaN; its perturbation columns are filled in. Nothing was simulated for it, so the
+report leaves such rows out of the success rates and counts them separately. Any other error
+raised by a simulation is a bug and propagates (it stops the sweep).
+
+Executors
+---------
+:class:`LocalExecutor` (a process pool, or in-process with ``workers=1``) and
+:class:`DaskExecutor` (a ``dask.distributed`` scheduler) both yield rows *as they complete*;
+:func:`sweep` sorts them by (run, position of the strategy in ``strategies``) before writing,
+so one seed gives the same file whatever executed it.
+
+Output: CSV (floats written with ``repr``, so they read back bit-identical; NaN as ``nan``,
+empty counts as an empty field) or Parquet when the file name ends in ``.parquet``; written
+whole or not at all (temporary file in the same directory, then :func:`os.replace`).
+:func:`read_results` reads either back into the same typed rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import math
+import os
+import re
+import secrets
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .automaton import Strategy
+from .engines import Engine
+from .errors import ModelError
+
+__all__ = [
+    "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "LocalExecutor",
+    "DaskExecutor", "sweep", "read_results", "write_results", "parse_strategies",
+]
+
+INVALID_START = "invalid_start"
+N_JOINTS = 7
+DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
+INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
+BOOL_COLUMNS = ["converged"]
+STR_COLUMNS = ["strategy", "outcome"]
+FLOAT_COLUMNS = ["t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time", *DQ_COLUMNS, "dq_norm_deg"]
+COLUMNS = [
+    "run", "strategy", "converged", "outcome", "n_events", "off_intervals", "images_processed",
+    "t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time",
+    *DQ_COLUMNS, "dq_norm_deg",
+]
+SUFFIXES = (".csv", ".parquet")
+
+
+# ------------------------------------------------------------------------ perturbations
+def draw_perturbations(scenario, n: int, seed: int, scale: float = 1.0) -> np.ndarray:
+    """The ``(n, 7)`` joint perturbations in **degrees** of an ``n``-run sweep (see the
+    module docstring for the distribution). Row ``i`` depends only on ``(seed, i)`` and the
+    scenario's ``joint_sigma_deg``; ``scale`` multiplies that standard deviation.
+    Add ``np.radians(row)`` to ``scenario.q0`` to get the start."""
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    n = _check_n(n)
+    seed = _check_seed(seed)
+    scale = _check_scale(scale)
+    sigma = scale * float(sc.joint_sigma_deg)
+    dim = sc.q0.shape[0]
+    out = np.empty((n, dim))
+    for i, child in enumerate(np.random.SeedSequence(seed).spawn(n)):
+        out[i] = np.random.default_rng(child).normal(0.0, 1.0, dim) * sigma
+    return out
+
+
+# ------------------------------------------------------------------------- one run
+@functools.lru_cache(maxsize=16)
+def _cached_scenario(key: str):
+    from .scenario import load_scenario
+
+    return load_scenario(key)
+
+
+def _scenario_key(scenario) -> str:
+    """A picklable name for a scenario: a built-in name as is, a file as an absolute path
+    (so a worker in another directory finds it)."""
+    from .scenario import Scenario, scenario_names
+
+    if isinstance(scenario, Scenario):
+        raise ModelError("scenario", scenario.name, "a built-in scenario name or a .toml path (workers reload it)")
+    text = str(scenario)
+    if text in scenario_names():
+        return text
+    return str(Path(text).resolve())
+
+
+def _nan(x) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> dict:
+    """Simulate one perturbed start and return its row (:data:`COLUMNS`).
+
+    ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
+    ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
+    """
+    from . import simulate
+
+    sc = _cached_scenario(str(scenario))
+    q0 = np.asarray(q0, dtype=float)
+    dq = np.degrees(q0 - sc.q0)
+    row = {"run": int(run), "strategy": str(Strategy(strategy).value)}
+    try:
+        sc_run = sc.replace(q0=q0)
+    except ModelError:
+        row.update(
+            converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
+            t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
+        )
+    else:
+        m = simulate(sc_run, strategy=strategy, engine=engine).metrics
+        converged = bool(m["converged"])
+        row.update(
+            converged=converged, outcome=str(getattr(m["outcome"], "value", m["outcome"])),
+            n_events=int(m["n_events"]), off_intervals=int(m["off_intervals"]),
+            images_processed=int(m["images_processed"]),
+            t_converge=float(m["t_final"]) if converged else math.nan,
+            final_error_px=_nan(m["final_error_px"]), min_border_margin_px=_nan(m["min_border_margin_px"]),
+            min_inter_event_time=_nan(m["min_inter_event_time"]),
+        )
+    for name, v in zip(DQ_COLUMNS, dq):
+        row[name] = float(v)
+    row["dq_norm_deg"] = float(np.linalg.norm(dq))
+    return {k: row[k] for k in COLUMNS}
+
+
+def _run_task(task: tuple) -> dict:
+    return run_one(*task)
+
+
+# ------------------------------------------------------------------------ executors
+class LocalExecutor:
+    """Runs tasks on this machine: a :class:`concurrent.futures.ProcessPoolExecutor` with
+    ``workers`` processes (default ``os.cpu_count()``), or in this process when
+    ``workers == 1``. Worker processes are started with ``spawn`` (safe when the caller has
+    threads running, e.g. a dask client)."""
+
+    def __init__(self, workers: int | None = None):
+        if workers is None:
+            workers = os.cpu_count() or 1
+        if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+            raise ModelError("workers", workers, "an integer >= 1")
+        self.workers = workers
+
+    def __repr__(self):
+        return f"LocalExecutor(workers={self.workers})"
+
+    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
+        """``fn(task)`` for every task, yielded in completion order."""
+        tasks = list(tasks)
+        if self.workers == 1 or len(tasks) <= 1:
+            for t in tasks:
+                yield fn(t)
+            return
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
+            futures = [pool.submit(fn, t) for t in tasks]
+            try:
+                for f in as_completed(futures):
+                    yield f.result()
+            finally:
+                for f in futures:
+                    f.cancel()
+
+    def close(self):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+_ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
+class DaskExecutor:
+    """Runs tasks on a ``dask.distributed`` scheduler.
+
+    ``address`` is a scheduler address (``tcp://host:port``), a ``LocalCluster`` (or any
+    object ``Client`` accepts), or an existing ``Client`` (used as is, not closed). An
+    address that is malformed or where no scheduler answers within ``timeout`` seconds
+    raises :class:`ModelError`. Tasks are submitted with ``pure=False`` (each is run, never
+    deduplicated) and gathered as they complete.
+    """
+
+    def __init__(self, address, timeout: float = 10.0):
+        from distributed import Client
+
+        self._own = True
+        if isinstance(address, Client):
+            self.client, self._own = address, False
+            return
+        allowed = "the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786"
+        if isinstance(address, str):
+            if not _ADDRESS.match(address.strip()):
+                raise ModelError("scheduler", address, allowed)
+            address = address.strip()
+        try:
+            self.client = Client(address, timeout=timeout)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ModelError("scheduler", address if isinstance(address, str) else repr(address),
+                             f"{allowed} ({type(exc).__name__})") from None
+
+    def __repr__(self):
+        return f"DaskExecutor({self.client.scheduler.address!r})"
+
+    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
+        from distributed import as_completed
+
+        futures = [self.client.submit(fn, t, pure=False) for t in tasks]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+                f.release()
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def close(self):
+        if self._own:
+            self.client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ----------------------------------------------------------------------------- sweep
+def _check_n(n):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ModelError("n", n, "an integer >= 1")
+    return int(n)
+
+
+def _check_seed(seed):
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ModelError("seed", seed, "an integer >= 0")
+    return int(seed)
+
+
+def _check_scale(scale):
+    try:
+        x = float(scale)
+    except (TypeError, ValueError):
+        raise ModelError("scale", scale, "a finite number >= 0") from None
+    if not (np.isfinite(x) and x >= 0):
+        raise ModelError("scale", scale, "a finite number >= 0")
+    return x
+
+
+def parse_strategies(strategies) -> list[str]:
+    """``"ibvs,hold"`` or a sequence of names → a list of distinct strategy values."""
+    if isinstance(strategies, str):
+        strategies = [s.strip() for s in strategies.split(",")]
+    allowed = "a comma-separated list of " + ", ".join(s.value for s in Strategy)
+    out = []
+    for s in strategies:
+        try:
+            v = Strategy(getattr(s, "value", s)).value
+        except ValueError:
+            raise ModelError("strategies", s, allowed) from None
+        if v in out:
+            raise ModelError("strategies", s, allowed + " (each once)")
+        out.append(v)
+    if not out:
+        raise ModelError("strategies", strategies, allowed)
+    return out
+
+
+def _check_out(out_path) -> Path:
+    p = Path(out_path)
+    if p.suffix.lower() not in SUFFIXES:
+        raise ModelError("out", str(out_path), "a file name ending in .csv or .parquet")
+    if p.exists() and p.is_dir():
+        raise ModelError("out", str(out_path), "a file (it is a directory)")
+    return p
+
+
+def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
+          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled") -> list[dict]:
+    """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
+    strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
+    (``.csv`` or ``.parquet``) atomically and return them, sorted by (run, strategy order).
+
+    ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
+    ``False`` force it on / off.
+    """
+    key = _scenario_key(scenario)
+    sc = _cached_scenario(key)
+    strategies = parse_strategies(strategies)
+    try:
+        engine = Engine(engine).value
+    except ValueError:
+        raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
+    out = _check_out(out_path)
+    dq = draw_perturbations(sc, n, seed, scale)
+    q0s = sc.q0[None, :] + np.radians(dq)
+    tasks = [(key, i, q0s[i].tolist(), s, engine) for i in range(len(q0s)) for s in strategies]
+    if executor is None:
+        executor = LocalExecutor()
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    from tqdm import tqdm
+
+    rows = []
+    with tqdm(total=len(tasks), desc=f"sweep {sc.name}", unit="run", disable=not progress, file=sys.stderr) as bar:
+        for row in executor.imap_unordered(_run_task, tasks):
+            rows.append(row)
+            bar.update(1)
+    order = {s: k for k, s in enumerate(strategies)}
+    rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
+    write_results(rows, out)
+    return rows
+
+
+# ------------------------------------------------------------------------------ I/O
+def _csv_cell(col, v) -> str:
+    if v is None:
+        return ""
+    if col in BOOL_COLUMNS:
+        return "true" if v else "false"
+    if col in FLOAT_COLUMNS:
+        return repr(float(v))
+    return str(v)
+
+
+def _parse_cell(col, text: str):
+    if col in STR_COLUMNS:
+        return text
+    if text == "":
+        return math.nan if col in FLOAT_COLUMNS else None
+    if col in BOOL_COLUMNS:
+        if text.lower() not in ("true", "false"):
+            raise ModelError(col, text, "true or false")
+        return text.lower() == "true"
+    if col in INT_COLUMNS:
+        return int(text)
+    return float(text)
+
+
+def _atomic(path: Path, write: Callable[[str], None]):
+    """Call ``write(tmp)`` on a fresh name in ``path``'s directory, then rename it onto
+    ``path`` (the file is created by ``write``, so it gets the usual umask permissions)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = str(path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _arrow_table(rows):
+    import pyarrow as pa
+
+    types = {c: pa.int64() for c in INT_COLUMNS} | {c: pa.bool_() for c in BOOL_COLUMNS}
+    types |= {c: pa.string() for c in STR_COLUMNS} | {c: pa.float64() for c in FLOAT_COLUMNS}
+    schema = pa.schema([(c, types[c]) for c in COLUMNS])
+    return pa.table({c: pa.array([r[c] for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
+
+
+def write_results(rows: Sequence[dict], out_path):
+    """Write rows (:data:`COLUMNS`) as CSV or Parquet (by suffix), atomically."""
+    out = _check_out(out_path)
+    if out.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq
+
+        table = _arrow_table(rows)
+        _atomic(out, lambda tmp: pq.write_table(table, tmp))
+        return
+
+    def write_csv(tmp):
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            for r in rows:
+                w.writerow([_csv_cell(c, r[c]) for c in COLUMNS])
+
+    _atomic(out, write_csv)
+
+
+def read_results(path) -> list[dict]:
+    """Read a sweep file (CSV or Parquet) back into typed rows (ints, bools, floats with
+    NaN, None for empty counts)."""
+    p = Path(path)
+    if p.suffix.lower() not in SUFFIXES:
+        raise ModelError("results", str(path), "a sweep file ending in .csv or .parquet")
+    if not p.is_file():
+        raise ModelError("results", str(path), "an existing sweep file")
+    if p.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(p)
+        except Exception as exc:  # pyarrow raises several types for a bad file
+            raise ModelError("results", str(path), f"a readable Parquet file ({type(exc).__name__})") from None
+        missing = [c for c in COLUMNS if c not in table.column_names]
+        if missing:
+            raise ModelError("results", str(path), "a sweep file with columns " + ", ".join(missing))
+        cols = {c: table.column(c).to_pylist() for c in COLUMNS}
+        rows = []
+        for k in range(table.num_rows):
+            r = {c: cols[c][k] for c in COLUMNS}
+            for c in FLOAT_COLUMNS:
+                r[c] = math.nan if r[c] is None else float(r[c])
+            rows.append(r)
+        return rows
+    with open(p, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or any(c not in header for c in COLUMNS):
+            raise ModelError("results", str(path), "a sweep CSV with the header " + ",".join(COLUMNS))
+        idx = {c: header.index(c) for c in COLUMNS}
+        rows = []
+        for line_no, rec in enumerate(reader, start=2):
+            if not rec:
+                continue
+            try:
+                rows.append({c: _parse_cell(c, rec[idx[c]]) for c in COLUMNS})
+            except (IndexError, ValueError):
+                raise ModelError("results", f"{path}:{line_no}", "a well-formed sweep row") from None
+        return rows

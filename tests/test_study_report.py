@@ -1,0 +1,106 @@
+"""ebvs_hybrid.study_report: the sweep HTML report and the Wilson interval."""
+
+import base64
+import math
+import re
+
+import pytest
+from hypothesis import given, strategies as st
+
+from ebvs_hybrid import cli
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.study_report import build_report, wilson_interval, write_report
+from ebvs_hybrid.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
+
+PNG = b"\x89PNG\r\n\x1a\n"
+SECTIONS = ["convergence", "success-rate", "basin", "outcomes", "events", "images-saved", "visibility", "lost-features"]
+
+
+@pytest.fixture(scope="module")
+def sweep_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "small.parquet"
+    sweep("paper-5.1", 8, 1, ["ibvs", "hold", "predict"], out, LocalExecutor(workers=1), progress=False)
+    return out
+
+
+def images(text):
+    return re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)
+
+
+def test_report_has_the_sections_and_embedded_images(sweep_file, tmp_path):
+    out = write_report(sweep_file, tmp_path / "report.html")
+    text = out.read_text(encoding="utf-8")
+    for sec in SECTIONS:
+        assert f'id="{sec}"' in text
+    for phrase in ("Wilson", "feature_left_image", "min_border_margin_px", "n_events", "off_intervals",
+                   "min_inter_event_time", "images_processed(ibvs)"):
+        assert phrase in text
+    imgs = images(text)
+    assert len(imgs) >= 7
+    assert all(base64.b64decode(b)[:8] == PNG for b in imgs)
+    assert "http://" not in text and "https://" not in text  # self-contained
+    assert [p.name for p in tmp_path.iterdir()] == ["report.html"]
+
+
+def test_cli_report(sweep_file, tmp_path, capsys):
+    out = tmp_path / "r.html"
+    assert cli.main(["report", str(sweep_file), "--out", str(out)]) == 0
+    assert out.read_text().startswith("<!DOCTYPE html>")
+    assert cli.main(["report", str(sweep_file), "--out", str(tmp_path / "r.pdf")]) == 2
+    assert cli.main(["report", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("ebvs: error:") for e in err)
+
+
+def _row(run, strategy, outcome, dq=1.0, images=50):
+    ok = outcome == "converged"
+    invalid = outcome == "invalid_start"
+    r = dict(run=run, strategy=strategy, converged=ok, outcome=outcome,
+             n_events=None if invalid else 2, off_intervals=None if invalid else 1,
+             images_processed=None if invalid else images, t_converge=2.0 if ok else math.nan,
+             final_error_px=math.nan if invalid else 0.4, min_border_margin_px=math.nan if invalid else 30.0,
+             min_inter_event_time=math.nan)
+    r.update({c: dq * (j + 1) / 7 for j, c in enumerate(DQ_COLUMNS)})
+    r["dq_norm_deg"] = dq
+    return {c: r[c] for c in COLUMNS}
+
+
+def test_report_without_ibvs_or_with_only_invalid_starts(tmp_path):
+    rows = [_row(i, "predict", "converged" if i % 2 else "feature_left_image", dq=i + 1.0) for i in range(5)]
+    text = build_report(rows)
+    assert "nothing to compare with" in text and len(images(text)) >= 6
+    rows = [_row(i, s, "invalid_start") for i in range(3) for s in ("ibvs", "hold")]
+    write_results(rows, tmp_path / "inv.csv")
+    text = write_report(tmp_path / "inv.csv", tmp_path / "inv.html").read_text()
+    assert "invalid_start" in text
+    with pytest.raises(ModelError):
+        build_report([])
+
+
+def test_images_saved_matched_by_run():
+    rows = []
+    for i in range(4):
+        rows += [_row(i, "ibvs", "converged", images=60), _row(i, "predict", "converged", images=45 + i)]
+    text = build_report(rows)
+    # differences 15, 14, 13, 12: mean 13.5
+    assert "<td>13.5</td>" in text
+
+
+def test_wilson_known_value_and_scipy():
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4901624715, abs=1e-9) and hi == pytest.approx(0.9433178485, abs=1e-9)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+@given(st.integers(1, 300).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_wilson_matches_scipy(kn):
+    from scipy.stats import binomtest
+
+    k, n = kn
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(ci.low, abs=1e-9) and hi == pytest.approx(ci.high, abs=1e-9)
+    assert 0 <= lo <= k / n <= hi <= 1
