@@ -287,6 +287,22 @@ def cmd_report(a):
     return 0
 
 
+def cmd_linear(a):
+    from .linear import linear_analysis
+    from .scenario import load_scenario
+
+    res = linear_analysis(load_scenario(a.scenario), engine=a.engine, strategy=a.strategy)
+    if a.json:
+        print(dumps(res))
+    else:
+        print(
+            f"{res['scenario']} {res['engine']}: predicted rate {res['predicted_rate']:.4f} 1/s, "
+            f"simulated {res['simulated_rate']:.4f} 1/s ({100 * (res['relative_difference'] or float('nan')):.2f}% apart); "
+            f"poles " + ", ".join(f"{p[0]:.4g}" for p in res["poles"])
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ebvs", description="Event-based visual servoing with features' prediction as a hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -307,6 +323,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
+    s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")
+    s.add_argument("scenario", help="a built-in name or a .toml file")
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_linear)
     s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
     s.set_defaults(func=cmd_demo)
     s = sub.add_parser("reproduce", help="the seed's Fig. 6-11 for both paper experiments as PNGs and report.html")
