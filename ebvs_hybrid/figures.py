@@ -9,6 +9,8 @@ screen needed; save it with ``fig.savefig(...)``, which renders with Agg).
   the ON regions and the events E1…En.
 - :func:`velocities` — seed Fig. 8 (§5.1; linear and angular velocity) and Fig. 9 (the
   zoom with the detector's ON/OFF decisions shaded green/red and the events marked).
+- :func:`border_margins` — not in the seed: the visibility study, the smallest distance of
+  any feature to the image border over time, per strategy.
 
 Artists that tests (and readers) may want to find carry a ``gid``:
 ``"event-label"`` (the E1…En texts), ``"event-line"``, ``"off-span"``, ``"on-span"``,
@@ -32,9 +34,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory
 
-from .metrics import off_spans
+from .metrics import border_margin, off_spans, on_spans
 
-__all__ = ["trajectory_3d", "image_trajectories", "velocities", "event_sample", "on_spans", "STRATEGY_STYLE"]
+__all__ = ["trajectory_3d", "image_trajectories", "velocities", "border_margins", "event_sample", "STRATEGY_STYLE"]
 
 #: Colour and label per strategy, shared by all figures.
 STRATEGY_STYLE = {
@@ -57,18 +59,6 @@ def event_sample(result, crossing) -> int:
     if k.size:
         return int(k[0])
     return int(np.argmin(np.abs(result.t - crossing.t)))
-
-
-def on_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float]]:
-    """The complement of :func:`ebvs_hybrid.metrics.off_spans` in ``[t[0], t[-1]]``."""
-    spans, start = [], float(t[0])
-    for t0, t1, _ in off_spans(t, mode):
-        if t0 > start:
-            spans.append((start, t0))
-        start = t1
-    if t[-1] > start:
-        spans.append((start, float(t[-1])))
-    return spans
 
 
 # ----------------------------------------------------------------------------- Fig. 6, 10
@@ -180,7 +170,7 @@ def velocities(result) -> Figure:
     # The sampled engine commands a zero-order hold per frame; the continuous one a flow.
     style = "steps-post" if result.engine == "sampled" else "default"
     for ax, sl, names, ylabel in panels:
-        for t0, t1 in ons:
+        for t0, t1, _ in ons:
             ax.axvspan(t0, t1, color=ON_COLOR, alpha=0.12, lw=0, gid="on-span")
         for t0, t1, _ in offs:
             ax.axvspan(t0, t1, color=OFF_COLOR, alpha=0.18, lw=0, gid="off-span")
@@ -214,3 +204,29 @@ def velocities(result) -> Figure:
 
 def _off_name(result) -> str:
     return {"hold": "last velocity held", "predict": "IBVS on predicted features"}.get(result.strategy, "none")
+
+
+# ------------------------------------------------------------------------ visibility study
+def border_margins(results_by_strategy, scenario) -> Figure:
+    """The visibility study: for each strategy, the smallest distance of any feature to the
+    image border (px) against time, with the ON band's inner edge (``band`` px) and the
+    border (0 px) drawn. A curve that reaches 0 lost a feature.
+
+    Returns a figure with one axes; one line per strategy, ``gid`` ``"margin"``.
+    """
+    if not isinstance(results_by_strategy, Mapping):
+        results_by_strategy = {results_by_strategy.strategy: results_by_strategy}
+    fig = Figure(figsize=(8.5, 3.8), layout="constrained")
+    ax = fig.add_subplot()
+    for name, r in results_by_strategy.items():
+        color, label = STRATEGY_STYLE.get(str(name), (None, str(name)))
+        m = border_margin(r)
+        ax.plot(r.t, m, color=color, lw=1.6, gid="margin", label=f"{label}: min {np.nanmin(m):.1f} px")
+    ax.axhline(scenario.regions.band, color=ON_COLOR, ls="--", lw=1, label=f"band edge ({scenario.regions.band:g} px)")
+    ax.axhline(0.0, color="k", lw=1, label="image border")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min distance to border [px]")
+    ax.set_title(f"{scenario.name}: visibility margin of the features")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return fig

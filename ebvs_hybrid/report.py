@@ -135,7 +135,7 @@ def reproduce(out_dir, engine="continuous") -> Path:
     the ON/OFF decisions (Fig. 8–9). Returns the path of the report.
     """
     import ebvs_hybrid
-    from .figures import image_trajectories, trajectory_3d, velocities
+    from .figures import border_margins, image_trajectories, trajectory_3d, velocities
     from .scenario import load_scenario
 
     try:
@@ -163,6 +163,11 @@ def reproduce(out_dir, engine="continuous") -> Path:
         save(trajectory_3d(results, sc), f"{name}_trajectory3d.png",
              f"{section}: 3D trajectory of the end-effector, all strategies (seed Fig. {seed_figs[0]})")
         body = [f'<h3>3D trajectory (seed Fig. {seed_figs[0]})</h3>', figs[-1]]
+        save(border_margins(results, sc), f"{name}_visibility.png",
+             f"{section}: smallest distance of any feature to the image border, all strategies")
+        lost = [s for s, r in results.items() if r.outcome == "feature_left_image"]
+        body += ["<h3>Visibility</h3>", figs[-1],
+                 f"<p>Runs that lost a feature: {html.escape(', '.join(lost)) if lost else 'none'}.</p>"]
         for s in strategies:
             r = results[s]
             n0 = len(figs)

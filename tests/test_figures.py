@@ -105,9 +105,22 @@ def test_velocities_shade_every_off_span(runs, strategy):
 
 
 def test_on_spans_complement_off_spans():
+    from ebvs_hybrid.metrics import off_spans, on_spans
+
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
     mode = np.array(["ON", "OFF_HOLD", "OFF_HOLD", "ON", "ON"])
-    assert figures.on_spans(t, mode) == [(0.0, 1.0), (3.0, 4.0)]
+    assert [s[:2] for s in on_spans(t, mode)] == [(0.0, 1.0), (3.0, 4.0)]
+    assert [s[:2] for s in off_spans(t, mode)] == [(1.0, 3.0)]
+
+
+def test_border_margins_one_line_per_strategy_reaching_the_metric(runs):
+    sc, rs = runs["paper-5.1"]
+    fig = figures.border_margins(rs, sc)
+    (ax,) = fig.axes
+    lines = _gid(ax.lines, "margin")
+    assert len(lines) == len(rs)
+    for line, r in zip(lines, rs.values()):
+        assert np.nanmin(line.get_ydata()) == pytest.approx(r.metrics["min_border_margin_px"])
 
 
 def test_velocities_ignore_the_trailing_nan(runs):

@@ -67,7 +67,7 @@ def test_report_tables_list_every_strategy(report):
 
 def test_pngs_exist_and_are_valid(report):
     out, _, _ = report
-    expected = [f"{n}_trajectory3d.png" for n in EXPERIMENTS] + [
+    expected = [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")] + [
         f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")
     ]
     for f in expected:
