@@ -5,7 +5,7 @@ not converge) is an :class:`EbvsError`, a :class:`ValueError` subclass whose mes
 line naming the field, the value and what is allowed.
 
 >>> str(ModelError("control.lambda", -1, "a number > 0"))
-"control.lambda: got -1; allowed: a number > 0"
+'control.lambda: got -1; allowed: a number > 0'
 """
 
 from __future__ import annotations
@@ -17,10 +17,29 @@ class EbvsError(ValueError):
     """Base class of every error the library raises on purpose."""
 
 
+def _one_line(text: str) -> str:
+    """``text`` on one line of printable text: line breaks (every separator
+    :meth:`str.splitlines` knows) become spaces, lone surrogates become escapes."""
+    text = " ".join(str(text).splitlines())
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def _short(value) -> str:
-    text = repr(value)
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):  # e.g. an int beyond the 4300-digit repr limit
+        text = f"<{type(value).__name__} too large to show>"
     text = " ".join(text.split())
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _field(name) -> str:
+    """A field name as shown in a message: a dotted name from a file may hold a key with odd
+    characters (a line break, a quote); such a name is shown quoted."""
+    name = str(name)
+    if name.isprintable() and len(name) <= 120:
+        return name
+    return _short(name)
 
 
 class ModelError(EbvsError):
@@ -30,7 +49,7 @@ class ModelError(EbvsError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field}: got {_short(value)}; allowed: {allowed}")
+        super().__init__(_one_line(f"{_field(field)}: got {_short(value)}; allowed: {allowed}"))
 
 
 class VVSError(EbvsError):

@@ -49,6 +49,10 @@ def read_toml(path, what: str = "file") -> dict:
         raise ModelError(what, str(path), "UTF-8 text in TOML format") from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(what, str(path), f"valid TOML ({exc})") from None
+    except ValueError as exc:  # tomllib lets int() errors through (an integer > 4300 digits)
+        raise ModelError(what, str(path), f"valid TOML ({type(exc).__name__}: {str(exc)[:60]})") from None
+    except RecursionError:  # arrays or inline tables nested a thousand deep
+        raise ModelError(what, str(path), "valid TOML (nested too deep)") from None
 
 
 class Fields:
@@ -92,7 +96,11 @@ class Fields:
             return None
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise ModelError(self.name(key), val, "a number")
-        val = float(val)
+        given = val
+        try:
+            val = float(val)
+        except OverflowError:  # an integer beyond the float range
+            val = math.inf if val > 0 else -math.inf
         bounds = []
         if gt is not None:
             bounds.append(f"> {gt:g}")
@@ -106,7 +114,7 @@ class Fields:
         ok = ok and (gt is None or val > gt) and (ge is None or val >= ge)
         ok = ok and (lt is None or val < lt) and (le is None or val <= le)
         if not ok:
-            raise ModelError(self.name(key), val, "a finite number" + (" " + " and ".join(bounds) if bounds else ""))
+            raise ModelError(self.name(key), given, "a finite number" + (" " + " and ".join(bounds) if bounds else ""))
         return val
 
     def integer(self, key, default=..., ge=None, le=None) -> int:
@@ -114,13 +122,18 @@ class Fields:
         if isinstance(val, bool) or not isinstance(val, int):
             raise ModelError(self.name(key), val, "an integer")
         if (ge is not None and val < ge) or (le is not None and val > le):
-            raise ModelError(self.name(key), val, f"an integer in {ge}..{le}")
+            span = f"{ge}..{le}" if ge is not None and le is not None else (f">= {ge}" if ge is not None else f"<= {le}")
+            raise ModelError(self.name(key), val, f"an integer {'in ' if '..' in span else ''}{span}")
         return val
 
     def string(self, key, default=..., choices=None) -> str:
         val = self.raw(key, default)
         if not isinstance(val, str):
             raise ModelError(self.name(key), val, "a string")
+        try:
+            val.encode("utf-8")
+        except UnicodeEncodeError:  # a lone surrogate: only possible from a Python dict
+            raise ModelError(self.name(key), val, "a string of valid Unicode text") from None
         if choices is not None and val not in choices:
             raise ModelError(self.name(key), val, "one of " + ", ".join(choices))
         return val
@@ -135,7 +148,10 @@ class Fields:
             or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in val)
         ):
             raise ModelError(self.name(key), val, f"a list of {n} numbers")
-        arr = np.array(val, dtype=float)
+        try:
+            arr = np.array(val, dtype=float)
+        except OverflowError:  # an integer beyond the float range
+            raise ModelError(self.name(key), val, f"a list of {n} finite numbers") from None
         if not np.all(np.isfinite(arr)):
             raise ModelError(self.name(key), val, f"a list of {n} finite numbers")
         if (lo is not None and np.any(arr < lo)) or (hi is not None and np.any(arr > hi)):
@@ -190,8 +206,8 @@ def robot_to_table(robot: DHRobot) -> dict:
 
 def camera_from_table(f: Fields) -> PinholeCamera:
     cam = PinholeCamera(
-        fx=f.number("fx_px", gt=0, le=1e6),
-        fy=f.number("fy_px", gt=0, le=1e6),
+        fx=f.number("fx_px", ge=1, le=1e6),
+        fy=f.number("fy_px", ge=1, le=1e6),
         cx=f.number("cx_px", ge=0, le=1e5),
         cy=f.number("cy_px", ge=0, le=1e5),
         width=f.integer("width_px", ge=16, le=100_000),

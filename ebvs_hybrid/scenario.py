@@ -76,45 +76,64 @@ class Scenario:
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        for key, kind, fld in (("name", str, "name"), ("description", str, "description"),
+                               ("robot", DHRobot, "robot"), ("camera", PinholeCamera, "camera")):
+            if not isinstance(getattr(self, key), kind):
+                raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
         n = self.robot.n
-        set_("interaction", Interaction(self.interaction))
+        try:
+            set_("interaction", Interaction(self.interaction))
+        except ValueError:
+            raise ModelError("control.interaction", self.interaction, "one of " + ", ".join(i.value for i in Interaction)) from None
         for key in ("q_star", "q0"):
-            q = np.asarray(getattr(self, key), dtype=float)
+            q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
             if q.shape != (n,) or not np.all(np.isfinite(q)):
                 raise ModelError(_FIELD[key], q.tolist(), f"{n} finite joint angles")
             if np.any(q <= self.robot.qlim[0]) or np.any(q >= self.robot.qlim[1]):
                 raise ModelError(_FIELD[key], np.degrees(q).round(3).tolist(), "joint angles inside the robot's limits")
             set_(key, q)
-        s = np.asarray(self.s_star, dtype=float)
-        if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4:
-            raise ModelError("target.desired_features_px", s.tolist(), "8 numbers u1, v1, ..., u4, v4 (four points)")
+        s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
+        if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
+            raise ModelError("target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)")
+        _check_quadrilateral(s)
         set_("s_star", s)
-        checks = [
-            ("target.desired_depth_m", self.Z_star, 0.05 <= self.Z_star <= 20, "a depth in 0.05..20 m"),
-            ("control.lambda", self.lam, 0 < self.lam <= 1, "a gain per iteration in (0, 1]"),
-            ("control.frame_period_s", self.frame_period, 1e-5 <= self.frame_period <= 10, "a period in 1e-5..10 s"),
-            ("termination.tolerance_px", self.tolerance_px, 0 < self.tolerance_px < self.square_px / 2, f"a tolerance in (0, {self.square_px / 2:g}) px"),
-            ("termination.t_max_s", self.t_max, 0 < self.t_max <= 3600, "a duration in (0, 3600] s"),
-            ("hybrid.zeno_window_s", self.zeno_window, 0 < self.zeno_window <= 10, "a window in (0, 10] s"),
-            ("perturbation.joint_sigma_deg", self.joint_sigma_deg, 0 <= self.joint_sigma_deg <= 90, "a standard deviation in 0..90 deg"),
-        ]
+        # Numbers: each a finite real in its range; ranges that depend on another field come
+        # after it.
+        set_("band_px", _real("regions.band_px", self.band_px, lambda x: x > 0, "a width > 0 px"))
+        set_("square_px", _real("regions.square_px", self.square_px, lambda x: x > 0, "a side > 0 px"))
+        half = self.square_px / 2
+        set_("Z_star", _real("target.desired_depth_m", self.Z_star, lambda x: 0.05 <= x <= 20, "a depth in 0.05..20 m"))
+        set_("lam", _real("control.lambda", self.lam, lambda x: 0 < x <= 1, "a gain per iteration in (0, 1]"))
+        set_("frame_period", _real("control.frame_period_s", self.frame_period, lambda x: 1e-5 <= x <= 10, "a period in 1e-5..10 s"))
+        set_("tolerance_px", _real("termination.tolerance_px", self.tolerance_px, lambda x: 0 < x < half, f"a tolerance in (0, {half:g}) px"))
+        set_("t_max", _real("termination.t_max_s", self.t_max, lambda x: 0 < x <= 3600, "a duration in (0, 3600] s"))
+        set_("zeno_window", _real("hybrid.zeno_window_s", self.zeno_window, lambda x: 0 < x <= 10, "a window in (0, 10] s"))
+        set_("joint_sigma_deg", _real("perturbation.joint_sigma_deg", self.joint_sigma_deg, lambda x: 0 <= x <= 90, "a standard deviation in 0..90 deg"))
         if self.beta is not None:
-            checks.append(("control.beta_s", self.beta, 0 < self.beta <= 1000, "a time constant in (0, 1000] s"))
-        checks.append(("hybrid.hysteresis_px", self.hysteresis_px, 0 <= self.hysteresis_px < self.square_px / 2, f"a width in [0, {self.square_px / 2:g}) px"))
+            set_("beta", _real("control.beta_s", self.beta, lambda x: 0 < x <= 1000, "a time constant in (0, 1000] s"))
+        h_max = min(half, self.band_px)
+        set_("hysteresis_px", _real("hybrid.hysteresis_px", self.hysteresis_px, lambda x: 0 <= x < h_max, f"a width in [0, {h_max:g}) px"))
         if self.min_dwell is not None:
-            checks.append(("hybrid.min_dwell_s", self.min_dwell, 0 <= self.min_dwell <= self.t_max, "a dwell in [0, t_max] s"))
+            set_("min_dwell", _real("hybrid.min_dwell_s", self.min_dwell, lambda x: 0 <= x <= self.t_max, "a dwell in [0, t_max] s"))
         if self.max_step is not None:
-            checks.append(("hybrid.max_step_s", self.max_step, 0 < self.max_step <= self.t_max, "a step in (0, t_max] s"))
-        if self.strategy not in ("ibvs", "hold", "predict"):
+            # A lower bound too: a step of 1e-300 s would never reach t_max.
+            set_("max_step", _real("hybrid.max_step_s", self.max_step, lambda x: 1e-6 <= x <= self.t_max, "a step in [1e-6, t_max] s"))
+        if not isinstance(self.strategy, str) or self.strategy not in ("ibvs", "hold", "predict"):
             raise ModelError("strategy", self.strategy, "one of ibvs, hold, predict")
-        if not (isinstance(self.zeno_jumps, int) and 2 <= self.zeno_jumps <= 100_000):
-            raise ModelError("hybrid.zeno_jumps", self.zeno_jumps, "an integer in 2..100000")
-        for name, val, ok, allowed in checks:
-            if not (np.isfinite(val) and ok):
-                raise ModelError(name, val, allowed)
-        eMc = np.asarray(self.eMc, dtype=float)
-        if eMc.shape != (4, 4) or not np.allclose(eMc[:3, :3] @ eMc[:3, :3].T, np.eye(3), atol=1e-9):
-            raise ModelError("camera_mount", eMc.tolist(), "a rigid 4x4 transform")
+        zj = self.zeno_jumps
+        if isinstance(zj, (bool, np.bool_)) or not isinstance(zj, (int, np.integer)) or not 2 <= zj <= 100_000:
+            raise ModelError("hybrid.zeno_jumps", zj, "an integer in 2..100000")
+        set_("zeno_jumps", int(zj))
+        eMc = _array("camera_mount", self.eMc, "a rigid 4x4 transform")
+        if (
+            eMc.shape != (4, 4)
+            or not np.all(np.isfinite(eMc))
+            or not np.allclose(eMc[:3, :3] @ eMc[:3, :3].T, np.eye(3), atol=1e-9)
+            or np.linalg.det(eMc[:3, :3]) < 0
+            or not np.allclose(eMc[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-12)
+            or np.max(np.abs(eMc[:3, 3])) > 5
+        ):
+            raise ModelError("camera_mount", eMc.tolist(), "a rigid 4x4 transform (a rotation, a translation within 5 m)")
         set_("eMc", eMc)
         set_("regions", Regions(self.camera.width, self.camera.height, self.band_px, self.square_px, s))
         # The target: s* back-projected at depth Z* from the desired camera pose.
@@ -254,6 +273,47 @@ class Scenario:
 
 
 _FIELD = {"q_star": "target.desired_q_deg", "q0": "initial.q_deg"}
+
+
+def _array(field: str, value, allowed: str) -> np.ndarray:
+    """``value`` as a float array, or a one-line error (a ragged list, a string...)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(field, value, allowed) from None
+
+
+def _real(field: str, value, ok, allowed: str) -> float:
+    """A finite real number for which ``ok`` holds, as a float; else a one-line error."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ModelError(field, value, allowed)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ModelError(field, value, allowed) from None
+    if not (np.isfinite(x) and ok(x)):
+        raise ModelError(field, value, allowed)
+    return x
+
+
+MIN_FEATURE_SEPARATION_PX = 1.0
+
+
+def _check_quadrilateral(s: np.ndarray):
+    """Four distinct desired points, no three on a line (each point at least
+    :data:`MIN_FEATURE_SEPARATION_PX` from the line through any two others): otherwise the
+    target is degenerate and neither the pose (VVS) nor the interaction matrix is defined."""
+    from itertools import combinations
+
+    for tri in combinations(range(4), 3):
+        P = s[:, tri]
+        sides = [np.hypot(*(P[:, a] - P[:, b])) for a, b in ((0, 1), (1, 2), (0, 2))]
+        area2 = abs((P[0, 1] - P[0, 0]) * (P[1, 2] - P[1, 0]) - (P[0, 2] - P[0, 0]) * (P[1, 1] - P[1, 0]))
+        if min(sides) < MIN_FEATURE_SEPARATION_PX or area2 / max(sides) < MIN_FEATURE_SEPARATION_PX:
+            raise ModelError(
+                "target.desired_features_px", s.T.reshape(-1).tolist(),
+                f"four distinct points, no three on a line (features {', '.join(str(i + 1) for i in tri)} are)",
+            )
 
 
 def scenario_names() -> list[str]:
