@@ -6,12 +6,21 @@ automaton knows what flows, what the guards are and what a jump does, not how ti
 integrated.
 
 - **Modes.** ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep the last command),
-  ``OFF_PREDICT`` (IBVS on predicted features). The :class:`Strategy` picks the OFF mode:
-  ``ibvs`` has none (always ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` has
-  ``OFF_PREDICT`` (seed Fig. 5).
+  ``OFF_PREDICT`` (IBVS on predicted features), ``OFF_ODOMETRY`` (IBVS on features
+  predicted from the joint readings). The :class:`Strategy` picks the OFF mode: ``ibvs``
+  has none (always ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` and
+  ``predict-fov`` have ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep
+  the features in view), ``odometry`` has ``OFF_ODOMETRY``.
 - **Flows** (camera twist in the camera frame, then ``q̇ = cJ(q)⁺ v_c``):
   ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last``; OFF_PREDICT
-  ``v = -k L̂⁺(s_pred(τ) - s*)`` (eq. 6), ``τ = t - t_entry``.
+  ``v = -k L̂⁺(s_pred(τ) - s*)`` (eq. 6), ``τ = t - t_0`` with ``t_0`` the time of the last
+  image (the path starts at its pose); OFF_ODOMETRY
+  ``v = -k L̂⁺(pr(inv(wMe(q) eMc) ŵMo oP) - s*)`` with ``ŵMo`` estimated once by VVS at
+  the last image (closed loop on the kinematics instead of open loop in time). Options:
+  an adaptive gain ``k(‖e‖∞)`` and, at an OFF→ON switch, the term
+  ``exp(-μ(t - t_s)) (v(t_s⁻) - v_ON(t_s))`` that removes the velocity jump (as ViSP's
+  ``computeControlLaw(t)``). The controller sees the image through its own model
+  (:mod:`ebvs_hybrid.uncertainty`): noisy features, wrong intrinsics, depth and hand-eye.
 - **Guards.** The region guards of :mod:`ebvs_hybrid.regions`: every sign change is a
   *crossing* (a jump of the event generator, ``j ← j + 1``); a crossing that flips "some
   feature is in ON" is an *event*; the detector then picks the mode (ON iff some feature is
@@ -23,7 +32,8 @@ integrated.
   leaves it when the guard falls below ``-h/2``.
 - **Resets.** → OFF_HOLD: ``v_last`` is the last ON command. → OFF_PREDICT:
   ``cMo_s = VVS(p_s)`` on the last real features, ``cMo_e = VVS(s*)`` (once per run),
-  ``τ = 0``. → ON: nothing (the next image gives the command).
+  ``τ = 0``. → OFF_ODOMETRY: ``ŵMo = wMe(q_s) eMc VVS(p_s)``. → ON: nothing (the next image
+  gives the command), or the smoothing offset.
 
 Example
 -------
@@ -42,10 +52,12 @@ from enum import Enum
 
 import numpy as np
 
+from . import geometry as sm
 from .control import IBVSLaw
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
 from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
+from .uncertainty import FrameNoise
 from .vvs import estimate_pose
 
 __all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "is_zeno"]
@@ -55,12 +67,15 @@ class Mode(str, Enum):
     ON = "ON"
     OFF_HOLD = "OFF_HOLD"
     OFF_PREDICT = "OFF_PREDICT"
+    OFF_ODOMETRY = "OFF_ODOMETRY"
 
 
 class Strategy(str, Enum):
     IBVS = "ibvs"
     HOLD = "hold"
     PREDICT = "predict"
+    ODOMETRY = "odometry"
+    PREDICT_FOV = "predict-fov"
 
 
 class Outcome(str, Enum):
@@ -79,7 +94,13 @@ class Outcome(str, Enum):
     TIMEOUT = "timeout"
 
 
-_OFF_MODE = {Strategy.IBVS: None, Strategy.HOLD: Mode.OFF_HOLD, Strategy.PREDICT: Mode.OFF_PREDICT}
+_OFF_MODE = {
+    Strategy.IBVS: None,
+    Strategy.HOLD: Mode.OFF_HOLD,
+    Strategy.PREDICT: Mode.OFF_PREDICT,
+    Strategy.PREDICT_FOV: Mode.OFF_PREDICT,
+    Strategy.ODOMETRY: Mode.OFF_ODOMETRY,
+}
 
 # Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
 # fixed priority order when several fail at once.
@@ -104,8 +125,12 @@ class DiscreteState:
     j: int = 0
     locked_until: float = 0.0  # the detector keeps the mode until then (dwell, first frame)
     v_last: np.ndarray | None = None  # last ON command (camera frame)
-    last_uv: np.ndarray | None = None  # features of the last processed image
+    last_uv: np.ndarray | None = None  # features of the last processed image (as measured)
+    last_q: np.ndarray | None = None  # joint readings at the last processed image
+    last_t: float = 0.0  # when the last image was taken
     predictor: FeaturePredictor | None = None
+    wMo_est: np.ndarray | None = None  # odometry's target pose estimate
+    v_offset: np.ndarray | None = None  # smoothing term at the last OFF→ON switch
     pred_t0: float = 0.0  # when the running prediction started (τ = t - pred_t0)
     t_entry: float = 0.0  # when the current mode was entered
 
@@ -126,10 +151,18 @@ class Automaton:
         self.strategy = Strategy(strategy)
         self.plant = Plant.from_scenario(scenario)
         self.regions = scenario.regions
+        unc = scenario.uncertainty
+        # What the controller believes (equal to the truth unless the scenario says otherwise).
+        self.camera_model = unc.camera_model(scenario.camera)
+        self.eMc_model = unc.eMc_model(scenario.eMc)
+        self.depth_scale = 1.0 + unc.depth_error
+        self.noise = FrameNoise(unc.pixel_noise_px, unc.noise_seed, scenario.frame_period, scenario.s_star.shape[1])
         self.law = IBVSLaw(
-            scenario.camera, scenario.s_star, np.full(4, scenario.Z_star), scenario.gain, scenario.interaction
+            self.camera_model, scenario.s_star, np.full(4, scenario.Z_star), scenario.gain, scenario.interaction,
+            adaptive=scenario.gain_schedule,
         )
         self._cMo_end = None
+        self.plans = []  # one record per planned blind-zone path (predict-fov)
         Z0 = self.plant.observe(scenario.q0).Z
         self.z_retreat = RETREAT_FACTOR * max(scenario.Z_star, float(np.max(Z0)))
 
@@ -141,18 +174,50 @@ class Automaton:
     def initial_state(self, obs: Observation) -> DiscreteState:
         return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.frame_period)
 
+    def measure(self, obs: Observation) -> np.ndarray:
+        """The features the controller extracts from the image at ``obs.t`` (with the
+        scenario's pixel noise, one draw per frame)."""
+        return obs.uv + self.noise(obs.t) if self.noise.sigma else obs.uv
+
+    def on_twist(self, obs: Observation) -> np.ndarray:
+        """The IBVS command from the real image (eq. 1), depths as the controller estimates."""
+        return self.law.twist(self.measure(obs), obs.Z * self.depth_scale)
+
+    def controller_view(self, d: DiscreteState, t: float, obs: Observation):
+        """The features ``s`` (2, N) and depths ``Z`` (N,) the law works on in mode
+        ``d.mode``: measured in ON, predicted in OFF_PREDICT and OFF_ODOMETRY; ``None`` in
+        OFF_HOLD (no law runs)."""
+        if d.mode is Mode.ON:
+            return self.measure(obs), obs.Z * self.depth_scale
+        if d.mode is Mode.OFF_HOLD:
+            return None
+        if d.mode is Mode.OFF_ODOMETRY:
+            cMw = sm.inv(self.scenario.robot.fkine(obs.q) @ self.eMc_model)
+            P_c = sm.transform_points(cMw @ d.wMo_est, self.scenario.P_o)
+        else:
+            P_c = d.predictor.points(t - d.pred_t0)
+        return self.camera_model.project(P_c), P_c[2]
+
+    def command(self, d: DiscreteState, t: float, obs: Observation):
+        """``(v_c, s)``: the flow's commanded camera twist (camera frame) and the features it
+        was computed from (NaN in OFF_HOLD)."""
+        view = self.controller_view(d, t, obs)
+        if view is None:
+            return d.v_last, np.full(self.scenario.s_star.shape, np.nan)
+        v = self.law.twist(*view)
+        if d.mode is Mode.ON and d.v_offset is not None:
+            v = v + np.exp(-self.scenario.smooth_mu * (t - d.t_entry)) * d.v_offset
+        return v, view[0]
+
     def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
         """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""
-        if d.mode is Mode.ON:
-            return self.law.twist(obs.uv, obs.Z)
-        if d.mode is Mode.OFF_HOLD:
-            return d.v_last
-        P_c = d.predictor.points(t - d.pred_t0)
-        return self.law.twist(self.scenario.camera.project(P_c), P_c[2])
+        return self.command(d, t, obs)[0]
 
     def record_image(self, d: DiscreteState, obs: Observation, v_c: np.ndarray) -> DiscreteState:
-        """An image was processed in ON: remember its features and the command it gave."""
-        return d.replace(last_uv=obs.uv.copy(), v_last=np.array(v_c, dtype=float))
+        """An image was processed in ON: remember its features (as measured), the joint
+        readings and the command it gave."""
+        q = None if obs.q is None else np.array(obs.q, dtype=float)
+        return d.replace(last_uv=self.measure(obs).copy(), last_q=q, last_t=obs.t, v_last=np.array(v_c, dtype=float))
 
     def error_inf(self, uv: np.ndarray) -> float:
         """``‖s - s*‖∞`` in pixels."""
@@ -194,26 +259,60 @@ class Automaton:
         """The detector is locked (first frame, or a dwell after a switch)."""
         return t < d.locked_until * (1 - 1e-12)
 
+    def diagnostics(self) -> dict:
+        """What the run's predictors reported: for ``predict-fov``, the smallest distance of
+        the predicted features to the border on the straight path and on the planned one."""
+        if not self.plans:
+            return {}
+        return {
+            "fov_plans": self.plans,
+            "fov_margin_gain_px": float(min(p["planned_margin_px"] for p in self.plans) - min(p["straight_margin_px"] for p in self.plans)),
+        }
+
     def cMo_end(self):
         if self._cMo_end is None:
-            self._cMo_end = estimate_pose(self.scenario.camera, self.scenario.P_o, self.scenario.s_star).cMo
+            self._cMo_end = estimate_pose(self.camera_model, self.scenario.P_o, self.scenario.s_star).cMo
         return self._cMo_end
 
-    def enter(self, d: DiscreteState, mode: Mode, t: float) -> DiscreteState:
-        """The reset map of a switch into ``mode`` at time ``t``."""
+    def make_predictor(self, cMo_start: np.ndarray):
+        """The blind-zone predictor from ``cMo_start`` to the goal: the seed's straight line
+        (``predict``) or the path planned to keep the features in view (``predict-fov``)."""
+        sc = self.scenario
+        if self.strategy is Strategy.PREDICT_FOV:
+            from .fov_prediction import FovPredictor
+
+            pred = FovPredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.regions)
+            self.plans.append(
+                {"planned": pred.planned, "straight_margin_px": pred.straight_margin_px, "planned_margin_px": pred.planned_margin_px}
+            )
+            return pred
+        return FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s)
+
+    def enter(self, d: DiscreteState, mode: Mode, t: float, obs: Observation | None = None) -> DiscreteState:
+        """The reset map of a switch into ``mode`` at time ``t`` (``obs``: the state there,
+        needed only by the smoothing option)."""
         if mode is d.mode:
             return d
+        if mode is Mode.ON:
+            offset = None
+            if self.scenario.smooth_mu > 0 and obs is not None and d.mode is not Mode.ON:
+                offset = self.twist(d, t, obs) - self.on_twist(obs)
+            return d.replace(mode=mode, t_entry=t, v_offset=offset)
         # An ON visit of zero length (only possible with no minimum dwell) processed no
         # image: the OFF mode resumes as if it had not happened (same held command, same
         # running prediction).
         resumed = d.mode is Mode.ON and t == d.t_entry and d.j > 0
         if mode is Mode.OFF_PREDICT and not (resumed and d.predictor is not None):
-            start = estimate_pose(self.scenario.camera, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
-            pred = FeaturePredictor(self.scenario.camera, self.scenario.P_o, start.cMo, self.cMo_end(), self.scenario.beta_s)
-            return d.replace(mode=mode, predictor=pred, pred_t0=t, t_entry=t)
+            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
+            # The path starts at the last image's pose, so τ counts from when it was taken.
+            return d.replace(mode=mode, predictor=self.make_predictor(start.cMo), pred_t0=d.last_t, t_entry=t)
+        if mode is Mode.OFF_ODOMETRY and not (resumed and d.wMo_est is not None):
+            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
+            wMo_est = self.scenario.robot.fkine(d.last_q) @ self.eMc_model @ start.cMo
+            return d.replace(mode=mode, wMo_est=wMo_est, t_entry=t)
         return d.replace(mode=mode, t_entry=t)
 
-    def jump(self, d: DiscreteState, t: float, member: np.ndarray):
+    def jump(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):
         """Apply a change of membership (and/or the end of a detector lock) at time ``t``.
 
         Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
@@ -233,5 +332,5 @@ class Automaton:
             j += 1  # a switch with no crossing (the end of a lock) is a jump too
         d = d.replace(member=member.copy(), j=j)
         if mode is not d.mode:
-            d = self.enter(d, mode, t).replace(locked_until=t + self.scenario.dwell)
+            d = self.enter(d, mode, t, obs).replace(locked_until=t + self.scenario.dwell)
         return d, logged

@@ -148,6 +148,28 @@ def parse_number(flag: str, text: str | None, lo: float, hi: float) -> float | N
     return val
 
 
+def add_uncertainty_arguments(p):
+    """Noise, calibration-error and switching flags (see :mod:`ebvs_hybrid.uncertainty`)."""
+    g = p.add_argument_group("noise and calibration errors of the controller")
+    g.add_argument("--pixel-noise", default=None, metavar="SIGMA", help="feature noise per processed image (px)")
+    g.add_argument("--noise-seed", default=None, metavar="N", help="seed of the pixel noise")
+    g.add_argument("--focal-error", default=None, metavar="REL", help="relative error of the controller's focal length")
+    g.add_argument("--depth-error", default=None, metavar="REL", help="relative error of the controller's depths")
+    g.add_argument("--emc-translation-error", default=None, metavar="X,Y,Z", help="hand-eye translation error (m)")
+    g.add_argument("--emc-rotation-error", default=None, metavar="R,P,Y", help="hand-eye rotation error (deg)")
+    g.add_argument("--smooth-mu", default=None, metavar="MU", help="remove the velocity jump at OFF->ON with exp(-MU t) (1/s)")
+
+
+def _triple(flag: str, text: str | None, lim: float):
+    if text is None:
+        return None
+    parts = text.split(",")
+    vals = [parse_number(flag, p, -lim, lim) for p in parts] if len(parts) == 3 else None
+    if vals is None:
+        raise ModelError(flag, text, f"three comma-separated numbers in [{-lim:g}, {lim:g}]")
+    return tuple(vals)
+
+
 def scenario_from_args(a):
     """The scenario named on the command line with the hybrid overrides applied (each value
     is validated again by the scenario itself)."""
@@ -161,6 +183,28 @@ def scenario_from_args(a):
     hyst = parse_number("--hysteresis", a.hysteresis, 0.0, 1e4)
     if hyst is not None:
         changes["hysteresis_px"] = hyst
+    mu = parse_number("--smooth-mu", getattr(a, "smooth_mu", None), 0.0, 1e4)
+    if mu is not None:
+        changes["smooth_mu"] = mu
+    unc = {}
+    for flag, key, lo, hi in (("--pixel-noise", "pixel_noise_px", 0.0, 50.0), ("--focal-error", "focal_error", -0.49, 0.49),
+                              ("--depth-error", "depth_error", -0.89, 8.9)):
+        val = parse_number(flag, getattr(a, flag[2:].replace("-", "_"), None), lo, hi)
+        if val is not None:
+            unc[key] = val
+    seed = parse_number("--noise-seed", getattr(a, "noise_seed", None), 0, 2**62)
+    if seed is not None:
+        if seed != int(seed):
+            raise ModelError("--noise-seed", a.noise_seed, "a whole number >= 0")
+        unc["noise_seed"] = int(seed)
+    for flag, key, lim in (("--emc-translation-error", "emc_translation_error_m", 0.5), ("--emc-rotation-error", "emc_rpy_error_deg", 45.0)):
+        val = _triple(flag, getattr(a, flag[2:].replace("-", "_"), None), lim)
+        if val is not None:
+            unc[key] = val
+    if unc:
+        import dataclasses
+
+        changes["uncertainty"] = dataclasses.replace(sc.uncertainty, **unc)
     return sc.replace(**changes) if changes else sc
 
 
@@ -320,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
     s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
+    add_uncertainty_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
@@ -353,18 +398,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _error(message) -> int:
+    """Bad input: one line on stderr (line breaks and lone surrogates escaped), status 2."""
+    from .errors import _one_line
+
+    print(f"ebvs: error: {_one_line(message)}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
     try:
         a = build_parser().parse_args(argv)
         return a.func(a)
     except EbvsError as exc:
-        print(f"ebvs: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     except KeyboardInterrupt:
         print("ebvs: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # an output path that cannot be written (permission, not a directory...)
+        where = exc.filename if exc.filename is not None else "output"
+        return _error(f"{where}: got {exc.strerror or type(exc).__name__}; allowed: a path that can be written")
+    except SystemExit as exc:  # argparse's --help (errors are raised as EbvsError above)
+        return 0 if exc.code in (None, 0) else 2
 
 
 if __name__ == "__main__":

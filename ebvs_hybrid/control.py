@@ -27,8 +27,9 @@ from enum import Enum
 import numpy as np
 
 from .camera import PinholeCamera
+from .errors import ModelError
 
-__all__ = ["Interaction", "IBVSLaw"]
+__all__ = ["Interaction", "IBVSLaw", "AdaptiveGain"]
 
 
 class Interaction(str, Enum):
@@ -40,6 +41,35 @@ class Interaction(str, Enum):
 
 
 @dataclass(frozen=True)
+class AdaptiveGain:
+    """A gain that grows as the error shrinks (ViSP's ``vpAdaptiveGain``), in 1/s::
+
+        k(x) = (k0 - k∞) exp(-k'0 x / (k0 - k∞)) + k∞,   x = ‖s - s*‖∞ (px)
+
+    ``k0`` near the goal, ``k∞`` far from it, ``k'0`` the slope at ``x = 0``. It keeps the
+    velocity small at a switch far from the goal and the convergence fast near it.
+
+    >>> g = AdaptiveGain(k0=4.0, k_inf=1.0, slope0=0.1)
+    >>> g(0.0), round(g(1e6), 6)
+    (4.0, 1.0)
+    """
+
+    k0: float
+    k_inf: float
+    slope0: float
+
+    def __post_init__(self):
+        if not (np.isfinite(self.k0) and np.isfinite(self.k_inf) and self.k0 > self.k_inf > 0):
+            raise ModelError("switching.adaptive_gain", (self.k0, self.k_inf), "lambda_0 > lambda_inf > 0")
+        if not (np.isfinite(self.slope0) and self.slope0 > 0):
+            raise ModelError("switching.adaptive_gain.slope_0", self.slope0, "a slope > 0")
+
+    def __call__(self, x: float) -> float:
+        a = self.k0 - self.k_inf
+        return a * np.exp(-self.slope0 * x / a) + self.k_inf
+
+
+@dataclass(frozen=True)
 class IBVSLaw:
     """Proportional IBVS on N image points: ``v_c = -k L̂⁺ (s - s*)`` (seed eq. 1)."""
 
@@ -48,6 +78,7 @@ class IBVSLaw:
     Z_star: np.ndarray  # (N,) metres, depths at the desired pose
     gain: float  # k, 1/s
     interaction: Interaction = Interaction.CURRENT
+    adaptive: AdaptiveGain | None = None  # when set, k = adaptive(‖e‖∞) replaces gain
     _L_star: np.ndarray = field(init=False, repr=False, compare=False)
     _L_star_pinv: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -73,4 +104,6 @@ class IBVSLaw:
     def twist(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """The camera twist ``v_c`` (6,) in the camera frame for features ``s`` (2, N) at
         depths ``Z`` (N,)."""
-        return -self.gain * (self.L_hat_pinv(s, Z) @ self.error(s))
+        e = self.error(s)
+        k = self.gain if self.adaptive is None else self.adaptive(float(np.max(np.abs(e))))
+        return -k * (self.L_hat_pinv(s, Z) @ e)

@@ -41,12 +41,28 @@ class SimulationResult:
     frames: int
     s_star: np.ndarray  # (2, N)
     tolerance_px: float
+    controller_features: np.ndarray | None = None  # (K, 2, N) what the law used (NaN in OFF_HOLD)
     extra: dict = field(default_factory=dict)
 
     @property
     def events(self) -> list[Crossing]:
         """The crossings that flipped "some feature is in ON" (the seed's events)."""
         return [c for c in self.crossings if c.event]
+
+    @property
+    def diagnostics(self) -> dict:
+        """Figures beyond the metrics: the prediction error (max ``‖s_ctrl - s‖∞`` over the
+        samples where the law ran on predicted features, px) and whatever the engine or the
+        predictor added (``extra["diagnostics"]``)."""
+        out = dict(self.extra.get("diagnostics", {}))
+        err = None
+        if self.controller_features is not None:
+            pred = np.isin(self.mode, ("OFF_PREDICT", "OFF_ODOMETRY"))
+            if pred.any():
+                diff = np.abs(self.controller_features[pred] - self.features[pred])
+                err = float(np.nanmax(diff)) if np.isfinite(diff).any() else None
+        out["prediction_error_px"] = err
+        return out
 
     @property
     def converged(self) -> bool:
@@ -65,15 +81,16 @@ class Recorder:
     """Collects samples of the arc as an engine produces them."""
 
     def __init__(self):
-        self.t, self.j, self.q, self.uv, self.v, self.mode = [], [], [], [], [], []
+        self.t, self.j, self.q, self.uv, self.v, self.mode, self.s_ctrl = [], [], [], [], [], [], []
 
-    def add(self, t, j, q, uv, v, mode):
+    def add(self, t, j, q, uv, v, mode, s_ctrl=None):
         self.t.append(float(t))
         self.j.append(int(j))
         self.q.append(np.array(q, dtype=float))
         self.uv.append(np.array(uv, dtype=float))
         self.v.append(np.array(v, dtype=float))
         self.mode.append(mode.value if hasattr(mode, "value") else str(mode))
+        self.s_ctrl.append(np.full(np.shape(uv), np.nan) if s_ctrl is None else np.array(s_ctrl, dtype=float))
 
     def arrays(self):
         return (
@@ -84,3 +101,7 @@ class Recorder:
             np.array(self.v),
             np.array(self.mode),
         )
+
+    def controller_features(self) -> np.ndarray:
+        """(K, 2, N) the features the law used at each sample."""
+        return np.array(self.s_ctrl)

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import geometry as sm
 from .camera import PinholeCamera
-from .control import Interaction
+from .control import AdaptiveGain, Interaction
 from .errors import ModelError
 from .models_io import (
     Fields,
@@ -37,6 +37,11 @@ from .models_io import (
 )
 from .regions import Regions
 from .robot import DHRobot
+from .uncertainty import Uncertainty
+
+# The automaton's strategies (ebvs_hybrid.automaton.Strategy), named here so that the data
+# layer does not import the automaton.
+STRATEGY_NAMES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_to_toml"]
 
@@ -69,10 +74,15 @@ class Scenario:
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
+    uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
+    smooth_mu: float = 0.0  # 1/s: decay of the e(0)·exp(-μt) term at an OFF→ON switch; 0 = off
+    adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
+    target_motion_spec: dict | None = None  # [target.motion] table (moving_target.py)
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
     P_o: np.ndarray = field(init=False, repr=False, compare=False)
     regions: Regions = field(init=False, repr=False, compare=False)
+    target_motion: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
@@ -118,12 +128,21 @@ class Scenario:
         if self.max_step is not None:
             # A lower bound too: a step of 1e-300 s would never reach t_max.
             set_("max_step", _real("hybrid.max_step_s", self.max_step, lambda x: 1e-6 <= x <= self.t_max, "a step in [1e-6, t_max] s"))
-        if not isinstance(self.strategy, str) or self.strategy not in ("ibvs", "hold", "predict"):
-            raise ModelError("strategy", self.strategy, "one of ibvs, hold, predict")
+        if not isinstance(self.strategy, str) or self.strategy not in STRATEGY_NAMES:
+            raise ModelError("strategy", self.strategy, "one of " + ", ".join(STRATEGY_NAMES))
         zj = self.zeno_jumps
         if isinstance(zj, (bool, np.bool_)) or not isinstance(zj, (int, np.integer)) or not 2 <= zj <= 100_000:
             raise ModelError("hybrid.zeno_jumps", zj, "an integer in 2..100000")
         set_("zeno_jumps", int(zj))
+        if isinstance(self.smooth_mu, bool) or not (np.isfinite(self.smooth_mu) and 0 <= self.smooth_mu <= 1e4):
+            raise ModelError("switching.smooth_mu_per_s", self.smooth_mu, "a rate in [0, 10000] 1/s (0: off)")
+        if self.adaptive_gain is not None:
+            lam0, lam_inf, slope = self.adaptive_gain
+            if not (0 < lam_inf < lam0 <= 1):
+                raise ModelError("switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)")
+            AdaptiveGain(lam0 / self.frame_period, lam_inf / self.frame_period, slope / self.frame_period)
+        if not isinstance(self.uncertainty, Uncertainty):
+            raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
         eMc = _array("camera_mount", self.eMc, "a rigid 4x4 transform")
         if (
             eMc.shape != (4, 4)
@@ -141,6 +160,12 @@ class Scenario:
         centroid = P_c.mean(axis=1)
         set_("P_o", P_c - centroid[:, None])
         set_("wMo", self.robot.fkine(self.q_star) @ eMc @ sm.transl(*centroid))
+        motion = None
+        if self.target_motion_spec is not None:
+            from .moving_target import build_motion
+
+            motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
+        set_("target_motion", motion)
         P_c0 = sm.transform_points(sm.inv(self.robot.fkine(self.q0) @ eMc) @ self.wMo, self.P_o)
         if np.any(P_c0[2] <= 0.01):
             raise ModelError("initial.q_deg", np.degrees(self.q0).round(3).tolist(), "a start with the target in front of the camera")
@@ -158,6 +183,15 @@ class Scenario:
     def beta_s(self) -> float:
         """Prediction time constant β (s); default ``T/λ = 1/k``, the loop's own."""
         return self.beta if self.beta is not None else self.frame_period / self.lam
+
+    @property
+    def gain_schedule(self) -> AdaptiveGain | None:
+        """The adaptive gain in 1/s (per-iteration values divided by ``T``), or None."""
+        if self.adaptive_gain is None:
+            return None
+        lam0, lam_inf, slope = self.adaptive_gain
+        T = self.frame_period
+        return AdaptiveGain(lam0 / T, lam_inf / T, slope / T)
 
     @property
     def dwell(self) -> float:
@@ -187,7 +221,7 @@ class Scenario:
         f = Fields(data, "")
         name = f.string("name")
         description = f.string("description", "")
-        strategy = f.string("strategy", "predict", choices=["ibvs", "hold", "predict"])
+        strategy = f.string("strategy", "predict", choices=STRATEGY_NAMES)
         robot_spec = f.raw("robot", "pa10")
         robot = load_robot(robot_spec) if isinstance(robot_spec, str) else load_robot(robot_spec, "robot")
         cam_spec = f.raw("camera", "webcam-640x480")
@@ -202,6 +236,9 @@ class Scenario:
         s_flat = tgt.vector("desired_features_px", 8, lo=-1e5, hi=1e5)
         Z_star = tgt.number("desired_depth_m", gt=0)
         q_star = np.radians(tgt.vector("desired_q_deg", n, lo=-720, hi=720))
+        motion = tgt.raw("motion", None)
+        if motion is not None and not isinstance(motion, dict):
+            raise ModelError("target.motion", motion, "a table")
         tgt.done()
         ini = f.sub("initial")
         q0 = np.radians(ini.vector("q_deg", n, lo=-720, hi=720))
@@ -227,6 +264,24 @@ class Scenario:
         min_dwell = hyb.number("min_dwell_s", None, ge=0)
         hysteresis = hyb.number("hysteresis_px", 0.0, ge=0)
         hyb.done()
+        unc = f.sub("uncertainty", required=False)
+        uncertainty = Uncertainty(
+            pixel_noise_px=unc.number("pixel_noise_px", 0.0, ge=0),
+            noise_seed=unc.integer("noise_seed", 0, ge=0, le=2**63 - 1),
+            focal_error=unc.number("focal_error", 0.0),
+            depth_error=unc.number("depth_error", 0.0),
+            emc_translation_error_m=tuple(unc.vector("emc_translation_error_m", 3, default=[0.0] * 3)),
+            emc_rpy_error_deg=tuple(unc.vector("emc_rpy_error_deg", 3, default=[0.0] * 3)),
+        )
+        unc.done()
+        sw = f.sub("switching", required=False)
+        smooth_mu = sw.number("smooth_mu_per_s", 0.0, ge=0)
+        adaptive = None
+        if sw.has("adaptive_gain"):
+            ag = sw.sub("adaptive_gain")
+            adaptive = (ag.number("lambda_0", gt=0), ag.number("lambda_inf", gt=0), ag.number("slope_0", gt=0))
+            ag.done()
+        sw.done()
         pert = f.sub("perturbation", required=False)
         sigma = pert.number("joint_sigma_deg", 2.0, ge=0)
         pert.done()
@@ -237,7 +292,8 @@ class Scenario:
             band_px=band, square_px=square, lam=lam, frame_period=T, interaction=inter,
             beta=beta, tolerance_px=tol, t_max=t_max, zeno_jumps=zj, zeno_window=zw,
             max_step=max_step, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
-            strategy=strategy,
+            strategy=strategy, uncertainty=uncertainty, smooth_mu=smooth_mu, adaptive_gain=adaptive,
+            target_motion_spec=motion,
         )
 
     def to_dict(self) -> dict:
@@ -265,6 +321,15 @@ class Scenario:
         }
         if self.beta is not None:
             d["control"]["beta_s"] = self.beta
+        if not self.uncertainty.is_nominal or self.uncertainty.noise_seed:
+            d["uncertainty"] = self.uncertainty.to_table()
+        if self.smooth_mu or self.adaptive_gain is not None:
+            d["switching"] = {"smooth_mu_per_s": self.smooth_mu}
+            if self.adaptive_gain is not None:
+                lam0, lam_inf, slope = self.adaptive_gain
+                d["switching"]["adaptive_gain"] = {"lambda_0": lam0, "lambda_inf": lam_inf, "slope_0": slope}
+        if self.target_motion_spec is not None:
+            d["target"]["motion"] = self.target_motion_spec
         if self.max_step is not None:
             d["hybrid"]["max_step_s"] = self.max_step
         if self.min_dwell is not None:
@@ -329,7 +394,11 @@ def load_scenario(name_or_path) -> Scenario:
     if text in scenario_names():
         return Scenario.from_dict(read_toml(builtin_path("scenarios", text), "scenario"))
     path = Path(text)
-    if not path.suffix == ".toml" and not path.exists():
+    try:
+        exists = path.exists()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        exists = False
+    if not path.suffix == ".toml" and not exists:
         raise ModelError("scenario", text, "a built-in name (" + ", ".join(scenario_names()) + ") or a .toml file")
     return Scenario.from_dict(read_toml(path, "scenario"))
 

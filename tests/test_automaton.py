@@ -63,7 +63,7 @@ def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
 
 def test_predict_reset_is_continuous_at_entry(aut_predict, paper52):
     aut = aut_predict
-    obs = aut.plant.observe(paper52.q0)
+    obs = aut.plant.observe(paper52.q0, 0.7)  # the last image, taken at the switch
     d = aut.initial_state(obs).replace(locked_until=0.0)
     v_on = aut.twist(d, 0.0, obs)
     d = aut.record_image(d, obs, v_on)
@@ -89,8 +89,9 @@ def test_first_iteration_is_on_and_its_end_switch_is_a_jump_without_crossing(pap
     assert logged == [] and d2.mode is Mode.OFF_HOLD and d2.j == d.j + 1
 
 
-@given(dwell=st.floats(0.0, 1.0), dt=st.floats(0.0, 2.0))
-def test_min_dwell_locks_the_detector_after_a_switch(paper51, dwell, dt):
+@given(dwell_ms=st.integers(0, 1000), dt_ms=st.integers(0, 2000))
+def test_min_dwell_locks_the_detector_after_a_switch(paper51, dwell_ms, dt_ms):
+    dwell, dt = dwell_ms / 1000, dt_ms / 1000  # whole milliseconds: no rounding at the edge
     sc = paper51.replace(min_dwell=dwell)
     aut = Automaton(sc, "hold")
     obs = aut.plant.observe(sc.q0)
@@ -102,7 +103,7 @@ def test_min_dwell_locks_the_detector_after_a_switch(paper51, dwell, dt):
     assert d1.mode is Mode.OFF_HOLD and d1.locked_until == 1.0 + dwell
     d2, logged = aut.jump(d1, 1.0 + dt, on)  # a feature re-enters the band
     assert len(logged) == 1 and logged[0].event  # always logged as a crossing and an event
-    assert d2.mode is (Mode.ON if dt >= dwell else Mode.OFF_HOLD)
+    assert d2.mode is (Mode.ON if dt_ms >= dwell_ms else Mode.OFF_HOLD)
 
 
 @given(h=st.floats(0.0, 20.0), g=st.floats(-30, 30), inside=st.booleans())
@@ -127,3 +128,48 @@ def test_is_zeno_matches_definition(times, k, w):
     # is_zeno looks at the most recent window only; checking it after each jump finds any window.
     found = any(is_zeno(times[: n + 1], k, w) for n in range(len(times)))
     assert found == expected
+
+
+@pytest.mark.parametrize("engine", ["continuous", "sampled"])
+def test_odometry_predicts_exactly_with_a_perfect_model(engine):
+    import ebvs_hybrid
+
+    r = ebvs_hybrid.simulate("paper-5.2", strategy="odometry", engine=engine)
+    assert r.outcome == "converged" and "OFF_ODOMETRY" in set(r.mode)
+    assert r.diagnostics["prediction_error_px"] < 1e-6  # closed loop on exact kinematics
+
+
+def test_odometry_reset_estimates_the_target_in_the_world(paper52):
+    aut = Automaton(paper52, "odometry")
+    obs = aut.plant.observe(paper52.q0, 0.2)
+    d = aut.initial_state(obs).replace(locked_until=0.0)
+    d = aut.record_image(d, obs, aut.twist(d, 0.2, obs))
+    d2, _ = aut.jump(d, 0.2, np.zeros((4, 2), bool))
+    assert d2.mode is Mode.OFF_ODOMETRY
+    np.testing.assert_allclose(d2.wMo_est, paper52.wMo, atol=1e-8)
+
+
+def test_smoothing_removes_the_velocity_jump_at_off_to_on(paper51):
+    base = paper51.replace(smooth_mu=20.0)
+    aut = Automaton(base, "hold")
+    obs = aut.plant.observe(base.q0, 0.0)
+    d = aut.initial_state(obs).replace(locked_until=0.0, mode=Mode.OFF_HOLD, v_last=np.array([0.1, 0, 0, 0, 0, 0.2]))
+    on = np.zeros((4, 2), bool)
+    on[0, 0] = True
+    d2, _ = aut.jump(d, 1.0, on, obs)
+    assert d2.mode is Mode.ON
+    np.testing.assert_allclose(aut.twist(d2, 1.0, obs), d.v_last, atol=1e-12)  # continuous at t_s
+    later = aut.twist(d2, 1.5, obs)
+    np.testing.assert_allclose(later, aut.on_twist(obs) + np.exp(-20 * 0.5) * (d.v_last - aut.on_twist(obs)))
+
+
+def test_adaptive_gain_law(paper51):
+    from ebvs_hybrid.control import AdaptiveGain
+
+    g = AdaptiveGain(4.0, 1.0, 0.5)
+    assert g(0.0) == pytest.approx(4.0) and g(1e4) == pytest.approx(1.0)
+    h = 1e-6
+    assert (g(h) - g(0.0)) / h == pytest.approx(-0.5, rel=1e-4)  # slope at zero
+    sc = paper51.replace(adaptive_gain=(0.3, 0.05, 0.01))
+    r = __import__("ebvs_hybrid").simulate(sc, "ibvs", "sampled")
+    assert r.outcome == "converged"

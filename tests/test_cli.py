@@ -30,7 +30,7 @@ def test_simulate_json_has_exactly_the_metric_keys(capsys, engine):
     m = json.loads(out)
     assert tuple(m) == METRIC_KEYS
     assert m["converged"] is True and m["n_events"] == 2 and m["off_intervals"] == 1
-    assert set(m["time_in_mode"]) == {"ON", "OFF_HOLD", "OFF_PREDICT"}
+    assert set(m["time_in_mode"]) == {"ON", "OFF_HOLD", "OFF_PREDICT", "OFF_ODOMETRY"}
     assert set(m["events"][0]) == {"t", "j", "feature", "region", "direction"}
 
 

@@ -8,12 +8,13 @@ matplotlib.use("Agg")
 
 import pytest  # noqa: E402
 
+import ebvs_hybrid  # noqa: E402
 from ebvs_hybrid import cli  # noqa: E402
 from ebvs_hybrid.report import reproduce  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")
-STRATEGIES = ("ibvs", "hold", "predict")
+STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
 
 
 @pytest.fixture(scope="module")

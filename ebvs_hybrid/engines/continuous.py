@@ -91,15 +91,15 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     logged_all, jump_times = [], []
     cache = {"key": None}
 
-    def observe(y):
-        key = y.tobytes()
+    def observe(t, y):
+        key = (t, y.tobytes())
         if cache["key"] != key:
-            o = plant.observe(y)
+            o = plant.observe(y, t)
             cache.update(key=key, obs=o, guards=None, extras=None, y=y.copy())
         return cache["obs"]
 
     def values(t, y):
-        o = observe(y)
+        o = observe(t, y)
         if cache["guards"] is None:
             # extras: [convergence margin (+ when converged), fault margins...]
             cache["guards"] = aut.regions.guards(o.uv)
@@ -109,9 +109,12 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     extra = [(0, 1.0)] + [(1 + m, -1.0) for m in range(len(FAULTS))]
 
     def record(t, y, d):
-        o = observe(y)
-        v = aut.twist(d, t, o) if np.all(np.isfinite(y)) else np.full(6, np.nan)
-        rec.add(t, d.j, y, o.uv, v, d.mode)
+        o = observe(t, y)
+        if np.all(np.isfinite(y)):
+            v, s_ctrl = aut.command(d, t, o)
+        else:
+            v, s_ctrl = np.full(6, np.nan), None
+        rec.add(t, d.j, y, o.uv, v, d.mode, s_ctrl)
 
     t = 0.0
     outcome = None
@@ -122,7 +125,7 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         seg_d = d
 
         def flow(tt, y):
-            return plant.joint_rates(y, aut.twist(seg_d, tt, observe(y)))
+            return plant.joint_rates(y, aut.twist(seg_d, tt, observe(tt, y)))
 
         events = segment_events(values, d.member, t, extra, scenario.hysteresis_px)
         sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
@@ -138,7 +141,7 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
                 # A lock is over: the detector decides on the present membership.
                 j_before = d.j
                 try:
-                    d, logged = _apply(aut, d, t, q, observe(q), None)
+                    d, logged = _apply(aut, d, t, q, observe(t, q), None)
                 except VVSError:
                     outcome = Outcome.VVS_FAILURE
                     break
@@ -156,7 +159,7 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
             break
         j_before = d.j
         try:
-            d, logged = _apply(aut, d, t, q, observe(q), (tag[1], tag[2]))
+            d, logged = _apply(aut, d, t, q, observe(t, q), (tag[1], tag[2]))
         except VVSError:
             outcome = Outcome.VVS_FAILURE
             break
@@ -174,9 +177,10 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
         crossings=logged_all, outcome=outcome.value, t_final=t, frame_period=T,
         images_processed=images, frames=int(round(t / T)) + 1,
-        s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
+        s_star=scenario.s_star, tolerance_px=scenario.tolerance_px, controller_features=rec.controller_features(),
     )
     res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
+    res.extra["diagnostics"] = aut.diagnostics()
     return res
 
 
@@ -191,4 +195,4 @@ def _apply(aut: Automaton, d, t, q, obs, fired):
         # The last command the robot received: an ON visit of zero length (possible only
         # with no minimum dwell) delivered nothing, and the held command stays as it was.
         d = aut.record_image(d, obs, aut.twist(d, t, obs))
-    return aut.jump(d, t, member)
+    return aut.jump(d, t, member, obs)

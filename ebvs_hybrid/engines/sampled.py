@@ -53,7 +53,7 @@ def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
             if np.any(member != d.member) or (not aut.locked(d, t) and aut.target_mode(member) is not d.mode):
                 j_before = d.j
                 try:
-                    d, logged = aut.jump(d, t, member)
+                    d, logged = aut.jump(d, t, member, obs)
                 except VVSError:
                     outcome = Outcome.VVS_FAILURE
                     break
@@ -66,11 +66,11 @@ def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
         if np.any(margins < 0):
             outcome = FAULTS[int(np.argmax(margins < 0))]
             break
-        v = aut.twist(d, t, obs)
+        v, s_ctrl = aut.command(d, t, obs)
         if d.mode is Mode.ON:
             d = aut.record_image(d, obs, v)
             images += 1
-        rec.add(t, d.j, q, obs.uv, v, d.mode)
+        rec.add(t, d.j, q, obs.uv, v, d.mode, s_ctrl)
         if aut.convergence_margin(obs) > 0:
             outcome = Outcome.CONVERGED
             break
@@ -78,7 +78,7 @@ def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
             outcome = Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
             break
         q = q + T * plant.joint_rates(q, v)
-        obs = plant.observe(q)
+        obs = plant.observe(q, (k + 1) * T)
         k += 1
     if outcome is not Outcome.CONVERGED and (not rec.t or rec.t[-1] != k * T):
         # The run ended before the sample at t_k was recorded: keep the state it ended in.
@@ -89,6 +89,8 @@ def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
         t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
         crossings=logged_all, outcome=outcome.value, t_final=k * T, frame_period=T,
         images_processed=images, frames=k + 1, s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
+        controller_features=rec.controller_features(),
     )
     res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
+    res.extra["diagnostics"] = aut.diagnostics()
     return res
