@@ -179,16 +179,20 @@ class Automaton:
         scenario's pixel noise, one draw per frame)."""
         return obs.uv + self.noise(obs.t) if self.noise.sigma else obs.uv
 
+    def measured_view(self, obs: Observation):
+        """The real image as the controller sees it: measured features and estimated depths."""
+        return self.measure(obs), obs.Z * self.depth_scale
+
     def on_twist(self, obs: Observation) -> np.ndarray:
-        """The IBVS command from the real image (eq. 1), depths as the controller estimates."""
-        return self.law.twist(self.measure(obs), obs.Z * self.depth_scale)
+        """The IBVS command from the real image (eq. 1)."""
+        return self.law.twist(*self.measured_view(obs))
 
     def controller_view(self, d: DiscreteState, t: float, obs: Observation):
         """The features ``s`` (2, N) and depths ``Z`` (N,) the law works on in mode
         ``d.mode``: measured in ON, predicted in OFF_PREDICT and OFF_ODOMETRY; ``None`` in
         OFF_HOLD (no law runs)."""
         if d.mode is Mode.ON:
-            return self.measure(obs), obs.Z * self.depth_scale
+            return self.measured_view(obs)
         if d.mode is Mode.OFF_HOLD:
             return None
         if d.mode is Mode.OFF_ODOMETRY:
