@@ -90,7 +90,18 @@ def estimate_pose(
     p_d = np.asarray(uv, dtype=float)
     if not np.all(np.isfinite(p_d)):
         raise VVSError("vvs.features: got non-finite pixels; allowed: finite image points")
-    cMo = planar_initial_pose(camera, P_o, p_d) if cMo0 is None else np.array(cMo0, dtype=float)
+    try:
+        return _vvs(camera, P_o, p_d, cMo0, gain, max_iter, step_tol, max_residual)
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
+        # A degenerate image (features on a line, coincident) has no pose: fail as VVS does.
+        raise VVSError(f"vvs: {type(exc).__name__} ({exc}); allowed: features of a non-degenerate view of the target") from None
+
+
+def _vvs(camera, P_o, p_d, cMo0, gain, max_iter, step_tol, max_residual) -> PoseEstimate:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cMo = planar_initial_pose(camera, P_o, p_d) if cMo0 is None else np.array(cMo0, dtype=float)
+    if not np.all(np.isfinite(cMo)):
+        raise VVSError("vvs: no initial pose (degenerate features); allowed: a non-degenerate view of the target")
     e_ref = p_d.T.reshape(-1)
     for it in range(1, max_iter + 1):
         P_c = sm.transform_points(cMo, P_o)

@@ -39,6 +39,8 @@ from ..results import Recorder, SimulationResult
 __all__ = ["run_continuous", "segment_events"]
 
 _CONVERGED = "converged"
+# What numpy raises on a non-finite state deep inside the flow or a guard.
+_NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
 
 
 def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: float = 0.0):
@@ -123,12 +125,26 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         # A locked detector (first frame, dwell) decides when the lock ends: stop there.
         t_end = min(scenario.t_max, d.locked_until) if aut.locked(d, t) else scenario.t_max
         seg_d = d
+        if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
+            outcome = Outcome.NON_FINITE
+            break
+
+        reached = [t]  # the latest time the flow was evaluated (where a failure is reported)
 
         def flow(tt, y):
-            return plant.joint_rates(y, aut.twist(seg_d, tt, observe(tt, y)))
+            qd = plant.joint_rates(y, aut.twist(seg_d, tt, observe(tt, y)))
+            reached[0] = max(reached[0], tt)
+            return qd
 
         events = segment_events(values, d.member, t, extra, scenario.hysteresis_px)
-        sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
+        try:
+            sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
+        except _NUMERICAL:
+            # A trial step reached a non-finite state and the flow or a guard failed on it
+            # (an SVD of NaNs): the run ends there, at the last time the flow was evaluated.
+            t = float(reached[0])
+            outcome = Outcome.NON_FINITE
+            break
         for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
             record(tk, yk, d)
         t, q = float(sol.t[-1]), sol.y[:, -1].copy()
