@@ -307,7 +307,7 @@ def cmd_sweep(a):
         executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1))
     t0 = time.perf_counter()
     try:
-        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine)
+        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume)
     finally:
         executor.close()
     dt = time.perf_counter() - t0
@@ -390,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine])
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
+    s.add_argument("--resume", action="store_true",
+                   help="continue a killed sweep: keep the rows already in --out (or its .partial.csv), run the rest")
     s.set_defaults(func=cmd_sweep)
     s = sub.add_parser("report", help="HTML convergence / events / visibility report of a sweep file")
     s.add_argument("results", help="a sweep file (.csv or .parquet)")

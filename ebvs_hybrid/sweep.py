@@ -38,15 +38,28 @@ Executors
 so one seed gives the same file whatever executed it.
 
 Output: CSV (floats written with ``repr``, so they read back bit-identical; NaN as ``nan``,
-empty counts as an empty field) or Parquet when the file name ends in ``.parquet``; written
-whole or not at all (temporary file in the same directory, then :func:`os.replace`).
+empty counts as an empty field) or Parquet when the file name ends in ``.parquet``.
 :func:`read_results` reads either back into the same typed rows.
+
+Nothing is lost when a sweep is killed. Each finished row is appended to a CSV *journal*
+and flushed at once: for a ``.csv`` output the journal is the output file itself (always
+readable: the header, then whole rows in completion order), for a ``.parquet`` output the
+sidecar ``<name>.parquet.partial.csv`` (a Parquet file is unreadable until its footer is
+written, so it is written whole at the end). When the sweep finishes, the sorted rows
+replace the file atomically (temporary file, then :func:`os.replace`) and the sidecar is
+removed. ``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a
+finished file), drops a last line cut short by the kill, checks every row against this
+sweep (a (run, strategy) of it, once, with its run's perturbation; otherwise it refuses)
+and runs only the missing pairs: the final file equals an uninterrupted sweep's. A row
+delivered twice (a retried Dask task) is kept once. The rows do not record the engine:
+resume with the same ``--engine``.
 """
 
 from __future__ import annotations
 
 import csv
 import functools
+import io
 import math
 import os
 import re
@@ -63,7 +76,7 @@ from .errors import ModelError
 
 __all__ = [
     "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "LocalExecutor",
-    "DaskExecutor", "sweep", "read_results", "write_results", "parse_strategies",
+    "DaskExecutor", "sweep", "read_results", "write_results", "parse_strategies", "journal_path",
 ]
 
 INVALID_START = "invalid_start"
@@ -223,12 +236,15 @@ class DaskExecutor:
     object ``Client`` accepts), or an existing ``Client`` (used as is, not closed). An
     address that is malformed or where no scheduler answers within ``timeout`` seconds
     raises :class:`ModelError`. Tasks are submitted with ``pure=False`` (each is run, never
-    deduplicated) and gathered as they complete.
+    deduplicated) and ``retries`` (a task that fails, e.g. on a worker that died, runs again
+    up to that many times; the scheduler also moves the tasks of a dead worker to the
+    others) and gathered as they complete.
     """
 
-    def __init__(self, address, timeout: float = 10.0):
+    def __init__(self, address, timeout: float = 10.0, retries: int = 3):
         from distributed import Client
 
+        self.retries = retries
         self._own = True
         if isinstance(address, Client):
             self.client, self._own = address, False
@@ -250,7 +266,7 @@ class DaskExecutor:
     def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
         from distributed import as_completed
 
-        futures = [self.client.submit(fn, t, pure=False) for t in tasks]
+        futures = [self.client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
         try:
             for f in as_completed(futures):
                 yield f.result()
@@ -321,10 +337,17 @@ def _check_out(out_path) -> Path:
 
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
-          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled") -> list[dict]:
+          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False) -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
-    (``.csv`` or ``.parquet``) atomically and return them, sorted by (run, strategy order).
+    (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
+
+    Each finished row is appended to the journal at once and flushed (the ``.csv`` itself, or
+    the sidecar ``<out>.partial.csv`` of a ``.parquet``; see :func:`journal_path`), so a
+    killed sweep loses no finished run; at the end the sorted file replaces it atomically.
+    ``resume=True`` continues a killed sweep: the rows already in the journal (or in a
+    finished file) are checked against this sweep's draws and kept, only the missing
+    (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
 
     ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
     ``False`` force it on / off.
@@ -337,23 +360,106 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     except ValueError:
         raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
     out = _check_out(out_path)
+    if sc.q0.shape[0] != N_JOINTS:
+        raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
     tasks = [(key, i, q0s[i].tolist(), s, engine) for i in range(len(q0s)) for s in strategies]
+    done = _resume_rows(out, sc, q0s, strategies) if resume else []
+    have = {(r["run"], r["strategy"]) for r in done}
+    todo = [t for t in tasks if (t[1], t[3]) not in have]
     if executor is None:
         executor = LocalExecutor()
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
     from tqdm import tqdm
 
-    rows = []
-    with tqdm(total=len(tasks), desc=f"sweep {sc.name}", unit="run", disable=not progress, file=sys.stderr) as bar:
-        for row in executor.imap_unordered(_run_task, tasks):
+    rows = list(done)
+    with _Journal(journal_path(out), append=resume) as journal, \
+            tqdm(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", disable=not progress,
+                 file=sys.stderr) as bar:
+        for row in executor.imap_unordered(_run_task, todo):
+            k = (row["run"], row["strategy"])
+            if k in have:  # delivered twice (a retried task): keep the first
+                continue
+            journal.append(row)
+            have.add(k)
             rows.append(row)
             bar.update(1)
     order = {s: k for k, s in enumerate(strategies)}
     rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
     write_results(rows, out)
+    if journal_path(out) != out:
+        journal_path(out).unlink(missing_ok=True)
+    return rows
+
+
+def journal_path(out_path) -> Path:
+    """Where a sweep appends its rows as they finish: the ``.csv`` output itself, or the
+    sidecar ``<name>.parquet.partial.csv`` for a Parquet output (a Parquet file is only
+    readable once its footer is written, so it is written whole at the end)."""
+    out = Path(out_path)
+    return out if out.suffix.lower() == ".csv" else out.with_name(out.name + ".partial.csv")
+
+
+class _Journal:
+    """The incremental CSV: header once, then one complete line per row, flushed."""
+
+    def __init__(self, path: Path, append: bool):
+        self.path, self.append_mode = path, append
+
+    def __enter__(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fresh = not (self.append_mode and self.path.exists() and self.path.stat().st_size > 0)
+        self.fh = open(self.path, "w" if fresh else "a", newline="")
+        if fresh:
+            self._write(COLUMNS)
+        return self
+
+    def _write(self, cells):
+        buf = io.StringIO()
+        csv.writer(buf).writerow(cells)
+        self.fh.write(buf.getvalue())  # one write per line: a kill leaves whole lines
+        self.fh.flush()
+
+    def append(self, row: dict):
+        self._write([_csv_cell(c, row[c]) for c in COLUMNS])
+
+    def __exit__(self, *exc):
+        self.fh.close()
+
+
+def _resume_rows(out: Path, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
+    """The rows a killed (or finished) sweep already wrote, checked against this sweep.
+
+    Reads the journal (:func:`journal_path`), else a finished output file; a last line cut
+    short by the kill is dropped (and cut from the file). Every row must be a (run, strategy)
+    of this sweep, once, with this sweep's perturbation of its run; otherwise the file
+    belongs to another sweep and resuming is refused."""
+    journal = journal_path(out)
+    source = journal if journal.exists() else out
+    if not source.exists():
+        return []
+    if source.suffix.lower() == ".csv":
+        data = source.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with open(source, "r+b") as fh:  # a row cut short by the kill
+                fh.truncate(data.rfind(b"\n") + 1)
+        if source.stat().st_size == 0:
+            return []
+    rows = read_results(source)
+    allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
+    seen = set()
+    dq_cols = np.degrees(q0s - sc.q0[None, :])
+    for r in rows:
+        k = (r["run"], r["strategy"])
+        if r["strategy"] not in strategies or not 0 <= r["run"] < len(q0s) or k in seen:
+            raise ModelError("resume", f"{source} (run {r['run']}, {r['strategy']})", allowed)
+        if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
+            raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
+        seen.add(k)
+    if source != journal:  # a finished Parquet: its rows start the journal the rest appends to
+        write_results(rows, journal)
     return rows
 
 

@@ -1,0 +1,203 @@
+"""Sweeps that lose nothing (issue 5): rows appended as they finish, ``--resume`` after a
+SIGKILL, a Dask worker killed mid-sweep. The reference is always an uninterrupted sweep."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import ebvs_hybrid.sweep as sweep_mod
+from ebvs_hybrid import cli
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
+
+SCENARIO = "paper-5.1"
+STRATEGIES = ["hold", "ibvs"]
+
+
+def same(a, b):
+    """Rows equal, NaN equal to NaN, types too."""
+    if len(a) != len(b):
+        return False
+    for ra, rb in zip(a, b):
+        if list(ra) != list(rb):
+            return False
+        for k in ra:
+            x, y = ra[k], rb[k]
+            if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+                continue
+            if type(x) is not type(y) or x != y:
+                return False
+    return True
+
+
+def keys(rows):
+    return [(r["run"], r["strategy"]) for r in rows]
+
+
+class Watch:
+    """An in-process executor that calls ``after(k)`` when the sweep asks for the row after
+    the k-th one, i.e. once the sweep has appended rows 1..k to its journal."""
+
+    def __init__(self, after):
+        self.inner, self.after = LocalExecutor(1), after
+
+    def imap_unordered(self, fn, tasks):
+        for k, row in enumerate(self.inner.imap_unordered(fn, tasks), start=1):
+            yield row
+            self.after(k)
+
+    def close(self):
+        pass
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted sweep: 6 runs x 2 strategies, sampled engine."""
+    out = tmp_path_factory.mktemp("ref") / "ref.csv"
+    return sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_each_row_is_in_the_file_as_soon_as_it_is_finished(tmp_path, reference, suffix):
+    out = tmp_path / f"inc{suffix}"
+    seen = []
+
+    def after(k):
+        rows = read_results(journal_path(out))  # readable at every moment
+        seen.append(len(rows))
+        assert len(rows) == k
+        if suffix == ".parquet":
+            assert not out.exists()  # written whole at the end
+
+    rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, Watch(after), progress=False)
+    assert seen == list(range(1, 13))
+    assert same(rows, reference) and same(read_results(out), reference)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # the sidecar is gone
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference, suffix, monkeypatch):
+    out = tmp_path / f"int{suffix}"
+
+    def stop(k):
+        if k == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep(SCENARIO, 6, 5, STRATEGIES, out, Watch(stop), progress=False)
+    partial = read_results(journal_path(out))
+    assert len(partial) == 5
+    # A kill in the middle of a line leaves half a row: resume drops it.
+    with open(journal_path(out), "a") as fh:
+        fh.write("5,hold,tr")
+    ran = []
+    real = sweep_mod._run_task
+    monkeypatch.setattr(sweep_mod, "_run_task", lambda task: ran.append(task[1:4:2]) or real(task))
+    rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False, resume=True)
+    assert same(rows, reference) and same(read_results(out), reference)
+    assert len(ran) == 12 - 5 and not set(ran) & set(keys(partial))  # only the missing pairs ran
+    # Resuming a finished sweep runs nothing and changes nothing.
+    ran.clear()
+    rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False, resume=True)
+    assert ran == [] and same(rows, reference) and same(read_results(out), reference)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+
+
+def test_resume_refuses_the_rows_of_another_sweep(tmp_path):
+    out = tmp_path / "other.csv"
+    sweep(SCENARIO, 3, 1, STRATEGIES, out, LocalExecutor(1), progress=False)
+    before = out.read_bytes()
+    for args in [dict(seed=2), dict(strategies=["predict"]), dict(n=2)]:
+        kw = dict(n=3, seed=1, strategies=STRATEGIES) | args
+        with pytest.raises(ModelError, match="resume"):
+            sweep(SCENARIO, kw["n"], kw["seed"], kw["strategies"], out, LocalExecutor(1), progress=False, resume=True)
+    assert out.read_bytes() == before  # refused before anything was written
+
+
+def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
+    """The real thing: `ebvs sweep` in a subprocess, SIGKILL after some rows, `--resume`."""
+    out = tmp_path / "k.csv"
+    argv = ["sweep", SCENARIO, "--n", "6", "--seed", "5", "--strategies", ",".join(STRATEGIES), "--workers", "1",
+            "--engine", "continuous", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "ebvs_hybrid.cli", *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.exists() and out.read_bytes().count(b"\n") >= 1 + 3:  # header + 3 rows
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    partial = read_results(out)  # whatever the kill left is readable
+    assert 3 <= len(partial) < 12 and len(set(keys(partial))) == len(partial)
+    assert cli.main(argv + ["--resume"]) == 0
+    resumed = read_results(out)
+    fresh = tmp_path / "fresh.csv"
+    assert cli.main([a if a != str(out) else str(fresh) for a in argv]) == 0
+    capsys.readouterr()
+    assert same(resumed, read_results(fresh))
+    assert keys(resumed) == [(i, s) for i in range(6) for s in STRATEGIES]  # sorted, none lost or doubled
+
+
+def test_cli_resume_flag_bad_file_is_one_line(tmp_path, capsys):
+    out = tmp_path / "bad.csv"
+    out.write_text("not,a,sweep\n1,2,3\n")
+    rc = cli.main(["sweep", SCENARIO, "--n", "2", "--out", str(out), "--workers", "1", "--resume"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("ebvs: error: ") and len(err.splitlines()) == 1
+
+
+class KillOneWorker:
+    """Wraps a DaskExecutor: after the first row arrives, SIGKILLs a worker process that is
+    running a task (the nanny starts a new one; the scheduler reschedules the lost task)."""
+
+    def __init__(self, inner):
+        self.inner, self.killed = inner, None
+
+    def imap_unordered(self, fn, tasks):
+        for row in self.inner.imap_unordered(fn, tasks):
+            yield row
+            if self.killed is None:
+                client = self.inner.client
+                pids = client.run(os.getpid)
+                busy = [w for w, ks in client.processing().items() if ks and w in pids]
+                victim = busy[0] if busy else sorted(pids)[0]
+                os.kill(pids[victim], signal.SIGKILL)
+                self.killed = (victim, pids[victim], bool(busy))
+
+    def close(self):
+        self.inner.close()
+
+
+def test_dask_worker_killed_mid_sweep_loses_nothing(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from ebvs_hybrid.sweep import DaskExecutor
+
+    n, seed = 4, 5
+    local = sweep(SCENARIO, n, seed, STRATEGIES, tmp_path / "local.csv", LocalExecutor(1), progress=False,
+                  engine="continuous")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None)
+    try:
+        ex = KillOneWorker(DaskExecutor(cluster.scheduler_address, retries=3))
+        try:
+            rows = sweep(SCENARIO, n, seed, STRATEGIES, tmp_path / "dask.parquet", ex, progress=False,
+                         engine="continuous")
+        finally:
+            ex.close()
+    finally:
+        cluster.close()
+    assert ex.killed is not None and ex.killed[2], "no worker was busy when one was killed"
+    assert same(rows, local) and same(read_results(tmp_path / "dask.parquet"), local)
+    assert list(rows[0]) == COLUMNS
