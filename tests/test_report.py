@@ -1,5 +1,7 @@
 """ebvs_hybrid.report.reproduce and the `ebvs reproduce` command (sampled engine: fast)."""
 
+import csv
+import functools
 import re
 
 import matplotlib
@@ -10,17 +12,23 @@ import pytest  # noqa: E402
 
 import ebvs_hybrid  # noqa: E402
 from ebvs_hybrid import cli  # noqa: E402
-from ebvs_hybrid.report import reproduce  # noqa: E402
+from ebvs_hybrid import report as report_module  # noqa: E402
+from ebvs_hybrid.errors import ModelError  # noqa: E402
+from ebvs_hybrid.report import ROBUSTNESS_COLUMNS, reproduce, robustness_rows  # noqa: E402
+from ebvs_hybrid.sweep import read_results  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")
 STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
+# A tiny report: the sections beyond the paper with the fewest runs that still show them.
+TINY = dict(sweep_runs=2, sweep_scenarios=("paper-5.2",), robustness_runs=1, noise_levels=(0.0, 2.0),
+            focal_errors=(0.0, 0.1))
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    path = reproduce(out, engine="sampled")
+    path = reproduce(out, engine="sampled", **TINY)
     return out, path, path.read_text(encoding="utf-8")
 
 
@@ -70,14 +78,17 @@ def test_pngs_exist_and_are_valid(report):
     out, _, _ = report
     expected = [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")] + [
         f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")
-    ]
+    ] + ["moving-target_motion.png", "moving-target_predict_image.png"]
     for f in expected:
         data = (out / f).read_bytes()
         assert data[:8] == PNG_SIGNATURE, f
     assert sorted(p.name for p in out.glob("*.png")) == sorted(expected)
 
 
-def test_cli_reproduce(tmp_path, capsys):
+def test_cli_reproduce(tmp_path, capsys, monkeypatch):
+    # The command's plumbing only: the sections beyond the paper are tested on the fixture.
+    tiny = functools.partial(reproduce, sweep_runs=0, robustness_runs=0, moving_target=None)
+    monkeypatch.setattr(report_module, "reproduce", tiny)
     out = tmp_path / "rep"
     assert cli.main(["reproduce", "--out", str(out), "--engine", "sampled"]) == 0
     printed = capsys.readouterr().out.strip()
@@ -90,3 +101,97 @@ def test_cli_reproduce_rejects_a_file_as_out(tmp_path, capsys):
     f.write_text("x")
     assert cli.main(["reproduce", "--out", str(f), "--engine", "sampled"]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ beyond the paper
+def _rows(table_html):
+    """{row class: [cell texts]} of one results table."""
+    rows = {}
+    for klass, body in re.findall(r'<tr class="([^"]+)">(.*?)</tr>', table_html, re.S):
+        rows[klass] = [re.sub(r"<[^>]+>", " ", c).strip() for c in re.findall(r"<td>(.*?)</td>", body, re.S)]
+    return rows
+
+
+def _tables(sec, cls):
+    return re.findall(rf'<table class="results {cls}">(.*?)</table>', sec, re.S)
+
+
+def test_comparison_section_lists_every_strategy_with_its_data_load(report):
+    _, _, html = report
+    sec = _section(html, "comparison")
+    tables = _tables(sec, "comparison")
+    assert len(tables) == len(EXPERIMENTS)
+    for name in EXPERIMENTS:
+        assert f'id="comparison-{name}"' in sec
+    for table in tables:
+        for head in ("outcome", "events", "OFF intervals", "images processed", "time to converge", "final error",
+                     "min border margin", "prediction error", "frame camera [MB]", "event camera [MB]"):
+            assert head in table
+        rows = _rows(table)
+        assert set(rows) == {f"strategy-{s}" for s in STRATEGIES}
+        ibvs = rows["strategy-ibvs"]
+        frames = int(ibvs[4].split("/")[1])
+        assert float(ibvs[9]) == pytest.approx(frames * 640 * 480 / 1e6, abs=0.01)  # every frame, 1 byte/px
+        for cells in rows.values():
+            assert cells[1] == "converged"
+            assert 0 < float(cells[10]) < float(cells[9]) / 10  # the event camera sends far less
+        # Event-based strategies send fewer frame bytes than classical IBVS.
+        assert float(rows["strategy-predict"][9]) < float(ibvs[9])
+        assert ibvs[8] == "—" and rows["strategy-hold"][8] == "—" and float(rows["strategy-predict"][8]) > 0
+
+
+def test_sweep_section_and_file(report):
+    out, _, html = report
+    sec = _section(html, "sweep")
+    (table,) = _tables(sec, "sweep")
+    assert set(_rows(table)) == {f"strategy-{s}" for s in STRATEGIES}
+    assert "converged (valid starts)" in table and "invalid starts" in table
+    rows = read_results(out / "sweep_paper-5.2.csv")
+    assert len(rows) == TINY["sweep_runs"] * len(STRATEGIES)
+    assert not (out / "sweep_paper-5.1.csv").exists()
+
+
+def test_robustness_section_and_file(report):
+    out, _, html = report
+    sec = _section(html, "robustness")
+    (summary,) = _tables(sec, "robustness-summary")
+    (detail,) = _tables(sec, "robustness")
+    assert set(_rows(summary)) == {f"strategy-{s}" for s in STRATEGIES}
+    conditions = _rows(detail)
+    assert len(conditions) == len(TINY["noise_levels"]) * len(TINY["focal_errors"])
+    assert conditions["condition-2-0.1"][:2] == ["2", "+10 %"]
+    assert all(len(c) == 2 + len(STRATEGIES) and re.match(r"^\d+/\d+", c[2]) for c in conditions.values())
+    with open(out / "robustness_paper-5.2.csv", newline="") as fh:
+        lines = list(csv.DictReader(fh))
+    assert tuple(lines[0]) == ROBUSTNESS_COLUMNS
+    assert len(lines) == len(conditions) * len(STRATEGIES)
+    assert {(float(r["pixel_noise_px"]), float(r["focal_error"])) for r in lines} == {(0, 0), (0, 0.1), (2, 0), (2, 0.1)}
+
+
+def test_moving_target_section(report):
+    _, _, html = report
+    sec = _section(html, "moving-target")
+    (table,) = _tables(sec, "moving")
+    rows = _rows(table)
+    assert set(rows) == {f"strategy-{s}" for s in STRATEGIES}
+    # The documented outcomes (models/scenarios/moving-target.toml).
+    for s, outcome in {"ibvs": "converged", "hold": "converged", "predict": "local_minimum", "odometry": "local_minimum"}.items():
+        assert rows[f"strategy-{s}"][1] == outcome
+    assert float(rows["strategy-predict"][7]) > 40 and float(rows["strategy-odometry"][7]) > 40
+    assert "bounces 1 time(s)" in sec and 'id="moving-target_motion"' in sec
+
+
+def test_reproduce_rejects_bad_sizes(tmp_path):
+    with pytest.raises(ModelError, match="^sweep_runs: got -1"):
+        reproduce(tmp_path, engine="sampled", sweep_runs=-1)
+    with pytest.raises(ModelError, match="^robustness_runs: got 1.5"):
+        reproduce(tmp_path, engine="sampled", robustness_runs=1.5)
+
+
+def test_robustness_rows_apply_the_uncertainty():
+    rows = robustness_rows("paper-5.2", noise_levels=(0.0, 1.0), focal_errors=(0.1,), runs=1, strategies=["ibvs"])
+    assert [(r["pixel_noise_px"], r["focal_error"], r["run"], r["strategy"]) for r in rows] == [
+        (0.0, 0.1, 0, "ibvs"), (1.0, 0.1, 0, "ibvs")]
+    assert all(tuple(r) == ROBUSTNESS_COLUMNS for r in rows)
+    # The noise changes the run (a different path, so a different end).
+    assert rows[0]["final_error_px"] != rows[1]["final_error_px"]
