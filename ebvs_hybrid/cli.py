@@ -219,9 +219,11 @@ def cmd_simulate(a):
         write_atomic(out / "trajectory.csv", trajectory_csv(r))
         write_atomic(out / "crossings.csv", crossings_csv(r))
     if a.json:
-        print(dumps(m))
+        print(dumps({**m, "diagnostics": r.diagnostics} if a.diagnostics else m))
     else:
         print(format_table([m]))
+        if a.diagnostics:
+            print(dumps(r.diagnostics))
     return 0
 
 
@@ -366,6 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
     add_uncertainty_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    s.add_argument("--diagnostics", action="store_true",
+                   help="with --json, add a 'diagnostics' object (prediction error, predict-fov margins)")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
     s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")

@@ -105,3 +105,9 @@ def test_zeno_edge_chatters_without_dwell_and_completes_with_defaults(capsys):
 def test_bad_hybrid_flags(capsys, flag, value):
     code, out, err = run(capsys, "simulate", "zeno-edge", flag, value)
     assert code == 2 and err.startswith(f"ebvs: error: {flag}") and len(err.strip().splitlines()) == 1
+
+
+def test_diagnostics_flag_adds_the_prediction_error(capsys):
+    code, out, _ = run(capsys, "simulate", "paper-5.2", "--strategy", "odometry", "--engine", "sampled", "--json", "--diagnostics")
+    m = json.loads(out)
+    assert code == 0 and tuple(m)[:-1] == METRIC_KEYS and m["diagnostics"]["prediction_error_px"] < 1e-6
