@@ -134,10 +134,12 @@ class Scenario:
         if isinstance(zj, (bool, np.bool_)) or not isinstance(zj, (int, np.integer)) or not 2 <= zj <= 100_000:
             raise ModelError("hybrid.zeno_jumps", zj, "an integer in 2..100000")
         set_("zeno_jumps", int(zj))
-        if isinstance(self.smooth_mu, bool) or not (np.isfinite(self.smooth_mu) and 0 <= self.smooth_mu <= 1e4):
-            raise ModelError("switching.smooth_mu_per_s", self.smooth_mu, "a rate in [0, 10000] 1/s (0: off)")
+        set_("smooth_mu", _real("switching.smooth_mu_per_s", self.smooth_mu, lambda x: 0 <= x <= 1e4, "a rate in [0, 10000] 1/s (0: off)"))
         if self.adaptive_gain is not None:
-            lam0, lam_inf, slope = self.adaptive_gain
+            ag = self.adaptive_gain
+            if not isinstance(ag, (tuple, list)) or len(ag) != 3:
+                raise ModelError("switching.adaptive_gain", ag, "three numbers (lambda_0, lambda_inf, slope_0), or None")
+            lam0, lam_inf, slope = (_real("switching.adaptive_gain", x, lambda x: x > 0, "three finite numbers > 0") for x in ag)
             if not (0 < lam_inf < lam0 <= 1):
                 raise ModelError("switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)")
             AdaptiveGain(lam0 / self.frame_period, lam_inf / self.frame_period, slope / self.frame_period)

@@ -45,17 +45,28 @@ class Uncertainty:
 
     def __post_init__(self):
         checks = [
-            ("uncertainty.pixel_noise_px", self.pixel_noise_px, 0 <= self.pixel_noise_px <= 50, "a standard deviation in [0, 50] px"),
-            ("uncertainty.focal_error", self.focal_error, -0.5 < self.focal_error < 0.5, "a relative error in (-0.5, 0.5)"),
-            ("uncertainty.depth_error", self.depth_error, -0.9 < self.depth_error < 9, "a relative error in (-0.9, 9)"),
+            ("uncertainty.pixel_noise_px", self.pixel_noise_px, lambda x: 0 <= x <= 50, "a standard deviation in [0, 50] px"),
+            ("uncertainty.focal_error", self.focal_error, lambda x: -0.5 < x < 0.5, "a relative error in (-0.5, 0.5)"),
+            ("uncertainty.depth_error", self.depth_error, lambda x: -0.9 < x < 9, "a relative error in (-0.9, 9)"),
         ]
         for name, val, ok, allowed in checks:
-            if isinstance(val, bool) or not (np.isfinite(val) and ok):
+            # a real number first (a string, None or an int beyond the float range is no value)
+            real = isinstance(val, (int, float, np.integer, np.floating)) and not isinstance(val, (bool, np.bool_))
+            try:
+                x = float(val) if real else float("nan")
+            except OverflowError:
+                x = float("nan")
+            if not (np.isfinite(x) and ok(x)):
                 raise ModelError(name, val, allowed)
         if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, (int, np.integer)) or self.noise_seed < 0:
             raise ModelError("uncertainty.noise_seed", self.noise_seed, "an integer >= 0")
         for name, val, lim in (("emc_translation_error_m", self.emc_translation_error_m, 0.5), ("emc_rpy_error_deg", self.emc_rpy_error_deg, 45.0)):
-            arr = np.asarray(val, dtype=float) if np.size(val) == 3 else None
+            try:
+                arr = np.asarray(val, dtype=float) if np.size(val) == 3 else None
+            except (TypeError, ValueError, OverflowError):
+                arr = None
+            if arr is not None and arr.shape != (3,):
+                arr = None
             if arr is None or not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > lim):
                 raise ModelError(f"uncertainty.{name}", val, f"3 numbers of magnitude at most {lim:g}")
             object.__setattr__(self, name, tuple(float(x) for x in arr))

@@ -36,6 +36,13 @@ import ebvs_hybrid
 from ebvs_hybrid import EbvsError, Outcome, Scenario, cli, load_scenario
 
 BASE = load_scenario("paper-5.1").to_dict()
+# Every optional table present: the moving-target export with noise, calibration errors,
+# smoothing and an adaptive gain.
+EXTENDED = load_scenario("moving-target").to_dict() | {
+    "uncertainty": {"pixel_noise_px": 0.5, "noise_seed": 3, "focal_error": 0.02, "depth_error": 0.1,
+                    "emc_translation_error_m": [0.001, 0.0, 0.0], "emc_rpy_error_deg": [0.5, 0.0, 0.0]},
+    "switching": {"smooth_mu_per_s": 5.0, "adaptive_gain": {"lambda_0": 0.3, "lambda_inf": 0.1, "slope_0": 0.05}},
+}
 OUTCOMES = {o.value for o in Outcome}
 # EBVS_FUZZ_SCALE=10 multiplies the number of examples (a longer local fuzzing session).
 _SCALE = max(1, int(os.environ.get("EBVS_FUZZ_SCALE", "1")))
@@ -81,8 +88,8 @@ def _get(d, path):
 
 @st.composite
 def mutated_tables(draw):
-    """The paper-5.1 table with one to four mutations."""
-    d = copy.deepcopy(BASE)
+    """The paper-5.1 table (or the extended one) with one to four mutations."""
+    d = copy.deepcopy(draw(st.sampled_from([BASE, EXTENDED])))
     for _ in range(draw(st.integers(1, 4))):
         paths = _paths(d)
         if not paths:
@@ -387,3 +394,30 @@ def test_console_script_with_bytes_that_are_not_utf8(tmp_path):
     assert p.returncode == 2
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(b"ebvs: error: ") and b"Traceback" not in p.stderr
+
+
+# ------------------------------------------------------------------ the library's replace()
+_SC = load_scenario("paper-5.1")
+FIELDS = [f.name for f in __import__("dataclasses").fields(Scenario) if f.init]
+replace_values = st.one_of(
+    garbage,
+    st.none(),
+    st.sampled_from([(), (0.3, 0.1), (0.3, 0.1, 0.05), (0.1, 0.3, 0.05), ("a", "b", "c"), {"push_time_s": "x"}]),
+    st.lists(st.floats(allow_nan=True), min_size=0, max_size=16).map(lambda v: __import__("numpy").array(v)),
+)
+
+
+@LOADER
+@given(st.dictionaries(st.sampled_from(FIELDS), replace_values, min_size=1, max_size=3))
+def test_replace_returns_a_scenario_or_raises_ebvs_error(changes):
+    """``Scenario.replace`` validates again: any value in any field is a Scenario or an EbvsError."""
+    _load_or_error(lambda: _SC.replace(**changes))
+
+
+@LOADER
+@given(st.dictionaries(st.sampled_from(["pixel_noise_px", "noise_seed", "focal_error", "depth_error",
+                                        "emc_translation_error_m", "emc_rpy_error_deg"]), replace_values, min_size=1, max_size=3))
+def test_uncertainty_returns_or_raises_ebvs_error(changes):
+    from ebvs_hybrid.uncertainty import Uncertainty
+
+    _load_or_error(lambda: _SC.replace(uncertainty=Uncertainty(**changes)))
