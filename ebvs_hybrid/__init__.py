@@ -8,12 +8,13 @@ True
 
 from .automaton import Mode, Outcome, Strategy
 from .engines import Engine
+from .engines.batch import simulate_batch
 from .errors import EbvsError, ModelError, VVSError
 from .scenario import Scenario, load_scenario, scenario_names
 
 __all__ = [
     "simulate", "load_scenario", "scenario_names", "Scenario", "Mode", "Strategy", "Outcome",
-    "Engine", "EbvsError", "ModelError", "VVSError",
+    "Engine", "EbvsError", "ModelError", "VVSError", "simulate_batch",
 ]
 __version__ = "0.1.0"
 

@@ -75,7 +75,7 @@ from .engines import Engine
 from .errors import ModelError
 
 __all__ = [
-    "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "LocalExecutor",
+    "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "run_batch_rows", "LocalExecutor",
     "DaskExecutor", "sweep", "read_results", "write_results", "parse_strategies", "journal_path",
 ]
 
@@ -177,6 +177,68 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> d
 
 def _run_task(task: tuple) -> dict:
     return run_one(*task)
+
+
+# A sampled-engine sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks
+# of at most BATCH_CHUNK runs (run_batch_rows: the same rows, bit for bit, as run_one); each
+# batch's rows reach the journal when the batch ends. Smaller sweeps run pair by pair.
+BATCH_MIN = 64
+BATCH_CHUNK = 2048
+
+
+def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
+    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians) on the
+    sampled engine, computed together by :func:`ebvs_hybrid.simulate_batch` (the same
+    numbers, bit for bit, as the single runs)."""
+    from .engines.batch import simulate_batch
+
+    sc = _cached_scenario(str(scenario))
+    q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
+    b = simulate_batch(sc, q0=q0s, strategy=strategy)
+    m = b.metrics
+    strategy = str(Strategy(strategy).value)
+    rows = []
+    for i, run in enumerate(runs):
+        dq = np.degrees(q0s[i] - sc.q0)
+        row = {"run": int(run), "strategy": strategy}
+        if not b.valid[i]:
+            row.update(
+                converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
+                t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
+            )
+        else:
+            converged = bool(m["converged"][i])
+            row.update(
+                converged=converged, outcome=str(m["outcome"][i]),
+                n_events=int(m["n_events"][i]), off_intervals=int(m["off_intervals"][i]),
+                images_processed=int(m["images_processed"][i]),
+                t_converge=float(m["t_final"][i]) if converged else math.nan,
+                final_error_px=float(m["final_error_px"][i]), min_border_margin_px=float(m["min_border_margin_px"][i]),
+                min_inter_event_time=float(m["min_inter_event_time"][i]),
+            )
+        for name, v in zip(DQ_COLUMNS, dq):
+            row[name] = float(v)
+        row["dq_norm_deg"] = float(np.linalg.norm(dq))
+        rows.append({k: row[k] for k in COLUMNS})
+    return rows
+
+
+def _run_batch_task(task: tuple) -> list[dict]:
+    return run_batch_rows(*task)
+
+
+def _batch_tasks(todo: list) -> list[tuple]:
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine)`` into batch tasks
+    ``(key, runs, q0s, strategy)`` of at most :data:`BATCH_CHUNK` runs per strategy."""
+    by_strategy: dict = {}
+    for key, run, q0, strategy, _ in todo:
+        by_strategy.setdefault((key, strategy), []).append((run, q0))
+    out = []
+    for (key, strategy), items in by_strategy.items():
+        for a in range(0, len(items), BATCH_CHUNK):
+            chunk = items[a:a + BATCH_CHUNK]
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy))
+    return out
 
 
 # ------------------------------------------------------------------------ executors
@@ -378,14 +440,18 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     with _Journal(journal_path(out), append=resume) as journal, \
             tqdm(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", disable=not progress,
                  file=sys.stderr) as bar:
-        for row in executor.imap_unordered(_run_task, todo):
-            k = (row["run"], row["strategy"])
-            if k in have:  # delivered twice (a retried task): keep the first
-                continue
-            journal.append(row)
-            have.add(k)
-            rows.append(row)
-            bar.update(1)
+        # The sampled engine runs chunks of runs together (run_batch_rows: the same rows).
+        batched = engine == Engine.SAMPLED.value and len(todo) >= BATCH_MIN
+        work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
+        for result in executor.imap_unordered(fn, work):
+            for row in (result if batched else (result,)):
+                k = (row["run"], row["strategy"])
+                if k in have:  # delivered twice (a retried task): keep the first
+                    continue
+                journal.append(row)
+                have.add(k)
+                rows.append(row)
+                bar.update(1)
     order = {s: k for k, s in enumerate(strategies)}
     rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
     write_results(rows, out)

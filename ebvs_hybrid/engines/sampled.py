@@ -27,10 +27,26 @@ from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ..errors import VVSError
 from ..results import Recorder, SimulationResult
 
-__all__ = ["run_sampled"]
+__all__ = ["run_sampled", "run_sampled_reference"]
 
 
 def run_sampled(scenario, strategy, q0=None) -> SimulationResult:
+    """Run the frame loop: the fast loop of :mod:`ebvs_hybrid.engines.fast_sampled` (one
+    compiled kernel call a frame) where it covers the scenario and strategy, else
+    :func:`run_sampled_reference`. Both give the same model; the tests hold them together."""
+    from .kernels import supports
+
+    if supports(scenario, strategy):
+        from .fast_sampled import run_sampled_fast
+
+        res = run_sampled_fast(scenario, strategy, q0)
+        if res is not None:
+            return res
+    return run_sampled_reference(scenario, strategy, q0)
+
+
+def run_sampled_reference(scenario, strategy, q0=None) -> SimulationResult:
+    """The reference frame loop, written straight from the automaton (the semantics)."""
     aut = Automaton(scenario, strategy)
     plant = aut.plant
     T = scenario.frame_period
