@@ -106,6 +106,8 @@ def crossings_csv(r) -> str:
 def _out_dir(value: str | None) -> Path | None:
     if value is None:
         return None
+    if not value.strip():
+        raise ModelError("--out", value, "a directory path (not empty)")
     p = Path(value)
     if p.exists() and not p.is_dir():
         raise ModelError("--out", value, "a directory (it exists and is a file)")
@@ -268,13 +270,14 @@ def cmd_reproduce(a):
     return 0
 
 
-def _int_arg(field, text, lo):
+def _int_arg(field, text, lo, hi=None):
+    allowed = f"an integer >= {lo}" if hi is None else f"an integer in {lo}..{hi}"
     try:
         v = int(str(text), 10)
     except ValueError:
-        raise ModelError(field, text, f"an integer >= {lo}") from None
-    if v < lo:
-        raise ModelError(field, text, f"an integer >= {lo}")
+        raise ModelError(field, text, allowed) from None
+    if v < lo or (hi is not None and v > hi):
+        raise ModelError(field, text, allowed)
     return v
 
 
@@ -306,7 +309,8 @@ def cmd_sweep(a):
         except ModelError as exc:
             raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
     else:
-        executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1))
+        # at most 256 local processes: --workers 100000 must not fork a process per run
+        executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1, 256))
     t0 = time.perf_counter()
     try:
         rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume)
@@ -412,8 +416,18 @@ def _error(message) -> int:
     return 2
 
 
+def _check_argv(argv):
+    """Arguments given in-process must be strings without NUL (a real command line cannot
+    hold one; a path with one would make the file system calls raise)."""
+    for arg in argv:
+        if not isinstance(arg, str) or "\x00" in arg:
+            raise ModelError("argument", arg, "a string without NUL characters")
+
+
 def main(argv=None) -> int:
     try:
+        if argv is not None:
+            _check_argv(argv)
         a = build_parser().parse_args(argv)
         return a.func(a)
     except EbvsError as exc:

@@ -247,7 +247,7 @@ COMMANDS = {
     "scenarios": ([], {"--json": None}),
     "scenario": ([(["export"], ["import"]), (["paper-5.1", "paper-5.2"], ["paper-9", ""])], {}),
     "simulate": ([SCENARIOS], {"--strategy": STRATEGY, "--engine": ENGINE, "--min-dwell": NUMBERS,
-                               "--hysteresis": NUMBERS, "--json": None, "--out": (["out", "a/b/c"], ["{d}/rows.csv", ""])}),
+                               "--hysteresis": NUMBERS, "--json": None, "--out": (["out", "a/b/c"], ["{d}/rows.csv", "", "a\x00b"])}),
     "linear": ([SCENARIOS], {"--engine": ENGINE, "--strategy": STRATEGY, "--json": None}),
     "sweep": ([SCENARIOS], {"--n": (["1", "2", "10000000"], ["0", "-3", "2.5", "x"]), "--seed": (["0", "7"], ["-1", "x"]),
                             "--strategies": (["hold", "ibvs,predict"], ["hold,hold", "", "teleport"]),
@@ -260,7 +260,8 @@ COMMANDS = {
     "frobnicate": ([], {}),
 }
 REQUIRED = {"sweep": ["--n", "--out"], "report": ["--out"]}
-JUNK = st.one_of(st.sampled_from(["--help", "-h", "--", "-", "--json", "--bogus", "\n", "é", "x" * 300]), st.text(max_size=8))
+JUNK = st.one_of(st.sampled_from(["--help", "-h", "--", "-", "--json", "--bogus", "\n", "é", "x" * 300, "a\x00b"]),
+                 st.text(max_size=8))
 
 
 def _chance(draw, k: int) -> bool:
@@ -374,6 +375,9 @@ def test_cli_of_arbitrary_text(cli_files, argv):
     ["simulate", "paper-5.1", "--strategy", "a\rb"],
     ["simulate", "\udcff.toml"],  # an argv byte that is not UTF-8 (surrogateescape)
     ["simulate", "paper-5.1", "--out", "/proc/version/x"],  # cannot be written
+    ["sweep", "paper-5.1", "--n", "1", "--out", "a\x00b.csv"],  # a NUL (only possible in-process)
+    ["simulate", "paper-5.1", "--out", ""],  # an empty directory name
+    ["sweep", "paper-5.1", "--n", "1", "--out", "x.csv", "--workers", "100000"],
     ["--help"],
     ["simulate", "-h"],
 ])
