@@ -24,5 +24,10 @@ demo: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
 
+# Speed figures, each also a ratio against the Machine Vision Toolbox's IBVS step measured in
+# the same process: benchmarks/results.json and a table (a few minutes; --smoke for seconds).
+bench: $(VENV)/.installed-test
+	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
+
 clean:
 	rm -rf $(VENV) build *.egg-info

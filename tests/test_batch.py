@@ -231,3 +231,20 @@ def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
     out2 = tmp_path / "r.csv"
     rows2 = sweep_mod.sweep("paper-5.2", 40, 1, "ibvs,hold", out2, sweep_mod.LocalExecutor(1), progress=False)
     assert out.read_bytes() == out2.read_bytes() and len(rows) == len(rows2) == 80
+
+
+def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch):
+    sc = load_scenario("paper-5.1")
+    spec = kernels.KernelSpec.from_scenario(sc)
+    fast = kernels.casadi_kernel(spec)
+    monkeypatch.setenv("EBVS_JIT", "0")
+    slow = kernels.CasadiKernel(spec)
+    assert slow.compiled is None
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = sc.q0 + rng.normal(0, 0.2, 7)
+        for k in (fast, slow):
+            k.q[:], k.zr[0] = q, 2.0
+            k.ev()
+        for a, b in zip((fast.uv, fast.v, fast.qn, fast.flags, fast.J), (slow.uv, slow.v, slow.qn, slow.flags, slow.J)):
+            assert np.array_equal(a, b, equal_nan=True)

@@ -1,0 +1,217 @@
+"""Benchmarks of the engines, each figure also a ratio against the Machine Vision Toolbox's
+IBVS step measured in the same process (``make bench``; ``--smoke`` for a tiny run).
+
+Timings on a shared machine are noisy: every figure is the best of a few repeats, and the
+MVTB reference is measured before and after the rest (the ratio uses their mean). Writes
+JSON (``--out``, default ``benchmarks/results.json``) and prints a table.
+
+    python benchmarks/run.py [--smoke] [--out FILE] [--n-batch 10000] [--n-sweep 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+PAPER = ("paper-5.1", "paper-5.2")
+STRATEGIES = ("ibvs", "hold", "predict")
+
+
+def best(fn, repeat):
+    ts = []
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts), out
+
+
+def mvtb_step(steps: int, repeat: int) -> float:
+    """Seconds per ``IBVS.step`` of the MVTB (its documented four-point example, no graphics)."""
+    from machinevisiontoolbox import IBVS, CentralCamera
+    from machinevisiontoolbox.base import mkgrid
+    from spatialmath import SE3
+
+    def once():
+        cam = CentralCamera.Default(name="")
+        P = mkgrid(2, side=0.5, pose=SE3.Tz(3))
+        pd = 200 * np.array([[-1, -1, 1, 1], [-1, 1, 1, -1]]) + np.c_[cam.pp]
+        ib = IBVS(cam, P=P, p_d=pd, pose_0=SE3.Trans(1, 1, -3) * SE3.Rz(0.6), graphics=False)
+        ib.init()
+        ib.step(0)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            ib.step(k)
+        return (time.perf_counter() - t0) / steps
+
+    return min(once() for _ in range(repeat))
+
+
+def single_runs(repeat: int) -> dict:
+    """Per frame of the sampled engine: the whole run (set-up included) over its frames, and
+    the steady loop (a run held to 300+ frames by a tiny tolerance)."""
+    import ebvs_hybrid
+    from ebvs_hybrid.engines.sampled import run_sampled, run_sampled_reference
+
+    out = {}
+    for name in PAPER:
+        sc = ebvs_hybrid.load_scenario(name)
+        for st in STRATEGIES:
+            run_sampled(sc, st)  # compile / warm the kernel cache
+            t, r = best(lambda: run_sampled(sc, st), repeat)
+            t_ref, _ = best(lambda: run_sampled_reference(sc, st), max(1, repeat // 2))
+            out[f"{name}/{st}"] = {"frames": int(r.frames), "s_per_frame": t / r.frames, "reference_s_per_frame": t_ref / r.frames}
+    sc = ebvs_hybrid.load_scenario("paper-5.1").replace(tolerance_px=1e-12)
+    for st in STRATEGIES:
+        t, r = best(lambda: run_sampled(sc, st), repeat)
+        out[f"steady/{st}"] = {"frames": int(r.frames), "s_per_frame": t / r.frames}
+    return out
+
+
+def batch_runs(n: int, repeat: int) -> dict:
+    import ebvs_hybrid
+
+    out = {}
+    for name in PAPER:
+        for st in STRATEGIES:
+            t, b = best(lambda: ebvs_hybrid.simulate_batch(name, n=n, seed=0, strategy=st), repeat)
+            frames = int(b.metrics["frames"][b.valid].sum())
+            out[f"{name}/{st}"] = {"n": n, "valid": int(b.valid.sum()), "run_frames": frames, "s": t, "s_per_run_frame": t / max(frames, 1)}
+    return out
+
+
+def continuous_runs(repeat: int) -> dict:
+    import ebvs_hybrid
+
+    out = {}
+    for name in PAPER:
+        for st in STRATEGIES:
+            t, r = best(lambda: ebvs_hybrid.simulate(name, strategy=st, engine="continuous"), repeat)
+            out[f"{name}/{st}"] = {"s": t, "outcome": r.outcome}
+    return out
+
+
+def sweep_run(n: int) -> dict:
+    """``ebvs sweep`` of n runs x 3 strategies (sampled engine, default workers) in a
+    subprocess: wall time and the peak RSS of the sweep's processes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "sweep.csv")
+        cmd = [sys.executable, "-m", "ebvs_hybrid.cli", "sweep", "paper-5.1", "--n", str(n), "--seed", "0",
+               "--strategies", ",".join(STRATEGIES), "--engine", "sampled", "--out", out]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        tree_peak = _poll_tree_rss(proc)
+        err = proc.stderr.read()
+        proc.wait()
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise RuntimeError(f"sweep failed: {err.strip()[-500:]}")
+        with open(out) as fh:
+            rows = sum(1 for _ in fh) - 1
+    # ru_maxrss (KiB on Linux): the largest single process (the CLI or one of its workers);
+    # the tree figure sums the RSS of the CLI and its workers, sampled every 50 ms.
+    return {"n": n, "strategies": len(STRATEGIES), "rows": rows, "s": wall,
+            "peak_rss_largest_process_mib": after.ru_maxrss / 1024, "peak_rss_tree_mib": tree_peak,
+            "cpu_s": (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)}
+
+
+def _poll_tree_rss(proc) -> float | None:
+    """Peak of the summed RSS (MiB) of ``proc`` and its descendants, or None without psutil."""
+    try:
+        import psutil
+    except ImportError:
+        return None
+    peak = 0
+    try:
+        root = psutil.Process(proc.pid)
+    except psutil.Error:
+        return None
+    while proc.poll() is None:
+        total = 0
+        try:
+            for p in [root, *root.children(recursive=True)]:
+                try:
+                    total += p.memory_info().rss
+                except psutil.Error:
+                    pass
+        except psutil.Error:
+            pass
+        peak = max(peak, total)
+        time.sleep(0.05)
+    return peak / 2**20
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--smoke", action="store_true", help="tiny sizes (CI): the script works, the figures mean nothing")
+    p.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.json"))
+    p.add_argument("--n-batch", type=int, default=10_000)
+    p.add_argument("--n-sweep", type=int, default=10_000)
+    a = p.parse_args(argv)
+    if a.smoke:
+        a.n_batch, a.n_sweep = 20, 8
+    rep = 1 if a.smoke else 3
+    steps = 30 if a.smoke else 400
+
+    mv0 = mvtb_step(steps, rep)
+    single = single_runs(rep)
+    batch = batch_runs(a.n_batch, 1)
+    cont = continuous_runs(1 if a.smoke else 2)
+    sw = sweep_run(a.n_sweep)
+    mv1 = mvtb_step(steps, rep)
+    mv = 0.5 * (mv0 + mv1)
+
+    for v in single.values():
+        v["speedup_vs_mvtb_step"] = mv / v["s_per_frame"]
+    for v in batch.values():
+        v["speedup_vs_mvtb_step"] = mv / v["s_per_run_frame"]
+    for v in cont.values():
+        v["in_mvtb_steps"] = v["s"] / mv
+    sw["in_mvtb_steps"] = sw["s"] / mv
+    res = {
+        "smoke": a.smoke,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
+        "mvtb_ibvs_step_s": {"before": mv0, "after": mv1, "mean": mv},
+        "single_run_per_frame": single,
+        "batch_per_run_frame": batch,
+        "continuous_wall": cont,
+        "sweep": sw,
+    }
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+    with open(a.out, "w") as fh:
+        json.dump(res, fh, indent=2)
+
+    us = 1e6
+    print(f"MVTB IBVS.step: {mv * us:.1f} us (before {mv0 * us:.1f}, after {mv1 * us:.1f})")
+    print(f"\n{'single run (sampled)':28s} {'frames':>6s} {'us/frame':>9s} {'x MVTB':>7s} {'ref us/frame':>12s}")
+    for k, v in single.items():
+        ref = f"{v['reference_s_per_frame'] * us:12.1f}" if "reference_s_per_frame" in v else ""
+        print(f"{k:28s} {v['frames']:6d} {v['s_per_frame'] * us:9.2f} {v['speedup_vs_mvtb_step']:7.1f} {ref}")
+    print(f"\n{'batch (N=%d)' % a.n_batch:28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
+    for k, v in batch.items():
+        print(f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}")
+    print(f"\n{'continuous engine':28s} {'s':>7s} {'MVTB steps':>10s}")
+    for k, v in cont.items():
+        print(f"{k:28s} {v['s']:7.3f} {v['in_mvtb_steps']:10.0f}")
+    tree = "n/a" if sw["peak_rss_tree_mib"] is None else f"{sw['peak_rss_tree_mib']:.0f} MiB"
+    print(f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "
+          f"{sw['s']:.1f} s wall, {sw['cpu_s']:.1f} s CPU; peak RSS: all processes {tree}, "
+          f"largest process {sw['peak_rss_largest_process_mib']:.0f} MiB")
+    print(f"\nwritten {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+"""`make bench` in smoke mode: the script runs end to end and writes its JSON (no timing
+assertions: the figures of a smoke run mean nothing)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_benchmark_smoke(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), "--smoke", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(out.read_text())
+    assert res["smoke"] is True and res["mvtb_ibvs_step_s"]["mean"] > 0
+    assert set(res["single_run_per_frame"]) >= {"paper-5.1/ibvs", "paper-5.2/predict", "steady/hold"}
+    assert all(v["speedup_vs_mvtb_step"] > 0 for v in res["batch_per_run_frame"].values())
+    assert res["sweep"]["rows"] == 8 * 3
+    assert "MVTB IBVS.step" in proc.stdout
