@@ -33,6 +33,17 @@ def simulate(scenario, strategy=None, engine="continuous", q0=None):
         engine = Engine(engine)
     except ValueError:
         raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
+    if q0 is not None:  # a start of the right shape; NaN is allowed (the run ends as non_finite_state)
+        import numpy as np
+
+        allowed = f"{sc.q0.shape[0]} joint angles in radians"
+        try:
+            arr = np.asarray(q0, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ModelError("q0", q0, allowed) from None
+        if arr.shape != sc.q0.shape:
+            raise ModelError("q0", q0, allowed)
+        q0 = arr
     if engine is Engine.SAMPLED:
         from .engines.sampled import run_sampled
 

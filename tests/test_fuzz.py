@@ -425,3 +425,9 @@ def test_uncertainty_returns_or_raises_ebvs_error(changes):
     from ebvs_hybrid.uncertainty import Uncertainty
 
     _load_or_error(lambda: _SC.replace(uncertainty=Uncertainty(**changes)))
+
+
+@pytest.mark.parametrize("q0", ["abc", [1, 2], [[0.0] * 7], [10**400] * 7, {"a": 1}])
+def test_simulate_rejects_a_malformed_start(q0):
+    with pytest.raises(EbvsError, match="^q0: "):
+        ebvs_hybrid.simulate("paper-5.1", strategy="hold", engine="sampled", q0=q0)
