@@ -244,7 +244,8 @@ def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch)
     for _ in range(20):
         q = sc.q0 + rng.normal(0, 0.2, 7)
         for k in (fast, slow):
-            k.q[:], k.zr[0] = q, 2.0
+            k.q[:], k.zr[0], k.mem[:], k.sel[:], k.vh[:], k.alpha[0] = q, 2.0, 0.0, 0.0, 0.0, 0.0
+            k.pp[:] = np.eye(3).ravel().tolist() + [1.0] + [0.0] * 9
             k.ev()
         for a, b in zip((fast.uv, fast.v, fast.qn, fast.flags, fast.J), (slow.uv, slow.v, slow.qn, slow.flags, slow.J)):
             assert np.array_equal(a, b, equal_nan=True)
