@@ -1,7 +1,8 @@
 """Every way a run can end, on both engines, from real scenarios (issue 5).
 
 Each numerical fault ends the run with its :class:`~ebvs_hybrid.Outcome` and the time it
-happened; nothing raises from inside an engine. The starts are built from the paper-5.1
+happened; nothing raises from inside an engine. The sampled engine is checked in both its
+implementations: the fast loop (a compiled kernel) and the reference loop. The starts are built from the paper-5.1
 scenario (``load_scenario("paper-5.1").replace(...)``):
 
 =====================  ======================================================================
@@ -39,6 +40,17 @@ from ebvs_hybrid.plant import Plant
 from ebvs_hybrid.sweep import draw_perturbations
 
 ENGINES = ["sampled", "continuous"]
+# The sampled engine has a fast loop (a compiled kernel, used where it covers the scenario)
+# and the reference loop written from the automaton: each outcome is checked on both.
+VARIANTS = ["sampled", "sampled-reference", "continuous"]
+
+
+def run(sc, strategy, variant, q0=None):
+    if variant == "sampled-reference":
+        from ebvs_hybrid.engines.sampled import run_sampled_reference
+
+        return run_sampled_reference(sc, strategy, q0=q0)
+    return ebvs_hybrid.simulate(sc, strategy=strategy, engine=variant, q0=q0)
 SC = load_scenario("paper-5.1")
 
 
@@ -93,14 +105,14 @@ def _margins(sc, q):
     return aut.fault_margins(q, Plant.from_scenario(sc).observe(q))
 
 
-@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("engine", VARIANTS)
 @pytest.mark.parametrize("outcome", [
     "converged", "timeout", "joint_limit", "singularity", "feature_left_image", "point_behind_camera",
     "camera_retreat", "local_minimum", "vvs_failure", "zeno",
 ])
 def test_each_outcome_on_both_engines(outcome, engine):
     sc, strategy = scenario(outcome)
-    r = ebvs_hybrid.simulate(sc, strategy=strategy, engine=engine)
+    r = run(sc, strategy, engine)
     assert r.outcome == outcome
     assert r.metrics["outcome"] == outcome and r.metrics["converged"] == (outcome == "converged")
     T = sc.frame_period
@@ -144,9 +156,9 @@ def test_the_fault_starts_are_what_they_claim():
     assert np.min(Plant.from_scenario(sc).observe(sc.q0).Z) > Z_MIN
 
 
-@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("engine", VARIANTS)
 def test_non_finite_start(engine):
-    r = ebvs_hybrid.simulate(SC, strategy="hold", engine=engine, q0=np.full(7, np.nan))
+    r = run(SC, "hold", engine, q0=np.full(7, np.nan))
     assert r.outcome == Outcome.NON_FINITE.value and r.t_final == 0.0
 
 
