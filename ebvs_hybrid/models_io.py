@@ -7,6 +7,8 @@ naming the dotted field, the value and what is allowed. Degrees in files become 
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -37,11 +39,32 @@ def builtin_path(kind: str, name: str):
     return _models_root() / kind / f"{name}.toml"
 
 
+MAX_MODEL_BYTES = 16 * 2**20  # a model file is a few kB; /dev/zero must not be read forever
+
+
+def _read_model_bytes(path, what: str) -> bytes:
+    """The bytes of a model file: a regular file (not a directory, a device or a pipe, which
+    could block or never end) of at most :data:`MAX_MODEL_BYTES`."""
+    if isinstance(path, (str, os.PathLike)):
+        p = Path(path)
+        if not stat.S_ISREG(p.stat().st_mode):
+            raise ModelError(what, str(path), "a regular TOML file (not a directory, device or pipe)")
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_MODEL_BYTES + 1)
+    else:  # a resource inside the installed package
+        data = path.read_bytes()
+    if len(data) > MAX_MODEL_BYTES:
+        raise ModelError(what, str(path), f"a TOML file of at most {MAX_MODEL_BYTES} bytes")
+    return data
+
+
 def read_toml(path, what: str = "file") -> dict:
     """Parse a TOML file; a missing, unreadable or malformed file is a one-line error."""
     try:
-        data = Path(path).read_bytes() if not hasattr(path, "read_bytes") else path.read_bytes()
+        data = _read_model_bytes(path, what)
     except (OSError, ValueError) as exc:
+        if isinstance(exc, ModelError):
+            raise
         raise ModelError(what, str(path), f"a readable TOML file ({type(exc).__name__})") from None
     try:
         return tomllib.loads(data.decode("utf-8"))

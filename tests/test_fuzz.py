@@ -431,3 +431,25 @@ def test_uncertainty_returns_or_raises_ebvs_error(changes):
 def test_simulate_rejects_a_malformed_start(q0):
     with pytest.raises(EbvsError, match="^q0: "):
         ebvs_hybrid.simulate("paper-5.1", strategy="hold", engine="sampled", q0=q0)
+
+
+def test_load_scenario_refuses_devices_and_pipes_without_blocking(tmp_path):
+    """/dev/zero never ends and a FIFO blocks on open: both are refused before reading."""
+    import threading
+
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    results = {}
+
+    def load(p):
+        try:
+            load_scenario(p)
+        except EbvsError as exc:
+            results[p] = str(exc)
+
+    for p in ["/dev/zero", str(fifo), str(tmp_path)]:
+        th = threading.Thread(target=load, args=(p,), daemon=True)
+        th.start()
+        th.join(timeout=10)
+        assert not th.is_alive(), f"load_scenario({p!r}) blocked"
+        assert "regular TOML file" in results[p]
