@@ -17,9 +17,7 @@ import argparse
 import csv
 import io
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +25,7 @@ import numpy as np
 from .automaton import Strategy
 from .engines import Engine
 from .errors import EbvsError, ModelError
+from .files import write_atomic
 
 __all__ = ["main"]
 
@@ -59,19 +58,6 @@ def _finite(x):
 
 def dumps(obj) -> str:
     return json.dumps(_finite(obj), default=_json_default)
-
-
-def write_atomic(path: Path, text: str):
-    """Write a file whole or not at all (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def trajectory_csv(r) -> str:

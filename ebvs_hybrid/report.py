@@ -36,8 +36,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import csv
@@ -50,9 +48,10 @@ import numpy as np
 from .automaton import Strategy
 from .engines import Engine
 from .errors import ModelError
+from .files import write_atomic
 from .metrics import off_spans
 
-__all__ = ["reproduce", "EXPERIMENTS", "write_bytes_atomic", "robustness_rows", "ROBUSTNESS_COLUMNS"]
+__all__ = ["reproduce", "EXPERIMENTS", "robustness_rows", "ROBUSTNESS_COLUMNS"]
 
 #: ``(scenario, section, title, seed figures (3D, image, velocity), the seed's own strategy)``.
 EXPERIMENTS = (
@@ -73,21 +72,6 @@ DEVIATIONS = (
     "α(τ=0) gives the start pose (the last real image) and the path tends to the desired pose as "
     "τ → ∞ (eq. 7–8 read literally put the end pose at α = 0, contradicting eq. 9)."
 )
-
-
-def write_bytes_atomic(path: Path, data: bytes):
-    """Write a file whole or not at all (temporary file in the same directory, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a report is meant to be read
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _png(fig, dpi=100) -> bytes:
@@ -446,7 +430,7 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
         def save(fig, file, caption):
             png = _png(fig)
             fig.clear()
-            write_bytes_atomic(out / file, png)
+            write_atomic(out / file, png)
             figs.append(_img(png, file, caption))
 
         return save
@@ -515,7 +499,7 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
         rows = robustness_rows(robustness_scenario, noise_levels, focal_errors, robustness_runs, strategies,
                                engine="sampled", seed=sweep_seed)
         file = f"robustness_{load_scenario(robustness_scenario).name}.csv"
-        write_bytes_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
+        write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
         body = [f"<p><code>{html.escape(robustness_scenario)}</code> on the sampled engine under pixel noise "
                 "σ ∈ {" + ", ".join(f"{x:g}" for x in noise_levels) + "} px (Gaussian, i.i.d. per feature and "
                 "frame, on the features the controller extracts; the event generator watches the true image) × "
@@ -570,5 +554,5 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
         + "\n".join(sections) + "\n</body></html>\n"
     )
     report = out / "report.html"
-    write_bytes_atomic(report, page.encode("utf-8"))
+    write_atomic(report, page.encode("utf-8"))
     return report

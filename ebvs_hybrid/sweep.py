@@ -63,7 +63,6 @@ import io
 import math
 import os
 import re
-import secrets
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -72,6 +71,7 @@ import numpy as np
 
 from .automaton import Strategy
 from .engines import Engine
+from .files import atomic_path
 from .errors import ModelError
 
 __all__ = [
@@ -555,16 +555,9 @@ def _parse_cell(col, text: str):
 
 
 def _atomic(path: Path, write: Callable[[str], None]):
-    """Call ``write(tmp)`` on a fresh name in ``path``'s directory, then rename it onto
-    ``path`` (the file is created by ``write``, so it gets the usual umask permissions)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = str(path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp")
-    try:
+    """Call ``write(tmp)`` on a fresh name beside ``path``, then rename it onto ``path``."""
+    with atomic_path(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _arrow_table(rows):

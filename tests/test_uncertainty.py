@@ -1,7 +1,5 @@
 """Noise and calibration errors of the controller (the plant stays true)."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
