@@ -44,6 +44,23 @@ class SimulationResult:
     controller_features: np.ndarray | None = None  # (K, 2, N) what the law used (NaN in OFF_HOLD)
     extra: dict = field(default_factory=dict)
 
+    @classmethod
+    def of_run(cls, aut, engine: str, *, crossings, outcome, t_final, images_processed, frames, **arrays):
+        """A result of one run of automaton ``aut`` on ``engine``: the arrays (``t, j, q,
+        features, twist, mode, controller_features``) and the run's end; everything the
+        scenario fixes (name, frame period, ``s*``, tolerance, image size) and the
+        automaton's diagnostics are filled in here."""
+        sc = aut.scenario
+        res = cls(
+            scenario=sc.name, strategy=aut.strategy.value, engine=engine, crossings=crossings,
+            outcome=outcome.value if hasattr(outcome, "value") else str(outcome), t_final=float(t_final),
+            frame_period=sc.frame_period, images_processed=images_processed, frames=frames,
+            s_star=sc.s_star, tolerance_px=sc.tolerance_px, **arrays,
+        )
+        res.extra["image_size"] = (sc.camera.width, sc.camera.height)
+        res.extra["diagnostics"] = aut.diagnostics()
+        return res
+
     @property
     def events(self) -> list[Crossing]:
         """The crossings that flipped "some feature is in ON" (the seed's events)."""
@@ -105,3 +122,8 @@ class Recorder:
     def controller_features(self) -> np.ndarray:
         """(K, 2, N) the features the law used at each sample."""
         return np.array(self.s_ctrl)
+
+    def columns(self) -> dict:
+        """The recorded arc as the array fields of :class:`SimulationResult`."""
+        t, j, q, uv, v, mode = self.arrays()
+        return dict(t=t, j=j, q=q, features=uv, twist=v, mode=mode, controller_features=self.controller_features())

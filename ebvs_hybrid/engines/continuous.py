@@ -184,20 +184,13 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         record(t, q, d)
         if is_zeno(jump_times, scenario.zeno_jumps, scenario.zeno_window):
             outcome = Outcome.ZENO
-    t_arr, j_arr, q_arr, uv_arr, v_arr, mode_arr = rec.arrays()
     # Images: each ON span takes its frames at the scenario's rate, and at least one image
     # (the one that showed the event that opened it, even for a span of zero length).
-    images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(t_arr, mode_arr))
-    res = SimulationResult(
-        scenario=scenario.name, strategy=aut.strategy.value, engine="continuous",
-        t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
-        crossings=logged_all, outcome=outcome.value, t_final=t, frame_period=T,
-        images_processed=images, frames=int(round(t / T)) + 1,
-        s_star=scenario.s_star, tolerance_px=scenario.tolerance_px, controller_features=rec.controller_features(),
+    images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(np.array(rec.t), np.array(rec.mode)))
+    return SimulationResult.of_run(
+        aut, "continuous", crossings=logged_all, outcome=outcome, t_final=t,
+        images_processed=images, frames=int(round(t / T)) + 1, **rec.columns(),
     )
-    res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
-    res.extra["diagnostics"] = aut.diagnostics()
-    return res
 
 
 def _apply(aut: Automaton, d, t, q, obs, fired):

@@ -199,14 +199,9 @@ def run_sampled_fast(scenario, strategy, q0=None) -> SimulationResult | None:
         Mr[n_rec] = MODES.index(d.mode)
         n_rec += 1
     names = [m.value for m in MODES]
-    res = SimulationResult(
-        scenario=sc.name, strategy=aut.strategy.value, engine="sampled",
+    return SimulationResult.of_run(
+        aut, "sampled", crossings=logged_all, outcome=outcome, t_final=k * T, images_processed=images, frames=k + 1,
         t=np.arange(n_rec) * T, j=Jr[:n_rec].copy(), q=Qr[:n_rec].copy(), features=UVr[:n_rec].reshape(n_rec, 2, N),
         twist=Vr[:n_rec].copy(), mode=np.array([names[c] for c in Mr[:n_rec]]),
-        crossings=logged_all, outcome=outcome.value, t_final=k * T, frame_period=T,
-        images_processed=images, frames=k + 1, s_star=sc.s_star, tolerance_px=sc.tolerance_px,
         controller_features=SCr[:n_rec].reshape(n_rec, 2, N),
     )
-    res.extra["image_size"] = (sc.camera.width, sc.camera.height)
-    res.extra["diagnostics"] = aut.diagnostics()
-    return res

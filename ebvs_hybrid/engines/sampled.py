@@ -99,14 +99,7 @@ def run_sampled_reference(scenario, strategy, q0=None) -> SimulationResult:
     if outcome is not Outcome.CONVERGED and (not rec.t or rec.t[-1] != k * T):
         # The run ended before the sample at t_k was recorded: keep the state it ended in.
         rec.add(k * T, d.j, q, obs.uv, np.full(6, np.nan), d.mode)
-    t_arr, j_arr, q_arr, uv_arr, v_arr, mode_arr = rec.arrays()
-    res = SimulationResult(
-        scenario=scenario.name, strategy=aut.strategy.value, engine="sampled",
-        t=t_arr, j=j_arr, q=q_arr, features=uv_arr, twist=v_arr, mode=mode_arr,
-        crossings=logged_all, outcome=outcome.value, t_final=k * T, frame_period=T,
-        images_processed=images, frames=k + 1, s_star=scenario.s_star, tolerance_px=scenario.tolerance_px,
-        controller_features=rec.controller_features(),
+    return SimulationResult.of_run(
+        aut, "sampled", crossings=logged_all, outcome=outcome, t_final=k * T,
+        images_processed=images, frames=k + 1, **rec.columns(),
     )
-    res.extra["image_size"] = (scenario.camera.width, scenario.camera.height)
-    res.extra["diagnostics"] = aut.diagnostics()
-    return res
