@@ -138,6 +138,23 @@ class DiscreteState:
         return dataclasses.replace(self, **kw)
 
 
+_GOAL_POSES: dict = {}
+
+
+def _goal_pose(camera, P_o, s_star) -> np.ndarray:
+    """``estimate_pose(camera, P_o, s_star).cMo``, remembered for the next automaton with the
+    same model (a copy each time: callers may keep it)."""
+    P_o, s_star = np.asarray(P_o, dtype=float), np.asarray(s_star, dtype=float)
+    key = (estimate_pose, camera, P_o.shape, P_o.tobytes(), s_star.shape, s_star.tobytes())
+    T = _GOAL_POSES.get(key)
+    if T is None:
+        T = estimate_pose(camera, P_o, s_star).cMo
+        if len(_GOAL_POSES) >= 64:
+            _GOAL_POSES.clear()
+        _GOAL_POSES[key] = T
+    return T.copy()
+
+
 def is_zeno(jump_times: list[float], k: int, window: float) -> bool:
     """Accumulation test: the last ``k`` jumps all fell within ``window`` seconds."""
     return len(jump_times) >= k and jump_times[-1] - jump_times[-k] <= window
@@ -274,8 +291,9 @@ class Automaton:
         }
 
     def cMo_end(self):
+        """The goal pose, VVS on ``s*`` (computed once per camera model, target and ``s*``)."""
         if self._cMo_end is None:
-            self._cMo_end = estimate_pose(self.camera_model, self.scenario.P_o, self.scenario.s_star).cMo
+            self._cMo_end = _goal_pose(self.camera_model, self.scenario.P_o, self.scenario.s_star)
         return self._cMo_end
 
     def make_predictor(self, cMo_start: np.ndarray):

@@ -45,9 +45,17 @@ class FeaturePredictor:
         self.cMo_start = np.asarray(cMo_start, dtype=float)
         self.cMo_end = np.asarray(cMo_end, dtype=float)
         self.beta = float(beta)
-        self._slerp = Slerp(
-            [0.0, 1.0], Rotation.from_matrix(np.stack([self.cMo_start[:3, :3], self.cMo_end[:3, :3]]))
-        )
+        self._slerp_obj = None
+
+    @property
+    def _slerp(self):
+        """scipy's Slerp of the path's rotation, built on first use (the fast engines take
+        the path's parameters instead and never need it)."""
+        if self._slerp_obj is None:
+            self._slerp_obj = Slerp(
+                [0.0, 1.0], Rotation.from_matrix(np.stack([self.cMo_start[:3, :3], self.cMo_end[:3, :3]]))
+            )
+        return self._slerp_obj
 
     def alpha(self, tau: float) -> float:
         """Path parameter ``α = 1 - exp(-τ/β)`` (seed eq. 9), 0 at entry, → 1."""

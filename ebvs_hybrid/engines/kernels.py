@@ -45,8 +45,9 @@ import math
 
 import numpy as np
 
-__all__ = ["KernelSpec", "frame_math", "CasadiOps", "CasadiKernel", "NumpyVM", "supports", "casadi_kernel", "FLAGS", "SIGMA_DLS"]
+__all__ = ["KernelSpec", "frame_math", "predictor_params", "prediction_params", "CasadiOps", "CasadiKernel", "NumpyVM", "supports", "casadi_kernel", "FLAGS", "SIGMA_DLS"]
 
+_COLUMN_BLOCK = 64  # columns per block of the compiled column loop
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 FLAGS = ("fin_qp", "fin_uv", "changed", "any_on", "cert_j", "cert_l", "m_z", "m_border", "m_limit", "m_retreat", "err")
 _FOLD = 1e-15  # |cos α|, |sin α| below this are exact zeros of the link table
@@ -500,7 +501,7 @@ class CasadiKernel:
         self.uv, self.s_ctrl, self.Pc = np.zeros(2 * N), np.zeros(2 * N), np.zeros(3 * N)
         self.v, self.qn, self.mem_out, self.flags = np.zeros(6), np.zeros(n), np.zeros(2 * N), np.zeros(len(FLAGS))
         self.J = np.zeros(6 * n)
-        self.compiled = _compile(self.function)
+        self.compiled, self.columns = _compile(self.function)
         self._buf, self.ev = (self.compiled or self.function).buffer()
         for i, a in enumerate((self.q, self.mem, self.sel, self.vh, self.pp, self.alpha, self.zr)):
             self._buf.set_arg(i, memoryview(a))
@@ -508,12 +509,129 @@ class CasadiKernel:
             self._buf.set_res(i, memoryview(a))
 
 
+def _columns_source(function) -> str:
+    """C source of ``<name>_columns``: the function evaluated on ``m`` columns of row-major
+    ``(nnz, ld)`` arrays, one call of the generated function per column (the same machine
+    code as a single call, so the same bits), column ``cols[c]`` (or ``c`` when ``cols`` is
+    NULL) read from every input and written to every output."""
+    name = function.name()
+    nin, nout = function.n_in(), function.n_out()
+    nnz_in = [function.nnz_in(i) for i in range(nin)]
+    nnz_out = [function.nnz_out(i) for i in range(nout)]
+    off_in = np.concatenate([[0], np.cumsum(nnz_in)]).astype(int).tolist()
+    off_out = np.concatenate([[0], np.cumsum(nnz_out)]).astype(int).tolist()
+    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"  # noqa: E731
+    nin_tot, nout_tot = max(1, off_in[-1]), max(1, off_out[-1])
+    n_arg, n_res = max(nin, function.sz_arg()), max(nout, function.sz_res())
+    # Blocks of B columns are gathered into (and scattered from) contiguous buffers: reading
+    # one column of a hundred rows at a time would touch a hundred pages per column.
+    return f"""
+/* ebvs_hybrid: the function on many columns (kernels._columns_source) */
+#include <stdlib.h>
+#define EBVS_B {_COLUMN_BLOCK}
+static const casadi_int ebvs_nnz_in[{nin}] = {arr(nnz_in)}, ebvs_off_in[{nin}] = {arr(off_in[:-1])};
+static const casadi_int ebvs_nnz_out[{nout}] = {arr(nnz_out)}, ebvs_off_out[{nout}] = {arr(off_out[:-1])};
+CASADI_SYMBOL_EXPORT int {name}_columns(casadi_int m, const casadi_int* cols, const casadi_real* const* in,
+                                        const casadi_int* in_ld, casadi_real* const* out, const casadi_int* out_ld) {{
+  casadi_real *xin, *xout;
+  casadi_real w[{max(1, function.sz_w())}];
+  casadi_int iw[{max(1, function.sz_iw())}];
+  const casadi_real* arg[{n_arg}];
+  casadi_real* res[{n_res}];
+  casadi_int b, nb, c, i, k;
+  xin = (casadi_real*) malloc(sizeof(casadi_real) * EBVS_B * ({nin_tot} + {nout_tot}));
+  if (!xin) return 1;
+  xout = xin + EBVS_B * {nin_tot};
+  for (i = 0; i < {n_arg}; ++i) arg[i] = 0;
+  for (i = 0; i < {n_res}; ++i) res[i] = 0;
+  for (b = 0; b < m; b += EBVS_B) {{
+    nb = m - b < EBVS_B ? m - b : EBVS_B;
+    for (i = 0; i < {nin}; ++i)
+      for (k = 0; k < ebvs_nnz_in[i]; ++k) {{
+        const casadi_real* row = in[i] + k * in_ld[i];
+        casadi_real* dst = xin + ebvs_off_in[i] + k;
+        if (cols) for (c = 0; c < nb; ++c) dst[c * {nin_tot}] = row[cols[b + c]];
+        else for (c = 0; c < nb; ++c) dst[c * {nin_tot}] = row[b + c];
+      }}
+    for (c = 0; c < nb; ++c) {{
+      for (i = 0; i < {nin}; ++i) arg[i] = xin + c * {nin_tot} + ebvs_off_in[i];
+      for (i = 0; i < {nout}; ++i) res[i] = xout + c * {nout_tot} + ebvs_off_out[i];
+      if ({name}(arg, res, iw, w, 0)) {{ free(xin); return 1; }}
+    }}
+    for (i = 0; i < {nout}; ++i)
+      if (out[i])
+        for (k = 0; k < ebvs_nnz_out[i]; ++k) {{
+          casadi_real* row = out[i] + k * out_ld[i];
+          const casadi_real* src = xout + ebvs_off_out[i] + k;
+          if (cols) for (c = 0; c < nb; ++c) row[cols[b + c]] = src[c * {nout_tot}];
+          else for (c = 0; c < nb; ++c) row[b + c] = src[c * {nout_tot}];
+        }}
+  }}
+  free(xin);
+  return 0;
+}}
+"""
+
+
+class ColumnLoop:
+    """``<name>_columns`` of a compiled kernel through ctypes: ``loop(ins, outs, cols=None)``
+    evaluates the function on every column (or the columns ``cols``) of the ``(nnz_i, m)``
+    float64 arrays ``ins``, writing the same columns of ``outs`` (None: not written). Every
+    array must have unit stride along its columns."""
+
+    def __init__(self, so_path, function):
+        import ctypes
+
+        self._lib = ctypes.CDLL(so_path)
+        fn = getattr(self._lib, function.name() + "_columns")
+        P, I = ctypes.c_void_p, ctypes.c_longlong
+        fn.argtypes = [I, P, ctypes.POINTER(P), ctypes.POINTER(I), ctypes.POINTER(P), ctypes.POINTER(I)]
+        fn.restype = ctypes.c_int
+        self._fn = fn
+        self.n_in, self.n_out = function.n_in(), function.n_out()
+        self.nnz_in = [function.nnz_in(i) for i in range(self.n_in)]
+        self.nnz_out = [function.nnz_out(i) for i in range(self.n_out)]
+        self._Pin, self._Iin = P * self.n_in, I * self.n_in
+        self._Pout, self._Iout = P * self.n_out, I * self.n_out
+
+    @staticmethod
+    def _ld(a, nnz):
+        """The row stride (in elements) of ``a``, checked."""
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.shape[0] == nnz
+                and (a.shape[1] <= 1 or a.strides[1] == 8) and a.strides[0] % 8 == 0):
+            raise ValueError("ColumnLoop: (nnz, m) float64 arrays with unit column stride")
+        return a.strides[0] // 8
+
+    def __call__(self, ins, outs, cols=None):
+        in_ld = [self._ld(a, z) for a, z in zip(ins, self.nnz_in)]
+        out_ld = [0 if o is None else self._ld(o, z) for o, z in zip(outs, self.nnz_out)]
+        width = min([a.shape[1] for a in ins] + [o.shape[1] for o in outs if o is not None])
+        if cols is None:
+            m = ins[0].shape[1]
+            if width < m:
+                raise ValueError("ColumnLoop: arrays of different widths")
+        else:
+            cols = np.ascontiguousarray(cols, dtype=np.int64)
+            m = cols.size
+            if m and (cols.min() < 0 or cols.max() >= width):
+                raise IndexError("ColumnLoop: column out of range")
+        if m == 0:
+            return
+        rc = self._fn(m, None if cols is None else cols.ctypes.data,
+                      self._Pin(*[a.ctypes.data for a in ins]), self._Iin(*in_ld),
+                      self._Pout(*[None if o is None else o.ctypes.data for o in outs]), self._Iout(*out_ld))
+        if rc:
+            raise RuntimeError("ColumnLoop: the kernel failed")
+
+
 def _compile(function):
-    """The function as C compiled by the system's C compiler (``cc -O2 -ffp-contract=off``:
-    IEEE operations one by one, so bit for bit the SX virtual machine's results), cached on
-    disk by the hash of its source (``$EBVS_KERNEL_CACHE``, default ``~/.cache/ebvs_hybrid``).
-    None when there is no compiler, when it fails, or when ``EBVS_JIT=0``: the caller then
-    uses the virtual machine (about 5× slower a call, same numbers)."""
+    """``(external, columns)``: the function as C compiled by the system's C compiler
+    (``cc -O2 -ffp-contract=off``: IEEE operations one by one, so bit for bit the SX virtual
+    machine's results) loaded by CasADi, and its :class:`ColumnLoop` (the same code on many
+    columns); cached on disk by the hash of the source (``$EBVS_KERNEL_CACHE``, default
+    ``~/.cache/ebvs_hybrid``). ``(None, None)`` when there is no compiler, when it fails, or
+    when ``EBVS_JIT=0``: the caller then uses the virtual machine (about 5× slower a call,
+    same numbers)."""
     import hashlib
     import os
     import shutil
@@ -523,10 +641,10 @@ def _compile(function):
     import casadi as ca
 
     if os.environ.get("EBVS_JIT", "1") == "0":
-        return None
+        return None, None
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
-        return None
+        return None, None
     try:
         cache = os.environ.get("EBVS_KERNEL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "ebvs_hybrid")
         os.makedirs(cache, exist_ok=True)
@@ -535,7 +653,9 @@ def _compile(function):
             cg.add(function)
             cg.generate(tmp + os.sep)
             with open(os.path.join(tmp, "kernel.c"), "rb") as fh:
-                src = fh.read()
+                src = fh.read() + _columns_source(function).encode()
+            with open(os.path.join(tmp, "kernel.c"), "wb") as fh:
+                fh.write(src)
             flags = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]
             key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
             so = os.path.join(cache, f"ebvs_kernel_{key}.so")
@@ -544,9 +664,14 @@ def _compile(function):
                 subprocess.run([cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True,
                                capture_output=True, timeout=120)
                 os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
-        return ca.external(function.name(), so)
+        ext = ca.external(function.name(), so)
     except Exception:  # no usable compiler or cache: the virtual machine is exact too
-        return None
+        return None, None
+    try:
+        loop = ColumnLoop(so, function)
+    except Exception:
+        loop = None
+    return ext, loop
 
 
 @functools.lru_cache(maxsize=32)
@@ -565,18 +690,76 @@ def casadi_kernel(spec: KernelSpec) -> CasadiKernel | None:
 
 def predictor_params(predictor) -> np.ndarray:
     """The 19 prediction parameters of a :class:`~ebvs_hybrid.prediction.FeaturePredictor`:
-    ``R_s`` (row-major, as scipy's Slerp sees it), the unit axis and angle of
-    ``R_sᵀ R_e``, ``t_s``, ``t_e - t_s``."""
-    from scipy.spatial.transform import Rotation
+    ``R_s`` (row-major), the unit axis and angle of ``R_sᵀ R_e`` (the rotation scipy's Slerp
+    interpolates), ``t_s``, ``t_e - t_s`` (:func:`prediction_params` of one path)."""
+    s, e = predictor.cMo_start, predictor.cMo_end
+    return np.array(_pp_math(_SCALAR, [float(x) for x in s[:3, :3].ravel()], [float(x) for x in s[:3, 3]],
+                             [float(x) for x in e[:3, :3].ravel()], [float(x) for x in e[:3, 3]]))
 
-    Rs = Rotation.from_matrix(predictor.cMo_start[:3, :3])
-    Re = Rotation.from_matrix(predictor.cMo_end[:3, :3])
-    w = (Rs.inv() * Re).as_rotvec()
-    ang = float(np.linalg.norm(w))
-    axis = w / ang if ang > 0 else np.array([1.0, 0.0, 0.0])
-    ts = predictor.cMo_start[:3, 3]
-    dt = predictor.cMo_end[:3, 3] - ts
-    return np.concatenate([Rs.as_matrix().ravel(), axis, [ang], ts, dt])
+
+def prediction_params(cMo_start, cMo_end) -> np.ndarray:
+    """``(19, m)``: :func:`predictor_params` of the paths from each ``cMo_start[i]`` (``(m,
+    4, 4)``) to ``cMo_end`` (4×4), computed on arrays with the same IEEE operations as on
+    one path's floats, so column i is bit for bit ``predictor_params`` of path i."""
+    S = np.asarray(cMo_start, dtype=float)
+    e = np.asarray(cMo_end, dtype=float)
+    Rs = [np.ascontiguousarray(S[:, r, c]) for r in range(3) for c in range(3)]
+    ts = [np.ascontiguousarray(S[:, r, 3]) for r in range(3)]
+    out = _pp_math(_ARRAY, Rs, ts, [float(x) for x in e[:3, :3].ravel()], [float(x) for x in e[:3, 3]])
+    return np.array([np.broadcast_to(x, (S.shape[0],)) for x in out], dtype=float)
+
+
+class _ScalarOps:
+    sqrt = staticmethod(math.sqrt)
+    atan2 = staticmethod(math.atan2)
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+
+class _ArrayOps:
+    sqrt = staticmethod(np.sqrt)
+
+    @staticmethod
+    def atan2(y, x):  # the C library's atan2 (math.atan2), element by element
+        return np.array([math.atan2(a, b) for a, b in zip(np.asarray(y).tolist(), np.asarray(x).tolist())], dtype=float)
+
+    @staticmethod
+    def where(c, a, b):
+        return np.where(c, a, b)
+
+
+_SCALAR, _ARRAY = _ScalarOps(), _ArrayOps()
+
+
+def _pp_math(ops, Rs, ts, Re, te):
+    """The prediction parameters from ``R_s`` (9, row-major), ``t_s``, ``R_e``, ``t_e``: only
+    ``+ - * /``, ``sqrt``, comparisons and the C library's ``atan2``, the same on floats and on
+    arrays. The axis-angle of ``R = R_sᵀ R_e`` from the quaternion of Shepperd's method (the
+    largest of ``tr R, R_00, R_11, R_22`` picks the stable formula; any positive multiple of
+    the quaternion gives the same axis and angle)."""
+    S = [Rs[0:3], Rs[3:6], Rs[6:9]]
+    E = [Re[0:3], Re[3:6], Re[6:9]]
+    m = [[S[0][r] * E[0][c] + S[1][r] * E[1][c] + S[2][r] * E[2][c] for c in range(3)] for r in range(3)]
+    tr = m[0][0] + m[1][1] + m[2][2]
+    c0 = (tr >= m[0][0]) & (tr >= m[1][1]) & (tr >= m[2][2]) if ops is _ARRAY else (tr >= m[0][0] and tr >= m[1][1] and tr >= m[2][2])
+    c1 = (m[0][0] >= m[1][1]) & (m[0][0] >= m[2][2]) if ops is _ARRAY else (m[0][0] >= m[1][1] and m[0][0] >= m[2][2])
+    c2 = m[1][1] >= m[2][2]
+    w_ = ops.where
+    # (x, y, z, w) for the four cases: trace, R_00, R_11, R_22 largest
+    qx = w_(c0, m[2][1] - m[1][2], w_(c1, 1.0 - tr + 2.0 * m[0][0], w_(c2, m[1][0] + m[0][1], m[0][2] + m[2][0])))
+    qy = w_(c0, m[0][2] - m[2][0], w_(c1, m[0][1] + m[1][0], w_(c2, 1.0 - tr + 2.0 * m[1][1], m[1][2] + m[2][1])))
+    qz = w_(c0, m[1][0] - m[0][1], w_(c1, m[0][2] + m[2][0], w_(c2, m[1][2] + m[2][1], 1.0 - tr + 2.0 * m[2][2])))
+    qw = w_(c0, 1.0 + tr, w_(c1, m[2][1] - m[1][2], w_(c2, m[0][2] - m[2][0], m[1][0] - m[0][1])))
+    neg = qw < 0.0  # the shorter way round (angle ≤ π), as scipy's as_rotvec
+    qx, qy, qz, qw = w_(neg, -qx, qx), w_(neg, -qy, qy), w_(neg, -qz, qz), w_(neg, -qw, qw)
+    nv = ops.sqrt(qx * qx + qy * qy + qz * qz)
+    zero = nv == 0.0
+    safe = w_(zero, 1.0, nv)
+    ang = w_(zero, 0.0, 2.0 * ops.atan2(nv, qw))
+    axis = [w_(zero, 1.0, qx / safe), w_(zero, 0.0, qy / safe), w_(zero, 0.0, qz / safe)]
+    return list(Rs) + axis + [ang] + list(ts) + [te[k] - ts[k] for k in range(3)]
 
 
 def alpha(tau: float, beta: float) -> float:
