@@ -154,3 +154,64 @@ def test_column_loop_is_the_single_call():
         kern.ev()
         for o, b in zip(outs, bufs_out):
             assert np.array_equal(o[:, c], b, equal_nan=True)
+
+
+# ------------------------------------------------------------------- batch helpers
+def test_masked_row_sums_are_numpys_sums():
+    from ebvs_hybrid.engines.batch import _masked_row_sums
+
+    rng = np.random.default_rng(4)
+    for K in (2, 9, 61, 700, 5000):
+        x = np.diff(np.arange(K) * 0.04)
+        mask = rng.random((40, K - 1)) < rng.random((40, 1))
+        mask[0] = False
+        got = _masked_row_sums(x, mask)
+        assert [float(g) for g in got] == [float(np.sum(x[m])) for m in mask]
+
+
+def test_spawned_normals_are_the_seed_sequence_children():
+    from ebvs_hybrid.sweep import _child_state_words, _spawned_normals
+
+    for seed in (0, 7, 2**33 + 5, 2**64 + 11):
+        kids = np.random.SeedSequence(seed).spawn(60)
+        assert np.array_equal(_child_state_words(seed, 60), np.array([c.generate_state(4, np.uint64) for c in kids]))
+        assert np.array_equal(_spawned_normals(seed, 60, 7), np.array([np.random.default_rng(c).normal(0.0, 1.0, 7) for c in kids]))
+
+
+def test_batch_on_the_numpy_vm_alone_is_the_single_runs(monkeypatch):
+    """Without the compiled column loop (no compiler): the numpy VM for every frame, and the
+    batch still equals the single runs."""
+    from ebvs_hybrid.engines import batch as batch_mod
+    from ebvs_hybrid.engines.sampled import run_sampled
+    from ebvs_hybrid.sweep import draw_perturbations
+
+    monkeypatch.setattr(batch_mod, "SMALL_BATCH", 0)
+    sc = load_scenario("paper-5.2")
+    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 10, 5, 2.0))
+    for strategy in ("hold", "predict"):
+        b = batch_mod.simulate_batch(sc, q0=q0s, strategy=strategy)
+        for i in np.flatnonzero(b.valid):
+            r = run_sampled(sc.replace(q0=q0s[i]), strategy)
+            assert b.metrics["outcome"][i] == r.outcome and b.metrics["frames"][i] == r.frames
+            assert b.metrics["final_error_px"][i] == r.metrics["final_error_px"]
+            assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in r.crossings]
+
+
+@pytest.mark.parametrize("jumps, window", [(2, 0.05), (3, 0.1), (8, 2.0), (8, 5.0)])
+def test_batch_zeno_windows_are_the_single_runs(jumps, window):
+    """The Zeno test over windows of one frame, several frames (the ring of jump counts) and
+    more frames than the ring holds (per-run lists)."""
+    from ebvs_hybrid.engines.batch import simulate_batch
+    from ebvs_hybrid.engines.sampled import run_sampled
+    from ebvs_hybrid.sweep import draw_perturbations
+
+    sc = load_scenario("zeno-edge").replace(min_dwell=0.0, zeno_jumps=jumps, zeno_window=window, t_max=3.0)
+    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 8, 1, 0.5))
+    b = simulate_batch(sc, q0=q0s, strategy="hold")
+    seen = set()
+    for i in np.flatnonzero(b.valid):
+        r = run_sampled(sc.replace(q0=q0s[i]), "hold")
+        seen.add(r.outcome)
+        assert b.metrics["outcome"][i] == r.outcome and b.metrics["frames"][i] == r.frames
+        assert b.metrics["n_crossings"][i] == r.metrics["n_crossings"]
+    assert "zeno" in seen

@@ -26,15 +26,18 @@ Example
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, DiscreteState, Mode, Outcome, Strategy, is_zeno
-from ..errors import ModelError, VVSError
+from ..automaton import FAULTS, RETREAT_FACTOR, SIGMA_SINGULAR, V_LOCAL_MIN, Automaton, DiscreteState, Mode, Outcome, Strategy, is_zeno
+from ..errors import ModelError
+from ..prediction import FeaturePredictor
 from ..regions import REGION_NAMES, Crossing
+from ..vvs import estimate_poses
 from .fast_sampled import LOCK_EPS, MODES, kernel_observation
-from .kernels import KernelSpec, NumpyVM, casadi_kernel, dls_rates, predictor_params, singular_margin, supports
+from .kernels import SIGMA_DLS, KernelSpec, NumpyVM, casadi_kernel, prediction_params, supports
 
 __all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START"]
 
@@ -47,7 +50,10 @@ METRIC_NAMES = (
 _INT_METRICS = ("n_events", "n_crossings", "mode_switches", "off_intervals", "frames", "images_processed")
 _ON, _HOLD, _PRED = 0, 1, 2
 _FAULT_ORDER = (0, 1, 2, 4)  # kernel margins in FAULTS order; 3, the singularity, is certified
-SMALL_BATCH = 128  # below this many active runs, the compiled kernel run by run beats the VM
+# Below this many active runs the compiled kernel (its C loop over the columns), else the
+# numpy VM: the C loop is the faster at every size, so the VM runs only without a compiler
+# (or when a test lowers this).
+SMALL_BATCH = sys.maxsize
 
 
 @dataclass
@@ -175,43 +181,89 @@ def _empty_metrics(N):
     return m
 
 
+_OUTCOMES = [INVALID_START] + [o.value for o in Outcome]
+_CODE = {o: i + 1 for i, o in enumerate(Outcome)}
+_PARTIAL_SKIP = (1, 2, 7)  # s_ctrl, Pc, J: written only for the columns that need them
+_ZENO_RING_MAX = 64  # frames a Zeno window may span for the vectorised count (else per-run lists)
+
+
 class _Batch:
     def __init__(self, sc, strategy, q0s):
         self.sc, self.strategy, self.q0s = sc, strategy, q0s
         self.aut = Automaton(sc, strategy)
         self.spec = KernelSpec.from_scenario(sc, self.aut.law)
         self.kern = casadi_kernel(self.spec)
-        self.vm = NumpyVM(self.kern.function)
+        self.out_sizes = [self.kern.function.nnz_out(i) for i in range(self.kern.function.n_out())]
+        self._vm = None
+
+    @property
+    def vm(self):
+        if self._vm is None:
+            self._vm = NumpyVM(self.kern.function)
+        return self._vm
 
     # ------------------------------------------------------------------ helpers
-    def _eval(self, cols):
-        """Kernel outputs for the active columns ``cols`` (all when None): the numpy VM, or,
-        for fewer than :data:`SMALL_BATCH` columns, the compiled kernel column by column
-        (the VM's cost is about 1900 numpy calls a frame whatever the number of runs)."""
-        s = self.s
-        ins = [s["Q"], s["MEM"], s["SEL"], s["VH"], s["PP"], s["AL"], s["ZR"]]
-        if cols is not None:
-            ins = [a[:, cols] for a in ins]
-        m = ins[0].shape[1]
-        if m < SMALL_BATCH and self.kern.compiled is not None:
-            return self._eval_columns(ins, m)
-        return self.vm(ins, m)
+    def _new_outs(self, m):
+        return [np.empty((sz, m)) for sz in self.out_sizes]
 
-    def _eval_columns(self, ins, m):
+    def _eval(self, ins, outs, cols=None, full=True):
+        """The kernel on the columns ``cols`` (all when None) of the inputs, into the same
+        columns of ``outs``: the compiled kernel's C loop over the columns (fewer than
+        :data:`SMALL_BATCH`), else the numpy VM (the same bits; used without a compiler).
+        ``full=False`` leaves ``s_ctrl``, ``Pc`` and ``J`` unwritten (only the frames the
+        kernel cannot finish need them: :meth:`_full` writes them for those columns)."""
+        m = ins[0].shape[1] if cols is None else len(cols)
+        if m == 0:
+            return
         kern = self.kern
-        outs = [np.empty((sz, m)) for sz in self.vm.out_sizes]
+        if not full:
+            outs = [None if i in _PARTIAL_SKIP else o for i, o in enumerate(outs)]
+        if m < SMALL_BATCH and kern.compiled is not None:
+            if kern.columns is not None:
+                kern.columns(ins, outs, cols)
+            else:
+                self._eval_columns(ins, outs, np.arange(m) if cols is None else cols)
+            return
+        res = self.vm(ins if cols is None else [a[:, cols] for a in ins], m)
+        for o, r in zip(outs, res):
+            if o is None:
+                continue
+            if cols is None:
+                o[:] = r
+            else:
+                o[:, cols] = r
+
+    def _eval_columns(self, ins, outs, cols):
+        kern = self.kern
         bufs_in = (kern.q, kern.mem, kern.sel, kern.vh, kern.pp, kern.alpha, kern.zr)
         bufs_out = (kern.uv, kern.s_ctrl, kern.Pc, kern.v, kern.qn, kern.mem_out, kern.flags, kern.J)
-        ins_t = [a.T for a in ins]
-        outs_t = [o.T for o in outs]
-        ev = kern.ev
-        for c in range(m):
-            for b, a in zip(bufs_in, ins_t):
-                b[:] = a[c]
-            ev()
-            for o, b in zip(outs_t, bufs_out):
-                o[c] = b
-        return outs
+        for c in np.asarray(cols).tolist():
+            for b, a in zip(bufs_in, ins):
+                b[:] = a[:, c]
+            kern.ev()
+            for o, b in zip(outs, bufs_out):
+                if o is not None:
+                    o[:, c] = b
+
+    def _state_of(self, i, t, member=None):
+        """The DiscreteState of active column i (for the automaton's reference functions)."""
+        aut, st, s, npts = self.aut, self.st, self.s, self.spec.npts
+        r = int(st["run"][i])
+        lk = int(st["last_k"][i])
+        predictor = None
+        start = self.pred_start.get(r)
+        if start is not None and st["has_pred"][i]:
+            sc = self.sc
+            predictor = FeaturePredictor(aut.camera_model, sc.P_o, start, aut.cMo_end(), sc.beta_s)
+        d = DiscreteState(
+            mode=MODES[st["mode"][i]], member=(s["MEM"][:, i] > 0.5).reshape(npts, 2) if member is None else member,
+            j=int(st["j"][i]), locked_until=float(st["locked_until"][i]), t_entry=float(st["t_entry"][i]),
+            pred_t0=float(st["pred_t0"][i]), predictor=predictor,
+        )
+        if lk >= 0:
+            d = d.replace(last_uv=self.last_uv[:, i].reshape(2, npts).copy(), last_t=lk * self.sc.frame_period,
+                          v_last=self.last_v[:, i].copy())
+        return d
 
     def run(self) -> BatchResult:
         sc, aut, spec = self.sc, self.aut, self.spec
@@ -222,11 +274,9 @@ class _Batch:
         n_j, npts = spec.n, spec.npts
         off = aut.off_mode
         off_code = None if off is None else MODES.index(off)
-        dwell = sc.dwell
         tol = sc.tolerance_px
         W, H = sc.camera.width, sc.camera.height
         s_star = np.asarray(sc.s_star, dtype=float)
-        s_flat = np.concatenate([s_star[0], s_star[1]])[:, None]
 
         # frame 0 of every start: validity, initial membership, retreat depth
         s = self.s = {
@@ -234,13 +284,13 @@ class _Batch:
             "VH": np.zeros((6, N0)), "PP": np.zeros((19, N0)), "AL": np.zeros((1, N0)), "ZR": np.full((1, N0), np.inf),
         }
         s["PP"][9] = 1.0
-        uv0, _, Pc0 = [np.array(o) for o in self._eval(None)[:3]]
+        outs0 = self._new_outs(N0)
+        self._eval(list(s.values()), outs0)
+        uv0, Pc0 = outs0[0], outs0[2]
         valid = _valid_starts(sc, self.q0s, uv0, Pc0)
-        metrics = _empty_metrics(N0)
-        crossings = [[] for _ in range(N0)]
         runs = np.flatnonzero(valid)
         for key in s:
-            s[key] = s[key][:, runs].copy()
+            s[key] = np.take(s[key], runs, axis=1)
         uv0, Pc0 = uv0[:, runs], Pc0[:, runs]
         A = len(runs)
         # initial_state: membership = guards > 0 (no hysteresis), as Regions.membership
@@ -251,304 +301,353 @@ class _Batch:
         mem = np.empty((2 * npts, A))
         mem[0::2], mem[1::2] = g_band > 0.0, g_sq > 0.0
         s["MEM"] = mem
-        from ..automaton import RETREAT_FACTOR
-
         s["ZR"][0] = RETREAT_FACTOR * np.maximum(sc.Z_star, Pc0[2 * npts:].max(axis=0))
         # per-run discrete state (columns follow the active runs)
-        st = {
-            "run": runs.copy(),
-            "mode": np.zeros(A, np.int8),
-            "j": np.zeros(A, np.int64),
-            "locked_until": np.full(A, T),
-            "t_entry": np.zeros(A),
-            "pred_t0": np.zeros(A),
-            "beta": np.full(A, sc.beta_s),
-            "has_pred": np.zeros(A, bool),
-            "images": np.zeros(A, np.int64),
-            "border": np.full(A, np.inf),
-            "last_k": np.full(A, -1, np.int64),
+        st = self.st = {
+            "run": runs.copy(), "mode": np.zeros(A, np.int8), "j": np.zeros(A, np.int64), "locked_until": np.full(A, T),
+            "t_entry": np.zeros(A), "pred_t0": np.zeros(A), "beta": np.full(A, sc.beta_s), "has_pred": np.zeros(A, bool),
+            "images": np.zeros(A, np.int64), "border": np.full(A, np.inf), "last_k": np.full(A, -1, np.int64),
         }
-        last = {"q": np.zeros((n_j, A)), "uv": np.zeros((2 * npts, A)), "Pc": np.zeros((3 * npts, A)), "v": np.zeros((6, A))}
-        predictors = {}  # run -> FeaturePredictor
-        jump_times = {}  # run -> list
+        self.last_uv, self.last_v = np.zeros((2 * npts, A)), np.zeros((6, A))  # the last processed image, its command
+        self.pred_start = {}  # run -> cMo_start of its running prediction
+        # the Zeno test: jumps per frame of the frames a window can span (a ring), or lists
+        zj, zw = sc.zeno_jumps, sc.zeno_window
+        depth = int(np.ceil(zw / T)) + 2
+        self.ring = np.zeros((depth, A), np.int32) if depth <= _ZENO_RING_MAX else None
+        self.jump_times = {}
+        # what the metrics need, per run (over all N0 starts)
+        self.crossings = [[] for _ in range(N0)]
+        self.n_cross = np.zeros(N0, np.int64)
+        self.n_ev = np.zeros(N0, np.int64)
+        self.last_ev_t = np.full(N0, np.nan)
+        self.min_iet = np.full(N0, np.inf)
         mode_rec = np.zeros((N0, K), np.int8)
         final_uv = np.full((2 * npts, N0), np.nan)
-        outcome = np.full(N0, INVALID_START, dtype=object)
+        code_of = np.zeros(N0, np.int8)  # index into _OUTCOMES (0: invalid start)
         frames = np.full(N0, -1, np.int64)
         images = np.full(N0, -1, np.int64)
         border_min = np.full(N0, np.nan)
-
-        def finish(mask, oc, k, uvk):
-            """Runs ``mask`` (over the active columns) end at frame k with outcome ``oc``."""
-            idx = np.flatnonzero(mask)
-            if not idx.size:
-                return
-            r = st["run"][idx]
-            outcome[r] = oc.value if isinstance(oc, Outcome) else oc
-            frames[r] = k + 1
-            final_uv[:, r] = uvk[:, idx]
-            images[r] = st["images"][idx]
-            b = st["border"][idx]
-            border_min[r] = np.where(np.isinf(b), np.nan, b)
-            done[idx] = True
-
-        def record_border(idx, uvk):
-            """The border margin of sample k joins the minimum (finite samples only, as
-            metrics.border_margin: one NaN feature makes the sample NaN)."""
-            if not idx.size:
-                return
-            uu, vv = uvk[:npts, idx], uvk[npts:, idx]
-            with np.errstate(invalid="ignore"):
-                b = np.minimum.reduce([uu.min(0), (W - uu).min(0), vv.min(0), (H - vv).min(0)])
-            fin = np.isfinite(b)
-            st["border"][idx[fin]] = np.minimum(st["border"][idx[fin]], b[fin])
-
-        def state_of(i, t, member=None):
-            """The DiscreteState of active column i (for the automaton's reference functions)."""
-            r = st["run"][i]
-            lk = st["last_k"][i]
-            kw = dict(
-                mode=MODES[st["mode"][i]], member=(s["MEM"][:, i] > 0.5).reshape(npts, 2) if member is None else member,
-                j=int(st["j"][i]), locked_until=float(st["locked_until"][i]), t_entry=float(st["t_entry"][i]),
-                pred_t0=float(st["pred_t0"][i]), predictor=predictors.get(r),
-            )
-            d = DiscreteState(**kw)
-            if lk >= 0:
-                d = aut.record_image(d, kernel_observation(last["uv"][:, i], last["Pc"][:, i], last["q"][:, i], lk * T), last["v"][:, i].copy())
-            return d
+        c_nonfin, c_conv, c_lmin, c_tout = (_CODE[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM, Outcome.TIMEOUT))
+        fault_codes = np.array([_CODE[o] for o in FAULTS], np.int8)
+        lock_eps = 1 - LOCK_EPS
+        inf_row = None
+        out_bufs = self._new_outs(A)
 
         for k in range(K):
             t = k * T
             A = len(st["run"])
             if A == 0:
                 break
-            done = np.zeros(A, bool)
-            predm = st["mode"] == _PRED
+            mode = st["mode"]
+            predm = mode == _PRED
             if predm.any():
                 s["AL"][0, predm] = -np.expm1(-np.maximum(t - st["pred_t0"][predm], 0.0) / st["beta"][predm])
-            outs = [o.copy() for o in self._eval(None)]
+            ins = [s["Q"], s["MEM"], s["SEL"], s["VH"], s["PP"], s["AL"], s["ZR"]]
+            outs = [b[:, :A] for b in out_bufs]  # one allocation for the whole run
+            self._eval(ins, outs, full=False)
             uvk, sck, Pck, vk, qnk, memo, fl, Jk = outs
-            fin_qp, fin_uv, changed, any_on, cert_j, cert_l = (fl[i] != 0 for i in range(6))
-            m_z, m_b, m_l, m_r, err = fl[6], fl[7], fl[8], fl[9], fl[10]
+            fin_qp, fin_uv = fl[0] != 0, fl[1] != 0
+            if not fin_uv.all():  # the reference functions get the kernel's points too
+                self._eval(ins, outs, np.flatnonzero(~fin_uv))
+            # the sample's border margin (finite samples only, as metrics.border_margin; with
+            # every pixel finite the kernel's fmin over the features is that minimum)
+            if inf_row is None or inf_row.size != A:
+                inf_row = np.full(A, np.inf)
+            np.fmin(st["border"], np.where(fin_uv, fl[7], inf_row), out=st["border"])
+            code = np.zeros(A, np.int8)  # the outcome of the runs that end at this frame
             # 1. non-finite state
-            nonfin = ~fin_qp
-            record_border(np.flatnonzero(nonfin), uvk)
-            mode_rec[st["run"][nonfin], k] = st["mode"][nonfin]
-            finish(nonfin, Outcome.NON_FINITE, k, uvk)
-            alive = ~done
+            code[~fin_qp] = c_nonfin
             # 2. jumps
             if k > 0:
-                thr = st["locked_until"] * (1 - LOCK_EPS)
-                unlocked = t >= thr
+                alive = code == 0
+                unlocked = t >= st["locked_until"] * lock_eps
+                changed = fl[2] != 0
                 if off_code is None:
-                    target = np.zeros(A, np.int8)
+                    retarget = mode != _ON
                 else:
-                    target = np.where(any_on, _ON, off_code).astype(np.int8)
-                need = alive & fin_uv & (changed | (unlocked & (target != st["mode"])))
+                    retarget = np.where(fl[3] != 0, _ON, off_code) != mode
+                need = alive & fin_uv & (changed | (unlocked & retarget))
                 new_mem = memo > 0.5
-                slow = np.flatnonzero(alive & ~fin_uv)
-                for i in slow:  # a non-finite pixel: the automaton's guards on the kernel's pixels
+                for i in np.flatnonzero(alive & ~fin_uv).tolist():  # a non-finite pixel: the automaton's guards
                     obs = kernel_observation(uvk[:, i], Pck[:, i], s["Q"][:, i], t)
                     old = (s["MEM"][:, i] > 0.5).reshape(npts, 2)
                     mbr = aut.update_membership(old, aut.regions.guards(obs.uv))
                     new_mem[:, i] = mbr.ravel()
                     tgt = Mode.ON if off is None or bool(mbr.any()) else off
-                    if bool(np.any(mbr != old)) or (not (t < st["locked_until"][i] * (1 - LOCK_EPS)) and tgt is not MODES[st["mode"][i]]):
+                    if bool(np.any(mbr != old)) or (not (t < st["locked_until"][i] * lock_eps) and tgt is not MODES[mode[i]]):
                         need[i] = True
                 J = np.flatnonzero(need)
+                if self.ring is not None:
+                    self.ring[k % len(self.ring)] = 0
                 if J.size:
-                    Js = self._jumps(J, t, k, new_mem, uvk, Pck, st, s, last, predictors, jump_times, crossings, off,
-                                     off_code, dwell, done, finish, record_border, mode_rec, state_of)
-                    alive = ~done
+                    Js = self._jumps(J, t, k, new_mem, code, off_code)
                     if Js.size:  # the new mode's twist: the kernel again on the runs that switched
-                        for full, sub in zip(outs, self._eval(Js)):
-                            full[:, Js] = sub
-                        fin_qp, fin_uv, changed, any_on, cert_j, cert_l = (fl[i] != 0 for i in range(6))
-                        m_z, m_b, m_l, m_r, err = fl[6], fl[7], fl[8], fl[9], fl[10]
+                        self._eval(ins, outs, Js, full=False)
+                        fin_qp, fin_uv = fl[0] != 0, fl[1] != 0
+                    mode = st["mode"]
+            mode_rec[st["run"], k] = mode
+            alive = code == 0
+            cert_j = fl[4] != 0
+            hold = mode == _HOLD
+            fast_v = fin_uv & (hold | (fl[5] != 0))
+            exact = np.flatnonzero(alive & fin_uv & ~(cert_j & fast_v))
+            if exact.size:  # frames the kernel cannot finish: its points and Jacobian
+                self._eval(ins, outs, exact)
             # 3. faults
+            m_z, m_b, m_l, m_r = fl[6], fl[7], fl[8], fl[9]
             fast = alive & fin_uv & cert_j
-            margins = np.stack([m_z, m_b, m_l, np.ones(A), m_r])
-            neg = fast & ((m_z < 0) | (m_b < 0) | (m_l < 0) | (m_r < 0))
-            fault_code = np.full(A, -1)
-            for fi in reversed(_FAULT_ORDER):
-                fault_code[neg & (margins[fi] < 0)] = fi
-            for i in np.flatnonzero(alive & ~(fin_uv & cert_j)):
-                if fin_uv[i]:  # no certificate: the exact σ_min
-                    mg = np.array([m_z[i], m_b[i], m_l[i], singular_margin(Jk[:, i], n_j), m_r[i]])
-                else:
+            fcode = np.zeros(A, np.int8)
+            for fi, mg in ((4, m_r), (2, m_l), (1, m_b), (0, m_z)):  # the first failing in FAULTS order wins
+                fcode[mg < 0] = fault_codes[fi]
+            code[fast] = fcode[fast]
+            slow = np.flatnonzero(alive & ~(fin_uv & cert_j))
+            if slow.size:
+                unc = slow[fin_uv[slow]]  # no certificate: the exact σ_min
+                if unc.size:
+                    sig = _singular_margins(Jk[:, unc], n_j)
+                    for i, sg in zip(unc.tolist(), sig.tolist()):
+                        mg = np.array([m_z[i], m_b[i], m_l[i], sg, m_r[i]])
+                        if np.any(mg < 0):
+                            code[i] = fault_codes[int(np.argmax(mg < 0))]
+                for i in slow[~fin_uv[slow]].tolist():
                     obs = kernel_observation(uvk[:, i], Pck[:, i], s["Q"][:, i], t)
                     mg = aut.fault_margins(s["Q"][:, i], obs)
-                if np.any(mg < 0):
-                    fault_code[i] = int(np.argmax(mg < 0))
-            faulted = alive & (fault_code >= 0)
-            if faulted.any():
-                fi_all = np.flatnonzero(faulted)
-                record_border(fi_all, uvk)
-                mode_rec[st["run"][fi_all], k] = st["mode"][fi_all]
-                for code in np.unique(fault_code[faulted]):
-                    finish(faulted & (fault_code == code), FAULTS[int(code)], k, uvk)
-                alive = ~done
+                    if np.any(mg < 0):
+                        code[i] = fault_codes[int(np.argmax(mg < 0))]
+            alive = code == 0
             # 4. the twist and the step
-            hold = st["mode"] == _HOLD
-            fast_v = fin_uv & (hold | cert_l)
-            need_qn = alive & ~(fast_v & cert_j)
-            for i in np.flatnonzero(alive & ~fast_v):
+            for i in np.flatnonzero(alive & ~fast_v).tolist():
                 obs = kernel_observation(uvk[:, i], Pck[:, i], s["Q"][:, i], t)
-                vv, _ = aut.command(state_of(i, t), t, obs)
+                vv, _ = aut.command(self._state_of(i, t), t, obs)
                 vk[:, i] = vv
-            for i in np.flatnonzero(need_qn):
-                qi = s["Q"][:, i]
-                qnk[:, i] = qi + T * dls_rates(Jk[:, i], n_j, vk[:, i])
-            # 5. record
-            ai = np.flatnonzero(alive)
-            record_border(ai, uvk)
-            mode_rec[st["run"][ai], k] = st["mode"][ai]
-            on = alive & (st["mode"] == _ON)
-            st["images"][on] += 1
+            need_qn = np.flatnonzero(alive & ~(fast_v & cert_j))
+            if need_qn.size:
+                qnk[:, need_qn] = s["Q"][:, need_qn] + T * _dls_rates(Jk[:, need_qn], n_j, vk[:, need_qn])
+            # 5. record: images processed, the last image and its command
+            on = alive & (mode == _ON)
+            st["images"] += on
             st["last_k"][on] = k
-            for key, arr in (("q", s["Q"]), ("uv", uvk), ("Pc", Pck), ("v", vk)):
-                last[key][:, on] = arr[:, on]
+            np.copyto(self.last_uv, uvk, where=on)
+            np.copyto(self.last_v, vk, where=on)
             # 6. convergence, timeout
             with np.errstate(invalid="ignore"):
-                conv = alive & fin_uv & (tol - err > 0)
-            for i in np.flatnonzero(alive & ~fin_uv):
+                conv = alive & fin_uv & (tol - fl[10] > 0)
+            for i in np.flatnonzero(alive & ~fin_uv).tolist():
                 obs = kernel_observation(uvk[:, i], Pck[:, i], s["Q"][:, i], t)
                 conv[i] = aut.convergence_margin(obs) > 0
-            finish(conv, Outcome.CONVERGED, k, uvk)
-            alive = ~done
+            code[conv] = c_conv
             if k >= k_max:
-                lm = np.array([np.linalg.norm(vk[:, i]) < V_LOCAL_MIN for i in range(A)], dtype=bool) if A else np.zeros(0, bool)
-                finish(alive & lm, Outcome.LOCAL_MINIMUM, k, uvk)
-                finish(alive & ~lm, Outcome.TIMEOUT, k, uvk)
-                alive = ~done
-            s["Q"][:] = qnk
-            # compaction
+                left = np.flatnonzero(code == 0)
+                lm = np.array([np.linalg.norm(vk[:, i]) < V_LOCAL_MIN for i in left.tolist()], dtype=bool)
+                code[left] = np.where(lm, c_lmin, c_tout)
+            # the runs that end here, then the step and the compaction
+            done = code != 0
             if done.any():
+                idx = np.flatnonzero(done)
+                r = st["run"][idx]
+                code_of[r] = code[idx]
+                frames[r] = k + 1
+                final_uv[:, r] = uvk[:, idx]
+                images[r] = st["images"][idx]
+                b = st["border"][idx]
+                border_min[r] = np.where(np.isinf(b), np.nan, b)
                 keep = np.flatnonzero(~done)
+                s["Q"] = qnk  # (taken below: the output buffers are reused)
                 for key in s:
-                    s[key] = s[key][:, keep]
+                    s[key] = np.take(s[key], keep, axis=1)  # C-contiguous, as the kernel's loop wants
                 for key in st:
                     st[key] = st[key][keep]
-                for key in last:
-                    last[key] = last[key][:, keep]
-        return self._metrics(metrics, crossings, valid, outcome, frames, images, border_min, final_uv, mode_rec, s_flat, T)
+                self.last_uv, self.last_v = np.take(self.last_uv, keep, axis=1), np.take(self.last_v, keep, axis=1)
+                if self.ring is not None:
+                    self.ring = np.take(self.ring, keep, axis=1)
+            else:
+                np.copyto(s["Q"], qnk)
+        return self._metrics(valid, code_of, frames, images, border_min, final_uv, mode_rec, s_star, T)
 
     # --------------------------------------------------------------------- jumps
-    def _jumps(self, J, t, k, new_mem, uvk, Pck, st, s, last, predictors, jump_times, crossings, off, off_code, dwell,
-               done, finish, record_border, mode_rec, state_of):
-        aut, sc = self.aut, self.sc
+    def _jumps(self, J, t, k, new_mem, code, off_code):
+        """The jumps of the active columns ``J`` at frame k (``automaton.jump`` on arrays):
+        crossings logged in the fixed order, resets, VVS for the runs entering OFF_PREDICT,
+        the dwell lock, the Zeno test. Runs that end (VVS failure, Zeno) get their ``code``.
+        Returns the columns that switched mode."""
+        aut, sc, st, s = self.aut, self.sc, self.st, self.s
         npts = self.spec.npts
         old = s["MEM"][:, J] > 0.5
         new = new_mem[:, J]
+        ch = old != new
+        nJ = len(J)
+        # crossings in slot order (feature, then region): j numbers and event flags
         cur = old.copy()
         jj = st["j"][J].copy()
-        logs = [[] for _ in J]
-        ncross = np.zeros(len(J), np.int64)
-        for slot in range(2 * npts):
-            ch = old[slot] != new[slot]
-            if not ch.any():
-                continue
+        ncross = ch.sum(axis=0)
+        cross = []  # per slot: (columns m, j, direction in, event)
+        for slot in np.flatnonzero(ch.any(axis=1)).tolist():
+            c = ch[slot]
             before = cur.any(axis=0)
-            cur[slot] = np.where(ch, new[slot], cur[slot])
+            cur[slot] = np.where(c, new[slot], cur[slot])
             after = cur.any(axis=0)
-            jj = jj + ch
-            ncross += ch
-            for m in np.flatnonzero(ch):
-                logs[m].append(Crossing(t, int(jj[m]), slot // 2 + 1, REGION_NAMES[slot % 2], "in" if new[slot, m] else "out",
-                                        event=bool(before[m] != after[m])))
+            jj = jj + c
+            ms = np.flatnonzero(c)
+            cross.append((slot, ms, jj[ms], new[slot, ms], (before != after)[ms]))
         mode_old = st["mode"][J]
         locked = t < st["locked_until"][J] * (1 - LOCK_EPS)
-        target = np.zeros(len(J), np.int8) if off_code is None else np.where(new.any(axis=0), _ON, off_code).astype(np.int8)
+        target = np.zeros(nJ, np.int8) if off_code is None else np.where(new.any(axis=0), _ON, off_code).astype(np.int8)
         mode_new = np.where(locked, mode_old, target).astype(np.int8)
         sw = mode_new != mode_old
         jj = jj + (sw & (ncross == 0))
-        t_entry_old = st["t_entry"][J]
-        failed = np.zeros(len(J), bool)
-        for m in np.flatnonzero(sw & (mode_new == _PRED)):
-            i = J[m]
-            r = st["run"][i]
-            resumed = mode_old[m] == _ON and t == t_entry_old[m] and jj[m] > 0
-            if resumed and st["has_pred"][i]:
-                continue
-            d = state_of(i, t, member=new[:, m].reshape(npts, 2)).replace(j=int(jj[m]))
-            try:
-                d2 = aut.enter(d, Mode.OFF_PREDICT, t)
-            except VVSError:
-                failed[m] = True
-                continue
-            predictors[r] = d2.predictor
-            st["pred_t0"][i] = d2.pred_t0
-            st["beta"][i] = d2.predictor.beta
-            st["has_pred"][i] = True
-            s["PP"][:, i] = predictor_params(d2.predictor)
+        # resets: VVS for the runs entering OFF_PREDICT (not a resumed prediction)
+        failed = np.zeros(nJ, bool)
+        resumed = (mode_old == _ON) & (t == st["t_entry"][J]) & (jj > 0) & st["has_pred"][J]
+        enter = np.flatnonzero(sw & (mode_new == _PRED) & ~resumed)
+        if enter.size:
+            cols = J[enter]
+            cMo_end = aut.cMo_end()
+            # Automaton.enter: VVS from the goal pose on the last image's features (as measured)
+            cMo, ok = estimate_poses(aut.camera_model, sc.P_o, self.last_uv[:, cols], cMo_end)
+            failed[enter[~ok]] = True
+            good = cols[ok]
+            if good.size:
+                for r, T0 in zip(st["run"][good].tolist(), cMo[ok]):
+                    self.pred_start[r] = T0
+                s["PP"][:, good] = prediction_params(cMo[ok], cMo_end)
+                st["pred_t0"][good] = st["last_k"][good] * sc.frame_period
+                st["beta"][good] = sc.beta_s
+                st["has_pred"][good] = True
         # VVS failures: the jump did not happen (its crossings are not logged), the run ends
         if failed.any():
-            fm = np.zeros(len(st["run"]), bool)
-            fm[J[failed]] = True
-            record_border(J[failed], uvk)
-            mode_rec[st["run"][J[failed]], k] = st["mode"][J[failed]]
-            finish(fm, Outcome.VVS_FAILURE, k, uvk)
-        ok = ~failed
-        Jo = J[ok]
-        st["j"][Jo] = jj[ok]
-        s["MEM"][:, Jo] = new[:, ok]
-        swo = sw[ok]
-        Js = Jo[swo]
-        mn = mode_new[ok][swo]
+            code[J[failed]] = _CODE[Outcome.VVS_FAILURE]
+        okm = ~failed
+        Jo = J[okm]
+        st["j"][Jo] = jj[okm]
+        s["MEM"][:, Jo] = new[:, okm]
+        Js = Jo[sw[okm]]
+        mn = mode_new[okm][sw[okm]]
         st["mode"][Js] = mn
         st["t_entry"][Js] = t
-        st["locked_until"][Js] = t + dwell
+        st["locked_until"][Js] = t + sc.dwell
         s["SEL"][0, Js] = mn == _HOLD
         s["SEL"][1, Js] = mn == _PRED
         hold_in = Js[mn == _HOLD]
-        s["VH"][:, hold_in] = last["v"][:, hold_in]
+        s["VH"][:, hold_in] = self.last_v[:, hold_in]
         pred_in = Js[mn == _PRED]
         if pred_in.size:
             s["AL"][0, pred_in] = -np.expm1(-np.maximum(t - st["pred_t0"][pred_in], 0.0) / st["beta"][pred_in])
-        zeno = np.zeros(len(st["run"]), bool)
-        j_before = jj - ncross - (sw & (ncross == 0))
-        for m in np.flatnonzero(ok):
-            i = J[m]
-            r = st["run"][i]
-            crossings[r].extend(logs[m])
-            cnt = int(jj[m] - j_before[m])
-            if cnt:
-                lst = jump_times.setdefault(r, [])
-                lst.extend([t] * cnt)
-                if is_zeno(lst, sc.zeno_jumps, sc.zeno_window):
-                    zeno[i] = True
-        if zeno.any():
-            zi = np.flatnonzero(zeno)
-            record_border(zi, uvk)
-            mode_rec[st["run"][zi], k] = st["mode"][zi]
-            finish(zeno, Outcome.ZENO, k, uvk)
+        # the crossing logs and the event counts of the runs whose jump happened
+        runs_J = st["run"][J]
+        logs = self.crossings
+        n_ev = np.zeros(nJ, np.int64)
+        for slot, ms, js, ins_, evs in cross:
+            feat, region = slot // 2 + 1, REGION_NAMES[slot % 2]
+            keep = okm[ms]
+            ms, js, ins_, evs = ms[keep], js[keep], ins_[keep], evs[keep]
+            n_ev[ms] += evs
+            for r, j, d, e in zip(runs_J[ms].tolist(), js.tolist(), ins_.tolist(), evs.tolist()):
+                logs[r].append(Crossing(t, j, feat, region, "in" if d else "out", e))
+        rj = runs_J[okm]
+        self.n_cross[rj] += ncross[okm]
+        ev_m = np.flatnonzero(okm & (n_ev > 0))
+        if ev_m.size:
+            re_ = runs_J[ev_m]
+            prev = self.n_ev[re_] > 0
+            gap = np.where(prev, t - self.last_ev_t[re_], np.inf)
+            gap = np.where(n_ev[ev_m] >= 2, np.minimum(gap, 0.0), gap)  # two events at t: t - t
+            self.min_iet[re_] = np.minimum(self.min_iet[re_], gap)
+            self.last_ev_t[re_] = t
+            self.n_ev[re_] += n_ev[ev_m]
+        # Zeno: the last zeno_jumps jumps within zeno_window (automaton.is_zeno)
+        cnt = ncross + (sw & (ncross == 0))  # the jumps of this frame
+        zj, zw = sc.zeno_jumps, sc.zeno_window
+        jumped = np.flatnonzero(okm & (cnt > 0))
+        if jumped.size:
+            cols = J[jumped]
+            if self.ring is not None:
+                D = len(self.ring)
+                self.ring[k % D, cols] += cnt[jumped].astype(np.int32)
+                win = np.zeros(cols.size, np.int64)
+                for f in range(max(0, k - D + 1), k + 1):
+                    if t - f * sc.frame_period <= zw:
+                        win += self.ring[f % D, cols]
+                zeno = cols[win >= zj]
+            else:
+                zeno = []
+                for i, c_ in zip(cols.tolist(), cnt[jumped].tolist()):
+                    lst = self.jump_times.setdefault(int(st["run"][i]), [])
+                    lst.extend([t] * c_)
+                    if is_zeno(lst, zj, zw):
+                        zeno.append(i)
+                zeno = np.array(zeno, np.int64)
+            if len(zeno):
+                code[zeno] = _CODE[Outcome.ZENO]
         return Js
 
     # ------------------------------------------------------------------- metrics
-    def _metrics(self, metrics, crossings, valid, outcome, frames, images, border_min, final_uv, mode_rec, s_flat, T):
+    def _metrics(self, valid, code_of, frames, images, border_min, final_uv, mode_rec, s_star, T):
+        metrics = _empty_metrics(len(valid))
         runs = np.flatnonzero(valid)
-        metrics["outcome"][runs] = outcome[runs]
-        metrics["converged"][runs] = outcome[runs] == Outcome.CONVERGED.value
-        metrics["frames"][runs] = frames[runs]
-        metrics["t_final"][runs] = (frames[runs] - 1) * T
+        out_names = np.array(_OUTCOMES, dtype=object)
+        metrics["outcome"][runs] = out_names[code_of[runs]]
+        metrics["converged"][runs] = code_of[runs] == _CODE[Outcome.CONVERGED]
+        fr = frames[runs]
+        metrics["frames"][runs] = fr
+        metrics["t_final"][runs] = (fr - 1) * T
         metrics["images_processed"][runs] = images[runs]
+        s_flat = np.concatenate([s_star[0], s_star[1]])[:, None]
         with np.errstate(invalid="ignore"):
             metrics["final_error_px"][runs] = np.max(np.abs(final_uv[:, runs] - s_flat), axis=0)
         metrics["min_border_margin_px"][runs] = border_min[runs]
-        Kmax = mode_rec.shape[1]
+        metrics["n_crossings"][runs] = self.n_cross[runs]
+        metrics["n_events"][runs] = self.n_ev[runs]
+        metrics["min_inter_event_time"][runs] = np.where(self.n_ev[runs] >= 2, self.min_iet[runs], np.nan)
+        Kmax = int(frames[runs].max()) if runs.size else 1  # the samples any run reached
+        mode_rec = mode_rec[:, :Kmax]
         dt_all = np.diff(np.arange(Kmax) * T)
-        for r in runs:
-            cr = crossings[r]
-            ev_t = np.array([c.t for c in cr if c.event])
-            metrics["n_crossings"][r] = len(cr)
-            metrics["n_events"][r] = ev_t.size
-            metrics["min_inter_event_time"][r] = float(np.min(np.diff(ev_t))) if ev_t.size >= 2 else np.nan
-            codes = mode_rec[r, : frames[r]]
-            metrics["mode_switches"][r] = int(np.sum(codes[1:] != codes[:-1])) if codes.size > 1 else 0
-            off_ = codes != _ON
-            metrics["off_intervals"][r] = int(off_[0]) + int(np.sum(off_[1:] & ~off_[:-1]))
-            dt = dt_all[: codes.size - 1]
-            head = codes[:-1]
+        # the mode codes of each run's samples (frames[r] of them): switches, OFF intervals
+        # and the time in each mode as compute_metrics computes them
+        step = max(1, (1 << 22) // max(Kmax, 1))
+        for a in range(0, runs.size, step):
+            rr = runs[a:a + step]
+            codes = mode_rec[rr]
+            n = frames[rr]
+            kk = np.arange(Kmax)
+            inside = kk[None, :] < n[:, None]
+            pair = kk[None, :-1] < (n - 1)[:, None]  # samples k and k+1 both inside
+            metrics["mode_switches"][rr] = np.sum((codes[:, 1:] != codes[:, :-1]) & pair, axis=1)
+            off_ = (codes != _ON) & inside
+            metrics["off_intervals"][rr] = off_[:, 0].astype(np.int64) + np.sum(off_[:, 1:] & ~off_[:, :-1], axis=1)
+            head = codes[:, :-1]
             for c, m in enumerate(MODES):
-                metrics["time_in_mode_" + m.value][r] = float(np.sum(dt[head == c]))
-        return BatchResult(self.sc.name, self.strategy.value, self.q0s, metrics, valid, crossings)
+                sel = (head == c) & pair
+                metrics["time_in_mode_" + m.value][rr] = _masked_row_sums(dt_all, sel) if sel.any() else 0.0
+        return BatchResult(self.sc.name, self.strategy.value, self.q0s, metrics, valid, self.crossings)
+
+
+def _masked_row_sums(x, mask):
+    """``[float(np.sum(x[mask[r]])) for r]`` bit for bit, without a loop over the rows:
+    ``np.add.reduceat`` over each row's selected values preceded by a 0.0 is ``0.0 +``
+    numpy's pairwise sum of the segment, which is what ``np.sum`` computes (tests check)."""
+    R = mask.shape[0]
+    if R == 0:
+        return np.zeros(0)
+    m2 = np.concatenate([np.ones((R, 1), bool), mask], axis=1)
+    vals = np.concatenate([np.zeros((R, 1)), np.broadcast_to(x, mask.shape)], axis=1)[m2]
+    starts = np.concatenate([[0], np.cumsum(m2.sum(axis=1))[:-1]])
+    return np.add.reduceat(vals, starts)
+
+
+def _singular_margins(J_cols, n):
+    """``singular_margin`` of each column of ``J_cols`` (``(6n, m)``, row-major ``cJ``): the
+    stacked SVD is the per-matrix LAPACK call, so the same bits."""
+    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
+    with np.errstate(invalid="ignore"):
+        return np.linalg.svd(Js, compute_uv=False)[:, -1] - SIGMA_SINGULAR
+
+
+def _dls_rates(J_cols, n, v_cols):
+    """``dls_rates`` of each column (``robot.dls_inverse`` on stacked matrices: the same
+    LAPACK and BLAS calls per matrix, so the same bits); ``(n, m)``."""
+    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    smin = sv[:, -1]
+    mu2 = np.where(smin >= SIGMA_DLS, 0.0, 0.05**2 * (1.0 - (smin / SIGMA_DLS) ** 2))
+    Dinv = (np.swapaxes(Vt, 1, 2) * (sv / (sv * sv + mu2[:, None]))[:, None, :]) @ np.swapaxes(U, 1, 2)
+    return (Dinv @ np.ascontiguousarray(v_cols.T)[:, :, None])[:, :, 0].T

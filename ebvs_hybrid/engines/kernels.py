@@ -47,7 +47,7 @@ import numpy as np
 
 __all__ = ["KernelSpec", "frame_math", "predictor_params", "prediction_params", "CasadiOps", "CasadiKernel", "NumpyVM", "supports", "casadi_kernel", "FLAGS", "SIGMA_DLS"]
 
-_COLUMN_BLOCK = 64  # columns per block of the compiled column loop
+_COLUMN_BLOCK = 16  # columns per block of the compiled column loop (its buffers stay in L1)
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 FLAGS = ("fin_qp", "fin_uv", "changed", "any_on", "cert_j", "cert_l", "m_z", "m_border", "m_limit", "m_retreat", "err")
 _FOLD = 1e-15  # |cos α|, |sin α| below this are exact zeros of the link table
