@@ -69,6 +69,26 @@ class AdaptiveGain:
         return a * np.exp(-self.slope0 * x / a) + self.k_inf
 
 
+_L_STAR: dict = {}
+
+
+def _desired_interaction(camera, s_star, Z_star):
+    """``(L(s*, Z*), pinv(L(s*, Z*)))``, computed once per camera and goal (read-only arrays
+    shared by the laws that have them)."""
+    s_star, Z_star = np.asarray(s_star, dtype=float), np.asarray(Z_star, dtype=float)
+    key = (camera, s_star.shape, s_star.tobytes(), Z_star.shape, Z_star.tobytes())
+    hit = _L_STAR.get(key)
+    if hit is None:
+        L_star = camera.interaction_matrix(s_star, Z_star)
+        hit = (L_star, np.linalg.pinv(L_star))
+        for a in hit:
+            a.setflags(write=False)
+        if len(_L_STAR) >= 64:
+            _L_STAR.clear()
+        _L_STAR[key] = hit
+    return hit
+
+
 @dataclass(frozen=True)
 class IBVSLaw:
     """Proportional IBVS on N image points: ``v_c = -k L̂⁺ (s - s*)`` (seed eq. 1)."""
@@ -83,9 +103,9 @@ class IBVSLaw:
     _L_star_pinv: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        L_star = self.camera.interaction_matrix(self.s_star, self.Z_star)
+        L_star, L_star_pinv = _desired_interaction(self.camera, self.s_star, self.Z_star)
         object.__setattr__(self, "_L_star", L_star)
-        object.__setattr__(self, "_L_star_pinv", np.linalg.pinv(L_star))
+        object.__setattr__(self, "_L_star_pinv", L_star_pinv)
         object.__setattr__(self, "interaction", Interaction(self.interaction))
 
     def error(self, s: np.ndarray) -> np.ndarray:

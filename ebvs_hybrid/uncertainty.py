@@ -90,6 +90,8 @@ class Uncertainty:
 
     def eMc_model(self, eMc: np.ndarray) -> np.ndarray:
         """The hand-eye transform the controller believes."""
+        if not any(self.emc_translation_error_m) and not any(self.emc_rpy_error_deg):
+            return np.array(eMc, dtype=float)  # eMc · I · I
         return eMc @ sm.transl(*self.emc_translation_error_m) @ sm.rpy2tr(*np.radians(self.emc_rpy_error_deg))
 
     def to_table(self) -> dict:

@@ -210,7 +210,7 @@ class KernelSpec:
         from ..control import IBVSLaw
 
         def f(x):
-            return tuple(float(v) for v in np.asarray(x, dtype=float).ravel())
+            return tuple(np.asarray(x, dtype=float).ravel().tolist())
 
         def fold(x):
             x = float(x)
