@@ -215,3 +215,34 @@ def test_batch_zeno_windows_are_the_single_runs(jumps, window):
         assert b.metrics["outcome"][i] == r.outcome and b.metrics["frames"][i] == r.frames
         assert b.metrics["n_crossings"][i] == r.metrics["n_crossings"]
     assert "zeno" in seen
+
+
+def test_lane_loop_is_the_scalar_loop_bit_for_bit():
+    """The lane loop (the instruction list on vectors of columns) against the scalar column
+    loop, on random inputs with NaN, ±0 and ±inf and on a paper run's columns."""
+    sc = load_scenario("paper-5.1")
+    kern = kernels.casadi_kernel(kernels.KernelSpec.from_scenario(sc))
+    loop = kern.columns
+    if loop is None or not loop.lanes:
+        pytest.skip("no lane loop on this platform")
+    rng = np.random.default_rng(9)
+    M = 301
+    ins = []
+    for z in loop.nnz_in:
+        a = rng.normal(0.0, 2.0, (z, M))
+        u = rng.random((z, M))
+        a[u < 0.02], a[(u > 0.02) & (u < 0.04)], a[(u > 0.04) & (u < 0.05)] = np.nan, -0.0, -np.inf
+        ins.append(a)
+    ins[0][:, 150:] = sc.q0[:, None] + rng.normal(0, 0.2, (7, M - 150))  # realistic joints too
+    ins[4][:9, 200:] = np.eye(3).ravel()[:, None]
+    outs = {}
+    for which, fn in (("lanes", loop._fn), ("scalar", loop.scalar_fn)):
+        saved, loop._fn = loop._fn, fn
+        try:
+            outs[which] = [np.empty((z, M)) for z in loop.nnz_out]
+            loop(ins, outs[which])
+        finally:
+            loop._fn = saved
+    for a, b in zip(outs["lanes"], outs["scalar"]):
+        assert np.array_equal(a, b, equal_nan=True)
+        assert np.array_equal(np.signbit(a) & ~np.isnan(a), np.signbit(b) & ~np.isnan(b))

@@ -27,6 +27,7 @@ Example
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -316,7 +317,7 @@ class _Batch:
         self.ring = np.zeros((depth, A), np.int32) if depth <= _ZENO_RING_MAX else None
         self.jump_times = {}
         # what the metrics need, per run (over all N0 starts)
-        self.crossings = [[] for _ in range(N0)]
+        self.crossings = CrossingLogs(N0)
         self.n_cross = np.zeros(N0, np.int64)
         self.n_ev = np.zeros(N0, np.int64)
         self.last_ev_t = np.full(N0, np.nan)
@@ -534,15 +535,12 @@ class _Batch:
             s["AL"][0, pred_in] = -np.expm1(-np.maximum(t - st["pred_t0"][pred_in], 0.0) / st["beta"][pred_in])
         # the crossing logs and the event counts of the runs whose jump happened
         runs_J = st["run"][J]
-        logs = self.crossings
         n_ev = np.zeros(nJ, np.int64)
         for slot, ms, js, ins_, evs in cross:
-            feat, region = slot // 2 + 1, REGION_NAMES[slot % 2]
             keep = okm[ms]
             ms, js, ins_, evs = ms[keep], js[keep], ins_[keep], evs[keep]
             n_ev[ms] += evs
-            for r, j, d, e in zip(runs_J[ms].tolist(), js.tolist(), ins_.tolist(), evs.tolist()):
-                logs[r].append(Crossing(t, j, feat, region, "in" if d else "out", e))
+            self.crossings.add(t, runs_J[ms], js, slot, ins_, evs)
         rj = runs_J[okm]
         self.n_cross[rj] += ncross[okm]
         ev_m = np.flatnonzero(okm & (n_ev > 0))
@@ -618,7 +616,55 @@ class _Batch:
             for c, m in enumerate(MODES):
                 sel = (head == c) & pair
                 metrics["time_in_mode_" + m.value][rr] = _masked_row_sums(dt_all, sel) if sel.any() else 0.0
+        self.crossings.close()
         return BatchResult(self.sc.name, self.strategy.value, self.q0s, metrics, valid, self.crossings)
+
+
+class CrossingLogs(Sequence):
+    """The crossing logs of a batch, ``logs[i]`` run i's list of :class:`Crossing` (in the
+    order the single run logs them), kept as arrays while the batch runs and built per run
+    on first access (a sweep reads only the counts)."""
+
+    def __init__(self, n):
+        self._n = n
+        self._chunks = []  # (t, runs, j, slot, into, event) per slot of a frame's jumps
+        self._lists = {}
+        self._order = None
+
+    def add(self, t, runs, j, slot, into, event):
+        if len(runs):
+            self._chunks.append((t, runs, j, slot, into, event))
+
+    def close(self):
+        """The arrays of all crossings, grouped by run (stable: chronological, then the
+        fixed feature/region order within a frame)."""
+        if self._chunks:
+            runs = np.concatenate([c[1] for c in self._chunks])
+            cols = (np.concatenate([np.full(len(c[1]), c[0]) for c in self._chunks]), runs,
+                    np.concatenate([c[2] for c in self._chunks]),
+                    np.concatenate([np.full(len(c[1]), c[3], np.int64) for c in self._chunks]),
+                    np.concatenate([c[4] for c in self._chunks]), np.concatenate([c[5] for c in self._chunks]))
+        else:
+            cols = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool))
+        order = np.argsort(cols[1], kind="stable")
+        self._cols = [c[order] for c in cols]
+        self._bounds = np.searchsorted(self._cols[1], np.arange(self._n + 1))
+        self._chunks = []
+
+    def __len__(self):
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self._n))]
+        i = range(self._n)[i]
+        lst = self._lists.get(i)
+        if lst is None:
+            a, b = self._bounds[i], self._bounds[i + 1]
+            t, _, j, slot, into, ev = (c[a:b].tolist() for c in self._cols)
+            lst = self._lists[i] = [Crossing(tt, jj, sl // 2 + 1, REGION_NAMES[sl % 2], "in" if d else "out", e)
+                                    for tt, jj, sl, d, e in zip(t, j, slot, into, ev)]
+        return lst
 
 
 def _masked_row_sums(x, mask):

@@ -573,6 +573,145 @@ CASADI_SYMBOL_EXPORT int {name}_columns(casadi_int m, const casadi_int* cols, co
 """
 
 
+_VLANES = 2  # doubles per vector of the lane loop (SSE2 / NEON width: no -m flags needed)
+_V_BINARY = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
+_V_COMPARE = {"OP_LT": "<", "OP_LE": "<=", "OP_EQ": "==", "OP_NE": "!="}
+
+
+def _lanes_source(function) -> str:
+    """C source of ``<name>_vcolumns`` (the signature of ``<name>_columns``): the function's
+    instruction list, one line of C per instruction on GCC vectors of :data:`_VLANES`
+    doubles, so the compiler evaluates that many columns with each instruction. Every
+    instruction is the same IEEE operation as in CasADi's scalar code (``+ - * /``, sqrt,
+    comparisons and logic as 1.0/0.0, ``c ? x : 0`` as a bit mask), ``sin``/``cos`` are the C
+    library's, lane by lane; ``fmin``/``fmax`` follow glibc's (``minsd``/``maxsd``: the second
+    operand on a tie, the other one for a NaN), which ``<name>_vcheck()`` compares with the
+    C library's at load
+    (:class:`ColumnLoop` uses the lanes only when it returns 0 and a test batch agrees with
+    the scalar loop bit for bit)."""
+    import casadi as ca
+
+    code = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
+    name, V = function.name(), _VLANES
+    nin, nout = function.n_in(), function.n_out()
+    nnz_in = [function.nnz_in(i) for i in range(nin)]
+    nnz_out = [function.nnz_out(i) for i in range(nout)]
+    off_in = np.concatenate([[0], np.cumsum(nnz_in)]).astype(int).tolist()
+    off_out = np.concatenate([[0], np.cumsum(nnz_out)]).astype(int).tolist()
+    body = []
+    for k in range(function.n_instructions()):
+        op = code[function.instruction_id(k)]
+        i, o = function.instruction_input(k), function.instruction_output(k)
+        if op == "OP_INPUT":
+            body.append(f"  memcpy(&w[{o[0]}], x + {off_in[i[0]] + i[1]} * EBVS_LB, sizeof(ebvs_vd));")
+        elif op == "OP_OUTPUT":
+            body.append(f"  memcpy(y + {off_out[o[0]] + o[1]} * EBVS_LB, &w[{i[0]}], sizeof(ebvs_vd));")
+        elif op == "OP_CONST":
+            c = float(function.instruction_constant(k))
+            lit = "INFINITY" if c == math.inf else "-INFINITY" if c == -math.inf else "NAN" if c != c else repr(c)
+            body.append(f"  w[{o[0]}] = ebvs_splat({lit});")
+        elif op in _V_BINARY:
+            body.append(f"  w[{o[0]}] = w[{i[0]}] {_V_BINARY[op]} w[{i[1]}];")
+        elif op in _V_COMPARE:
+            body.append(f"  w[{o[0]}] = ebvs_b2d(w[{i[0]}] {_V_COMPARE[op]} w[{i[1]}]);")
+        elif op == "OP_AND":
+            body.append(f"  w[{o[0]}] = ebvs_b2d((w[{i[0]}] != 0.0) & (w[{i[1]}] != 0.0));")
+        elif op == "OP_OR":
+            body.append(f"  w[{o[0]}] = ebvs_b2d((w[{i[0]}] != 0.0) | (w[{i[1]}] != 0.0));")
+        elif op == "OP_NOT":
+            body.append(f"  w[{o[0]}] = ebvs_b2d(w[{i[0]}] == 0.0);")
+        elif op == "OP_IF_ELSE_ZERO":
+            body.append(f"  w[{o[0]}] = (ebvs_vd)((ebvs_vl)w[{i[1]}] & (w[{i[0]}] != 0.0));")
+        elif op == "OP_NEG":
+            body.append(f"  w[{o[0]}] = -w[{i[0]}];")
+        elif op == "OP_SQ":
+            body.append(f"  w[{o[0]}] = w[{i[0]}] * w[{i[0]}];")
+        elif op == "OP_TWICE":
+            body.append(f"  w[{o[0]}] = w[{i[0]}] + w[{i[0]}];")
+        elif op == "OP_INV":
+            body.append(f"  w[{o[0]}] = ebvs_splat(1.0) / w[{i[0]}];")
+        elif op == "OP_ASSIGN":
+            body.append(f"  w[{o[0]}] = w[{i[0]}];")
+        elif op in ("OP_SQRT", "OP_SIN", "OP_COS", "OP_FABS"):
+            body.append(f"  w[{o[0]}] = ebvs_v{op[3:].lower()}(w[{i[0]}]);")
+        elif op in ("OP_FMIN", "OP_FMAX"):
+            body.append(f"  w[{o[0]}] = ebvs_v{op[3:].lower()}(w[{i[0]}], w[{i[1]}]);")
+        else:
+            raise NotImplementedError(f"lane loop: CasADi instruction {op}")
+    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"  # noqa: E731
+    lane_loop = "".join(f"r[{l}] = F(x[{l}]); " for l in range(V))
+    body_s = "\n".join(body)
+    return f"""
+/* ebvs_hybrid: the function on vectors of {V} columns (kernels._lanes_source) */
+#include <string.h>
+#include <math.h>
+#define EBVS_LB {_COLUMN_BLOCK}
+typedef double ebvs_vd __attribute__((vector_size({8 * V})));
+typedef long long ebvs_vl __attribute__((vector_size({8 * V})));
+static inline ebvs_vd ebvs_splat(double c) {{ ebvs_vd r; {"".join(f"r[{l}] = c; " for l in range(V))}return r; }}
+static inline ebvs_vd ebvs_b2d(ebvs_vl m) {{ return __builtin_convertvector(-m, ebvs_vd); }}
+#define EBVS_LANES(NAME, F) static inline ebvs_vd NAME(ebvs_vd x) {{ ebvs_vd r; {lane_loop}return r; }}
+EBVS_LANES(ebvs_vsqrt, sqrt)
+EBVS_LANES(ebvs_vsin, sin)
+EBVS_LANES(ebvs_vcos, cos)
+EBVS_LANES(ebvs_vfabs, fabs)
+static inline ebvs_vd ebvs_vfmin(ebvs_vd x, ebvs_vd y) {{ ebvs_vl m = (x < y) | (y != y); return (ebvs_vd)(((ebvs_vl)x & m) | ((ebvs_vl)y & ~m)); }}
+static inline ebvs_vd ebvs_vfmax(ebvs_vd x, ebvs_vd y) {{ ebvs_vl m = (x > y) | (y != y); return (ebvs_vd)(((ebvs_vl)x & m) | ((ebvs_vl)y & ~m)); }}
+CASADI_SYMBOL_EXPORT int {name}_vcheck(void) {{
+  /* volatile: the C library's fmin/fmax at run time, not the compiler's folding of them */
+  static volatile double v[] = {{0.0, -0.0, 1.0, -1.0, 2.5, INFINITY, -INFINITY, NAN, -NAN, 4.9e-324, -4.9e-324, 1e308}};
+  int bad = 0; size_t a, b, n = sizeof(v) / sizeof(v[0]);
+  for (a = 0; a < n; ++a)
+    for (b = 0; b < n; ++b) {{
+      double va = v[a], vb = v[b];
+      ebvs_vd x = ebvs_splat(va), y = ebvs_splat(vb), lo = ebvs_vfmin(x, y), hi = ebvs_vfmax(x, y);
+      double l0 = fmin(va, vb), h0 = fmax(va, vb), l1 = lo[0], h1 = hi[0];
+      if (memcmp(&l0, &l1, sizeof(double)) || memcmp(&h0, &h1, sizeof(double))) {{
+        if (!(l0 != l0 && l1 != l1 && h0 != h0 && h1 != h1)) ++bad;  /* NaN payloads may differ */
+      }}
+    }}
+  return bad;
+}}
+static void {name}_lanes(const casadi_real* x, casadi_real* y) {{
+  ebvs_vd w[{max(1, function.sz_w())}];
+{body_s}
+}}
+static const casadi_int ebvs_vnnz_in[{nin}] = {arr(nnz_in)}, ebvs_voff_in[{nin}] = {arr(off_in[:-1])};
+static const casadi_int ebvs_vnnz_out[{nout}] = {arr(nnz_out)}, ebvs_voff_out[{nout}] = {arr(off_out[:-1])};
+CASADI_SYMBOL_EXPORT int {name}_vcolumns(casadi_int m, const casadi_int* cols, const casadi_real* const* in,
+                                         const casadi_int* in_ld, casadi_real* const* out, const casadi_int* out_ld) {{
+  casadi_real *xin, *xout;
+  casadi_int b, nb, c, i, k, src;
+  xin = (casadi_real*) malloc(sizeof(casadi_real) * EBVS_LB * ({max(1, off_in[-1])} + {max(1, off_out[-1])}));
+  if (!xin) return 1;
+  xout = xin + EBVS_LB * {max(1, off_in[-1])};
+  for (b = 0; b < m; b += EBVS_LB) {{
+    nb = m - b < EBVS_LB ? m - b : EBVS_LB;
+    for (i = 0; i < {nin}; ++i)
+      for (k = 0; k < ebvs_vnnz_in[i]; ++k) {{
+        const casadi_real* row = in[i] + k * in_ld[i];
+        casadi_real* dst = xin + (ebvs_voff_in[i] + k) * EBVS_LB;
+        for (c = 0; c < EBVS_LB; ++c) {{
+          src = b + (c < nb ? c : nb - 1);  /* lanes past the end repeat the last column */
+          dst[c] = row[cols ? cols[src] : src];
+        }}
+      }}
+    for (c = 0; c < nb; c += {V}) {name}_lanes(xin + c, xout + c);
+    for (i = 0; i < {nout}; ++i)
+      if (out[i])
+        for (k = 0; k < ebvs_vnnz_out[i]; ++k) {{
+          casadi_real* row = out[i] + k * out_ld[i];
+          const casadi_real* s = xout + (ebvs_voff_out[i] + k) * EBVS_LB;
+          if (cols) for (c = 0; c < nb; ++c) row[cols[b + c]] = s[c];
+          else for (c = 0; c < nb; ++c) row[b + c] = s[c];
+        }}
+  }}
+  free(xin);
+  return 0;
+}}
+"""
+
+
 class ColumnLoop:
     """``<name>_columns`` of a compiled kernel through ctypes: ``loop(ins, outs, cols=None)``
     evaluates the function on every column (or the columns ``cols``) of the ``(nnz_i, m)``
@@ -593,6 +732,47 @@ class ColumnLoop:
         self.nnz_out = [function.nnz_out(i) for i in range(self.n_out)]
         self._Pin, self._Iin = P * self.n_in, I * self.n_in
         self._Pout, self._Iout = P * self.n_out, I * self.n_out
+        self.scalar_fn, self.lanes = fn, False
+        try:
+            vfn = getattr(self._lib, function.name() + "_vcolumns")
+            check = getattr(self._lib, function.name() + "_vcheck")
+        except AttributeError:
+            return
+        vfn.argtypes, vfn.restype = fn.argtypes, fn.restype
+        check.restype = ctypes.c_int
+        if check() == 0 and self._lanes_agree(vfn):
+            self._fn, self.lanes = vfn, True
+
+    def _lanes_agree(self, vfn) -> bool:
+        """The lane loop gives the scalar loop's bits on a test batch (normal values, NaN,
+        ±0, ±inf in every input): else it is not used."""
+        rng = np.random.default_rng(12345)
+        m = 4 * _COLUMN_BLOCK + 3
+        ins = []
+        for z in self.nnz_in:
+            a = rng.normal(0.0, 1.5, (z, m))
+            special = rng.random((z, m))
+            a[special < 0.03] = np.nan
+            a[(special >= 0.03) & (special < 0.05)] = -0.0
+            a[(special >= 0.05) & (special < 0.06)] = np.inf
+            a[(special >= 0.06) & (special < 0.07)] = 0.0
+            a[:, :_COLUMN_BLOCK] = np.abs(a[:, :_COLUMN_BLOCK])  # some columns without the specials' signs
+            ins.append(a)
+        ref = [np.empty((z, m)) for z in self.nnz_out]
+        got = [np.empty((z, m)) for z in self.nnz_out]
+        cols = np.arange(m)[::-1].copy()
+        for fn_, outs, cc in ((self.scalar_fn, ref, None), (vfn, got, None)):
+            self._fn = fn_
+            self(ins, outs, cc)
+        sub = [np.full((z, m), 7.0) for z in self.nnz_out]
+        self._fn = vfn
+        self(ins, sub, cols[:m // 2])
+        self._fn = self.scalar_fn
+        with np.errstate(invalid="ignore"):
+            same = all(np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a) | np.isnan(a), np.signbit(b) | np.isnan(b))
+                       for a, b in zip(ref, got))
+            part = all(np.array_equal(a[:, cols[:m // 2]], b[:, cols[:m // 2]], equal_nan=True) for a, b in zip(ref, sub))
+        return bool(same and part)
 
     @staticmethod
     def _ld(a, nnz):
@@ -653,17 +833,29 @@ def _compile(function):
             cg.add(function)
             cg.generate(tmp + os.sep)
             with open(os.path.join(tmp, "kernel.c"), "rb") as fh:
-                src = fh.read() + _columns_source(function).encode()
-            with open(os.path.join(tmp, "kernel.c"), "wb") as fh:
-                fh.write(src)
+                base = fh.read() + _columns_source(function).encode()
+            try:
+                variants = [base + _lanes_source(function).encode(), base]
+            except NotImplementedError:
+                variants = [base]
             flags = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]
-            key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
-            so = os.path.join(cache, f"ebvs_kernel_{key}.so")
-            if not os.path.exists(so):
+            for n_try, src in enumerate(variants):  # with the lane loop; without it if that fails
+                key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
+                so = os.path.join(cache, f"ebvs_kernel_{key}.so")
+                if os.path.exists(so):
+                    break
+                with open(os.path.join(tmp, "kernel.c"), "wb") as fh:
+                    fh.write(src)
                 out = os.path.join(tmp, "kernel.so")
-                subprocess.run([cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True,
-                               capture_output=True, timeout=120)
+                try:
+                    subprocess.run([cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True,
+                                   capture_output=True, timeout=120)
+                except subprocess.CalledProcessError:
+                    if n_try + 1 < len(variants):
+                        continue
+                    raise
                 os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+                break
         ext = ca.external(function.name(), so)
     except Exception:  # no usable compiler or cache: the virtual machine is exact too
         return None, None
