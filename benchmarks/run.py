@@ -1,8 +1,9 @@
 """Benchmarks of the engines, each figure also a ratio against the Machine Vision Toolbox's
 IBVS step measured in the same process (``make bench``; ``--smoke`` for a tiny run).
 
-Timings on a shared machine are noisy: every figure is the best of a few repeats, and the
-MVTB reference is measured before and after the rest (the ratio uses their mean). Writes
+Timings on a shared machine are noisy: every figure is the best of a few repeats (three;
+one in ``--smoke``), and the MVTB reference is measured before and after the rest (the
+ratio uses their mean). Writes
 JSON (``--out``, default ``benchmarks/results.json``) and prints a table.
 
     python benchmarks/run.py [--smoke] [--out FILE] [--n-batch 10000] [--n-sweep 10000]
@@ -90,6 +91,40 @@ def batch_runs(n: int, repeat: int) -> dict:
     return out
 
 
+def vvs_calls(repeat: int) -> dict:
+    """Seconds per VVS of an OFF_PREDICT entry (``estimate_pose`` from the goal pose on a
+    paper run's last image before its first switch), the compiled step against the numpy
+    loop with ``np.linalg.pinv`` every iteration (the reference)."""
+    import ebvs_hybrid
+    from ebvs_hybrid import vvs
+    from ebvs_hybrid.automaton import Automaton
+
+    out = {}
+    for name in PAPER:
+        sc = ebvs_hybrid.load_scenario(name)
+        aut = Automaton(sc, "predict")
+        r = ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled")
+        k = int(np.flatnonzero(r.mode != "ON")[0]) - 1  # the last image before the first OFF frame
+        uv, cam, cMo0 = r.features[k], aut.camera_model, aut.cMo_end()
+        n = 200
+
+        def fast():
+            for _ in range(n):
+                est = vvs.estimate_pose(cam, sc.P_o, uv, cMo0=cMo0)
+            return est
+
+        def ref():
+            for _ in range(n // 10):
+                est = vvs._vvs(cam, sc.P_o, uv, np.array(cMo0), 1.0, 200, 1e-10, 5.0)
+            return est
+
+        t, est = best(fast, repeat)
+        t_ref, est_ref = best(ref, max(1, repeat // 2))
+        out[name] = {"iterations": int(est.iterations), "s_per_call": t / n, "reference_s_per_call": t_ref / (n // 10),
+                     "max_pose_difference": float(np.abs(est.cMo - est_ref.cMo).max())}
+    return out
+
+
 def continuous_runs(repeat: int) -> dict:
     import ebvs_hybrid
 
@@ -167,7 +202,8 @@ def main(argv=None) -> int:
 
     mv0 = mvtb_step(steps, rep)
     single = single_runs(rep)
-    batch = batch_runs(a.n_batch, 1)
+    vv = vvs_calls(rep)
+    batch = batch_runs(a.n_batch, rep)
     cont = continuous_runs(1 if a.smoke else 2)
     sw = sweep_run(a.n_sweep)
     mv1 = mvtb_step(steps, rep)
@@ -175,6 +211,9 @@ def main(argv=None) -> int:
 
     for v in single.values():
         v["speedup_vs_mvtb_step"] = mv / v["s_per_frame"]
+    for v in vv.values():
+        v["in_mvtb_steps"] = v["s_per_call"] / mv
+        v["reference_in_mvtb_steps"] = v["reference_s_per_call"] / mv
     for v in batch.values():
         v["speedup_vs_mvtb_step"] = mv / v["s_per_run_frame"]
     for v in cont.values():
@@ -185,6 +224,7 @@ def main(argv=None) -> int:
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
         "mvtb_ibvs_step_s": {"before": mv0, "after": mv1, "mean": mv},
         "single_run_per_frame": single,
+        "vvs_per_call": vv,
         "batch_per_run_frame": batch,
         "continuous_wall": cont,
         "sweep": sw,
@@ -199,6 +239,9 @@ def main(argv=None) -> int:
     for k, v in single.items():
         ref = f"{v['reference_s_per_frame'] * us:12.1f}" if "reference_s_per_frame" in v else ""
         print(f"{k:28s} {v['frames']:6d} {v['s_per_frame'] * us:9.2f} {v['speedup_vs_mvtb_step']:7.1f} {ref}")
+    print(f"\n{'VVS at an OFF_PREDICT entry':28s} {'iter':>6s} {'us/call':>9s} {'ref us/call':>12s} {'pose diff':>10s}")
+    for k, v in vv.items():
+        print(f"{k:28s} {v['iterations']:6d} {v['s_per_call'] * us:9.1f} {v['reference_s_per_call'] * us:12.1f} {v['max_pose_difference']:10.1e}")
     print(f"\n{'batch (N=%d)' % a.n_batch:28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
     for k, v in batch.items():
         print(f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}")

@@ -2,19 +2,26 @@
 
 Every run of a batch is the single run ``run_sampled(scenario.replace(q0=q0_i), strategy)``
 (the rows of ``ebvs sweep``), computed together: all runs share the frame clock ``t_k = kT``,
-so each frame is one evaluation of the frame kernel on arrays with one column per active run
-(:class:`~ebvs_hybrid.engines.kernels.NumpyVM`: the single-run kernel's own instruction list,
-so the numbers are bit for bit those of the single-run engine). Each run keeps its own
+so each frame is one evaluation of the frame kernel on arrays with one column per active run:
+the compiled kernel's C loop over the columns (:class:`~ebvs_hybrid.engines.kernels.ColumnLoop`:
+the single-run kernel's own machine code, or its instruction list on vectors of two columns
+with the same IEEE operations), or without a compiler
+:class:`~ebvs_hybrid.engines.kernels.NumpyVM` (the same instructions on numpy arrays); either
+way the numbers are bit for bit those of the single-run engine. Each run keeps its own
 discrete state (mode, membership, held command, last image, prediction and its start time,
 dwell lock, jump counter) and leaves the batch when it is done (converged, a fault, timeout);
 the others go on, on compacted arrays.
 
 The jumps are vectorised too (the crossings in the automaton's fixed order feature, region;
-the event flags; the detector with its dwell lock; the resets). A jump into OFF_PREDICT runs
-VVS, per entering run, through :meth:`Automaton.enter` itself; frames the kernel cannot
-certify (a non-finite pixel, ``σ_min(cJ) < 0.02``, a singular ``L̂ᵀL̂``) are finished per run
-with the same exact functions as in the single-run engine (the SVD, damped least squares,
-``np.linalg.pinv``, the automaton's NaN-propagating guards).
+the event flags; the detector with its dwell lock; the resets; the Zeno test). The runs that
+enter OFF_PREDICT at a frame get their VVS together (:func:`~ebvs_hybrid.vvs.estimate_poses`,
+each pose bit for bit :meth:`Automaton.enter`'s) and their path parameters together
+(:func:`~ebvs_hybrid.engines.kernels.prediction_params`); frames the kernel cannot certify (a
+non-finite pixel, ``σ_min(cJ) < 0.02``, a singular ``L̂ᵀL̂``) are finished with the same exact
+functions as in the single-run engine (the SVD, damped least squares, ``np.linalg.pinv``, the
+automaton's NaN-propagating guards). What the metrics need is kept as it happens (border
+margin, crossing and event counts, the mode of every sample) and the metrics are computed
+once at the end, as ``compute_metrics`` computes them.
 
 Example
 -------
@@ -50,7 +57,6 @@ METRIC_NAMES = (
 )
 _INT_METRICS = ("n_events", "n_crossings", "mode_switches", "off_intervals", "frames", "images_processed")
 _ON, _HOLD, _PRED = 0, 1, 2
-_FAULT_ORDER = (0, 1, 2, 4)  # kernel margins in FAULTS order; 3, the singularity, is certified
 # Below this many active runs the compiled kernel (its C loop over the columns), else the
 # numpy VM: the C loop is the faster at every size, so the VM runs only without a compiler
 # (or when a test lowers this).
@@ -312,8 +318,7 @@ class _Batch:
         self.last_uv, self.last_v = np.zeros((2 * npts, A)), np.zeros((6, A))  # the last processed image, its command
         self.pred_start = {}  # run -> cMo_start of its running prediction
         # the Zeno test: jumps per frame of the frames a window can span (a ring), or lists
-        zj, zw = sc.zeno_jumps, sc.zeno_window
-        depth = int(np.ceil(zw / T)) + 2
+        depth = int(np.ceil(sc.zeno_window / T)) + 2
         self.ring = np.zeros((depth, A), np.int32) if depth <= _ZENO_RING_MAX else None
         self.jump_times = {}
         # what the metrics need, per run (over all N0 starts)
@@ -472,7 +477,6 @@ class _Batch:
         the dwell lock, the Zeno test. Runs that end (VVS failure, Zeno) get their ``code``.
         Returns the columns that switched mode."""
         aut, sc, st, s = self.aut, self.sc, self.st, self.s
-        npts = self.spec.npts
         old = s["MEM"][:, J] > 0.5
         new = new_mem[:, J]
         ch = old != new

@@ -22,11 +22,14 @@ for the nominal model (static target, the controller's model equal to the truth)
 
 It is traced once per scenario into a CasADi ``SX`` expression graph, compiled into a
 :class:`casadi.Function` (about 1900 scalar instructions). The single-run engine calls that
-function through its zero-copy buffer interface (:class:`CasadiKernel`, ~5 µs a frame); the
-batch engine runs *the same instruction list* on numpy arrays with one element per run
-(:class:`NumpyVM`), so a run gives bit for bit the same numbers in both engines (every
-instruction is one IEEE operation; ``sin``, ``cos`` and ``sqrt`` of numpy and of the C
-library agree on this platform, which the tests check). Constants of the model (DH table, camera, target, gains)
+function through its zero-copy buffer interface (:class:`CasadiKernel`, ~1 µs a call); the
+batch engine calls the same compiled code on many columns at once (:class:`ColumnLoop`: a C
+loop in the same library, running the generated function column by column, or its
+instruction list on vectors of two columns with the same IEEE operations, used only when it
+agrees bit for bit), or without a compiler runs *the same instruction list* on numpy arrays
+with one element per run (:class:`NumpyVM`). A run gives bit for bit the same numbers in both
+engines (every instruction is one IEEE operation; ``sin``, ``cos`` and ``sqrt`` of numpy and
+of the C library agree on this platform, which the tests check). Constants of the model (DH table, camera, target, gains)
 are folded in as Python floats: multiplications by exact 0, 1 and -1 are never emitted, so
 the PA-10's ``α = ±90°`` links cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a
 change of the model of 6e-17.)
