@@ -112,7 +112,7 @@ class Crossing:
 
 def any_on(member: np.ndarray) -> bool:
     """The detector's condition: some feature is in an ON region (band or its square)."""
-    return bool(np.any(member))
+    return bool(member.any()) if isinstance(member, np.ndarray) else bool(np.any(member))
 
 
 def detect_on(member: np.ndarray, first_iteration: bool) -> bool:

@@ -215,13 +215,16 @@ class KernelSpec:
         def f(x):
             return tuple(np.asarray(x, dtype=float).ravel().tolist())
 
+        def rows(x):
+            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
+
         def fold(x):
             x = float(x)
             return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
 
         links = []
-        for a, d, al, off in np.asarray(sc.robot.dh, dtype=float):
-            links.append((float(a), float(d), fold(math.cos(al)), fold(math.sin(al)), float(off)))
+        for a, d, al, off in np.asarray(sc.robot.dh, dtype=float).tolist():
+            links.append((a, d, fold(math.cos(al)), fold(math.sin(al)), off))
         cMe = sm.inv(sc.eMc)
         P_w = sm.transform_points(sc.wMo, sc.P_o)
         cam = sc.camera
@@ -229,20 +232,20 @@ class KernelSpec:
             law = IBVSLaw(cam, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
         return cls(
             links=tuple(links),
-            cMe=(tuple(f(r) for r in cMe[:3, :3]), f(cMe[:3, 3])),
-            P_w=tuple(f(r) for r in P_w),
-            P_o=tuple(f(r) for r in sc.P_o),
+            cMe=(rows(cMe[:3, :3]), f(cMe[:3, 3])),
+            P_w=rows(P_w),
+            P_o=rows(sc.P_o),
             cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=tuple(f(r) for r in sc.s_star),
+            s_star=rows(sc.s_star),
             band=float(sc.regions.band),
             half_square=float(sc.regions.square) / 2,
             half_hyst=0.5 * float(sc.hysteresis_px),
-            qlim=(f(sc.robot.qlim[0]), f(sc.robot.qlim[1])),
+            qlim=rows(sc.robot.qlim),
             gain=float(sc.gain),
             T=float(sc.frame_period),
             interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=tuple(f(r) for r in law._L_star),
-            L_star_pinv=tuple(f(r) for r in law._L_star_pinv),
+            L_star=rows(law._L_star),
+            L_star_pinv=rows(law._L_star_pinv),
             z_min=float(Z_MIN),
             sigma_singular=float(SIGMA_SINGULAR),
         )
@@ -459,18 +462,30 @@ _BYPASSED = {
 }
 
 
+_UNPATCHED_SEEN: list = []  # the last set of method objects found to be the library's own
+
+
 def _unpatched() -> bool:
     """The kernel replaces these methods' arithmetic: it is used only while they are the
     library's own (a test that injects a fault into one of them gets the reference loop)."""
     import importlib
+    import sys
 
+    found = []
     for (mod, cls), names in _BYPASSED.items():
-        klass = getattr(importlib.import_module(f"ebvs_hybrid.{mod}"), cls)
+        module = sys.modules.get(f"ebvs_hybrid.{mod}") or importlib.import_module(f"ebvs_hybrid.{mod}")
+        d = getattr(module, cls).__dict__
+        found.extend([d.get(name) for name in names])
+    if _UNPATCHED_SEEN and len(found) == len(_UNPATCHED_SEEN) and all(a is b for a, b in zip(found, _UNPATCHED_SEEN)):
+        return True  # the very objects checked before
+    it = iter(found)
+    for (mod, cls), names in _BYPASSED.items():
         for name in names:
-            fn = klass.__dict__.get(name)
+            fn = next(it)
             fn = getattr(fn, "__func__", fn)
             if fn is None or getattr(fn, "__module__", None) != f"ebvs_hybrid.{mod}" or getattr(fn, "__qualname__", None) != f"{cls}.{name}":
                 return False
+    _UNPATCHED_SEEN[:] = found
     return True
 
 
