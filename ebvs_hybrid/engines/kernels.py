@@ -854,7 +854,7 @@ def _compile(function):
                 base = fh.read() + _columns_source(function).encode()
             try:
                 variants = [base + _lanes_source(function).encode(), base]
-            except NotImplementedError:
+            except Exception:  # noqa: BLE001 - an instruction the lane loop lacks: the scalar loop only
                 variants = [base]
             flags = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]
             for n_try, src in enumerate(variants):  # with the lane loop; without it if that fails
