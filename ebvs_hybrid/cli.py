@@ -272,7 +272,8 @@ def cmd_sweep(a):
     import time
 
     from .scenario import load_scenario
-    from .sweep import DaskExecutor, LocalExecutor, _check_out, _check_scale, _scenario_key, parse_strategies, sweep
+    from .perturbation import _check_scale
+    from .sweep import DaskExecutor, LocalExecutor, _check_out, _scenario_key, parse_strategies, sweep
 
     n = _int_arg("--n", a.n, 1)
     seed = _int_arg("--seed", a.seed, 0)

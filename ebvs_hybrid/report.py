@@ -261,7 +261,8 @@ def robustness_rows(scenario="paper-5.2", noise_levels=(0.0, 0.5, 1.0, 2.0), foc
     """
     import ebvs_hybrid
     from .scenario import load_scenario
-    from .sweep import _check_n, draw_perturbations, parse_strategies
+    from .perturbation import _check_n, draw_perturbations
+    from .sweep import parse_strategies
 
     sc = load_scenario(scenario)
     runs = _check_n(runs)

@@ -125,7 +125,7 @@ def _valid_starts(sc, q0s, uv0, Pc0):
 # ------------------------------------------------------------------------- the engine
 def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0) -> BatchResult:
     """Run ``n`` perturbed starts of ``scenario`` (drawn as the sweep does:
-    :func:`ebvs_hybrid.sweep.draw_perturbations` with ``seed`` and ``scale``), or the starts
+    :func:`ebvs_hybrid.perturbation.draw_perturbations` with ``seed`` and ``scale``), or the starts
     ``q0`` (an ``(N, 7)`` array, radians), with ``strategy`` (default the scenario's) on the
     sampled engine, all at once. Returns a :class:`BatchResult`."""
     from ..scenario import load_scenario
@@ -135,7 +135,7 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0) 
     if q0 is None:
         if n is None:
             raise ModelError("n", n, "a number of runs (or q0, an (N, 7) array of starts)")
-        from ..sweep import draw_perturbations
+        from ..perturbation import draw_perturbations
 
         q0s = sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed, scale))
     else:
