@@ -175,7 +175,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     image ``pd`` (``u1..uN, v1..vN``), the model points ``Po`` (``X1..XN, Y.., Z..``), the
     intrinsics ``(fx, fy, cx, cy)``. Returns ``(T', flags)`` (:data:`STEP_FLAGS`): a point
     at depth ≤ 1e-6, the Cholesky certificate, ``|v|``, ``Σ e²`` at ``T``, ``T'`` finite."""
-    from .engines.kernels import _any, _all, _chol_solve, _gram
+    from .casadi_jit import _all, _any, _chol_solve, _gram
 
     fx, fy, cx, cy = cam
     R = [T[0:3], T[3:6], T[6:9]]
@@ -236,7 +236,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
 class VVSStep:
     """The compiled :func:`step_math` for N points (one per N, cached): ``ev()`` on its
     buffers for one pose, :meth:`columns` for many (the same machine code, so the same
-    bits; CasADi's virtual machine and :class:`~ebvs_hybrid.engines.kernels.NumpyVM`
+    bits; CasADi's virtual machine and :class:`~ebvs_hybrid.casadi_jit.NumpyVM`
     without a compiler)."""
 
     _cache: dict = {}
@@ -257,7 +257,7 @@ class VVSStep:
 
         import casadi as ca
 
-        from .engines.kernels import CasadiOps, _compile
+        from .casadi_jit import CasadiOps, _compile
 
         ops = CasadiOps()
         T, pd, Po = ca.SX.sym("T", 12), ca.SX.sym("pd", 2 * n), ca.SX.sym("Po", 3 * n)
@@ -285,7 +285,7 @@ class VVSStep:
             outs = [np.empty((12, ins[0].shape[1])), np.empty((len(STEP_FLAGS), ins[0].shape[1]))]
             self.column_loop(ins, outs, cols)
             return outs[0][:, cols], outs[1][:, cols]
-        from .engines.kernels import NumpyVM
+        from .casadi_jit import NumpyVM
 
         if self._vm is None:
             self._vm = NumpyVM(self.function)

@@ -3,10 +3,10 @@
 Every run of a batch is the single run ``run_sampled(scenario.replace(q0=q0_i), strategy)``
 (the rows of ``ebvs sweep``), computed together: all runs share the frame clock ``t_k = kT``,
 so each frame is one evaluation of the frame kernel on arrays with one column per active run:
-the compiled kernel's C loop over the columns (:class:`~ebvs_hybrid.engines.kernels.ColumnLoop`:
+the compiled kernel's C loop over the columns (:class:`~ebvs_hybrid.casadi_jit.ColumnLoop`:
 the single-run kernel's own machine code, or its instruction list on vectors of two columns
 with the same IEEE operations), or without a compiler
-:class:`~ebvs_hybrid.engines.kernels.NumpyVM` (the same instructions on numpy arrays); either
+:class:`~ebvs_hybrid.casadi_jit.NumpyVM` (the same instructions on numpy arrays); either
 way the numbers are bit for bit those of the single-run engine. Each run keeps its own
 discrete state (mode, membership, held command, last image, prediction and its start time,
 dwell lock, jump counter) and leaves the batch when it is done (converged, a fault, timeout);
