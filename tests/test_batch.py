@@ -7,6 +7,7 @@ import math
 from collections import Counter
 
 import numpy as np
+from helpers import assert_columns_match_scalar
 import pytest
 
 import ebvs_hybrid
@@ -127,14 +128,7 @@ def test_the_numpy_vm_is_the_compiled_kernel_bit_for_bit():
         ins = [Q, (rng.random((8, M)) < 0.3).astype(float), sel.astype(float), rng.normal(0, 0.1, (6, M)), pp,
                rng.uniform(0, 1, (1, M)), np.full((1, M), 2.0)]
         outs = vm(ins, M)
-        bufs_in = (kern.q, kern.mem, kern.sel, kern.vh, kern.pp, kern.alpha, kern.zr)
-        bufs_out = (kern.uv, kern.s_ctrl, kern.Pc, kern.v, kern.qn, kern.mem_out, kern.flags, kern.J)
-        for c in range(M):
-            for b, a in zip(bufs_in, ins):
-                b[:] = a[:, c]
-            kern.ev()
-            for o, b in zip(outs, bufs_out):
-                assert np.array_equal(o[:, c], b, equal_nan=True)
+        assert_columns_match_scalar(kern, ins, outs, M)
 
 
 # ------------------------------------------------------------------- batch vs single

@@ -6,6 +6,7 @@ time (which is what keeps the batch engine equal to the single runs)."""
 from __future__ import annotations
 
 import numpy as np
+from helpers import assert_columns_match_scalar
 import pytest
 from scipy.spatial.transform import Rotation
 
@@ -146,14 +147,7 @@ def test_column_loop_is_the_single_call():
     untouched = np.setdiff1d(np.arange(M), cols)
     assert all(np.all(o[:, untouched] == -7.0) for o in outs)
     kern.columns(ins, outs)
-    bufs_in = (kern.q, kern.mem, kern.sel, kern.vh, kern.pp, kern.alpha, kern.zr)
-    bufs_out = (kern.uv, kern.s_ctrl, kern.Pc, kern.v, kern.qn, kern.mem_out, kern.flags, kern.J)
-    for c in range(M):
-        for b, a in zip(bufs_in, ins):
-            b[:] = a[:, c]
-        kern.ev()
-        for o, b in zip(outs, bufs_out):
-            assert np.array_equal(o[:, c], b, equal_nan=True)
+    assert_columns_match_scalar(kern, ins, outs, M)
 
 
 # ------------------------------------------------------------------- batch helpers

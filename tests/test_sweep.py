@@ -12,25 +12,11 @@ from ebvs_hybrid.sweep import (
     write_results,
 )
 
+from helpers import rows_equal as same  # noqa: E402
+
 SCENARIO = "paper-5.1"
 STRATEGIES = ["ibvs", "hold", "predict"]
 N, SEED = 6, 11
-
-
-def same(a, b):
-    """Rows equal, NaN equal to NaN."""
-    if len(a) != len(b):
-        return False
-    for ra, rb in zip(a, b):
-        if list(ra) != list(rb):
-            return False
-        for k in ra:
-            x, y = ra[k], rb[k]
-            if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
-                continue
-            if type(x) is not type(y) or x != y:
-                return False
-    return True
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ SIGKILL, a Dask worker killed mid-sweep. The reference is always an uninterrupte
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -17,24 +16,10 @@ from ebvs_hybrid import cli
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
 
+from helpers import rows_equal as same  # noqa: E402
+
 SCENARIO = "paper-5.1"
 STRATEGIES = ["hold", "ibvs"]
-
-
-def same(a, b):
-    """Rows equal, NaN equal to NaN, types too."""
-    if len(a) != len(b):
-        return False
-    for ra, rb in zip(a, b):
-        if list(ra) != list(rb):
-            return False
-        for k in ra:
-            x, y = ra[k], rb[k]
-            if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
-                continue
-            if type(x) is not type(y) or x != y:
-                return False
-    return True
 
 
 def keys(rows):

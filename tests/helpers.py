@@ -1,0 +1,34 @@
+"""Checks shared by several test files."""
+
+import math
+
+import numpy as np
+
+
+def rows_equal(a, b) -> bool:
+    """Sweep rows equal: same keys in the same order, same types, NaN equal to NaN."""
+    if len(a) != len(b):
+        return False
+    for ra, rb in zip(a, b):
+        if list(ra) != list(rb):
+            return False
+        for k in ra:
+            x, y = ra[k], rb[k]
+            if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+                continue
+            if type(x) is not type(y) or x != y:
+                return False
+    return True
+
+
+def assert_columns_match_scalar(kern, ins, outs, M):
+    """Column c of ``outs`` (a many-column evaluation of ``kern``) equals ``kern`` evaluated
+    on column c of ``ins`` alone, bit for bit."""
+    bufs_in = (kern.q, kern.mem, kern.sel, kern.vh, kern.pp, kern.alpha, kern.zr)
+    bufs_out = (kern.uv, kern.s_ctrl, kern.Pc, kern.v, kern.qn, kern.mem_out, kern.flags, kern.J)
+    for c in range(M):
+        for b, a in zip(bufs_in, ins):
+            b[:] = a[:, c]
+        kern.ev()
+        for o, b in zip(outs, bufs_out):
+            assert np.array_equal(o[:, c], b, equal_nan=True)
