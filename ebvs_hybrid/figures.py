@@ -43,6 +43,8 @@ STRATEGY_STYLE = {
     "ibvs": ("tab:gray", "IBVS (always ON)"),
     "hold": ("tab:orange", "EBVS, hold (seed Fig. 2)"),
     "predict": ("tab:purple", "EBVS, prediction (seed Fig. 5)"),
+    "odometry": ("tab:cyan", "EBVS, odometry prediction"),
+    "predict-fov": ("tab:brown", "EBVS, prediction on a planned path"),
 }
 FEATURE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 ON_COLOR, OFF_COLOR = "tab:green", "tab:red"

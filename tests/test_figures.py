@@ -130,3 +130,8 @@ def test_velocities_ignore_the_trailing_nan(runs):
     for line in fig.axes[0].get_lines()[:3]:
         if line.get_gid() != "event-line":
             assert np.all(np.isfinite(line.get_ydata()))
+
+
+def test_every_strategy_has_its_own_colour():
+    colours = [figures.STRATEGY_STYLE[s.value][0] for s in ebvs_hybrid.Strategy]
+    assert len(set(colours)) == len(colours)
