@@ -66,7 +66,7 @@ class AdaptiveGain:
 
     def __call__(self, x: float) -> float:
         a = self.k0 - self.k_inf
-        return a * np.exp(-self.slope0 * x / a) + self.k_inf
+        return float(a * np.exp(-self.slope0 * x / a) + self.k_inf)
 
 
 _L_STAR: dict = {}
