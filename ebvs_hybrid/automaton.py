@@ -280,6 +280,11 @@ class Automaton:
         """The detector is locked (first frame, or a dwell after a switch)."""
         return t < d.locked_until * (1 - 1e-12)
 
+    def needs_jump(self, d: DiscreteState, t: float, member: np.ndarray) -> bool:
+        """A jump is due at ``t``: some membership changed, or the detector is free and
+        wants another mode (the end of a lock)."""
+        return bool(np.any(member != d.member)) or (not self.locked(d, t) and self.target_mode(member) is not d.mode)
+
     def diagnostics(self) -> dict:
         """What the run's predictors reported: for ``predict-fov``, the smallest distance of
         the predicted features to the border on the straight path and on the planned one."""

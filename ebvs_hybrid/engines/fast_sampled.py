@@ -104,7 +104,7 @@ def run_sampled_fast(scenario, strategy, q0=None) -> SimulationResult | None:
             else:
                 obs_k = kernel_observation(kern.uv, kern.Pc, q, t)
                 member = aut.update_membership(d.member, aut.regions.guards(obs_k.uv))
-                need = bool(np.any(member != d.member)) or (not aut.locked(d, t) and aut.target_mode(member) is not d.mode)
+                need = aut.needs_jump(d, t, member)
             if need:
                 if last_on is not None:
                     d = aut.record_image(d, kernel_observation(UVr[last_on], PCr[last_on], Qr[last_on], last_on * T), Vr[last_on])

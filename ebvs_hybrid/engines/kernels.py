@@ -167,6 +167,12 @@ def _law(ops, spec, u, v, Z):
     return [_m(k, xa) for xa in x], piv
 
 
+def _transform(R, t, P, N):
+    """``R P_j + t`` for the ``N`` columns of the constant points ``P``: lists X, Y, Z."""
+    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(N)]
+    return tuple([_a(_dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
+
+
 def _project(spec, X, Y, Z):
     fx, fy, cx, cy = spec.cam[:4]
     return [fx * X[j] / Z[j] + cx for j in range(len(X))], [fy * Y[j] / Z[j] + cy for j in range(len(X))]
@@ -201,12 +207,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, hold, pred, vh, pp, alpha, z_retre
         R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
         axes[i] = (c2p, p)
     # R, p: cMw. Camera-frame points and pixels.
-    X, Y, Zc = [], [], []
-    for j in range(N):
-        Pw = [spec.P_w[0][j], spec.P_w[1][j], spec.P_w[2][j]]
-        X.append(_a(_dot(R[0], Pw), p[0]))
-        Y.append(_a(_dot(R[1], Pw), p[1]))
-        Zc.append(_a(_dot(R[2], Pw), p[2]))
+    X, Y, Zc = _transform(R, p, spec.P_w, N)
     u, v = _project(spec, X, Y, Zc)
     W, H = spec.cam[4], spec.cam[5]
     fin_qp = _all(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
@@ -256,12 +257,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, hold, pred, vh, pp, alpha, z_retre
     Rr = [[_a(_a(1.0 if r == c else 0.0, _m(sn, K[r][c])), _m(vc, KK[r][c])) for c in range(3)] for r in range(3)]
     Rp = [[_dot(Rs[r], [Rr[0][c], Rr[1][c], Rr[2][c]]) for c in range(3)] for r in range(3)]
     tp = [pp[13 + r] + alpha * pp[16 + r] for r in range(3)]
-    Xp, Yp, Zp = [], [], []
-    for j in range(N):
-        Po = [spec.P_o[0][j], spec.P_o[1][j], spec.P_o[2][j]]
-        Xp.append(_a(_dot(Rp[0], Po), tp[0]))
-        Yp.append(_a(_dot(Rp[1], Po), tp[1]))
-        Zp.append(_a(_dot(Rp[2], Po), tp[2]))
+    Xp, Yp, Zp = _transform(Rp, tp, spec.P_o, N)
     up, vp = _project(spec, Xp, Yp, Zp)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]

@@ -66,7 +66,7 @@ def run_sampled_reference(scenario, strategy, q0=None) -> SimulationResult:
             break
         if k > 0:
             member = aut.update_membership(d.member, aut.regions.guards(obs.uv))
-            if np.any(member != d.member) or (not aut.locked(d, t) and aut.target_mode(member) is not d.mode):
+            if aut.needs_jump(d, t, member):
                 j_before = d.j
                 try:
                     d, logged = aut.jump(d, t, member, obs)
