@@ -1,6 +1,8 @@
 """The hybrid automaton of event-based visual servoing (seed §3–4, DESIGN.md §4).
 
-Discrete state ``d = (mode, membership, v_last, last_uv, predictor, t_entry, locked_until)``;
+Discrete state ``d`` (:class:`DiscreteState`: the mode, the region membership, the jump
+counter, the detector lock, the last image's features, joints, time and command, the held
+twist, the predictor or odometry estimate, the smoothing offset and the entry times);
 continuous state the joints ``q``. Defined once here and used by both engines: the
 automaton knows what flows, what the guards are and what a jump does, not how time is
 integrated.
@@ -12,7 +14,9 @@ integrated.
   ``predict-fov`` have ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep
   the features in view), ``odometry`` has ``OFF_ODOMETRY``.
 - **Flows** (camera twist in the camera frame, then ``q̇ = cJ(q)⁺ v_c``):
-  ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last``; OFF_PREDICT
+  ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last`` (``hold_frame = "camera"``) or
+  ``v = cVw(q) v_hold``, the held flange twist of the base frame seen from the camera
+  (``"base"``: the flange moves on a straight line); OFF_PREDICT
   ``v = -k L̂⁺(s_pred(τ) - s*)`` (eq. 6), ``τ = t - t_0`` with ``t_0`` the time of the last
   image (the path starts at its pose); OFF_ODOMETRY
   ``v = -k L̂⁺(pr(inv(wMe(q) eMc) ŵMo oP) - s*)`` with ``ŵMo`` estimated once by VVS at
@@ -27,10 +31,13 @@ integrated.
   in ON; the first iteration is always ON).
 - **Dwell and hysteresis** (against chattering and Zeno, DESIGN.md §5). After every switch
   the detector is locked for ``min_dwell`` s (the crossings are still logged; the decision
-  is taken when the lock ends); the first iteration is such a lock of one frame, in ON.
+  is taken when the lock ends); the first image starts such a lock, in ON, of
+  ``scenario.first_lock`` s (the dwell; one frame period when the dwell is 0), so hybrid
+  time does not depend on the frame period.
   With hysteresis ``h`` px a feature enters a region when its guard exceeds ``+h/2`` and
   leaves it when the guard falls below ``-h/2``.
-- **Resets.** → OFF_HOLD: ``v_last`` is the last ON command. → OFF_PREDICT:
+- **Resets.** → OFF_HOLD: ``v_last`` is the last ON command; with ``hold_frame = "base"``
+  ``v_hold = wVc(q_s) v_last`` (:func:`~ebvs_hybrid.geometry.flange_twist`). → OFF_PREDICT:
   ``cMo_s = VVS(p_s)`` on the last real features, ``cMo_e = VVS(s*)`` (once per run),
   ``τ = 0``. → OFF_ODOMETRY: ``ŵMo = wMe(q_s) eMc VVS(p_s)``. → ON: nothing (the next image
   gives the command), or the smoothing offset.
@@ -53,7 +60,7 @@ from enum import Enum
 import numpy as np
 
 from . import geometry as sm
-from .control import IBVSLaw
+from .control import HoldFrame, IBVSLaw
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
 from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
@@ -125,6 +132,7 @@ class DiscreteState:
     j: int = 0
     locked_until: float = 0.0  # the detector keeps the mode until then (dwell, first frame)
     v_last: np.ndarray | None = None  # last ON command (camera frame)
+    v_hold: np.ndarray | None = None  # OFF_HOLD's held flange twist, base frame (hold_frame "base")
     last_uv: np.ndarray | None = None  # features of the last processed image (as measured)
     last_q: np.ndarray | None = None  # joint readings at the last processed image
     last_t: float = 0.0  # when the last image was taken
@@ -180,6 +188,7 @@ class Automaton:
         )
         self._cMo_end = None
         self.plans = []  # one record per planned blind-zone path (predict-fov)
+        self.predictors = []  # the straight-path predictors of the run (their path diagnostics)
         Z0 = self.plant.observe(scenario.q0).Z
         self.z_retreat = RETREAT_FACTOR * max(scenario.Z_star, float(np.max(Z0)))
 
@@ -189,7 +198,7 @@ class Automaton:
 
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
-        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.frame_period)
+        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.first_lock)
 
     def measure(self, obs: Observation) -> np.ndarray:
         """The features the controller extracts from the image at ``obs.t`` (with the
@@ -224,11 +233,20 @@ class Automaton:
         was computed from (NaN in OFF_HOLD)."""
         view = self.controller_view(d, t, obs)
         if view is None:
-            return d.v_last, np.full(self.scenario.s_star.shape, np.nan)
+            return self.held_twist(d, obs), np.full(self.scenario.s_star.shape, np.nan)
         v = self.law.twist(*view)
         if d.mode is Mode.ON and d.v_offset is not None:
             v = v + np.exp(-self.scenario.smooth_mu * (t - d.t_entry)) * d.v_offset
         return v, view[0]
+
+    def held_twist(self, d: DiscreteState, obs: Observation) -> np.ndarray:
+        """OFF_HOLD's camera twist (camera frame) at the joints ``obs.q``: the last ON command
+        itself (``hold_frame = "camera"``), or the camera twist of the held base-frame flange
+        twist, ``v_c = cVw(q) v_hold`` (``"base"``, :func:`~ebvs_hybrid.geometry.camera_twist`
+        with the controller's hand-eye model)."""
+        if d.v_hold is None:
+            return d.v_last
+        return sm.camera_twist(self.scenario.robot.fkine(obs.q) @ self.eMc_model, self.eMc_model, d.v_hold)
 
     def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
         """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""
@@ -286,11 +304,17 @@ class Automaton:
         return bool(np.any(member != d.member)) or (not self.locked(d, t) and self.target_mode(member) is not d.mode)
 
     def diagnostics(self) -> dict:
-        """What the run's predictors reported: for ``predict-fov``, the smallest distance of
-        the predicted features to the border on the straight path and on the planned one."""
+        """What the run's predictors reported: the largest distance (mm) of a predicted
+        (virtual) camera centre from the chord start → goal (``predicted_path_deviation_mm``:
+        0 for ``prediction.path = "camera-line"``); for ``predict-fov``, the smallest
+        distance of the predicted features to the border on the straight path and on the
+        planned one."""
+        out = {}
+        if self.predictors:
+            out["predicted_path_deviation_mm"] = max(p.chord_deviation_mm() for p in self.predictors)
         if not self.plans:
-            return {}
-        return {
+            return out
+        return {**out,
             "fov_plans": self.plans,
             "fov_margin_gain_px": float(min(p["planned_margin_px"] for p in self.plans) - min(p["straight_margin_px"] for p in self.plans)),
         }
@@ -313,7 +337,9 @@ class Automaton:
                 {"planned": pred.planned, "straight_margin_px": pred.straight_margin_px, "planned_margin_px": pred.planned_margin_px}
             )
             return pred
-        return FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s)
+        pred = FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.prediction_path)
+        self.predictors.append(pred)
+        return pred
 
     def enter(self, d: DiscreteState, mode: Mode, t: float, obs: Observation | None = None) -> DiscreteState:
         """The reset map of a switch into ``mode`` at time ``t`` (``obs``: the state there,
@@ -337,6 +363,10 @@ class Automaton:
             start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
             wMo_est = self.scenario.robot.fkine(d.last_q) @ self.eMc_model @ start.cMo
             return d.replace(mode=mode, wMo_est=wMo_est, t_entry=t)
+        if mode is Mode.OFF_HOLD and self.scenario.hold_frame is HoldFrame.BASE:
+            # The flange twist the last ON command asked for, at the joints it was computed at.
+            wMc = self.scenario.robot.fkine(d.last_q) @ self.eMc_model
+            return d.replace(mode=mode, t_entry=t, v_hold=sm.flange_twist(wMc, self.eMc_model, d.v_last))
         return d.replace(mode=mode, t_entry=t)
 
     def jump(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):

@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from .automaton import Strategy
+from .control import HoldFrame
 from .engines import Engine
 from .errors import EbvsError, ModelError
 from .files import write_atomic
+from .prediction import PredictionPath
 
 __all__ = ["main"]
 
@@ -171,6 +173,9 @@ def scenario_from_args(a):
     hyst = parse_number("--hysteresis", a.hysteresis, 0.0, 1e4)
     if hyst is not None:
         changes["hysteresis_px"] = hyst
+    for key in ("hold_frame", "prediction_path"):
+        if getattr(a, key, None) is not None:
+            changes[key] = getattr(a, key)
     mu = parse_number("--smooth-mu", getattr(a, "smooth_mu", None), 0.0, 1e4)
     if mu is not None:
         changes["smooth_mu"] = mu
@@ -357,10 +362,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
     s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
+    s.add_argument("--hold-frame", default=None, choices=[x.value for x in HoldFrame],
+                   help="what OFF_HOLD keeps: the camera twist or the flange's base-frame twist; default: the scenario's")
+    s.add_argument("--prediction-path", default=None, choices=[x.value for x in PredictionPath],
+                   help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's")
     add_uncertainty_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--diagnostics", action="store_true",
-                   help="with --json, add a 'diagnostics' object (prediction error, predict-fov margins)")
+                   help="with --json, add a 'diagnostics' object (prediction error, blind-path chord deviation, predict-fov margins)")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
     s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")

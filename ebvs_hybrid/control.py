@@ -32,6 +32,20 @@ from .errors import ModelError
 __all__ = ["Interaction", "IBVSLaw", "AdaptiveGain"]
 
 
+class HoldFrame(str, Enum):
+    """What OFF_HOLD keeps constant (seed §3: "maintain the last velocity").
+
+    ``camera``: the last ON camera twist ``v_c`` in the camera frame, so the camera screws
+    about its own axes while blind. ``base``: the flange twist ``[v_e; ω]`` in the robot
+    base frame that the last ON command asked for, so the flange moves on a straight line at
+    constant velocity (the seed's Fig. 8-9 show the end-effector velocity constant in every
+    OFF span, and Fig. 6 a path of straight pieces).
+    """
+
+    CAMERA = "camera"
+    BASE = "base"
+
+
 class Interaction(str, Enum):
     """Which features and depths ``L̂`` is built from (Chaumette & Hutchinson 2006, §IV)."""
 

@@ -27,6 +27,9 @@ __all__ = [
     "exp_twist",
     "log_pose",
     "twist_transform",
+    "flange_twist",
+    "chord_distance",
+    "camera_twist",
     "interpolate",
     "transform_points",
 ]
@@ -125,6 +128,45 @@ def twist_transform(aMb: np.ndarray) -> np.ndarray:
     V[3:, 3:] = R
     V[:3, 3:] = skew(aMb[:3, 3]) @ R
     return V
+
+
+def _flange_frame(wMc: np.ndarray, eMc: np.ndarray) -> np.ndarray:
+    """The camera pose seen from a frame at the flange origin with the base's axes:
+    ``[wRc, wRe ᵉt_c]`` (the twist transform of :func:`flange_twist` is built on it)."""
+    R = wMc[:3, :3]
+    return se3(R, -R @ inv(eMc)[:3, 3])
+
+
+def flange_twist(wMc: np.ndarray, eMc: np.ndarray, v_c) -> np.ndarray:
+    """The flange twist ``[v_e; ω]`` in the base frame (``v_e`` the velocity of the flange
+    origin) of the rigid motion whose camera twist in the camera frame is ``v_c``:
+    ``ω = wRc ω_c``, ``v_e = wRc v_c + (wRe ᵉt_c) × ω`` (the adjoint of ``[wRc, wRe ᵉt_c]``).
+
+    >>> import numpy as np
+    >>> eMc = transl(0, 0, 0.1)
+    >>> v = flange_twist(np.eye(4), eMc, [0, 0, 0, 0, 1.0, 0])  # camera turning about its y axis
+    >>> v.round(3).tolist()  # the flange, 0.1 m behind, moves along -x
+    [-0.1, 0.0, 0.0, 0.0, 1.0, 0.0]
+    """
+    return twist_transform(_flange_frame(wMc, eMc)) @ np.asarray(v_c, dtype=float)
+
+
+def camera_twist(wMc: np.ndarray, eMc: np.ndarray, v_e) -> np.ndarray:
+    """Inverse of :func:`flange_twist`: the camera twist (camera frame) of the motion whose
+    flange twist in the base frame is ``v_e``, at the camera pose ``wMc``."""
+    return twist_transform(inv(_flange_frame(wMc, eMc))) @ np.asarray(v_e, dtype=float)
+
+
+def chord_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """The largest distance of the points ``P`` (K, 3) from the segment ``a → b``.
+
+    >>> chord_distance(np.array([[0.5, 0.2, 0.0]]), np.zeros(3), np.array([1.0, 0, 0]))
+    0.2
+    """
+    ab = b - a
+    L2 = float(ab @ ab)
+    s = np.clip((P - a) @ ab / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(P))
+    return float(np.max(np.linalg.norm(P - a - s[:, None] * ab, axis=1)))
 
 
 def interpolate(T0: np.ndarray, T1: np.ndarray, alpha) -> np.ndarray:

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from .automaton import Mode
+from .geometry import chord_distance
 
-__all__ = ["compute_metrics", "METRIC_KEYS", "time_in_mode", "border_margin", "off_spans"]
+__all__ = ["compute_metrics", "METRIC_KEYS", "time_in_mode", "border_margin", "off_spans", "chord_deviations_mm"]
 
 METRIC_KEYS = (
     "scenario", "strategy", "engine", "converged", "outcome", "final_error_px", "t_final",
@@ -47,6 +48,22 @@ def off_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]
 def on_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
     """Maximal intervals ``(t_start, t_end, "ON")`` spent in ON (a zero-length visit counts)."""
     return _spans(t, mode, lambda m: m == Mode.ON.value)
+
+
+def chord_deviations_mm(t: np.ndarray, mode: np.ndarray, centres: np.ndarray) -> list[float]:
+    """For each OFF span, the largest distance (mm) of the camera centre ``centres`` (K, 3),
+    in metres, from the chord joining its positions at the span's first and last samples.
+    0 for a straight blind path (the seed's §5.2 claim); a span of one sample gives 0.
+
+    >>> t = np.arange(3.0); mode = np.array(["OFF_HOLD"] * 3)
+    >>> chord_deviations_mm(t, mode, np.array([[0, 0, 0], [0.5, 0.002, 0], [1.0, 0, 0]]))
+    [2.0]
+    """
+    out = []
+    for t0, t1, _ in off_spans(t, mode):
+        idx = np.flatnonzero((t >= t0) & (t <= t1) & (mode != Mode.ON.value))
+        out.append(chord_distance(centres[idx], centres[idx[0]], centres[idx[-1]]) * 1e3)
+    return out
 
 
 def border_margin(result) -> np.ndarray:

@@ -10,6 +10,13 @@ implement the text's intent (DESIGN.md §4): ``cMo(α) = [SLERP(R_s, R_e; α), t
 the start pose at ``τ = 0`` and the end pose as ``τ → ∞``. The predicted features are
 ``s(τ) = pr_ξ(cMo(α(τ)) oP)`` (eq. 10).
 
+**The path of the camera** (:class:`PredictionPath`). Interpolating the translation of
+``cMo`` (``seed``, eq. 7 as written) moves the camera *centre* on a curve whenever the
+rotation changes: the centre in the target frame is ``ᵒp_c = -R(α)ᵀ t(α)``. ``camera-line``
+keeps the same rotation ``R(α)`` and moves the centre on the straight chord,
+``ᵒp_c(α) = ᵒp_s + α (ᵒp_e - ᵒp_s)``, so ``t(α) = -R(α) ᵒp_c(α)``: the straight trajectory
+the seed's §5.2 describes.
+
 Example
 -------
 >>> import numpy as np
@@ -24,6 +31,8 @@ True
 
 from __future__ import annotations
 
+from enum import Enum
+
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -31,13 +40,21 @@ from . import geometry as sm
 from .camera import PinholeCamera
 from .errors import ModelError
 
-__all__ = ["FeaturePredictor"]
+__all__ = ["FeaturePredictor", "PredictionPath"]
+
+
+class PredictionPath(str, Enum):
+    """The blind-zone path: ``seed`` lerps the translation of ``cMo`` (eq. 7-8 as written);
+    ``camera-line`` moves the camera centre on the straight chord in the target frame."""
+
+    SEED = "seed"
+    CAMERA_LINE = "camera-line"
 
 
 class FeaturePredictor:
-    """Predicted camera pose and features along the straight path ``cMo_start → cMo_end``."""
+    """Predicted camera pose and features along the path ``cMo_start → cMo_end``."""
 
-    def __init__(self, camera: PinholeCamera, P_o, cMo_start, cMo_end, beta: float):
+    def __init__(self, camera: PinholeCamera, P_o, cMo_start, cMo_end, beta: float, path: PredictionPath | str = PredictionPath.SEED):
         if not (np.isfinite(beta) and beta > 0):
             raise ModelError("control.beta_s", beta, "a time constant > 0 s")
         self.camera = camera
@@ -45,6 +62,7 @@ class FeaturePredictor:
         self.cMo_start = np.asarray(cMo_start, dtype=float)
         self.cMo_end = np.asarray(cMo_end, dtype=float)
         self.beta = float(beta)
+        self.path = PredictionPath(path)
         self._slerp_obj = None
 
     @property
@@ -64,8 +82,25 @@ class FeaturePredictor:
     def pose(self, tau: float) -> np.ndarray:
         """Predicted ``cMo`` at time ``τ`` after entry (seed eq. 7–8, start pose at α = 0)."""
         a = self.alpha(tau)
+        R = self._slerp(a).as_matrix()
+        if self.path is PredictionPath.CAMERA_LINE:
+            p_s, p_e = self.centre(self.cMo_start), self.centre(self.cMo_end)
+            return sm.se3(R, -R @ (p_s + a * (p_e - p_s)))
         t = self.cMo_start[:3, 3] + a * (self.cMo_end[:3, 3] - self.cMo_start[:3, 3])
-        return sm.se3(self._slerp(a).as_matrix(), t)
+        return sm.se3(R, t)
+
+    def chord_deviation_mm(self, samples: int = 201) -> float:
+        """The largest distance (mm) of the predicted camera centre from the straight chord
+        between the path's start and end centres, over ``α ∈ [0, 1]``."""
+        a = np.linspace(0.0, 1.0, samples)
+        tau = -self.beta * np.log1p(-np.minimum(a, 1 - 1e-12))
+        P = np.array([self.centre(self.pose(x)) for x in tau])
+        return sm.chord_distance(P, self.centre(self.cMo_start), self.centre(self.cMo_end)) * 1e3
+
+    @staticmethod
+    def centre(cMo: np.ndarray) -> np.ndarray:
+        """The camera centre in the target frame, ``ᵒp_c = -cRoᵀ ᶜt_o``."""
+        return -cMo[:3, :3].T @ cMo[:3, 3]
 
     def points(self, tau: float) -> np.ndarray:
         """Predicted camera-frame points ``(3, N)``."""

@@ -58,6 +58,7 @@ class SimulationResult:
             s_star=sc.s_star, tolerance_px=sc.tolerance_px, **arrays,
         )
         res.extra["image_size"] = (sc.camera.width, sc.camera.height)
+        res.extra["camera_pose"] = aut.plant.wMc  # wMc(q), for the blind-path diagnostics (on demand)
         res.extra["diagnostics"] = aut.diagnostics()
         return res
 
@@ -69,8 +70,10 @@ class SimulationResult:
     @property
     def diagnostics(self) -> dict:
         """Figures beyond the metrics: the prediction error (max ``‖s_ctrl - s‖∞`` over the
-        samples where the law ran on predicted features, px) and whatever the engine or the
-        predictor added (``extra["diagnostics"]``)."""
+        samples where the law ran on predicted features, px), the real camera path's largest
+        distance from its chord in each OFF span (``chord_deviation_mm``, and its maximum
+        ``max_chord_deviation_mm``; world frame) and whatever the engine or the predictor
+        added (``extra["diagnostics"]``)."""
         out = dict(self.extra.get("diagnostics", {}))
         err = None
         if self.controller_features is not None:
@@ -79,6 +82,15 @@ class SimulationResult:
                 diff = np.abs(self.controller_features[pred] - self.features[pred])
                 err = float(np.nanmax(diff)) if np.isfinite(diff).any() else None
         out["prediction_error_px"] = err
+        wMc = self.extra.get("camera_pose")
+        if wMc is not None and len(self.t):
+            from .metrics import chord_deviations_mm
+
+            finite = np.all(np.isfinite(self.q), axis=1)
+            centres = np.array([wMc(q)[:3, 3] if ok else np.full(3, np.nan) for q, ok in zip(self.q, finite)])
+            dev = chord_deviations_mm(self.t, self.mode, centres)
+            out["chord_deviation_mm"] = dev
+            out["max_chord_deviation_mm"] = max(dev) if dev else None
         return out
 
     @property

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import geometry as sm
 from .camera import PinholeCamera
-from .control import AdaptiveGain, Interaction
+from .control import AdaptiveGain, HoldFrame, Interaction
 from .errors import ModelError
 from .models_io import (
     Fields,
@@ -35,6 +35,7 @@ from .models_io import (
     read_toml,
     robot_to_table,
 )
+from .prediction import PredictionPath
 from .regions import Regions
 from .robot import DHRobot
 from .uncertainty import Uncertainty
@@ -78,6 +79,8 @@ class Scenario:
     smooth_mu: float = 0.0  # 1/s: decay of the e(0)·exp(-μt) term at an OFF→ON switch; 0 = off
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (moving_target.py)
+    hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
+    prediction_path: PredictionPath = PredictionPath.SEED  # the blind path: eq. (7)-(8) as written, or the camera on a line
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
     P_o: np.ndarray = field(init=False, repr=False, compare=False)
@@ -91,10 +94,12 @@ class Scenario:
             if not isinstance(getattr(self, key), kind):
                 raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
         n = self.robot.n
-        try:
-            set_("interaction", Interaction(self.interaction))
-        except ValueError:
-            raise ModelError("control.interaction", self.interaction, "one of " + ", ".join(i.value for i in Interaction)) from None
+        for key, fld, kind in (("interaction", "control.interaction", Interaction), ("hold_frame", "control.hold_frame", HoldFrame),
+                               ("prediction_path", "prediction.path", PredictionPath)):
+            try:
+                set_(key, kind(getattr(self, key)))
+            except ValueError:
+                raise ModelError(fld, getattr(self, key), "one of " + ", ".join(i.value for i in kind)) from None
         for key in ("q_star", "q0"):
             q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
             if q.shape != (n,) or not np.all(np.isfinite(q)):
@@ -201,6 +206,13 @@ class Scenario:
         return self.min_dwell if self.min_dwell is not None else self.frame_period
 
     @property
+    def first_lock(self) -> float:
+        """How long the first image keeps the detector in ON (s): the dwell, so that hybrid
+        time does not depend on ``T``; one frame period when the dwell is 0 (the first image
+        must give a command before any OFF mode can hold or predict from it)."""
+        return self.dwell if self.dwell > 0 else self.frame_period
+
+    @property
     def step_bound(self) -> float:
         return self.max_step if self.max_step is not None else self.frame_period / 2
 
@@ -254,7 +266,11 @@ class Scenario:
         T = ctl.number("frame_period_s", 0.04, gt=0)
         inter = ctl.string("interaction", "current", choices=[i.value for i in Interaction])
         beta = ctl.number("beta_s", None, gt=0)
+        hold_frame = ctl.string("hold_frame", HoldFrame.CAMERA.value, choices=[i.value for i in HoldFrame])
         ctl.done()
+        pred = f.sub("prediction", required=False)
+        path = pred.string("path", PredictionPath.SEED.value, choices=[i.value for i in PredictionPath])
+        pred.done()
         term = f.sub("termination", required=False)
         tol = term.number("tolerance_px", 0.5, gt=0)
         t_max = term.number("t_max_s", 30.0, gt=0)
@@ -295,7 +311,7 @@ class Scenario:
             beta=beta, tolerance_px=tol, t_max=t_max, zeno_jumps=zj, zeno_window=zw,
             max_step=max_step, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
             strategy=strategy, uncertainty=uncertainty, smooth_mu=smooth_mu, adaptive_gain=adaptive,
-            target_motion_spec=motion,
+            target_motion_spec=motion, hold_frame=hold_frame, prediction_path=path,
         )
 
     def to_dict(self) -> dict:
@@ -316,7 +332,9 @@ class Scenario:
             },
             "initial": {"q_deg": np.degrees(self.q0).round(12).tolist()},
             "regions": {"band_px": self.band_px, "square_px": self.square_px},
-            "control": {"lambda": self.lam, "frame_period_s": self.frame_period, "interaction": self.interaction.value},
+            "control": {"lambda": self.lam, "frame_period_s": self.frame_period, "interaction": self.interaction.value,
+                        "hold_frame": self.hold_frame.value},
+            "prediction": {"path": self.prediction_path.value},
             "termination": {"tolerance_px": self.tolerance_px, "t_max_s": self.t_max},
             "hybrid": {"zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window, "hysteresis_px": self.hysteresis_px},
             "perturbation": {"joint_sigma_deg": self.joint_sigma_deg},

@@ -311,7 +311,7 @@ class _Batch:
         s["ZR"][0] = RETREAT_FACTOR * np.maximum(sc.Z_star, Pc0[2 * npts:].max(axis=0))
         # per-run discrete state (columns follow the active runs)
         st = self.st = {
-            "run": runs.copy(), "mode": np.zeros(A, np.int8), "j": np.zeros(A, np.int64), "locked_until": np.full(A, T),
+            "run": runs.copy(), "mode": np.zeros(A, np.int8), "j": np.zeros(A, np.int64), "locked_until": np.full(A, sc.first_lock),
             "t_entry": np.zeros(A), "pred_t0": np.zeros(A), "beta": np.full(A, sc.beta_s), "has_pred": np.zeros(A, bool),
             "images": np.zeros(A, np.int64), "border": np.full(A, np.inf), "last_k": np.full(A, -1, np.int64),
         }
