@@ -6,6 +6,7 @@ from hypothesis import given, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ebvs_hybrid.automaton import Automaton, Mode, Strategy, is_zeno
+from ebvs_hybrid.metrics import off_spans
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +50,7 @@ def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before
 
 
 def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
-    aut = Automaton(paper51, "hold")
+    aut = Automaton(paper51.replace(hold_frame="camera"), "hold")
     obs = aut.plant.observe(paper51.q0)
     d = aut.initial_state(obs).replace(locked_until=0.0)
     v = aut.twist(d, 0.0, obs)
@@ -59,6 +60,52 @@ def test_hold_reset_keeps_last_command_bit_for_bit(paper51):
     assert d2.mode is Mode.OFF_HOLD
     other = aut.plant.observe(paper51.q_star)
     assert aut.twist(d2, 3.0, other).tobytes() == v.tobytes()
+
+
+def test_base_hold_keeps_the_flange_twist_of_the_last_command(paper51):
+    """hold_frame "base": at the switch the held twist is the camera twist of the last ON
+    command; elsewhere it is the camera twist of the same base-frame flange twist."""
+    sc = paper51.replace(hold_frame="base")
+    aut = Automaton(sc, "hold")
+    obs = aut.plant.observe(sc.q0)
+    d = aut.initial_state(obs).replace(locked_until=0.0)
+    v = aut.twist(d, 0.0, obs)
+    d = aut.record_image(d, obs, v)
+    d2, _ = aut.jump(d, 0.5, np.zeros((4, 2), bool))
+    assert d2.mode is Mode.OFF_HOLD
+    np.testing.assert_allclose(aut.twist(d2, 0.5, obs), v, atol=1e-15)
+    q = sc.q_star
+    qd = aut.plant.joint_rates(q, aut.twist(d2, 3.0, aut.plant.observe(q)))
+    qd0 = aut.plant.joint_rates(sc.q0, v)
+    np.testing.assert_allclose(sc.robot.jacob0(q) @ qd, sc.robot.jacob0(sc.q0) @ qd0, atol=1e-12)
+
+
+@pytest.mark.parametrize("engine", ["continuous", "sampled"])
+@pytest.mark.parametrize("frame", ["base", "camera"])
+def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
+    """Oracle: finite differences of the flange positions along the arc. With "base" the
+    flange moves on a straight line at constant velocity in every OFF_HOLD span; with
+    "camera" it does not (the camera screws about its own axes)."""
+    import ebvs_hybrid
+    from ebvs_hybrid import geometry as sm
+
+    sc = paper51.replace(hold_frame=frame)
+    r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)
+    p = np.array([sc.robot.fkine(q)[:3, 3] for q in r.q])
+    spans = [(t0, t1) for t0, t1, m in off_spans(r.t, r.mode) if t1 - t0 > 0.1]
+    assert spans
+    worst_speed, worst_line = 0.0, 0.0
+    for t0, t1 in spans:
+        k = np.flatnonzero((r.t >= t0) & (r.t <= t1) & (r.mode == "OFF_HOLD"))
+        k = k[np.diff(r.t[k], append=np.inf) > 1e-9][:-1]  # one sample per instant, all inside the span
+        vel = np.diff(p[k], axis=0) / np.diff(r.t[k])[:, None]
+        worst_speed = max(worst_speed, float(np.max(np.abs(vel - vel[0]))) / float(np.linalg.norm(vel[0])))
+        worst_line = max(worst_line, sm.chord_distance(p[k], p[k[0]], p[k[-1]]))
+    if frame == "base":
+        # the frame loop holds q̇ for a frame: straight to first order in T
+        assert worst_speed < (1e-6 if engine == "continuous" else 0.05) and worst_line < (1e-6 if engine == "continuous" else 1e-3)
+    else:
+        assert worst_speed > 0.1 and worst_line > 1e-3
 
 
 def test_predict_reset_is_continuous_at_entry(aut_predict, paper52):

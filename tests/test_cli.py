@@ -111,3 +111,20 @@ def test_diagnostics_flag_adds_the_prediction_error(capsys):
     code, out, _ = run(capsys, "simulate", "paper-5.2", "--strategy", "odometry", "--engine", "sampled", "--json", "--diagnostics")
     m = json.loads(out)
     assert code == 0 and tuple(m)[:-1] == METRIC_KEYS and m["diagnostics"]["prediction_error_px"] < 1e-6
+
+
+def test_hold_frame_and_prediction_path_flags(capsys):
+    """--hold-frame and --prediction-path reach the run; --diagnostics reports the blind
+    path's deviation from its chord (0 for the predicted camera on camera-line)."""
+    code, out, _ = run(capsys, "simulate", "paper-5.2", "--prediction-path", "camera-line", "--engine", "sampled", "--json", "--diagnostics")
+    d = json.loads(out)["diagnostics"]
+    assert code == 0 and d["predicted_path_deviation_mm"] < 1e-6 and d["max_chord_deviation_mm"] > 0
+    code, out, _ = run(capsys, "simulate", "paper-5.2", "--engine", "sampled", "--json", "--diagnostics")
+    assert json.loads(out)["diagnostics"]["predicted_path_deviation_mm"] > 1.0
+    res = {}
+    for frame in ("camera", "base"):
+        code, out, _ = run(capsys, "simulate", "paper-5.1", "--strategy", "hold", "--hold-frame", frame, "--engine", "sampled", "--json")
+        res[frame] = json.loads(out)["events"]
+    assert res["camera"] != res["base"]
+    code, out, err = run(capsys, "simulate", "paper-5.1", "--hold-frame", "world")
+    assert code == 2 and "--hold-frame" in err and len(err.strip().splitlines()) == 1

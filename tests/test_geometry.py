@@ -276,3 +276,34 @@ def test_rpy2tr_is_zyx(roll, pitch, yaw):
     assert np.allclose(R, rz(yaw) @ ry(pitch) @ rx(roll), atol=1e-12)
     smb = pytest.importorskip("spatialmath.base")
     assert np.allclose(R, smb.rpy2r(roll, pitch, yaw, order="zyx"), atol=1e-12)
+
+
+# ---------------------------------------------------------------- flange and camera twists
+def test_flange_twist_is_the_base_frame_jacobian_of_the_joint_rates():
+    """Oracle: roboticstoolbox's DHRobot.jacob0 for the same DH table; q̇ = cJ⁺ v_c."""
+    import roboticstoolbox as rtb
+
+    from ebvs_hybrid import load_scenario
+
+    sc = load_scenario("paper-5.1")
+    rob = rtb.DHRobot([rtb.RevoluteDH(a=a, d=d, alpha=al, offset=off) for a, d, al, off in sc.robot.dh])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = sc.q0 + rng.normal(0, 0.2, 7)
+        v_c = rng.normal(0, 0.1, 6)
+        qd = sc.robot.joint_rates(q, v_c, sc.eMc)
+        wMc = sc.robot.fkine(q) @ sc.eMc
+        np.testing.assert_allclose(sm.flange_twist(wMc, sc.eMc, v_c), rob.jacob0(q) @ qd, atol=1e-12)
+
+
+@given(poses(), poses(), twists())
+@SETTINGS
+def test_camera_twist_inverts_flange_twist(wMc, eMc, v):
+    np.testing.assert_allclose(sm.camera_twist(wMc, eMc, sm.flange_twist(wMc, eMc, v)), v, atol=1e-12)
+
+
+def test_chord_distance_of_points_on_the_segment_is_zero():
+    a, b = np.array([0.0, 1.0, 2.0]), np.array([1.0, -1.0, 0.5])
+    P = a + np.linspace(0, 1, 7)[:, None] * (b - a)
+    assert sm.chord_distance(P, a, b) < 1e-15
+    assert sm.chord_distance(np.array([b + [0.0, 0.0, 0.3]]), a, b) == pytest.approx(0.3 * np.sqrt(1 - 1.5**2 / 7.25), rel=1e-12)

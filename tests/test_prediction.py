@@ -141,3 +141,25 @@ def test_known_midpoint():
 def test_bad_beta_raises(beta):
     with pytest.raises(ModelError):
         FeaturePredictor(CAM, P_O, np.eye(4), np.eye(4), beta)
+
+
+@SETTINGS
+@given(poses(), poses(), betas, st.floats(0.0, 5.0))
+def test_camera_line_moves_the_camera_centre_on_the_chord(cMo_s, cMo_e, beta, tau):
+    """``camera-line``: the centre ``-Rᵀt`` on the chord, same rotation as the seed path,
+    same ends."""
+    seed = FeaturePredictor(CAM, P_O, cMo_s, cMo_e, beta)
+    line = FeaturePredictor(CAM, P_O, cMo_s, cMo_e, beta, path="camera-line")
+    T = line.pose(tau)
+    a = line.alpha(tau)
+    c_s, c_e = -cMo_s[:3, :3].T @ cMo_s[:3, 3], -cMo_e[:3, :3].T @ cMo_e[:3, 3]
+    np.testing.assert_allclose(-T[:3, :3].T @ T[:3, 3], c_s + a * (c_e - c_s), atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3], seed.pose(tau)[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(line.pose(0.0), cMo_s, atol=1e-12)
+    assert line.chord_deviation_mm() < 1e-9
+
+
+def test_seed_path_bends_the_camera_centre_when_it_turns():
+    cMo_s = sm.se3(Rotation.from_rotvec([0, 0.6, 0]).as_matrix(), [0.1, 0.0, 0.7])
+    cMo_e = sm.transl(0, 0, 0.5)
+    assert FeaturePredictor(CAM, P_O, cMo_s, cMo_e, 0.4).chord_deviation_mm() > 5.0

@@ -67,11 +67,13 @@ def _base():
         (("initial", "q_deg"), [0, 20, 0, 100, 0, 60, "x"], "initial.q_deg"),
         (("termination", "t_max_s"), -1, "termination.t_max_s"),
         (("control", "lambada"), 0.1, "control.lambada"),
+        (("control", "hold_frame"), "world", "control.hold_frame"),
+        (("prediction", "path"), "curved", "prediction.path"),
     ],
 )
 def test_bad_field_is_named(path, value, field):
     d = _base()
-    d[path[0]][path[1]] = value
+    d.setdefault(path[0], {})[path[1]] = value
     with pytest.raises(ModelError) as exc:
         Scenario.from_dict(d)
     msg = str(exc.value)
@@ -100,3 +102,19 @@ def test_simulate_rejects_unknown_strategy_and_engine():
         ebvs_hybrid.simulate("paper-5.1", strategy="teleport")
     with pytest.raises(ModelError, match="engine"):
         ebvs_hybrid.simulate("paper-5.1", engine="quantum")
+
+
+def test_hold_frame_and_prediction_path_round_trip_and_replace(paper51):
+    assert paper51.hold_frame.value == "base" and paper51.prediction_path.value == "seed"
+    sc = paper51.replace(hold_frame="camera", prediction_path="camera-line")
+    back = Scenario.from_dict(tomllib.loads(scenario_to_toml(sc)))
+    assert back.hold_frame.value == "camera" and back.prediction_path.value == "camera-line"
+    with pytest.raises(ModelError, match="^control.hold_frame"):
+        paper51.replace(hold_frame="sideways")
+
+
+def test_first_lock_is_the_dwell_in_seconds(paper51):
+    assert paper51.first_lock == 0.04
+    fast = paper51.with_frame_period(0.01)
+    assert fast.first_lock == 0.04 and fast.dwell == 0.04  # the hybrid model does not change with T
+    assert paper51.replace(min_dwell=0.0).first_lock == paper51.frame_period
