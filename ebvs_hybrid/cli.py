@@ -28,6 +28,7 @@ from .engines import Engine
 from .errors import EbvsError, ModelError
 from .files import write_atomic
 from .prediction import PredictionPath
+from .scenario_fields import FIELD
 
 __all__ = ["main"]
 
@@ -138,6 +139,19 @@ def parse_number(flag: str, text: str | None, lo: float, hi: float) -> float | N
     return val
 
 
+def field_flag(flag: str, text: str | None, attr: str, sc):
+    """A scenario field given on the command line: the range is the field's own
+    (:data:`~ebvs_hybrid.scenario_fields.FIELD`), evaluated on the scenario it changes; an
+    error names the flag."""
+    if text is None:
+        return None
+    spec = FIELD[attr]
+    try:
+        return spec.check(float(text), sc)
+    except (ValueError, OverflowError):  # ModelError is a ValueError
+        raise ModelError(flag, text, spec.allowed(sc)) from None
+
+
 def add_uncertainty_arguments(p):
     """Noise, calibration-error and switching flags (see :mod:`ebvs_hybrid.uncertainty`)."""
     g = p.add_argument_group("noise and calibration errors of the controller")
@@ -167,18 +181,13 @@ def scenario_from_args(a):
 
     sc = load_scenario(a.scenario)
     changes = {}
-    dwell = parse_number("--min-dwell", a.min_dwell, 0.0, 3600.0)
-    if dwell is not None:
-        changes["min_dwell"] = dwell
-    hyst = parse_number("--hysteresis", a.hysteresis, 0.0, 1e4)
-    if hyst is not None:
-        changes["hysteresis_px"] = hyst
+    for flag, attr in (("--min-dwell", "min_dwell"), ("--hysteresis", "hysteresis_px"), ("--smooth-mu", "smooth_mu")):
+        val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
+        if val is not None:
+            changes[attr] = val
     for key in ("hold_frame", "prediction_path"):
         if getattr(a, key, None) is not None:
             changes[key] = getattr(a, key)
-    mu = parse_number("--smooth-mu", getattr(a, "smooth_mu", None), 0.0, 1e4)
-    if mu is not None:
-        changes["smooth_mu"] = mu
     unc = {}
     for flag, key, lo, hi in (("--pixel-noise", "pixel_noise_px", 0.0, 50.0), ("--focal-error", "focal_error", -0.49, 0.49),
                               ("--depth-error", "depth_error", -0.89, 8.9)):

@@ -189,6 +189,29 @@ class Fields:
             raise ModelError(self.name(extra[0]), "unknown key", f"one of {allowed}")
 
 
+def exact_degrees(rad) -> list[float]:
+    """Degrees that read back to exactly ``rad``: for each angle the float nearest to
+    ``degrees(x)`` (a few ulps away at most) whose ``np.radians`` is ``x`` bit for bit, so
+    that an export round-trips (a joint 1 ulp inside its limit stays inside).
+
+    >>> x = np.radians(254.99999999999997)
+    >>> bool(np.radians(exact_degrees([x])[0]) == x)
+    True
+    """
+    return [_exact_degree(x) for x in np.asarray(rad, dtype=float).ravel().tolist()]
+
+
+def _exact_degree(x: float) -> float:
+    d = math.degrees(x)
+    lo = hi = d
+    for _ in range(64):  # outwards from degrees(x), one ulp at a time
+        for c in (lo, hi):
+            if float(np.radians(c)) == x:
+                return c
+        lo, hi = math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)
+    return d
+
+
 def robot_from_table(f: Fields) -> DHRobot:
     n = len(f.table.get("d_m", [])) if isinstance(f.table.get("d_m"), list) else 0
     if not 1 <= n <= 20:
@@ -220,10 +243,10 @@ def robot_to_table(robot: DHRobot) -> dict:
         "source": robot.source,
         "a_m": a.tolist(),
         "d_m": d.tolist(),
-        "alpha_deg": np.degrees(alpha).round(12).tolist(),
-        "offset_deg": np.degrees(offset).round(12).tolist(),
-        "qlim_lower_deg": np.degrees(robot.qlim[0]).round(12).tolist(),
-        "qlim_upper_deg": np.degrees(robot.qlim[1]).round(12).tolist(),
+        "alpha_deg": exact_degrees(alpha),
+        "offset_deg": exact_degrees(offset),
+        "qlim_lower_deg": exact_degrees(robot.qlim[0]),
+        "qlim_upper_deg": exact_degrees(robot.qlim[1]),
     }
 
 

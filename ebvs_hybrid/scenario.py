@@ -27,6 +27,7 @@ from .control import AdaptiveGain, HoldFrame, Interaction
 from .errors import ModelError
 from .models_io import (
     Fields,
+    exact_degrees,
     builtin_names,
     builtin_path,
     camera_to_table,
@@ -38,6 +39,7 @@ from .models_io import (
 from .prediction import PredictionPath
 from .regions import Regions
 from .robot import DHRobot
+from .scenario_fields import FIELDS, SECTIONS
 from .uncertainty import Uncertainty
 
 # The automaton's strategies (ebvs_hybrid.automaton.Strategy), named here so that the data
@@ -94,12 +96,6 @@ class Scenario:
             if not isinstance(getattr(self, key), kind):
                 raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
         n = self.robot.n
-        for key, fld, kind in (("interaction", "control.interaction", Interaction), ("hold_frame", "control.hold_frame", HoldFrame),
-                               ("prediction_path", "prediction.path", PredictionPath)):
-            try:
-                set_(key, kind(getattr(self, key)))
-            except ValueError:
-                raise ModelError(fld, getattr(self, key), "one of " + ", ".join(i.value for i in kind)) from None
         for key in ("q_star", "q0"):
             q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
             if q.shape != (n,) or not np.all(np.isfinite(q)):
@@ -112,34 +108,12 @@ class Scenario:
             raise ModelError("target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)")
         _check_quadrilateral(s)
         set_("s_star", s)
-        # Numbers: each a finite real in its range; ranges that depend on another field come
-        # after it.
-        set_("band_px", _real("regions.band_px", self.band_px, lambda x: x > 0, "a width > 0 px"))
-        set_("square_px", _real("regions.square_px", self.square_px, lambda x: x > 0, "a side > 0 px"))
-        half = self.square_px / 2
+        # The scalar fields, declared once in scenario_fields.FIELDS (in dependency order).
+        for spec in FIELDS:
+            set_(spec.attr, spec.check(getattr(self, spec.attr), self))
         set_("Z_star", _real("target.desired_depth_m", self.Z_star, lambda x: 0.05 <= x <= 20, "a depth in 0.05..20 m"))
-        set_("lam", _real("control.lambda", self.lam, lambda x: 0 < x <= 1, "a gain per iteration in (0, 1]"))
-        set_("frame_period", _real("control.frame_period_s", self.frame_period, lambda x: 1e-5 <= x <= 10, "a period in 1e-5..10 s"))
-        set_("tolerance_px", _real("termination.tolerance_px", self.tolerance_px, lambda x: 0 < x < half, f"a tolerance in (0, {half:g}) px"))
-        set_("t_max", _real("termination.t_max_s", self.t_max, lambda x: 0 < x <= 3600, "a duration in (0, 3600] s"))
-        set_("zeno_window", _real("hybrid.zeno_window_s", self.zeno_window, lambda x: 0 < x <= 10, "a window in (0, 10] s"))
-        set_("joint_sigma_deg", _real("perturbation.joint_sigma_deg", self.joint_sigma_deg, lambda x: 0 <= x <= 90, "a standard deviation in 0..90 deg"))
-        if self.beta is not None:
-            set_("beta", _real("control.beta_s", self.beta, lambda x: 0 < x <= 1000, "a time constant in (0, 1000] s"))
-        h_max = min(half, self.band_px)
-        set_("hysteresis_px", _real("hybrid.hysteresis_px", self.hysteresis_px, lambda x: 0 <= x < h_max, f"a width in [0, {h_max:g}) px"))
-        if self.min_dwell is not None:
-            set_("min_dwell", _real("hybrid.min_dwell_s", self.min_dwell, lambda x: 0 <= x <= self.t_max, "a dwell in [0, t_max] s"))
-        if self.max_step is not None:
-            # A lower bound too: a step of 1e-300 s would never reach t_max.
-            set_("max_step", _real("hybrid.max_step_s", self.max_step, lambda x: 1e-6 <= x <= self.t_max, "a step in [1e-6, t_max] s"))
         if not isinstance(self.strategy, str) or self.strategy not in STRATEGY_NAMES:
             raise ModelError("strategy", self.strategy, "one of " + ", ".join(STRATEGY_NAMES))
-        zj = self.zeno_jumps
-        if isinstance(zj, (bool, np.bool_)) or not isinstance(zj, (int, np.integer)) or not 2 <= zj <= 100_000:
-            raise ModelError("hybrid.zeno_jumps", zj, "an integer in 2..100000")
-        set_("zeno_jumps", int(zj))
-        set_("smooth_mu", _real("switching.smooth_mu_per_s", self.smooth_mu, lambda x: 0 <= x <= 1e4, "a rate in [0, 10000] 1/s (0: off)"))
         if self.adaptive_gain is not None:
             ag = self.adaptive_gain
             if not isinstance(ag, (tuple, list)) or len(ag) != 3:
@@ -257,31 +231,8 @@ class Scenario:
         ini = f.sub("initial")
         q0 = np.radians(ini.vector("q_deg", n, lo=-720, hi=720))
         ini.done()
-        reg = f.sub("regions", required=False)
-        band = reg.number("band_px", 60.0, gt=0)
-        square = reg.number("square_px", 60.0, gt=0)
-        reg.done()
-        ctl = f.sub("control", required=False)
-        lam = ctl.number("lambda", 0.1, gt=0, le=1)
-        T = ctl.number("frame_period_s", 0.04, gt=0)
-        inter = ctl.string("interaction", "current", choices=[i.value for i in Interaction])
-        beta = ctl.number("beta_s", None, gt=0)
-        hold_frame = ctl.string("hold_frame", HoldFrame.CAMERA.value, choices=[i.value for i in HoldFrame])
-        ctl.done()
-        pred = f.sub("prediction", required=False)
-        path = pred.string("path", PredictionPath.SEED.value, choices=[i.value for i in PredictionPath])
-        pred.done()
-        term = f.sub("termination", required=False)
-        tol = term.number("tolerance_px", 0.5, gt=0)
-        t_max = term.number("t_max_s", 30.0, gt=0)
-        term.done()
-        hyb = f.sub("hybrid", required=False)
-        zj = hyb.integer("zeno_jumps", 50, ge=2, le=100_000)
-        zw = hyb.number("zeno_window_s", 0.01, gt=0)
-        max_step = hyb.number("max_step_s", None, gt=0)
-        min_dwell = hyb.number("min_dwell_s", None, ge=0)
-        hysteresis = hyb.number("hysteresis_px", 0.0, ge=0)
-        hyb.done()
+        subs = {sec: f.sub(sec, required=False) for sec in SECTIONS}
+        scalars = {spec.attr: subs[spec.section].raw(spec.key, spec.to_toml(spec.default)) for spec in FIELDS}
         unc = f.sub("uncertainty", required=False)
         uncertainty = Uncertainty(
             pixel_noise_px=unc.number("pixel_noise_px", 0.0, ge=0),
@@ -292,68 +243,49 @@ class Scenario:
             emc_rpy_error_deg=tuple(unc.vector("emc_rpy_error_deg", 3, default=[0.0] * 3)),
         )
         unc.done()
-        sw = f.sub("switching", required=False)
-        smooth_mu = sw.number("smooth_mu_per_s", 0.0, ge=0)
+        sw = subs["switching"]
         adaptive = None
         if sw.has("adaptive_gain"):
             ag = sw.sub("adaptive_gain")
             adaptive = (ag.number("lambda_0", gt=0), ag.number("lambda_inf", gt=0), ag.number("slope_0", gt=0))
             ag.done()
-        sw.done()
-        pert = f.sub("perturbation", required=False)
-        sigma = pert.number("joint_sigma_deg", 2.0, ge=0)
-        pert.done()
+        for sub in subs.values():
+            sub.done()
         f.done()
         return cls(
             name=name, description=description, robot=robot, camera=camera, eMc=eMc,
-            s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0,
-            band_px=band, square_px=square, lam=lam, frame_period=T, interaction=inter,
-            beta=beta, tolerance_px=tol, t_max=t_max, zeno_jumps=zj, zeno_window=zw,
-            max_step=max_step, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
-            strategy=strategy, uncertainty=uncertainty, smooth_mu=smooth_mu, adaptive_gain=adaptive,
-            target_motion_spec=motion, hold_frame=hold_frame, prediction_path=path,
+            s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0, strategy=strategy,
+            uncertainty=uncertainty, adaptive_gain=adaptive, target_motion_spec=motion, **scalars,
         )
 
     def to_dict(self) -> dict:
         """A self-contained TOML-ready table (robot and camera inline) that
         :meth:`from_dict` reads back to an equal scenario."""
-        rpy = np.degrees(sm.tr2rpy(self.eMc))
         d = {
             "name": self.name,
             "description": self.description,
             "strategy": self.strategy,
             "robot": robot_to_table(self.robot),
             "camera": camera_to_table(self.camera),
-            "camera_mount": {"translation_m": self.eMc[:3, 3].tolist(), "rpy_deg": rpy.round(12).tolist()},
+            "camera_mount": {"translation_m": self.eMc[:3, 3].tolist(), "rpy_deg": exact_degrees(sm.tr2rpy(self.eMc))},
             "target": {
                 "desired_features_px": self.s_star.T.reshape(-1).tolist(),
                 "desired_depth_m": self.Z_star,
-                "desired_q_deg": np.degrees(self.q_star).round(12).tolist(),
+                "desired_q_deg": exact_degrees(self.q_star),
             },
-            "initial": {"q_deg": np.degrees(self.q0).round(12).tolist()},
-            "regions": {"band_px": self.band_px, "square_px": self.square_px},
-            "control": {"lambda": self.lam, "frame_period_s": self.frame_period, "interaction": self.interaction.value,
-                        "hold_frame": self.hold_frame.value},
-            "prediction": {"path": self.prediction_path.value},
-            "termination": {"tolerance_px": self.tolerance_px, "t_max_s": self.t_max},
-            "hybrid": {"zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window, "hysteresis_px": self.hysteresis_px},
-            "perturbation": {"joint_sigma_deg": self.joint_sigma_deg},
+            "initial": {"q_deg": exact_degrees(self.q0)},
         }
-        if self.beta is not None:
-            d["control"]["beta_s"] = self.beta
+        for spec in FIELDS:
+            value = getattr(self, spec.attr)
+            if value is not None:
+                d.setdefault(spec.section, {})[spec.key] = spec.to_toml(value)
+        if self.adaptive_gain is not None:
+            lam0, lam_inf, slope = self.adaptive_gain
+            d["switching"]["adaptive_gain"] = {"lambda_0": lam0, "lambda_inf": lam_inf, "slope_0": slope}
         if not self.uncertainty.is_nominal or self.uncertainty.noise_seed:
             d["uncertainty"] = self.uncertainty.to_table()
-        if self.smooth_mu or self.adaptive_gain is not None:
-            d["switching"] = {"smooth_mu_per_s": self.smooth_mu}
-            if self.adaptive_gain is not None:
-                lam0, lam_inf, slope = self.adaptive_gain
-                d["switching"]["adaptive_gain"] = {"lambda_0": lam0, "lambda_inf": lam_inf, "slope_0": slope}
         if self.target_motion_spec is not None:
             d["target"]["motion"] = self.target_motion_spec
-        if self.max_step is not None:
-            d["hybrid"]["max_step_s"] = self.max_step
-        if self.min_dwell is not None:
-            d["hybrid"]["min_dwell_s"] = self.min_dwell
         return d
 
 

@@ -118,3 +118,42 @@ def test_first_lock_is_the_dwell_in_seconds(paper51):
     fast = paper51.with_frame_period(0.01)
     assert fast.first_lock == 0.04 and fast.dwell == 0.04  # the hybrid model does not change with T
     assert paper51.replace(min_dwell=0.0).first_lock == paper51.frame_period
+
+
+def test_field_table_in_the_docs_is_the_declared_one():
+    from pathlib import Path
+
+    from ebvs_hybrid.scenario_fields import field_table
+
+    assert field_table() in (Path(__file__).parents[1] / "docs" / "scenario.md").read_text()
+
+
+def test_dataclass_defaults_are_the_declared_ones():
+    import dataclasses
+
+    from ebvs_hybrid.scenario_fields import FIELDS
+
+    defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    for spec in FIELDS:
+        assert defaults[spec.attr] == spec.default, spec.path
+
+
+def test_export_is_exact_for_a_joint_one_ulp_inside_its_limit(paper51):
+    """A start 1 ulp inside joint 7's limit (254.99999999999997 deg) exports to degrees that
+    read back to the same radians, so the exported file is accepted again."""
+    d = paper51.to_dict()
+    d["robot"]["qlim_upper_deg"][6] = 255.0
+    d["initial"]["q_deg"][6] = 254.99999999999997
+    sc = Scenario.from_dict(d)
+    back = Scenario.from_dict(tomllib.loads(scenario_to_toml(sc)))
+    assert back.q0.tobytes() == sc.q0.tobytes() and back.robot.qlim.tobytes() == sc.robot.qlim.tobytes()
+    assert back.to_dict() == sc.to_dict()
+
+
+def test_cli_ranges_are_the_scenarios(capsys):
+    """--min-dwell accepts exactly the scenario's range [0, t_max]."""
+    from ebvs_hybrid.cli import main
+
+    assert main(["simulate", "paper-5.1", "--min-dwell", "31"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ebvs: error: --min-dwell") and "[0, 30]" in err
