@@ -1,4 +1,4 @@
-"""The hybrid automaton of event-based visual servoing (seed §3–4, DESIGN.md §4).
+"""The hybrid automaton of event-based visual servoing (seed §3–4; docs/design.md).
 
 Discrete state ``d`` (:class:`DiscreteState`: the mode, the region membership, the jump
 counter, the detector lock, the last image's features, joints, time and command, the held
@@ -7,12 +7,13 @@ continuous state the joints ``q``. Defined once here and used by both engines: t
 automaton knows what flows, what the guards are and what a jump does, not how time is
 integrated.
 
-- **Modes.** ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep the last command),
-  ``OFF_PREDICT`` (IBVS on predicted features), ``OFF_ODOMETRY`` (IBVS on features
-  predicted from the joint readings). The :class:`Strategy` picks the OFF mode: ``ibvs``
-  has none (always ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` and
-  ``predict-fov`` have ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep
-  the features in view), ``odometry`` has ``OFF_ODOMETRY``.
+- **Modes** (:mod:`ebvs_hybrid.modes`). ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep
+  the last command), ``OFF_PREDICT`` (IBVS on predicted features), ``OFF_ODOMETRY`` (IBVS on
+  features predicted from the joint readings). The strategy, a plug-in of
+  :mod:`ebvs_hybrid.strategies`, picks the OFF mode and its reset: ``ibvs`` has none (always
+  ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` and ``predict-fov`` have
+  ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep the features in view),
+  ``odometry`` has ``OFF_ODOMETRY``.
 - **Flows** (camera twist in the camera frame, then ``q̇ = cJ(q)⁺ v_c``):
   ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last`` (``hold_frame = "camera"``) or
   ``v = cVw(q) v_hold``, the held flange twist of the base frame seen from the camera
@@ -47,20 +48,20 @@ Example
 >>> from ebvs_hybrid.scenario import load_scenario
 >>> sc = load_scenario("paper-5.2")
 >>> aut = Automaton(sc, Strategy.PREDICT)
->>> aut.off_mode
-<Mode.OFF_PREDICT: 'OFF_PREDICT'>
+>>> aut.off_mode, aut.plugin.label
+(<Mode.OFF_PREDICT: 'OFF_PREDICT'>, 'EBVS, prediction (seed Fig. 5)')
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 
 from . import geometry as sm
-from .control import HoldFrame, IBVSLaw
+from .control import IBVSLaw
+from .modes import Mode, Outcome, Strategy
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
 from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
@@ -69,45 +70,6 @@ from .vvs import estimate_pose
 
 __all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "is_zeno"]
 
-
-class Mode(str, Enum):
-    ON = "ON"
-    OFF_HOLD = "OFF_HOLD"
-    OFF_PREDICT = "OFF_PREDICT"
-    OFF_ODOMETRY = "OFF_ODOMETRY"
-
-
-class Strategy(str, Enum):
-    IBVS = "ibvs"
-    HOLD = "hold"
-    PREDICT = "predict"
-    ODOMETRY = "odometry"
-    PREDICT_FOV = "predict-fov"
-
-
-class Outcome(str, Enum):
-    """How a run ends (DESIGN.md §6)."""
-
-    CONVERGED = "converged"
-    LEFT_IMAGE = "feature_left_image"
-    BEHIND_CAMERA = "point_behind_camera"
-    JOINT_LIMIT = "joint_limit"
-    SINGULARITY = "singularity"
-    LOCAL_MINIMUM = "local_minimum"
-    CAMERA_RETREAT = "camera_retreat"
-    VVS_FAILURE = "vvs_failure"
-    ZENO = "zeno"
-    NON_FINITE = "non_finite_state"
-    TIMEOUT = "timeout"
-
-
-_OFF_MODE = {
-    Strategy.IBVS: None,
-    Strategy.HOLD: Mode.OFF_HOLD,
-    Strategy.PREDICT: Mode.OFF_PREDICT,
-    Strategy.PREDICT_FOV: Mode.OFF_PREDICT,
-    Strategy.ODOMETRY: Mode.OFF_ODOMETRY,
-}
 
 # Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
 # fixed priority order when several fail at once.
@@ -174,6 +136,7 @@ class Automaton:
     def __init__(self, scenario, strategy: Strategy | str):
         self.scenario = scenario
         self.strategy = Strategy(strategy)
+        self.plugin = self.strategy.plugin
         self.plant = Plant.from_scenario(scenario)
         self.regions = scenario.regions
         unc = scenario.uncertainty
@@ -194,7 +157,7 @@ class Automaton:
 
     @property
     def off_mode(self) -> Mode | None:
-        return _OFF_MODE[self.strategy]
+        return self.plugin.off_mode
 
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
@@ -215,18 +178,11 @@ class Automaton:
 
     def controller_view(self, d: DiscreteState, t: float, obs: Observation):
         """The features ``s`` (2, N) and depths ``Z`` (N,) the law works on in mode
-        ``d.mode``: measured in ON, predicted in OFF_PREDICT and OFF_ODOMETRY; ``None`` in
-        OFF_HOLD (no law runs)."""
+        ``d.mode``: measured in ON, else the strategy's (predicted in OFF_PREDICT and
+        OFF_ODOMETRY; ``None`` in OFF_HOLD: no law runs)."""
         if d.mode is Mode.ON:
             return self.measured_view(obs)
-        if d.mode is Mode.OFF_HOLD:
-            return None
-        if d.mode is Mode.OFF_ODOMETRY:
-            cMw = sm.inv(self.scenario.robot.fkine(obs.q) @ self.eMc_model)
-            P_c = sm.transform_points(cMw @ d.wMo_est, self.scenario.P_o)
-        else:
-            P_c = d.predictor.points(t - d.pred_t0)
-        return self.camera_model.project(P_c), P_c[2]
+        return self.plugin.view(self, d, t, obs)
 
     def command(self, d: DiscreteState, t: float, obs: Observation):
         """``(v_c, s)``: the flow's commanded camera twist (camera frame) and the features it
@@ -325,18 +281,9 @@ class Automaton:
             self._cMo_end = _goal_pose(self.camera_model, self.scenario.P_o, self.scenario.s_star)
         return self._cMo_end
 
-    def make_predictor(self, cMo_start: np.ndarray):
-        """The blind-zone predictor from ``cMo_start`` to the goal: the seed's straight line
-        (``predict``) or the path planned to keep the features in view (``predict-fov``)."""
+    def straight_predictor(self, cMo_start):
+        """The seed's predictor from ``cMo_start`` to the goal (``prediction.path``)."""
         sc = self.scenario
-        if self.strategy is Strategy.PREDICT_FOV:
-            from .fov_prediction import FovPredictor
-
-            pred = FovPredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.regions)
-            self.plans.append(
-                {"planned": pred.planned, "straight_margin_px": pred.straight_margin_px, "planned_margin_px": pred.planned_margin_px}
-            )
-            return pred
         pred = FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.prediction_path)
         self.predictors.append(pred)
         return pred
@@ -355,19 +302,9 @@ class Automaton:
         # image: the OFF mode resumes as if it had not happened (same held command, same
         # running prediction).
         resumed = d.mode is Mode.ON and t == d.t_entry and d.j > 0
-        if mode is Mode.OFF_PREDICT and not (resumed and d.predictor is not None):
-            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
-            # The path starts at the last image's pose, so τ counts from when it was taken.
-            return d.replace(mode=mode, predictor=self.make_predictor(start.cMo), pred_t0=d.last_t, t_entry=t)
-        if mode is Mode.OFF_ODOMETRY and not (resumed and d.wMo_est is not None):
-            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
-            wMo_est = self.scenario.robot.fkine(d.last_q) @ self.eMc_model @ start.cMo
-            return d.replace(mode=mode, wMo_est=wMo_est, t_entry=t)
-        if mode is Mode.OFF_HOLD and self.scenario.hold_frame is HoldFrame.BASE:
-            # The flange twist the last ON command asked for, at the joints it was computed at.
-            wMc = self.scenario.robot.fkine(d.last_q) @ self.eMc_model
-            return d.replace(mode=mode, t_entry=t, v_hold=sm.flange_twist(wMc, self.eMc_model, d.v_last))
-        return d.replace(mode=mode, t_entry=t)
+        if mode is not self.off_mode:
+            raise ValueError(f"strategy {self.strategy.value} has no mode {mode.value}")
+        return self.plugin.enter(self, d, t, resumed)
 
     def jump(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):
         """Apply a change of membership (and/or the end of a detector lock) at time ``t``.

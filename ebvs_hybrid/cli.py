@@ -354,6 +354,12 @@ def cmd_linear(a):
     return 0
 
 
+def _strategy_help() -> str:
+    from .strategies import plugins
+
+    return "; ".join(f"{p.name}: {p.help}" for p in plugins()) + ". Default: the scenario's own"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ebvs", description="Event-based visual servoing with features' prediction as a hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -367,8 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_scenario_export)
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario", help="a built-in name or a .toml file")
-    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=_strategy_help())
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
     s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
     s.add_argument("--hold-frame", default=None, choices=[x.value for x in HoldFrame],
@@ -383,24 +389,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
     s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")
     s.add_argument("scenario", help="a built-in name or a .toml file")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
-    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=_strategy_help())
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_linear)
     s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
     s.set_defaults(func=cmd_demo)
     s = sub.add_parser("reproduce", help="the seed's Fig. 6-11 for both paper experiments as PNGs and report.html")
     s.add_argument("--out", default="out/reproduce", help="directory for the PNGs and report.html (default out/reproduce)")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
     s.set_defaults(func=cmd_reproduce)
     s = sub.add_parser("sweep", help="Monte Carlo sweep over perturbed initial joints (CSV or Parquet)")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")
     s.add_argument("--seed", default="0", help="random seed (>= 0); run i depends only on (seed, i)")
-    s.add_argument("--strategies", default="ibvs,hold,predict", help="comma-separated: ibvs,hold,predict")
+    s.add_argument("--strategies", default="ibvs,hold,predict",
+                   help="comma-separated, of " + ", ".join(x.value for x in Strategy) + " (default ibvs,hold,predict)")
     s.add_argument("--out", required=True, help="output file, .csv or .parquet")
     s.add_argument("--scale", default="1.0", help="multiplies the scenario's joint_sigma_deg (default 1)")
-    s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine])
+    s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)")
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
     s.add_argument("--resume", action="store_true",

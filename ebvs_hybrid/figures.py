@@ -35,17 +35,20 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory
 
 from .metrics import border_margin, off_spans, on_spans
+from .strategies import plugin
 
-__all__ = ["trajectory_3d", "image_trajectories", "velocities", "border_margins", "event_sample", "STRATEGY_STYLE"]
+__all__ = ["trajectory_3d", "image_trajectories", "velocities", "border_margins", "event_sample", "strategy_style"]
 
-#: Colour and label per strategy, shared by all figures.
-STRATEGY_STYLE = {
-    "ibvs": ("tab:gray", "IBVS (always ON)"),
-    "hold": ("tab:orange", "EBVS, hold (seed Fig. 2)"),
-    "predict": ("tab:purple", "EBVS, prediction (seed Fig. 5)"),
-    "odometry": ("tab:cyan", "EBVS, odometry prediction"),
-    "predict-fov": ("tab:brown", "EBVS, prediction on a planned path"),
-}
+def strategy_style(name) -> tuple[str | None, str, str]:
+    """``(colour, label, linestyle)`` of a strategy, from its plug-in
+    (:mod:`ebvs_hybrid.strategies`); an unregistered name gets matplotlib's next colour."""
+    try:
+        p = plugin(name)
+    except (KeyError, ValueError):
+        return None, str(name), "-"
+    return p.colour, p.label, p.linestyle
+
+
 FEATURE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 ON_COLOR, OFF_COLOR = "tab:green", "tab:red"
 
@@ -80,8 +83,8 @@ def trajectory_3d(results_by_strategy, scenario) -> Figure:
     robot = scenario.robot
     for name, r in results_by_strategy.items():
         p = np.array([robot.fkine(q)[:3, 3] for q in r.q])
-        color, label = STRATEGY_STYLE.get(str(name), (None, str(name)))
-        (line,) = ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, lw=1.8, label=f"{label}: {r.outcome}")
+        color, label, ls = strategy_style(name)
+        (line,) = ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, ls=ls, lw=1.8, label=f"{label}: {r.outcome}")
         ax.scatter(*p[0], color=line.get_color(), marker="o", s=30, depthshade=False, gid="start")
         ax.scatter(*p[-1], color=line.get_color(), marker=".", s=30, depthshade=False)
     p_star = robot.fkine(scenario.q_star)[:3, 3]
@@ -205,7 +208,10 @@ def velocities(result) -> Figure:
 
 
 def _off_name(result) -> str:
-    return {"hold": "last velocity held", "predict": "IBVS on predicted features"}.get(result.strategy, "none")
+    try:
+        return plugin(result.strategy).help or "none"
+    except (KeyError, ValueError):
+        return "none"
 
 
 # ------------------------------------------------------------------------ visibility study
@@ -221,9 +227,9 @@ def border_margins(results_by_strategy, scenario) -> Figure:
     fig = Figure(figsize=(8.5, 3.8), layout="constrained")
     ax = fig.add_subplot()
     for name, r in results_by_strategy.items():
-        color, label = STRATEGY_STYLE.get(str(name), (None, str(name)))
+        color, label, ls = strategy_style(name)
         m = border_margin(r)
-        ax.plot(r.t, m, color=color, lw=1.6, gid="margin", label=f"{label}: min {np.nanmin(m):.1f} px")
+        ax.plot(r.t, m, color=color, ls=ls, lw=1.6, gid="margin", label=f"{label}: min {np.nanmin(m):.1f} px")
     ax.axhline(scenario.regions.band, color=ON_COLOR, ls="--", lw=1, label=f"band edge ({scenario.regions.band:g} px)")
     ax.axhline(0.0, color="k", lw=1, label="image border")
     ax.set_xlabel("t [s]")

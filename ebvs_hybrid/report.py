@@ -50,6 +50,7 @@ from .engines import Engine
 from .errors import ModelError
 from .files import write_atomic
 from .metrics import off_spans
+from .strategies import predicting_modes
 
 __all__ = ["reproduce", "EXPERIMENTS", "robustness_rows", "ROBUSTNESS_COLUMNS"]
 
@@ -164,7 +165,7 @@ def _prediction_error(result):
     cf = getattr(result, "controller_features", None)
     if cf is None:
         return None
-    pred = np.isin(result.mode, ("OFF_PREDICT", "OFF_ODOMETRY"))
+    pred = np.isin(result.mode, predicting_modes())
     diff = np.abs(cf[pred] - result.features[pred])
     return float(np.nanmax(diff)) if pred.any() and np.isfinite(diff).any() else None
 
@@ -360,7 +361,7 @@ def _motion_figure(results, sc):
         cf = getattr(r, "controller_features", None)
         if cf is None:
             continue
-        pred = np.isin(r.mode, ("OFF_PREDICT", "OFF_ODOMETRY"))
+        pred = np.isin(r.mode, predicting_modes())
         if not pred.any():
             continue
         d = np.abs(cf - r.features).reshape(len(r.t), -1)

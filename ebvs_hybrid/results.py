@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .regions import Crossing
+from .strategies import predicting_modes
 
 __all__ = ["SimulationResult", "Recorder"]
 
@@ -77,7 +78,7 @@ class SimulationResult:
         out = dict(self.extra.get("diagnostics", {}))
         err = None
         if self.controller_features is not None:
-            pred = np.isin(self.mode, ("OFF_PREDICT", "OFF_ODOMETRY"))
+            pred = np.isin(self.mode, predicting_modes())
             if pred.any():
                 diff = np.abs(self.controller_features[pred] - self.features[pred])
                 err = float(np.nanmax(diff)) if np.isfinite(diff).any() else None

@@ -36,15 +36,13 @@ from .models_io import (
     read_toml,
     robot_to_table,
 )
+from .modes import Strategy
 from .prediction import PredictionPath
 from .regions import Regions
 from .robot import DHRobot
 from .scenario_fields import FIELDS, SECTIONS
 from .uncertainty import Uncertainty
 
-# The automaton's strategies (ebvs_hybrid.automaton.Strategy), named here so that the data
-# layer does not import the automaton.
-STRATEGY_NAMES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_to_toml"]
 
@@ -112,8 +110,8 @@ class Scenario:
         for spec in FIELDS:
             set_(spec.attr, spec.check(getattr(self, spec.attr), self))
         set_("Z_star", _real("target.desired_depth_m", self.Z_star, lambda x: 0.05 <= x <= 20, "a depth in 0.05..20 m"))
-        if not isinstance(self.strategy, str) or self.strategy not in STRATEGY_NAMES:
-            raise ModelError("strategy", self.strategy, "one of " + ", ".join(STRATEGY_NAMES))
+        if not isinstance(self.strategy, str) or self.strategy not in Strategy:
+            raise ModelError("strategy", self.strategy, "one of " + ", ".join(s.value for s in Strategy))
         if self.adaptive_gain is not None:
             ag = self.adaptive_gain
             if not isinstance(ag, (tuple, list)) or len(ag) != 3:
@@ -209,7 +207,7 @@ class Scenario:
         f = Fields(data, "")
         name = f.string("name")
         description = f.string("description", "")
-        strategy = f.string("strategy", "predict", choices=STRATEGY_NAMES)
+        strategy = f.string("strategy", "predict", choices=[s.value for s in Strategy])
         robot_spec = f.raw("robot", "pa10")
         robot = load_robot(robot_spec) if isinstance(robot_spec, str) else load_robot(robot_spec, "robot")
         cam_spec = f.raw("camera", "webcam-640x480")

@@ -67,11 +67,11 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------------- helpers
-_COLOURS = {"ibvs": "#1f77b4", "hold": "#d62728", "predict": "#2ca02c"}
-
-
 def _colour(s, k):
-    return _COLOURS.get(s, f"C{k % 10}")
+    """The strategy's own colour (its plug-in, as in every figure), else matplotlib's k-th."""
+    from .figures import strategy_style
+
+    return strategy_style(s)[0] or f"C{k % 10}"
 
 
 def _figure(w=7.0, h=3.6, ncols=1, nrows=1, **kw):

@@ -34,7 +34,7 @@ def test_detector_on_iff_some_feature_in_on_or_first(paper51, member, first):
 @given(before=members, after=members)
 def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before, after):
     aut = Automaton(paper51, "hold")
-    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, locked_until=0.0, v_last=np.ones(6))
+    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, locked_until=0.0, v_last=np.ones(6), last_q=paper51.q0)
     d = d.replace(mode=aut.target_mode(before))
     d2, logged = aut.jump(d, 1.0, after)
     assert len(logged) == int(np.sum(before != after))

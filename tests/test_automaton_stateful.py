@@ -33,7 +33,7 @@ from ebvs_hybrid import Mode, Strategy, load_scenario
 from ebvs_hybrid.automaton import Automaton
 from ebvs_hybrid.regions import REGION_NAMES, any_on
 
-BASE = load_scenario("paper-5.1")
+BASE = load_scenario("paper-5.1").replace(hold_frame="camera")  # the held command itself, bit for bit
 T = BASE.frame_period
 N = BASE.s_star.shape[1]
 

@@ -133,5 +133,5 @@ def test_velocities_ignore_the_trailing_nan(runs):
 
 
 def test_every_strategy_has_its_own_colour():
-    colours = [figures.STRATEGY_STYLE[s.value][0] for s in ebvs_hybrid.Strategy]
+    colours = [figures.strategy_style(s)[0] for s in ebvs_hybrid.Strategy]
     assert len(set(colours)) == len(colours)

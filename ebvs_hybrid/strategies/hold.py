@@ -1,0 +1,29 @@
+"""``hold``: keep the last velocity while blind (seed §3, Fig. 2).
+
+With ``control.hold_frame = "base"`` the held quantity is the flange twist in the base
+frame that the last ON command asked for, ``v_hold = wVc(q_s) v_last``
+(:func:`~ebvs_hybrid.geometry.flange_twist`, the controller's hand-eye model), so the
+flange moves on a straight line at constant velocity; with ``"camera"`` the camera twist
+itself is held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .. import geometry as sm
+from ..control import HoldFrame
+from ..modes import Mode
+from .base import StrategyPlugin
+
+
+@dataclass(frozen=True)
+class Hold(StrategyPlugin):
+    def enter(self, aut, d, t, resumed):
+        if aut.scenario.hold_frame is HoldFrame.BASE:
+            wMc = aut.scenario.robot.fkine(d.last_q) @ aut.eMc_model
+            return d.replace(mode=self.off_mode, t_entry=t, v_hold=sm.flange_twist(wMc, aut.eMc_model, d.v_last))
+        return d.replace(mode=self.off_mode, t_entry=t)
+
+
+HOLD = Hold("hold", Mode.OFF_HOLD, "EBVS, hold (seed Fig. 2)", "tab:orange", help="the last command held while blind")
