@@ -3,7 +3,8 @@
 Each numerical fault ends the run with its :class:`~ebvs_hybrid.Outcome` and the time it
 happened; nothing raises from inside an engine. The sampled engine is checked in both its
 implementations: the fast loop (a compiled kernel) and the reference loop. The starts are built from the paper-5.1
-scenario (``load_scenario("paper-5.1").replace(...)``):
+scenario (``load_scenario("paper-5.1").replace(...)``, with its first start, camera-frame
+hold and the default dwell pinned: :data:`SC`):
 
 =====================  ======================================================================
 outcome                how it is driven
@@ -12,8 +13,8 @@ converged              paper-5.1 as shipped
 timeout                paper-5.1 with ``t_max = 1 s`` (still moving)
 joint_limit            joint 7 started at 250° (limit 255°): IBVS turns it the short way, past the limit
 singularity            a sweep start (``draw_perturbations(sc, 60, 0, 5)[15]``) that hold drives singular
-feature_left_image     hold with a 5 s minimum dwell: the detector cannot switch back to ON
-                       when a feature re-enters the band, the held twist carries it out
+feature_left_image     ibvs with the constant ``L̂ = L(s*)`` on a 300 px square and the camera
+                       turned 60° about its axis: the features' curved paths leave the image
 point_behind_camera    a small target 5 cm away, the camera turned 180° about its axis, the
                        constant ``L̂ = L(s*)``: IBVS drives it forward into the target plane
 camera_retreat         the same turn with ``L̂ = L(s)``: Chaumette's pure retreat
@@ -51,7 +52,11 @@ def run(sc, strategy, variant, q0=None):
 
         return run_sampled_reference(sc, strategy, q0=q0)
     return ebvs_hybrid.simulate(sc, strategy=strategy, engine=variant, q0=q0)
-SC = load_scenario("paper-5.1")
+# The outcome starts were found on paper-5.1's first start, camera-frame hold and the default
+# dwell; they are pinned here so that a new paper start does not move them.
+SC = load_scenario("paper-5.1").replace(
+    q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]), hold_frame="camera", min_dwell=None,
+)
 
 
 def _square(half: float) -> np.ndarray:
@@ -81,7 +86,7 @@ def scenario(outcome: str):
         dq = draw_perturbations(SC, 60, 0, scale=5.0)[15]
         return SC.replace(q0=SC.q0 + np.radians(dq), t_max=2.0), "hold"
     if outcome == "feature_left_image":
-        return SC.replace(min_dwell=5.0, t_max=5.0), "hold"
+        return SC.replace(s_star=_square(150), q0=_turned(60), interaction="desired", t_max=3.0), "ibvs"
     if outcome == "point_behind_camera":
         return SC.replace(s_star=_square(25), Z_star=0.05, q0=_turned(180), interaction="desired", t_max=2.0), "ibvs"
     if outcome == "camera_retreat":

@@ -21,8 +21,8 @@ def test_frame_zero_is_on_and_one_image_per_on_frame(paper_runs):
         assert r.frames == len(r.t)
 
 
-def test_hold_keeps_the_command_bit_for_bit_in_off(paper_runs):
-    r = paper_runs[("paper-5.1", "hold", "sampled")]
+def test_camera_frame_hold_keeps_the_command_bit_for_bit_in_off(paper51):
+    r = run_sampled(paper51.replace(hold_frame="camera"), "hold")
     off = np.flatnonzero(r.mode == "OFF_HOLD")
     assert off.size
     for k in off:
