@@ -248,9 +248,11 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation) -> np.ndarray:
-        """Signed margins in :data:`FAULTS` order; a negative one ends the run."""
-        J = self.scenario.robot.jacobc(q, self.scenario.eMc)
+    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None) -> np.ndarray:
+        """Signed margins in :data:`FAULTS` order; a negative one ends the run. ``J``: the
+        camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already."""
+        if J is None:
+            J = self.scenario.robot.jacobc(q, self.scenario.eMc)
         with np.errstate(invalid="ignore"):
             return np.array(
                 [

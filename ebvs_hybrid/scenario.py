@@ -69,6 +69,7 @@ class Scenario:
     zeno_jumps: int = 50  # k jumps ...
     zeno_window: float = 0.01  # ... within Δt seconds stop the run as Zeno
     max_step: float | None = None  # continuous engine's step bound, s; None → T/2
+    guard_resolution_px: float = 1e-6  # continuous engine: every visit deeper than this is reported, px
     min_dwell: float | None = None  # least time between mode switches, s; None → T
     hysteresis_px: float = 0.0  # width of the guards' hysteresis, px
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
@@ -128,6 +129,7 @@ class Scenario:
         if self.max_step is not None:
             # A lower bound too: a step of 1e-300 s would never reach t_max.
             set_("max_step", _real("hybrid.max_step_s", self.max_step, lambda x: 1e-6 <= x <= self.t_max, "a step in [1e-6, t_max] s"))
+        set_("guard_resolution_px", _real("hybrid.guard_resolution_px", self.guard_resolution_px, lambda x: 1e-9 <= x <= 1, "a depth in [1e-9, 1] px"))
         if not isinstance(self.strategy, str) or self.strategy not in STRATEGY_NAMES:
             raise ModelError("strategy", self.strategy, "one of " + ", ".join(STRATEGY_NAMES))
         zj = self.zeno_jumps
@@ -263,6 +265,7 @@ class Scenario:
         zj = hyb.integer("zeno_jumps", 50, ge=2, le=100_000)
         zw = hyb.number("zeno_window_s", 0.01, gt=0)
         max_step = hyb.number("max_step_s", None, gt=0)
+        guard_resolution = hyb.number("guard_resolution_px", 1e-6, gt=0)
         min_dwell = hyb.number("min_dwell_s", None, ge=0)
         hysteresis = hyb.number("hysteresis_px", 0.0, ge=0)
         hyb.done()
@@ -293,7 +296,7 @@ class Scenario:
             s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0,
             band_px=band, square_px=square, lam=lam, frame_period=T, interaction=inter,
             beta=beta, tolerance_px=tol, t_max=t_max, zeno_jumps=zj, zeno_window=zw,
-            max_step=max_step, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
+            max_step=max_step, guard_resolution_px=guard_resolution, min_dwell=min_dwell, hysteresis_px=hysteresis, joint_sigma_deg=sigma,
             strategy=strategy, uncertainty=uncertainty, smooth_mu=smooth_mu, adaptive_gain=adaptive,
             target_motion_spec=motion,
         )
@@ -318,7 +321,10 @@ class Scenario:
             "regions": {"band_px": self.band_px, "square_px": self.square_px},
             "control": {"lambda": self.lam, "frame_period_s": self.frame_period, "interaction": self.interaction.value},
             "termination": {"tolerance_px": self.tolerance_px, "t_max_s": self.t_max},
-            "hybrid": {"zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window, "hysteresis_px": self.hysteresis_px},
+            "hybrid": {
+                "zeno_jumps": self.zeno_jumps, "zeno_window_s": self.zeno_window, "hysteresis_px": self.hysteresis_px,
+                "guard_resolution_px": self.guard_resolution_px,
+            },
             "perturbation": {"joint_sigma_deg": self.joint_sigma_deg},
         }
         if self.beta is not None:

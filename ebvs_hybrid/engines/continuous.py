@@ -35,6 +35,7 @@ from ..automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ..errors import VVSError
 from ..metrics import on_spans
 from ..results import Recorder, SimulationResult
+from .guard_scan import GuardScan, _Point
 
 __all__ = ["run_continuous", "segment_events"]
 
@@ -92,6 +93,8 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     rec = Recorder()
     logged_all, jump_times = [], []
     cache = {"key": None}
+    scan = GuardScan(aut, scenario.guard_resolution_px)
+    points: dict = {}  # (t, y bytes) -> _Point, this segment's step ends (where the events ran)
 
     def observe(t, y):
         key = (t, y.tobytes())
@@ -103,10 +106,25 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
     def values(t, y):
         o = observe(t, y)
         if cache["guards"] is None:
-            # extras: [convergence margin (+ when converged), fault margins...]
+            # extras: [convergence margin (+ when converged), fault margins...]; the camera
+            # Jacobian is kept for the scan's rate bound at this step end.
+            J = scenario.robot.jacobc(y, scenario.eMc)
             cache["guards"] = aut.regions.guards(o.uv)
-            cache["extras"] = np.concatenate([[aut.convergence_margin(o)], aut.fault_margins(y, o)])
+            cache["extras"] = np.concatenate([[aut.convergence_margin(o)], aut.fault_margins(y, o, J)])
+            points[cache["key"]] = _Point(float(t), cache["y"], o, J)
         return cache["guards"], cache["extras"]
+
+    def point(t, y):
+        """A step end (or a cut) for the rate bound: cached, with its Jacobian."""
+        p = points.get((t, y.tobytes()))
+        if p is None:
+            p = _Point(float(t), np.array(y, dtype=float), plant.observe(y, t))
+            points[(t, p.y.tobytes())] = p
+        return p
+
+    def light_point(t, y):
+        """A bisection or root-finding point: the observation only."""
+        return _Point(float(t), y, plant.observe(y, t))
 
     extra = [(0, 1.0)] + [(1 + m, -1.0) for m in range(len(FAULTS))]
 
@@ -128,6 +146,12 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
             outcome = Outcome.NON_FINITE
             break
+        # A terminal event fires on a sign change only: a segment that starts already past
+        # a fault or within tolerance (the start, or a fault reached at the same instant as
+        # a crossing) ends here, in the sampled engine's order (faults, then convergence).
+        outcome = _done_at(aut, q, observe(t, q))
+        if outcome is not None:
+            break
 
         reached = [t]  # the latest time the flow was evaluated (where a failure is reported)
 
@@ -137,21 +161,44 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
             return qd
 
         events = segment_events(values, d.member, t, extra, scenario.hysteresis_px)
+        points.clear()
         try:
-            sol = solve_ivp(flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol)
+            sol = solve_ivp(
+                flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol,
+                dense_output=True,
+            )
+            # Crossings between step ends that the events cannot see (module docstring).
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                hit = scan.first_crossing(sol, d.member, t, point, light_point) if sol.status != -1 else None
         except _NUMERICAL:
             # A trial step reached a non-finite state and the flow or a guard failed on it
             # (an SVD of NaNs): the run ends there, at the last time the flow was evaluated.
             t = float(reached[0])
             outcome = Outcome.NON_FINITE
             break
-        for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
-            record(tk, yk, d)
-        t, q = float(sol.t[-1]), sol.y[:, -1].copy()
-        if sol.status == -1 or not np.all(np.isfinite(q)):
-            outcome = Outcome.NON_FINITE
-            break
         fired = [ev.tag for ev, te in zip(events, sol.t_events) if len(te)]
+        unscanned = fired and fired[0][0] == "extra" and fired[0][1] not in (0, 1 + FAULTS.index(Outcome.LEFT_IMAGE))
+        if hit is not None and (not unscanned or hit.t <= sol.t[-1]):
+            # The scan's crossing comes first: the segment ends there.
+            for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
+                if tk < hit.t:
+                    record(tk, yk, d)
+            t, q = hit.t, hit.y.copy()
+            record(t, q, d)
+            if hit.index == scan.conv_index:
+                outcome = Outcome.CONVERGED
+                break
+            if hit.index == scan.border_index:
+                outcome = Outcome.LEFT_IMAGE
+                break
+            fired = [("guard", *scan.region_of(hit.index))]
+        else:
+            for tk, yk in zip(sol.t[1:], sol.y.T[1:]):
+                record(tk, yk, d)
+            t, q = float(sol.t[-1]), sol.y[:, -1].copy()
+            if sol.status == -1 or not np.all(np.isfinite(q)):
+                outcome = Outcome.NON_FINITE
+                break
         if not fired:  # reached t_end
             if t < scenario.t_max:
                 # A lock is over: the detector decides on the present membership.
@@ -191,6 +238,19 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         aut, "continuous", crossings=logged_all, outcome=outcome, t_final=t,
         images_processed=images, frames=int(round(t / T)) + 1, **rec.columns(),
     )
+
+
+def _done_at(aut: Automaton, q: np.ndarray, obs) -> Outcome | None:
+    """The outcome of a state that is already past a fault (first in :data:`FAULTS` order)
+    or within tolerance, else None."""
+    if not np.all(np.isfinite(obs.P_c)):
+        return Outcome.NON_FINITE
+    margins = aut.fault_margins(q, obs)
+    if np.any(margins < 0):
+        return FAULTS[int(np.argmax(margins < 0))]
+    if aut.convergence_margin(obs) > 0:
+        return Outcome.CONVERGED
+    return None
 
 
 def _apply(aut: Automaton, d, t, q, obs, fired):

@@ -284,7 +284,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, hold, pred, vh, pp, alpha, z_retre
 # ------------------------------------------------------------------ which runs it covers
 _HANDLED = {
     "name", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px", "lam",
-    "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "max_step",
+    "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "max_step", "guard_resolution_px",
     "min_dwell", "hysteresis_px", "joint_sigma_deg", "description", "strategy",
 }
 
