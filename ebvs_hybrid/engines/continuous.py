@@ -83,7 +83,11 @@ def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: 
     return events
 
 
-def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45") -> SimulationResult:
+def run_continuous(
+    scenario, strategy, q0=None, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45", certify: bool = True,
+) -> SimulationResult:
+    """Integrate the hybrid arc. ``certify=False`` switches the scan of the steps off (the
+    step-end events alone, as solve_ivp sees them: for comparisons and cost figures)."""
     aut = Automaton(scenario, strategy)
     plant = aut.plant
     T = scenario.frame_period
@@ -165,11 +169,13 @@ def run_continuous(scenario, strategy, q0=None, rtol: float = 1e-8, atol: float 
         try:
             sol = solve_ivp(
                 flow, (t, t_end), q, method=method, events=events, max_step=scenario.step_bound, rtol=rtol, atol=atol,
-                dense_output=True,
+                dense_output=certify,
             )
-            # Crossings between step ends that the events cannot see (module docstring).
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                hit = scan.first_crossing(sol, d.member, t, point, light_point) if sol.status != -1 else None
+            hit = None
+            if certify and sol.status != -1:
+                # Crossings between step ends that the events cannot see (module docstring).
+                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                    hit = scan.first_crossing(sol, d.member, t, point, light_point)
         except _NUMERICAL:
             # A trial step reached a non-finite state and the flow or a guard failed on it
             # (an SVD of NaNs): the run ends there, at the last time the flow was evaluated.
