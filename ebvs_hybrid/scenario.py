@@ -70,6 +70,7 @@ class Scenario:
     zeno_jumps: int = 50  # k jumps ...
     zeno_window: float = 0.01  # ... within Δt seconds stop the run as Zeno
     max_step: float | None = None  # continuous engine's step bound, s; None → T/2
+    guard_resolution_px: float = 1e-6  # continuous engine: every visit deeper than this is reported, px
     min_dwell: float | None = None  # least time between mode switches, s; None → T
     hysteresis_px: float = 0.0  # width of the guards' hysteresis, px
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0

@@ -157,6 +157,8 @@ FIELDS: tuple[FieldSpec, ...] = (
     FieldSpec("zeno_window", "hybrid.zeno_window_s", float, 0.01, "s", "... within this window end the run as zeno", 0.0, 10.0, True),
     FieldSpec("max_step", "hybrid.max_step_s", float, None, "s", "continuous engine's step bound (cost, not results); omitted: T/2",
               1e-6, _t_max, optional=True),
+    FieldSpec("guard_resolution_px", "hybrid.guard_resolution_px", float, 1e-6, "px",
+              "continuous engine: every visit of a feature into or out of a region deeper than this is reported", 1e-9, 1.0),
     FieldSpec("min_dwell", "hybrid.min_dwell_s", float, None, "s", "least time between mode switches, and the first-image lock; omitted: T",
               0.0, _t_max, optional=True),
     FieldSpec("hysteresis_px", "hybrid.hysteresis_px", float, 0.0, "px", "width of each guard's Schmitt trigger", 0.0, _hysteresis_max,
