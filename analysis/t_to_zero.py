@@ -2,7 +2,7 @@
 
 For each paper scenario × strategy, ``--n`` seeded random starts (the sweeps' perturbation,
 invalid starts skipped) are run on the certified continuous engine and on the frame loop at
-``T/2, T/4, T/8, T/16`` of the scenario's ``T``, with ``k = λ/T`` fixed
+``T, T/2, T/4, T/8, T/16`` (``T`` the scenario's own period), with ``k = λ/T`` fixed
 (:meth:`Scenario.with_frame_period`) and the hybrid model fixed in seconds (the dwell and the
 first-image lock, ``hybrid.min_dwell_s``). Two arcs *agree* when their outcomes and event
 sequences (feature, region, direction) are equal; for agreeing pairs the event-time gap is
@@ -30,7 +30,7 @@ from ebvs_hybrid.perturbation import draw_perturbations
 
 SCENARIOS = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")
-DIVISORS = (2, 4, 8, 16)
+DIVISORS = (1, 2, 4, 8, 16)  # 1: the scenario's own 25 frames/s
 
 
 def starts(name: str, n: int, seed: int) -> list[np.ndarray]:

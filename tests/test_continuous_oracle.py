@@ -60,11 +60,18 @@ def test_random_hold_starts_cross_where_the_oracle_does_in_off(sc):
     assert_same_crossings(engine, oracle)
 
 
+# paper-5.1's first start with camera-frame hold and the default dwell: the run in which the
+# independent check found the visit that step-end events miss.
+FIRST_51 = dict(q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]), hold_frame="camera",
+                min_dwell=None)
+
+
 def test_the_oracle_sees_the_visit_step_end_events_miss(paper51):
     # Not vacuous: with the scan off (step-end events only, max_step T/2) the engine strides
     # over feature 2's 1.4 ms visit into its square at t = 0.405 s, and the oracle lists it.
-    r = run_continuous(paper51, "hold", certify=False)
-    engine, oracle = check_arc(Automaton(paper51, "hold"), r, dt=DT_OFF, t_until=0.6, off_only=True)
+    sc = paper51.replace(**FIRST_51)
+    r = run_continuous(sc, "hold", certify=False)
+    engine, oracle = check_arc(Automaton(sc, "hold"), r, dt=DT_OFF, t_until=0.6, off_only=True)
     missed = [c for c in oracle if c[1:] == (2, "square", "in")]
     assert missed and missed[0][0] == pytest.approx(0.40492, abs=1e-4)
     assert not any(c[1:] == (2, "square", "in") for c in engine)
