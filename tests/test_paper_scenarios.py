@@ -13,28 +13,54 @@ def test_every_run_converges_below_half_a_pixel(paper_runs, name, strategy, engi
     assert m["outcome"] == "converged" and m["final_error_px"] <= 0.5 + 1e-9
 
 
-def test_5_1_hold_bounces_off_the_band(paper_runs):
-    # On the frame loop (25 frames/s) only: the continuous arc from this start sees feature 2
-    # dip 0.12 px into its square for 1.4 ms at t = 0.405 s, which switches to ON before the
-    # bounce (test_5_1_hold_continuous_sees_the_short_visit).
-    m = paper_runs[("paper-5.1", "hold", "sampled")].metrics
-    assert m["off_intervals"] >= 2
-    assert m["n_events"] >= 4
-    ev = m["events"]
-    assert ev[0]["region"] == "band" and ev[0]["direction"] == "out"  # E1: leaves the band
-    assert ev[-1]["region"] == "square" and ev[-1]["direction"] == "in"  # last: enters its square
-    assert any(e["region"] == "band" and e["direction"] == "in" for e in ev[1:])  # a bounce
+SEED_5_1 = [("band", "out"), ("band", "in"), ("band", "out"), ("band", "in"), ("band", "out"), ("square", "in")]
 
 
-def test_5_1_hold_continuous_sees_the_short_visit(paper_runs):
-    # The certified scan reports the 1.4 ms visit a step of T/2 strides over (the start is
-    # to be re-derived so that the arc bounces as the seed's E1-E6).
-    m = paper_runs[("paper-5.1", "hold", "continuous")].metrics
-    assert (m["n_events"], m["off_intervals"]) == (2, 1)
-    e1, e2 = m["events"]
-    assert (e1["feature"], e1["region"], e1["direction"]) == (3, "band", "out")
-    assert (e2["feature"], e2["region"], e2["direction"]) == (2, "square", "in")
-    assert e2["t"] == pytest.approx(0.40492, abs=1e-4)
+def _story(m):
+    return [(e["region"], e["direction"]) for e in m["events"]]
+
+
+def _features(m):
+    return [e["feature"] for e in m["events"]]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_5_1_hold_tells_the_seeds_story(paper_runs, engine):
+    """Seed §5.1: E1 a feature leaves the band, features bounce off the band twice (in and
+    out), E6 a feature enters its square: 6 events, 3 OFF intervals, converged."""
+    m = paper_runs[("paper-5.1", "hold", engine)].metrics
+    assert _story(m) == SEED_5_1 and m["off_intervals"] == 3 and m["converged"]
+
+
+def test_5_1_hold_story_at_100_frames_and_with_a_1_ms_step(paper51, paper_runs):
+    """The same event sequence (features too) at 100 frames/s and on the continuous engine
+    with a 1 ms step bound: the story is not an artefact of one frame rate or step."""
+    import ebvs_hybrid
+
+    ref = paper_runs[("paper-5.1", "hold", "continuous")].metrics
+    fast = ebvs_hybrid.simulate(paper51.with_frame_period(0.01), strategy="hold", engine="sampled").metrics
+    fine = ebvs_hybrid.simulate(paper51.replace(max_step=1e-3), strategy="hold", engine="continuous").metrics
+    for m in (fast, fine, paper_runs[("paper-5.1", "hold", "sampled")].metrics):
+        assert _story(m) == SEED_5_1 and _features(m) == _features(ref) and m["off_intervals"] == 3
+    assert [e["t"] for e in fine["events"]] == pytest.approx([e["t"] for e in ref["events"]], abs=1e-6)
+
+
+def test_5_1_hold_3d_path_changes_direction_three_times(paper51, paper_runs):
+    """Seed Fig. 6: the flange path is straight in each OFF span (the base-frame hold) and
+    turns three times: between the three blind pieces and into the final approach."""
+    import numpy as np
+
+    from ebvs_hybrid.geometry import chord_distance
+    from ebvs_hybrid.metrics import off_spans
+
+    r = paper_runs[("paper-5.1", "hold", "continuous")]
+    p = np.array([paper51.robot.fkine(q)[:3, 3] for q in r.q])
+    pieces = [np.flatnonzero((r.t >= t0) & (r.t <= t1)) for t0, t1, _ in off_spans(r.t, r.mode)]
+    assert all(chord_distance(p[k], p[k[0]], p[k[-1]]) < 1e-6 for k in pieces)  # straight blind pieces
+    pieces.append(np.flatnonzero(r.t >= r.t[pieces[-1][-1]]))
+    dirs = [(p[k[-1]] - p[k[0]]) / np.linalg.norm(p[k[-1]] - p[k[0]]) for k in pieces]
+    angles = [np.degrees(np.arccos(np.clip(a @ b, -1, 1))) for a, b in zip(dirs, dirs[1:])]
+    assert len(angles) == 3 and min(angles) > 20.0
 
 
 @pytest.mark.parametrize("engine", ENGINES)
