@@ -79,3 +79,16 @@ def test_classical_ibvs_processes_more_images_than_predict(paper_runs, name, eng
     pred = paper_runs[(name, "predict", engine)].metrics
     assert ibvs["images_processed"] > pred["images_processed"]
     assert ibvs["mode_switches"] == 0 and ibvs["n_events"] >= 1  # events counted, never acted on
+
+
+def test_the_readme_table_is_what_the_code_prints(paper_runs):
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    spec = importlib.util.spec_from_file_location("paper_table", root / "analysis" / "paper_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    readme = (root / "README.md").read_text()
+    block = readme.split("<!-- paper-table: analysis/paper_table.py -->\n")[1].split("\n<!-- /paper-table -->")[0]
+    assert block == mod.paper_table(paper_runs)
