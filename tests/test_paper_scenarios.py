@@ -92,3 +92,12 @@ def test_the_readme_table_is_what_the_code_prints(paper_runs):
     readme = (root / "README.md").read_text()
     block = readme.split("<!-- paper-table: analysis/paper_table.py -->\n")[1].split("\n<!-- /paper-table -->")[0]
     assert block == mod.paper_table(paper_runs)
+
+
+@pytest.mark.parametrize("path, virtual, real", [("seed", 8.1, 13.3), ("camera-line", 0.0, 11.5)])
+def test_5_2_blind_path_deviations_the_readme_quotes(paper52, path, virtual, real):
+    import ebvs_hybrid
+
+    d = ebvs_hybrid.simulate(paper52.replace(prediction_path=path), strategy="predict", engine="continuous").diagnostics
+    assert d["predicted_path_deviation_mm"] == pytest.approx(virtual, abs=0.05)
+    assert d["max_chord_deviation_mm"] == pytest.approx(real, abs=0.05)
