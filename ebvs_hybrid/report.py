@@ -62,16 +62,18 @@ EXPERIMENTS = (
 
 DEVIATIONS = (
     "The seed gives neither the target geometry nor the initial poses, so the project deviates "
-    "from it in three documented ways. (1) The target is defined so that the desired features "
-    "s* are exactly reachable: s* is back-projected at the desired depth Z* from the camera at "
-    "the desired joints q*, so the desired pose exists and the error can go to zero. "
-    "(2) The initial joint configurations were chosen by <code>analysis/design_initial_poses.py</code> "
-    "(seeded random camera displacements from the desired pose, inverse kinematics, kept when the "
-    "sampled engine reproduces the seed's qualitative behaviour: one feature in the border band at "
-    "the start; E1–E6 and several OFF intervals with hold in §5.1; two events and one OFF interval "
-    "with prediction in §5.2). (3) The prediction's path parameter is resolved so that "
-    "α(τ=0) gives the start pose (the last real image) and the path tends to the desired pose as "
-    "τ → ∞ (eq. 7–8 read literally put the end pose at α = 0, contradicting eq. 9)."
+    "from it in documented ways (docs/design.md). (1) The target is defined so that the desired "
+    "features s* are exactly reachable: s* is back-projected at the desired depth Z* from the camera "
+    "at the desired joints q*. (2) The initial joint configurations were chosen by "
+    "<code>analysis/design_initial_poses.py</code> (seeded camera displacements from the desired pose, "
+    "inverse kinematics), kept only when the seed's story holds on the certified continuous engine and "
+    "at 25 and 100 frames/s alike: in §5.1 with hold, E1 a feature leaves the band, two bounces off the "
+    "band (E2–E5) and E6 a feature enters its square, 6 events and 3 OFF intervals; in §5.2 with "
+    "prediction, two events and one OFF interval. (3) The prediction's path parameter is resolved so "
+    "that α(τ=0) gives the start pose (the last real image) and the path tends to the desired pose as "
+    "τ → ∞ (eq. 7–8 read literally put the end pose at α = 0, contradicting eq. 9). (4) hold keeps the "
+    "flange's twist in the robot base frame (the seed's Fig. 8–9 show the end-effector velocity constant "
+    "while blind), so the blind pieces of the 3D path are straight."
 )
 
 
