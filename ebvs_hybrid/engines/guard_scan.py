@@ -87,12 +87,23 @@ def dense_coefficients(interp) -> np.ndarray:
     Q = getattr(interp, "Q", None)
     if type(interp).__name__ == "RkDenseOutput" and Q is not None:
         return np.column_stack([interp.y_old, h * Q])
-    F = getattr(interp, "F", None)
-    deg = len(F) if F is not None else (Q.shape[1] if Q is not None else int(interp.order))
+    deg = _degree(interp)
     x = 0.5 - 0.5 * np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
     Y = np.atleast_2d(interp(t_old + h * x))  # (n, D+1)
     V = np.vander(x, deg + 1, increasing=True)
     return np.linalg.solve(V, Y.T).T
+
+
+def _degree(interp) -> int:
+    """The polynomial degree of a scipy dense output (DOP853: its F rows; Radau: Q's
+    columns; BDF: its order; LSODA: its powers; 12, LSODA's largest order, otherwise)."""
+    if getattr(interp, "F", None) is not None:
+        return len(interp.F)
+    if getattr(interp, "Q", None) is not None:
+        return interp.Q.shape[1]
+    if getattr(interp, "p", None) is not None:
+        return len(interp.p) - 1
+    return int(getattr(interp, "order", 12))
 
 
 def derivative_coefficients(C: np.ndarray, h: float) -> np.ndarray:
