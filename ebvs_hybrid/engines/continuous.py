@@ -3,17 +3,37 @@
 Flows are integrated by :func:`scipy.integrate.solve_ivp`; the region guards, the
 convergence test and the fault margins are its terminal ``events``; each located crossing
 ends the segment, the automaton's jump is applied, and integration restarts from the jump
-state. The solve_ivp pitfalls (DESIGN.md §5) and how each is handled:
+state.
+
+**The guarantee.** Every visit of a feature into or out of a region that goes deeper than
+``hybrid.guard_resolution_px`` (default 1e-6 px) is reported, however short, with respect
+to the integrator's dense output (the same holds for the convergence test and the
+feature-left-image fault); the step bound ``hybrid.max_step_s`` changes the cost, not the
+crossings. How, and what the rate bound assumes: :mod:`ebvs_hybrid.engines.guard_scan`.
+
+The solve_ivp pitfalls and how each is handled:
 
 - *Events are only checked at step ends*, so a guard that goes in and out within one step
-  is missed: ``max_step`` is bounded (``hybrid.max_step_s``, default ``T/2``).
+  is missed by the events alone. After every segment the certified scan
+  (:class:`~ebvs_hybrid.engines.guard_scan.GuardScan`) goes over each accepted step of the
+  dense output: a step far from every boundary is certified from the values at its ends
+  (which the events computed already); elsewhere it bisects until it has either excluded
+  a visit deeper than the resolution or found a point on the other side, then locates the
+  first crossing with ``brentq`` on the dense output. The segment is cut there (the state
+  from the dense output), recorded up to that time only, and the crossing is applied as a
+  located event. ``max_step`` (default ``T/2``) now only bounds the step for accuracy.
 - *A guard that is zero at a restart fires at once*: every guard's ``direction`` is set from
   the discrete membership (a feature inside only watches for ``+ → -``), and at the
   restart time a guard's value is given the sign its membership says, so a root located a
-  hair short of the boundary can neither re-fire nor hide the next crossing.
+  hair short of the boundary can neither re-fire nor hide the next crossing (the scan uses
+  the same mask).
 - *Only the first of simultaneous terminal events is reported*: after every stop all
   guards are evaluated again and every one whose sign disagrees with its membership is
   applied at the same time, in a fixed priority order (feature, then region).
+- *A terminal event fires on a sign change only*: a segment that starts already past a
+  fault or within tolerance (a start that is done, or a fault reached at the instant of a
+  crossing) ends at its start, in the sampled engine's order: faults (in ``FAULTS`` order),
+  then convergence.
 - *Grazing contacts give zero or two crossings*, never one: membership is only ever
   changed by sign changes, so it stays consistent with the guards after a touch.
 - *Accumulating jumps* (Zeno) end the run: ``k`` jumps within ``Δt``.

@@ -5,7 +5,9 @@ enters a region and leaves it again within one step is not seen. This module sca
 accepted step of a segment's dense output ``q(t)`` and either *certifies* that no watched
 margin crossed to the other side deeper than ``ε`` (``hybrid.guard_resolution_px``) within
 the step, or finds the first point on the other side and locates the crossing with
-:func:`scipy.optimize.brentq` on the dense output.
+:func:`scipy.optimize.brentq` on the dense output. The guarantee: every visit of a feature
+into or out of a region deeper than ``ε``, however short, is reported (with respect to the
+dense output, and under the rate bound's assumptions below).
 
 Watched margins (positive on the side the discrete state says, a crossing when negative),
 ``N`` features, ``h`` the hysteresis::
@@ -13,30 +15,35 @@ Watched margins (positive on the side the discrete state says, a crossing when n
     m_(i,k) = g_(i,k) + h/2   (feature i inside region k)     m_(i,k) = h/2 - g_(i,k)   (outside)
     m_conv  = ‖s - s*‖∞ - tolerance                           m_border = min_i border_margin(s_i)
 
-**The exclusion test.** ``m`` with ``|ṁ| ≤ M`` on ``[a, b]``: a visit to the other side
-deeper than ``ε`` and back needs the margin to travel ``m(a) + ε`` down and ``ε + m(b)`` up,
-so it is impossible when ``|m(a)| + |m(b)| + 2ε > M (b - a)``. The same inequality with
-``m(a) ≥ 0 > m(b)`` says that no visit deeper than ``ε`` precedes the last sign change in
-``[a, b]``: the bracket is good for a root finder. An interval that passes neither is cut
+**The exclusion test.** If ``ṁ ∈ [lo, hi]`` on ``[a, b]`` (``lo ≤ 0 ≤ hi``), a visit to the
+other side deeper than ``ε`` and back takes at least ``(m(a) + ε)/(-lo)`` to go down and
+``(ε + m(b))/hi`` to come back, so it is impossible when those exceed ``b - a``; with
+``m(a) ≥ 0 > m(b)`` the same reasoning (``(m(a) + ε + |m(b)|)/(-lo) + ε/hi > b - a``) says no
+visit deeper than ``ε`` precedes the last sign change: the bracket is good for a root
+finder. For ``lo = -M``, ``hi = M`` both read ``|m(a)| + |m(b)| + 2ε > M (b - a)``: the cheap
+test every step gets first, from values at its ends only. A margin that fails it is tested
+again with the signed range of ``ṁ`` (a margin is a min/max of affine pieces of one
+feature coordinate, :func:`margin_pieces`; only the pieces that can be active on
+``[a, b]`` count), which settles a steady crossing at once; a piece that fails both is cut
 in two at its midpoint (one evaluation of the dense output), left half first, until every
-piece passes; this terminates because ``M (b - a) < 2ε`` eventually.
+piece passes. This ends because ``M (b - a) < 2ε`` eventually.
 
-**The rate bound** ``M``. Every margin is 1-Lipschitz in the ∞-norm of the features it
-reads (the guards of :mod:`ebvs_hybrid.regions` and the border margin are max/min of
-``±u, ±v`` plus constants, the error ``‖s - s*‖∞`` likewise), so for feature ``i``
-``|ṁ_(i,k)| ≤ ‖ṡ_i‖∞`` and for ``m_conv``, ``m_border`` ``|ṁ| ≤ max_i ‖ṡ_i‖∞``, with
+**The rate bound.** Every margin is 1-Lipschitz in the features' coordinates (the guards of
+:mod:`ebvs_hybrid.regions` and the border margin are max/min of ``±u, ±v`` plus constants,
+the error ``‖s - s*‖∞`` likewise), so what is needed is a bound on each coordinate's rate
+over the step, with
 
     ṡ = A(q) q̇ + ∂s/∂t,     A(q) = L(s, Z) cJ(q)      (2N × n)
 
 the interaction matrix of the true image times the true camera Jacobian (``cJ q̇`` is the
 camera twist in the camera frame); ``∂s/∂t`` is nonzero only for a moving target. Along
 one step, ``q̇(t)`` is the derivative of the dense-output polynomial itself (exact, no flow
-evaluation), and ``A`` is known at the step's ends (``A_a``, ``A_b``, computed from the
-Jacobian the fault margins need there anyway). With ``A_lin`` its linear interpolation::
+evaluation), and ``A`` is known at the step's ends (``A_a``, ``A_b``; the Jacobian comes
+from the fault margins' evaluation there). With ``A_lin`` its linear interpolation, the
+range of ``ṡ_r`` is that of the polynomial ``(A_lin q̇)_r`` (rigorously, by its Bernstein
+coefficients ``[l, u]``), widened::
 
-    |ṡ_r(t)| ≤ SAFETY · ( max_t |(A_lin(t) q̇(t))_r| + ½ ‖A_b - A_a‖_F · max_t ‖q̇(t)‖₂ )
-
-the first maximum bounded rigorously by the polynomial's Bernstein coefficients.
+    [l - w, u + w],   w = (SAFETY - 1) max(|l|, |u|) + SAFETY (½ ‖A_b - A_a‖_F max_t ‖q̇‖₂ + |∂s/∂t|)
 
 *What it assumes.* (1) The Jacobian ``A(q(t))`` deviates from ``A_lin`` by at most
 ``½ ‖A_b - A_a‖_F`` over the step. That holds when ``dA/dt`` stays within ``‖A_b - A_a‖``
@@ -48,11 +55,12 @@ deviation is second order, ~1e-4 of ``‖A‖``. (2) ``SAFETY = 1.25`` absorbs r
 mild violations of (1). (3) For a moving target, the target's own image velocity
 ``∂s/∂t`` over a step is at most its one-sided values at the step's ends (the plate of
 :mod:`ebvs_hybrid.moving_target` moves piecewise linearly and only slows down, except at
-the push and at a wall contact, where the later end sees the larger speed), times SAFETY.
-The guarantee is with respect to the integrator's dense output, not the exact flow.
+the push and at a wall contact, where the later end sees the larger speed).
+``tests/test_continuous.py`` checks the ranges against the dense output's own velocity.
 
 Not scanned: the depth, joint-limit, singularity and camera-retreat faults (checked at
-step ends, as solve_ivp's events do).
+step ends by solve_ivp's events, as before). A step whose bisection needs more than
+``BUDGET`` evaluations is accepted with a warning.
 """
 
 from __future__ import annotations
