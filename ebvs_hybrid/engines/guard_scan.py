@@ -261,6 +261,7 @@ class _Point:
     J: np.ndarray | None = None
     A: np.ndarray | None = None
     s_t: np.ndarray | None = None  # |∂s/∂t| (2N,), moving target only
+    m: np.ndarray | None = None  # the watched margins (one segment, one membership)
 
 
 class _StepRates:
@@ -422,11 +423,9 @@ class GuardScan:
         last = len(interps) - 1
         for k, interp in enumerate(interps):
             pa = point(float(ts[k]), sol.y[:, k])
-            if k < last:
-                pb = point(float(ts[k + 1]), sol.y[:, k + 1])
-            else:
-                tb = float(interp.t_max)
-                pb = point(tb, interp(tb))
+            tb = float(interp.t_max) if k == last else float(ts[k + 1])
+            # The last step goes on to its interpolant's end when an event cut it short.
+            pb = point(tb, sol.y[:, k + 1] if tb == ts[k + 1] else interp(tb))
             if pb.t <= pa.t:
                 continue
             hit = self._scan_step(interp, member, t0, pa, pb, point, light_point)
@@ -435,7 +434,10 @@ class GuardScan:
         return None
 
     def _scan_step(self, interp, member, t0, pa, pb, point, light_point) -> Hit | None:
-        ma, mb = self.margins(member, pa.obs), self.margins(member, pb.obs)
+        for p in (pa, pb):  # a step's end is the next one's start: computed once
+            if p.m is None:
+                p.m = self.margins(member, p.obs)
+        ma, mb = pa.m, pb.m
         if pa.t == t0:
             ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
         if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
