@@ -227,11 +227,14 @@ def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
             assert np.all(lo - 1e-6 <= rate) and np.all(rate <= hi + 1e-6)
 
 
-def test_the_visit_inside_one_step_is_seen_whatever_the_step_bound(paper_runs, paper51):
-    # Feature 2 dips 0.12 px into its square for 1.4 ms at t = 0.405 s during OFF_HOLD: a
-    # step of T/2 used to stride over it (4 events, 2 OFF intervals); T/8 did not.
-    default = paper_runs[("paper-5.1", "hold", "continuous")]
-    fine = ebvs_hybrid.simulate(paper51.replace(max_step=0.005), strategy="hold")
+def test_the_visit_inside_one_step_is_seen_whatever_the_step_bound(paper51):
+    # On paper-5.1's first start (camera-frame hold, default dwell) feature 2 dips 0.12 px
+    # into its square for 1.4 ms at t = 0.405 s during OFF_HOLD: a step of T/2 used to stride
+    # over it (4 events, 2 OFF intervals); T/8 did not.
+    sc = paper51.replace(q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
+                         hold_frame="camera", min_dwell=None)
+    default = ebvs_hybrid.simulate(sc, strategy="hold")
+    fine = ebvs_hybrid.simulate(sc.replace(max_step=0.005), strategy="hold")
     key = lambda r: [(c.feature, c.region, c.direction) for c in r.crossings]  # noqa: E731
     assert key(default) == key(fine)
     assert (default.metrics["n_events"], default.metrics["off_intervals"]) == (2, 1)
