@@ -45,6 +45,43 @@ def test_sampled_approaches_continuous_as_the_frame_period_shrinks(name, strateg
         assert abs(r.t_final - ref.t_final) <= 4 * T + 0.05
 
 
+def _random_starts(name, n, seed):
+    from ebvs_hybrid.perturbation import draw_perturbations
+
+    sc = ebvs_hybrid.load_scenario(name)
+    out = []
+    for row in draw_perturbations(sc, 4 * n, seed):
+        try:
+            out.append(sc.replace(q0=sc.q0 + np.radians(row)))
+        except ebvs_hybrid.ModelError:
+            continue
+        if len(out) == n:
+            return out
+    return out
+
+
+@pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])
+@pytest.mark.parametrize("name", ["paper-5.1", "paper-5.2"])
+def test_the_frame_loop_tends_to_the_arc_on_random_starts(name, strategy):
+    """Random starts, not only the shipped ones (analysis/t_to_zero.py is the full study):
+    with k = λ/T and the 0.04 s dwell fixed, the frame loop at T/16 has the arc's outcome and
+    event sequence on most starts (a visit shorter than a frame, or two events closer than the
+    loop's O(T) lag, can still differ), and where it does its event times are within a few of
+    its own frames of the arc's at T/4 and at T/16 alike: the gap shrinks in proportion to T."""
+    agree = 0
+    starts = _random_starts(name, 3, 11)
+    for sc in starts:
+        ref = ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous")
+        for f in (4, 16):
+            T = sc.frame_period / f
+            r = run_sampled(sc.with_frame_period(T), strategy)
+            if (r.outcome, seq(r)) != (ref.outcome, seq(ref)):
+                continue
+            assert max((abs(a.t - b.t) for a, b in zip(r.events, ref.events)), default=0.0) <= 8 * T
+            agree += f == 16
+    assert agree >= len(starts) - 1
+
+
 def test_with_frame_period_keeps_the_continuous_gain(paper51):
     s = paper51.with_frame_period(0.01)
     assert s.gain == pytest.approx(paper51.gain) and s.beta_s == pytest.approx(paper51.beta_s)
