@@ -357,7 +357,15 @@ class GuardScan:
 
     # margins and rates at one point
     def margins(self, member: np.ndarray, obs) -> np.ndarray:
-        """The watched margins (2N + 2,), positive on the discrete state's side."""
+        """The watched margins (2N + 2,), positive on the discrete state's side (from the
+        guards ``(2N,)`` and extras ``[tol - ‖s - s*‖∞, ..., border, ...]`` the caller's
+        ``obs`` carries, when it does: the compiled model's points)."""
+        pre = getattr(obs, "guards", None)
+        if pre is not None:
+            ex = obs.extras
+            with np.errstate(invalid="ignore"):
+                side = np.where(member.ravel(), pre + self.half_h, self.half_h - pre)
+            return np.concatenate([side, [-ex[0], ex[2]]])
         g = self.aut.regions.guards(obs.uv)
         side = np.where(member, g + self.half_h, self.half_h - g).ravel()
         with np.errstate(invalid="ignore"):
@@ -457,8 +465,9 @@ class GuardScan:
         def at(t: float):
             v = memo.get(t)
             if v is None:
-                uv = light_point(t, interp(t)).obs.uv
-                m = self.margins(member, _UV(uv))
+                obs = light_point(t, interp(t)).obs
+                uv = obs.uv
+                m = self.margins(member, obs)
                 v = memo[t] = (np.abs(m) if t == t0 else m, uv.T.ravel())
             return v
 
