@@ -345,7 +345,7 @@ def _motion_figure(results, sc):
     from matplotlib.figure import Figure
 
     m = sc.target_motion
-    fig = Figure(figsize=(8.0, 5.4), layout="constrained")
+    fig = Figure(figsize=(12.5, 6.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     t_end = max(float(r.t[-1]) for r in results.values())
     t_show = min(t_end, max(2.0, 4 * (m.t_stop or m.t_push)))
@@ -413,7 +413,7 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
     none). Returns the path of the report.
     """
     import ebvs_hybrid
-    from .figures import border_margins, image_trajectories, trajectory_3d, velocities
+    from .figures import border_margins, fig9, hybrid_time_domain, image_trajectories, trajectory_3d, velocities
     from .scenario import load_scenario
     from .sweep import LocalExecutor, sweep
 
@@ -463,7 +463,14 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
             save(image_trajectories(r, sc), f"{name}_{s}_image.png",
                  f"{section}, {s}: features in the image (seed Fig. {seed_figs[1]})")
             save(velocities(r), f"{name}_{s}_velocity.png",
-                 f"{section}, {s}: camera velocity and ON/OFF decisions (seed Fig. {seed_figs[2]})")
+                 f"{section}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF decisions "
+                 f"(seed Fig. {seed_figs[2]})")
+            if r.metrics["off_intervals"]:
+                save(fig9(r), f"{name}_{s}_fig9.png",
+                     f"{section}, {s}: zoom on the end-effector's linear velocity with the detector's decisions (seed Fig. 9)")
+            if s == seed_strategy:
+                save(hybrid_time_domain(r), f"{name}_{s}_hybrid_time.png",
+                     f"{section}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as HyEQ draws it)")
             body.append(f'<h3 id="{name}-{s}">Strategy {html.escape(s)}{html.escape(mark)}</h3>')
             body.extend(figs[n0:])
         sections.append(

@@ -60,6 +60,7 @@ class SimulationResult:
         )
         res.extra["image_size"] = (sc.camera.width, sc.camera.height)
         res.extra["camera_pose"] = aut.plant.wMc  # wMc(q), for the blind-path diagnostics (on demand)
+        res.extra["plant"] = aut.plant  # for the end-effector velocity (on demand)
         res.extra["diagnostics"] = aut.diagnostics()
         return res
 
@@ -92,6 +93,19 @@ class SimulationResult:
             dev = chord_deviations_mm(self.t, self.mode, centres)
             out["chord_deviation_mm"] = dev
             out["max_chord_deviation_mm"] = max(dev) if dev else None
+        return out
+
+    def flange_twist(self) -> np.ndarray:
+        """(K, 6) the end-effector (flange) twist ``[v; ω]`` in the robot base frame at each
+        sample, the velocity the seed's Fig. 8-9 plot: ``J0(q) q̇`` with ``q̇ = cJ(q)⁺ v_c``
+        the robot's response to the commanded camera twist (NaN where the command is)."""
+        plant = self.extra.get("plant")
+        out = np.full((len(self.t), 6), np.nan)
+        if plant is None:
+            return out
+        for k, (q, v) in enumerate(zip(self.q, self.twist)):
+            if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+                out[k] = plant.robot.jacob0(q) @ plant.joint_rates(q, v)
         return out
 
     @property

@@ -77,7 +77,8 @@ def _colour(s, k):
 def _figure(w=7.0, h=3.6, ncols=1, nrows=1, **kw):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(w, h), layout="constrained")
+    scale = max(1.0, 12.5 / w)  # at least 1250 px wide at 100 dpi, the proportions kept roughly
+    fig = Figure(figsize=(w * scale, h * scale**0.6), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 

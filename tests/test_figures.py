@@ -90,18 +90,80 @@ def test_velocities_shade_every_off_span(runs, strategy):
     sc, rs = runs["paper-5.1"]
     r = rs[strategy]
     fig = figures.velocities(r)
-    assert isinstance(fig, Figure) and len(fig.axes) == 2
-    ax_v, ax_w = fig.axes
+    assert isinstance(fig, Figure) and len(fig.axes) == 4
     n_off = r.metrics["off_intervals"]
     if strategy == "hold":
         assert n_off >= 1  # otherwise the check below is vacuous
-    for ax in (ax_v, ax_w):
+    for ax in fig.axes:
         assert len(_gid(ax.patches, "off-span")) == n_off
         assert len(_gid(ax.patches, "on-span")) >= 1
         assert len(_gid(ax.lines, "event-line")) == len(r.events)
         assert len(ax.get_lines()) >= 3
-    assert [t.get_text() for t in _gid(ax_v.texts, "event-label")] == [f"E{n}" for n in range(1, len(r.events) + 1)]
-    assert "m/s" in ax_v.get_ylabel() and "rad/s" in ax_w.get_ylabel() and "[s]" in ax_w.get_xlabel()
+    ee_v, cam_v, ee_w, cam_w = fig.axes
+    assert [t.get_text() for t in _gid(ee_v.texts, "event-label")] == [f"E{n}" for n in range(1, len(r.events) + 1)]
+    assert "m/s" in ee_v.get_ylabel() and "rad/s" in ee_w.get_ylabel() and "[s]" in ee_w.get_xlabel()
+    assert "base frame" in ee_v.get_ylabel() and "camera frame" in cam_v.get_ylabel()
+
+
+def test_the_end_effector_velocity_is_the_flange_motion(runs):
+    """Oracle: central finite differences of the forward kinematics along the joint rates the
+    frame loop held (``q̇_k = (q_{k+1} - q_k)/T``)."""
+    sc, rs = runs["paper-5.1"]
+    r = rs["hold"]
+    v = r.flange_twist()
+    h = 1e-6
+    for k in range(0, len(r.t) - 1, 5):
+        qd = (r.q[k + 1] - r.q[k]) / (r.t[k + 1] - r.t[k])
+        fd = (sc.robot.fkine(r.q[k] + h * qd)[:3, 3] - sc.robot.fkine(r.q[k] - h * qd)[:3, 3]) / (2 * h)
+        np.testing.assert_allclose(v[k, :3], fd, atol=1e-7)
+
+
+def test_base_frame_hold_is_constant_in_fig9(runs):
+    """Seed Fig. 9: with the base-frame hold the end-effector's linear velocity is constant
+    in every red (OFF) span; the zoom frames the OFF spans."""
+    sc, rs = runs["paper-5.1"]
+    r = rs["hold"]
+    fig = figures.fig9(r)
+    (ax,) = fig.axes
+    assert ax.get_title().startswith("Fig. 9") and len(_gid(ax.patches, "off-span")) == r.metrics["off_intervals"]
+    v = r.flange_twist()[:, :3]
+    for t0, t1, _ in figures.off_spans(r.t, r.mode):
+        k = np.flatnonzero((r.t > t0) & (r.t < t1) & (r.mode != "ON"))
+        np.testing.assert_allclose(v[k], np.broadcast_to(v[k[0]], v[k].shape), atol=5e-4 * np.abs(v[k[0]]).max())
+    lo, hi = ax.get_xlim()
+    offs = figures.off_spans(r.t, r.mode)
+    assert lo <= offs[0][0] and hi >= offs[-1][1]
+
+
+def test_hybrid_time_domain_has_a_flow_per_j_and_a_jump_per_increment(runs):
+    sc, rs = runs["paper-5.1"]
+    r = rs["hold"]
+    (ax,) = figures.hybrid_time_domain(r).axes
+    flows, jumps = _gid(ax.lines, "flow"), _gid(ax.lines, "jump")
+    assert len(flows) == len(np.unique(r.j)) and len(jumps) == len(flows) - 1
+    assert sum(ln.get_ydata()[1] - ln.get_ydata()[0] for ln in jumps) == r.j[-1] - r.j[0]
+
+
+def test_off_pieces_drawn_on_the_3d_path(runs):
+    sc, rs = runs["paper-5.1"]
+    ax = figures.trajectory_3d(rs, sc).axes[0]
+    assert len(_gid(ax.collections, "off-piece")) == sum(r.metrics["off_intervals"] for r in rs.values())
+
+
+def test_figures_are_wide_enough_to_read(runs):
+    sc, rs = runs["paper-5.1"]
+    for fig in (figures.trajectory_3d(rs, sc), figures.image_trajectories(rs["hold"], sc), figures.velocities(rs["hold"]),
+                figures.fig9(rs["hold"]), figures.hybrid_time_domain(rs["hold"]), figures.border_margins(rs, sc)):
+        assert fig.get_figwidth() * 100 >= 1200
+
+
+def test_squares_take_their_features_colour(runs):
+    sc, rs = runs["paper-5.1"]
+    ax = figures.image_trajectories(rs["hold"], sc).axes[0]
+    import matplotlib.colors as mc
+
+    for i, sq in enumerate(_gid(ax.patches, "square")):
+        assert mc.same_color(sq.get_edgecolor()[:3], figures.FEATURE_COLORS[i])
 
 
 def test_on_spans_complement_off_spans():
@@ -132,6 +194,6 @@ def test_velocities_ignore_the_trailing_nan(runs):
             assert np.all(np.isfinite(line.get_ydata()))
 
 
-def test_every_strategy_has_its_own_colour():
-    colours = [figures.strategy_style(s)[0] for s in ebvs_hybrid.Strategy]
-    assert len(set(colours)) == len(colours)
+def test_every_strategy_has_its_own_colour_line_style_and_marker_pair():
+    styles = [figures.strategy_style(s) for s in ebvs_hybrid.Strategy]
+    assert len({s.colour for s in styles}) == len(styles) and len({s.marker for s in styles}) == len(styles)

@@ -78,11 +78,32 @@ def test_pngs_exist_and_are_valid(report):
     out, _, _ = report
     expected = [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")] + [
         f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")
-    ] + ["moving-target_motion.png", "moving-target_predict_image.png"]
+    ] + ["moving-target_motion.png", "moving-target_predict_image.png"] + [
+        f"{n}_{s}_fig9.png" for n in EXPERIMENTS for s in STRATEGIES if s != "ibvs"
+    ] + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
     for f in expected:
         data = (out / f).read_bytes()
         assert data[:8] == PNG_SIGNATURE, f
     assert sorted(p.name for p in out.glob("*.png")) == sorted(expected)
+
+
+def test_every_embedded_image_decodes_and_the_text_has_no_missing_values(report):
+    """Every <img> is a PNG that decodes (matplotlib's reader), and no table or caption says
+    nan, None or (none)."""
+    import base64
+    import io
+
+    import matplotlib.image as mpimg
+
+    _, _, html = report
+    blobs = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
+    assert len(blobs) > 30
+    for b in blobs:
+        img = mpimg.imread(io.BytesIO(base64.b64decode(b)), format="png")
+        assert img.shape[1] >= 1200 and img.shape[0] > 100
+    text = re.sub(r"<[^>]+>", " ", re.sub(r'src="data:[^"]*"', "", html))
+    for bad in (r"\bnan\b", r"\bNone\b", r"\(none\)", r"\b1 events\b", r"\b1 intervals\b"):
+        assert not re.search(bad, text), bad
 
 
 def test_cli_reproduce(tmp_path, capsys, monkeypatch):

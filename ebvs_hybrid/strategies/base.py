@@ -14,8 +14,8 @@ registered once (:func:`ebvs_hybrid.strategies.register`), with:
 4. ``view(aut, d, t, obs)``: the features ``s`` (2, N) and depths ``Z`` (N,) that the IBVS
    law works on in ``off_mode`` at time ``t`` (``obs`` the true state, for the joint
    readings), or ``None`` when no law runs and ``aut.held_twist`` is the command;
-5. ``label``, ``colour``, ``linestyle``, ``help``: how figures, legends, reports and
-   ``--help`` show it;
+5. ``label``, ``colour``, ``linestyle``, ``marker``, ``help``: how figures, legends,
+   reports and ``--help`` show it (one style per strategy everywhere);
 6. ``predicts``: the law runs on predicted features (the prediction error is reported).
 
 A plug-in never integrates time and never decides when to switch: the automaton's detector
@@ -39,6 +39,7 @@ class StrategyPlugin:
     colour: str
     linestyle: str = "-"
     help: str = ""
+    marker: str = "o"
     predicts: bool = False
 
     def enter(self, aut, d, t: float, resumed: bool):

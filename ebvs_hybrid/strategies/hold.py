@@ -26,4 +26,4 @@ class Hold(StrategyPlugin):
         return d.replace(mode=self.off_mode, t_entry=t)
 
 
-HOLD = Hold("hold", Mode.OFF_HOLD, "EBVS, hold (seed Fig. 2)", "tab:orange", help="the last command held while blind")
+HOLD = Hold("hold", Mode.OFF_HOLD, "EBVS, hold (seed Fig. 2)", "tab:orange", help="the last command held while blind", marker="o")

@@ -3,4 +3,4 @@
 from ..modes import Mode  # noqa: F401 - the flows a plug-in may name
 from .base import StrategyPlugin
 
-IBVS = StrategyPlugin("ibvs", None, "IBVS (always ON)", "tab:gray", "--", help="classical IBVS on every image")
+IBVS = StrategyPlugin("ibvs", None, "IBVS (always ON)", "tab:gray", "--", help="classical IBVS on every image", marker="s")

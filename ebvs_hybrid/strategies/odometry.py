@@ -31,4 +31,4 @@ class Odometry(StrategyPlugin):
 
 
 ODOMETRY = Odometry("odometry", Mode.OFF_ODOMETRY, "EBVS, odometry prediction", "tab:cyan", ":", predicts=True,
-                    help="IBVS on features predicted from the joint readings")
+                    help="IBVS on features predicted from the joint readings", marker="D")

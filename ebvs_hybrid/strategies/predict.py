@@ -33,4 +33,4 @@ class Predict(StrategyPlugin):
 
 
 PREDICT = Predict("predict", Mode.OFF_PREDICT, "EBVS, prediction (seed Fig. 5)", "tab:purple", predicts=True,
-                  help="IBVS on features predicted along a straight path (VVS)")
+                  help="IBVS on features predicted along a straight path (VVS)", marker="^")

@@ -22,4 +22,4 @@ class PredictFov(Predict):
 
 
 PREDICT_FOV = PredictFov("predict-fov", Mode.OFF_PREDICT, "EBVS, prediction on a planned path", "tab:brown", "-.",
-                         predicts=True, help="prediction on a path planned to keep the features in view")
+                         predicts=True, help="prediction on a path planned to keep the features in view", marker="v")
