@@ -31,7 +31,7 @@ def test_simulate_json_has_exactly_the_metric_keys(capsys, engine):
     assert tuple(m) == METRIC_KEYS
     assert m["converged"] is True and m["n_events"] == 2 and m["off_intervals"] == 1
     assert set(m["time_in_mode"]) == {"ON", "OFF_HOLD", "OFF_PREDICT", "OFF_ODOMETRY"}
-    assert set(m["events"][0]) == {"t", "j", "feature", "region", "direction"}
+    assert set(m["events"][0]) == {"t", "j", "feature", "region", "direction", "event"} and m["events"][0]["event"]
 
 
 def test_export_is_accepted_unchanged(capsys, tmp_path):

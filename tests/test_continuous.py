@@ -277,3 +277,13 @@ def test_guard_resolution_reads_and_writes(paper51):
     d["hybrid"]["guard_resolution_px"] = 1e-3
     sc = Scenario.from_dict(d)
     assert sc.guard_resolution_px == 1e-3 and Scenario.from_dict(sc.to_dict()).guard_resolution_px == 1e-3
+
+
+@pytest.mark.parametrize("name", ["paper-5.1", "paper-5.2"])
+@pytest.mark.parametrize("engine", ["continuous", "sampled"])
+def test_converged_means_strictly_inside_the_tolerance(paper_runs, name, engine):
+    """``converged`` and ``final_error_px`` agree: converged iff the final error < tolerance."""
+    for strategy in ("ibvs", "hold", "predict"):
+        r = paper_runs[(name, strategy, engine)]
+        m = r.metrics
+        assert m["converged"] and m["final_error_px"] < r.tolerance_px

@@ -168,7 +168,7 @@ def test_crossings_between_real_samples(uv0, uv1):
 
 def test_crossing_as_dict():
     c = Crossing(t=0.5, j=3, feature=2, region="band", direction="in", event=True)
-    assert c.as_dict() == {"t": 0.5, "j": 3, "feature": 2, "region": "band", "direction": "in"}
+    assert c.as_dict() == {"t": 0.5, "j": 3, "feature": 2, "region": "band", "direction": "in", "event": True}
 
 
 # ---------------------------------------------------------------- validation

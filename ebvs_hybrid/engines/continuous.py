@@ -257,6 +257,8 @@ def run_continuous(
         record(t, q, d)
         if is_zeno(jump_times, scenario.zeno_jumps, scenario.zeno_window):
             outcome = Outcome.ZENO
+    if outcome is Outcome.CONVERGED:
+        t = _inside_the_tolerance(aut, d, rec, t)
     # Images: each ON span takes its frames at the scenario's rate, and at least one image
     # (the one that showed the event that opened it, even for a span of zero length).
     images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(np.array(rec.t), np.array(rec.mode)))
@@ -264,6 +266,25 @@ def run_continuous(
         aut, "continuous", crossings=logged_all, outcome=outcome, t_final=t,
         images_processed=images, frames=int(round(t / T)) + 1, **rec.columns(),
     )
+
+
+def _inside_the_tolerance(aut: Automaton, d, rec, t: float) -> float:
+    """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A
+    located root of the convergence margin can sit ~1e-13 px outside: flow on for the least
+    ``δ`` (1e-12 s, 1e-11 s, ...) that enters, as one more sample of the arc."""
+    q = rec.q[-1]
+    obs = aut.plant.observe(q, t)
+    if aut.convergence_margin(obs) > 0:
+        return t
+    v, s_ctrl = aut.command(d, t, obs)
+    qd = aut.plant.joint_rates(q, v)
+    for delta in 10.0 ** np.arange(-12.0, -5.0):
+        q2 = q + delta * qd
+        o2 = aut.plant.observe(q2, t + delta)
+        if aut.convergence_margin(o2) > 0:
+            rec.add(t + delta, d.j, q2, o2.uv, v, d.mode, s_ctrl)
+            return t + delta
+    return t
 
 
 def _done_at(aut: Automaton, q: np.ndarray, obs) -> Outcome | None:
