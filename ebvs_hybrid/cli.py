@@ -246,18 +246,26 @@ def format_table(rows) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in cells)
 
 
-def cmd_demo(a):
-    from . import simulate
+def _progress(a) -> bool:
+    """A progress bar on stderr: when it is a terminal (as sweeps do) and not ``--quiet``."""
+    return not a.quiet and bool(getattr(sys.stderr, "isatty", lambda: False)())
 
-    rows = []
-    for name in ("paper-5.1", "paper-5.2"):
-        for engine in ("continuous", "sampled"):
-            for strategy in Strategy:
-                rows.append(simulate(name, strategy=strategy.value, engine=engine).metrics)
-    print(format_table(rows))
+
+def cmd_demo(a):
+    """Both paper scenarios × every strategy × both engines as a table, then the report."""
+    from tqdm import tqdm
+
+    from . import simulate
     from .report import reproduce
 
-    print(f"report: {reproduce(Path('out/reproduce'))}")
+    runs = [(name, engine, strategy.value) for name in ("paper-5.1", "paper-5.2") for engine in ("continuous", "sampled")
+            for strategy in Strategy]
+    rows = []
+    with tqdm(runs, desc="demo: the paper scenarios", unit="run", disable=not _progress(a), file=sys.stderr, leave=False) as bar:
+        for name, engine, strategy in bar:
+            rows.append(simulate(name, strategy=strategy, engine=engine).metrics)
+    print(format_table(rows), flush=True)
+    print(f"report: {reproduce(Path('out/reproduce'), progress=_progress(a))}")
     return 0
 
 
@@ -266,7 +274,7 @@ def cmd_reproduce(a):
     from .report import reproduce
 
     out = _out_dir(a.out)
-    print(reproduce(out, engine=a.engine))
+    print(reproduce(out, engine=a.engine, progress=_progress(a)))
     return 0
 
 
@@ -333,7 +341,7 @@ def cmd_report(a):
     """``ebvs report``: HTML report of a sweep file (see :mod:`ebvs_hybrid.study_report`)."""
     from .study_report import write_report
 
-    out = write_report(a.results, a.out)
+    out = write_report(a.results, a.out, progress=_progress(a))
     print(f"wrote {out}")
     return 0
 
@@ -394,10 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_linear)
     s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
     s.set_defaults(func=cmd_demo)
     s = sub.add_parser("reproduce", help="the seed's Fig. 6-11 for both paper experiments as PNGs and report.html")
     s.add_argument("--out", default="out/reproduce", help="directory for the PNGs and report.html (default out/reproduce)")
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
     s.set_defaults(func=cmd_reproduce)
     s = sub.add_parser("sweep", help="Monte Carlo sweep over perturbed initial joints (CSV or Parquet)")
     s.add_argument("scenario", help="a built-in name or a .toml file")
@@ -416,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="HTML convergence / events / visibility report of a sweep file")
     s.add_argument("results", help="a sweep file (.csv or .parquet)")
     s.add_argument("--out", required=True, help="the HTML file to write")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
     s.set_defaults(func=cmd_report)
     return p
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import sys
 from pathlib import Path
 
 import csv
@@ -395,27 +396,187 @@ def _moving_table(results) -> str:
     return _html_table(MOVING_HEAD, rows, "results moving")
 
 
+class _Figures:
+    """Saves each figure as a PNG in ``out`` and keeps its ``<img>`` element."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.html: list[str] = []
+
+    def save(self, fig, file: str, caption: str) -> str:
+        png = _png(fig)
+        fig.clear()
+        write_atomic(self.out / file, png)
+        self.html.append(_img(png, file, caption))
+        return self.html[-1]
+
+
+def _experiment_section(name, section, title, seed_figs, seed_strategy, engine, strategies, figs: _Figures, bar):
+    """One paper experiment: the 3D paths, the visibility margins and, per strategy, seed
+    Fig. 7/11, Fig. 8, Fig. 9 and (for the seed's strategy) the hybrid time domain."""
+    import ebvs_hybrid
+    from .figures import border_margins, fig9, hybrid_time_domain, image_trajectories, trajectory_3d, velocities
+    from .scenario import load_scenario
+
+    sc = load_scenario(name)
+    bar.set_description(f"reproduce {name}")
+    results = {}
+    for s in strategies:
+        results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
+        bar.update()
+    body = ["<h3>3D trajectory (seed Fig. {})</h3>".format(seed_figs[0]),
+            figs.save(trajectory_3d(results, sc), f"{name}_trajectory3d.png",
+                      f"{section}: 3D trajectory of the end-effector, all strategies, OFF pieces in red (seed Fig. {seed_figs[0]})")]
+    lost = [s for s, r in results.items() if r.outcome == "feature_left_image"]
+    body += ["<h3>Visibility</h3>",
+             figs.save(border_margins(results, sc), f"{name}_visibility.png",
+                       f"{section}: smallest distance of any feature to the image border, all strategies"),
+             f"<p>Runs that lost a feature: {html.escape(', '.join(lost)) if lost else 'no run'}.</p>"]
+    for s in strategies:
+        r = results[s]
+        mark = " — the seed's strategy for this experiment" if s == seed_strategy else ""
+        body.append(f'<h3 id="{name}-{s}">Strategy {html.escape(s)}{html.escape(mark)}</h3>')
+        body.append(figs.save(image_trajectories(r, sc), f"{name}_{s}_image.png",
+                              f"{section}, {s}: features in the image (seed Fig. {seed_figs[1]})"))
+        body.append(figs.save(velocities(r), f"{name}_{s}_velocity.png",
+                              f"{section}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF "
+                              f"decisions (seed Fig. {seed_figs[2]})"))
+        if r.metrics["off_intervals"]:
+            body.append(figs.save(fig9(r), f"{name}_{s}_fig9.png",
+                                  f"{section}, {s}: zoom on the end-effector's linear velocity with the detector's decisions "
+                                  "(seed Fig. 9)"))
+        if s == seed_strategy:
+            body.append(figs.save(hybrid_time_domain(r), f"{name}_{s}_hybrid_time.png",
+                                  f"{section}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as "
+                                  "HyEQ draws it)"))
+    text = (f'<section id="{name}">\n<h2>{section} {html.escape(title)} (<code>{name}</code>)</h2>\n'
+            f"<p>{html.escape(sc.description)}</p>\n"
+            f"<p>Engine: <code>{engine}</code>; frame period {sc.frame_period:g} s; λ = {sc.lam:g}; "
+            f"band {sc.regions.band:g} px, squares {sc.regions.square:g} px; "
+            f"s* = {html.escape(str(sc.s_star.T.reshape(-1).round(1).tolist()))} px.</p>\n"
+            f"{_table(results)}\n" + "\n".join(body) + "\n</section>")
+    return text, (section, sc, results)
+
+
+def _comparison_section(paper, engine) -> str:
+    body = [f"<p>Every strategy on both paper scenarios ({engine} engine). The prediction error is the "
+            "largest ‖s<sub>ctrl</sub> − s‖<sub>∞</sub> over the samples where the law ran on predicted features "
+            "(OFF_PREDICT, OFF_ODOMETRY); — where it never did.</p>", f'<p class="note">{DATA_LOAD_NOTE}</p>']
+    for name, (section, sc, results) in paper.items():
+        body += [f'<h3 id="comparison-{name}">{section} (<code>{name}</code>)</h3>', _comparison_table(results, sc)]
+    return '<section id="comparison">\n<h2>All strategies side by side</h2>\n' + "\n".join(body) + "\n</section>"
+
+
+def _sweep_section(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar) -> str:
+    from .sweep import LocalExecutor, sweep
+
+    body = [f"<p>{sweep_runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
+            f"scenario's σ, seed {sweep_seed}; <code>ebvs_hybrid.sweep</code>) × every strategy on the "
+            "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
+            "the image) are counted apart and left out of the rates. Rows in "
+            + ", ".join(f"<code>sweep_{html.escape(n)}.csv</code>" for n in sweep_scenarios) + ".</p>"]
+    with LocalExecutor(workers) as ex:
+        for name in sweep_scenarios:
+            bar.set_description(f"reproduce sweep {name}")
+            rows = sweep(name, sweep_runs, sweep_seed, strategies, out / f"sweep_{name}.csv",
+                         executor=ex, progress=False, engine="sampled")
+            bar.update(sweep_runs * len(strategies))
+            body += [f'<h3 id="sweep-{html.escape(name)}"><code>{html.escape(name)}</code></h3>',
+                     _sweep_table(rows, strategies)]
+    return '<section id="sweep">\n<h2>A small sweep: all strategies</h2>\n' + "\n".join(body) + "\n</section>"
+
+
+def _robustness_section(out, scenario, runs, noise_levels, focal_errors, strategies, seed, bar) -> str:
+    from .scenario import load_scenario
+
+    bar.set_description(f"reproduce robustness {scenario}")
+    rows = robustness_rows(scenario, noise_levels, focal_errors, runs, strategies, engine="sampled", seed=seed)
+    bar.update(len(rows))
+    file = f"robustness_{load_scenario(scenario).name}.csv"
+    write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
+    body = [f"<p><code>{html.escape(scenario)}</code> on the sampled engine under pixel noise "
+            "σ ∈ {" + ", ".join(f"{x:g}" for x in noise_levels) + "} px (Gaussian, i.i.d. per feature and "
+            "frame, on the features the controller extracts; the event generator watches the true image) × "
+            "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
+            "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
+            f"prediction), {runs} start(s) each (the scenario's own start, then perturbed starts "
+            "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
+            f"features within the tolerance. Rows in <code>{html.escape(file)}</code>.</p>",
+            _robustness_tables(rows, strategies, tuple(float(x) for x in noise_levels), tuple(float(x) for x in focal_errors))]
+    return ('<section id="robustness">\n<h2>Robustness: pixel noise and focal-length error</h2>\n'
+            + "\n".join(body) + "\n</section>")
+
+
+def _moving_section(moving_target, engine, strategies, figs: _Figures, bar) -> str:
+    import ebvs_hybrid
+    from .figures import image_trajectories
+    from .scenario import load_scenario
+
+    sc = load_scenario(moving_target)
+    bar.set_description(f"reproduce {sc.name}")
+    results = {}
+    for s in strategies:
+        results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
+        bar.update()
+    n0 = len(figs.html)
+    figs.save(_motion_figure(results, sc), f"{sc.name}_motion.png",
+              f"{sc.name}: the plate's displacement and the prediction error over time")
+    figs.save(image_trajectories(results["predict"], sc), f"{sc.name}_predict_image.png",
+              f"{sc.name}, predict: features in the image (the plate moved while the controller predicted)")
+    summ = sc.target_motion.summary() if sc.target_motion is not None else None
+    plate = ("<p>No target motion in this scenario.</p>" if summ is None else
+             f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
+             f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
+             f"time(s) off the wall, stops at t = {_num(summ['stop_time_s'], '{:.3f}')} s, "
+             f"{100 * summ['displacement_m']:.1f} cm from where it was "
+             f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>")
+    body = [f"<p>{html.escape(sc.description)}</p>", plate, _moving_table(results),
+            "<p>A real event camera would see the plate move (its marks' edges fire events even in OFF); "
+            "the modelled event generator only reports region crossings, so a strategy that predicts "
+            "a static target and stops with every feature in OFF is never woken up.</p>", *figs.html[n0:]]
+    return (f'<section id="moving-target">\n<h2>Beyond the paper: a moving target (<code>{html.escape(sc.name)}</code>, '
+            f"{engine} engine)</h2>\n" + "\n".join(body) + "\n</section>")
+
+
+def _page(engine, strategies, sections) -> str:
+    import ebvs_hybrid
+    from .strategies import plugin
+
+    names = ", ".join(f"<b>{html.escape(s)}</b> ({html.escape(plugin(s).help or plugin(s).label)})" for s in strategies)
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        f"<title>EBVS reproduction of the seed's §5 ({engine} engine)</title><style>{_CSS}</style></head><body>\n"
+        f"<h1>Event-based visual servoing with features' prediction: reproduction of §5 (Fig. 6–11)</h1>\n"
+        f"<p>Both paper experiments, each run with every strategy: {names}. Engine: "
+        f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
+        f"flip \"some feature is in an ON region\" (E1…En as in the seed). After the experiments: all "
+        f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
+        f"focal-length error, and a moving target.</p>\n"
+        f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
+        + "\n".join(sections) + "\n</body></html>\n"
+    )
+
+
 def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed: int = 1,
               sweep_scenarios=("paper-5.1", "paper-5.2"), robustness_scenario: str = "paper-5.2",
               robustness_runs: int = 3, noise_levels=(0.0, 0.5, 1.0, 2.0), focal_errors=(-0.1, 0.0, 0.1),
-              moving_target: str | None = "moving-target", workers: int = 1) -> Path:
+              moving_target: str | None = "moving-target", workers: int = 1, progress: bool = False) -> Path:
     """Run ``paper-5.1`` and ``paper-5.2`` × every strategy on ``engine``, save every figure as
     PNG in ``out_dir`` and write ``out_dir/report.html`` (self-contained).
 
     Figures per experiment: the 3D end-effector paths of all strategies (seed Fig. 6 / 10)
-    and, per strategy, the features in the image (Fig. 7 / 11) and the camera velocity with
-    the ON/OFF decisions (Fig. 8–9). Then the sections beyond the paper (module docstring):
-    the side-by-side comparison with the data load; a sweep of ``sweep_runs`` perturbed
-    starts of each of ``sweep_scenarios`` (seed ``sweep_seed``, sampled engine, ``workers``
-    processes; 0 runs or no scenarios: no sweep); the robustness grid ``noise_levels`` (px) ×
-    ``focal_errors`` (relative) with ``robustness_runs`` starts of ``robustness_scenario``
-    (sampled engine; 0 runs: none); the ``moving_target`` scenario on ``engine`` (None:
-    none). Returns the path of the report.
+    and, per strategy, the features in the image (Fig. 7 / 11), the end-effector velocity
+    beside the camera twist (Fig. 8), the zoom with the detector's decisions (Fig. 9) and, for
+    the seed's strategy, the hybrid time domain. Then the sections beyond the paper (module
+    docstring): the side-by-side comparison with the data load; a sweep of ``sweep_runs``
+    perturbed starts of each of ``sweep_scenarios`` (seed ``sweep_seed``, sampled engine,
+    ``workers`` processes; 0 runs or no scenarios: no sweep); the robustness grid
+    ``noise_levels`` (px) × ``focal_errors`` (relative) with ``robustness_runs`` starts of
+    ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
+    ``engine`` (None: none). ``progress``: a tqdm bar on stderr naming the section. Returns
+    the path of the report.
     """
-    import ebvs_hybrid
-    from .figures import border_margins, fig9, hybrid_time_domain, image_trajectories, trajectory_3d, velocities
-    from .scenario import load_scenario
-    from .sweep import LocalExecutor, sweep
+    from tqdm import tqdm
 
     try:
         engine = Engine(engine).value
@@ -429,141 +590,25 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
         raise ModelError("out_dir", str(out), "a directory (it exists and is a file)")
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
-
-    def saver(figs):
-        def save(fig, file, caption):
-            png = _png(fig)
-            fig.clear()
-            write_atomic(out / file, png)
-            figs.append(_img(png, file, caption))
-
-        return save
-
-    sections = []
-    paper = {}
-    for name, section, title, seed_figs, seed_strategy in EXPERIMENTS:
-        sc = load_scenario(name)
-        results = {s: ebvs_hybrid.simulate(sc, strategy=s, engine=engine) for s in strategies}
-        paper[name] = (section, sc, results)
-        figs = []
-        save = saver(figs)
-
-        save(trajectory_3d(results, sc), f"{name}_trajectory3d.png",
-             f"{section}: 3D trajectory of the end-effector, all strategies (seed Fig. {seed_figs[0]})")
-        body = [f'<h3>3D trajectory (seed Fig. {seed_figs[0]})</h3>', figs[-1]]
-        save(border_margins(results, sc), f"{name}_visibility.png",
-             f"{section}: smallest distance of any feature to the image border, all strategies")
-        lost = [s for s, r in results.items() if r.outcome == "feature_left_image"]
-        body += ["<h3>Visibility</h3>", figs[-1],
-                 f"<p>Runs that lost a feature: {html.escape(', '.join(lost)) if lost else 'none'}.</p>"]
-        for s in strategies:
-            r = results[s]
-            n0 = len(figs)
-            mark = " — the seed's strategy for this experiment" if s == seed_strategy else ""
-            save(image_trajectories(r, sc), f"{name}_{s}_image.png",
-                 f"{section}, {s}: features in the image (seed Fig. {seed_figs[1]})")
-            save(velocities(r), f"{name}_{s}_velocity.png",
-                 f"{section}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF decisions "
-                 f"(seed Fig. {seed_figs[2]})")
-            if r.metrics["off_intervals"]:
-                save(fig9(r), f"{name}_{s}_fig9.png",
-                     f"{section}, {s}: zoom on the end-effector's linear velocity with the detector's decisions (seed Fig. 9)")
-            if s == seed_strategy:
-                save(hybrid_time_domain(r), f"{name}_{s}_hybrid_time.png",
-                     f"{section}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as HyEQ draws it)")
-            body.append(f'<h3 id="{name}-{s}">Strategy {html.escape(s)}{html.escape(mark)}</h3>')
-            body.extend(figs[n0:])
-        sections.append(
-            f'<section id="{name}">\n<h2>{section} {html.escape(title)} (<code>{name}</code>)</h2>\n'
-            f"<p>{html.escape(sc.description)}</p>\n"
-            f"<p>Engine: <code>{engine}</code>; frame period {sc.frame_period:g} s; λ = {sc.lam:g}; "
-            f"band {sc.regions.band:g} px, squares {sc.regions.square:g} px; "
-            f"s* = {html.escape(str(sc.s_star.T.reshape(-1).round(1).tolist()))} px.</p>\n"
-            f"{_table(results)}\n" + "\n".join(body) + "\n</section>"
-        )
-
-    # All strategies side by side, with the data load.
-    body = [f"<p>Every strategy on both paper scenarios ({engine} engine). The prediction error is the "
-            "largest ‖s<sub>ctrl</sub> − s‖<sub>∞</sub> over the samples where the law ran on predicted features "
-            "(OFF_PREDICT, OFF_ODOMETRY); — where it never did.</p>", f'<p class="note">{DATA_LOAD_NOTE}</p>']
-    for name, (section, sc, results) in paper.items():
-        body += [f'<h3 id="comparison-{name}">{section} (<code>{name}</code>)</h3>', _comparison_table(results, sc)]
-    sections.append('<section id="comparison">\n<h2>All strategies side by side</h2>\n' + "\n".join(body) + "\n</section>")
-
-    # A small Monte Carlo sweep per paper scenario.
-    if sweep_runs and sweep_scenarios:
-        body = [f"<p>{sweep_runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
-                f"scenario's σ, seed {sweep_seed}; <code>ebvs_hybrid.sweep</code>) × every strategy on the "
-                "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
-                "the image) are counted apart and left out of the rates. Rows in "
-                + ", ".join(f"<code>sweep_{html.escape(n)}.csv</code>" for n in sweep_scenarios) + ".</p>"]
-        with LocalExecutor(workers) as ex:
-            for name in sweep_scenarios:
-                rows = sweep(name, sweep_runs, sweep_seed, strategies, out / f"sweep_{name}.csv",
-                             executor=ex, progress=False, engine="sampled")
-                body += [f'<h3 id="sweep-{html.escape(name)}"><code>{html.escape(name)}</code></h3>',
-                         _sweep_table(rows, strategies)]
-        sections.append('<section id="sweep">\n<h2>A small sweep: all strategies</h2>\n' + "\n".join(body) + "\n</section>")
-
-    # Robustness: pixel noise × focal-length error.
-    if robustness_runs and noise_levels and focal_errors:
-        rows = robustness_rows(robustness_scenario, noise_levels, focal_errors, robustness_runs, strategies,
-                               engine="sampled", seed=sweep_seed)
-        file = f"robustness_{load_scenario(robustness_scenario).name}.csv"
-        write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
-        body = [f"<p><code>{html.escape(robustness_scenario)}</code> on the sampled engine under pixel noise "
-                "σ ∈ {" + ", ".join(f"{x:g}" for x in noise_levels) + "} px (Gaussian, i.i.d. per feature and "
-                "frame, on the features the controller extracts; the event generator watches the true image) × "
-                "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
-                "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
-                f"prediction), {robustness_runs} start(s) each (the scenario's own start, then perturbed starts "
-                "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
-                f"features within the tolerance. Rows in <code>{html.escape(file)}</code>.</p>",
-                _robustness_tables(rows, strategies, tuple(float(x) for x in noise_levels), tuple(float(x) for x in focal_errors))]
-        sections.append('<section id="robustness">\n<h2>Robustness: pixel noise and focal-length error</h2>\n'
-                        + "\n".join(body) + "\n</section>")
-
-    # The moving target.
-    if moving_target is not None:
-        sc = load_scenario(moving_target)
-        results = {s: ebvs_hybrid.simulate(sc, strategy=s, engine=engine) for s in strategies}
-        figs = []
-        save = saver(figs)
-        save(_motion_figure(results, sc), f"{sc.name}_motion.png",
-             f"{sc.name}: the plate's displacement and the prediction error over time")
-        save(image_trajectories(results["predict"], sc), f"{sc.name}_predict_image.png",
-             f"{sc.name}, predict: features in the image (the plate moved while the controller predicted)")
-        summ = sc.target_motion.summary() if sc.target_motion is not None else None
-        plate = ("<p>No target motion in this scenario.</p>" if summ is None else
-                 f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
-                 f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
-                 f"time(s) off the wall, stops at t = {_num(summ['stop_time_s'], '{:.3f}')} s, "
-                 f"{100 * summ['displacement_m']:.1f} cm from where it was "
-                 f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>")
-        body = [f"<p>{html.escape(sc.description)}</p>", plate, _moving_table(results),
-                "<p>A real event camera would see the plate move (its marks' edges fire events even in OFF); "
-                "the modelled event generator only reports region crossings, so a strategy that predicts "
-                "a static target and stops with every feature in OFF is never woken up.</p>", *figs]
-        sections.append(f'<section id="moving-target">\n<h2>Beyond the paper: a moving target (<code>{html.escape(sc.name)}</code>, '
-                        f"{engine} engine)</h2>\n" + "\n".join(body) + "\n</section>")
-
-    names = ", ".join(f"<b>{html.escape(s)}</b>" for s in strategies)
-    page = (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-        f"<title>EBVS reproduction of the seed's §5 ({engine} engine)</title><style>{_CSS}</style></head><body>\n"
-        f"<h1>Event-based visual servoing with features' prediction: reproduction of §5 (Fig. 6–11)</h1>\n"
-        f"<p>Both paper experiments, each run with every strategy ({names}): <b>ibvs</b> (classical IBVS, "
-        f"always ON), <b>hold</b> (event-based, the last velocity held in OFF; seed Fig. 2), "
-        f"<b>predict</b> (event-based with features' prediction in OFF; seed Fig. 5), <b>odometry</b> "
-        f"(features predicted from the joint readings and a target pose estimated at the last image) and "
-        f"<b>predict-fov</b> (the prediction along a path planned to keep the features in view). Engine: "
-        f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
-        f"flip \"some feature is in an ON region\" (E1…En as in the seed). After the experiments: all "
-        f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
-        f"focal-length error, and a moving target.</p>\n"
-        f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
-        + "\n".join(sections) + "\n</body></html>\n"
-    )
+    do_sweep = bool(sweep_runs and sweep_scenarios)
+    do_robust = bool(robustness_runs and noise_levels and focal_errors)
+    total = len(strategies) * (len(EXPERIMENTS) + (moving_target is not None))
+    total += do_sweep * sweep_runs * len(strategies) * len(sweep_scenarios)
+    total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
+    figs = _Figures(out)
+    sections, paper = [], {}
+    with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
+        for name, section, title, seed_figs, seed_strategy in EXPERIMENTS:
+            text, paper[name] = _experiment_section(name, section, title, seed_figs, seed_strategy, engine, strategies, figs, bar)
+            sections.append(text)
+        sections.append(_comparison_section(paper, engine))
+        if do_sweep:
+            sections.append(_sweep_section(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar))
+        if do_robust:
+            sections.append(_robustness_section(out, robustness_scenario, robustness_runs, noise_levels, focal_errors,
+                                                strategies, sweep_seed, bar))
+        if moving_target is not None:
+            sections.append(_moving_section(moving_target, engine, strategies, figs, bar))
     report = out / "report.html"
-    write_atomic(report, page.encode("utf-8"))
+    write_atomic(report, _page(engine, strategies, sections).encode("utf-8"))
     return report

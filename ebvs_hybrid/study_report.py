@@ -29,6 +29,7 @@ import io
 import math
 from collections import Counter
 from collections.abc import Sequence
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -370,15 +371,21 @@ def _pick_components(rows) -> tuple[str, str]:
     return (DQ_COLUMNS[best[0]], DQ_COLUMNS[best[1]])
 
 
-def write_report(results_path, out_path, title: str | None = None) -> Path:
-    """Read a sweep file and write its HTML report atomically; returns the output path."""
+def write_report(results_path, out_path, title: str | None = None, progress: bool = False) -> Path:
+    """Read a sweep file and write its HTML report atomically; returns the output path.
+    ``progress``: say on stderr what is being done (reading, building the figures)."""
     out = Path(out_path)
     if out.suffix.lower() not in (".html", ".htm"):
         raise ModelError("out", str(out_path), "a file name ending in .html")
     if out.exists() and out.is_dir():
         raise ModelError("out", str(out_path), "a file (it is a directory)")
+    from tqdm import tqdm
+
     rows = read_results(results_path)
-    text = build_report(rows, title=title or f"Sweep report: {Path(results_path).name}", source=str(results_path))
+    with tqdm(total=1, desc=f"report: {len(rows)} rows, building the figures", disable=not progress, file=sys.stderr,
+              leave=False, bar_format="{desc} [{elapsed}]") as bar:
+        text = build_report(rows, title=title or f"Sweep report: {Path(results_path).name}", source=str(results_path))
+        bar.update()
 
     def write(tmp):
         with open(tmp, "w", encoding="utf-8") as fh:
