@@ -354,7 +354,17 @@ def _check_out(out_path) -> Path:
         raise ModelError("out", str(out_path), "a file name ending in .csv or .parquet")
     if p.exists() and p.is_dir():
         raise ModelError("out", str(out_path), "a file (it is a directory)")
+    if p.suffix.lower() == ".parquet":
+        _need_parquet("out", out_path)
     return p
+
+
+def _need_parquet(field: str, path) -> None:
+    """Parquet is an extra: say so before any work is done, in one line."""
+    import importlib.util
+
+    if importlib.util.find_spec("pyarrow") is None:
+        raise ModelError(field, str(path), "a .csv file, or install the Parquet extra: pip install 'ebvs-hybrid[parquet]'")
 
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
@@ -557,6 +567,7 @@ def read_results(path) -> list[dict]:
     if not p.is_file():
         raise ModelError("results", str(path), "an existing sweep file")
     if p.suffix.lower() == ".parquet":
+        _need_parquet("results", path)
         import pyarrow.parquet as pq
 
         try:

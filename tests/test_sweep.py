@@ -138,3 +138,19 @@ def test_cli_bad_input_is_one_line_and_exit_2(args, field, tmp_path, capsys):
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and err.startswith("ebvs: error:") and field in err
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_parquet_without_its_extra_is_one_line_before_any_work(tmp_path):
+    """Without pyarrow (hidden from the import system in a fresh interpreter) a .parquet
+    output is refused up front: exit 2, one line naming the extra, nothing written."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "s.parquet"
+    code = ("import sys; sys.modules['pyarrow'] = None; from ebvs_hybrid.cli import main; "
+            f"sys.exit(main(['sweep', 'paper-5.1', '--n', '2', '--workers', '1', '--out', {str(out)!r}]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pip install 'ebvs-hybrid[parquet]'" in lines[0]
+    assert not list(tmp_path.iterdir())
