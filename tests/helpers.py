@@ -32,3 +32,9 @@ def assert_columns_match_scalar(kern, ins, outs, M):
         kern.ev()
         for o, b in zip(outs, bufs_out):
             assert np.array_equal(o[:, c], b, equal_nan=True)
+
+
+# paper-5.1's first start (before the certified engine and the base-frame hold): the run in
+# which camera-frame hold screws the flange (its base-frame velocity changes ~100 % inside
+# one OFF span) and a 1.4 ms visit hides inside one step. Tests of those effects pin it.
+FIRST_51_Q0_DEG = (13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273)

@@ -89,7 +89,9 @@ def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
     import ebvs_hybrid
     from ebvs_hybrid import geometry as sm
 
-    sc = paper51.replace(hold_frame=frame)
+    from helpers import FIRST_51_Q0_DEG
+
+    sc = paper51.replace(hold_frame=frame, q0=np.radians(FIRST_51_Q0_DEG), min_dwell=None)
     r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)
     p = np.array([sc.robot.fkine(q)[:3, 3] for q in r.q])
     spans = [(t0, t1) for t0, t1, m in off_spans(r.t, r.mode) if t1 - t0 > 0.1]
