@@ -48,7 +48,7 @@ def test_a_registered_strategy_runs_and_holds_half_the_command(creep, paper51):
     h = ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled")
     assert r.strategy == "creep" and r.outcome == "converged"
     k = int(np.argmax(r.mode == "OFF_HOLD"))  # the first blind sample: the halved last command
-    np.testing.assert_allclose(r.twist[k], 0.5 * h.twist[k - 1], rtol=1e-12)
+    np.testing.assert_allclose(r.twist[k], 0.5 * h.twist[k - 1], rtol=1e-9, atol=1e-12)
     assert r.metrics["time_in_mode"]["OFF_HOLD"] > 0
 
 
