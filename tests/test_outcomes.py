@@ -43,7 +43,7 @@ from ebvs_hybrid.sweep import draw_perturbations
 ENGINES = ["sampled", "continuous"]
 # The sampled engine has a fast loop (a compiled kernel, used where it covers the scenario)
 # and the reference loop written from the automaton: each outcome is checked on both.
-VARIANTS = ["sampled", "sampled-reference", "continuous"]
+VARIANTS = ["sampled", "sampled-reference", "continuous", "continuous-reference"]
 
 
 def run(sc, strategy, variant, q0=None):
@@ -51,6 +51,8 @@ def run(sc, strategy, variant, q0=None):
         from ebvs_hybrid.engines.sampled import run_sampled_reference
 
         return run_sampled_reference(sc, strategy, q0=q0)
+    if variant == "continuous-reference":
+        return ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous", q0=q0, backend="reference")
     return ebvs_hybrid.simulate(sc, strategy=strategy, engine=variant, q0=q0)
 # The outcome starts were found on paper-5.1's first start, camera-frame hold and the default
 # dwell; they are pinned here so that a new paper start does not move them.
@@ -131,7 +133,7 @@ def test_each_outcome_on_both_engines(outcome, engine):
     if outcome in FAULT_INDEX:
         k = FAULT_INDEX[outcome]
         end = _margins(sc, r.q[-1])[k]
-        if engine == "continuous":
+        if engine.startswith("continuous"):
             # located by solve_ivp's event: the margin is zero at t_final
             assert abs(end) < 1e-6, end
         else:
@@ -139,7 +141,7 @@ def test_each_outcome_on_both_engines(outcome, engine):
             before = _margins(sc, r.q[-2])[k]
             assert end < 0 <= before, (before, end)
     if outcome == "local_minimum":
-        assert np.linalg.norm(r.twist[-2 if engine == "sampled" else -1]) < 1e-4
+        assert np.linalg.norm(r.twist[-1 if engine.startswith("continuous") else -2]) < 1e-4
         assert r.mode[-1] == "OFF_PREDICT" and r.metrics["final_error_px"] > 10
     if outcome == "zeno":
         jumps = [c.t for c in r.crossings]
@@ -180,7 +182,8 @@ def test_non_finite_command_mid_run(engine, monkeypatch):
 
     monkeypatch.setattr(Automaton, "command", command)
     sc = SC.replace(t_max=2.0)
-    r = ebvs_hybrid.simulate(sc, strategy="ibvs", engine=engine)
+    # the continuous engine's reference backend is the one that calls Automaton.command
+    r = ebvs_hybrid.simulate(sc, strategy="ibvs", engine=engine, **({"backend": "reference"} if engine == "continuous" else {}))
     assert r.outcome == Outcome.NON_FINITE.value
     assert 0.5 - 1e-9 <= r.t_final <= 0.5 + 2 * sc.frame_period
 

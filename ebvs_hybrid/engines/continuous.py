@@ -261,6 +261,8 @@ class _Arc:
             t, q, fired, outcome = self.take(seg, d)
             if outcome is None:
                 d, t, outcome = self.after(d, t, q, fired)
+        if outcome is Outcome.CONVERGED:
+            t = self.inside_the_tolerance(d, t)
         return self.result(outcome, t)
 
     def take(self, seg: Segment, d):
@@ -318,6 +320,25 @@ class _Arc:
             return d, t, Outcome.ZENO
         return d, t, None
 
+    def inside_the_tolerance(self, d, t: float) -> float:
+        """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A
+        located root of the convergence margin can sit ~1e-13 px outside: flow on for the
+        least ``δ`` (1e-12 s, 1e-11 s, ...) that enters, as one more sample of the arc."""
+        aut, model = self.aut, self.model
+        q = self.rec.last_q()
+        if aut.convergence_margin(model.observe(t, q)) > 0:
+            return t
+        v, s_ctrl = model.command(t, q)
+        qd = model.flow(t, q)
+        for delta in 10.0 ** np.arange(-12.0, -5.0):
+            q2 = q + delta * qd
+            o2 = model.observe(t + delta, q2)
+            if aut.convergence_margin(o2) > 0:
+                self.rec.add_block([t + delta], d.j, q2[None, :], o2.uv.reshape(1, -1), np.reshape(v, (1, 6)),
+                                   np.reshape(s_ctrl, (1, -1)), d.mode)
+                return t + delta
+        return t
+
     def result(self, outcome, t) -> SimulationResult:
         """Images: each ON span takes its frames at the scenario's rate, and at least one
         image (the one that showed the event that opened it, even for a span of zero length)."""
@@ -341,6 +362,9 @@ class _Record:
 
     def last_v(self) -> np.ndarray:
         return self.blocks[-1][4][-1]
+
+    def last_q(self) -> np.ndarray:
+        return self.blocks[-1][2][-1].copy()
 
     def columns(self, N: int) -> dict:
         """The arrays of :class:`~ebvs_hybrid.results.SimulationResult` (``features`` and
