@@ -1,0 +1,175 @@
+"""The continuous engine's backends and integrators give one arc.
+
+``backend="reference"`` (the automaton's numpy functions) with ``solve_ivp`` is the arc of
+record; ``backend="compiled"`` (the compiled kernel) with the engine's own RK45 loop is the
+default where it covers the run. Every pair is held together by
+:func:`arcs.assert_same_arc`: the same events (feature, region, direction, j, event flag)
+and outcome, event times and the final time to 1e-9 s, the metrics, the same samples, and
+the arc's joints and twists to 1e-9 (pixels to 1e-6) *at the same times* (sample times
+move by up to ~1e-7 s, module docstring of ``tests/arcs.py``). On every shipped scenario ×
+built-in strategy and on 20 random starts; the fallbacks (near a singularity, a singular
+``L̂ᵀL̂``, non-finite values) on the starts of ``tests/test_outcomes.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from arcs import assert_same_arc
+
+import ebvs_hybrid
+from ebvs_hybrid import ModelError
+from ebvs_hybrid.automaton import Automaton
+from ebvs_hybrid.engines.continuous import run_continuous
+from ebvs_hybrid.engines.continuous_models import why_not
+from ebvs_hybrid.modes import Mode, Strategy
+from ebvs_hybrid.strategies import REGISTRY, StrategyPlugin, register
+from ebvs_hybrid.sweep import draw_perturbations
+from ebvs_hybrid.uncertainty import Uncertainty
+
+SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
+STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
+COVERED = {(s, st) for s in ("paper-5.1", "paper-5.2", "zeno-edge") for st in ("ibvs", "hold", "predict")}
+
+
+def _runs(sc, st):
+    """``(reference / solve_ivp, compiled / rk45, compiled / solve_ivp)``."""
+    return (run_continuous(sc, st, backend="reference"), run_continuous(sc, st),
+            run_continuous(sc, st, backend="compiled", integrator="solve_ivp"))
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_shipped_scenario_and_strategy(name, strategy):
+    sc = ebvs_hybrid.load_scenario(name)
+    aut = Automaton(sc, strategy)
+    ref = run_continuous(sc, strategy, backend="reference")
+    # The engine's own RK45 loop is solve_ivp's integrator, on any model.
+    assert_same_arc(ref, run_continuous(sc, strategy, backend="reference", integrator="rk45"), aut)
+    if (name, strategy) in COVERED:
+        assert why_not(sc, strategy) is None
+        fast, ivp = run_continuous(sc, strategy), run_continuous(sc, strategy, backend="compiled", integrator="solve_ivp")
+        assert_same_arc(ref, fast, aut)
+        assert_same_arc(ivp, fast, aut)
+    else:
+        assert why_not(sc, strategy) is not None
+        auto = run_continuous(sc, strategy)
+        assert np.array_equal(auto.q, ref.q) and auto.crossings == ref.crossings  # auto is the reference
+        with pytest.raises(ModelError, match=r"^backend: ") as exc:
+            run_continuous(sc, strategy, backend="compiled")
+        assert len(str(exc.value).splitlines()) == 1
+
+
+def _random_starts(name: str, n: int):
+    sc = ebvs_hybrid.load_scenario(name)
+    out = []
+    for dq in draw_perturbations(sc, 4 * n, 11, 1.0):
+        try:
+            out.append(sc.replace(q0=sc.q0 + np.radians(dq)))
+        except ModelError:
+            continue
+        if len(out) == n:
+            return out
+    raise AssertionError("too few valid starts")
+
+
+STARTS = [(name, i) for name in ("paper-5.1", "paper-5.2") for i in range(10)]
+_STARTS: dict = {}
+
+
+@pytest.mark.parametrize("name, i", STARTS)
+def test_random_starts(name, i):
+    """20 perturbed starts (the sweep's draws, seed 11), each with ibvs, hold and predict."""
+    if name not in _STARTS:
+        _STARTS[name] = _random_starts(name, 10)
+    sc = _STARTS[name][i]
+    for st in ("ibvs", "hold", "predict"):
+        ref, fast, ivp = _runs(sc, st)
+        aut = Automaton(sc, st)
+        assert_same_arc(ref, fast, aut)
+        assert_same_arc(ivp, fast, aut)
+
+
+@pytest.mark.parametrize("outcome", ["timeout", "joint_limit", "singularity", "feature_left_image", "point_behind_camera",
+                                     "camera_retreat", "local_minimum", "vvs_failure", "zeno"])
+def test_every_outcome_start(outcome):
+    """The starts that end each way (tests/test_outcomes.py): faults located by events, the
+    damped rates near a singularity (the kernel's fallback), VVS failing at a reset."""
+    from test_outcomes import scenario
+
+    sc, st = scenario(outcome)
+    assert why_not(sc, st) is None
+    ref, fast, ivp = _runs(sc, st)
+    assert ref.outcome == outcome
+    aut = Automaton(sc, st)
+    assert_same_arc(ref, fast, aut)
+    assert_same_arc(ivp, fast, aut)
+
+
+@pytest.mark.parametrize("variant", ["hysteresis", "no-dwell", "mean", "desired", "camera-line", "camera-hold", "dop853"])
+def test_model_variants(paper51, variant):
+    """Options the compiled model covers: hysteresis, no dwell, the three L̂, both blind
+    paths, both held frames; another solve_ivp method (the compiled model under solve_ivp)."""
+    sc, kw = paper51, {}
+    if variant == "hysteresis":
+        sc = sc.replace(hysteresis_px=4.0)
+    elif variant == "no-dwell":
+        sc = sc.replace(min_dwell=0.0, t_max=5.0)
+    elif variant in ("mean", "desired"):
+        sc = sc.replace(interaction=variant)
+    elif variant == "camera-line":
+        sc = sc.replace(prediction_path="camera-line")
+    elif variant == "camera-hold":
+        sc = sc.replace(hold_frame="camera")
+    else:
+        kw = dict(method="DOP853", rtol=1e-10, atol=1e-12)
+    for st in ("hold", "predict"):
+        ref = run_continuous(sc, st, backend="reference", **kw)
+        assert_same_arc(ref, run_continuous(sc, st, **kw), Automaton(sc, st))
+
+
+@dataclass(frozen=True)
+class _HalfHold(StrategyPlugin):
+    """A plug-in with the hold flow but its own reset (half the last command)."""
+
+    def enter(self, aut, d, t, resumed):
+        return d.replace(mode=self.off_mode, t_entry=t, v_last=d.v_last if resumed else 0.5 * d.v_last)
+
+
+@pytest.fixture
+def half_hold():
+    p = register(_HalfHold("half-hold", Mode.OFF_HOLD, "half hold", "tab:olive"))
+    yield p
+    REGISTRY.pop("half-hold")
+    Strategy._members.pop("half-hold")
+    delattr(Strategy, "HALF_HOLD")
+
+
+def test_a_plugin_with_a_builtin_flow_is_not_compiled(half_hold, paper51):
+    """Coverage is by the built-in plug-ins themselves, never by their OFF mode."""
+    sc = paper51.replace(hold_frame="camera")
+    assert "half-hold" in why_not(sc, "half-hold")
+    with pytest.raises(ModelError, match=r"^backend: "):
+        run_continuous(sc, "half-hold", backend="compiled")
+    r = ebvs_hybrid.simulate(sc, strategy="half-hold")
+    assert r.outcome == "converged" and r.metrics["time_in_mode"]["OFF_HOLD"] > 0
+
+
+@pytest.mark.parametrize("change", [dict(uncertainty=Uncertainty(pixel_noise_px=0.5)),
+                                    dict(smooth_mu=10.0), dict(adaptive_gain=(0.2, 0.05, 0.5))])
+def test_what_the_kernel_does_not_model_runs_on_the_reference(paper51, change):
+    sc = paper51.replace(**change)
+    assert why_not(sc, "hold") is not None
+    with pytest.raises(ModelError, match=r"^backend: "):
+        run_continuous(sc, "hold", backend="compiled")
+
+
+def test_bad_backend_and_integrator(paper51):
+    with pytest.raises(ModelError, match=r"^backend: "):
+        ebvs_hybrid.simulate(paper51, engine="continuous", backend="vm")
+    with pytest.raises(ModelError, match=r"^integrator: "):
+        run_continuous(paper51, "hold", integrator="euler")
+    with pytest.raises(ModelError, match=r"^integrator: "):
+        run_continuous(paper51, "hold", integrator="rk45", method="DOP853")
