@@ -160,17 +160,23 @@ def _run_task(task: tuple) -> dict:
     return run_one(*task)
 
 
-# A sampled-engine sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks
-# of at most BATCH_CHUNK runs (run_batch_rows: the same rows, bit for bit, as run_one); each
-# batch's rows reach the journal when the batch ends. Smaller sweeps run pair by pair.
+# A sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks of at most
+# BATCH_CHUNK runs (sampled engine) or CONTINUOUS_CHUNK runs (continuous engine), each
+# giving the same rows, bit for bit, as run_one; each batch's rows reach the journal when
+# the batch ends. Smaller sweeps run pair by pair.
 BATCH_MIN = 64
 BATCH_CHUNK = 2048
+CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
-    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians) on the
-    sampled engine, computed together by :func:`ebvs_hybrid.simulate_batch` (the same
-    numbers, bit for bit, as the single runs)."""
+def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled") -> list[dict]:
+    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
+    sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
+    numbers, bit for bit, as the single runs); on the continuous engine one after the other
+    in this process (the scenario, the compiled kernel and the goal pose are built once per
+    process: a run's set-up is its own model and automaton)."""
+    if engine == Engine.CONTINUOUS.value:
+        return [run_one(scenario, run, q0, strategy, engine) for run, q0 in zip(runs, q0s)]
     from .engines.batch import simulate_batch
 
     sc = _cached_scenario(str(scenario))
@@ -210,15 +216,17 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 def _batch_tasks(todo: list) -> list[tuple]:
     """Group ``run_one`` tasks ``(key, run, q0, strategy, engine)`` into batch tasks
-    ``(key, runs, q0s, strategy)`` of at most :data:`BATCH_CHUNK` runs per strategy."""
+    ``(key, runs, q0s, strategy, engine)`` of at most :data:`BATCH_CHUNK` (sampled) or
+    :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, _ in todo:
-        by_strategy.setdefault((key, strategy), []).append((run, q0))
+    for key, run, q0, strategy, engine in todo:
+        by_strategy.setdefault((key, strategy, engine), []).append((run, q0))
     out = []
-    for (key, strategy), items in by_strategy.items():
-        for a in range(0, len(items), BATCH_CHUNK):
-            chunk = items[a:a + BATCH_CHUNK]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy))
+    for (key, strategy, engine), items in by_strategy.items():
+        size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
+        for a in range(0, len(items), size):
+            chunk = items[a:a + size]
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine))
     return out
 
 
@@ -409,8 +417,8 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     with _Journal(journal_path(out), append=resume) as journal, \
             tqdm(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", disable=not progress,
                  file=sys.stderr) as bar:
-        # The sampled engine runs chunks of runs together (run_batch_rows: the same rows).
-        batched = engine == Engine.SAMPLED.value and len(todo) >= BATCH_MIN
+        # Chunks of runs per task (run_batch_rows: the same rows).
+        batched = len(todo) >= BATCH_MIN
         work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
         for result in executor.imap_unordered(fn, work):
             for row in (result if batched else (result,)):
