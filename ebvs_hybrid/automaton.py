@@ -53,14 +53,15 @@ from enum import Enum
 import numpy as np
 
 from . import geometry as sm
+from . import jumps
 from .control import IBVSLaw
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
-from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
+from .regions import Crossing, REGION_NAMES, detect_on
 from .uncertainty import FrameNoise
 from .vvs import estimate_pose
 
-__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "is_zeno"]
+__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "MODES", "is_zeno"]
 
 
 class Mode(str, Enum):
@@ -93,6 +94,10 @@ class Outcome(str, Enum):
     NON_FINITE = "non_finite_state"
     TIMEOUT = "timeout"
 
+
+# The modes in the order of their integer codes (ebvs_hybrid.jumps.MODE_CODES).
+MODES = (Mode.ON, Mode.OFF_HOLD, Mode.OFF_PREDICT, Mode.OFF_ODOMETRY)
+assert tuple(m.value for m in MODES) == jumps.MODE_CODES
 
 _OFF_MODE = {
     Strategy.IBVS: None,
@@ -180,8 +185,12 @@ class Automaton:
         )
         self._cMo_end = None
         self.plans = []  # one record per planned blind-zone path (predict-fov)
-        Z0 = self.plant.observe(scenario.q0).Z
-        self.z_retreat = RETREAT_FACTOR * max(scenario.Z_star, float(np.max(Z0)))
+        self.z_retreat = float(self.retreat_depth(self.plant.observe(scenario.q0).Z))
+
+    def retreat_depth(self, Z0: np.ndarray):
+        """The mean depth beyond which the camera has retreated, from the depths ``Z0`` of
+        the first image (``(N,)``, or ``(N, m)`` for ``m`` runs)."""
+        return RETREAT_FACTOR * np.maximum(self.scenario.Z_star, np.max(Z0, axis=0))
 
     @property
     def off_mode(self) -> Mode | None:
@@ -248,8 +257,10 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation) -> np.ndarray:
-        """Signed margins in :data:`FAULTS` order; a negative one ends the run."""
+    def fault_margins(self, q: np.ndarray, obs: Observation, z_retreat: float | None = None) -> np.ndarray:
+        """Signed margins in :data:`FAULTS` order; a negative one ends the run (``z_retreat``:
+        the run's retreat depth, default that of the scenario's start)."""
+        z_retreat = self.z_retreat if z_retreat is None else z_retreat
         J = self.scenario.robot.jacobc(q, self.scenario.eMc)
         with np.errstate(invalid="ignore"):
             return np.array(
@@ -258,7 +269,7 @@ class Automaton:
                     float(np.min(self.scenario.camera.border_margin(obs.uv))),
                     self.scenario.robot.limit_margin(q),
                     float(np.linalg.svd(J, compute_uv=False)[-1]) - SIGMA_SINGULAR,
-                    self.z_retreat - float(np.mean(obs.Z)),
+                    z_retreat - float(np.mean(obs.Z)),
                 ]
             )
 
@@ -270,15 +281,15 @@ class Automaton:
         return self.off_mode
 
     def update_membership(self, member: np.ndarray, guards: np.ndarray) -> np.ndarray:
-        """Membership after a guard sample, with the scenario's hysteresis (a Schmitt
-        trigger of width ``h``: in above ``+h/2``, out below ``-h/2``)."""
-        h = 0.5 * self.scenario.hysteresis_px
-        return np.where(member, guards > -h, guards > h)
+        """Membership after a guard sample: a Schmitt trigger with a dead zone (in above
+        ``+ε``, out below ``-ε``, ``ε = max(h/2, 1e-9)`` px, ``h`` the scenario's hysteresis:
+        :func:`ebvs_hybrid.jumps.update_membership`)."""
+        return jumps.update_membership(member, guards, self.scenario.hysteresis_px)
 
     @staticmethod
     def locked(d: DiscreteState, t: float) -> bool:
         """The detector is locked (first frame, or a dwell after a switch)."""
-        return t < d.locked_until * (1 - 1e-12)
+        return bool(jumps.locked(t, d.locked_until))
 
     def needs_jump(self, d: DiscreteState, t: float, member: np.ndarray) -> bool:
         """A jump is due at ``t``: some membership changed, or the detector is free and
@@ -328,7 +339,7 @@ class Automaton:
         # An ON visit of zero length (only possible with no minimum dwell) processed no
         # image: the OFF mode resumes as if it had not happened (same held command, same
         # running prediction).
-        resumed = d.mode is Mode.ON and t == d.t_entry and d.j > 0
+        resumed = bool(jumps.resumed(MODES.index(d.mode), t, d.t_entry, d.j))
         if mode is Mode.OFF_PREDICT and not (resumed and d.predictor is not None):
             start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
             # The path starts at the last image's pose, so τ counts from when it was taken.
@@ -344,20 +355,14 @@ class Automaton:
 
         Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
         then region), ``j`` advanced by one per crossing, and each crossing's ``event`` flag
-        set when it flipped "some feature is in ON".
+        set when it flipped "some feature is in ON" (the rules of :mod:`ebvs_hybrid.jumps`).
         """
-        logged = []
-        cur = d.member.copy()
-        j = d.j
-        for i, k, direction in crossings(d.member, member):
-            before = any_on(cur)
-            cur[i, k] = member[i, k]
-            j += 1
-            logged.append(Crossing(t, j, i + 1, REGION_NAMES[k], direction, event=before != any_on(cur)))
-        mode = d.mode if self.locked(d, t) else self.target_mode(member)
-        if mode is not d.mode and not logged:
-            j += 1  # a switch with no crossing (the end of a lock) is a jump too
-        d = d.replace(member=member.copy(), j=j)
-        if mode is not d.mode:
-            d = self.enter(d, mode, t, obs).replace(locked_until=t + self.scenario.dwell)
+        off = self.off_mode
+        plan = jumps.plan_jumps(d.member.reshape(-1, 1), member.reshape(-1, 1), [d.j], [MODES.index(d.mode)],
+                                [self.locked(d, t)], None if off is None else MODES.index(off))
+        logged = [Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
+                  for slot, jj, into, ev in zip(plan.slots.tolist(), plan.cross_j.tolist(), plan.into.tolist(), plan.event.tolist())]
+        d = d.replace(member=member.copy(), j=int(plan.j[0]))
+        if plan.switched[0]:
+            d = self.enter(d, MODES[plan.mode[0]], t, obs).replace(locked_until=t + self.scenario.dwell)
         return d, logged

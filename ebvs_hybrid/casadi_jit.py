@@ -3,7 +3,7 @@
 The generic machinery behind the engines' frame kernel (:mod:`ebvs_hybrid.engines.kernels`)
 and the compiled VVS step (:mod:`ebvs_hybrid.vvs`): scalar backends that build CasADi SX
 expressions with constant folding of Python floats, a Cholesky solve written on scalars,
-:func:`_compile` (the function's C source built by the system's C compiler with IEEE
+:func:`compile_function` (the function's C source built by the system's C compiler with IEEE
 operations one by one, cached on disk), :class:`ColumnLoop` (the same code over many input
 columns) and :class:`NumpyVM` (the instruction list run by numpy when there is no
 compiler). Every path gives the same bits.
@@ -40,16 +40,16 @@ class CasadiOps:
 
 
 # ------------------------------------------------------- constant folding of Python floats
-def _c(x) -> bool:
+def is_const(x) -> bool:
     return isinstance(x, (float, int)) and not isinstance(x, bool)
 
 
-def _m(a, b):
-    if _c(a) and _c(b):
+def mul(a, b):
+    if is_const(a) and is_const(b):
         return float(a) * float(b)
-    if _c(b):
+    if is_const(b):
         a, b = b, a
-    if _c(a):
+    if is_const(a):
         if a == 0.0:
             return 0.0
         if a == 1.0:
@@ -59,50 +59,50 @@ def _m(a, b):
     return a * b
 
 
-def _a(a, b):
-    if _c(a) and a == 0.0:
+def add(a, b):
+    if is_const(a) and a == 0.0:
         return b
-    if _c(b) and b == 0.0:
+    if is_const(b) and b == 0.0:
         return a
     return a + b
 
 
-def _s(a, b):
-    if _c(b) and b == 0.0:
+def sub(a, b):
+    if is_const(b) and b == 0.0:
         return a
-    if _c(a) and a == 0.0:
+    if is_const(a) and a == 0.0:
         return -b
     return a - b
 
 
-def _d(a, b):
-    if _c(a) and a == 0.0:
+def div(a, b):
+    if is_const(a) and a == 0.0:
         return 0.0
     return a / b
 
 
-def _dot(xs, ys):
+def dot(xs, ys):
     acc = 0.0
     for x, y in zip(xs, ys):
-        acc = _a(acc, _m(x, y))
+        acc = add(acc, mul(x, y))
     return acc
 
 
-def _all(ops, xs):
+def all_of(ops, xs):
     acc = xs[0]
     for x in xs[1:]:
         acc = ops.and_(acc, x)
     return acc
 
 
-def _any(ops, xs):
+def any_of(ops, xs):
     acc = xs[0]
     for x in xs[1:]:
         acc = ops.or_(acc, x)
     return acc
 
 
-def _chol_solve(ops, A, b):
+def chol_solve(ops, A, b):
     """Solve ``A x = b`` (A symmetric, lower triangle used) by Cholesky; returns ``(x,
     pivots)``: ``A`` is positive definite iff every pivot is > 0 (else x is NaN)."""
     n = len(A)
@@ -111,36 +111,36 @@ def _chol_solve(ops, A, b):
     for j in range(n):
         dj = A[j][j]
         for k in range(j):
-            dj = _s(dj, _m(L[j][k], L[j][k]))
+            dj = sub(dj, mul(L[j][k], L[j][k]))
         piv.append(dj)
         L[j][j] = ops.sqrt(dj)
         for i in range(j + 1, n):
             s = A[i][j]
             for k in range(j):
-                s = _s(s, _m(L[i][k], L[j][k]))
-            L[i][j] = _d(s, L[j][j])
+                s = sub(s, mul(L[i][k], L[j][k]))
+            L[i][j] = div(s, L[j][j])
     y = [0.0] * n
     for i in range(n):
         s = b[i]
         for k in range(i):
-            s = _s(s, _m(L[i][k], y[k]))
-        y[i] = _d(s, L[i][i])
+            s = sub(s, mul(L[i][k], y[k]))
+        y[i] = div(s, L[i][i])
     x = [0.0] * n
     for i in reversed(range(n)):
         s = y[i]
         for k in range(i + 1, n):
-            s = _s(s, _m(L[k][i], x[k]))
-        x[i] = _d(s, L[i][i])
+            s = sub(s, mul(L[k][i], x[k]))
+        x[i] = div(s, L[i][i])
     return x, piv
 
 
-def _gram(rows_a, rows_b):
+def gram(rows_a, rows_b):
     """``Σ_r a_r b_rᵀ`` entries for lists of row vectors (the lower triangle is enough)."""
     n = len(rows_a[0])
     G = [[0.0] * n for _ in range(n)]
     for i in range(n):
         for j in range(i + 1):
-            G[i][j] = _dot([r[i] for r in rows_a], [r[j] for r in rows_b])
+            G[i][j] = dot([r[i] for r in rows_a], [r[j] for r in rows_b])
             G[j][i] = G[i][j]
     return G
 
@@ -440,7 +440,7 @@ class ColumnLoop:
             raise RuntimeError("ColumnLoop: the kernel failed")
 
 
-def _compile(function):
+def compile_function(function):
     """``(external, columns)``: the function as C compiled by the system's C compiler
     (``cc -O2 -ffp-contract=off``: IEEE operations one by one, so bit for bit the SX virtual
     machine's results) loaded by CasADi, and its :class:`ColumnLoop` (the same code on many

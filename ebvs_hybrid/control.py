@@ -108,6 +108,11 @@ class IBVSLaw:
         object.__setattr__(self, "_L_star_pinv", L_star_pinv)
         object.__setattr__(self, "interaction", Interaction(self.interaction))
 
+    @property
+    def desired_interaction(self) -> tuple:
+        """``(L(s*, Z*), pinv(L(s*, Z*)))`` (read-only arrays)."""
+        return self._L_star, self._L_star_pinv
+
     def error(self, s: np.ndarray) -> np.ndarray:
         """``e = s - s*`` stacked ``[u1, v1, u2, v2, …]`` (pixels)."""
         return (np.asarray(s) - self.s_star).T.reshape(-1)

@@ -175,7 +175,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     image ``pd`` (``u1..uN, v1..vN``), the model points ``Po`` (``X1..XN, Y.., Z..``), the
     intrinsics ``(fx, fy, cx, cy)``. Returns ``(T', flags)`` (:data:`STEP_FLAGS`): a point
     at depth ≤ 1e-6, the Cholesky certificate, ``|v|``, ``Σ e²`` at ``T``, ``T'`` finite."""
-    from .casadi_jit import _all, _any, _chol_solve, _gram
+    from .casadi_jit import all_of, any_of, chol_solve, gram
 
     fx, fy, cx, cy = cam
     R = [T[0:3], T[3:6], T[6:9]]
@@ -186,7 +186,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
         X.append(R[0][0] * P[0] + R[0][1] * P[1] + R[0][2] * P[2] + t[0])
         Y.append(R[1][0] * P[0] + R[1][1] * P[1] + R[1][2] * P[2] + t[1])
         Z.append(R[2][0] * P[0] + R[2][1] * P[1] + R[2][2] * P[2] + t[2])
-    behind = _any(ops, [z <= 1e-6 for z in Z])
+    behind = any_of(ops, [z <= 1e-6 for z in Z])
     rows, e = [], []
     for j in range(n):
         u = fx * X[j] / Z[j] + cx
@@ -197,10 +197,10 @@ def step_math(ops, n, T, pd, Po, cam, gain):
         iz = 1.0 / Z[j]
         rows.append([fx * -iz, 0.0, fx * (x * iz), fx * (x * y), fx * -(1.0 + x * x), fx * y])
         rows.append([0.0, fy * -iz, fy * (y * iz), fy * (1.0 + y * y), fy * -(x * y), fy * -x])
-    A = _gram(rows, rows)
+    A = gram(rows, rows)
     b = [sum((rows[r][a] * e[r] for r in range(1, 2 * n)), rows[0][a] * e[0]) for a in range(6)]
-    xs, piv = _chol_solve(ops, A, b)
-    cert = _all(ops, [piv[a] > _CERT * A[a][a] for a in range(6)])
+    xs, piv = chol_solve(ops, A, b)
+    cert = all_of(ops, [piv[a] > _CERT * A[a][a] for a in range(6)])
     vel = [-gain * xa for xa in xs]
     vnorm = ops.sqrt(sum((vv * vv for vv in vel[1:]), vel[0] * vel[0]))
     sse = sum((ee * ee for ee in e[1:]), e[0] * e[0])
@@ -229,7 +229,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     d = [t[k] - te[k] for k in range(3)]
     tn = [Re[0][r] * d[0] + Re[1][r] * d[1] + Re[2][r] * d[2] for r in range(3)]
     Tn = [Rn[r][c] for r in range(3) for c in range(3)] + tn
-    fin = _all(ops, [ops.finite(x) for x in Tn])
+    fin = all_of(ops, [ops.finite(x) for x in Tn])
     return Tn, [behind, cert, vnorm, sse, fin]
 
 
@@ -257,7 +257,7 @@ class VVSStep:
 
         import casadi as ca
 
-        from .casadi_jit import CasadiOps, _compile
+        from .casadi_jit import CasadiOps, compile_function
 
         ops = CasadiOps()
         T, pd, Po = ca.SX.sym("T", 12), ca.SX.sym("pd", 2 * n), ca.SX.sym("Po", 3 * n)
@@ -267,7 +267,7 @@ class VVSStep:
         self.function = ca.Function(f"ebvs_vvs_{n}", [T, pd, Po, cam, g], [ca.vertcat(*Tn), ca.vertcat(*flags)],
                                     ["T", "pd", "Po", "cam", "gain"], ["Tn", "flags"], {"cse": True})
         self.n = n
-        self.compiled, self.column_loop = _compile(self.function)
+        self.compiled, self.column_loop = compile_function(self.function)
         self.T, self.pd, self.Po, self.cam, self.gain = np.zeros(12), np.zeros(2 * n), np.zeros(3 * n), np.zeros(4), np.zeros(1)
         self.Tn, self.flags = np.zeros(12), np.zeros(len(STEP_FLAGS))
         self._buf, self.ev = (self.compiled or self.function).buffer()

@@ -1,0 +1,207 @@
+"""The compiled backends of the sampled engine: the frame kernel of
+:mod:`~ebvs_hybrid.engines.kernels` on the runs' columns.
+
+:class:`CompiledBackend` (``backend="compiled"``) calls the compiled kernel: through its
+buffer interface bound to the runs' arrays for one run (~1 µs a frame), through its C loop
+over the columns for many (:class:`~ebvs_hybrid.casadi_jit.ColumnLoop`); without a C
+compiler CasADi's own virtual machine runs the same instructions. :class:`VMBackend`
+(``backend="vm"``) runs the kernel's instruction list on numpy arrays, one element per run
+(:class:`~ebvs_hybrid.casadi_jit.NumpyVM`). Every path gives the same bits.
+
+A column the kernel cannot finish is finished with the automaton's exact functions applied to
+the kernel's values:
+
+- a non-finite pixel: ``Regions.guards``, ``Automaton.fault_margins`` and the error of the
+  automaton (NaN-propagating, as the reference backend);
+- ``σ_min(cJ) < 0.02`` (no certificate): the SVD of the kernel's ``cJ`` for the singularity
+  margin and ``robot.dls_inverse`` (damped least squares) for the joint rates;
+- ``L̂ᵀL̂`` not positive definite: ``IBVSLaw.twist`` (``np.linalg.pinv``) on the kernel's
+  controller features and depths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import jumps
+from ..automaton import SIGMA_SINGULAR, Strategy
+from ..robot import dls_inverse
+from .backends import FrameBackend, FrameOutputs
+from .kernels import OUTPUTS, KernelSpec, Flag, casadi_kernel
+
+__all__ = ["CompiledBackend", "VMBackend", "singular_margins", "dls_rates"]
+
+_O = {name: i for i, name in enumerate(OUTPUTS)}
+_MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
+_COVERED = (Strategy.IBVS, Strategy.HOLD, Strategy.PREDICT)
+
+
+def _why_not(scenario, strategy) -> str | None:
+    """What the kernel does not model in this run (None: it covers it)."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "CasADi is not installed"
+    s = Strategy(getattr(strategy, "value", strategy))
+    if s not in _COVERED:
+        return f"strategy {s.value} (the kernel has ibvs, hold and predict)"
+    checks = (
+        (np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0], "a robot whose joints are not its DH rows"),
+        (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
+        (scenario.target_motion is not None, "a moving target"),
+        (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
+        (scenario.adaptive_gain is not None, "an adaptive gain"),
+        (getattr(scenario, "prediction_path", "seed") != "seed", "a prediction path other than the seed's"),
+        (getattr(scenario, "hold_frame", "camera") not in ("camera", "base"), "this hold frame"),
+    )
+    return next((why for bad, why in checks if bad), None)
+
+
+def singular_margins(J_cols, n):
+    """``σ_min(cJ) - 1e-3`` (``Automaton.fault_margins``) of each column of ``J_cols``
+    (``(6n, m)``, row-major ``cJ``): the stacked SVD is the per-matrix LAPACK call."""
+    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
+    with np.errstate(invalid="ignore"):
+        return np.linalg.svd(Js, compute_uv=False)[:, -1] - SIGMA_SINGULAR
+
+
+def dls_rates(J_cols, n, v_cols):
+    """``robot.dls_inverse(cJ) v`` of each column (``(n, m)``), matrix by matrix."""
+    out = np.empty((n, J_cols.shape[1]))
+    for c in range(J_cols.shape[1]):
+        out[:, c] = dls_inverse(J_cols[:, c].reshape(6, n)) @ v_cols[:, c]
+    return out
+
+
+class CompiledBackend(FrameBackend):
+    """The compiled frame kernel (see the module docstring)."""
+
+    name = "compiled"
+    vector_resets = True
+
+    @classmethod
+    def why_not(cls, scenario, strategy):
+        return _why_not(scenario, strategy)
+
+    def __init__(self, aut, states):
+        super().__init__(aut, states)
+        self.spec = KernelSpec.from_scenario(aut.scenario, aut.law)
+        self.kern = casadi_kernel(self.spec)
+        self.resize()
+
+    def resize(self):
+        A = self.states.size
+        self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
+        self.out = FrameOutputs()
+        self._views()
+        if A == 1:
+            self.kern.bind(self.states.ins, self.bufs)
+            self.ev = self.kern.ev
+
+    def _views(self):
+        b, o = self.bufs, self.out
+        o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
+        o.meas = o.uv  # the nominal controller measures the true image
+        fl = b[_O["flags"]]
+        o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
+        o.finite, o.routine = None, False
+        self.flags = fl
+        self.routine_flag = fl[Flag.ROUTINE]
+
+    def _run_kernel(self, cols):
+        A = self.states.size
+        if A == 1:
+            self.ev()
+        elif self.kern.columns is not None:
+            self.kern.columns(self.states.ins, self.bufs, cols)
+        else:  # no C compiler: the kernel's virtual machine, column by column
+            for c in range(A) if cols is None else np.asarray(cols).tolist():
+                self.kern.bind([a[:, c:c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes])
+                self.kern.ev()
+                for buf, res in zip(self.bufs, self.kern.outs):
+                    buf[:, c] = res[:, 0]
+
+    def evaluate(self, t: float, cols=None) -> FrameOutputs:
+        self._run_kernel(cols)
+        out = self.out
+        if cols is None:
+            out.routine = routine = bool(self.routine_flag.all())
+            if routine:
+                return out
+        out.finite = self.flags[Flag.FIN_QP] != 0
+        self._finish(t, cols)
+        return out
+
+    def _finish(self, t, cols):
+        """The exact functions for the columns the kernel could not finish."""
+        fl, out, aut, st = self.flags, self.out, self.aut, self.states
+        n = self.spec.n
+        hold = st.mode == jumps.HOLD
+        fin_qp, fin_uv = fl[Flag.FIN_QP] != 0, fl[Flag.FIN_UV] != 0
+        bad = ~fin_uv | (fl[Flag.CERT_J] == 0) | (~hold & (fl[Flag.CERT_L] == 0))
+        if cols is None:
+            pick = bad
+        else:
+            pick = np.zeros(st.size, bool)
+            pick[cols] = bad[cols]
+        if not pick.any():
+            return
+        for c in np.flatnonzero(pick & ~fin_uv).tolist():
+            self._exact_image(c, t, bool(fin_qp[c]))
+        J = self.bufs[_O["J"]]
+        unc = np.flatnonzero(pick & fin_uv & (fl[Flag.CERT_J] == 0))
+        if unc.size:
+            out.margins[3, unc] = singular_margins(J[:, unc], n)
+        law = np.flatnonzero(pick & fin_uv & ~hold & (fl[Flag.CERT_L] == 0))
+        npts = self.spec.npts
+        z = self.bufs[_O["z_ctrl"]]
+        for c in law.tolist():
+            out.v[:, c] = aut.law.twist(out.s_ctrl[:, c].reshape(2, npts), z[:, c])
+        redo = np.union1d(unc, law)
+        if redo.size:
+            T = aut.scenario.frame_period
+            out.qn[:, redo] = st.q[:, redo] + T * dls_rates(J[:, redo], n, out.v[:, redo])
+
+    def _exact_image(self, c, t, fin_qp):
+        """A column with a non-finite pixel: the automaton's NaN-propagating functions."""
+        from ..plant import Observation
+
+        aut, out, st = self.aut, self.out, self.states
+        npts = self.spec.npts
+        uv = out.uv[:, c].reshape(2, npts)
+        out.guards[:, c] = aut.regions.guards(uv).ravel()
+        out.err[c] = aut.error_inf(uv)
+        if fin_qp:
+            obs = Observation(cMo=None, P_c=out.Pc[:, c].reshape(3, npts), uv=uv, q=st.q[:, c], t=t)
+            out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, float(st.zr[0, c]))
+
+
+class VMBackend(CompiledBackend):
+    """The frame kernel's instruction list on numpy arrays (the compiled kernel's bits)."""
+
+    name = "vm"
+
+    def __init__(self, aut, states):
+        from ..casadi_jit import NumpyVM
+
+        FrameBackend.__init__(self, aut, states)
+        self.spec = KernelSpec.from_scenario(aut.scenario, aut.law)
+        self.kern = casadi_kernel(self.spec)
+        self.vm = NumpyVM(self.kern.function)
+        self.resize()
+
+    def resize(self):
+        A = self.states.size
+        self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
+        self.out = FrameOutputs()
+        self._views()
+
+    def _run_kernel(self, cols):
+        ins = self.states.ins
+        if cols is None:
+            for buf, res in zip(self.bufs, self.vm(ins, self.states.size)):
+                buf[:] = res
+            return
+        cols = np.asarray(cols)
+        for buf, res in zip(self.bufs, self.vm([a[:, cols] for a in ins], cols.size)):
+            buf[:, cols] = res

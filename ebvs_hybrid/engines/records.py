@@ -1,0 +1,162 @@
+"""What the sampled engine's driver keeps of its runs: the crossing logs, and either every
+sample (:class:`FullRecord`, for single runs: a :class:`~ebvs_hybrid.results.SimulationResult`)
+or what the batch metrics need (:class:`MetricsRecord`: the mode of every sample, the border
+margin, the last image), the metrics then computed as
+:func:`~ebvs_hybrid.metrics.compute_metrics` computes them.
+
+Both take, at frame ``k``, the sample of every active run (``sample``) and the end of the
+runs that stop there (``finish``); ``sel`` is the columns of the ``N0`` runs the active ones
+are (a slice while none has stopped).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..automaton import MODES, Outcome
+from ..regions import REGION_NAMES, Crossing
+
+__all__ = ["CrossingLogs", "FullRecord", "MetricsRecord", "OUTCOMES"]
+
+OUTCOMES = [None] + list(Outcome)  # outcome codes (0: not ended)
+
+
+class CrossingLogs(Sequence):
+    """The crossing logs of ``n`` runs, ``logs[i]`` run i's list of :class:`Crossing` (in the
+    order the automaton logs them), kept as arrays while the runs go and built per run on
+    first access (a sweep reads only the counts)."""
+
+    def __init__(self, n):
+        self._n = n
+        self._chunks = []  # (t, runs, j, slots, into, event) of a frame's jumps
+        self._lists = {}
+        self._cols = None
+
+    def add(self, t, runs, j, slot, into, event):
+        if len(runs):
+            self._chunks.append((t, runs, j, slot, into, event))
+
+    def close(self):
+        """The arrays of all crossings, grouped by run (stable: chronological, then the
+        fixed feature/region order within a frame)."""
+        if self._chunks:
+            ch = self._chunks
+            cols = (np.concatenate([np.full(len(c[1]), c[0]) for c in ch]), np.concatenate([c[1] for c in ch]),
+                    np.concatenate([c[2] for c in ch]), np.concatenate([np.broadcast_to(np.asarray(c[3], np.int64), (len(c[1]),)) for c in ch]),
+                    np.concatenate([c[4] for c in ch]), np.concatenate([c[5] for c in ch]))
+        else:
+            cols = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool))
+        order = np.argsort(cols[1], kind="stable")
+        self._cols = [c[order] for c in cols]
+        self._bounds = np.searchsorted(self._cols[1], np.arange(self._n + 1))
+        self._chunks = []
+
+    def counts(self) -> tuple:
+        """``(n_crossings, n_events, min_inter_event_time)`` per run (NaN: fewer than two events)."""
+        t, runs, ev = self._cols[0], self._cols[1], self._cols[5]
+        n_cross = np.diff(self._bounds)
+        n_ev = np.bincount(runs[ev], minlength=self._n).astype(np.int64)
+        min_iet = np.full(self._n, np.nan)
+        et, er = t[ev], runs[ev]
+        same = er[1:] == er[:-1]
+        if same.any():
+            gaps = np.diff(et)[same]  # np.diff of each run's event times, as compute_metrics
+            np.fmin.at(min_iet, er[1:][same], gaps)
+        return n_cross, n_ev, min_iet
+
+    def __len__(self):
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self._n))]
+        i = range(self._n)[i]
+        lst = self._lists.get(i)
+        if lst is None:
+            a, b = self._bounds[i], self._bounds[i + 1]
+            t, _, j, slot, into, ev = (c[a:b].tolist() for c in self._cols)
+            lst = self._lists[i] = [Crossing(tt, jj, sl // 2 + 1, REGION_NAMES[sl % 2], "in" if d else "out", e)
+                                    for tt, jj, sl, d, e in zip(t, j, slot, into, ev)]
+        return lst
+
+
+class FullRecord:
+    """Every sample of ``N0`` runs of at most ``K`` frames: joints, true features, twist,
+    controller features, jump counter and mode."""
+
+    def __init__(self, N0: int, K: int, n: int, npts: int):
+        self.Q, self.UV, self.V, self.SC = (np.empty((K, m, N0)) for m in (n, 2 * npts, 6, 2 * npts))
+        self.J, self.M = np.empty((K, N0), np.int64), np.empty((K, N0), np.int8)
+        self.frames, self.code = np.zeros(N0, np.int64), np.zeros(N0, np.int8)
+        self.images = np.zeros(N0, np.int64)
+        self.crossings = CrossingLogs(N0)
+
+    def sample(self, k, sel, states, out, ended=None):
+        """Frame ``k`` of the active runs; ``ended``: the columns that stopped before their
+        command (their twist and controller features are NaN, as the reference loop records)."""
+        self.Q[k][:, sel] = states.q
+        self.UV[k][:, sel] = out.uv
+        if ended is None:
+            self.V[k][:, sel] = out.v
+            self.SC[k][:, sel] = out.s_ctrl
+        else:
+            self.V[k][:, sel] = np.where(ended, np.nan, out.v)
+            self.SC[k][:, sel] = np.where(ended, np.nan, out.s_ctrl)
+
+    def jumped(self, k, sel, states):
+        """The counters and modes from frame ``k`` on (until the next jump)."""
+        self.J[k:, sel] = states.j
+        self.M[k:, sel] = states.mode
+
+    def finish(self, k, runs, idx, code, states, out):
+        self.frames[runs] = k + 1
+        self.code[runs] = code[idx]
+        self.images[runs] = states.images[idx]
+
+    def result(self, i: int, aut):
+        """Run ``i`` as a :class:`~ebvs_hybrid.results.SimulationResult`."""
+        from ..results import SimulationResult
+
+        K = int(self.frames[i])
+        T = aut.scenario.frame_period
+        npts = self.UV.shape[1] // 2
+        names = np.array([m.value for m in MODES])
+        return SimulationResult.of_run(
+            aut, "sampled", crossings=list(self.crossings[i]), outcome=OUTCOMES[self.code[i]], t_final=(K - 1) * T,
+            images_processed=int(self.images[i]), frames=K, t=np.arange(K) * T, j=self.J[:K, i].copy(),
+            q=self.Q[:K, :, i].copy(), features=self.UV[:K, :, i].reshape(K, 2, npts), twist=self.V[:K, :, i].copy(),
+            mode=names[self.M[:K, i]], controller_features=self.SC[:K, :, i].reshape(K, 2, npts),
+        )
+
+
+class MetricsRecord:
+    """What the batch metrics need of ``N0`` runs of at most ``K`` frames."""
+
+    def __init__(self, N0: int, K: int, npts: int, width: float, height: float):
+        self.W, self.H = float(width), float(height)
+        self.mode_rec = np.zeros((N0, K), np.int8)
+        self.border = np.full(N0, np.inf)
+        self.final_uv = np.full((2 * npts, N0), np.nan)
+        self.frames, self.code = np.full(N0, -1, np.int64), np.zeros(N0, np.int8)
+        self.images = np.full(N0, -1, np.int64)
+        self.crossings = CrossingLogs(N0)
+
+    def jumped(self, k, sel, states):
+        pass  # the modes are kept sample by sample
+
+    def sample(self, k, sel, states, out, ended=None):
+        self.mode_rec[sel, k] = states.mode
+        npts = out.uv.shape[0] // 2
+        u, v = out.uv[:npts], out.uv[npts:]
+        with np.errstate(invalid="ignore"):
+            b = np.minimum.reduce([u.min(axis=0), (self.W - u).min(axis=0), v.min(axis=0), (self.H - v).min(axis=0)])
+        # the sample's border margin, finite samples only (metrics.border_margin, then the finite ones)
+        self.border[sel] = np.minimum(self.border[sel], np.where(np.isfinite(b), b, np.inf))
+
+    def finish(self, k, runs, idx, code, states, out):
+        self.frames[runs] = k + 1
+        self.code[runs] = code[idx]
+        self.images[runs] = states.images[idx]
+        self.final_uv[:, runs] = out.uv[:, idx]
