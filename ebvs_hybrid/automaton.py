@@ -1,18 +1,23 @@
-"""The hybrid automaton of event-based visual servoing (seed §3–4, DESIGN.md §4).
+"""The hybrid automaton of event-based visual servoing (seed §3–4; docs/design.md).
 
-Discrete state ``d = (mode, membership, v_last, last_uv, predictor, t_entry, locked_until)``;
+Discrete state ``d`` (:class:`DiscreteState`: the mode, the region membership, the jump
+counter, the detector lock, the last image's features, joints, time and command, the held
+twist, the predictor or odometry estimate, the smoothing offset and the entry times);
 continuous state the joints ``q``. Defined once here and used by both engines: the
 automaton knows what flows, what the guards are and what a jump does, not how time is
 integrated.
 
-- **Modes.** ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep the last command),
-  ``OFF_PREDICT`` (IBVS on predicted features), ``OFF_ODOMETRY`` (IBVS on features
-  predicted from the joint readings). The :class:`Strategy` picks the OFF mode: ``ibvs``
-  has none (always ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` and
-  ``predict-fov`` have ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep
-  the features in view), ``odometry`` has ``OFF_ODOMETRY``.
+- **Modes** (:mod:`ebvs_hybrid.modes`). ``ON`` (IBVS on real images), ``OFF_HOLD`` (keep
+  the last command), ``OFF_PREDICT`` (IBVS on predicted features), ``OFF_ODOMETRY`` (IBVS on
+  features predicted from the joint readings). The strategy, a plug-in of
+  :mod:`ebvs_hybrid.strategies`, picks the OFF mode and its reset: ``ibvs`` has none (always
+  ON), ``hold`` has ``OFF_HOLD`` (seed Fig. 2), ``predict`` and ``predict-fov`` have
+  ``OFF_PREDICT`` (seed Fig. 5; the latter on a path planned to keep the features in view),
+  ``odometry`` has ``OFF_ODOMETRY``.
 - **Flows** (camera twist in the camera frame, then ``q̇ = cJ(q)⁺ v_c``):
-  ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last``; OFF_PREDICT
+  ON ``v = -k L̂⁺(s - s*)`` (eq. 1); OFF_HOLD ``v = v_last`` (``hold_frame = "camera"``) or
+  ``v = cVw(q) v_hold``, the held flange twist of the base frame seen from the camera
+  (``"base"``: the flange moves on a straight line); OFF_PREDICT
   ``v = -k L̂⁺(s_pred(τ) - s*)`` (eq. 6), ``τ = t - t_0`` with ``t_0`` the time of the last
   image (the path starts at its pose); OFF_ODOMETRY
   ``v = -k L̂⁺(pr(inv(wMe(q) eMc) ŵMo oP) - s*)`` with ``ŵMo`` estimated once by VVS at
@@ -27,10 +32,13 @@ integrated.
   in ON; the first iteration is always ON).
 - **Dwell and hysteresis** (against chattering and Zeno, DESIGN.md §5). After every switch
   the detector is locked for ``min_dwell`` s (the crossings are still logged; the decision
-  is taken when the lock ends); the first iteration is such a lock of one frame, in ON.
+  is taken when the lock ends); the first image starts such a lock, in ON, of
+  ``scenario.first_lock`` s (the dwell; one frame period when the dwell is 0), so hybrid
+  time does not depend on the frame period.
   With hysteresis ``h`` px a feature enters a region when its guard exceeds ``+h/2`` and
   leaves it when the guard falls below ``-h/2``.
-- **Resets.** → OFF_HOLD: ``v_last`` is the last ON command. → OFF_PREDICT:
+- **Resets.** → OFF_HOLD: ``v_last`` is the last ON command; with ``hold_frame = "base"``
+  ``v_hold = wVc(q_s) v_last`` (:func:`~ebvs_hybrid.geometry.flange_twist`). → OFF_PREDICT:
   ``cMo_s = VVS(p_s)`` on the last real features, ``cMo_e = VVS(s*)`` (once per run),
   ``τ = 0``. → OFF_ODOMETRY: ``ŵMo = wMe(q_s) eMc VVS(p_s)``. → ON: nothing (the next image
   gives the command), or the smoothing offset.
@@ -40,21 +48,21 @@ Example
 >>> from ebvs_hybrid.scenario import load_scenario
 >>> sc = load_scenario("paper-5.2")
 >>> aut = Automaton(sc, Strategy.PREDICT)
->>> aut.off_mode
-<Mode.OFF_PREDICT: 'OFF_PREDICT'>
+>>> aut.off_mode, aut.plugin.label
+(<Mode.OFF_PREDICT: 'OFF_PREDICT'>, 'EBVS, prediction (seed Fig. 5)')
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 
 from . import geometry as sm
 from . import jumps
 from .control import IBVSLaw
+from .modes import Mode, Outcome, Strategy
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
 from .regions import Crossing, REGION_NAMES, detect_on
@@ -64,48 +72,9 @@ from .vvs import estimate_pose
 __all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "MODES", "is_zeno"]
 
 
-class Mode(str, Enum):
-    ON = "ON"
-    OFF_HOLD = "OFF_HOLD"
-    OFF_PREDICT = "OFF_PREDICT"
-    OFF_ODOMETRY = "OFF_ODOMETRY"
-
-
-class Strategy(str, Enum):
-    IBVS = "ibvs"
-    HOLD = "hold"
-    PREDICT = "predict"
-    ODOMETRY = "odometry"
-    PREDICT_FOV = "predict-fov"
-
-
-class Outcome(str, Enum):
-    """How a run ends (DESIGN.md §6)."""
-
-    CONVERGED = "converged"
-    LEFT_IMAGE = "feature_left_image"
-    BEHIND_CAMERA = "point_behind_camera"
-    JOINT_LIMIT = "joint_limit"
-    SINGULARITY = "singularity"
-    LOCAL_MINIMUM = "local_minimum"
-    CAMERA_RETREAT = "camera_retreat"
-    VVS_FAILURE = "vvs_failure"
-    ZENO = "zeno"
-    NON_FINITE = "non_finite_state"
-    TIMEOUT = "timeout"
-
-
 # The modes in the order of their integer codes (ebvs_hybrid.jumps.MODE_CODES).
 MODES = (Mode.ON, Mode.OFF_HOLD, Mode.OFF_PREDICT, Mode.OFF_ODOMETRY)
 assert tuple(m.value for m in MODES) == jumps.MODE_CODES
-
-_OFF_MODE = {
-    Strategy.IBVS: None,
-    Strategy.HOLD: Mode.OFF_HOLD,
-    Strategy.PREDICT: Mode.OFF_PREDICT,
-    Strategy.PREDICT_FOV: Mode.OFF_PREDICT,
-    Strategy.ODOMETRY: Mode.OFF_ODOMETRY,
-}
 
 # Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
 # fixed priority order when several fail at once.
@@ -130,6 +99,7 @@ class DiscreteState:
     j: int = 0
     locked_until: float = 0.0  # the detector keeps the mode until then (dwell, first frame)
     v_last: np.ndarray | None = None  # last ON command (camera frame)
+    v_hold: np.ndarray | None = None  # OFF_HOLD's held flange twist, base frame (hold_frame "base")
     last_uv: np.ndarray | None = None  # features of the last processed image (as measured)
     last_q: np.ndarray | None = None  # joint readings at the last processed image
     last_t: float = 0.0  # when the last image was taken
@@ -171,6 +141,7 @@ class Automaton:
     def __init__(self, scenario, strategy: Strategy | str):
         self.scenario = scenario
         self.strategy = Strategy(strategy)
+        self.plugin = self.strategy.plugin
         self.plant = Plant.from_scenario(scenario)
         self.regions = scenario.regions
         unc = scenario.uncertainty
@@ -185,6 +156,7 @@ class Automaton:
         )
         self._cMo_end = None
         self.plans = []  # one record per planned blind-zone path (predict-fov)
+        self.predictors = []  # the straight-path predictors of the run (their path diagnostics)
         self.z_retreat = float(self.retreat_depth(self.plant.observe(scenario.q0).Z))
 
     def retreat_depth(self, Z0: np.ndarray):
@@ -194,11 +166,11 @@ class Automaton:
 
     @property
     def off_mode(self) -> Mode | None:
-        return _OFF_MODE[self.strategy]
+        return self.plugin.off_mode
 
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
-        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.frame_period)
+        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.first_lock)
 
     def measure(self, obs: Observation) -> np.ndarray:
         """The features the controller extracts from the image at ``obs.t`` (with the
@@ -215,29 +187,31 @@ class Automaton:
 
     def controller_view(self, d: DiscreteState, t: float, obs: Observation):
         """The features ``s`` (2, N) and depths ``Z`` (N,) the law works on in mode
-        ``d.mode``: measured in ON, predicted in OFF_PREDICT and OFF_ODOMETRY; ``None`` in
-        OFF_HOLD (no law runs)."""
+        ``d.mode``: measured in ON, else the strategy's (predicted in OFF_PREDICT and
+        OFF_ODOMETRY; ``None`` in OFF_HOLD: no law runs)."""
         if d.mode is Mode.ON:
             return self.measured_view(obs)
-        if d.mode is Mode.OFF_HOLD:
-            return None
-        if d.mode is Mode.OFF_ODOMETRY:
-            cMw = sm.inv(self.scenario.robot.fkine(obs.q) @ self.eMc_model)
-            P_c = sm.transform_points(cMw @ d.wMo_est, self.scenario.P_o)
-        else:
-            P_c = d.predictor.points(t - d.pred_t0)
-        return self.camera_model.project(P_c), P_c[2]
+        return self.plugin.view(self, d, t, obs)
 
     def command(self, d: DiscreteState, t: float, obs: Observation):
         """``(v_c, s)``: the flow's commanded camera twist (camera frame) and the features it
         was computed from (NaN in OFF_HOLD)."""
         view = self.controller_view(d, t, obs)
         if view is None:
-            return d.v_last, np.full(self.scenario.s_star.shape, np.nan)
+            return self.held_twist(d, obs), np.full(self.scenario.s_star.shape, np.nan)
         v = self.law.twist(*view)
         if d.mode is Mode.ON and d.v_offset is not None:
             v = v + np.exp(-self.scenario.smooth_mu * (t - d.t_entry)) * d.v_offset
         return v, view[0]
+
+    def held_twist(self, d: DiscreteState, obs: Observation) -> np.ndarray:
+        """OFF_HOLD's camera twist (camera frame) at the joints ``obs.q``: the last ON command
+        itself (``hold_frame = "camera"``), or the camera twist of the held base-frame flange
+        twist, ``v_c = cVw(q) v_hold`` (``"base"``, :func:`~ebvs_hybrid.geometry.camera_twist`
+        with the controller's hand-eye model)."""
+        if d.v_hold is None:
+            return d.v_last
+        return sm.camera_twist(self.scenario.robot.fkine(obs.q) @ self.eMc_model, self.eMc_model, d.v_hold)
 
     def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
         """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""
@@ -257,11 +231,13 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation, z_retreat: float | None = None) -> np.ndarray:
-        """Signed margins in :data:`FAULTS` order; a negative one ends the run (``z_retreat``:
-        the run's retreat depth, default that of the scenario's start)."""
+    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None, z_retreat: float | None = None) -> np.ndarray:
+        """Signed margins in :data:`FAULTS` order; a negative one ends the run. ``J``: the
+        camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already;
+        ``z_retreat``: the run's retreat depth (default that of the scenario's start)."""
         z_retreat = self.z_retreat if z_retreat is None else z_retreat
-        J = self.scenario.robot.jacobc(q, self.scenario.eMc)
+        if J is None:
+            J = self.scenario.robot.jacobc(q, self.scenario.eMc)
         with np.errstate(invalid="ignore"):
             return np.array(
                 [
@@ -297,11 +273,17 @@ class Automaton:
         return bool(np.any(member != d.member)) or (not self.locked(d, t) and self.target_mode(member) is not d.mode)
 
     def diagnostics(self) -> dict:
-        """What the run's predictors reported: for ``predict-fov``, the smallest distance of
-        the predicted features to the border on the straight path and on the planned one."""
+        """What the run's predictors reported: the largest distance (mm) of a predicted
+        (virtual) camera centre from the chord start → goal (``predicted_path_deviation_mm``:
+        0 for ``prediction.path = "camera-line"``); for ``predict-fov``, the smallest
+        distance of the predicted features to the border on the straight path and on the
+        planned one."""
+        out = {}
+        if self.predictors:
+            out["predicted_path_deviation_mm"] = max(p.chord_deviation_mm() for p in self.predictors)
         if not self.plans:
-            return {}
-        return {
+            return out
+        return {**out,
             "fov_plans": self.plans,
             "fov_margin_gain_px": float(min(p["planned_margin_px"] for p in self.plans) - min(p["straight_margin_px"] for p in self.plans)),
         }
@@ -312,19 +294,12 @@ class Automaton:
             self._cMo_end = _goal_pose(self.camera_model, self.scenario.P_o, self.scenario.s_star)
         return self._cMo_end
 
-    def make_predictor(self, cMo_start: np.ndarray):
-        """The blind-zone predictor from ``cMo_start`` to the goal: the seed's straight line
-        (``predict``) or the path planned to keep the features in view (``predict-fov``)."""
+    def straight_predictor(self, cMo_start):
+        """The seed's predictor from ``cMo_start`` to the goal (``prediction.path``)."""
         sc = self.scenario
-        if self.strategy is Strategy.PREDICT_FOV:
-            from .fov_prediction import FovPredictor
-
-            pred = FovPredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.regions)
-            self.plans.append(
-                {"planned": pred.planned, "straight_margin_px": pred.straight_margin_px, "planned_margin_px": pred.planned_margin_px}
-            )
-            return pred
-        return FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s)
+        pred = FeaturePredictor(self.camera_model, sc.P_o, cMo_start, self.cMo_end(), sc.beta_s, sc.prediction_path)
+        self.predictors.append(pred)
+        return pred
 
     def enter(self, d: DiscreteState, mode: Mode, t: float, obs: Observation | None = None) -> DiscreteState:
         """The reset map of a switch into ``mode`` at time ``t`` (``obs``: the state there,
@@ -340,15 +315,9 @@ class Automaton:
         # image: the OFF mode resumes as if it had not happened (same held command, same
         # running prediction).
         resumed = bool(jumps.resumed(MODES.index(d.mode), t, d.t_entry, d.j))
-        if mode is Mode.OFF_PREDICT and not (resumed and d.predictor is not None):
-            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
-            # The path starts at the last image's pose, so τ counts from when it was taken.
-            return d.replace(mode=mode, predictor=self.make_predictor(start.cMo), pred_t0=d.last_t, t_entry=t)
-        if mode is Mode.OFF_ODOMETRY and not (resumed and d.wMo_est is not None):
-            start = estimate_pose(self.camera_model, self.scenario.P_o, d.last_uv, cMo0=self.cMo_end())
-            wMo_est = self.scenario.robot.fkine(d.last_q) @ self.eMc_model @ start.cMo
-            return d.replace(mode=mode, wMo_est=wMo_est, t_entry=t)
-        return d.replace(mode=mode, t_entry=t)
+        if mode is not self.off_mode:
+            raise ValueError(f"strategy {self.strategy.value} has no mode {mode.value}")
+        return self.plugin.enter(self, d, t, resumed)
 
     def jump(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):
         """Apply a change of membership (and/or the end of a detector lock) at time ``t``.

@@ -23,9 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from .automaton import Strategy
+from .control import HoldFrame
 from .engines import Engine
 from .errors import EbvsError, ModelError
 from .files import write_atomic
+from .prediction import PredictionPath
+from .scenario_fields import FIELD
 
 __all__ = ["main"]
 
@@ -136,6 +139,19 @@ def parse_number(flag: str, text: str | None, lo: float, hi: float) -> float | N
     return val
 
 
+def field_flag(flag: str, text: str | None, attr: str, sc):
+    """A scenario field given on the command line: the range is the field's own
+    (:data:`~ebvs_hybrid.scenario_fields.FIELD`), evaluated on the scenario it changes; an
+    error names the flag."""
+    if text is None:
+        return None
+    spec = FIELD[attr]
+    try:
+        return spec.check(float(text), sc)
+    except (ValueError, OverflowError):  # ModelError is a ValueError
+        raise ModelError(flag, text, spec.allowed(sc)) from None
+
+
 def add_uncertainty_arguments(p):
     """Noise, calibration-error and switching flags (see :mod:`ebvs_hybrid.uncertainty`)."""
     g = p.add_argument_group("noise and calibration errors of the controller")
@@ -165,15 +181,13 @@ def scenario_from_args(a):
 
     sc = load_scenario(a.scenario)
     changes = {}
-    dwell = parse_number("--min-dwell", a.min_dwell, 0.0, 3600.0)
-    if dwell is not None:
-        changes["min_dwell"] = dwell
-    hyst = parse_number("--hysteresis", a.hysteresis, 0.0, 1e4)
-    if hyst is not None:
-        changes["hysteresis_px"] = hyst
-    mu = parse_number("--smooth-mu", getattr(a, "smooth_mu", None), 0.0, 1e4)
-    if mu is not None:
-        changes["smooth_mu"] = mu
+    for flag, attr in (("--min-dwell", "min_dwell"), ("--hysteresis", "hysteresis_px"), ("--smooth-mu", "smooth_mu")):
+        val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
+        if val is not None:
+            changes[attr] = val
+    for key in ("hold_frame", "prediction_path"):
+        if getattr(a, key, None) is not None:
+            changes[key] = getattr(a, key)
     unc = {}
     for flag, key, lo, hi in (("--pixel-noise", "pixel_noise_px", 0.0, 50.0), ("--focal-error", "focal_error", -0.49, 0.49),
                               ("--depth-error", "depth_error", -0.89, 8.9)):
@@ -340,6 +354,12 @@ def cmd_linear(a):
     return 0
 
 
+def _strategy_help() -> str:
+    from .strategies import plugins
+
+    return "; ".join(f"{p.name}: {p.help}" for p in plugins()) + ". Default: the scenario's own"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ebvs", description="Event-based visual servoing with features' prediction as a hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -353,36 +373,41 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_scenario_export)
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario", help="a built-in name or a .toml file")
-    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=_strategy_help())
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
     s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
+    s.add_argument("--hold-frame", default=None, choices=[x.value for x in HoldFrame],
+                   help="what OFF_HOLD keeps: the camera twist or the flange's base-frame twist; default: the scenario's")
+    s.add_argument("--prediction-path", default=None, choices=[x.value for x in PredictionPath],
+                   help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's")
     add_uncertainty_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--diagnostics", action="store_true",
-                   help="with --json, add a 'diagnostics' object (prediction error, predict-fov margins)")
+                   help="with --json, add a 'diagnostics' object (prediction error, blind-path chord deviation, predict-fov margins)")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
     s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")
     s.add_argument("scenario", help="a built-in name or a .toml file")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
-    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help="default: the scenario's own")
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
+    s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=_strategy_help())
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_linear)
     s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
     s.set_defaults(func=cmd_demo)
     s = sub.add_parser("reproduce", help="the seed's Fig. 6-11 for both paper experiments as PNGs and report.html")
     s.add_argument("--out", default="out/reproduce", help="directory for the PNGs and report.html (default out/reproduce)")
-    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine])
+    s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
     s.set_defaults(func=cmd_reproduce)
     s = sub.add_parser("sweep", help="Monte Carlo sweep over perturbed initial joints (CSV or Parquet)")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")
     s.add_argument("--seed", default="0", help="random seed (>= 0); run i depends only on (seed, i)")
-    s.add_argument("--strategies", default="ibvs,hold,predict", help="comma-separated: ibvs,hold,predict")
+    s.add_argument("--strategies", default="ibvs,hold,predict",
+                   help="comma-separated, of " + ", ".join(x.value for x in Strategy) + " (default ibvs,hold,predict)")
     s.add_argument("--out", required=True, help="output file, .csv or .parquet")
     s.add_argument("--scale", default="1.0", help="multiplies the scenario's joint_sigma_deg (default 1)")
-    s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine])
+    s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)")
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
     s.add_argument("--resume", action="store_true",

@@ -67,11 +67,13 @@ def _base():
         (("initial", "q_deg"), [0, 20, 0, 100, 0, 60, "x"], "initial.q_deg"),
         (("termination", "t_max_s"), -1, "termination.t_max_s"),
         (("control", "lambada"), 0.1, "control.lambada"),
+        (("control", "hold_frame"), "world", "control.hold_frame"),
+        (("prediction", "path"), "curved", "prediction.path"),
     ],
 )
 def test_bad_field_is_named(path, value, field):
     d = _base()
-    d[path[0]][path[1]] = value
+    d.setdefault(path[0], {})[path[1]] = value
     with pytest.raises(ModelError) as exc:
         Scenario.from_dict(d)
     msg = str(exc.value)
@@ -100,3 +102,58 @@ def test_simulate_rejects_unknown_strategy_and_engine():
         ebvs_hybrid.simulate("paper-5.1", strategy="teleport")
     with pytest.raises(ModelError, match="engine"):
         ebvs_hybrid.simulate("paper-5.1", engine="quantum")
+
+
+def test_hold_frame_and_prediction_path_round_trip_and_replace(paper51):
+    assert paper51.hold_frame.value == "base" and paper51.prediction_path.value == "seed"
+    sc = paper51.replace(hold_frame="camera", prediction_path="camera-line")
+    back = Scenario.from_dict(tomllib.loads(scenario_to_toml(sc)))
+    assert back.hold_frame.value == "camera" and back.prediction_path.value == "camera-line"
+    with pytest.raises(ModelError, match="^control.hold_frame"):
+        paper51.replace(hold_frame="sideways")
+
+
+def test_first_lock_is_the_dwell_in_seconds(paper51):
+    assert paper51.first_lock == 0.04
+    fast = paper51.with_frame_period(0.01)
+    assert fast.first_lock == 0.04 and fast.dwell == 0.04  # the hybrid model does not change with T
+    assert paper51.replace(min_dwell=0.0).first_lock == paper51.frame_period
+
+
+def test_field_table_in_the_docs_is_the_declared_one():
+    from pathlib import Path
+
+    from ebvs_hybrid.scenario_fields import field_table
+
+    assert field_table() in (Path(__file__).parents[1] / "docs" / "scenario.md").read_text()
+
+
+def test_dataclass_defaults_are_the_declared_ones():
+    import dataclasses
+
+    from ebvs_hybrid.scenario_fields import FIELDS
+
+    defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    for spec in FIELDS:
+        assert defaults[spec.attr] == spec.default, spec.path
+
+
+def test_export_is_exact_for_a_joint_one_ulp_inside_its_limit(paper51):
+    """A start 1 ulp inside joint 7's limit (254.99999999999997 deg) exports to degrees that
+    read back to the same radians, so the exported file is accepted again."""
+    d = paper51.to_dict()
+    d["robot"]["qlim_upper_deg"][6] = 255.0
+    d["initial"]["q_deg"][6] = 254.99999999999997
+    sc = Scenario.from_dict(d)
+    back = Scenario.from_dict(tomllib.loads(scenario_to_toml(sc)))
+    assert back.q0.tobytes() == sc.q0.tobytes() and back.robot.qlim.tobytes() == sc.robot.qlim.tobytes()
+    assert back.to_dict() == sc.to_dict()
+
+
+def test_cli_ranges_are_the_scenarios(capsys):
+    """--min-dwell accepts exactly the scenario's range [0, t_max]."""
+    from ebvs_hybrid.cli import main
+
+    assert main(["simulate", "paper-5.1", "--min-dwell", "31"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ebvs: error: --min-dwell") and "[0, 30]" in err

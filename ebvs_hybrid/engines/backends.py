@@ -32,12 +32,12 @@ class FrameOutputs:
     reads them; :meth:`FrameBackend.evaluate` fills them, in place for the columns it is
     asked to redo). See :class:`FrameBackend` for what each holds."""
 
-    __slots__ = ("finite", "uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
+    __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
 
     @classmethod
     def allocate(cls, A: int, n: int, npts: int) -> "FrameOutputs":
         """Outputs of ``A`` runs (NaN until evaluated)."""
-        o = cls()
+        o = ReferenceOutputs()
         o.finite = np.ones(A, bool)
         o.uv, o.guards, o.s_ctrl, o.meas = (np.full((2 * npts, A), np.nan) for _ in range(4))
         o.Pc = np.full((3 * npts, A), np.nan)
@@ -47,6 +47,10 @@ class FrameOutputs:
         o.qn = np.full((n, A), np.nan)
         o.routine = False
         return o
+
+
+class ReferenceOutputs(FrameOutputs):
+    __slots__ = ("finite",)
 
 
 class FrameBackend:
@@ -156,7 +160,7 @@ class ReferenceBackend(FrameBackend):
             out.guards[:, c] = out.margins[:, c] = out.err[c] = out.meas[:, c] = np.nan
             return
         out.guards[:, c] = aut.regions.guards(obs.uv).ravel()
-        out.margins[:, c] = margins = aut.fault_margins(q, obs, float(st.zr[0, c]))
+        out.margins[:, c] = margins = aut.fault_margins(q, obs, z_retreat=float(st.zr[0, c]))
         out.err[c] = aut.error_inf(obs.uv)
         out.meas[:, c] = aut.measure(obs).ravel()
         if np.any(margins < 0):

@@ -24,7 +24,11 @@ from __future__ import annotations
 import numpy as np
 
 from .. import jumps
-from ..automaton import SIGMA_SINGULAR, Strategy
+from ..automaton import SIGMA_SINGULAR
+from ..prediction import PredictionPath
+from ..strategies.hold import HOLD
+from ..strategies.ibvs import IBVS
+from ..strategies.predict import PREDICT
 from ..robot import dls_inverse
 from .backends import FrameBackend, FrameOutputs
 from .kernels import OUTPUTS, KernelSpec, Flag, casadi_kernel
@@ -33,26 +37,36 @@ __all__ = ["CompiledBackend", "VMBackend", "singular_margins", "dls_rates"]
 
 _O = {name: i for i, name in enumerate(OUTPUTS)}
 _MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
-_COVERED = (Strategy.IBVS, Strategy.HOLD, Strategy.PREDICT)
+_BUILTIN = {p.name: p for p in (IBVS, HOLD, PREDICT)}  # covered by name, and only as the built-in plug-ins
+
+
+# Scenario fields the kernel and the driver model, and those _why_not checks.
+MODELLED_FIELDS = frozenset({
+    "name", "description", "strategy", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px",
+    "lam", "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "min_dwell",
+    "hysteresis_px", "hold_frame", "joint_sigma_deg", "max_step", "guard_resolution_px",  # the last three: not the sampled engine's
+})
+CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
 
 
 def _why_not(scenario, strategy) -> str | None:
     """What the kernel does not model in this run (None: it covers it)."""
+    from .. import strategies
+
     try:
         import casadi  # noqa: F401
     except ImportError:
         return "CasADi is not installed"
-    s = Strategy(getattr(strategy, "value", strategy))
-    if s not in _COVERED:
-        return f"strategy {s.value} (the kernel has ibvs, hold and predict)"
+    name = str(getattr(strategy, "value", strategy))
+    if name not in _BUILTIN or strategies.REGISTRY.get(name) is not _BUILTIN[name]:
+        return f"strategy {name} (the kernel has the built-in ibvs, hold and predict)"
     checks = (
         (np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0], "a robot whose joints are not its DH rows"),
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
-        (scenario.target_motion is not None, "a moving target"),
+        (scenario.target_motion_spec is not None, "a moving target"),
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
         (scenario.adaptive_gain is not None, "an adaptive gain"),
-        (getattr(scenario, "prediction_path", "seed") != "seed", "a prediction path other than the seed's"),
-        (getattr(scenario, "hold_frame", "camera") not in ("camera", "base"), "this hold frame"),
+        (scenario.prediction_path is not PredictionPath.SEED, f"prediction.path = {scenario.prediction_path.value}"),
     )
     return next((why for bad, why in checks if bad), None)
 
@@ -71,6 +85,16 @@ def dls_rates(J_cols, n, v_cols):
     for c in range(J_cols.shape[1]):
         out[:, c] = dls_inverse(J_cols[:, c].reshape(6, n)) @ v_cols[:, c]
     return out
+
+
+class KernelOutputs(FrameOutputs):
+    """The kernel's output buffers as :class:`FrameOutputs` (``finite`` read from its flags)."""
+
+    __slots__ = ("flags",)
+
+    @property
+    def finite(self):
+        return self.flags[Flag.FIN_QP] != 0
 
 
 class CompiledBackend(FrameBackend):
@@ -92,7 +116,7 @@ class CompiledBackend(FrameBackend):
     def resize(self):
         A = self.states.size
         self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
-        self.out = FrameOutputs()
+        self.out = KernelOutputs()
         self._views()
         if A == 1:
             self.kern.bind(self.states.ins, self.bufs)
@@ -104,7 +128,7 @@ class CompiledBackend(FrameBackend):
         o.meas = o.uv  # the nominal controller measures the true image
         fl = b[_O["flags"]]
         o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
-        o.finite, o.routine = None, False
+        o.flags, o.routine = fl, False
         self.flags = fl
         self.routine_flag = fl[Flag.ROUTINE]
 
@@ -128,7 +152,6 @@ class CompiledBackend(FrameBackend):
             out.routine = routine = bool(self.routine_flag.all())
             if routine:
                 return out
-        out.finite = self.flags[Flag.FIN_QP] != 0
         self._finish(t, cols)
         return out
 
@@ -173,7 +196,7 @@ class CompiledBackend(FrameBackend):
         out.err[c] = aut.error_inf(uv)
         if fin_qp:
             obs = Observation(cMo=None, P_c=out.Pc[:, c].reshape(3, npts), uv=uv, q=st.q[:, c], t=t)
-            out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, float(st.zr[0, c]))
+            out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, z_retreat=float(st.zr[0, c]))
 
 
 class VMBackend(CompiledBackend):
@@ -193,7 +216,7 @@ class VMBackend(CompiledBackend):
     def resize(self):
         A = self.states.size
         self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
-        self.out = FrameOutputs()
+        self.out = KernelOutputs()
         self._views()
 
     def _run_kernel(self, cols):

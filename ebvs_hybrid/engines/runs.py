@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import geometry as sm
 from .. import jumps
 from ..automaton import MODES, DiscreteState, Mode, Outcome
+from ..control import HoldFrame
 from ..errors import VVSError
 from ..vvs import estimate_poses
 from .kernels import INPUTS, SELECTORS
@@ -146,11 +148,10 @@ class RunStates:
         if self.images[c] > 0:
             img = dict(last_uv=self.last_uv[:, c].reshape(2, npts).copy(), last_q=self.last_q[:, c].copy(),
                        last_t=float(self.last_t[c]), v_last=self.v_last[:, c].copy())
-        extra = {"v_hold": self.v_hold[c]} if "v_hold" in DiscreteState.__dataclass_fields__ else {}
         return DiscreteState(
             mode=MODES[self.mode[c]], member=(self.mem[:, c] > 0.5).reshape(npts, 2), j=int(self.j[c]),
             locked_until=float(self.locked_until[c]), predictor=self.predictor[c], wMo_est=self.wMo_est[c],
-            v_offset=self.v_offset[c], pred_t0=float(self.pred_t0[c]), t_entry=float(self.t_entry[c]), **img, **extra,
+            v_offset=self.v_offset[c], pred_t0=float(self.pred_t0[c]), t_entry=float(self.t_entry[c]), v_hold=self.v_hold[c], **img,
         )
 
     def store(self, c: int, d: DiscreteState):
@@ -159,7 +160,7 @@ class RunStates:
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
         self.predictor[c], self.wMo_est[c], self.v_offset[c] = d.predictor, d.wMo_est, d.v_offset
-        self.v_hold[c] = getattr(d, "v_hold", None)
+        self.v_hold[c] = d.v_hold
         self.has_pred[c] = d.predictor is not None
         self._selectors([c])
         if d.mode is Mode.OFF_HOLD:
@@ -168,7 +169,7 @@ class RunStates:
 
     @property
     def _hold_base(self) -> bool:
-        return getattr(self.aut.scenario, "hold_frame", "camera") == "base"
+        return self.aut.scenario.hold_frame is HoldFrame.BASE
 
     def _selectors(self, cols):
         m = self.mode[cols]
@@ -278,5 +279,38 @@ def _enter_vectorised(states, cols, sw, plan, t, new):
 
 def _held_commands(states, cols):
     """The held command of the runs entering OFF_HOLD: the last ON camera twist, or with
-    ``hold_frame = "base"`` that twist as the flange twist in the base frame."""
-    return states.v_last[:, cols]
+    ``hold_frame = "base"`` the flange twist in the base frame it asked for at the last
+    image's joints (the hold plug-in's reset, ``geometry.flange_twist``, over arrays)."""
+    aut = states.aut
+    v = states.v_last[:, cols]
+    if aut.scenario.hold_frame is not HoldFrame.BASE:
+        return v
+    wRc = _rotations(aut.scenario.robot, states.last_q[:, cols], aut.eMc_model[:3, :3])
+    p_e = sm.inv(aut.eMc_model)[:3, 3]  # the flange origin in the camera frame
+    w = _rotate(wRc, v[3:])
+    pe_w = _rotate(wRc, np.repeat(p_e[:, None], len(cols), axis=1))
+    ve = _rotate(wRc, v[:3]) - np.cross(pe_w, w, axis=0)  # v_e = wRc v_c - (wRc ᶜp_e) × ω
+    return np.vstack([ve, w])
+
+
+def _rotate(R, x):
+    """``R_i x_i`` for ``R`` ``(m, 3, 3)`` and ``x`` ``(3, m)``, element by element."""
+    return np.stack([R[:, r, 0] * x[0] + R[:, r, 1] * x[1] + R[:, r, 2] * x[2] for r in range(3)])
+
+
+def _rotations(robot, Q, eRc):
+    """``wRc`` of the camera at the joints ``Q`` ``(n, m)`` (the rotation of ``fkine(q) eMc``),
+    element by element (the same bits for one run and for many)."""
+    a_, d_, alpha, off = np.asarray(robot.dh, dtype=float).T
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    m = Q.shape[1]
+    R = np.broadcast_to(np.eye(3), (m, 3, 3))
+    for i in range(Q.shape[0]):
+        th = Q[i] + off[i]
+        ct, st = np.cos(th), np.sin(th)
+        z = np.zeros(m)
+        A = np.stack([np.stack([ct, -st * ca[i], st * sa[i]], axis=1), np.stack([st, ct * ca[i], -ct * sa[i]], axis=1),
+                      np.stack([z, z + sa[i], z + ca[i]], axis=1)], axis=1)
+        R = R[:, :, 0:1] * A[:, 0:1, :] + R[:, :, 1:2] * A[:, 1:2, :] + R[:, :, 2:3] * A[:, 2:3, :]
+    E = np.broadcast_to(eRc, (m, 3, 3))
+    return R[:, :, 0:1] * E[:, 0:1, :] + R[:, :, 1:2] * E[:, 1:2, :] + R[:, :, 2:3] * E[:, 2:3, :]
