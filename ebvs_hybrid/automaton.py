@@ -157,7 +157,14 @@ class Automaton:
         self._cMo_end = None
         self.plans = []  # one record per planned blind-zone path (predict-fov)
         self.predictors = []  # the straight-path predictors of the run (their path diagnostics)
-        self.z_retreat = float(self.retreat_depth(self.plant.observe(scenario.q0).Z))
+        self._z_retreat = None
+
+    @property
+    def z_retreat(self) -> float:
+        """The retreat depth of the scenario's start (computed on first use)."""
+        if self._z_retreat is None:
+            self._z_retreat = float(self.retreat_depth(self.plant.observe(self.scenario.q0).Z))
+        return self._z_retreat
 
     def retreat_depth(self, Z0: np.ndarray):
         """The mean depth beyond which the camera has retreated, from the depths ``Z0`` of

@@ -28,6 +28,8 @@ __all__ = [
     "log_pose",
     "twist_transform",
     "flange_twist",
+    "flange_twists",
+    "compose_rotations",
     "chord_distance",
     "camera_twist",
     "interpolate",
@@ -149,6 +151,29 @@ def flange_twist(wMc: np.ndarray, eMc: np.ndarray, v_c) -> np.ndarray:
     [-0.1, 0.0, 0.0, 0.0, 1.0, 0.0]
     """
     return twist_transform(_flange_frame(wMc, eMc)) @ np.asarray(v_c, dtype=float)
+
+
+def compose_rotations(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A_i B_i`` for stacks of rotations ``(m, 3, 3)`` (or one ``(3, 3)`` for all),
+    element by element (the same bits for one product and for many)."""
+    return A[..., :, 0:1] * B[..., 0:1, :] + A[..., :, 1:2] * B[..., 1:2, :] + A[..., :, 2:3] * B[..., 2:3, :]
+
+
+def _rotate(R, x):
+    """``R_i x_i`` for ``R`` ``(m, 3, 3)`` and ``x`` ``(3, m)``, element by element: ``(3, m)``."""
+    return (R[:, :, 0] * x[0][:, None] + R[:, :, 1] * x[1][:, None] + R[:, :, 2] * x[2][:, None]).T
+
+
+def flange_twists(wRc: np.ndarray, eMc: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """:func:`flange_twist` of ``m`` motions at once, element by element: ``wRc`` ``(m, 3,
+    3)`` the camera rotations, ``V`` ``(6, m)`` the camera twists; ``(6, m)``:
+    ``ω = wRc ω_c``, ``v_e = wRc v_c - (wRc ᶜp_e) × ω`` (``ᶜp_e`` the flange origin in the
+    camera frame)."""
+    V = np.asarray(V, dtype=float)
+    p_e = -eMc[:3, :3].T @ eMc[:3, 3]  # inv(eMc)'s translation
+    w = _rotate(wRc, V[3:])
+    pe_w = (wRc[:, :, 0] * p_e[0] + wRc[:, :, 1] * p_e[1] + wRc[:, :, 2] * p_e[2]).T
+    return np.vstack([_rotate(wRc, V[:3]) - np.cross(pe_w, w, axis=0), w])
 
 
 def camera_twist(wMc: np.ndarray, eMc: np.ndarray, v_e) -> np.ndarray:

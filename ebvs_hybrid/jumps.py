@@ -27,12 +27,13 @@ order of :data:`~ebvs_hybrid.regions.REGION_NAMES`). Modes are the integer codes
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["MODE_CODES", "ON", "HOLD", "PREDICT", "ODOMETRY", "DEAD_ZONE_PX", "dead_zone", "update_membership",
-           "lock_threshold", "locked", "target_modes", "JumpPlan", "plan_jumps", "resumed", "ZenoCounter"]
+           "lock_threshold", "locked", "target_modes", "JumpPlan", "event_slots", "plan_jumps", "resumed", "ZenoCounter"]
 
 MODE_CODES = ("ON", "OFF_HOLD", "OFF_PREDICT", "OFF_ODOMETRY")
 ON, HOLD, PREDICT, ODOMETRY = range(4)
@@ -91,32 +92,56 @@ class JumpPlan:
     count: np.ndarray
 
 
-def plan_jumps(old, new, j, mode, is_locked, off_code) -> JumpPlan:
-    """The crossings, counters and detector decisions of the jumps of ``m`` runs: ``old`` and
-    ``new`` memberships ``(2N, m)`` (booleans), counters ``j`` and mode codes ``mode`` ``(m,)``,
-    ``is_locked`` ``(m,)`` (:func:`locked`), ``off_code`` the strategy's OFF mode (None: none).
-
-    The slots are updated one by one in slot order: before slot ``s`` is updated the
-    membership is ``new`` on the slots below ``s`` and ``old`` from ``s`` on, so "some feature
-    is in ON" before and after the update of slot ``s`` are prefix and suffix ORs."""
-    old = np.asarray(old, dtype=bool)
-    new = np.asarray(new, dtype=bool)
-    ch = old != new
-    P, m = ch.shape
+def event_slots(old, new):
+    """``(P, m)`` booleans: the update of slot ``s`` of column ``c`` flips "some feature is in
+    ON" (meaningful where ``old != new``). The slots are updated one by one in slot order:
+    before slot ``s`` is updated the membership is ``new`` below ``s`` and ``old`` from ``s``
+    on, so "some feature is in ON" before and after are prefix and suffix ORs."""
+    P, m = old.shape
     pre = np.zeros((P + 1, m), bool)  # pre[s]: some slot below s is in, on new
     np.logical_or.accumulate(new, axis=0, out=pre[1:])
     suf = np.zeros((P + 1, m), bool)  # suf[s]: some slot from s on is in, on old
     np.logical_or.accumulate(old[::-1], axis=0, out=suf[P - 1::-1])
-    event = (pre[:-1] | suf[:-1]) != (pre[1:] | suf[1:])
-    jc = np.asarray(j, dtype=np.int64) + np.cumsum(ch, axis=0)
+    return (pre[:-1] | suf[:-1]) != (pre[1:] | suf[1:])
+
+
+_TABLE_SLOTS = 8  # memberships of up to 8 slots (4 features) have their event table
+
+
+@functools.lru_cache(maxsize=None)
+def _event_table(P: int) -> np.ndarray:
+    """:func:`event_slots` of every pair of memberships of ``P`` slots, as bit masks:
+    ``table[old_code, new_code]`` has bit ``s`` set when the crossing at slot ``s`` is an event."""
+    codes = np.arange(1 << P)
+    bits = ((codes[None, :] >> np.arange(P)[:, None]) & 1).astype(bool)
+    old, new = np.repeat(bits, 1 << P, axis=1), np.tile(bits, 1 << P)
+    ev = event_slots(old, new) & (old != new)
+    return (ev.astype(np.int64) << np.arange(P)[:, None]).sum(axis=0).reshape(1 << P, 1 << P)
+
+
+def plan_jumps(old, new, j, mode, is_locked, off_code) -> JumpPlan:
+    """The crossings, counters and detector decisions of the jumps of ``m`` runs: ``old`` and
+    ``new`` memberships ``(2N, m)`` (booleans), counters ``j`` and mode codes ``mode`` ``(m,)``,
+    ``is_locked`` ``(m,)`` (:func:`locked`), ``off_code`` the strategy's OFF mode (None: none).
+    The event flags are :func:`event_slots` (read from its table for up to 8 slots)."""
+    old = np.asarray(old, dtype=bool)
+    new = np.asarray(new, dtype=bool)
+    ch = old != new
+    P = ch.shape[0]
     slots, cols = np.nonzero(ch)
+    if P <= _TABLE_SLOTS:
+        w = 1 << np.arange(P)
+        mask = _event_table(P)[w @ old, w @ new]
+        event = ((mask[cols] >> slots) & 1).astype(bool)
+    else:
+        event = event_slots(old, new)[slots, cols]
+    jc = np.asarray(j, dtype=np.int64) + np.cumsum(ch, axis=0)
     mode = np.asarray(mode, dtype=np.int8)
     mode_new = np.where(is_locked, mode, target_modes(new, off_code)).astype(np.int8)
     switched = mode_new != mode
     ncross = jc[-1] - j
     alone = switched & (ncross == 0)  # the end of a lock: a jump without a crossing
-    return JumpPlan(slots, cols, jc[slots, cols], new[slots, cols], event[slots, cols], jc[-1] + alone, mode_new, switched,
-                    ncross + alone)
+    return JumpPlan(slots, cols, jc[slots, cols], new[slots, cols], event, jc[-1] + alone, mode_new, switched, ncross + alone)
 
 
 def resumed(mode_before, t, t_entry, j_after):

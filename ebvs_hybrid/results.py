@@ -60,7 +60,7 @@ class SimulationResult:
         )
         res.extra["image_size"] = (sc.camera.width, sc.camera.height)
         res.extra["camera_pose"] = aut.plant.wMc  # wMc(q), for the blind-path diagnostics (on demand)
-        res.extra["diagnostics"] = aut.diagnostics()
+        res.extra["diagnostics"] = aut.diagnostics  # computed on first use (the path figures cost milliseconds)
         return res
 
     @property
@@ -75,7 +75,10 @@ class SimulationResult:
         distance from its chord in each OFF span (``chord_deviation_mm``, and its maximum
         ``max_chord_deviation_mm``; world frame) and whatever the engine or the predictor
         added (``extra["diagnostics"]``)."""
-        out = dict(self.extra.get("diagnostics", {}))
+        diag = self.extra.get("diagnostics", {})
+        if callable(diag):
+            diag = self.extra["diagnostics"] = diag()
+        out = dict(diag)
         err = None
         if self.controller_features is not None:
             pred = np.isin(self.mode, predicting_modes())

@@ -106,6 +106,22 @@ class DHRobot:
             T[i + 1] = T[i] @ A[i]
         return T
 
+    def rotations(self, Q) -> np.ndarray:
+        """``(m, 3, 3)``: the flange rotation ``wRe`` at each column of the joints ``Q``
+        ``(n, m)``, element by element (the same bits for one column and for many)."""
+        Q = np.asarray(Q, dtype=float)
+        ca, sa = self._cache["ca"][:, None], self._cache["sa"][:, None]
+        th = Q + self.dh[:, 3:4]
+        c, s = np.cos(th), np.sin(th)
+        A = np.zeros(th.shape + (3, 3))  # the rotation of each link, (n, m, 3, 3)
+        A[..., 0, 0], A[..., 0, 1], A[..., 0, 2] = c, -s * ca, s * sa
+        A[..., 1, 0], A[..., 1, 1], A[..., 1, 2] = s, c * ca, -c * sa
+        A[..., 2, 1], A[..., 2, 2] = sa, ca
+        R = A[0]
+        for i in range(1, self.n):
+            R = sm.compose_rotations(R, A[i])
+        return R
+
     def fkine(self, q) -> np.ndarray:
         """Forward kinematics: ``wMe``, the 4×4 pose of the flange in the base frame."""
         return self.link_poses(q)[-1]

@@ -29,9 +29,8 @@ from ..prediction import PredictionPath
 from ..strategies.hold import HOLD
 from ..strategies.ibvs import IBVS
 from ..strategies.predict import PREDICT
-from ..robot import dls_inverse
 from .backends import FrameBackend, FrameOutputs
-from .kernels import OUTPUTS, KernelSpec, Flag, casadi_kernel
+from .kernels import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
 
 __all__ = ["CompiledBackend", "VMBackend", "singular_margins", "dls_rates"]
 
@@ -80,11 +79,14 @@ def singular_margins(J_cols, n):
 
 
 def dls_rates(J_cols, n, v_cols):
-    """``robot.dls_inverse(cJ) v`` of each column (``(n, m)``), matrix by matrix."""
-    out = np.empty((n, J_cols.shape[1]))
-    for c in range(J_cols.shape[1]):
-        out[:, c] = dls_inverse(J_cols[:, c].reshape(6, n)) @ v_cols[:, c]
-    return out
+    """``robot.dls_inverse(cJ) v`` of each column (``(n, m)``): the stacked SVD and products
+    are the per-matrix LAPACK and BLAS calls of ``dls_inverse``."""
+    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    smin = sv[:, -1]
+    mu2 = np.where(smin >= SIGMA_DLS, 0.0, DLS_DAMPING**2 * (1.0 - (smin / SIGMA_DLS) ** 2))
+    Dinv = (np.swapaxes(Vt, 1, 2) * (sv / (sv * sv + mu2[:, None]))[:, None, :]) @ np.swapaxes(U, 1, 2)
+    return (Dinv @ np.ascontiguousarray(v_cols.T)[:, :, None])[:, :, 0].T
 
 
 class KernelOutputs(FrameOutputs):
@@ -109,16 +111,17 @@ class CompiledBackend(FrameBackend):
 
     def __init__(self, aut, states):
         super().__init__(aut, states)
-        self.spec = KernelSpec.from_scenario(aut.scenario, aut.law)
-        self.kern = casadi_kernel(self.spec)
+        self.kern = scenario_kernel(aut.scenario)
+        self.spec = self.kern.spec
         self.resize()
 
     def resize(self):
         A = self.states.size
-        self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
+        self.bufs = _buffers(self.kern.out_sizes, A)
         self.out = KernelOutputs()
         self._views()
-        if A == 1:
+        self.single = A == 1
+        if self.single:
             self.kern.bind(self.states.ins, self.bufs)
             self.ev = self.kern.ev
 
@@ -146,18 +149,22 @@ class CompiledBackend(FrameBackend):
                     buf[:, c] = res[:, 0]
 
     def evaluate(self, t: float, cols=None) -> FrameOutputs:
-        self._run_kernel(cols)
         out = self.out
-        if cols is None:
-            out.routine = routine = bool(self.routine_flag.all())
-            if routine:
-                return out
-        self._finish(t, cols)
+        if self.single:
+            self.ev()
+            out.routine = routine = cols is None and self.routine_flag[0] != 0
+        else:
+            self._run_kernel(cols)
+            out.routine = routine = cols is None and bool(self.routine_flag.all())
+        if not routine:
+            self._finish(t, cols)
         return out
 
     def _finish(self, t, cols):
         """The exact functions for the columns the kernel could not finish."""
         fl, out, aut, st = self.flags, self.out, self.aut, self.states
+        if self.single and fl[Flag.FIN_UV, 0] and fl[Flag.CERT_J, 0] and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD):
+            return  # the one run's frame is certified
         n = self.spec.n
         hold = st.mode == jumps.HOLD
         fin_qp, fin_uv = fl[Flag.FIN_QP] != 0, fl[Flag.FIN_UV] != 0
@@ -199,25 +206,43 @@ class CompiledBackend(FrameBackend):
             out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, z_retreat=float(st.zr[0, c]))
 
 
+def _buffers(sizes, A):
+    """NaN arrays ``(z, A)`` for the sizes, views of one block."""
+    block = np.full((sum(sizes), A), np.nan)
+    out, r = [], 0
+    for z in sizes:
+        out.append(block[r:r + z])
+        r += z
+    return out
+
+
+def _numpy_vm(kern):
+    """The kernel's :class:`~ebvs_hybrid.casadi_jit.NumpyVM` (built once per kernel)."""
+    from ..casadi_jit import NumpyVM
+
+    vm = getattr(kern, "numpy_vm", None)
+    if vm is None:
+        vm = kern.numpy_vm = NumpyVM(kern.function)
+    return vm
+
+
 class VMBackend(CompiledBackend):
     """The frame kernel's instruction list on numpy arrays (the compiled kernel's bits)."""
 
     name = "vm"
 
     def __init__(self, aut, states):
-        from ..casadi_jit import NumpyVM
-
         FrameBackend.__init__(self, aut, states)
-        self.spec = KernelSpec.from_scenario(aut.scenario, aut.law)
-        self.kern = casadi_kernel(self.spec)
-        self.vm = NumpyVM(self.kern.function)
+        self.kern = scenario_kernel(aut.scenario)
+        self.spec = self.kern.spec
+        self.vm = _numpy_vm(self.kern)
         self.resize()
 
     def resize(self):
-        A = self.states.size
-        self.bufs = [np.full((z, A), np.nan) for z in self.kern.out_sizes]
+        self.bufs = _buffers(self.kern.out_sizes, self.states.size)
         self.out = KernelOutputs()
         self._views()
+        self.single = False
 
     def _run_kernel(self, cols):
         ins = self.states.ins

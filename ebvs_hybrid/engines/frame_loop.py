@@ -80,7 +80,6 @@ class FrameLoop:
         uv = uv.reshape(2, npts, -1)
         d0 = aut.initial_state(Observation(cMo=None, P_c=Pc[:, 0].reshape(3, npts), uv=uv[:, :, 0], q=st.q[:, 0], t=0.0))
         st.start(d0, aut.regions.membership(uv).reshape(2 * npts, -1), aut.retreat_depth(Pc[2 * npts:]))
-        self.record.jumped(0, self.sel, st)
 
     def _frame(self, k: int):
         st, T = self.states, self.T
@@ -117,7 +116,6 @@ class FrameLoop:
         cols = np.flatnonzero(due & (code == 0))
         if cols.size:
             moved = apply_jumps(st, cols, t, new, code, self.record.crossings, self.zeno, k, self.backend.vector_resets)
-            self.record.jumped(k, self.sel, st)
             if moved.size:
                 out = self.backend.evaluate(t, moved)
         return out

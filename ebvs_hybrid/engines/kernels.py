@@ -57,15 +57,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import weakref
 from enum import IntEnum
 
 import numpy as np
 
 from ..casadi_jit import CasadiOps, add, all_of, any_of, chol_solve, compile_function, dot, gram, is_const, mul, sub
 
-__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "Flag", "SELECTORS", "INPUTS", "OUTPUTS", "SIGMA_DLS"]
+__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "scenario_kernel", "Flag", "SELECTORS", "INPUTS", "OUTPUTS", "SIGMA_DLS"]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
+DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
 _FOLD = 1e-15  # |cos α|, |sin α| below this are exact zeros of the link table
 INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
@@ -365,6 +367,21 @@ class CasadiKernel:
 @functools.lru_cache(maxsize=32)
 def _kernel_for(spec: KernelSpec) -> CasadiKernel:
     return CasadiKernel(spec)
+
+
+_BY_SCENARIO: dict = {}  # id(scenario) -> (weak reference, kernel): a run's set-up without the spec's hash
+
+
+def scenario_kernel(sc) -> CasadiKernel | None:
+    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc)``, remembered for the scenario object."""
+    hit = _BY_SCENARIO.get(id(sc))
+    if hit is not None and hit[0]() is sc:
+        return hit[1]
+    kern = casadi_kernel(KernelSpec.from_scenario(sc))
+    if len(_BY_SCENARIO) >= 64:
+        _BY_SCENARIO.clear()
+    _BY_SCENARIO[id(sc)] = (weakref.ref(sc), kern)
+    return kern
 
 
 def casadi_kernel(spec: KernelSpec) -> CasadiKernel | None:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-__all__ = ["predictor_params", "prediction_params", "path_alpha", "IDENTITY_PATH"]
+__all__ = ["predictor_params", "prediction_params", "path_alpha", "path_alpha_one", "IDENTITY_PATH"]
 
 IDENTITY_PATH = tuple([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] + [1.0, 0.0, 0.0] + [0.0] * 7)  # no motion
 
@@ -97,3 +97,8 @@ def path_alpha(tau, beta):
     """``α = 1 - exp(-max(τ, 0)/β)`` on arrays (numpy's ``expm1``, as
     :meth:`FeaturePredictor.alpha <ebvs_hybrid.prediction.FeaturePredictor.alpha>`)."""
     return -np.expm1(-np.maximum(tau, 0.0) / beta)
+
+
+def path_alpha_one(tau: float, beta: float) -> float:
+    """:func:`path_alpha` of one time (the same IEEE operations: the bits of the array form)."""
+    return -float(np.expm1(-max(tau, 0.0) / beta))

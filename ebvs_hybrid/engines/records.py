@@ -1,12 +1,8 @@
-"""What the sampled engine's driver keeps of its runs: the crossing logs, and either every
-sample (:class:`FullRecord`, for single runs: a :class:`~ebvs_hybrid.results.SimulationResult`)
-or what the batch metrics need (:class:`MetricsRecord`: the mode of every sample, the border
-margin, the last image), the metrics then computed as
-:func:`~ebvs_hybrid.metrics.compute_metrics` computes them.
-
-Both take, at frame ``k``, the sample of every active run (``sample``) and the end of the
-runs that stop there (``finish``); ``sel`` is the columns of the ``N0`` runs the active ones
-are (a slice while none has stopped).
+"""What the sampled engine's drivers keep of their runs: every sample of a single run
+(:class:`RunRecord`, then a :class:`~ebvs_hybrid.results.SimulationResult`), or for a batch
+what the metrics need (:class:`MetricsRecord`: the mode of every sample, the border margin,
+the last image, the crossing logs as arrays, :class:`CrossingLogs`), the metrics then
+computed as :func:`~ebvs_hybrid.metrics.compute_metrics` computes them.
 """
 
 from __future__ import annotations
@@ -18,7 +14,7 @@ import numpy as np
 from ..automaton import MODES, Outcome
 from ..regions import REGION_NAMES, Crossing
 
-__all__ = ["CrossingLogs", "FullRecord", "MetricsRecord", "OUTCOMES"]
+__all__ = ["CrossingLogs", "RunRecord", "MetricsRecord", "OUTCOMES"]
 
 OUTCOMES = [None] + list(Outcome)  # outcome codes (0: not ended)
 
@@ -82,52 +78,45 @@ class CrossingLogs(Sequence):
         return lst
 
 
-class FullRecord:
-    """Every sample of ``N0`` runs of at most ``K`` frames: joints, true features, twist,
-    controller features, jump counter and mode."""
+class RunRecord:
+    """Every sample of one run of at most ``K`` frames: joints, true features, twist,
+    controller features, jump counter, mode (and the measured features, when they are not the
+    true ones), with the run's crossings, images and end."""
 
-    def __init__(self, N0: int, K: int, n: int, npts: int):
-        self.Q, self.UV, self.V, self.SC = (np.empty((K, m, N0)) for m in (n, 2 * npts, 6, 2 * npts))
-        self.J, self.M = np.empty((K, N0), np.int64), np.empty((K, N0), np.int8)
-        self.frames, self.code = np.zeros(N0, np.int64), np.zeros(N0, np.int8)
-        self.images = np.zeros(N0, np.int64)
-        self.crossings = CrossingLogs(N0)
+    def __init__(self, aut, K: int):
+        sc = aut.scenario
+        n, npts = sc.q0.shape[0], sc.s_star.shape[1]
+        self.aut = aut
+        self.Q, self.UV, self.V, self.SC = (np.empty((K, m)) for m in (n, 2 * npts, 6, 2 * npts))
+        self.MEAS = np.empty((K, 2 * npts)) if aut.noise.sigma else self.UV
+        self.J, self.M = np.empty(K, np.int64), np.empty(K, np.int8)
+        self.crossings, self.images, self.frames, self.outcome = [], 0, 0, None
 
-    def sample(self, k, sel, states, out, ended=None):
-        """Frame ``k`` of the active runs; ``ended``: the columns that stopped before their
-        command (their twist and controller features are NaN, as the reference loop records)."""
-        self.Q[k][:, sel] = states.q
-        self.UV[k][:, sel] = out.uv
-        if ended is None:
-            self.V[k][:, sel] = out.v
-            self.SC[k][:, sel] = out.s_ctrl
-        else:
-            self.V[k][:, sel] = np.where(ended, np.nan, out.v)
-            self.SC[k][:, sel] = np.where(ended, np.nan, out.s_ctrl)
+    def sample(self, k, q, out, j, mode, ended=False):
+        """Frame ``k``; ``ended``: the run stopped before its command (NaN twist and
+        controller features, as the reference loop records)."""
+        self.Q[k] = q
+        self.UV[k] = out.uv[:, 0]
+        if self.MEAS is not self.UV:
+            self.MEAS[k] = out.meas[:, 0]
+        self.V[k] = np.nan if ended else out.v[:, 0]
+        self.SC[k] = np.nan if ended else out.s_ctrl[:, 0]
+        self.J[k], self.M[k] = j, mode
 
-    def jumped(self, k, sel, states):
-        """The counters and modes from frame ``k`` on (until the next jump)."""
-        self.J[k:, sel] = states.j
-        self.M[k:, sel] = states.mode
+    def finish(self, k, outcome):
+        self.frames, self.outcome = k + 1, outcome
 
-    def finish(self, k, runs, idx, code, states, out):
-        self.frames[runs] = k + 1
-        self.code[runs] = code[idx]
-        self.images[runs] = states.images[idx]
-
-    def result(self, i: int, aut):
-        """Run ``i`` as a :class:`~ebvs_hybrid.results.SimulationResult`."""
+    def result(self):
+        """The run as a :class:`~ebvs_hybrid.results.SimulationResult`."""
         from ..results import SimulationResult
 
-        K = int(self.frames[i])
-        T = aut.scenario.frame_period
-        npts = self.UV.shape[1] // 2
+        K, aut = self.frames, self.aut
+        T, npts = aut.scenario.frame_period, self.UV.shape[1] // 2
         names = np.array([m.value for m in MODES])
         return SimulationResult.of_run(
-            aut, "sampled", crossings=list(self.crossings[i]), outcome=OUTCOMES[self.code[i]], t_final=(K - 1) * T,
-            images_processed=int(self.images[i]), frames=K, t=np.arange(K) * T, j=self.J[:K, i].copy(),
-            q=self.Q[:K, :, i].copy(), features=self.UV[:K, :, i].reshape(K, 2, npts), twist=self.V[:K, :, i].copy(),
-            mode=names[self.M[:K, i]], controller_features=self.SC[:K, :, i].reshape(K, 2, npts),
+            aut, "sampled", crossings=self.crossings, outcome=self.outcome, t_final=(K - 1) * T, images_processed=self.images,
+            frames=K, t=np.arange(K) * T, j=self.J[:K].copy(), q=self.Q[:K].copy(), features=self.UV[:K].reshape(K, 2, npts),
+            twist=self.V[:K].copy(), mode=names[self.M[:K]], controller_features=self.SC[:K].reshape(K, 2, npts),
         )
 
 
@@ -142,9 +131,6 @@ class MetricsRecord:
         self.frames, self.code = np.full(N0, -1, np.int64), np.zeros(N0, np.int8)
         self.images = np.full(N0, -1, np.int64)
         self.crossings = CrossingLogs(N0)
-
-    def jumped(self, k, sel, states):
-        pass  # the modes are kept sample by sample
 
     def sample(self, k, sel, states, out, ended=None):
         self.mode_rec[sel, k] = states.mode

@@ -28,7 +28,8 @@ from ..control import HoldFrame
 from ..errors import VVSError
 from ..vvs import estimate_poses
 from .kernels import INPUTS, SELECTORS
-from .path_params import IDENTITY_PATH, path_alpha, prediction_params
+from ..prediction import FeaturePredictor, PredictionPath
+from .path_params import IDENTITY_PATH, path_alpha, prediction_params, predictor_params
 
 __all__ = ["RunStates", "apply_jumps", "OUTCOME_CODES"]
 
@@ -36,7 +37,7 @@ OUTCOME_CODES = {o: i + 1 for i, o in enumerate(Outcome)}  # 0: the run goes on
 _SEL = {name: i for i, name in enumerate(SELECTORS)}
 _ARRAYS = ("mode", "j", "locked_until", "t_entry", "pred_t0", "has_pred", "last_t", "images", "run")
 _COLUMNS = ("last_uv", "last_q", "v_last")
-_OBJECTS = ("predictor", "wMo_est", "v_offset", "v_hold")
+_OBJECTS = ("predictor", "wMo_est", "v_offset", "v_hold", "current")
 
 
 class RunStates:
@@ -44,29 +45,26 @@ class RunStates:
 
     def __init__(self, aut, q0s: np.ndarray):
         sc = aut.scenario
-        A, npts = q0s.shape[0], sc.s_star.shape[1]
+        A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
-        self.q = np.array(q0s.T, dtype=float, order="C")  # a copy: the runs write their joints here
-        self.mem = np.zeros((2 * npts, A))
-        self.sel = np.zeros((len(SELECTORS), A))
+        # the float rows in one block (views: one allocation for a single run)
+        rows = {"q": n, "mem": 2 * npts, "sel": len(SELECTORS), "vh": 6, "pp": 19, "alpha": 1, "zr": 1,
+                "last_uv": 2 * npts, "last_q": n, "v_last": 6, "locked_until": 1, "t_entry": 1, "pred_t0": 1, "last_t": 1}
+        block = np.zeros((sum(rows.values()), A))
+        r = 0
+        for name, z in rows.items():
+            setattr(self, name, block[r:r + z] if z > 1 or name in INPUTS else block[r])
+            r += z
+        self.q[:] = q0s.T  # a copy: the runs write their joints here
         self.sel[_SEL["has_off"]] = aut.off_mode is not None
-        self.vh = np.zeros((6, A))
-        self.pp = np.repeat(np.array(IDENTITY_PATH)[:, None], A, axis=1)
-        self.alpha = np.zeros((1, A))
-        self.zr = np.full((1, A), np.inf)
+        self.pp[:] = np.array(IDENTITY_PATH)[:, None]
+        self.zr[:] = np.inf
         self.mode = np.zeros(A, np.int8)
         self.j = np.zeros(A, np.int64)
-        self.locked_until = np.zeros(A)
-        self.t_entry = np.zeros(A)
-        self.pred_t0 = np.zeros(A)
         self.has_pred = np.zeros(A, bool)
-        self.last_t = np.zeros(A)
         self.images = np.zeros(A, np.int64)
         self.run = np.arange(A)
         self.size = A
-        self.last_uv = np.zeros((2 * npts, A))
-        self.last_q = np.zeros((sc.q0.shape[0], A))
-        self.v_last = np.zeros((6, A))
         for name in _OBJECTS:
             setattr(self, name, [None] * A)
 
@@ -143,6 +141,9 @@ class RunStates:
 
     # ------------------------------------------------------ one column as a DiscreteState
     def state_of(self, c: int) -> DiscreteState:
+        """Column ``c`` as a ``DiscreteState`` (the driver's own when it keeps one: ``current``)."""
+        if self.current[c] is not None:
+            return self.current[c]
         npts = self.mem.shape[0] // 2
         img = {}
         if self.images[c] > 0:
@@ -159,11 +160,17 @@ class RunStates:
         self.mode[c] = MODES.index(d.mode)
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
+        if d.predictor is not self.predictor[c] and type(d.predictor) is FeaturePredictor and d.predictor.path is PredictionPath.SEED:
+            self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
+        if self.current[c] is not None:
+            self.current[c] = d
         self.predictor[c], self.wMo_est[c], self.v_offset[c] = d.predictor, d.wMo_est, d.v_offset
         self.v_hold[c] = d.v_hold
         self.has_pred[c] = d.predictor is not None
-        self._selectors([c])
-        if d.mode is Mode.OFF_HOLD:
+        hold = d.mode is Mode.OFF_HOLD
+        self.sel[_SEL["hold"], c], self.sel[_SEL["pred"], c] = hold, d.mode is Mode.OFF_PREDICT
+        self.sel[_SEL["hold_base"], c] = hold and self._hold_base
+        if hold:
             held = self.v_hold[c] if self.v_hold[c] is not None and self._hold_base else d.v_last
             self.vh[:, c] = held
 
@@ -280,37 +287,10 @@ def _enter_vectorised(states, cols, sw, plan, t, new):
 def _held_commands(states, cols):
     """The held command of the runs entering OFF_HOLD: the last ON camera twist, or with
     ``hold_frame = "base"`` the flange twist in the base frame it asked for at the last
-    image's joints (the hold plug-in's reset, ``geometry.flange_twist``, over arrays)."""
+    image's joints (the hold plug-in's reset, with the same element-by-element functions)."""
     aut = states.aut
     v = states.v_last[:, cols]
     if aut.scenario.hold_frame is not HoldFrame.BASE:
         return v
-    wRc = _rotations(aut.scenario.robot, states.last_q[:, cols], aut.eMc_model[:3, :3])
-    p_e = sm.inv(aut.eMc_model)[:3, 3]  # the flange origin in the camera frame
-    w = _rotate(wRc, v[3:])
-    pe_w = _rotate(wRc, np.repeat(p_e[:, None], len(cols), axis=1))
-    ve = _rotate(wRc, v[:3]) - np.cross(pe_w, w, axis=0)  # v_e = wRc v_c - (wRc ᶜp_e) × ω
-    return np.vstack([ve, w])
-
-
-def _rotate(R, x):
-    """``R_i x_i`` for ``R`` ``(m, 3, 3)`` and ``x`` ``(3, m)``, element by element."""
-    return np.stack([R[:, r, 0] * x[0] + R[:, r, 1] * x[1] + R[:, r, 2] * x[2] for r in range(3)])
-
-
-def _rotations(robot, Q, eRc):
-    """``wRc`` of the camera at the joints ``Q`` ``(n, m)`` (the rotation of ``fkine(q) eMc``),
-    element by element (the same bits for one run and for many)."""
-    a_, d_, alpha, off = np.asarray(robot.dh, dtype=float).T
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    m = Q.shape[1]
-    R = np.broadcast_to(np.eye(3), (m, 3, 3))
-    for i in range(Q.shape[0]):
-        th = Q[i] + off[i]
-        ct, st = np.cos(th), np.sin(th)
-        z = np.zeros(m)
-        A = np.stack([np.stack([ct, -st * ca[i], st * sa[i]], axis=1), np.stack([st, ct * ca[i], -ct * sa[i]], axis=1),
-                      np.stack([z, z + sa[i], z + ca[i]], axis=1)], axis=1)
-        R = R[:, :, 0:1] * A[:, 0:1, :] + R[:, :, 1:2] * A[:, 1:2, :] + R[:, :, 2:3] * A[:, 2:3, :]
-    E = np.broadcast_to(eRc, (m, 3, 3))
-    return R[:, :, 0:1] * E[:, 0:1, :] + R[:, :, 1:2] * E[:, 1:2, :] + R[:, :, 2:3] * E[:, 2:3, :]
+    wRc = sm.compose_rotations(aut.scenario.robot.rotations(states.last_q[:, cols]), aut.eMc_model[:3, :3])
+    return sm.flange_twists(wRc, aut.eMc_model, v)

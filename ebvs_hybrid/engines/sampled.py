@@ -11,8 +11,8 @@ A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
 4. the robot's controller turns ``v_c`` into ``q̇ = cJ(q_k)⁺ v_c`` and holds it for the
    frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``.
 
-One driver runs it (:class:`~ebvs_hybrid.engines.frame_loop.FrameLoop`, here on one run) on a
-backend that computes each frame's numbers (:mod:`~ebvs_hybrid.engines.backends`):
+A driver runs it (:class:`~ebvs_hybrid.engines.single_run.SingleRun`, the sequence of
+:class:`~ebvs_hybrid.engines.frame_loop.FrameLoop` on one run) on a backend that computes each frame's numbers (:mod:`~ebvs_hybrid.engines.backends`):
 ``reference`` (the automaton's numpy functions, every scenario), ``compiled`` (the compiled
 frame kernel), ``vm`` (the kernel's instructions on numpy); ``auto`` the fastest that covers
 the scenario and strategy.
@@ -34,8 +34,8 @@ import numpy as np
 from ..automaton import Automaton
 from ..results import SimulationResult
 from .backends import select_backend
-from .frame_loop import FrameLoop
-from .records import FullRecord
+from .records import RunRecord
+from .single_run import SingleRun
 
 __all__ = ["run_sampled", "run_sampled_reference"]
 
@@ -47,9 +47,7 @@ def run_sampled(scenario, strategy, q0=None, backend="auto") -> SimulationResult
     cls = select_backend(backend, scenario, aut.strategy)
     q = np.array(scenario.q0 if q0 is None else q0, dtype=float)
     K = int(np.ceil(scenario.t_max / scenario.frame_period)) + 1
-    record = FullRecord(1, K, q.shape[0], scenario.s_star.shape[1])
-    FrameLoop(aut, cls, q[None, :], record).run()
-    return record.result(0, aut)
+    return SingleRun(aut, cls, q, RunRecord(aut, K)).run().result()
 
 
 def run_sampled_reference(scenario, strategy, q0=None) -> SimulationResult:

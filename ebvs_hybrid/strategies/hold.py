@@ -21,8 +21,9 @@ from .base import StrategyPlugin
 class Hold(StrategyPlugin):
     def enter(self, aut, d, t, resumed):
         if aut.scenario.hold_frame is HoldFrame.BASE:
-            wMc = aut.scenario.robot.fkine(d.last_q) @ aut.eMc_model
-            return d.replace(mode=self.off_mode, t_entry=t, v_hold=sm.flange_twist(wMc, aut.eMc_model, d.v_last))
+            # flange_twist at fkine(last_q) eMc, element by element (as the batch computes it for many runs)
+            wRc = sm.compose_rotations(aut.scenario.robot.rotations(d.last_q[:, None]), aut.eMc_model[:3, :3])
+            return d.replace(mode=self.off_mode, t_entry=t, v_hold=sm.flange_twists(wRc, aut.eMc_model, d.v_last[:, None])[:, 0])
         return d.replace(mode=self.off_mode, t_entry=t)
 
 
