@@ -19,10 +19,11 @@ __all__ = [
 __version__ = "0.1.0"
 
 
-def simulate(scenario, strategy=None, engine="continuous", q0=None):
+def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
     (``ibvs``, ``hold``, ``predict``; default the scenario's own) on an engine
-    (``continuous``, ``sampled``)."""
+    (``continuous``, ``sampled``); the sampled engine on ``backend`` (``auto``: the fastest
+    that covers the run; ``compiled``, ``vm``, ``reference``)."""
     sc = load_scenario(scenario)
     strategy = sc.strategy if strategy is None else strategy
     try:
@@ -47,7 +48,9 @@ def simulate(scenario, strategy=None, engine="continuous", q0=None):
     if engine is Engine.SAMPLED:
         from .engines.sampled import run_sampled
 
-        return run_sampled(sc, strategy, q0=q0)
+        return run_sampled(sc, strategy, q0=q0, backend=backend)
+    if backend != "auto":
+        raise ModelError("backend", backend, "auto with the continuous engine (backends are the sampled engine's)")
     from .engines.continuous import run_continuous
 
     return run_continuous(sc, strategy, q0=q0)

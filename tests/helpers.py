@@ -24,11 +24,10 @@ def rows_equal(a, b) -> bool:
 def assert_columns_match_scalar(kern, ins, outs, M):
     """Column c of ``outs`` (a many-column evaluation of ``kern``) equals ``kern`` evaluated
     on column c of ``ins`` alone, bit for bit."""
-    bufs_in = (kern.q, kern.mem, kern.sel, kern.vh, kern.pp, kern.alpha, kern.zr)
-    bufs_out = (kern.uv, kern.s_ctrl, kern.Pc, kern.v, kern.qn, kern.mem_out, kern.flags, kern.J)
+    kern.bind([np.zeros((a.shape[0], 1)) for a in ins], [np.zeros((o.shape[0], 1)) for o in outs])
     for c in range(M):
-        for b, a in zip(bufs_in, ins):
-            b[:] = a[:, c]
+        for b, a in zip(kern.ins, ins):
+            b[:, 0] = a[:, c]
         kern.ev()
-        for o, b in zip(outs, bufs_out):
-            assert np.array_equal(o[:, c], b, equal_nan=True)
+        for o, b in zip(outs, kern.outs):
+            assert np.array_equal(o[:, c], b[:, 0], equal_nan=True)

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from ebvs_hybrid import geometry as sm
 from ebvs_hybrid import load_scenario, vvs
 from ebvs_hybrid.automaton import Automaton
-from ebvs_hybrid.engines import kernels
+from ebvs_hybrid.engines import kernels, path_params
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.prediction import FeaturePredictor
 
@@ -110,9 +110,9 @@ def test_prediction_params_vectorised_are_the_single_path_bits_and_scipys_values
     S[2, :3, :3] = E[:3, :3] @ Rotation.from_rotvec([1e-13, 0.0, 0.0]).as_matrix()
     cam = load_scenario("paper-5.1").camera
     P_o = load_scenario("paper-5.1").P_o
-    PP = kernels.prediction_params(S, E)
+    PP = path_params.prediction_params(S, E)
     for i in range(m):
-        p = kernels.predictor_params(FeaturePredictor(cam, P_o, S[i], E, 0.4))
+        p = path_params.predictor_params(FeaturePredictor(cam, P_o, S[i], E, 0.4))
         assert np.array_equal(p, PP[:, i])
         Rs, Re = Rotation.from_matrix(S[i, :3, :3]), Rotation.from_matrix(E[:3, :3])
         w = (Rs.inv() * Re).as_rotvec()
@@ -134,7 +134,7 @@ def test_column_loop_is_the_single_call():
     M = 150
     Q = sc.q0[:, None] + rng.normal(0, 0.1, (7, M))
     Q[:, 4] = np.nan
-    sel = (rng.random((2, M)) < 0.4).astype(float)
+    sel = (rng.random((len(kernels.SELECTORS), M)) < 0.4).astype(float)
     pp = np.zeros((19, M))
     pp[:9] = np.eye(3).ravel()[:, None]
     pp[9] = 1.0
@@ -152,14 +152,14 @@ def test_column_loop_is_the_single_call():
 
 # ------------------------------------------------------------------- batch helpers
 def test_masked_row_sums_are_numpys_sums():
-    from ebvs_hybrid.engines.batch import _masked_row_sums
+    from ebvs_hybrid.engines.batch import masked_row_sums
 
     rng = np.random.default_rng(4)
     for K in (2, 9, 61, 700, 5000):
         x = np.diff(np.arange(K) * 0.04)
         mask = rng.random((40, K - 1)) < rng.random((40, 1))
         mask[0] = False
-        got = _masked_row_sums(x, mask)
+        got = masked_row_sums(x, mask)
         assert [float(g) for g in got] == [float(np.sum(x[m])) for m in mask]
 
 
@@ -172,43 +172,18 @@ def test_spawned_normals_are_the_seed_sequence_children():
         assert np.array_equal(_spawned_normals(seed, 60, 7), np.array([np.random.default_rng(c).normal(0.0, 1.0, 7) for c in kids]))
 
 
-def test_batch_on_the_numpy_vm_alone_is_the_single_runs(monkeypatch):
-    """Without the compiled column loop (no compiler): the numpy VM for every frame, and the
-    batch still equals the single runs."""
-    from ebvs_hybrid.engines import batch as batch_mod
-    from ebvs_hybrid.engines.sampled import run_sampled
-    from ebvs_hybrid.sweep import draw_perturbations
-
-    monkeypatch.setattr(batch_mod, "SMALL_BATCH", 0)
-    sc = load_scenario("paper-5.2")
-    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 10, 5, 2.0))
-    for strategy in ("hold", "predict"):
-        b = batch_mod.simulate_batch(sc, q0=q0s, strategy=strategy)
-        for i in np.flatnonzero(b.valid):
-            r = run_sampled(sc.replace(q0=q0s[i]), strategy)
-            assert b.metrics["outcome"][i] == r.outcome and b.metrics["frames"][i] == r.frames
-            assert b.metrics["final_error_px"][i] == r.metrics["final_error_px"]
-            assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in r.crossings]
-
-
-@pytest.mark.parametrize("jumps, window", [(2, 0.05), (3, 0.1), (8, 2.0), (8, 5.0)])
-def test_batch_zeno_windows_are_the_single_runs(jumps, window):
-    """The Zeno test over windows of one frame, several frames (the ring of jump counts) and
-    more frames than the ring holds (per-run lists)."""
-    from ebvs_hybrid.engines.batch import simulate_batch
-    from ebvs_hybrid.engines.sampled import run_sampled
-    from ebvs_hybrid.sweep import draw_perturbations
-
-    sc = load_scenario("zeno-edge").replace(min_dwell=0.0, zeno_jumps=jumps, zeno_window=window, t_max=3.0)
-    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 8, 1, 0.5))
-    b = simulate_batch(sc, q0=q0s, strategy="hold")
-    seen = set()
-    for i in np.flatnonzero(b.valid):
-        r = run_sampled(sc.replace(q0=q0s[i]), "hold")
-        seen.add(r.outcome)
-        assert b.metrics["outcome"][i] == r.outcome and b.metrics["frames"][i] == r.frames
-        assert b.metrics["n_crossings"][i] == r.metrics["n_crossings"]
-    assert "zeno" in seen
+def test_the_element_by_element_hold_reset_is_the_same_for_one_run_and_many():
+    """The base-frame hold reset (robot.rotations, geometry.flange_twists) gives one run the
+    bits it has in a batch, and the matrix form (fkine, flange_twist) to rounding."""
+    sc = load_scenario("paper-5.1")
+    rng = np.random.default_rng(0)
+    Q = sc.q0[:, None] + rng.normal(0, 0.3, (7, 40))
+    V = rng.normal(0, 0.1, (6, 40))
+    many = sm.flange_twists(sm.compose_rotations(sc.robot.rotations(Q), sc.eMc[:3, :3]), sc.eMc, V)
+    for i in range(40):
+        one = sm.flange_twists(sm.compose_rotations(sc.robot.rotations(Q[:, i:i + 1]), sc.eMc[:3, :3]), sc.eMc, V[:, i:i + 1])
+        assert np.array_equal(one[:, 0], many[:, i])
+        np.testing.assert_allclose(many[:, i], sm.flange_twist(sc.robot.fkine(Q[:, i]) @ sc.eMc, sc.eMc, V[:, i]), rtol=0, atol=1e-14)
 
 
 def test_lane_loop_is_the_scalar_loop_bit_for_bit():

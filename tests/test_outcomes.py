@@ -180,7 +180,8 @@ def test_non_finite_command_mid_run(engine, monkeypatch):
 
     monkeypatch.setattr(Automaton, "command", command)
     sc = SC.replace(t_max=2.0)
-    r = ebvs_hybrid.simulate(sc, strategy="ibvs", engine=engine)
+    # the sampled engine's reference backend is the one that calls Automaton.command
+    r = ebvs_hybrid.simulate(sc, strategy="ibvs", engine=engine, **({"backend": "reference"} if engine == "sampled" else {}))
     assert r.outcome == Outcome.NON_FINITE.value
     assert 0.5 - 1e-9 <= r.t_final <= 0.5 + 2 * sc.frame_period
 
@@ -189,16 +190,17 @@ def test_non_finite_command_mid_run(engine, monkeypatch):
 def test_vvs_error_becomes_the_outcome(engine, monkeypatch):
     """The engine's error-to-outcome path on its own: VVS raising at the switch into
     OFF_PREDICT (monkeypatched) ends the run as vvs_failure at that switch."""
-    import ebvs_hybrid.automaton as automaton
+    import ebvs_hybrid.strategies.predict as predict
 
     def fail(*a, **k):
         raise VVSError("vvs: injected failure; allowed: nothing")
 
-    monkeypatch.setattr(automaton, "estimate_pose", fail)
+    monkeypatch.setattr(predict, "estimate_pose", fail)
     sc = load_scenario("paper-5.2")
-    r = ebvs_hybrid.simulate(sc, strategy="predict", engine=engine)
+    kw = {"backend": "reference"} if engine == "sampled" else {}  # the backend whose resets are the plug-in's
+    r = ebvs_hybrid.simulate(sc, strategy="predict", engine=engine, **kw)
     assert r.outcome == Outcome.VVS_FAILURE.value
-    ref = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)  # the same arc up to the first switch
+    ref = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine, **kw)  # the same arc up to the first switch
     first_off = next(c.t for c in ref.crossings if c.event)
     assert r.t_final == pytest.approx(max(first_off, sc.frame_period), abs=1e-6)
 

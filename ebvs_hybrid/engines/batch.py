@@ -194,10 +194,10 @@ def _mode_metrics(metrics, mode_rec, frames, runs, T):
         head = codes[:, :-1]
         for c, m in enumerate(MODES[:3]):
             sel = (head == c) & pair
-            metrics["time_in_mode_" + m.value][rr] = _masked_row_sums(dt_all, sel) if sel.any() else 0.0
+            metrics["time_in_mode_" + m.value][rr] = masked_row_sums(dt_all, sel) if sel.any() else 0.0
 
 
-def _masked_row_sums(x, mask):
+def masked_row_sums(x, mask):
     """``[float(np.sum(x[mask[r]])) for r]`` bit for bit, without a loop over the rows:
     ``np.add.reduceat`` over each row's selected values preceded by a 0.0 is ``0.0 +``
     numpy's pairwise sum of the segment, which is what ``np.sum`` computes (tests check)."""

@@ -184,7 +184,11 @@ def _law(ops, spec, u, v, Z):
     A = gram(rows, rows)
     b = [dot([r[a] for r in rows], e) for a in range(6)]
     x, piv = chol_solve(ops, A, b)
-    return [mul(k, xa) for xa in x], piv
+    # one step of iterative refinement: the least-squares error of the normal equations,
+    # κ(L̂)² ε, down to that of the reference's SVD pseudo-inverse (the same factor, by CSE)
+    res = [sub(e[i], dot(rows[i], x)) for i in range(2 * N)]
+    dx, _ = chol_solve(ops, A, [dot([r[a] for r in rows], res) for a in range(6)])
+    return [mul(k, add(x[a], dx[a])) for a in range(6)], piv
 
 
 def _transform(R, t, P, N):
@@ -291,7 +295,11 @@ def _rates(ops, spec, q, axes, vel):
     s2 = SIGMA_DLS * SIGMA_DLS
     _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
     y, _ = chol_solve(ops, JJ, vel)
-    qn = [q[i] + spec.T * dot(cols[i], y) for i in range(n)]
+    qd = [dot(cols[i], y) for i in range(n)]
+    # one step of iterative refinement of the minimum-norm solution (as for the law)
+    res = [sub(vel[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(6)]
+    dy, _ = chol_solve(ops, JJ, res)
+    qn = [q[i] + spec.T * add(qd[i], dot(cols[i], dy)) for i in range(n)]
     return qn, all_of(ops, [x > 0 for x in jpiv]), [cols[i][a] for a in range(6) for i in range(n)]
 
 
