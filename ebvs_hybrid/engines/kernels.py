@@ -332,7 +332,8 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
     quiet = [fin_qp, fin_uv, changed == 0.0, wants_switch == 0.0, cert_j, cert_l, spec.tolerance - err <= 0.0]
     routine = all_of(ops, quiet + [m >= 0.0 for m in margins])
     flags = [fin_qp, fin_uv, routine, cert_j, cert_l, *margins, err]
-    return {"uv": u + v, "s_ctrl": us + vs, "z_ctrl": Zs, "Pc": X + Y + Zc, "v": vel, "qn": qn, "guards": guards,
+    s_ctrl = [ops.where(hold, math.nan, x) for x in us + vs]  # no law runs in OFF_HOLD
+    return {"uv": u + v, "s_ctrl": s_ctrl, "z_ctrl": Zs, "Pc": X + Y + Zc, "v": vel, "qn": qn, "guards": guards,
             "flags": flags, "J": J}
 
 

@@ -1,0 +1,209 @@
+"""The sampled engine's backends agree (issue "Engines you can trust", item 2): on the paper
+scenarios and on 200 seeded starts every backend gives the reference's outcome, crossings,
+events, modes and metrics; ``backend=`` picks and refuses explicitly."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import ebvs_hybrid
+from ebvs_hybrid import jumps, load_scenario
+from ebvs_hybrid.engines.batch import METRIC_NAMES, simulate_batch
+from ebvs_hybrid.engines.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
+from ebvs_hybrid.engines.kernels import Flag, scenario_kernel
+from ebvs_hybrid.engines.sampled import run_sampled
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.scenario import Scenario
+from ebvs_hybrid.sweep import draw_perturbations
+
+FAST = ("compiled", "vm")
+CASES = [(n, s) for n in ("paper-5.1", "paper-5.2", "zeno-edge") for s in ("ibvs", "hold", "predict")]
+RTOL = 1e-9  # continuous values, relative to max(1, |x|)
+
+
+def crossing_list(r):
+    return [(c.t, c.j, c.feature, c.region, c.direction, c.event) for c in r.crossings]
+
+
+def close(a, b, tol=RTOL) -> bool:
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return abs(a - b) <= tol * max(1.0, abs(b))
+
+
+def assert_same_run(a, b, tol=RTOL):
+    """Same outcome, samples, modes, jump counters, crossings and events; the metrics to ``tol``."""
+    assert (a.outcome, a.frames, a.images_processed) == (b.outcome, b.frames, b.images_processed)
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.j, b.j) and np.array_equal(a.mode, b.mode)
+    assert crossing_list(a) == crossing_list(b)
+    for k, v in a.metrics.items():
+        w = b.metrics[k]
+        if k == "time_in_mode":
+            assert v == w
+        elif isinstance(v, float):
+            assert close(v, w, tol), (k, v, w)
+        else:
+            assert v == w, k
+
+
+@pytest.mark.parametrize("name,strategy", CASES + [("paper-5.1-camera-hold", "hold")])
+def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
+    sc = load_scenario("paper-5.1").replace(hold_frame="camera") if name.endswith("camera-hold") else load_scenario(name)
+    ref = run_sampled(sc, strategy, backend="reference")
+    for backend in FAST:
+        r = run_sampled(sc, strategy, backend=backend)
+        assert_same_run(r, ref)
+        np.testing.assert_allclose(r.q, ref.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r.twist, ref.twist, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(r.features, ref.features, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(r.controller_features, ref.controller_features, rtol=0, atol=1e-9)
+    assert ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled").frames == ref.frames  # auto: compiled
+
+
+def test_the_moving_target_runs_on_the_reference_backend():
+    sc = load_scenario("moving-target")
+    with pytest.raises(ModelError, match="backend: got 'compiled'; allowed: a backend that covers this run \\(a moving target\\)"):
+        run_sampled(sc, "ibvs", backend="compiled")
+    a, b = run_sampled(sc, "ibvs"), run_sampled(sc, "ibvs", backend="reference")
+    assert_same_run(a, b, tol=0)
+
+
+def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
+    """paper-5.1's 200 sweep draws (seed 1): the batches on every backend give the reference
+    batch's outcomes, event and mode counts, crossings and, to 1e-9 (one hold start, which
+    crosses the damped zone near a singularity twice, to 1e-8), the float metrics; single runs
+    are those of the batch (test_batch holds the batch to the single runs bit for bit)."""
+    sc = load_scenario("paper-5.1")
+    dq = draw_perturbations(sc, 200, 1)
+    worst = 0.0
+    for strategy in ("ibvs", "hold", "predict"):
+        ref = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend="reference")
+        assert ref.valid.sum() > 100
+        for backend in FAST:
+            b = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend=backend)
+            assert np.array_equal(b.valid, ref.valid)
+            for i in np.flatnonzero(ref.valid):
+                assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in ref.crossings[i]], (strategy, i)
+                for k in METRIC_NAMES:
+                    x, y = b.metrics[k][i], ref.metrics[k][i]
+                    if isinstance(y, (float, np.floating)):
+                        assert close(float(x), float(y), 1e-8), (strategy, i, k, x, y)
+                        if not math.isnan(y):
+                            worst = max(worst, abs(x - y) / max(1.0, abs(y)))
+                    else:
+                        assert x == y, (strategy, i, k)
+        for i in np.flatnonzero(ref.valid)[:8]:  # a few single runs on the fast backend
+            r = run_sampled(sc.replace(q0=sc.q0 + np.radians(dq[i])), strategy)
+            assert r.outcome == ref.metrics["outcome"][i] and r.frames == ref.metrics["frames"][i]
+    assert worst < 1e-8
+
+
+def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_frame():
+    """The start the old test admitted (camera-frame hold, ``draw_perturbations(sc, 60, 0,
+    5)[3]``): the compiled loop left the image at frame 32, the reference at 33. The kernel's
+    normal equations (the law's and the joint rates', error κ²ε) differed from the reference's
+    SVD by ~1e-12 a frame, and the open-loop hold through the damped zone of a singularity
+    multiplies a difference by up to 30 a frame; with one step of iterative refinement the
+    per-frame difference is ~1e-15 and every backend leaves on the same frame with the same
+    crossings. (The trajectory stays this sensitive: its final error differs by 0.7 px.)"""
+    sc = load_scenario("paper-5.1").replace(hold_frame="camera")
+    s = sc.replace(q0=sc.q0 + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
+    ref = run_sampled(s, "hold", backend="reference")
+    assert ref.outcome == "feature_left_image"
+    for backend in FAST:
+        r = run_sampled(s, "hold", backend=backend)
+        assert (r.outcome, r.frames, crossing_list(r), list(r.mode)) == (ref.outcome, ref.frames, crossing_list(ref), list(ref.mode))
+
+
+# --------------------------------------------------------------------- backend=
+def test_backend_names_and_refusals():
+    sc = load_scenario("paper-5.2")
+    with pytest.raises(ModelError, match="backend: got 'gpu'; allowed: one of auto, compiled, vm, reference"):
+        run_sampled(sc, "hold", backend="gpu")
+    for strategy, changes, why in (
+        ("odometry", {}, "strategy odometry"), ("predict-fov", {}, "strategy predict-fov"),
+        ("predict", {"prediction_path": "camera-line"}, "prediction.path = camera-line"),
+        ("hold", {"smooth_mu": 2.0}, "smoothing"), ("hold", {"adaptive_gain": (0.2, 0.05, 0.01)}, "adaptive gain"),
+    ):
+        s = sc.replace(**changes)
+        assert not CompiledBackend.covers(s, strategy)
+        with pytest.raises(ModelError, match=f"backend: got 'vm'; allowed: a backend that covers this run \\(.*{why}"):
+            run_sampled(s, strategy, backend="vm")
+        assert run_sampled(s, strategy, backend="auto").frames == run_sampled(s, strategy, backend="reference").frames
+    with pytest.raises(ModelError, match="backend"):
+        ebvs_hybrid.simulate(sc, "hold", engine="continuous", backend="compiled")
+    r = ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="reference")
+    assert r.outcome == "converged"
+
+
+def test_a_user_plugin_under_a_built_in_mode_is_not_compiled():
+    """Coverage is by the built-in plug-in objects, not by their OFF mode (a plug-in with
+    OFF_HOLD may reset otherwise: tests/test_strategies.py runs one)."""
+    from ebvs_hybrid.modes import Strategy
+    from ebvs_hybrid.strategies import REGISTRY, register
+    from ebvs_hybrid.strategies.hold import HOLD, Hold
+
+    register(Hold("hold-again", HOLD.off_mode, "hold again", "k"))
+    try:
+        sc = load_scenario("paper-5.2")
+        assert not CompiledBackend.covers(sc, "hold-again") and CompiledBackend.covers(sc, "hold")
+        a, b = run_sampled(sc, "hold-again"), run_sampled(sc, "hold", backend="reference")
+        assert a.frames == b.frames and crossing_list(a) == crossing_list(b)
+    finally:
+        REGISTRY.pop("hold-again")
+        Strategy._members.pop("hold-again")
+
+
+def test_the_compiled_backend_knows_every_scenario_field():
+    """A new Scenario field must be declared modelled by the kernel or checked by its
+    coverage test (else a non-default value would silently run on the kernel)."""
+    fields = {f.name for f in dataclasses.fields(Scenario) if f.init}
+    assert fields == MODELLED_FIELDS | CHECKED_FIELDS and not (MODELLED_FIELDS & CHECKED_FIELDS)
+
+
+# ---------------------------------------------------------------- the dead zone
+def test_the_membership_dead_zone():
+    """A guard within ±max(h/2, 1e-9) of zero changes nothing (noise cannot decide a frame);
+    beyond it the Schmitt trigger switches."""
+    for h in (0.0, 1e-10, 4.0):
+        eps = max(h / 2, 1e-9)
+        g = np.array([-2 * eps, -eps, -0.5 * eps, 0.0, 0.5 * eps, eps, 2 * eps])
+        assert jumps.update_membership(np.ones(7, bool), g, h).tolist() == [False, True, True, True, True, True, True]
+        assert jumps.update_membership(np.zeros(7, bool), g, h).tolist() == [False, False, False, False, False, False, True]
+
+
+def test_the_kernels_routine_flag_is_the_rules_verdict():
+    """ROUTINE (the driver's shortcut) is exactly "nothing for the rules to do": on frames of
+    a paper run, with the membership the rule gives the frame's guards it is set; with one
+    slot flipped, or a guard a hair inside the dead zone flipped, it follows the rule."""
+    sc = load_scenario("paper-5.1")
+    ref = run_sampled(sc, "ibvs", backend="reference")
+    kern = scenario_kernel(sc)
+    bufs_in = [np.zeros((z, 1)) for z in kern.in_sizes]
+    bufs_out = [np.zeros((z, 1)) for z in kern.out_sizes]
+    kern.bind(bufs_in, bufs_out)
+    q, mem, sel, vh, pp, alpha, zr = bufs_in
+    guards, flags = bufs_out[6], bufs_out[7]
+    pp[:, 0] = np.eye(3).ravel().tolist() + [1.0] + [0.0] * 9
+    zr[0] = 10.0
+    checked = 0
+    for k in range(1, ref.frames - 2):
+        q[:, 0] = ref.q[k]
+        kern.ev()
+        rule = jumps.update_membership(np.zeros(8, bool), guards[:, 0], sc.hysteresis_px)
+        mem[:, 0] = rule
+        kern.ev()
+        assert np.array_equal(jumps.update_membership(rule, guards[:, 0], sc.hysteresis_px), rule)
+        assert flags[Flag.ROUTINE, 0] == (flags[Flag.ERR, 0] >= sc.tolerance_px), k
+        for slot in range(8):
+            mem[slot, 0] = not rule[slot]
+            kern.ev()
+            changed = not np.array_equal(jumps.update_membership(mem[:, 0] > 0.5, guards[:, 0], sc.hysteresis_px), mem[:, 0] > 0.5)
+            assert changed and flags[Flag.ROUTINE, 0] == 0, (k, slot)
+            mem[slot, 0] = rule[slot]
+            checked += 1
+    assert checked > 300
