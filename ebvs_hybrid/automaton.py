@@ -263,11 +263,13 @@ class Automaton:
             return Mode.ON
         return self.off_mode
 
-    def update_membership(self, member: np.ndarray, guards: np.ndarray) -> np.ndarray:
-        """Membership after a guard sample: a Schmitt trigger with a dead zone (in above
-        ``+ε``, out below ``-ε``, ``ε = max(h/2, 1e-9)`` px, ``h`` the scenario's hysteresis:
-        :func:`ebvs_hybrid.jumps.update_membership`)."""
-        return jumps.update_membership(member, guards, self.scenario.hysteresis_px)
+    def update_membership(self, member: np.ndarray, guards: np.ndarray, dead_zone_px: float = 0.0) -> np.ndarray:
+        """Membership after a guard sample, with the scenario's hysteresis (a Schmitt trigger
+        of width ``h``: in above ``+h/2``, out below ``-h/2``) and, for the sampled engine's
+        frames, a dead zone (``dead_zone_px = jumps.DEAD_ZONE_PX``: thresholds
+        ``±max(h/2, 1e-9)``, so that float noise on a boundary cannot decide a crossing):
+        :func:`ebvs_hybrid.jumps.update_membership`."""
+        return jumps.update_membership(member, guards, self.scenario.hysteresis_px, dead_zone_px)
 
     @staticmethod
     def locked(d: DiscreteState, t: float) -> bool:

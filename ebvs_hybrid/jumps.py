@@ -8,10 +8,11 @@ order of :data:`~ebvs_hybrid.regions.REGION_NAMES`). Modes are the integer codes
 :data:`MODE_CODES` (``0`` ON, ``1`` OFF_HOLD, ``2`` OFF_PREDICT, ``3`` OFF_ODOMETRY).
 
 1. **Membership** (:func:`update_membership`): a Schmitt trigger on each guard sample with a
-   dead zone ``ε = max(h/2, 1e-9)`` px (``h`` the hysteresis): a feature enters a region only
-   when its guard exceeds ``+ε`` and leaves it only when the guard falls below ``-ε``. Two
-   evaluations of the same frame that differ by float noise (a guard of ``±1e-13`` on a
-   boundary) decide alike.
+   dead zone ``ε = max(h/2, 1e-9)`` px (``h`` the hysteresis) in the sampled engine: a feature
+   enters a region only when its guard exceeds ``+ε`` and leaves it only when the guard falls
+   below ``-ε``. Two evaluations of the same frame that differ by float noise (a guard of
+   ``±1e-13`` on a boundary) decide alike. (The continuous engine locates each crossing at
+   its root and uses the thresholds ``±h/2`` alone.)
 2. **Crossings** (:func:`plan_jumps`): every slot whose membership changed, in slot order;
    each advances the jump counter ``j`` by one and is an *event* when it flipped "some feature
    is in ON" (on the membership updated slot by slot).
@@ -41,14 +42,21 @@ DEAD_ZONE_PX = 1e-9  # least half-width of the membership's dead zone
 LOCK_EPS = 1e-12  # a lock ends at locked_until (1 - 1e-12): the frame at t = locked_until is free
 
 
-def dead_zone(hysteresis_px: float) -> float:
-    """``ε = max(h/2, 1e-9)``: the guard must exceed ``+ε`` to enter, fall below ``-ε`` to leave."""
-    return max(0.5 * float(hysteresis_px), DEAD_ZONE_PX)
+def dead_zone(hysteresis_px: float, dead_zone_px: float = DEAD_ZONE_PX) -> float:
+    """``ε = max(h/2, dead_zone_px)``: the guard must exceed ``+ε`` to enter, fall below ``-ε`` to leave."""
+    return max(0.5 * float(hysteresis_px), float(dead_zone_px))
 
 
-def update_membership(member, guards, hysteresis_px: float):
-    """The membership after a guard sample (any shapes that broadcast; NaN guards leave)."""
-    eps = dead_zone(hysteresis_px)
+def update_membership(member, guards, hysteresis_px: float, dead_zone_px: float = DEAD_ZONE_PX):
+    """The membership after a guard sample (any shapes that broadcast; NaN guards leave).
+
+    With a dead zone (the sampled engine's frames): in when the guard exceeds ``+ε``, out
+    when it falls below ``-ε``, unchanged between, ``ε = max(h/2, dead_zone_px)``. With
+    ``dead_zone_px = 0`` and no hysteresis (the continuous engine, which locates each
+    crossing at its root) a feature is in exactly where its guard is > 0."""
+    eps = dead_zone(hysteresis_px, dead_zone_px)
+    if dead_zone_px <= 0:  # the continuous engine's: in above +h/2, out at -h/2
+        return np.where(member, guards > -eps, guards > eps)
     return np.where(member, guards >= -eps, guards > eps)
 
 

@@ -77,18 +77,17 @@ class Regions:
 
     def square_guard(self, uv: np.ndarray) -> np.ndarray:
         """``g_square`` (N,): positive inside each feature's own square."""
-        s = self.s_star.reshape(self.s_star.shape + (1,) * (np.ndim(uv) - 2))  # (2, N) or (2, N, m) images
-        d = np.maximum(np.abs(uv[0] - s[0]), np.abs(uv[1] - s[1]))
+        d = np.maximum(np.abs(uv[0] - self.s_star[0]), np.abs(uv[1] - self.s_star[1]))
         return self.square / 2 - d
 
     def guards(self, uv: np.ndarray) -> np.ndarray:
-        """All guards, ``(N, 2)``, columns ``[band, square]`` (for ``m`` images ``(2, N, m)``:
-        ``(N, 2, m)``)."""
+        """All guards, ``(N, 2)``, columns ``[band, square]`` (for ``m`` images ``(2, m, N)``:
+        ``(m, N, 2)``)."""
         uv = np.asarray(uv, dtype=float)
-        return np.stack([self.band_guard(uv), self.square_guard(uv)], axis=1)
+        return np.stack([self.band_guard(uv), self.square_guard(uv)], axis=-1)
 
     def membership(self, uv: np.ndarray) -> np.ndarray:
-        """``(N, 2)`` booleans: feature i is in region k (``(N, 2, m)`` for ``m`` images)."""
+        """``(N, 2)`` booleans: feature i is in region k (``(m, N, 2)`` for ``m`` images)."""
         return self.guards(uv) > 0.0
 
 

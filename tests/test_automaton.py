@@ -1,6 +1,8 @@
 """The automaton's guards, detector, resets and flows (unit and property tests)."""
 
 import numpy as np
+
+from ebvs_hybrid import jumps
 import pytest
 from hypothesis import given, strategies as st
 from hypothesis.extra.numpy import arrays
@@ -155,11 +157,16 @@ def test_min_dwell_locks_the_detector_after_a_switch(paper51, dwell_ms, dt_ms):
 
 @given(h=st.floats(0.0, 20.0), g=st.floats(-30, 30), inside=st.booleans())
 def test_hysteresis_is_a_schmitt_trigger(paper51, h, g, inside):
+    """In above ``+h/2``, out below ``-h/2``; on the sampled engine's frames the thresholds
+    are ``±max(h/2, 1e-9)`` (a dead zone, so float noise on a boundary decides nothing)."""
     aut = Automaton(paper51.replace(hysteresis_px=h), "hold")
     member = np.full((4, 2), inside)
     new = aut.update_membership(member, np.full((4, 2), g))
     expected = g > -h / 2 if inside else g > h / 2
     assert np.all(new == expected)
+    eps = max(h / 2, 1e-9)
+    framed = aut.update_membership(member, np.full((4, 2), g), jumps.DEAD_ZONE_PX)
+    assert np.all(framed == (g >= -eps if inside else g > eps))
 
 
 def test_fault_margins_positive_at_paper_starts(paper51, paper52):

@@ -169,11 +169,13 @@ def test_the_compiled_backend_knows_every_scenario_field():
 def test_the_membership_dead_zone():
     """A guard within ±max(h/2, 1e-9) of zero changes nothing (noise cannot decide a frame);
     beyond it the Schmitt trigger switches."""
-    for h in (0.0, 1e-10, 4.0):
+    for h in (0.0, 1e-10):
         eps = max(h / 2, 1e-9)
         g = np.array([-2 * eps, -eps, -0.5 * eps, 0.0, 0.5 * eps, eps, 2 * eps])
         assert jumps.update_membership(np.ones(7, bool), g, h).tolist() == [False, True, True, True, True, True, True]
         assert jumps.update_membership(np.zeros(7, bool), g, h).tolist() == [False, False, False, False, False, False, True]
+        # without the dead zone (the continuous engine's roots) the sign decides
+        assert jumps.update_membership(np.zeros(7, bool), g, h, 0.0).tolist() == [False, False, False, False, True, True, True]
 
 
 def test_the_kernels_routine_flag_is_the_rules_verdict():
@@ -207,3 +209,29 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
             mem[slot, 0] = rule[slot]
             checked += 1
     assert checked > 300
+
+
+def test_the_compiled_margins_are_the_automatons_in_faults_order():
+    """Each row of the compiled backend's margins is the automaton's margin of that fault
+    (the singularity's a certified positive stand-in, or the exact one)."""
+    from ebvs_hybrid.automaton import Automaton
+    from ebvs_hybrid.engines.runs import RunStates
+
+    sc = load_scenario("paper-5.1")
+    aut = Automaton(sc, "ibvs")
+    rng = np.random.default_rng(2)
+    q0s = sc.q0[None] + rng.normal(0, 0.6, (200, 7))
+    st = RunStates(aut, q0s)
+    st.zr[:] = 0.9
+    out = CompiledBackend(aut, st).evaluate(0.0)
+    seen = set()
+    for c in range(200):
+        obs = aut.plant.observe(q0s[c])
+        ref = aut.fault_margins(q0s[c], obs, z_retreat=0.9)
+        if not np.all(np.isfinite(obs.uv)):
+            continue
+        for row in (0, 1, 2, 4):
+            assert out.margins[row, c] == pytest.approx(ref[row], rel=1e-9, abs=1e-9)
+        assert np.sign(out.margins[3, c]) == np.sign(ref[3]) and (out.margins[3, c] == 1.0 or out.margins[3, c] == pytest.approx(ref[3], abs=1e-12))
+        seen |= {int(np.argmax(ref < 0)) for _ in [0] if np.any(ref < 0)}
+    assert {1, 4} <= seen  # some starts out of the image, some retreated

@@ -77,9 +77,9 @@ class FrameLoop:
         if st.size == 0:
             return
         npts = uv.shape[0] // 2
-        uv = uv.reshape(2, npts, -1)
-        d0 = aut.initial_state(Observation(cMo=None, P_c=Pc[:, 0].reshape(3, npts), uv=uv[:, :, 0], q=st.q[:, 0], t=0.0))
-        st.start(d0, aut.regions.membership(uv).reshape(2 * npts, -1), aut.retreat_depth(Pc[2 * npts:]))
+        uv = uv.reshape(2, npts, -1).transpose(0, 2, 1)  # (2, A, N): A images
+        d0 = aut.initial_state(Observation(cMo=None, P_c=Pc[:, 0].reshape(3, npts), uv=uv[:, 0], q=st.q[:, 0], t=0.0))
+        st.start(d0, aut.regions.membership(uv).reshape(st.size, 2 * npts).T, aut.retreat_depth(Pc[2 * npts:]))
 
     def _frame(self, k: int):
         st, T = self.states, self.T

@@ -82,11 +82,12 @@ class Flag(IntEnum):
     ROUTINE = 2  # nothing for the driver in this frame (see the module docstring)
     CERT_J = 3  # σ_min(cJ) ≥ 0.02: the rates are the undamped ones, the singularity margin > 0
     CERT_L = 4  # L̂ᵀL̂ positive definite (the law's Cholesky solve is valid)
-    M_Z = 5  # fault margins (FAULTS order, the singularity's is certified by CERT_J)
+    M_Z = 5  # the fault margins, in FAULTS order:
     M_BORDER = 6
     M_LIMIT = 7
-    M_RETREAT = 8
-    ERR = 9  # ‖s - s*‖∞ (px)
+    M_SINGULAR = 8  # 1.0 with CERT_J (σ_min ≥ 0.02 > 1e-3), else NaN (the backend computes it)
+    M_RETREAT = 9
+    ERR = 10  # ‖s - s*‖∞ (px)
 
 
 # ------------------------------------------------------------------------------ the spec
@@ -330,6 +331,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
     mode_on = (hold + pred) == 0.0
     wants_switch = ops.and_(has_off, ops.ne(mode_on, any_on))
     quiet = [fin_qp, fin_uv, changed == 0.0, wants_switch == 0.0, cert_j, cert_l, spec.tolerance - err <= 0.0]
+    margins.insert(3, ops.where(cert_j, 1.0, math.nan))  # FAULTS order: the singularity's, certified
     routine = all_of(ops, quiet + [m >= 0.0 for m in margins])
     flags = [fin_qp, fin_uv, routine, cert_j, cert_l, *margins, err]
     s_ctrl = [ops.where(hold, math.nan, x) for x in us + vs]  # no law runs in OFF_HOLD

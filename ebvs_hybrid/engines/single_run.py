@@ -83,7 +83,7 @@ class SingleRun:
         if not out.finite[0]:
             return Outcome.NON_FINITE
         if k > 0:
-            member = aut.update_membership(d.member, out.guards[:, 0].reshape(self.npts, 2))
+            member = aut.update_membership(d.member, out.guards[:, 0].reshape(self.npts, 2), jumps.DEAD_ZONE_PX)
             if aut.needs_jump(d, t, member):
                 d = self._synced(d)
                 obs = aut.plant.observe(st.q[:, 0].copy(), t) if aut.scenario.smooth_mu > 0 else None
