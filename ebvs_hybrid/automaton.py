@@ -340,7 +340,7 @@ class Automaton:
                                 [self.locked(d, t)], None if off is None else MODES.index(off))
         logged = [Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
                   for slot, jj, into, ev in zip(plan.slots.tolist(), plan.cross_j.tolist(), plan.into.tolist(), plan.event.tolist())]
-        d = d.replace(member=member.copy(), j=int(plan.j[0]))
-        if plan.switched[0]:
-            d = self.enter(d, MODES[plan.mode[0]], t, obs).replace(locked_until=t + self.scenario.dwell)
-        return d, logged
+        if not plan.switched[0]:
+            return d.replace(member=member.copy(), j=int(plan.j[0])), logged
+        d = d.replace(member=member.copy(), j=int(plan.j[0]), locked_until=t + self.scenario.dwell)  # the dwell lock
+        return self.enter(d, MODES[plan.mode[0]], t, obs), logged
