@@ -74,46 +74,54 @@ def test_the_moving_target_runs_on_the_reference_backend():
 
 def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
     """paper-5.1's 200 sweep draws (seed 1): the batches on every backend give the reference
-    batch's outcomes, event and mode counts, crossings and, to 1e-9 (one hold start, which
-    crosses the damped zone near a singularity twice, to 1e-8), the float metrics; single runs
-    are those of the batch (test_batch holds the batch to the single runs bit for bit)."""
+    batch's outcomes, event, crossing and mode counts, crossing logs and float metrics to
+    1e-9 (ibvs, predict). Hold runs fly open loop while blind, through the damped zone of a
+    singularity for some, and multiply a rounding difference by up to 1e5: their floats
+    agree to 1e-7, and all but 2% of them to 1e-9. Single runs are those of the batch
+    (test_batch holds the batch to the single runs bit for bit)."""
     sc = load_scenario("paper-5.1")
     dq = draw_perturbations(sc, 200, 1)
-    worst = 0.0
     for strategy in ("ibvs", "hold", "predict"):
         ref = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend="reference")
         assert ref.valid.sum() > 100
         for backend in FAST:
             b = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend=backend)
             assert np.array_equal(b.valid, ref.valid)
+            loose = 0
             for i in np.flatnonzero(ref.valid):
                 assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in ref.crossings[i]], (strategy, i)
+                worst = 0.0
                 for k in METRIC_NAMES:
                     x, y = b.metrics[k][i], ref.metrics[k][i]
                     if isinstance(y, (float, np.floating)):
-                        assert close(float(x), float(y), 1e-8), (strategy, i, k, x, y)
-                        if not math.isnan(y):
-                            worst = max(worst, abs(x - y) / max(1.0, abs(y)))
+                        assert close(float(x), float(y), 1e-7 if strategy == "hold" else RTOL), (strategy, i, k, x, y)
+                        worst = max(worst, 0.0 if math.isnan(y) else abs(x - y) / max(1.0, abs(y)))
                     else:
                         assert x == y, (strategy, i, k)
+                loose += worst > RTOL
+            assert loose <= 0.02 * ref.valid.sum(), (strategy, loose)
         for i in np.flatnonzero(ref.valid)[:8]:  # a few single runs on the fast backend
             r = run_sampled(sc.replace(q0=sc.q0 + np.radians(dq[i])), strategy)
             assert r.outcome == ref.metrics["outcome"][i] and r.frames == ref.metrics["frames"][i]
-    assert worst < 1e-8
+
+
+# paper-5.1's start before it was re-derived for the base-frame hold (commit f568b0d), degrees
+OLD_PAPER_51_Q0_DEG = [13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]
 
 
 def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_frame():
-    """The start the old test admitted (camera-frame hold, ``draw_perturbations(sc, 60, 0,
-    5)[3]``): the compiled loop left the image at frame 32, the reference at 33. The kernel's
-    normal equations (the law's and the joint rates', error κ²ε) differed from the reference's
-    SVD by ~1e-12 a frame, and the open-loop hold through the damped zone of a singularity
-    multiplies a difference by up to 30 a frame; with one step of iterative refinement the
-    per-frame difference is ~1e-15 and every backend leaves on the same frame with the same
-    crossings. (The trajectory stays this sensitive: its final error differs by 0.7 px.)"""
+    """The start the old test admitted (camera-frame hold, the old paper-5.1 start plus
+    ``draw_perturbations(sc, 60, 0, 5)[3]``): the compiled loop left the image at frame 32,
+    the reference at 33. The kernel's normal equations (the law's and the joint rates',
+    error κ²ε) differed from the reference's SVD by ~1e-12 a frame, and the open-loop hold
+    through the damped zone of a singularity multiplies a difference by up to 30 a frame;
+    with one step of iterative refinement the per-frame difference is ~1e-15 and every
+    backend leaves on the same frame with the same crossings. (The trajectory stays this
+    sensitive: its final error differs by 0.7 px.)"""
     sc = load_scenario("paper-5.1").replace(hold_frame="camera")
-    s = sc.replace(q0=sc.q0 + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
+    s = sc.replace(q0=np.radians(OLD_PAPER_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
     ref = run_sampled(s, "hold", backend="reference")
-    assert ref.outcome == "feature_left_image"
+    assert (ref.outcome, ref.frames) == ("feature_left_image", 33)
     for backend in FAST:
         r = run_sampled(s, "hold", backend=backend)
         assert (r.outcome, r.frames, crossing_list(r), list(r.mode)) == (ref.outcome, ref.frames, crossing_list(ref), list(ref.mode))

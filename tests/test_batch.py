@@ -101,13 +101,13 @@ def test_batch_with_failing_runs_and_options():
     """Faults mid-batch (hold: singularity, joint limit, feature left the image), no dwell
     with hysteresis, the other interaction matrices and the camera-frame hold."""
     sc = load_scenario("paper-5.1")
-    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 60, 0, 5)[[15, 3, 7, 11, 20, 21]])
+    q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 60, 0, 5))  # about 24 valid starts
     variants = [(sc, "hold"), (sc.replace(min_dwell=0.0, hysteresis_px=2.0), "hold"), (sc.replace(hold_frame="camera"), "hold"),
                 (sc.replace(interaction="mean"), "predict"), (sc.replace(interaction="desired"), "ibvs")]
     seen = Counter()
     for s0, strategy in variants:
         seen += assert_batch_is_the_single_runs(s0, q0s, strategy, "compiled")
-    assert seen["singularity"] >= 1 and seen["converged"] >= 1 and seen["joint_limit"] >= 1
+    assert seen["singularity"] >= 1 and seen["converged"] >= 1 and seen["joint_limit"] >= 1 and seen["feature_left_image"] >= 1
 
 
 @pytest.mark.parametrize("jumps, window", [(2, 0.05), (3, 0.1), (8, 2.0), (8, 5.0)])

@@ -87,7 +87,8 @@ class FrameBackend:
     5. ``err`` ``(A,)`` ``‖s - s*‖∞`` of the true image (the convergence test);
     6. ``v`` ``(6, A)`` the flow's camera twist in the run's mode (``Automaton.command``) and
        ``s_ctrl`` ``(2N, A)`` the features it was computed from (NaN in OFF_HOLD), only for
-       runs whose margins are all ≥ 0;
+       runs whose margins are all ≥ 0 (a backend built with ``full=False``, for a batch's
+       metrics, may leave ``s_ctrl`` and, after the first frame, ``Pc`` unwritten);
     7. ``qn`` ``(n, A)`` the next joints ``q + T cJ(q)⁺ v`` (``Plant.joint_rates``: damped
        least squares);
     8. ``meas`` ``(2N, A)`` the features as the controller measures them (what an ON frame's
@@ -118,8 +119,8 @@ class FrameBackend:
     def covers(cls, scenario, strategy) -> bool:
         return cls.why_not(scenario, strategy) is None
 
-    def __init__(self, aut, states):
-        self.aut, self.states = aut, states
+    def __init__(self, aut, states, full: bool = True):
+        self.aut, self.states, self.full = aut, states, full
 
     def evaluate(self, t: float, cols=None) -> FrameOutputs:
         raise NotImplementedError
@@ -135,8 +136,8 @@ class ReferenceBackend(FrameBackend):
 
     name = "reference"
 
-    def __init__(self, aut, states):
-        super().__init__(aut, states)
+    def __init__(self, aut, states, full: bool = True):
+        super().__init__(aut, states, full)
         self.resize()
 
     def resize(self):

@@ -129,7 +129,7 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
     cls = select_backend(backend, sc, strategy)
     aut = Automaton(sc, strategy)
     K = int(np.ceil(sc.t_max / sc.frame_period)) + 1
-    record = MetricsRecord(len(q0s), K, sc.s_star.shape[1], sc.camera.width, sc.camera.height)
+    record = MetricsRecord(len(q0s), K, sc.s_star.shape[1])
     FrameLoop(aut, cls, q0s, record, admit=lambda q, uv, Pc: valid_starts(sc, q, uv, Pc)).run()
     valid = record.frames > 0
     return BatchResult(sc.name, strategy.value, q0s, batch_metrics(record, valid, sc), valid, record.crossings)

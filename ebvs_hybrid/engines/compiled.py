@@ -36,6 +36,7 @@ __all__ = ["CompiledBackend", "VMBackend", "singular_margins", "dls_rates"]
 
 _O = {name: i for i, name in enumerate(OUTPUTS)}
 _MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
+_PARTIAL = {_O[k] for k in ("s_ctrl", "z_ctrl", "Pc", "J")}  # written only where needed unless full
 _BUILTIN = {p.name: p for p in (IBVS, HOLD, PREDICT)}  # covered by name, and only as the built-in plug-ins
 
 
@@ -109,18 +110,20 @@ class CompiledBackend(FrameBackend):
     def why_not(cls, scenario, strategy):
         return _why_not(scenario, strategy)
 
-    def __init__(self, aut, states):
-        super().__init__(aut, states)
+    def __init__(self, aut, states, full: bool = True):
+        super().__init__(aut, states, full)
         self.kern = scenario_kernel(aut.scenario)
         self.spec = self.kern.spec
+        self.all_bufs = _buffers(self.kern.out_sizes, states.size)  # column views of these follow the runs
+        self.first = True  # the first frame writes every output (the driver reads its points)
         self.resize()
 
     def resize(self):
         A = self.states.size
-        self.bufs = _buffers(self.kern.out_sizes, A)
+        self.single = A == 1
+        self.bufs = _buffers(self.kern.out_sizes, 1) if self.single else [b[:, :A] for b in self.all_bufs]
         self.out = KernelOutputs()
         self._views()
-        self.single = A == 1
         if self.single:
             self.kern.bind(self.states.ins, self.bufs)
             self.ev = self.kern.ev
@@ -134,19 +137,18 @@ class CompiledBackend(FrameBackend):
         o.flags, o.routine = fl, False
         self.flags = fl
         self.routine_flag = fl[Flag.ROUTINE]
+        self.partial = [None if i in _PARTIAL else x for i, x in enumerate(b)]
 
-    def _run_kernel(self, cols):
-        A = self.states.size
-        if A == 1:
-            self.ev()
-        elif self.kern.columns is not None:
-            self.kern.columns(self.states.ins, self.bufs, cols)
-        else:  # no C compiler: the kernel's virtual machine, column by column
-            for c in range(A) if cols is None else np.asarray(cols).tolist():
-                self.kern.bind([a[:, c:c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes])
-                self.kern.ev()
-                for buf, res in zip(self.bufs, self.kern.outs):
-                    buf[:, c] = res[:, 0]
+    def _run_kernel(self, cols, full=False):
+        if self.kern.columns is not None:
+            self.kern.columns(self.states.ins, self.bufs if full or self.full or self.first else self.partial, cols)
+            self.first = False
+            return
+        for c in range(self.states.size) if cols is None else np.asarray(cols).tolist():  # no C compiler: CasADi's VM
+            self.kern.bind([a[:, c:c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes])
+            self.kern.ev()
+            for buf, res in zip(self.bufs, self.kern.outs):
+                buf[:, c] = res[:, 0]
 
     def evaluate(self, t: float, cols=None) -> FrameOutputs:
         out = self.out
@@ -176,6 +178,8 @@ class CompiledBackend(FrameBackend):
             pick[cols] = bad[cols]
         if not pick.any():
             return
+        if not (self.full or self.single) and self.kern.columns is not None:
+            self._run_kernel(np.flatnonzero(pick), full=True)  # the points, controller features, Jacobian
         for c in np.flatnonzero(pick & ~fin_uv).tolist():
             self._exact_image(c, t, bool(fin_qp[c]))
         J = self.bufs[_O["J"]]
@@ -201,6 +205,8 @@ class CompiledBackend(FrameBackend):
         uv = out.uv[:, c].reshape(2, npts)
         out.guards[:, c] = aut.regions.guards(uv).ravel()
         out.err[c] = aut.error_inf(uv)
+        with np.errstate(invalid="ignore"):
+            out.margins[1, c] = np.min(aut.scenario.camera.border_margin(uv))  # NaN-propagating
         if fin_qp:
             obs = Observation(cMo=None, P_c=out.Pc[:, c].reshape(3, npts), uv=uv, q=st.q[:, c], t=t)
             out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, z_retreat=float(st.zr[0, c]))
@@ -231,8 +237,8 @@ class VMBackend(CompiledBackend):
 
     name = "vm"
 
-    def __init__(self, aut, states):
-        FrameBackend.__init__(self, aut, states)
+    def __init__(self, aut, states, full: bool = True):
+        FrameBackend.__init__(self, aut, states, full)
         self.kern = scenario_kernel(aut.scenario)
         self.spec = self.kern.spec
         self.vm = _numpy_vm(self.kern)
@@ -242,9 +248,9 @@ class VMBackend(CompiledBackend):
         self.bufs = _buffers(self.kern.out_sizes, self.states.size)
         self.out = KernelOutputs()
         self._views()
-        self.single = False
+        self.single, self.full = False, True
 
-    def _run_kernel(self, cols):
+    def _run_kernel(self, cols, full=False):
         ins = self.states.ins
         if cols is None:
             for buf, res in zip(self.bufs, self.vm(ins, self.states.size)):

@@ -46,7 +46,7 @@ class FrameLoop:
         sc = aut.scenario
         self.aut, self.record = aut, record
         self.states = RunStates(aut, np.asarray(q0s, dtype=float))
-        self.backend = backend_cls(aut, self.states)
+        self.backend = backend_cls(aut, self.states, full=False)  # the metrics need no controller features
         self.T = sc.frame_period
         self.k_max = int(np.ceil(sc.t_max / self.T))
         self.off_code = None if aut.off_mode is None else jumps.MODE_CODES.index(aut.off_mode.value)

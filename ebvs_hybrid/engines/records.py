@@ -123,8 +123,7 @@ class RunRecord:
 class MetricsRecord:
     """What the batch metrics need of ``N0`` runs of at most ``K`` frames."""
 
-    def __init__(self, N0: int, K: int, npts: int, width: float, height: float):
-        self.W, self.H = float(width), float(height)
+    def __init__(self, N0: int, K: int, npts: int):
         self.mode_rec = np.zeros((N0, K), np.int8)
         self.border = np.full(N0, np.inf)
         self.final_uv = np.full((2 * npts, N0), np.nan)
@@ -134,12 +133,10 @@ class MetricsRecord:
 
     def sample(self, k, sel, states, out, ended=None):
         self.mode_rec[sel, k] = states.mode
-        npts = out.uv.shape[0] // 2
-        u, v = out.uv[:npts], out.uv[npts:]
-        with np.errstate(invalid="ignore"):
-            b = np.minimum.reduce([u.min(axis=0), (self.W - u).min(axis=0), v.min(axis=0), (self.H - v).min(axis=0)])
-        # the sample's border margin, finite samples only (metrics.border_margin, then the finite ones)
-        self.border[sel] = np.minimum(self.border[sel], np.where(np.isfinite(b), b, np.inf))
+        # the sample's border margin, finite samples only (metrics.border_margin, then the finite
+        # ones): the margin of FAULTS' feature_left_image, NaN with any non-finite pixel
+        b = out.margins[1]
+        self.border[sel] = np.fmin(self.border[sel], np.where(np.isfinite(b), b, np.inf))
 
     def finish(self, k, runs, idx, code, states, out):
         self.frames[runs] = k + 1

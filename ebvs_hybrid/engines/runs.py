@@ -67,6 +67,7 @@ class RunStates:
         self.size = A
         for name in _OBJECTS:
             setattr(self, name, [None] * A)
+        self.objects = False  # some column holds an object (store, current)
 
     def modes_changed(self):
         """Refresh the summaries of the modes (after jumps, or when runs left)."""
@@ -99,10 +100,14 @@ class RunStates:
             setattr(self, name, np.take(getattr(self, name), keep, axis=1))
         for name in _ARRAYS:
             setattr(self, name, getattr(self, name)[keep])
-        idx = keep.tolist()
-        for name in _OBJECTS:
-            lst = getattr(self, name)
-            setattr(self, name, [lst[i] for i in idx])
+        if self.objects:  # only the runs reset by Automaton.enter (the reference backend) hold objects
+            idx = keep.tolist()
+            for name in _OBJECTS:
+                lst = getattr(self, name)
+                setattr(self, name, [lst[i] for i in idx])
+        else:
+            for name in _OBJECTS:
+                setattr(self, name, [None] * keep.size)
         self.modes_changed()
 
     def record_images(self, t: float, meas: np.ndarray, v: np.ndarray, alive=None):
@@ -160,6 +165,7 @@ class RunStates:
         self.mode[c] = MODES.index(d.mode)
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
+        self.objects = True
         if d.predictor is not self.predictor[c] and type(d.predictor) is FeaturePredictor and d.predictor.path is PredictionPath.SEED:
             self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
         if self.current[c] is not None:

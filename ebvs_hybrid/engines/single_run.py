@@ -74,7 +74,7 @@ class SingleRun:
                           q=st.q[:, 0].copy(), t=0.0)
         self.d = aut.initial_state(obs)
         st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts:]))
-        st.current[0] = self.d  # the reference backend reads the automaton's state itself
+        st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
         self.mode = int(st.mode[0])
 
     def _decide(self, k, t, out):
