@@ -92,15 +92,20 @@ class RunRecord:
         self.J, self.M = np.empty(K, np.int64), np.empty(K, np.int8)
         self.crossings, self.images, self.frames, self.outcome = [], 0, 0, None
 
-    def sample(self, k, q, out, j, mode, ended=False):
-        """Frame ``k``; ``ended``: the run stopped before its command (NaN twist and
-        controller features, as the reference loop records)."""
+    def bind(self, q, out):
+        """Record from these one-column arrays: the joints and the backend's outputs."""
+        self.src = (q[:, 0], out.uv[:, 0], out.meas[:, 0], out.v[:, 0], out.s_ctrl[:, 0])
+
+    def sample(self, k, j, mode, ended=False):
+        """Frame ``k`` (from the bound arrays); ``ended``: the run stopped before its command
+        (NaN twist and controller features, as the reference loop records)."""
+        q, uv, meas, v, s_ctrl = self.src
         self.Q[k] = q
-        self.UV[k] = out.uv[:, 0]
+        self.UV[k] = uv
         if self.MEAS is not self.UV:
-            self.MEAS[k] = out.meas[:, 0]
-        self.V[k] = np.nan if ended else out.v[:, 0]
-        self.SC[k] = np.nan if ended else out.s_ctrl[:, 0]
+            self.MEAS[k] = meas
+        self.V[k] = np.nan if ended else v
+        self.SC[k] = np.nan if ended else s_ctrl
         self.J[k], self.M[k] = j, mode
 
     def finish(self, k, outcome):

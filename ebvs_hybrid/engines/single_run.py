@@ -51,7 +51,7 @@ class SingleRun:
                 st.alpha[0, 0] = path_alpha_one(t - self.d.pred_t0, aut.scenario.beta_s)
             out = self.backend.evaluate(t)
             outcome = None if k > 0 and out.routine else self._decide(k, t, out)
-            rec.sample(k, st.q[:, 0], out, self.d.j, self.mode, ended=outcome is not None)
+            rec.sample(k, self.d.j, self.mode, ended=outcome is not None)
             if outcome is None:
                 if self.mode == jumps.ON:
                     self.last_on = k
@@ -73,6 +73,7 @@ class SingleRun:
         obs = Observation(cMo=None, P_c=out.Pc[:, 0].reshape(3, npts).copy(), uv=out.uv[:, 0].reshape(2, npts).copy(),
                           q=st.q[:, 0].copy(), t=0.0)
         self.d = aut.initial_state(obs)
+        self.record.bind(st.q, out)
         st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts:]))
         st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
         self.mode = int(st.mode[0])
