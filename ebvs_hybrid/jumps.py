@@ -129,17 +129,16 @@ def _event_table(P: int) -> np.ndarray:
 
 def plan_jumps(old, new, j, mode, is_locked, off_code) -> JumpPlan:
     """The crossings, counters and detector decisions of the jumps of ``m`` runs: ``old`` and
-    ``new`` memberships ``(2N, m)`` (booleans), counters ``j`` and mode codes ``mode`` ``(m,)``,
+    ``new`` memberships ``(2N, m)`` (boolean arrays), counters ``j`` and mode codes ``mode`` ``(m,)``,
     ``is_locked`` ``(m,)`` (:func:`locked`), ``off_code`` the strategy's OFF mode (None: none).
     The event flags are :func:`event_slots` (read from its table for up to 8 slots)."""
-    old = np.asarray(old, dtype=bool)
-    new = np.asarray(new, dtype=bool)
+    old, new = np.asarray(old, dtype=bool), np.asarray(new, dtype=bool)
     ch = old != new
     P = ch.shape[0]
     slots, cols = np.nonzero(ch)
-    if P <= _TABLE_SLOTS:
-        w = 1 << np.arange(P)
-        mask = _event_table(P)[w @ old, w @ new]
+    if P <= _TABLE_SLOTS:  # the membership codes: bit s is slot s
+        o = np.packbits(old, axis=0, bitorder="little")[0]
+        mask = _event_table(P)[o, np.packbits(new, axis=0, bitorder="little")[0]]
         event = ((mask[cols] >> slots) & 1).astype(bool)
     else:
         event = event_slots(old, new)[slots, cols]
