@@ -8,6 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
+from helpers import FIRST_51_Q0_DEG
 import pytest
 
 import ebvs_hybrid
@@ -105,10 +106,6 @@ def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
             assert r.outcome == ref.metrics["outcome"][i] and r.frames == ref.metrics["frames"][i]
 
 
-# paper-5.1's start before it was re-derived for the base-frame hold (commit f568b0d), degrees
-OLD_PAPER_51_Q0_DEG = [13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]
-
-
 def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_frame():
     """The start the old test admitted (camera-frame hold, the old paper-5.1 start plus
     ``draw_perturbations(sc, 60, 0, 5)[3]``): the compiled loop left the image at frame 32,
@@ -119,7 +116,7 @@ def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_f
     backend leaves on the same frame with the same crossings. (The trajectory stays this
     sensitive: its final error differs by 0.7 px.)"""
     sc = load_scenario("paper-5.1").replace(hold_frame="camera")
-    s = sc.replace(q0=np.radians(OLD_PAPER_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
+    s = sc.replace(q0=np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
     ref = run_sampled(s, "hold", backend="reference")
     assert (ref.outcome, ref.frames) == ("feature_left_image", 33)
     for backend in FAST:
