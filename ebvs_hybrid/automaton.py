@@ -238,7 +238,8 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None, z_retreat: float | None = None) -> np.ndarray:
+    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None,
+                      z_retreat: float | None = None) -> np.ndarray:
         """Signed margins in :data:`FAULTS` order; a negative one ends the run. ``J``: the
         camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already;
         ``z_retreat``: the run's retreat depth (default that of the scenario's start)."""
@@ -339,7 +340,7 @@ class Automaton:
         plan = jumps.plan_jumps(d.member.reshape(-1, 1), member.reshape(-1, 1), [d.j], [MODES.index(d.mode)],
                                 [self.locked(d, t)], None if off is None else MODES.index(off))
         logged = [Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
-                  for slot, jj, into, ev in zip(plan.slots.tolist(), plan.cross_j.tolist(), plan.into.tolist(), plan.event.tolist())]
+                  for slot, jj, into, ev in zip(*(a.tolist() for a in (plan.slots, plan.cross_j, plan.into, plan.event)))]
         if not plan.switched[0]:
             return d.replace(member=member.copy(), j=int(plan.j[0])), logged
         d = d.replace(member=member.copy(), j=int(plan.j[0]), locked_until=t + self.scenario.dwell)  # the dwell lock

@@ -116,7 +116,7 @@ def event_slots(old, new):
 _TABLE_SLOTS = 8  # memberships of up to 8 slots (4 features) have their event table
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _event_table(P: int) -> np.ndarray:
     """:func:`event_slots` of every pair of memberships of ``P`` slots, as bit masks:
     ``table[old_code, new_code]`` has bit ``s`` set when the crossing at slot ``s`` is an event."""

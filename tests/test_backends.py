@@ -8,8 +8,8 @@ import dataclasses
 import math
 
 import numpy as np
-from helpers import FIRST_51_Q0_DEG
 import pytest
+from helpers import FIRST_51_Q0_DEG
 
 import ebvs_hybrid
 from ebvs_hybrid import jumps, load_scenario
@@ -67,7 +67,8 @@ def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
 
 def test_the_moving_target_runs_on_the_reference_backend():
     sc = load_scenario("moving-target")
-    with pytest.raises(ModelError, match="backend: got 'compiled'; allowed: a backend that covers this run \\(a moving target\\)"):
+    refusal = "backend: got 'compiled'; allowed: a backend that covers this run \\(a moving target\\)"
+    with pytest.raises(ModelError, match=refusal):
         run_sampled(sc, "ibvs", backend="compiled")
     a, b = run_sampled(sc, "ibvs"), run_sampled(sc, "ibvs", backend="reference")
     assert_same_run(a, b, tol=0)
@@ -121,7 +122,8 @@ def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_f
     assert (ref.outcome, ref.frames) == ("feature_left_image", 33)
     for backend in FAST:
         r = run_sampled(s, "hold", backend=backend)
-        assert (r.outcome, r.frames, crossing_list(r), list(r.mode)) == (ref.outcome, ref.frames, crossing_list(ref), list(ref.mode))
+        assert (r.outcome, r.frames, list(r.mode)) == (ref.outcome, ref.frames, list(ref.mode))
+        assert crossing_list(r) == crossing_list(ref)
 
 
 # --------------------------------------------------------------------- backend=
@@ -209,7 +211,8 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
         for slot in range(8):
             mem[slot, 0] = not rule[slot]
             kern.ev()
-            changed = not np.array_equal(jumps.update_membership(mem[:, 0] > 0.5, guards[:, 0], sc.hysteresis_px), mem[:, 0] > 0.5)
+            now = mem[:, 0] > 0.5
+            changed = not np.array_equal(jumps.update_membership(now, guards[:, 0], sc.hysteresis_px), now)
             assert changed and flags[Flag.ROUTINE, 0] == 0, (k, slot)
             mem[slot, 0] = rule[slot]
             checked += 1
@@ -237,6 +240,7 @@ def test_the_compiled_margins_are_the_automatons_in_faults_order():
             continue
         for row in (0, 1, 2, 4):
             assert out.margins[row, c] == pytest.approx(ref[row], rel=1e-9, abs=1e-9)
-        assert np.sign(out.margins[3, c]) == np.sign(ref[3]) and (out.margins[3, c] == 1.0 or out.margins[3, c] == pytest.approx(ref[3], abs=1e-12))
+        m3 = out.margins[3, c]
+        assert np.sign(m3) == np.sign(ref[3]) and (m3 == 1.0 or m3 == pytest.approx(ref[3], abs=1e-12))
         seen |= {int(np.argmax(ref < 0)) for _ in [0] if np.any(ref < 0)}
     assert {1, 4} <= seen  # some starts out of the image, some retreated

@@ -7,8 +7,8 @@ import math
 from collections import Counter
 
 import numpy as np
-from helpers import assert_columns_match_scalar
 import pytest
+from helpers import assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario

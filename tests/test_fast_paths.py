@@ -6,8 +6,8 @@ time (which is what keeps the batch engine equal to the single runs)."""
 from __future__ import annotations
 
 import numpy as np
-from helpers import assert_columns_match_scalar
 import pytest
+from helpers import assert_columns_match_scalar
 from scipy.spatial.transform import Rotation
 
 from ebvs_hybrid import geometry as sm

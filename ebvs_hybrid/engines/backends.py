@@ -35,7 +35,7 @@ class FrameOutputs:
     __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
 
     @classmethod
-    def allocate(cls, A: int, n: int, npts: int) -> "FrameOutputs":
+    def allocate(cls, A: int, n: int, npts: int) -> FrameOutputs:
         """Outputs of ``A`` runs (NaN until evaluated)."""
         o = ReferenceOutputs()
         o.finite = np.ones(A, bool)

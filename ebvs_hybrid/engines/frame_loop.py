@@ -1,13 +1,13 @@
-"""The sampled engine's one driver: the frame loop over the arrays of ``A`` runs (one for
-:func:`~ebvs_hybrid.engines.sampled.run_sampled`, many for
-:func:`~ebvs_hybrid.engines.batch.simulate_batch`).
+"""The sampled engine's frame sequence, and its driver over the arrays of ``A`` runs
+(:func:`~ebvs_hybrid.engines.batch.simulate_batch`; a single run is driven through the same
+sequence by :class:`~ebvs_hybrid.engines.single_run.SingleRun`).
 
 All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active run:
 
 1. the backend evaluates the frame (:class:`~ebvs_hybrid.engines.backends.FrameBackend`);
    a non-finite state ends the run (``non_finite_state``);
 2. from the first frame on, ``Automaton.update_membership`` of the backend's guards (with
-   its dead zone); a run whose membership changed, or whose free detector wants another
+   the frames' dead zone); a run whose membership changed, or whose free detector wants another
    mode, jumps (:func:`~ebvs_hybrid.engines.runs.apply_jumps`: crossings, detector, dwell,
    resets, Zeno); the runs that switched mode are evaluated again (the new mode's twist);
 3. the fault margins (the first negative one in ``FAULTS`` order ends the run);
@@ -32,7 +32,8 @@ from .runs import OUTCOME_CODES, RunStates, apply_jumps
 
 __all__ = ["FrameLoop"]
 
-_NONFIN, _CONV, _LMIN, _TOUT = (OUTCOME_CODES[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM, Outcome.TIMEOUT))
+_NONFIN, _CONV, _LMIN, _TOUT = (OUTCOME_CODES[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM,
+                                                             Outcome.TIMEOUT))
 _FAULT_CODES = np.array([OUTCOME_CODES[o] for o in FAULTS], np.int8)
 
 
@@ -110,7 +111,7 @@ class FrameLoop:
         """Step 2 of the frame: memberships, the jumps that are due, the new modes' values."""
         st, aut = self.states, self.aut
         old = st.mem > 0.5
-        new = jumps.update_membership(old, out.guards, aut.scenario.hysteresis_px)
+        new = aut.update_membership(old, out.guards, jumps.DEAD_ZONE_PX)
         free = ~jumps.locked(t, st.locked_until)
         due = (new != old).any(axis=0) | (free & (jumps.target_modes(new, self.off_code) != st.mode))
         cols = np.flatnonzero(due & (code == 0))

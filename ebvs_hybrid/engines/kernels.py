@@ -64,7 +64,8 @@ import numpy as np
 
 from ..casadi_jit import CasadiOps, add, all_of, any_of, chol_solve, compile_function, dot, gram, is_const, mul, sub
 
-__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "scenario_kernel", "Flag", "SELECTORS", "INPUTS", "OUTPUTS", "SIGMA_DLS"]
+__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "scenario_kernel", "Flag", "SELECTORS", "INPUTS",
+           "OUTPUTS", "SIGMA_DLS"]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
@@ -114,7 +115,7 @@ class KernelSpec:
     z_min: float
 
     @classmethod
-    def from_scenario(cls, sc, law=None) -> "KernelSpec":
+    def from_scenario(cls, sc, law=None) -> KernelSpec:
         from .. import geometry as sm
         from ..automaton import Z_MIN
         from ..control import IBVSLaw
@@ -130,7 +131,8 @@ class KernelSpec:
             x = float(x)
             return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
 
-        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in np.asarray(sc.robot.dh, dtype=float).tolist())
+        dh = np.asarray(sc.robot.dh, dtype=float).tolist()
+        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in dh)
         cMe = sm.inv(sc.eMc)
         cam = sc.camera
         if law is None:
@@ -281,7 +283,7 @@ def _held(spec, R, vh):
     w = [dot(R[r], vh[3:6]) for r in range(3)]
     ve = [dot(R[r], vh[0:3]) for r in range(3)]
     pe = spec.cMe[1]
-    cross = [sub(mul(w[1], pe[2]), mul(w[2], pe[1])), sub(mul(w[2], pe[0]), mul(w[0], pe[2])), sub(mul(w[0], pe[1]), mul(w[1], pe[0]))]
+    cross = [sub(mul(w[(r + 1) % 3], pe[(r + 2) % 3]), mul(w[(r + 2) % 3], pe[(r + 1) % 3])) for r in range(3)]
     return [sub(ve[r], cross[r]) for r in range(3)] + w
 
 
@@ -353,7 +355,7 @@ class CasadiKernel:
         n, N = spec.n, spec.npts
         sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": 19, "alpha": 1, "zr": 1}
         syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
-        el = lambda x: [x[i] for i in range(x.numel())]  # noqa: E731
+        el = lambda x: [x[i] for i in range(x.numel())]
         q, mem, sel, vh, pp, al, zr = syms
         out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr)
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]

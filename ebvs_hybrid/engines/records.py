@@ -40,10 +40,11 @@ class CrossingLogs(Sequence):
         if self._chunks:
             ch = self._chunks
             cols = (np.concatenate([np.full(len(c[1]), c[0]) for c in ch]), np.concatenate([c[1] for c in ch]),
-                    np.concatenate([c[2] for c in ch]), np.concatenate([np.broadcast_to(np.asarray(c[3], np.int64), (len(c[1]),)) for c in ch]),
+                    np.concatenate([c[2] for c in ch]),
+                    np.concatenate([np.broadcast_to(np.asarray(c[3], np.int64), (len(c[1]),)) for c in ch]),
                     np.concatenate([c[4] for c in ch]), np.concatenate([c[5] for c in ch]))
         else:
-            cols = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool))
+            cols = (np.zeros(0), *(np.zeros(0, np.int64) for _ in range(3)), np.zeros(0, bool), np.zeros(0, bool))
         order = np.argsort(cols[1], kind="stable")
         self._cols = [c[order] for c in cols]
         self._bounds = np.searchsorted(self._cols[1], np.arange(self._n + 1))

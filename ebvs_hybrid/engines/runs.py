@@ -26,9 +26,9 @@ from .. import jumps
 from ..automaton import MODES, DiscreteState, Mode, Outcome
 from ..control import HoldFrame
 from ..errors import VVSError
+from ..prediction import FeaturePredictor, PredictionPath
 from ..vvs import estimate_poses
 from .kernels import INPUTS, SELECTORS
-from ..prediction import FeaturePredictor, PredictionPath
 from .path_params import IDENTITY_PATH, path_alpha, prediction_params, predictor_params
 
 __all__ = ["RunStates", "apply_jumps", "OUTCOME_CODES"]
@@ -157,7 +157,8 @@ class RunStates:
         return DiscreteState(
             mode=MODES[self.mode[c]], member=(self.mem[:, c] > 0.5).reshape(npts, 2), j=int(self.j[c]),
             locked_until=float(self.locked_until[c]), predictor=self.predictor[c], wMo_est=self.wMo_est[c],
-            v_offset=self.v_offset[c], pred_t0=float(self.pred_t0[c]), t_entry=float(self.t_entry[c]), v_hold=self.v_hold[c], **img,
+            v_offset=self.v_offset[c], pred_t0=float(self.pred_t0[c]), t_entry=float(self.t_entry[c]), v_hold=self.v_hold[c],
+            **img,
         )
 
     def store(self, c: int, d: DiscreteState):
@@ -166,7 +167,8 @@ class RunStates:
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
         self.objects = True
-        if d.predictor is not self.predictor[c] and type(d.predictor) is FeaturePredictor and d.predictor.path is PredictionPath.SEED:
+        seed_path = type(d.predictor) is FeaturePredictor and d.predictor.path is PredictionPath.SEED
+        if d.predictor is not self.predictor[c] and seed_path:
             self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
         if self.current[c] is not None:
             self.current[c] = d

@@ -12,7 +12,8 @@ A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
    frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``.
 
 A driver runs it (:class:`~ebvs_hybrid.engines.single_run.SingleRun`, the sequence of
-:class:`~ebvs_hybrid.engines.frame_loop.FrameLoop` on one run) on a backend that computes each frame's numbers (:mod:`~ebvs_hybrid.engines.backends`):
+:class:`~ebvs_hybrid.engines.frame_loop.FrameLoop` on one run) on a backend that computes each
+frame's numbers (:mod:`~ebvs_hybrid.engines.backends`):
 ``reference`` (the automaton's numpy functions, every scenario), ``compiled`` (the compiled
 frame kernel), ``vm`` (the kernel's instructions on numpy); ``auto`` the fastest that covers
 the scenario and strategy.
