@@ -110,12 +110,12 @@ def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
 def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_frame():
     """The start the old test admitted (camera-frame hold, the old paper-5.1 start plus
     ``draw_perturbations(sc, 60, 0, 5)[3]``): the compiled loop left the image at frame 32,
-    the reference at 33. The kernel's normal equations (the law's and the joint rates',
-    error κ²ε) differed from the reference's SVD by ~1e-12 a frame, and the open-loop hold
-    through the damped zone of a singularity multiplies a difference by up to 30 a frame;
-    with one step of iterative refinement the per-frame difference is ~1e-15 and every
+    the reference at 33. The kernel's law solved the normal equations (error κ(L̂)²ε) where
+    the reference uses the SVD, a twist ~1e-12 apart (held through every OFF span), and the
+    open-loop hold through the damped zone of a singularity multiplies a difference by up to
+    30 a frame; with one step of iterative refinement the twists are ~1e-14 apart and every
     backend leaves on the same frame with the same crossings. (The trajectory stays this
-    sensitive: its final error differs by 0.7 px.)"""
+    sensitive: its final error differs by about a pixel.)"""
     sc = load_scenario("paper-5.1").replace(hold_frame="camera")
     s = sc.replace(q0=np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
     ref = run_sampled(s, "hold", backend="reference")

@@ -11,9 +11,9 @@ target, the controller's model equal to the truth):
   each joint axis ``z_i`` and origin ``o_i`` in the camera frame: the camera Jacobian's
   column ``i`` is ``[o_i × z_i; z_i]`` (= ``robot.jacobc``);
 - pixels, depths, the region guards, the fault margins, ``‖s - s*‖∞``;
-- the law ``v = -k L̂⁺ (s - s*)`` with ``L̂⁺ e = (L̂ᵀL̂)⁻¹ L̂ᵀ e`` by a Cholesky solve (``L̂`` is
-  8×6 of full column rank; a non-positive pivot flags the frame for the exact
-  ``np.linalg.pinv``), on the real features (ON) or on the predicted ones (OFF_PREDICT:
+- the law ``v = -k L̂⁺ (s - s*)`` with ``L̂⁺ e = (L̂ᵀL̂)⁻¹ L̂ᵀ e`` by a Cholesky solve and one
+  step of iterative refinement (``L̂`` is 8×6 of full column rank; a non-positive pivot flags
+  the frame for the exact ``np.linalg.pinv``), on the real features (ON) or on the predicted ones (OFF_PREDICT:
   ``cMo(α) = [R_s exp(α ω), t_s + α (t_e - t_s)]``, the straight-line path of
   :class:`~ebvs_hybrid.prediction.FeaturePredictor`), or the held command (OFF_HOLD: the
   camera twist itself, or with ``hold_base`` the camera twist at ``q`` of the held flange
@@ -298,11 +298,7 @@ def _rates(ops, spec, q, axes, vel):
     s2 = SIGMA_DLS * SIGMA_DLS
     _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
     y, _ = chol_solve(ops, JJ, vel)
-    qd = [dot(cols[i], y) for i in range(n)]
-    # one step of iterative refinement of the minimum-norm solution (as for the law)
-    res = [sub(vel[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(6)]
-    dy, _ = chol_solve(ops, JJ, res)
-    qn = [q[i] + spec.T * add(qd[i], dot(cols[i], dy)) for i in range(n)]
+    qn = [q[i] + spec.T * dot(cols[i], y) for i in range(n)]
     return qn, all_of(ops, [x > 0 for x in jpiv]), [cols[i][a] for a in range(6) for i in range(n)]
 
 
