@@ -60,16 +60,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import geometry as sm
+from . import jumps
 from .control import IBVSLaw
 from .modes import Mode, Outcome, Strategy
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
-from .regions import Crossing, REGION_NAMES, any_on, crossings, detect_on
+from .regions import Crossing, REGION_NAMES, detect_on
 from .uncertainty import FrameNoise
 from .vvs import estimate_pose
 
-__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "is_zeno"]
+__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "MODES", "is_zeno"]
 
+
+# The modes in the order of their integer codes (ebvs_hybrid.jumps.MODE_CODES).
+MODES = (Mode.ON, Mode.OFF_HOLD, Mode.OFF_PREDICT, Mode.OFF_ODOMETRY)
+assert tuple(m.value for m in MODES) == jumps.MODE_CODES
 
 # Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
 # fixed priority order when several fail at once.
@@ -152,8 +157,19 @@ class Automaton:
         self._cMo_end = None
         self.plans = []  # one record per planned blind-zone path (predict-fov)
         self.predictors = []  # the straight-path predictors of the run (their path diagnostics)
-        Z0 = self.plant.observe(scenario.q0).Z
-        self.z_retreat = RETREAT_FACTOR * max(scenario.Z_star, float(np.max(Z0)))
+        self._z_retreat = None
+
+    @property
+    def z_retreat(self) -> float:
+        """The retreat depth of the scenario's start (computed on first use)."""
+        if self._z_retreat is None:
+            self._z_retreat = float(self.retreat_depth(self.plant.observe(self.scenario.q0).Z))
+        return self._z_retreat
+
+    def retreat_depth(self, Z0: np.ndarray):
+        """The mean depth beyond which the camera has retreated, from the depths ``Z0`` of
+        the first image (``(N,)``, or ``(N, m)`` for ``m`` runs)."""
+        return RETREAT_FACTOR * np.maximum(self.scenario.Z_star, np.max(Z0, axis=0))
 
     @property
     def off_mode(self) -> Mode | None:
@@ -222,9 +238,12 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None) -> np.ndarray:
+    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None,
+                      z_retreat: float | None = None) -> np.ndarray:
         """Signed margins in :data:`FAULTS` order; a negative one ends the run. ``J``: the
-        camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already."""
+        camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already;
+        ``z_retreat``: the run's retreat depth (default that of the scenario's start)."""
+        z_retreat = self.z_retreat if z_retreat is None else z_retreat
         if J is None:
             J = self.scenario.robot.jacobc(q, self.scenario.eMc)
         with np.errstate(invalid="ignore"):
@@ -234,7 +253,7 @@ class Automaton:
                     float(np.min(self.scenario.camera.border_margin(obs.uv))),
                     self.scenario.robot.limit_margin(q),
                     float(np.linalg.svd(J, compute_uv=False)[-1]) - SIGMA_SINGULAR,
-                    self.z_retreat - float(np.mean(obs.Z)),
+                    z_retreat - float(np.mean(obs.Z)),
                 ]
             )
 
@@ -245,16 +264,18 @@ class Automaton:
             return Mode.ON
         return self.off_mode
 
-    def update_membership(self, member: np.ndarray, guards: np.ndarray) -> np.ndarray:
-        """Membership after a guard sample, with the scenario's hysteresis (a Schmitt
-        trigger of width ``h``: in above ``+h/2``, out below ``-h/2``)."""
-        h = 0.5 * self.scenario.hysteresis_px
-        return np.where(member, guards > -h, guards > h)
+    def update_membership(self, member: np.ndarray, guards: np.ndarray, dead_zone_px: float = 0.0) -> np.ndarray:
+        """Membership after a guard sample, with the scenario's hysteresis (a Schmitt trigger
+        of width ``h``: in above ``+h/2``, out below ``-h/2``) and, for the sampled engine's
+        frames, a dead zone (``dead_zone_px = jumps.DEAD_ZONE_PX``: thresholds
+        ``±max(h/2, 1e-9)``, so that float noise on a boundary cannot decide a crossing):
+        :func:`ebvs_hybrid.jumps.update_membership`."""
+        return jumps.update_membership(member, guards, self.scenario.hysteresis_px, dead_zone_px)
 
     @staticmethod
     def locked(d: DiscreteState, t: float) -> bool:
         """The detector is locked (first frame, or a dwell after a switch)."""
-        return t < d.locked_until * (1 - 1e-12)
+        return bool(jumps.locked(t, d.locked_until))
 
     def needs_jump(self, d: DiscreteState, t: float, member: np.ndarray) -> bool:
         """A jump is due at ``t``: some membership changed, or the detector is free and
@@ -303,7 +324,7 @@ class Automaton:
         # An ON visit of zero length (only possible with no minimum dwell) processed no
         # image: the OFF mode resumes as if it had not happened (same held command, same
         # running prediction).
-        resumed = d.mode is Mode.ON and t == d.t_entry and d.j > 0
+        resumed = bool(jumps.resumed(MODES.index(d.mode), t, d.t_entry, d.j))
         if mode is not self.off_mode:
             raise ValueError(f"strategy {self.strategy.value} has no mode {mode.value}")
         return self.plugin.enter(self, d, t, resumed)
@@ -313,20 +334,14 @@ class Automaton:
 
         Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
         then region), ``j`` advanced by one per crossing, and each crossing's ``event`` flag
-        set when it flipped "some feature is in ON".
+        set when it flipped "some feature is in ON" (the rules of :mod:`ebvs_hybrid.jumps`).
         """
-        logged = []
-        cur = d.member.copy()
-        j = d.j
-        for i, k, direction in crossings(d.member, member):
-            before = any_on(cur)
-            cur[i, k] = member[i, k]
-            j += 1
-            logged.append(Crossing(t, j, i + 1, REGION_NAMES[k], direction, event=before != any_on(cur)))
-        mode = d.mode if self.locked(d, t) else self.target_mode(member)
-        if mode is not d.mode and not logged:
-            j += 1  # a switch with no crossing (the end of a lock) is a jump too
-        d = d.replace(member=member.copy(), j=j)
-        if mode is not d.mode:
-            d = self.enter(d, mode, t, obs).replace(locked_until=t + self.scenario.dwell)
-        return d, logged
+        off = self.off_mode
+        plan = jumps.plan_jumps(d.member.reshape(-1, 1), member.reshape(-1, 1), [d.j], [MODES.index(d.mode)],
+                                [self.locked(d, t)], None if off is None else MODES.index(off))
+        logged = [Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
+                  for slot, jj, into, ev in zip(*(a.tolist() for a in (plan.slots, plan.cross_j, plan.into, plan.event)))]
+        if not plan.switched[0]:
+            return d.replace(member=member.copy(), j=int(plan.j[0])), logged
+        d = d.replace(member=member.copy(), j=int(plan.j[0]), locked_until=t + self.scenario.dwell)  # the dwell lock
+        return self.enter(d, MODES[plan.mode[0]], t, obs), logged

@@ -81,12 +81,13 @@ class Regions:
         return self.square / 2 - d
 
     def guards(self, uv: np.ndarray) -> np.ndarray:
-        """All guards, ``(N, 2)``, columns ``[band, square]``."""
+        """All guards, ``(N, 2)``, columns ``[band, square]`` (for ``m`` images ``(2, m, N)``:
+        ``(m, N, 2)``)."""
         uv = np.asarray(uv, dtype=float)
-        return np.column_stack([self.band_guard(uv), self.square_guard(uv)])
+        return np.stack([self.band_guard(uv), self.square_guard(uv)], axis=-1)
 
     def membership(self, uv: np.ndarray) -> np.ndarray:
-        """``(N, 2)`` booleans: feature i is in region k."""
+        """``(N, 2)`` booleans: feature i is in region k (``(m, N, 2)`` for ``m`` images)."""
         return self.guards(uv) > 0.0
 
 
