@@ -82,6 +82,7 @@ class Scenario:
     target_motion_spec: dict | None = None  # [target.motion] table (moving_target.py)
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
     prediction_path: PredictionPath = PredictionPath.SEED  # the blind path: eq. (7)-(8) as written, or the camera on a line
+    specs: tuple = ()  # ((name, formula), ...): the [[spec]] tables, STL over the signals of ebvs_hybrid.specs
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
     P_o: np.ndarray = field(init=False, repr=False, compare=False)
@@ -146,6 +147,9 @@ class Scenario:
 
             motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
         set_("target_motion", motion)
+        from .specs import check_scenario_specs
+
+        set_("specs", check_scenario_specs(self.specs, self.frame_period))
         P_c0 = sm.transform_points(sm.inv(self.robot.fkine(self.q0) @ eMc) @ self.wMo, self.P_o)
         if np.any(P_c0[2] <= 0.01):
             raise ModelError("initial.q_deg", np.degrees(self.q0).round(3).tolist(), "a start with the target in front of the camera")
@@ -250,11 +254,12 @@ class Scenario:
             ag.done()
         for sub in subs.values():
             sub.done()
+        specs = f.raw("spec", ())
         f.done()
         return cls(
             name=name, description=description, robot=robot, camera=camera, eMc=eMc,
             s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0, strategy=strategy,
-            uncertainty=uncertainty, adaptive_gain=adaptive, target_motion_spec=motion, **scalars,
+            uncertainty=uncertainty, adaptive_gain=adaptive, target_motion_spec=motion, specs=specs, **scalars,
         )
 
     def to_dict(self) -> dict:
@@ -285,6 +290,8 @@ class Scenario:
             d["uncertainty"] = self.uncertainty.to_table()
         if self.target_motion_spec is not None:
             d["target"]["motion"] = self.target_motion_spec
+        if self.specs:
+            d["spec"] = [{"name": n, "formula": f} for n, f in self.specs]
         return d
 
 
