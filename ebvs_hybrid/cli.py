@@ -4,7 +4,9 @@
 
     ebvs scenarios [--json]
     ebvs scenario export NAME
-    ebvs simulate NAME|FILE --strategy {ibvs,hold,predict} --engine {continuous,sampled} [--json] [--out DIR]
+    ebvs simulate NAME|FILE --strategy {ibvs,hold,predict} --engine {continuous,sampled} [--json] [--out DIR] [--certificates]
+    ebvs check NAME|FILE [--spec NAME|FORMULA] [--json]      (ebvs_hybrid.cli_specs)
+    ebvs falsify NAME|FILE --spec NAME --budget N --seed K --out worst.toml [--json]
     ebvs demo
 
 Bad input gets one line on stderr naming the field, the value and what is allowed, and
@@ -214,18 +216,26 @@ def cmd_simulate(a):
     from . import simulate
 
     out = _out_dir(a.out)
-    r = simulate(scenario_from_args(a), strategy=a.strategy, engine=a.engine)
+    sc = scenario_from_args(a)
+    r = simulate(sc, strategy=a.strategy, engine=a.engine)
     m = r.metrics
     if out is not None:
         write_atomic(out / "metrics.json", dumps(m) + "\n")
         write_atomic(out / "trajectory.csv", trajectory_csv(r))
         write_atomic(out / "crossings.csv", crossings_csv(r))
+    extra = {}
+    if a.diagnostics:
+        extra["diagnostics"] = r.diagnostics
+    if a.certificates:
+        from .certificates import certificates
+
+        extra["certificates"] = certificates(r, sc)
     if a.json:
-        print(dumps({**m, "diagnostics": r.diagnostics} if a.diagnostics else m))
+        print(dumps({**m, **extra}))
     else:
         print(format_table([m]))
-        if a.diagnostics:
-            print(dumps(r.diagnostics))
+        for value in extra.values():
+            print(dumps(value))
     return 0
 
 
@@ -385,8 +395,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--diagnostics", action="store_true",
                    help="with --json, add a 'diagnostics' object (prediction error, blind-path chord deviation, predict-fov margins)")
+    s.add_argument("--certificates", action="store_true",
+                   help="add a 'certificates' object: frame steps vs the band, the hysteresis dwell bound, V = |s - s*|^2 in ON")
     s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
     s.set_defaults(func=cmd_simulate)
+    from .cli_specs import add_commands
+
+    add_commands(sub, _strategy_help())
     s = sub.add_parser("linear", help="the ON loop linearised at s*: poles and decay rate against a simulation")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")

@@ -142,7 +142,7 @@ def resolve_specs(sc, wanted=None, field: str = "--spec") -> list[Spec]:
         elif _NAME.match(str(text)) and str(text) not in SIGNALS:
             raise ModelError(field, text, "a spec name (" + ", ".join(known) + ") or " + _ALLOWED)
         else:
-            out.append(Spec(str(text), validate_formula(text, field)))
+            out.append(Spec(str(text), validate_formula(text, field, sc.frame_period)))
     return out
 
 
