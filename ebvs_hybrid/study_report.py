@@ -342,6 +342,7 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
         shown = ", ".join(map(str, ids[:60])) + (f", … ({len(ids) - 60} more)" if len(ids) > 60 else "")
         lrows.append([s, len(ids), shown or "–"])
     add(_table(["strategy", "runs with feature_left_image", "run ids"], lrows, cls="lost"))
+    _specs_section(add, valid, strategies)
 
     css = ("body{font-family:system-ui,sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;color:#222}"
            "table{border-collapse:collapse;margin:0.6em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
@@ -350,6 +351,30 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{html.escape(title)}</title><style>{css}</style></head><body>\n"
             + "\n".join(parts) + "\n</body></html>\n")
+
+
+def _specs_section(add, valid: dict, strategies: list):
+    """Section 4: the built-in specs' robustness over the sweep (``robustness_<name>``)."""
+    from .specs import BUILTIN_NAMES
+
+    add('<h2 id="specs">4. Specifications</h2>')
+    add("<p>Per run, the STL robustness ρ of each built-in spec on the run's arc (rtamt; "
+        "<code>ebvs check</code> gives the formulas): ρ ≥ 0 satisfied, ρ &lt; 0 violated, |ρ| how far from the "
+        "boundary (px for visible and converges, s for off_bounded, m for in_front). The least robust run is the "
+        "one to replay, or to start <code>ebvs falsify</code> from.</p>")
+    srows = []
+    for name in BUILTIN_NAMES:
+        col = f"robustness_{name}"
+        for st in strategies:
+            pairs = [(float(r[col]), r["run"]) for r in valid[st] if r.get(col) is not None and np.isfinite(r[col])]
+            if not pairs:
+                srows.append([name, st, 0, "–", "–", "–", "–"])
+                continue
+            rho = np.array([p[0] for p in pairs])
+            worst = min(pairs)
+            srows.append([name, st, rho.size, _fmt(float(np.mean(rho >= 0)), "{:.1%}"), _fmt(float(np.median(rho))),
+                          _fmt(worst[0]), worst[1]])
+    add(_table(["spec", "strategy", "n", "satisfied", "median ρ", "min ρ", "least robust run"], srows, cls="specs"))
 
 
 def _pick_components(rows) -> tuple[str, str]:

@@ -16,7 +16,13 @@ The rows
 One row per (run, strategy), with exactly the columns of :data:`COLUMNS`:
 
 ``run, strategy, converged, outcome, n_events, off_intervals, images_processed, t_converge,
-final_error_px, min_border_margin_px, min_inter_event_time, dq1_deg … dq7_deg, dq_norm_deg``
+final_error_px, min_border_margin_px, min_inter_event_time, dq1_deg … dq7_deg, dq_norm_deg,
+robustness_visible, robustness_converges, robustness_off_bounded, robustness_in_front``
+
+The ``robustness_<name>`` columns are the STL robustness of the built-in specs
+(:mod:`ebvs_hybrid.specs`) on the run's arc; the batch path replays each valid run on the
+single-run sampled engine for them (the batch keeps no arcs), one extra run per row. A file
+written before these columns existed reads back with them NaN.
 
 ``t_converge`` is the run's final time when it converged, NaN otherwise;
 ``min_inter_event_time`` is NaN when the run had fewer than two events.
@@ -74,6 +80,7 @@ from .engines import Engine
 from .files import atomic_path
 from .perturbation import draw_perturbations
 from .errors import ModelError
+from .specs import ROBUSTNESS_COLUMNS
 
 __all__ = [
     "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "run_batch_rows", "LocalExecutor",
@@ -86,12 +93,14 @@ DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
 INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
 BOOL_COLUMNS = ["converged"]
 STR_COLUMNS = ["strategy", "outcome"]
-FLOAT_COLUMNS = ["t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time", *DQ_COLUMNS, "dq_norm_deg"]
+FLOAT_COLUMNS = ["t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time", *DQ_COLUMNS, "dq_norm_deg",
+                 *ROBUSTNESS_COLUMNS]
 COLUMNS = [
     "run", "strategy", "converged", "outcome", "n_events", "off_intervals", "images_processed",
     "t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time",
-    *DQ_COLUMNS, "dq_norm_deg",
+    *DQ_COLUMNS, "dq_norm_deg", *ROBUSTNESS_COLUMNS,
 ]
+OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
 SUFFIXES = (".csv", ".parquet")
 
 
@@ -127,6 +136,7 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> d
     ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
     """
     from . import simulate
+    from .specs import robustness_columns
 
     sc = _cached_scenario(str(scenario))
     q0 = np.asarray(q0, dtype=float)
@@ -139,8 +149,11 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> d
             converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
             t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
         )
+        row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
-        m = simulate(sc_run, strategy=strategy, engine=engine).metrics
+        res = simulate(sc_run, strategy=strategy, engine=engine)
+        row.update(robustness_columns(res, sc_run))
+        m = res.metrics
         converged = bool(m["converged"])
         row.update(
             converged=converged, outcome=str(getattr(m["outcome"], "value", m["outcome"])),
@@ -171,7 +184,9 @@ def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians) on the
     sampled engine, computed together by :func:`ebvs_hybrid.simulate_batch` (the same
     numbers, bit for bit, as the single runs)."""
+    from . import simulate
     from .engines.batch import simulate_batch
+    from .specs import robustness_columns
 
     sc = _cached_scenario(str(scenario))
     q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
@@ -187,7 +202,10 @@ def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
                 converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
                 t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
             )
+            row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
+            sc_run = sc.replace(q0=q0s[i])  # the batch keeps no arc: replay the run for the specs
+            row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled"), sc_run))
             converged = bool(m["converged"][i])
             row.update(
                 converged=converged, outcome=str(m["outcome"][i]),
@@ -563,10 +581,10 @@ def read_results(path) -> list[dict]:
             table = pq.read_table(p)
         except Exception as exc:  # pyarrow raises several types for a bad file
             raise ModelError("results", str(path), f"a readable Parquet file ({type(exc).__name__})") from None
-        missing = [c for c in COLUMNS if c not in table.column_names]
+        missing = [c for c in COLUMNS if c not in table.column_names and c not in OPTIONAL_COLUMNS]
         if missing:
             raise ModelError("results", str(path), "a sweep file with columns " + ", ".join(missing))
-        cols = {c: table.column(c).to_pylist() for c in COLUMNS}
+        cols = {c: table.column(c).to_pylist() if c in table.column_names else [None] * table.num_rows for c in COLUMNS}
         rows = []
         for k in range(table.num_rows):
             r = {c: cols[c][k] for c in COLUMNS}
@@ -577,15 +595,15 @@ def read_results(path) -> list[dict]:
     with open(p, newline="") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
-        if header is None or any(c not in header for c in COLUMNS):
+        if header is None or any(c not in header for c in COLUMNS if c not in OPTIONAL_COLUMNS):
             raise ModelError("results", str(path), "a sweep CSV with the header " + ",".join(COLUMNS))
-        idx = {c: header.index(c) for c in COLUMNS}
+        idx = {c: header.index(c) for c in COLUMNS if c in header}
         rows = []
         for line_no, rec in enumerate(reader, start=2):
             if not rec:
                 continue
             try:
-                rows.append({c: _parse_cell(c, rec[idx[c]]) for c in COLUMNS})
+                rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else math.nan for c in COLUMNS})
             except (IndexError, ValueError):
                 raise ModelError("results", f"{path}:{line_no}", "a well-formed sweep row") from None
         return rows

@@ -62,7 +62,7 @@ def _row(run, strategy, outcome, dq=1.0, images=50):
              min_inter_event_time=math.nan)
     r.update({c: dq * (j + 1) / 7 for j, c in enumerate(DQ_COLUMNS)})
     r["dq_norm_deg"] = dq
-    return {c: r[c] for c in COLUMNS}
+    return {c: r.get(c, math.nan) for c in COLUMNS}  # the robustness columns NaN
 
 
 def test_report_without_ibvs_or_with_only_invalid_starts(tmp_path):
