@@ -13,7 +13,7 @@ name                unit     value at a sample
 ``error``           px       ``‖s - s*‖∞`` on the true image
 ``mode``            -        0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3 OFF_ODOMETRY
 ``off``             -        1 in an OFF mode, 0 in ON
-``off_time``        s        time since the current OFF span began (0 in ON)
+``off_time``        s        ``t - t_s`` in an OFF span that began at ``t_s`` (0 in ON)
 ``depth``           m        the smallest depth of the four points in the camera frame
 ``sigma_min``       -        the smallest singular value of the camera Jacobian ``cJ(q)``
 ``joint_margin``    rad      the smallest distance of a joint to its limits
@@ -32,7 +32,8 @@ The built-in specifications (:func:`builtin_specs`, ``T_max`` and ``tol`` from t
     in_front     always (depth >= Z_MIN)             Z_MIN = 0.01 m (automaton.Z_MIN)
 
 ``off_bounded`` measures the time since the span began, so its robustness is ``1 s - the
-longest OFF span`` (in seconds); with the ``off`` indicator the same property reads
+longest OFF span`` (in seconds; on the continuous arc the span ends at the jump back to ON,
+on the sampled engine at its last OFF frame, so a span of n frames counts ``(n-1)T``); with the ``off`` indicator the same property reads
 ``always ((off >= 0.5) -> eventually[0,1] (off <= 0.5))`` (robustness ±0.5 only).
 
 Robustness
@@ -252,9 +253,11 @@ def signals(result, sc) -> tuple[np.ndarray, dict]:
     mode = np.array([MODE_CODE[str(m)] for m in result.mode], dtype=float)
     off = (mode != 0).astype(float)
     off_time = np.zeros_like(t)
-    for k in range(1, len(t)):
-        if off[k] and off[k - 1]:
-            off_time[k] = off_time[k - 1] + (t[k] - t[k - 1])
+    start = 0.0
+    for k in range(len(t)):
+        if off[k]:
+            start = t[k] if k == 0 or not off[k - 1] else start
+            off_time[k] = t[k] - start
     plant = Plant.from_scenario(sc)
     depth, sigma, joints = (np.full(len(t), np.nan) for _ in range(3))
     for k, q in enumerate(np.asarray(result.q, dtype=float)):
