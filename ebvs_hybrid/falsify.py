@@ -25,8 +25,9 @@ robustness is a batch metric exactly (:func:`batch_robustness`: ``visible`` is
 first frame below the tolerance being the last); every other run is simulated on its own
 and checked with rtamt. The worst start is then simulated once more on its own and
 checked, and that robustness is the one reported, so the scenario written with
-:func:`worst_scenario` reproduces it exactly (its ``q0`` is written in degrees that read
-back to the same radians).
+:func:`worst_scenario` reproduces it exactly: every start is snapped to
+``radians(degrees(q))`` before it is run, so the degrees in the file read back to the same
+radians bit for bit.
 """
 
 from __future__ import annotations
@@ -85,10 +86,17 @@ class _Objective:
     def dim(self) -> int:
         return self.sc.q0.shape[0] + (len(UNCERTAINTY_BOX) if self.uncertainty else 0)
 
+    def starts(self, pts) -> np.ndarray:
+        """The starts (P, n) of points ``pts`` (P, dim), snapped to ``radians(degrees(q))``:
+        not every float of radians is ``radians`` of a float of degrees, and a start must
+        read back from the file's degrees bit for bit."""
+        pts = np.atleast_2d(pts)
+        return np.radians(np.degrees(self.sc.q0[None, :] + self.scale * pts[:, : self.sc.q0.shape[0]]))
+
     def scenario_at(self, x):
         """The scenario of point ``x`` (ModelError for a refused start)."""
         nq = self.sc.q0.shape[0]
-        changes = {"q0": self.sc.q0 + self.scale * np.asarray(x[:nq], dtype=float)}
+        changes = {"q0": self.starts(x)[0]}
         if self.uncertainty:
             unc = {name: float(half * x[nq + i]) for i, (name, half) in enumerate(UNCERTAINTY_BOX)}
             changes["uncertainty"] = dataclasses.replace(self.sc.uncertainty, **unc)
@@ -124,7 +132,7 @@ class _Objective:
     def _batch(self, pts) -> np.ndarray:
         from .engines.batch import simulate_batch
 
-        q0s = self.sc.q0[None, :] + self.scale * pts[:, : self.sc.q0.shape[0]]
+        q0s = self.starts(pts)
         b = simulate_batch(self.sc, q0=q0s, strategy=self.strategy)
         out = np.full(len(pts), np.nan)
         for i in range(len(pts)):
@@ -158,11 +166,10 @@ def _finish(obj: _Objective, method: str) -> Falsification:
     from . import simulate
 
     rho, x = obj.best
-    if x is None:
+    if x is None or rho >= PENALTY:
         raise ModelError("budget", obj.n, "a budget that reaches at least one valid start")
     sc = obj.scenario_at(x)
-    if rho < PENALTY:
-        rho = check(simulate(sc, strategy=obj.strategy, engine=obj.engine), sc, [obj.spec])[0]["robustness"]
+    rho = check(simulate(sc, strategy=obj.strategy, engine=obj.engine), sc, [obj.spec])[0]["robustness"]
     return Falsification(obj.spec, obj.strategy, obj.engine, rho, sc.q0.copy(), sc, obj.n, method, obj.history)
 
 
