@@ -5,7 +5,7 @@ falsification, :mod:`ebvs_hybrid.falsify`).
 
     ebvs check SCENARIO|FILE [--strategy S] [--engine E] [--spec NAME|FORMULA ...] [--json]
     ebvs falsify SCENARIO|FILE [--strategy S] --spec NAME|FORMULA --budget N --seed K --out worst.toml
-                 [--engine E] [--box-sigmas K] [--uncertainty-box] [--method de|random] [--json]
+                 [--engine E] [--box-sigmas K] [--uncertainty-box] [--method cma|de|random] [--json]
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def _int(flag, text, lo):
 
 def cmd_falsify(a):
     from .cli import dumps, parse_number
-    from .falsify import falsify, random_search, worst_scenario
+    from .falsify import falsify, worst_scenario
     from .files import write_atomic
     from .scenario import load_scenario, scenario_to_toml
     from .specs import resolve_specs
@@ -60,8 +60,8 @@ def cmd_falsify(a):
         raise ModelError("--out", a.out, "a .toml file to write the worst start to")
     sc = load_scenario(a.scenario)
     spec = resolve_specs(sc, [a.spec], "--spec")[0]
-    search = random_search if a.method == "random" else falsify
-    f = search(sc, a.strategy, spec, budget, seed, engine=a.engine, box_sigmas=k, uncertainty=a.uncertainty_box)
+    f = falsify(sc, a.strategy, spec, budget, seed, engine=a.engine, box_sigmas=k, uncertainty=a.uncertainty_box,
+                method=a.method)
     write_atomic(out, scenario_to_toml(worst_scenario(f)))
     d = {**f.as_dict(), "out": str(out)}
     if a.json:
@@ -97,7 +97,7 @@ def add_commands(sub, strategy_help: str):
     s.add_argument("--box-sigmas", default="3", metavar="K", help="joint offsets within ±K·joint_sigma_deg (default 3)")
     s.add_argument("--uncertainty-box", action="store_true",
                    help="search the controller's focal error (±0.05) and depth error (±0.2) too")
-    s.add_argument("--method", default="de", choices=["de", "random"],
-                   help="de: differential evolution (default); random: uniform sampling (the baseline)")
+    s.add_argument("--method", default="cma", choices=["cma", "de", "random"],
+                   help="cma: CMA-ES (default); de: differential evolution; random: uniform sampling (the baseline)")
     s.add_argument("--json", action="store_true", help="print {robustness, q0_deg, evaluations, ...}")
     s.set_defaults(func=cmd_falsify)

@@ -14,11 +14,14 @@ from ``q0(x)``, minimised. A start the scenario refuses (a joint outside its lim
 target behind the camera or not wholly in the image) gets :data:`PENALTY`, larger than any
 robustness, so the search stays among valid starts.
 
-The optimiser is :func:`scipy.optimize.differential_evolution` (seeded, ``polish=False``,
-``updating="deferred"``, ``vectorized=True``: each generation is one batch of starts), with
-a population of ``max(5, min(15, budget // 10))`` and as many generations as the budget allows;
-:func:`random_search` draws the same number of uniform points in the same box with the same
-evaluator, the baseline. On the sampled engine a generation runs on the batch path
+The optimiser (``method``) is CMA-ES from the ``cma`` package (the default: ``x0 = 0``,
+``σ0 = 0.3``, the box as its bounds, cma's default population) or
+:func:`scipy.optimize.differential_evolution` (seeded, ``polish=False``,
+``updating="deferred"``, ``vectorized=True``, a Latin-hypercube population of
+``max(5, min(15, budget // 10))``); both use exactly ``budget`` runs (what no whole
+generation fits in is spent on uniform draws). ``method="random"`` (:func:`random_search`)
+draws ``budget`` uniform points of the same box with the same evaluator: the baseline. Each
+generation is evaluated at once. On the sampled engine it runs on the batch path
 (:func:`ebvs_hybrid.simulate_batch` with ``q0=`` the generation's starts) where the spec's
 robustness is a batch metric exactly (:func:`batch_robustness`: ``visible`` is
 ``min_border_margin_px``; ``converges`` of a converged run is ``tol - final_error_px``, the
@@ -41,7 +44,7 @@ import numpy as np
 from .errors import ModelError
 from .specs import Spec, builtin_specs, check, resolve_specs
 
-__all__ = ["falsify", "random_search", "Falsification", "worst_scenario", "batch_robustness", "PENALTY", "UNCERTAINTY_BOX"]
+__all__ = ["falsify", "random_search", "METHODS", "Falsification", "worst_scenario", "batch_robustness", "PENALTY", "UNCERTAINTY_BOX"]
 
 PENALTY = 1e9
 UNCERTAINTY_BOX = (("focal_error", 0.05), ("depth_error", 0.2))
@@ -191,22 +194,67 @@ def _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertain
     return _Objective(sc, strategy, spec, engine, float(box_sigmas), bool(uncertainty))
 
 
+METHODS = ("cma", "de", "random")
+
+
 def falsify(scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0,
-            uncertainty=False) -> Falsification:
-    """The least robust start for ``spec`` (a name or a formula) found by differential
-    evolution with at most ``budget`` runs (see the module docstring)."""
+            uncertainty=False, method="cma") -> Falsification:
+    """The least robust start for ``spec`` (a name or a formula) found with exactly
+    ``budget`` runs by ``method``: ``"cma"`` (CMA-ES), ``"de"`` (differential evolution) or
+    ``"random"`` (uniform draws, the baseline); see the module docstring."""
+    if method not in METHODS:
+        raise ModelError("method", method, "one of " + ", ".join(METHODS))
+    obj = _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty)
+    {"cma": _cma, "de": _de, "random": _random}[method](obj, budget, seed)
+    _fill(obj, budget, seed)
+    return _finish(obj, {"cma": "cma-es", "de": "differential_evolution", "random": "random"}[method])
+
+
+def _de(obj: _Objective, budget: int, seed: int):
+    """scipy's differential evolution: a seeded Latin-hypercube population of
+    :func:`_population` points, ``budget // pop - 1`` generations, no polishing."""
     from scipy.optimize import differential_evolution
 
-    obj = _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty)
     pop = _population(budget)
     if budget < pop:
-        return _random(obj, budget, seed)
-    gens = budget // pop - 1  # the initial population is a generation too
+        return
     differential_evolution(
-        obj, [(-1.0, 1.0)] * obj.dim, maxiter=gens, seed=seed,
-        polish=False, updating="deferred", vectorized=True, init=_init(pop, obj.dim, seed), tol=0.0, atol=0.0,
+        obj, [(-1.0, 1.0)] * obj.dim, maxiter=budget // pop - 1, seed=seed, polish=False, updating="deferred",
+        vectorized=True, init=_init(pop, obj.dim, seed), tol=0.0, atol=0.0,
     )
-    return _finish(obj, "differential_evolution")
+
+
+def _cma(obj: _Objective, budget: int, seed: int):
+    """CMA-ES (the ``cma`` package): ``x0 = 0``, ``σ0 = 0.3``, the box as its bounds, seed
+    ``seed + 1`` (cma reads 0 as "unseeded"), cma's default population (9 in 7-D), as many
+    generations as fit in the budget."""
+    import cma
+
+    es = cma.CMAEvolutionStrategy(np.zeros(obj.dim), 0.3, {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9})
+    while not es.stop() and obj.n + es.popsize <= budget:
+        X = np.asarray(es.ask())
+        es.tell(list(X), obj(X.T).tolist())
+
+
+def _fill(obj: _Objective, budget: int, seed: int):
+    """The rest of the budget (what no whole generation fits in) as uniform draws."""
+    rest = budget - obj.n
+    if rest > 0:
+        X = np.random.default_rng([seed, obj.n]).uniform(-1.0, 1.0, size=(rest, obj.dim))
+        for a in range(0, rest, 64):
+            obj(X[a:a + 64].T)
+
+
+def _random(obj: _Objective, budget: int, seed: int):
+    X = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(budget, obj.dim))
+    for a in range(0, budget, 64):
+        obj(X[a:a + 64].T)
+
+
+def random_search(scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0,
+                  uncertainty=False) -> Falsification:
+    """The baseline: ``budget`` uniform points of the same box, the least robust kept."""
+    return falsify(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty, method="random")
 
 
 def _init(pop: int, dim: int, seed: int) -> np.ndarray:
@@ -214,20 +262,6 @@ def _init(pop: int, dim: int, seed: int) -> np.ndarray:
     from scipy.stats import qmc
 
     return 2.0 * qmc.LatinHypercube(d=dim, seed=np.random.default_rng(seed)).random(pop) - 1.0
-
-
-def _random(obj: _Objective, budget: int, seed: int) -> Falsification:
-    X = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(budget, obj.dim))
-    for a in range(0, budget, 64):
-        obj(X[a:a + 64].T)
-    return _finish(obj, "random")
-
-
-def random_search(scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0,
-                  uncertainty=False) -> Falsification:
-    """The baseline: ``budget`` uniform points of the same box, the least robust kept."""
-    obj = _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty)
-    return _random(obj, budget, seed)
 
 
 def worst_scenario(f: Falsification):

@@ -16,15 +16,15 @@ from ebvs_hybrid.specs import builtin_specs, check
 BUDGET, SEED = 60, 1
 
 
-def test_differential_evolution_finds_a_less_robust_start_than_random_sampling():
-    """paper-5.1 with hold, spec visible, the same budget and seed: DE finds a start whose
-    run takes a feature out of the image (ρ < 0); the random draws do not get below 0."""
-    de = falsify("paper-5.1", "hold", "visible", BUDGET, SEED)
+@pytest.mark.parametrize("method", ["cma", "de"])
+def test_the_optimisers_find_a_less_robust_start_than_random_sampling(method):
+    """paper-5.1 with hold, spec visible, the same budget and seed: CMA-ES and DE find a
+    start whose run takes a feature out of the image (ρ < 0); the random draws do not."""
+    best = falsify("paper-5.1", "hold", "visible", BUDGET, SEED, method=method)
     rnd = random_search("paper-5.1", "hold", "visible", BUDGET, SEED)
-    assert de.evaluations == rnd.evaluations == BUDGET
-    assert de.robustness < rnd.robustness
-    assert de.robustness < 0 < rnd.robustness
-    assert de.history[-1] == de.robustness and np.all(np.diff(de.history) <= 0)
+    assert best.evaluations == rnd.evaluations == BUDGET
+    assert best.robustness < 0 < rnd.robustness
+    assert best.history[-1] == best.robustness and np.all(np.diff(best.history) <= 0)
 
 
 def test_the_worst_start_file_reproduces_the_robustness(tmp_path, capsys):
