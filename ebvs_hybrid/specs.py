@@ -41,8 +41,9 @@ Robustness
 rtamt's robustness ``ρ`` of the formula at the run's first sample: for ``always (x >= c)``
 ``ρ = min_k x_k - c``, for ``eventually[0,T] (x <= c)`` ``ρ = max_{t_k <= T} (c - x_k)``,
 ``and`` is ``min``, ``or`` is ``max``, ``not`` is ``-``. A run *satisfies* the formula when
-``ρ >= 0`` (the built-ins' predicates are non-strict: the continuous engine ends a converged
-run exactly at ``error = tol``, which gives ``ρ = 0``).
+``ρ >= 0`` (the built-ins' predicates are non-strict; ``ρ = 0`` is the boundary: the
+continuous engine ends a converged run a hair past ``error = tol``, so its ``converges`` is
+``ρ ≈ +1e-12``, while on the sampled engine it is ``tol`` minus the last frame's error).
 
 - **Sampled engine**: discrete time, ``rtamt.StlDiscreteTimeSpecification`` with sampling
   period ``T`` (the frames ``t_k = kT``; a time bound in a formula must be a multiple of T).
