@@ -476,7 +476,7 @@ class _Journal:
         self.fh.flush()
 
     def append(self, row: dict):
-        self._write([_csv_cell(c, row[c]) for c in COLUMNS])
+        self._write([_csv_cell(c, _cell(row, c)) for c in COLUMNS])
 
     def __exit__(self, *exc):
         self.fh.close()
@@ -527,6 +527,11 @@ def _csv_cell(col, v) -> str:
     return str(v)
 
 
+def _cell(row: dict, col: str):
+    """``row[col]``; NaN for an optional column the row has not got (rows made elsewhere)."""
+    return row.get(col, math.nan) if col in OPTIONAL_COLUMNS else row[col]
+
+
 def _parse_cell(col, text: str):
     if col in STR_COLUMNS:
         return text
@@ -553,7 +558,7 @@ def _arrow_table(rows):
     types = {c: pa.int64() for c in INT_COLUMNS} | {c: pa.bool_() for c in BOOL_COLUMNS}
     types |= {c: pa.string() for c in STR_COLUMNS} | {c: pa.float64() for c in FLOAT_COLUMNS}
     schema = pa.schema([(c, types[c]) for c in COLUMNS])
-    return pa.table({c: pa.array([r[c] for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
+    return pa.table({c: pa.array([_cell(r, c) for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
 
 
 def write_results(rows: Sequence[dict], out_path):
@@ -571,7 +576,7 @@ def write_results(rows: Sequence[dict], out_path):
             w = csv.writer(fh)
             w.writerow(COLUMNS)
             for r in rows:
-                w.writerow([_csv_cell(c, r[c]) for c in COLUMNS])
+                w.writerow([_csv_cell(c, _cell(r, c)) for c in COLUMNS])
 
     _atomic(out, write_csv)
 
