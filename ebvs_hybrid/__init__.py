@@ -22,8 +22,9 @@ __version__ = "0.1.0"
 def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
     (``ibvs``, ``hold``, ``predict``; default the scenario's own) on an engine
-    (``continuous``, ``sampled``); the continuous engine on ``backend`` (``auto``: the
-    compiled model where it covers the run; ``compiled``, ``reference``)."""
+    (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that
+    covers the run: the sampled engine's ``compiled``, ``vm``, ``reference``; the continuous
+    engine's ``compiled``, ``reference``."""
     sc = load_scenario(scenario)
     strategy = sc.strategy if strategy is None else strategy
     try:
@@ -48,9 +49,7 @@ def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="aut
     if engine is Engine.SAMPLED:
         from .engines.sampled import run_sampled
 
-        if backend != "auto":
-            raise ModelError("backend", backend, "auto with the sampled engine")
-        return run_sampled(sc, strategy, q0=q0)
+        return run_sampled(sc, strategy, q0=q0, backend=backend)
     from .engines.continuous import run_continuous
 
     return run_continuous(sc, strategy, q0=q0, backend=backend)

@@ -46,11 +46,9 @@ import math
 
 import numpy as np
 
-from ..casadi_jit import CasadiOps
-from ..casadi_jit import _a as add, _c as is_const, _chol_solve as chol_solve, _compile as compile_function  # noqa: N813
-from ..casadi_jit import _dot as dot, _gram as gram, _m as mul, _s as sub  # noqa: N813
+from ..casadi_jit import CasadiOps, add, all_of, chol_solve, dot, gram, is_const, mul, sub
 
-__all__ = ["ContinuousSpec", "ContinuousKernel", "continuous_kernel", "row_layout", "MODE_LAYOUT", "MODE_SIZE", "N_EXTRAS", "SIGMA_DLS"]
+__all__ = ["ContinuousSpec", "ContinuousKernel", "continuous_kernel", "library", "trace", "row_layout", "MODE_LAYOUT", "MODE_SIZE", "N_EXTRAS", "SIGMA_DLS"]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 N_EXTRAS = 6  # [convergence, FAULTS...]
@@ -222,14 +220,7 @@ def _rates(ops, cols, vel):
     qd = [dot(cols[i], y) for i in range(n)]
     res = [sub(vel[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(6)]
     dy, _ = chol_solve(ops, JJ, res)
-    return [add(qd[i], dot(cols[i], dy)) for i in range(n)], _all(ops, [x > 0 for x in jpiv])
-
-
-def _all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.and_(acc, x)
-    return acc
+    return [add(qd[i], dot(cols[i], dy)) for i in range(n)], all_of(ops, [x > 0 for x in jpiv])
 
 
 def _fmin_all(ops, xs):
@@ -257,7 +248,7 @@ def flow_math(ops, spec, t, q, m) -> dict:
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
     Zs = [ops.where(pred, Zp[j], Z[j]) for j in range(N)]
     v_law, lpiv = _law(ops, spec, us, vs, Zs)
-    cert_l = ops.or_(hold, _all(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
+    cert_l = ops.or_(hold, all_of(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
     vh = m[L["vh"]]
     held = _held(spec, R, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
@@ -265,7 +256,7 @@ def flow_math(ops, spec, t, q, m) -> dict:
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
-    fin = _all(ops, [ops.finite(x) for x in list(q) + X + Y + Z + qd])
+    fin = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Z + qd])
     return {"qd": qd, "v": vel, "s_ctrl": s_ctrl, "uv": u + v, "Pc": X + Y + Z, "cols": cols, "u": u, "vv": v, "Z": Z,
             "cert": ops.and_(ops.and_(cert_j, cert_l), fin), "cert_j": cert_j, "cert_l": cert_l, "fin": fin}
 
@@ -409,47 +400,112 @@ class ContinuousKernel:
 
     ``point``: write ``t, q, m``, call :meth:`point`, read ``p[name]`` (:data:`POINT_OUTPUTS`).
     ``step``: write ``s_in[name]`` (:data:`STEP_INPUTS`; ``m`` is shared with ``point``),
-    call :meth:`step`, read ``s_out[name]``."""
+    call :meth:`step`, read ``s_out[name]``. Both functions live in one shared library,
+    cached on disk under a key of the spec and of the code that traces them
+    (:func:`library`): a process that finds it loads it without tracing anything."""
 
     def __init__(self, spec: ContinuousSpec):
-        import casadi as ca
-        from scipy.integrate._ivp.rk import RK45
-
-        ops = CasadiOps()
         n, N = spec.n, spec.npts
-        el = lambda x: [x[i] for i in range(x.numel())]  # noqa: E731
-        vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])  # noqa: E731
-        t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", MODE_SIZE)
-        pt = point_math(ops, spec, t, el(q), el(m))
-        self.point_fn = ca.Function("ebvs_cpoint", [t, q, m], [vec(pt[k]) for k in POINT_OUTPUTS], ["t", "q", "m"],
-                                    list(POINT_OUTPUTS), {"cse": True})
-        self.layout = lay = row_layout(n, N)
-        sizes = {"t": 1, "h": 1, "prev": lay["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
-        syms = {k: ca.SX.sym(k, z) for k, z in sizes.items()}
-        tableau = (RK45.A.tolist(), RK45.B.tolist(), RK45.C.tolist(), RK45.E.tolist(), RK45.P.tolist())
-        st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
-        self.step_fn = ca.Function("ebvs_cstep", [syms[k] for k in STEP_INPUTS], [vec(st[k]) for k in STEP_OUTPUTS],
-                                   list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})
-        self.spec = spec
+        self.spec, self.layout = spec, row_layout(n, N)
+        self.point_fn, self.step_fn = library(spec)
+        sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
         self.m = np.zeros(MODE_SIZE)
         self.t, self.q = np.zeros(1), np.zeros(n)
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
         self.s_in = {k: (self.m if k == "m" else np.zeros(z)) for k, z in sizes.items()}
         self.s_out = {k: np.zeros(self.step_fn.nnz_out(i)) for i, k in enumerate(STEP_OUTPUTS)}
+        self._keep = []
         self.point = self._bind(self.point_fn, [self.t, self.q, self.m], [self.p[k] for k in POINT_OUTPUTS])
         self.step = self._bind(self.step_fn, [self.s_in[k] for k in STEP_INPUTS], [self.s_out[k] for k in STEP_OUTPUTS])
 
     def _bind(self, function, ins, outs):
-        """The compiled function's zero-copy evaluator on the arrays ``ins``/``outs`` (the
-        CasADi virtual machine when there is no C compiler: the same numbers, slower)."""
-        compiled, _ = compile_function(function)
-        buf, ev = (compiled or function).buffer()
+        """The function's zero-copy evaluator on the arrays ``ins``/``outs``."""
+        buf, ev = function.buffer()
         for i, a in enumerate(ins):
             buf.set_arg(i, memoryview(a))
         for i, a in enumerate(outs):
             buf.set_res(i, memoryview(a))
-        self._keep = getattr(self, "_keep", []) + [(buf, compiled, ins, outs)]  # alive as long as the kernel
+        self._keep.append((buf, ins, outs))  # alive as long as the kernel
         return ev
+
+
+def trace(spec: ContinuousSpec):
+    """``(point, step)`` as :class:`casadi.Function` s of SX (the module docstring)."""
+    import casadi as ca
+    from scipy.integrate._ivp.rk import RK45
+
+    ops = CasadiOps()
+    n, N = spec.n, spec.npts
+    el = lambda x: [x[i] for i in range(x.numel())]  # noqa: E731
+    vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])  # noqa: E731
+    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", MODE_SIZE)
+    pt = point_math(ops, spec, t, el(q), el(m))
+    point = ca.Function("ebvs_cpoint", [t, q, m], [vec(pt[k]) for k in POINT_OUTPUTS], ["t", "q", "m"], list(POINT_OUTPUTS),
+                        {"cse": True})
+    sizes = {"t": 1, "h": 1, "prev": row_layout(n, N)["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+    syms = {k: ca.SX.sym(k, z) for k, z in sizes.items()}
+    tableau = (RK45.A.tolist(), RK45.B.tolist(), RK45.C.tolist(), RK45.E.tolist(), RK45.P.tolist())
+    st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
+    step = ca.Function("ebvs_cstep", [syms[k] for k in STEP_INPUTS], [vec(st[k]) for k in STEP_OUTPUTS], list(STEP_INPUTS),
+                       list(STEP_OUTPUTS), {"cse": True})
+    return point, step
+
+
+_FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as casadi_jit.compile_function
+
+
+def _library_key(spec: ContinuousSpec) -> str:
+    """A hash of the spec and of everything the traced code depends on: this module, the
+    scalar helpers, the scan's constants, the CasADi and scipy versions, the flags."""
+    import hashlib
+    import inspect
+
+    import casadi as ca
+    import scipy
+
+    from .. import casadi_jit
+    from . import guard_scan
+
+    h = hashlib.sha256(repr(spec).encode())
+    for mod in (inspect.getmodule(ContinuousSpec), casadi_jit, guard_scan):
+        h.update(inspect.getsource(mod).encode())
+    h.update(f"{ca.__version__} {scipy.__version__} {' '.join(_FLAGS)}".encode())
+    return h.hexdigest()[:24]
+
+
+def library(spec: ContinuousSpec):
+    """``(point, step)``: loaded from the cached shared library, or traced, compiled by the
+    system C compiler into one library and cached (``$EBVS_KERNEL_CACHE``, default
+    ``~/.cache/ebvs_hybrid``); without a compiler (or with ``EBVS_JIT=0``) the traced
+    functions themselves (CasADi's virtual machine: the same numbers, slower)."""
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    import casadi as ca
+
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if os.environ.get("EBVS_JIT", "1") == "0" or cc is None:
+        return trace(spec)
+    cache = os.environ.get("EBVS_KERNEL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "ebvs_hybrid")
+    so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
+    try:
+        if not os.path.exists(so):
+            point, step = trace(spec)
+            os.makedirs(cache, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=cache) as tmp:
+                cg = ca.CodeGenerator("kernel.c", {"with_header": False})
+                cg.add(point)
+                cg.add(step)
+                cg.generate(tmp + os.sep)
+                out = os.path.join(tmp, "kernel.so")
+                subprocess.run([cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True, capture_output=True,
+                               timeout=600)
+                os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+        return ca.external("ebvs_cpoint", so), ca.external("ebvs_cstep", so)
+    except Exception:  # noqa: BLE001 - no usable compiler or cache: the virtual machine is exact too
+        return trace(spec)
 
 
 @functools.lru_cache(maxsize=16)
@@ -458,5 +514,5 @@ def _kernel_for(spec: ContinuousSpec) -> ContinuousKernel:
 
 
 def continuous_kernel(spec: ContinuousSpec) -> ContinuousKernel:
-    """The kernel of ``spec``, traced and compiled once per process (and on disk)."""
+    """The kernel of ``spec`` (one per process and spec)."""
     return _kernel_for(spec)
