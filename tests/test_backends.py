@@ -141,8 +141,8 @@ def test_backend_names_and_refusals():
         with pytest.raises(ModelError, match=f"backend: got 'vm'; allowed: a backend that covers this run \\(.*{why}"):
             run_sampled(s, strategy, backend="vm")
         assert run_sampled(s, strategy, backend="auto").frames == run_sampled(s, strategy, backend="reference").frames
-    with pytest.raises(ModelError, match="backend"):
-        ebvs_hybrid.simulate(sc, "hold", engine="continuous", backend="compiled")
+    with pytest.raises(ModelError, match="backend"):  # the continuous engine's backends: auto, reference, compiled
+        ebvs_hybrid.simulate(sc, "hold", engine="continuous", backend="vm")
     r = ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="reference")
     assert r.outcome == "converged"
 

@@ -46,6 +46,7 @@ MODELLED_FIELDS = frozenset({
     "lam", "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "min_dwell",
     "hysteresis_px", "hold_frame",
     "joint_sigma_deg", "max_step", "guard_resolution_px",  # not the sampled engine's
+    "specs",  # read from the finished arc, never by the dynamics
 })
 CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
 

@@ -127,6 +127,7 @@ _HANDLED = {
     "name", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px", "lam", "frame_period",
     "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "max_step", "guard_resolution_px",
     "min_dwell", "hysteresis_px", "joint_sigma_deg", "description", "strategy", "hold_frame", "prediction_path",
+    "specs",  # read from the finished arc, never by the dynamics
 }
 
 
