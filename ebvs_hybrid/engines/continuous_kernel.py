@@ -261,10 +261,9 @@ def flow_math(ops, spec, t, q, m) -> dict:
             "cert": ops.and_(ops.and_(cert_j, cert_l), fin), "cert_j": cert_j, "cert_l": cert_l, "fin": fin}
 
 
-def point_math(ops, spec, t, q, m) -> dict:
-    """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
-    f = flow_math(ops, spec, t, q, m)
-    u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
+def _image_values(ops, spec, u, v):
+    """``(guards, ‖s - s*‖∞, border margin)``: the region guards (feature-major ``[band,
+    square]``) and the two scalars of the true image."""
     W, H = spec.cam[4], spec.cam[5]
     guards, border, errs = [], [], []
     for j in range(len(u)):
@@ -273,14 +272,19 @@ def point_math(ops, spec, t, q, m) -> dict:
         du, dv = ops.fabs(u[j] - spec.s_star[0][j]), ops.fabs(v[j] - spec.s_star[1][j])
         errs += [du, dv]
         guards += [spec.band - dmin, spec.half_square - ops.fmax(du, dv)]
-    err = errs[0]
-    for x in errs[1:]:
-        err = ops.fmax(err, x)
+    return guards, _fmax_all(ops, errs), _fmin_all(ops, border)
+
+
+def point_math(ops, spec, t, q, m) -> dict:
+    """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
+    f = flow_math(ops, spec, t, q, m)
+    u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
+    guards, err, border = _image_values(ops, spec, u, v)
     lo, hi = spec.qlim
     zsum = Z[0]
     for z in Z[1:]:
         zsum = zsum + z
-    extras = [spec.tolerance - err, _fmin_all(ops, Z) - spec.z_min, _fmin_all(ops, border),
+    extras = [spec.tolerance - err, _fmin_all(ops, Z) - spec.z_min, border,
               _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
               ops.where(f["cert_j"], 1.0, math.nan), m[MODE_LAYOUT["zr"]] - zsum / float(len(Z))]
     Lrows = _interaction(spec, u, v, Z)
@@ -288,6 +292,25 @@ def point_math(ops, spec, t, q, m) -> dict:
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     flags = [f["cert_j"], f["cert_l"], f["fin"]]
     return {**f, "guards": guards, "extras": extras, "A": A, "J": J, "flags": flags}
+
+
+def dense_math(ops, spec, din) -> list:
+    """The scan's margins on a step's dense output: ``din = [x, h, h/2 (hysteresis), y_a
+    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]``, ``y(x) = y_a + h Σ_j
+    Q_j x^(j+1)`` (scipy's ``RkDenseOutput``), then ``[side · g + h/2 (2N), ‖s - s*‖∞ - tol,
+    border margin, u1, v1, u2, v2, ...]``."""
+    n, N = spec.n, spec.npts
+    x, h, hh = din[0], din[1], din[2]
+    y0, Q, side = din[3:3 + n], din[3 + n:3 + 5 * n], din[3 + 5 * n:3 + 5 * n + 2 * N]
+    p = [x, x * x]
+    p += [p[1] * x, p[1] * x * x]
+    q = [add(mul(h, dot(Q[4 * i:4 * i + 4], p)), y0[i]) for i in range(n)]
+    R, pw, _ = _kinematics(ops, spec, q)
+    X, Y, Z = _transform(R, pw, spec.P_w)
+    u, v = _project(spec, X, Y, Z)
+    guards, err, border = _image_values(ops, spec, u, v)
+    margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
+    return margins + [c for j in range(N) for c in (u[j], v[j])]
 
 
 def row_layout(n: int, N: int) -> dict:
@@ -400,14 +423,15 @@ class ContinuousKernel:
 
     ``point``: write ``t, q, m``, call :meth:`point`, read ``p[name]`` (:data:`POINT_OUTPUTS`).
     ``step``: write ``s_in[name]`` (:data:`STEP_INPUTS`; ``m`` is shared with ``point``),
-    call :meth:`step`, read ``s_out[name]``. Both functions live in one shared library,
+    call :meth:`step`, read ``s_out[name]``. ``dense``: write ``din``, call, read ``dout``
+    (:func:`dense_math`). The functions live in one shared library,
     cached on disk under a key of the spec and of the code that traces them
     (:func:`library`): a process that finds it loads it without tracing anything."""
 
     def __init__(self, spec: ContinuousSpec):
         n, N = spec.n, spec.npts
         self.spec, self.layout = spec, row_layout(n, N)
-        self.point_fn, self.step_fn = library(spec)
+        self.point_fn, self.step_fn, self.dense_fn = library(spec)
         sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
         self.m = np.zeros(MODE_SIZE)
         self.t, self.q = np.zeros(1), np.zeros(n)
@@ -417,6 +441,8 @@ class ContinuousKernel:
         self._keep = []
         self.point = self._bind(self.point_fn, [self.t, self.q, self.m], [self.p[k] for k in POINT_OUTPUTS])
         self.step = self._bind(self.step_fn, [self.s_in[k] for k in STEP_INPUTS], [self.s_out[k] for k in STEP_OUTPUTS])
+        self.din, self.dout = np.zeros(self.dense_fn.nnz_in(0)), np.zeros(self.dense_fn.nnz_out(0))
+        self.dense = self._bind(self.dense_fn, [self.din], [self.dout])
 
     def _bind(self, function, ins, outs):
         """The function's zero-copy evaluator on the arrays ``ins``/``outs``."""
@@ -430,7 +456,8 @@ class ContinuousKernel:
 
 
 def trace(spec: ContinuousSpec):
-    """``(point, step)`` as :class:`casadi.Function` s of SX (the module docstring)."""
+    """``(point, step, dense)`` as :class:`casadi.Function` s of SX (the module docstring,
+    :func:`dense_math`)."""
     import casadi as ca
     from scipy.integrate._ivp.rk import RK45
 
@@ -448,7 +475,9 @@ def trace(spec: ContinuousSpec):
     st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
     step = ca.Function("ebvs_cstep", [syms[k] for k in STEP_INPUTS], [vec(st[k]) for k in STEP_OUTPUTS], list(STEP_INPUTS),
                        list(STEP_OUTPUTS), {"cse": True})
-    return point, step
+    din = ca.SX.sym("din", 3 + 5 * n + 2 * N)
+    dense = ca.Function("ebvs_cdense", [din], [vec(dense_math(ops, spec, el(din)))], ["din"], ["dout"], {"cse": True})
+    return point, step, dense
 
 
 _FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as casadi_jit.compile_function
@@ -474,7 +503,7 @@ def _library_key(spec: ContinuousSpec) -> str:
 
 
 def library(spec: ContinuousSpec):
-    """``(point, step)``: loaded from the cached shared library, or traced, compiled by the
+    """``(point, step, dense)``: loaded from the cached shared library, or traced, compiled by the
     system C compiler into one library and cached (``$EBVS_KERNEL_CACHE``, default
     ``~/.cache/ebvs_hybrid``); without a compiler (or with ``EBVS_JIT=0``) the traced
     functions themselves (CasADi's virtual machine: the same numbers, slower)."""
@@ -492,18 +521,18 @@ def library(spec: ContinuousSpec):
     so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
     try:
         if not os.path.exists(so):
-            point, step = trace(spec)
+            functions = trace(spec)
             os.makedirs(cache, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=cache) as tmp:
                 cg = ca.CodeGenerator("kernel.c", {"with_header": False})
-                cg.add(point)
-                cg.add(step)
+                for f in functions:
+                    cg.add(f)
                 cg.generate(tmp + os.sep)
                 out = os.path.join(tmp, "kernel.so")
                 subprocess.run([cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True, capture_output=True,
                                timeout=600)
                 os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
-        return ca.external("ebvs_cpoint", so), ca.external("ebvs_cstep", so)
+        return tuple(ca.external(name, so) for name in ("ebvs_cpoint", "ebvs_cstep", "ebvs_cdense"))
     except Exception:  # noqa: BLE001 - no usable compiler or cache: the virtual machine is exact too
         return trace(spec)
 

@@ -304,8 +304,32 @@ def _scan(lp, n_steps: int):
         settled = cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps)
     if settled.all():
         return None
-    return first_crossing(scan, spec.member, spec.t0, settled, lambda j: (_dense(lp, j + 1), lp_point(lp, j), lp_point(lp, j + 1)),
-                          model.point, model.light_point)
+
+    def step(j: int):
+        interp = _dense(lp, j + 1)
+        out = (interp, lp_point(lp, j), lp_point(lp, j + 1))
+        return out if lp.kern is None else out + (_margins_at(lp, interp),)
+
+    return first_crossing(scan, spec.member, spec.t0, settled, step, model.point, model.light_point)
+
+
+def _margins_at(lp, interp):
+    """The scan's ``margins_at(t)`` on the step of ``interp``: one call of the kernel's
+    ``dense`` function (:func:`~ebvs_hybrid.engines.continuous_kernel.dense_math`)."""
+    kern, n = lp.kern, lp.n
+    din = np.empty_like(kern.din)
+    din[1], din[2] = interp.h, lp.model.scan.half_h
+    din[3:3 + n], din[3 + n:3 + 5 * n] = interp.y_old, interp.Q.ravel()
+    din[3 + 5 * n:] = np.where(lp.inside, 1.0, -1.0)
+    t_old, h, M = interp.t_old, interp.h, 2 * lp.N + 2
+
+    def margins_at(t: float):
+        din[0] = (t - t_old) / h
+        kern.din[:] = din
+        kern.dense()
+        return kern.dout[:M].copy(), kern.dout[M:].copy()
+
+    return margins_at
 
 
 def lp_point(lp, i: int):

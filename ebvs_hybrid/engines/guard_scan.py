@@ -441,7 +441,10 @@ class GuardScan:
                 return hit
         return None
 
-    def _scan_step(self, interp, member, t0, pa, pb, point, light_point) -> Hit | None:
+    def _scan_step(self, interp, member, t0, pa, pb, point, light_point, margins_at=None) -> Hit | None:
+        """The scan of one step (module docstring); ``margins_at(t)``, when given, is
+        ``(margins, (u1, v1, u2, ...))`` on the dense output at ``t`` in one call (the
+        compiled model's), instead of ``light_point`` and :meth:`margins`."""
         for p in (pa, pb):  # a step's end is the next one's start: computed once
             if p.m is None:
                 p.m = self.margins(member, p.obs)
@@ -464,7 +467,10 @@ class GuardScan:
 
         def at(t: float):
             v = memo.get(t)
-            if v is None:
+            if v is None and margins_at is not None:
+                m, x = margins_at(t)
+                v = memo[t] = (np.abs(m) if t == t0 else m, x)
+            elif v is None:
                 obs = light_point(t, interp(t)).obs
                 uv = obs.uv
                 m = self.margins(member, obs)

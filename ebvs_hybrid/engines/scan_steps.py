@@ -76,13 +76,14 @@ def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray
 def first_crossing(scan, member: np.ndarray, t0: float, settled: np.ndarray, step, point, light_point):
     """The first crossing (a :class:`~ebvs_hybrid.engines.guard_scan.Hit`) among the steps
     that are not ``settled``, each scanned by ``GuardScan._scan_step``; ``step(k)`` gives
-    step ``k``'s ``(interp, pa, pb)``. None when there is none."""
+    step ``k``'s ``(interp, pa, pb)`` or ``(interp, pa, pb, margins_at)``. None when there
+    is none."""
     for k in np.flatnonzero(~settled):
-        interp, pa, pb = step(int(k))
+        interp, pa, pb, *fast = step(int(k))
         if pb.t <= pa.t:
             continue
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            hit = scan._scan_step(interp, member, t0, pa, pb, point, light_point)
+            hit = scan._scan_step(interp, member, t0, pa, pb, point, light_point, *fast)
         if hit is not None:
             return hit
     return None
