@@ -126,23 +126,33 @@ def vvs_calls(repeat: int) -> dict:
 
 
 def continuous_runs(repeat: int) -> dict:
+    """One whole paper run of the continuous engine (certified scan on), set-up included:
+    after (``backend="auto"``: the compiled model and the engine's own RK45 loop), before
+    (``backend="reference"``: numpy and solve_ivp, the arc of record), and the compiled
+    model under solve_ivp."""
     import ebvs_hybrid
+    from ebvs_hybrid.engines.continuous import run_continuous
 
     out = {}
     for name in PAPER:
+        sc = ebvs_hybrid.load_scenario(name)
         for st in STRATEGIES:
-            t, r = best(lambda: ebvs_hybrid.simulate(name, strategy=st, engine="continuous"), repeat)
-            out[f"{name}/{st}"] = {"s": t, "outcome": r.outcome}
+            run_continuous(sc, st)  # load / build the kernel
+            t, r = best(lambda: run_continuous(sc, st), repeat)
+            t_ref, ref = best(lambda: run_continuous(sc, st, backend="reference"), max(1, repeat // 2))
+            t_ivp, _ = best(lambda: run_continuous(sc, st, backend="compiled", integrator="solve_ivp"), max(1, repeat // 2))
+            out[f"{name}/{st}"] = {"s": t, "reference_s": t_ref, "compiled_solve_ivp_s": t_ivp, "outcome": r.outcome,
+                                   "same_outcome": r.outcome == ref.outcome, "samples": int(len(r.t))}
     return out
 
 
-def sweep_run(n: int) -> dict:
-    """``ebvs sweep`` of n runs x 3 strategies (sampled engine, default workers) in a
-    subprocess: wall time and the peak RSS of the sweep's processes."""
+def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int = 0) -> dict:
+    """``ebvs sweep paper-5.1`` of n runs x 3 strategies (default workers) in a subprocess:
+    wall time and the peak RSS of the sweep's processes."""
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "sweep.csv")
-        cmd = [sys.executable, "-m", "ebvs_hybrid.cli", "sweep", "paper-5.1", "--n", str(n), "--seed", "0",
-               "--strategies", ",".join(STRATEGIES), "--engine", "sampled", "--out", out]
+        cmd = [sys.executable, "-m", "ebvs_hybrid.cli", "sweep", "paper-5.1", "--n", str(n), "--seed", str(seed),
+               "--strategies", ",".join(STRATEGIES), "--engine", engine, "--backend", backend, "--out", out]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -157,9 +167,19 @@ def sweep_run(n: int) -> dict:
             rows = sum(1 for _ in fh) - 1
     # ru_maxrss (KiB on Linux): the largest single process (the CLI or one of its workers);
     # the tree figure sums the RSS of the CLI and its workers, sampled every 50 ms.
-    return {"n": n, "strategies": len(STRATEGIES), "rows": rows, "s": wall,
+    return {"n": n, "seed": seed, "engine": engine, "backend": backend, "strategies": len(STRATEGIES), "rows": rows, "s": wall,
             "peak_rss_largest_process_mib": after.ru_maxrss / 1024, "peak_rss_tree_mib": tree_peak,
             "cpu_s": (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)}
+
+
+def continuous_sweeps(n: int, n_before: int) -> dict:
+    """The continuous engine's sweep (the target's command: paper-5.1, seed 1, three
+    strategies) after, and before (the reference backend) on ``n_before`` runs, projected to
+    ``n`` by its time per row (a 1000-run reference sweep takes minutes)."""
+    after = sweep_run(n, "continuous", "auto", seed=1)
+    before = sweep_run(n_before, "continuous", "reference", seed=1)
+    before["projected_s_for_n"] = before["s"] * n / max(n_before, 1)
+    return {"after": after, "before": before}
 
 
 def _poll_tree_rss(proc) -> float | None:
@@ -194,9 +214,11 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.json"))
     p.add_argument("--n-batch", type=int, default=10_000)
     p.add_argument("--n-sweep", type=int, default=10_000)
+    p.add_argument("--n-continuous-sweep", type=int, default=1000)
+    p.add_argument("--n-continuous-sweep-before", type=int, default=40)
     a = p.parse_args(argv)
     if a.smoke:
-        a.n_batch, a.n_sweep = 20, 8
+        a.n_batch, a.n_sweep, a.n_continuous_sweep, a.n_continuous_sweep_before = 20, 8, 8, 2
     rep = 1 if a.smoke else 3
     steps = 30 if a.smoke else 400
 
@@ -204,8 +226,9 @@ def main(argv=None) -> int:
     single = single_runs(rep)
     vv = vvs_calls(rep)
     batch = batch_runs(a.n_batch, rep)
-    cont = continuous_runs(1 if a.smoke else 2)
+    cont = continuous_runs(1 if a.smoke else 3)
     sw = sweep_run(a.n_sweep)
+    csw = continuous_sweeps(a.n_continuous_sweep, a.n_continuous_sweep_before)
     mv1 = mvtb_step(steps, rep)
     mv = 0.5 * (mv0 + mv1)
 
@@ -218,7 +241,11 @@ def main(argv=None) -> int:
         v["speedup_vs_mvtb_step"] = mv / v["s_per_run_frame"]
     for v in cont.values():
         v["in_mvtb_steps"] = v["s"] / mv
+        v["reference_in_mvtb_steps"] = v["reference_s"] / mv
+        v["compiled_solve_ivp_in_mvtb_steps"] = v["compiled_solve_ivp_s"] / mv
     sw["in_mvtb_steps"] = sw["s"] / mv
+    for v in csw.values():
+        v["in_mvtb_steps"] = v["s"] / mv
     res = {
         "smoke": a.smoke,
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
@@ -228,6 +255,7 @@ def main(argv=None) -> int:
         "batch_per_run_frame": batch,
         "continuous_wall": cont,
         "sweep": sw,
+        "continuous_sweep": csw,
     }
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, "w") as fh:
@@ -245,13 +273,18 @@ def main(argv=None) -> int:
     print(f"\n{'batch (N=%d)' % a.n_batch:28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
     for k, v in batch.items():
         print(f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}")
-    print(f"\n{'continuous engine':28s} {'s':>7s} {'MVTB steps':>10s}")
+    print(f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s}")
     for k, v in cont.items():
-        print(f"{k:28s} {v['s']:7.3f} {v['in_mvtb_steps']:10.0f}")
+        print(f"{k:28s} {v['s'] * 1e3:7.1f} {v['in_mvtb_steps']:10.0f} {v['reference_s'] * 1e3:8.0f} "
+              f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f}")
     tree = "n/a" if sw["peak_rss_tree_mib"] is None else f"{sw['peak_rss_tree_mib']:.0f} MiB"
     print(f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "
           f"{sw['s']:.1f} s wall, {sw['cpu_s']:.1f} s CPU; peak RSS: all processes {tree}, "
           f"largest process {sw['peak_rss_largest_process_mib']:.0f} MiB")
+    ca, cb = csw["after"], csw["before"]
+    print(f"sweep paper-5.1 --seed 1 {ca['n']} runs x 3 strategies (continuous, {ca['rows']} rows): {ca['s']:.1f} s wall, "
+          f"{ca['cpu_s']:.1f} s CPU; reference backend: {cb['s']:.1f} s for {cb['n']} runs, {cb['projected_s_for_n']:.0f} s "
+          f"projected to {ca['n']}")
     print(f"\nwritten {a.out}")
     return 0
 

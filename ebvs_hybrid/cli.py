@@ -212,12 +212,17 @@ def scenario_from_args(a):
     return sc.replace(**changes) if changes else sc
 
 
+BACKEND_CHOICES = ("auto", "compiled", "vm", "reference")
+BACKEND_HELP = ("what computes the numbers: auto (default: the fastest that covers the run), compiled, reference; "
+                "vm (the sampled engine's compiled kernel run by numpy)")
+
+
 def cmd_simulate(a):
     from . import simulate
 
     out = _out_dir(a.out)
     sc = scenario_from_args(a)
-    r = simulate(sc, strategy=a.strategy, engine=a.engine)
+    r = simulate(sc, strategy=a.strategy, engine=a.engine, backend=a.backend)
     m = r.metrics
     if out is not None:
         write_atomic(out / "metrics.json", dumps(m) + "\n")
@@ -332,7 +337,8 @@ def cmd_sweep(a):
         executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1, 256))
     t0 = time.perf_counter()
     try:
-        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume)
+        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume,
+                     backend=a.backend)
     finally:
         executor.close()
     dt = time.perf_counter() - t0
@@ -393,6 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=_strategy_help())
     s.add_argument("--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)")
+    s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
     s.add_argument("--min-dwell", type=str, default=None, metavar="S", help="least time between mode switches (s); default one frame")
     s.add_argument("--hysteresis", type=str, default=None, metavar="PX", help="width of the guards' hysteresis (px); default 0")
     s.add_argument("--hold-frame", default=None, choices=[x.value for x in HoldFrame],
@@ -433,6 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output file, .csv or .parquet")
     s.add_argument("--scale", default="1.0", help="multiplies the scenario's joint_sigma_deg (default 1)")
     s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)")
+    s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
     s.add_argument("--resume", action="store_true",

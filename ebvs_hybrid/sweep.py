@@ -129,7 +129,7 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> dict:
+def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto") -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
@@ -151,7 +151,7 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> d
         )
         row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
-        res = simulate(sc_run, strategy=strategy, engine=engine)
+        res = simulate(sc_run, strategy=strategy, engine=engine, backend=backend)
         row.update(robustness_columns(res, sc_run))
         m = res.metrics
         converged = bool(m["converged"])
@@ -182,21 +182,21 @@ BATCH_CHUNK = 2048
 CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled") -> list[dict]:
+def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto") -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
     sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
     numbers, bit for bit, as the single runs); on the continuous engine one after the other
     in this process (the scenario, the compiled kernel and the goal pose are built once per
     process: a run's set-up is its own model and automaton)."""
     if engine == Engine.CONTINUOUS.value:
-        return [run_one(scenario, run, q0, strategy, engine) for run, q0 in zip(runs, q0s)]
+        return [run_one(scenario, run, q0, strategy, engine, backend) for run, q0 in zip(runs, q0s)]
     from . import simulate
     from .engines.batch import simulate_batch
     from .specs import robustness_columns
 
     sc = _cached_scenario(str(scenario))
     q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
-    b = simulate_batch(sc, q0=q0s, strategy=strategy)
+    b = simulate_batch(sc, q0=q0s, strategy=strategy, backend=backend)
     m = b.metrics
     strategy = str(Strategy(strategy).value)
     rows = []
@@ -211,7 +211,7 @@ def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled") 
             row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
             sc_run = sc.replace(q0=q0s[i])  # the batch keeps no arc: replay the run for the specs
-            row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled"), sc_run))
+            row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run))
             converged = bool(m["converged"][i])
             row.update(
                 converged=converged, outcome=str(m["outcome"][i]),
@@ -233,18 +233,18 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 
 def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine)`` into batch tasks
-    ``(key, runs, q0s, strategy, engine)`` of at most :data:`BATCH_CHUNK` (sampled) or
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend)`` into batch tasks
+    ``(key, runs, q0s, strategy, engine, backend)`` of at most :data:`BATCH_CHUNK` (sampled) or
     :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, engine in todo:
-        by_strategy.setdefault((key, strategy, engine), []).append((run, q0))
+    for key, run, q0, strategy, engine, backend in todo:
+        by_strategy.setdefault((key, strategy, engine, backend), []).append((run, q0))
     out = []
-    for (key, strategy, engine), items in by_strategy.items():
+    for (key, strategy, engine, backend), items in by_strategy.items():
         size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
         for a in range(0, len(items), size):
             chunk = items[a:a + size]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine))
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend))
     return out
 
 
@@ -394,7 +394,8 @@ def _need_parquet(field: str, path) -> None:
 
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
-          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False) -> list[dict]:
+          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False,
+          backend: str = "auto") -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
     (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
@@ -407,7 +408,8 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
 
     ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
-    ``False`` force it on / off.
+    ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
+    the backends give the same rows (to the last bits of the floats).
     """
     key = _scenario_key(scenario)
     sc = _cached_scenario(key)
@@ -421,7 +423,8 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
-    tasks = [(key, i, q0s[i].tolist(), s, engine) for i in range(len(q0s)) for s in strategies]
+    _check_backend(sc, strategies, engine, backend)
+    tasks = [(key, i, q0s[i].tolist(), s, engine, backend) for i in range(len(q0s)) for s in strategies]
     done = _resume_rows(out, sc, q0s, strategies) if resume else []
     have = {(r["run"], r["strategy"]) for r in done}
     todo = [t for t in tasks if (t[1], t[3]) not in have]
@@ -453,6 +456,25 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     if journal_path(out) != out:
         journal_path(out).unlink(missing_ok=True)
     return rows
+
+
+def _check_backend(sc, strategies, engine: str, backend: str):
+    """A :class:`ModelError` before any work when ``backend`` is not the engine's or does
+    not cover a strategy on this scenario (the starts do not change what it covers)."""
+    from .automaton import Automaton
+
+    if backend == "auto":
+        return
+    if engine == Engine.CONTINUOUS.value:
+        from .engines.continuous_models import select_model
+
+        for s in strategies:
+            select_model(backend, Automaton(sc, s))
+    else:
+        from .engines.backends import select_backend
+
+        for s in strategies:
+            select_backend(backend, sc, Strategy(s))
 
 
 def journal_path(out_path) -> Path:
