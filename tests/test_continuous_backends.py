@@ -173,3 +173,19 @@ def test_bad_backend_and_integrator(paper51):
         run_continuous(paper51, "hold", integrator="euler")
     with pytest.raises(ModelError, match=r"^integrator: "):
         run_continuous(paper51, "hold", integrator="rk45", method="DOP853")
+
+
+@pytest.mark.parametrize("name, i", [("paper-5.1", k) for k in range(3)] + [("paper-5.2", k) for k in range(3)])
+def test_the_kernels_scan_verdicts_are_the_scans(name, i, monkeypatch):
+    """The fused step's verdicts on each step (settled; bracketed, with its crossing margins:
+    ``scan_kernel``) give the very arc of ``GuardScan._scan_step`` deciding every step."""
+    from ebvs_hybrid.engines import continuous_rk
+
+    sc = ebvs_hybrid.load_scenario(name) if i == 0 else _random_starts(name, 3)[i]
+    for st in ("ibvs", "hold", "predict"):
+        fast = run_continuous(sc, st)
+        monkeypatch.setattr(continuous_rk, "KERNEL_VERDICTS", False)
+        slow = run_continuous(sc, st)
+        monkeypatch.setattr(continuous_rk, "KERNEL_VERDICTS", True)
+        assert fast.crossings == slow.crossings and fast.outcome == slow.outcome
+        assert np.array_equal(fast.t, slow.t) and np.array_equal(fast.q, slow.q)

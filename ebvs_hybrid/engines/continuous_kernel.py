@@ -47,6 +47,7 @@ import math
 import numpy as np
 
 from ..casadi_jit import CasadiOps, add, all_of, chol_solve, dot, gram, is_const, mul, sub
+from .scan_kernel import step_tests
 
 __all__ = ["ContinuousSpec", "ContinuousKernel", "continuous_kernel", "library", "trace", "row_layout", "MODE_LAYOUT", "MODE_SIZE", "N_EXTRAS", "SIGMA_DLS"]
 
@@ -331,8 +332,9 @@ def row_layout(n: int, N: int) -> dict:
 
 def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
     """One RK45 step from the row ``prev`` (its ``y``, ``f = K_6`` and ``ev``): the new row
-    and ``ctl = [error norm, all seven evaluations certified, an event is active, the cheap
-    scan test passes]`` (``par = [rtol, atol, ε, first step of the segment]``)."""
+    and ``ctl = [error norm, all seven evaluations certified, an event is active, settled,
+    bracketed, crossing margins (2N + 2)]`` (the scan's tests: :mod:`~ebvs_hybrid.engines.scan_kernel`;
+    ``par = [rtol, atol, ε, first step of the segment, h/2]``)."""
     A, B, C, E, P = tableau
     n, N = spec.n, spec.npts
     lay = row_layout(n, N)
@@ -362,48 +364,11 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         down = ops.and_(ops.and_(gp >= 0, g <= 0), d < 0)
         active = ops.or_(active, ops.or_(up, down))
     Q = [[dot([K[j][i] for j in range(len(K))], [P[j][c] for j in range(len(K))]) for c in range(len(P[0]))] for i in range(n)]
-    settled = _cheap_test(ops, spec, h, Q, prev[lay["A"]], pt["A"], g_prev, prev[lay["extras"]], ev, pt["extras"], direction, par)
+    tests = step_tests(ops, spec, h, Q, prev[lay["A"]], pt["A"], g_prev, prev[lay["extras"]], ev, pt["extras"], prev[lay["uv"]],
+                       pt["uv"], direction, par)
     parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(n)], "ev": ev, **pt}
     row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
-    return {"row": row, "ctl": [err, cert, active, settled]}
-
-
-def _cheap_test(ops, spec, h, Q, A_a, A_b, ev_a, ex_a, ev_b, ex_b, direction, par):
-    """The certified scan's cheap test on the step (:mod:`~ebvs_hybrid.engines.scan_steps`,
-    the same formulas): the watched margins ``m = -dir · ev`` (region guards; the restart
-    mask is in ``ev_a`` already), ``-extras[0]``, ``extras[2]`` at both ends, the rate bound
-    from ``q̇(x) = Σ_j j Q_j x^(j-1)`` and ``A`` linear between its ends; false when ``A``
-    changes by more than ``RHO_MAX`` (the scan cuts such a step)."""
-    from .guard_scan import RHO_MAX, SAFETY, _bernstein_matrix
-
-    n, R = spec.n, 2 * spec.npts
-    D = len(Q[0])
-    Dq = [[mul(mul(h, Q[i][j]), (j + 1) / h) for j in range(D)] for i in range(n)]
-    B3, B4 = _bernstein_matrix(D - 1).tolist(), _bernstein_matrix(D).tolist()
-    qb = [_fmax_all(ops, [ops.fabs(dot(B3[r], Dq[i])) for r in range(D)]) for i in range(n)]
-    Aa = [[A_a[r * n + i] for i in range(n)] for r in range(R)]
-    dA = [[A_b[r * n + i] - A_a[r * n + i] for i in range(n)] for r in range(R)]
-    nA = ops.sqrt(dot([x for row in dA for x in row], [x for row in dA for x in row]))
-    nA0 = ops.sqrt(dot([x for row in Aa for x in row], [x for row in Aa for x in row]))
-    pad = SAFETY * (0.5 * nA * ops.sqrt(dot(qb, qb)))
-    rows = []
-    for r in range(R):
-        a0 = [dot(Aa[r], [Dq[i][j] for i in range(n)]) for j in range(D)]
-        a1 = [dot(dA[r], [Dq[i][j] for i in range(n)]) for j in range(D)]
-        poly = [add(a0[j] if j < D else 0.0, a1[j - 1] if j > 0 else 0.0) for j in range(D + 1)]
-        b = [dot(B4[c], poly) for c in range(D + 1)]
-        lo, hi = _fmin_all(ops, b), _fmax_all(ops, b)
-        widen = (SAFETY - 1) * ops.fmax(ops.fabs(lo), ops.fabs(hi)) + pad
-        rows.append(ops.fmax(ops.fabs(lo - widen), ops.fabs(hi + widen)))
-    top = _fmax_all(ops, rows)
-    M = [ops.fmax(rows[2 * (k // 2)], rows[2 * (k // 2) + 1]) for k in range(R)] + [top, top]
-    first = par[3]
-    ma = [-(d * g) for d, g in zip(direction[:R], ev_a[:R])] + [ops.where(first, ops.fabs(x), x) for x in (-ex_a[0], ex_a[2])]
-    mb = [-(d * g) for d, g in zip(direction[:R], ev_b[:R])] + [-ex_b[0], ex_b[2]]
-    ok = nA <= RHO_MAX * nA0
-    for a, b, Mk in zip(ma, mb, M):
-        ok = ops.and_(ok, ops.and_(b >= 0, ops.fabs(a) + ops.fabs(b) + 2 * par[2] > Mk * h))
-    return ok
+    return {"row": row, "ctl": [err, cert, active, *tests]}
 
 
 def _fmax_all(ops, xs):
@@ -432,7 +397,7 @@ class ContinuousKernel:
         n, N = spec.n, spec.npts
         self.spec, self.layout = spec, row_layout(n, N)
         self.point_fn, self.step_fn, self.dense_fn = library(spec)
-        sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+        sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
         self.m = np.zeros(MODE_SIZE)
         self.t, self.q = np.zeros(1), np.zeros(n)
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
@@ -469,7 +434,7 @@ def trace(spec: ContinuousSpec):
     pt = point_math(ops, spec, t, el(q), el(m))
     point = ca.Function("ebvs_cpoint", [t, q, m], [vec(pt[k]) for k in POINT_OUTPUTS], ["t", "q", "m"], list(POINT_OUTPUTS),
                         {"cse": True})
-    sizes = {"t": 1, "h": 1, "prev": row_layout(n, N)["size"], "m": MODE_SIZE, "par": 4, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+    sizes = {"t": 1, "h": 1, "prev": row_layout(n, N)["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
     syms = {k: ca.SX.sym(k, z) for k, z in sizes.items()}
     tableau = (RK45.A.tolist(), RK45.B.tolist(), RK45.C.tolist(), RK45.E.tolist(), RK45.P.tolist())
     st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
@@ -493,10 +458,10 @@ def _library_key(spec: ContinuousSpec) -> str:
     import scipy
 
     from .. import casadi_jit
-    from . import guard_scan
+    from . import guard_scan, scan_kernel
 
     h = hashlib.sha256(repr(spec).encode())
-    for mod in (inspect.getmodule(ContinuousSpec), casadi_jit, guard_scan):
+    for mod in (inspect.getmodule(ContinuousSpec), casadi_jit, guard_scan, scan_kernel):
         h.update(inspect.getsource(mod).encode())
     h.update(f"{ca.__version__} {scipy.__version__} {' '.join(_FLAGS)}".encode())
     return h.hexdigest()[:24]

@@ -34,11 +34,14 @@ from scipy.integrate._ivp.rk import RkDenseOutput
 from scipy.optimize import brentq
 
 from .continuous_kernel import row_layout
-from .scan_steps import cheap_settled, first_crossing, watched_margins
+from .scan_steps import bracketed_crossing, cheap_settled, watched_margins
 
 __all__ = ["integrate_rk45", "python_step", "Segment", "model_samples"]
 
 _EPS = np.finfo(float).eps
+# The fused step's scan verdicts are used (scan_kernel); False: GuardScan._scan_step decides
+# every step, as on the other models (the tests hold the two together).
+KERNEL_VERDICTS = True
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # scipy.integrate._ivp.rk
 _EXPONENT = -1 / (RK45.error_estimator_order + 1)
 
@@ -126,7 +129,8 @@ class _Loop:
     def grow(self):
         self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
         self.ts = np.concatenate([self.ts, np.empty_like(self.ts)])
-        self.cheap = np.concatenate([self.cheap, np.zeros_like(self.cheap)])
+        self.code = np.concatenate([self.code, np.full_like(self.code, 2)])
+        self.cross = np.concatenate([self.cross, np.zeros_like(self.cross)])
 
     # ----------------------------------------------------------------- the steps
     def start(self):
@@ -138,10 +142,13 @@ class _Loop:
         K0[-1] = solver.f
         self.ts[0] = spec.t0
         self.fill_row(self.rows[0], spec.t0, spec.q0, K0)
-        self.cheap = np.zeros(len(self.ts), dtype=bool)  # cheap[k]: step k (ending at row k) passed the cheap test
+        # The scan's verdict on step k (ending at row k): 0 settled, 1 bracketed (its crossing
+        # margins in cross[k]), 2 for GuardScan._scan_step (scan_kernel's docstring).
+        self.code = np.full(len(self.ts), 2, dtype=np.int8)
+        self.cross = np.zeros((len(self.ts), 2 * self.N + 2), dtype=bool)
         if self.kern is not None:
             k_in = self.kern.s_in
-            k_in["par"][:] = (self.rtol, self.atol, model.scan.eps, 1.0)
+            k_in["par"][:] = (self.rtol, self.atol, model.scan.eps, 1.0, model.scan.half_h)
             k_in["shift"][:] = self.shift
             k_in["dir"][:] = self.dirs
             k_in["prev"][:] = self.rows[0]
@@ -168,7 +175,8 @@ class _Loop:
             if kern is not None:
                 kern.s_in["t"][0], kern.s_in["h"][0] = t, h
                 kern.step()
-                err, cert, active, cheap = kern.s_out["ctl"]
+                ctl = kern.s_out["ctl"]
+                err, cert, active = ctl[0], ctl[1], ctl[2]
                 if cert:
                     model.reached = max(model.reached, t + h)
             if not cert:
@@ -185,7 +193,10 @@ class _Loop:
         row = self.rows[k + 1]
         if cert:
             row[:] = kern.s_out["row"]
-            self.active, self.cheap[k + 1] = bool(active), bool(cheap)
+            self.active = bool(active)
+            self.code[k + 1] = 0 if ctl[3] else (1 if ctl[4] else 2)
+            if ctl[4]:
+                self.cross[k + 1] = ctl[5:] > 0.5
         else:
             self.fill_row(row, t_new, y_new, K)
             self.active = bool(find_active_events(prev[lay["ev"]], row[lay["ev"]], self.dirs).size)
@@ -288,29 +299,38 @@ def _segment(lp, t, y, fired, status, hit, n_rows: int) -> Segment:
 
 def _scan(lp, n_steps: int):
     """The certified scan of steps 1..n_steps (their full extent, as the engine scans a
-    solve_ivp segment): the cheap test from the fused step (or, for another model, on all
-    steps at once), ``GuardScan._scan_step`` on the steps that fail it."""
+    solve_ivp segment), in order: with the fused step its verdicts (settled; bracketed: the
+    first root of the crossing margins, :func:`~ebvs_hybrid.engines.scan_steps.bracketed_crossing`;
+    else ``GuardScan._scan_step``); for another model the cheap test on all steps at once,
+    then ``_scan_step``."""
     lay, model, spec = lp.lay, lp.model, lp.spec
     scan = model.scan
     if model.aut.plant.time_varying:
-        settled = np.zeros(n_steps, dtype=bool)
+        code = np.full(n_steps, 2)
     elif lp.kern is not None:
-        settled = lp.cheap[1:n_steps + 1]
+        code = lp.code[1:n_steps + 1] if KERNEL_VERDICTS else np.full(n_steps, 2)
     else:
         rows, ts = lp.rows[: n_steps + 1], lp.ts[: n_steps + 1]
         K = rows[1:, lay["K"]].reshape(n_steps, RK45.n_stages + 1, lp.n)
         marg = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
         A = rows[:, lay["A"]].reshape(n_steps + 1, 2 * lp.N, lp.n)
-        settled = cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps)
-    if settled.all():
-        return None
-
-    def step(j: int):
+        code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps), 0, 2)
+    for j in np.flatnonzero(code):
         interp = _dense(lp, j + 1)
-        out = (interp, lp_point(lp, j), lp_point(lp, j + 1))
-        return out if lp.kern is None else out + (_margins_at(lp, interp),)
-
-    return first_crossing(scan, spec.member, spec.t0, settled, step, model.point, model.light_point)
+        pa, pb = lp_point(lp, j), lp_point(lp, j + 1)
+        if pb.t <= pa.t:
+            continue
+        fast = () if lp.kern is None else (_margins_at(lp, interp),)
+        tiny = pb.t - pa.t <= 16 * _EPS * max(1.0, abs(pa.t), abs(pb.t))
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            if code[j] == 1 and not tiny:
+                ma = np.abs(pa.m) if pa.t == spec.t0 else pa.m
+                hit = bracketed_crossing(fast[0], pa.t, ma, pb.t, pb.m, lp.cross[j + 1], spec.t0, interp)
+            else:
+                hit = scan._scan_step(interp, spec.member, spec.t0, pa, pb, model.point, model.light_point, *fast)
+        if hit is not None:
+            return hit
+    return None
 
 
 def _margins_at(lp, interp):

@@ -27,9 +27,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .guard_scan import RHO_MAX, SAFETY, _bernstein_matrix
+from scipy.optimize import brentq
 
-__all__ = ["watched_margins", "cheap_settled", "first_crossing"]
+from .guard_scan import RHO_MAX, SAFETY, Hit, _bernstein_matrix
+
+__all__ = ["watched_margins", "cheap_settled", "first_crossing", "bracketed_crossing"]
+
+_EPS = np.finfo(float).eps
 
 
 def watched_margins(guards: np.ndarray, extras: np.ndarray, member: np.ndarray, half_h: float) -> np.ndarray:
@@ -87,3 +91,25 @@ def first_crossing(scan, member: np.ndarray, t0: float, settled: np.ndarray, ste
         if hit is not None:
             return hit
     return None
+
+
+def bracketed_crossing(margins_at, ta: float, ma: np.ndarray, tb: float, mb: np.ndarray, cross: np.ndarray, t0: float, interp) -> Hit:
+    """The first crossing on a *bracketed* step (:mod:`~ebvs_hybrid.engines.scan_kernel`):
+    each crossing margin's root on ``[ta, tb]`` by ``brentq`` (solve_ivp's tolerances), the
+    earliest one (the first margin on a tie), as ``GuardScan._scan_step`` finds it; ``ma``
+    with the restart mask, ``margins_at(t)`` the margins on the dense output."""
+    best = None
+    for j in np.flatnonzero(cross):
+
+        def m(t, j=j):
+            if t == ta:
+                return float(ma[j])
+            if t == tb:
+                return float(mb[j])
+            v = margins_at(t)[0][j]
+            return float(abs(v) if t == t0 else v)
+
+        root = ta if ma[j] == 0 else brentq(m, ta, tb, xtol=4 * _EPS, rtol=4 * _EPS)
+        if best is None or root < best[0]:
+            best = (root, int(j))
+    return Hit(float(best[0]), np.asarray(interp(best[0]), dtype=float), best[1])
