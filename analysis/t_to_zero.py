@@ -2,7 +2,7 @@
 
 For each paper scenario × strategy, ``--n`` seeded random starts (the sweeps' perturbation,
 invalid starts skipped) are run on the certified continuous engine and on the frame loop at
-``T, T/2, T/4, T/8, T/16`` (``T`` the scenario's own period), with ``k = λ/T`` fixed
+``T, T/2, ..., T/32`` (``T`` the scenario's own period), with ``k = λ/T`` fixed
 (:meth:`Scenario.with_frame_period`) and the hybrid model fixed in seconds (the dwell and the
 first-image lock, ``hybrid.min_dwell_s``). Two arcs *agree* when their outcomes and event
 sequences (feature, region, direction) are equal; for agreeing pairs the event-time gap is
@@ -18,6 +18,7 @@ prints a Markdown table (the README's) and, with ``--json``, writes the rows.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from multiprocessing import Pool
@@ -30,7 +31,7 @@ from ebvs_hybrid.perturbation import draw_perturbations
 
 SCENARIOS = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")
-DIVISORS = (1, 2, 4, 8, 16)  # 1: the scenario's own 25 frames/s
+DIVISORS = (1, 2, 4, 8, 16, 32)  # 1: the scenario's own 25 frames/s
 
 
 def starts(name: str, n: int, seed: int) -> list[np.ndarray]:
@@ -39,10 +40,8 @@ def starts(name: str, n: int, seed: int) -> list[np.ndarray]:
     out, i = [], 0
     draws = draw_perturbations(sc, 20 * n, seed)
     while len(out) < n and i < len(draws):
-        try:
+        with contextlib.suppress(EbvsError):  # a start the scenario refuses: the next draw
             out.append(sc.replace(q0=sc.q0 + np.radians(draws[i])).q0)
-        except EbvsError:
-            pass
         i += 1
     return out
 

@@ -12,6 +12,7 @@ JSON (``--out``, default ``benchmarks/results.json``) and prints a table.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -177,10 +178,8 @@ def _poll_tree_rss(proc) -> float | None:
         total = 0
         try:
             for p in [root, *root.children(recursive=True)]:
-                try:
+                with contextlib.suppress(psutil.Error):  # a worker that just ended
                     total += p.memory_info().rss
-                except psutil.Error:
-                    pass
         except psutil.Error:
             pass
         peak = max(peak, total)
@@ -242,7 +241,7 @@ def main(argv=None) -> int:
     print(f"\n{'VVS at an OFF_PREDICT entry':28s} {'iter':>6s} {'us/call':>9s} {'ref us/call':>12s} {'pose diff':>10s}")
     for k, v in vv.items():
         print(f"{k:28s} {v['iterations']:6d} {v['s_per_call'] * us:9.1f} {v['reference_s_per_call'] * us:12.1f} {v['max_pose_difference']:10.1e}")
-    print(f"\n{'batch (N=%d)' % a.n_batch:28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
+    print(f"\n{f'batch (N={a.n_batch})':28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
     for k, v in batch.items():
         print(f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}")
     print(f"\n{'continuous engine':28s} {'s':>7s} {'MVTB steps':>10s}")

@@ -65,7 +65,7 @@ from .control import IBVSLaw
 from .modes import Mode, Outcome, Strategy
 from .plant import Observation, Plant
 from .prediction import FeaturePredictor
-from .regions import Crossing, REGION_NAMES, detect_on
+from .regions import REGION_NAMES, Crossing, detect_on
 from .uncertainty import FrameNoise
 from .vvs import estimate_pose
 
@@ -109,7 +109,7 @@ class DiscreteState:
     pred_t0: float = 0.0  # when the running prediction started (τ = t - pred_t0)
     t_entry: float = 0.0  # when the current mode was entered
 
-    def replace(self, **kw) -> "DiscreteState":
+    def replace(self, **kw) -> DiscreteState:
         return dataclasses.replace(self, **kw)
 
 

@@ -156,7 +156,7 @@ def _columns_source(function) -> str:
     nnz_out = [function.nnz_out(i) for i in range(nout)]
     off_in = np.concatenate([[0], np.cumsum(nnz_in)]).astype(int).tolist()
     off_out = np.concatenate([[0], np.cumsum(nnz_out)]).astype(int).tolist()
-    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"  # noqa: E731
+    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"
     nin_tot, nout_tot = max(1, off_in[-1]), max(1, off_out[-1])
     n_arg, n_res = max(nin, function.sz_arg()), max(nout, function.sz_res())
     # Blocks of B columns are gathered into (and scattered from) contiguous buffers: reading
@@ -274,7 +274,7 @@ def _lanes_source(function) -> str:
             body.append(f"  w[{o[0]}] = ebvs_v{op[3:].lower()}(w[{i[0]}], w[{i[1]}]);")
         else:
             raise NotImplementedError(f"lane loop: CasADi instruction {op}")
-    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"  # noqa: E731
+    arr = lambda xs: "{" + ", ".join(str(int(x)) for x in xs) + "}"
     lane_loop = "".join(f"r[{l}] = F(x[{l}]); " for l in range(V))
     body_s = "\n".join(body)
     return f"""
@@ -472,7 +472,7 @@ def compile_function(function):
                 base = fh.read() + _columns_source(function).encode()
             try:
                 variants = [base + _lanes_source(function).encode(), base]
-            except Exception:  # noqa: BLE001 - an instruction the lane loop lacks: the scalar loop only
+            except Exception:
                 variants = [base]
             flags = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]
             for n_try, src in enumerate(variants):  # with the lane loop; without it if that fails

@@ -303,8 +303,8 @@ def cmd_sweep(a):
     """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.sweep`)."""
     import time
 
-    from .scenario import load_scenario
     from .perturbation import _check_scale
+    from .scenario import load_scenario
     from .sweep import DaskExecutor, LocalExecutor, _check_out, _scenario_key, parse_strategies, sweep
 
     n = _int_arg("--n", a.n, 1)

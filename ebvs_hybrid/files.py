@@ -42,6 +42,5 @@ def atomic_path(path):
 def write_atomic(path, data: str | bytes):
     """Write ``data`` (text as UTF-8, or bytes) to ``path`` atomically."""
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    with atomic_path(path) as tmp:
-        with open(tmp, "xb") as fh:
-            fh.write(raw)
+    with atomic_path(path) as tmp, open(tmp, "xb") as fh:
+        fh.write(raw)

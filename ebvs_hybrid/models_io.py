@@ -107,7 +107,7 @@ class Fields:
             return default
         return self.table[key]
 
-    def sub(self, key: str, required: bool = True) -> "Fields":
+    def sub(self, key: str, required: bool = True) -> Fields:
         val = self.raw(key, ... if required else {})
         if not isinstance(val, dict):
             raise ModelError(self.name(key), val, "a table")

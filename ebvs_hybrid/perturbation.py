@@ -72,7 +72,7 @@ def _spawned_normals(seed: int, n: int, dim: int) -> np.ndarray:
 
     try:
         words = _child_state_words(seed, n)
-    except Exception:  # noqa: BLE001 - an unexpected seed form: numpy's own objects
+    except Exception:
         return slow()
     bg = np.random.PCG64(0)
     gen = np.random.Generator(bg)

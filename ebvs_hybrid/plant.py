@@ -57,7 +57,7 @@ class Plant:
     motion: object | None = None
 
     @classmethod
-    def from_scenario(cls, sc) -> "Plant":
+    def from_scenario(cls, sc) -> Plant:
         return cls(sc.robot, sc.camera, sc.eMc, sc.wMo, sc.P_o, sc.uncertainty.eMc_model(sc.eMc), sc.target_motion)
 
     @property

@@ -34,15 +34,14 @@ PosixPath('out/reproduce/report.html')
 from __future__ import annotations
 
 import base64
-import html
-import io
-import sys
-from pathlib import Path
-
 import csv
 import dataclasses
+import html
+import io
 import math
+import sys
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -234,7 +233,7 @@ def _sweep_table(rows, strategies) -> str:
         valid = [r for r in rs if r["outcome"] != INVALID_START]
         conv = [r for r in valid if r["converged"]]
         others = Counter(r["outcome"] for r in valid if not r["converged"])
-        mean = lambda key: _num(float(np.mean([r[key] for r in valid])), "{:.1f}") if valid else "—"  # noqa: E731
+        mean = lambda key: _num(float(np.mean([r[key] for r in valid])), "{:.1f}") if valid else "—"
         margins = [r["min_border_margin_px"] for r in valid if math.isfinite(r["min_border_margin_px"])]
         out.append((f"strategy-{s}", (
             html.escape(s), _rate_cell(len(conv), len(valid)), str(len(rs) - len(valid)),
@@ -264,8 +263,9 @@ def robustness_rows(scenario="paper-5.2", noise_levels=(0.0, 0.5, 1.0, 2.0), foc
     left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
     """
     import ebvs_hybrid
-    from .scenario import load_scenario
+
     from .perturbation import _check_n, draw_perturbations
+    from .scenario import load_scenario
     from .sweep import parse_strategies
 
     sc = load_scenario(scenario)
@@ -415,6 +415,7 @@ def _experiment_section(name, section, title, seed_figs, seed_strategy, engine, 
     """One paper experiment: the 3D paths, the visibility margins and, per strategy, seed
     Fig. 7/11, Fig. 8, Fig. 9 and (for the seed's strategy) the hybrid time domain."""
     import ebvs_hybrid
+
     from .figures import border_margins, fig9, hybrid_time_domain, image_trajectories, trajectory_3d, velocities
     from .scenario import load_scenario
 
@@ -424,7 +425,7 @@ def _experiment_section(name, section, title, seed_figs, seed_strategy, engine, 
     for s in strategies:
         results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
         bar.update()
-    body = ["<h3>3D trajectory (seed Fig. {})</h3>".format(seed_figs[0]),
+    body = [f"<h3>3D trajectory (seed Fig. {seed_figs[0]})</h3>",
             figs.save(trajectory_3d(results, sc), f"{name}_trajectory3d.png",
                       f"{section}: 3D trajectory of the end-effector, all strategies, OFF pieces in red (seed Fig. {seed_figs[0]})")]
     lost = [s for s, r in results.items() if r.outcome == "feature_left_image"]
@@ -509,6 +510,7 @@ def _robustness_section(out, scenario, runs, noise_levels, focal_errors, strateg
 
 def _moving_section(moving_target, engine, strategies, figs: _Figures, bar) -> str:
     import ebvs_hybrid
+
     from .figures import image_trajectories
     from .scenario import load_scenario
 
@@ -540,6 +542,7 @@ def _moving_section(moving_target, engine, strategies, figs: _Figures, bar) -> s
 
 def _page(engine, strategies, sections) -> str:
     import ebvs_hybrid
+
     from .strategies import plugin
 
     names = ", ".join(f"<b>{html.escape(s)}</b> ({html.escape(plugin(s).help or plugin(s).label)})" for s in strategies)

@@ -27,10 +27,10 @@ from .control import AdaptiveGain, HoldFrame, Interaction
 from .errors import ModelError
 from .models_io import (
     Fields,
-    exact_degrees,
     builtin_names,
     builtin_path,
     camera_to_table,
+    exact_degrees,
     load_camera,
     load_robot,
     read_toml,
@@ -42,7 +42,6 @@ from .regions import Regions
 from .robot import DHRobot
 from .scenario_fields import FIELDS, SECTIONS
 from .uncertainty import Uncertainty
-
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_to_toml"]
 
@@ -90,7 +89,7 @@ class Scenario:
     target_motion: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        set_ = lambda k, v: object.__setattr__(self, k, v)
         for key, kind, fld in (("name", str, "name"), ("description", str, "description"),
                                ("robot", DHRobot, "robot"), ("camera", PinholeCamera, "camera")):
             if not isinstance(getattr(self, key), kind):
@@ -197,18 +196,18 @@ class Scenario:
     def cMo_star(self) -> np.ndarray:
         return sm.transl(*(self.camera.backproject(self.s_star, self.Z_star).mean(axis=1)))
 
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
 
-    def with_frame_period(self, T: float) -> "Scenario":
+    def with_frame_period(self, T: float) -> Scenario:
         """The same continuous-time loop sampled at period ``T``: ``λ`` scales with ``T`` so
         that ``k = λ/T`` and β stay fixed."""
         return self.replace(frame_period=T, lam=self.gain * T, beta=self.beta_s)
 
     # --------------------------------------------------------------------------- I/O
     @classmethod
-    def from_dict(cls, data: dict) -> "Scenario":
+    def from_dict(cls, data: dict) -> Scenario:
         f = Fields(data, "")
         name = f.string("name")
         description = f.string("description", "")

@@ -206,7 +206,7 @@ def _formula_problem(formula: str, period: float) -> str | None:
     for p in (None, period):
         try:
             value = _evaluate(formula, t, sig, p)
-        except Exception as exc:  # noqa: BLE001 - rtamt raises KeyError, its own exception, ...
+        except Exception as exc:
             return f"{_ALLOWED} (rtamt: {_rtamt_message(exc)})"
         if not math.isfinite(value):
             return _ALLOWED + " (it has no finite robustness)"
@@ -225,7 +225,7 @@ def check_scenario_specs(entries, period: float) -> tuple:
         if isinstance(entry, dict):
             extra = sorted(set(map(str, entry)) - {"name", "formula"})
             if extra:
-                raise ModelError(f"{where}.{extra[0]}", entry[extra[0]] if extra[0] in entry else None, "only name and formula")
+                raise ModelError(f"{where}.{extra[0]}", entry.get(extra[0]), "only name and formula")
             name, formula = entry.get("name"), entry.get("formula")
         elif isinstance(entry, (tuple, list)) and len(entry) == 2:
             name, formula = entry
@@ -306,7 +306,7 @@ def robustness(spec: Spec, result, sc, sig=None) -> float:
         t = dense_times(t)
     try:
         return _evaluate(spec.formula, t, values, period)
-    except Exception as exc:  # noqa: BLE001 - e.g. a time bound that is no multiple of T
+    except Exception as exc:
         raise ModelError("--spec", spec.formula, f"{_ALLOWED} (rtamt: {_rtamt_message(exc)})") from None
 
 

@@ -27,9 +27,9 @@ import base64
 import html
 import io
 import math
+import sys
 from collections import Counter
 from collections.abc import Sequence
-import sys
 from pathlib import Path
 
 import numpy as np

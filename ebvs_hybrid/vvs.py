@@ -262,7 +262,7 @@ class VVSStep:
         ops = CasadiOps()
         T, pd, Po = ca.SX.sym("T", 12), ca.SX.sym("pd", 2 * n), ca.SX.sym("Po", 3 * n)
         cam, g = ca.SX.sym("cam", 4), ca.SX.sym("gain")
-        el = lambda x, m: [x[i] for i in range(m)]  # noqa: E731
+        el = lambda x, m: [x[i] for i in range(m)]
         Tn, flags = step_math(ops, n, el(T, 12), el(pd, 2 * n), el(Po, 3 * n), el(cam, 4), g)
         self.function = ca.Function(f"ebvs_vvs_{n}", [T, pd, Po, cam, g], [ca.vertcat(*Tn), ca.vertcat(*flags)],
                                     ["T", "pd", "Po", "cam", "gain"], ["Tn", "flags"], {"cse": True})
@@ -353,7 +353,7 @@ def estimate_poses(camera, P_o, uv_cols, cMo0, gain=1.0, max_iter=200, step_tol=
     active = np.flatnonzero(fin)
     done = np.zeros(m, bool)
     with step.lock:
-        for it in range(1, max_iter + 1):
+        for _ in range(max_iter):
             if not active.size:
                 break
             Tn, fl = step.columns(ins, active)

@@ -1,12 +1,12 @@
 """The automaton's guards, detector, resets and flows (unit and property tests)."""
 
 import numpy as np
-
-from ebvs_hybrid import jumps
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from ebvs_hybrid import jumps
 from ebvs_hybrid.automaton import Automaton, Mode, Strategy, is_zeno
 from ebvs_hybrid.metrics import off_spans
 
@@ -88,10 +88,10 @@ def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
     """Oracle: finite differences of the flange positions along the arc. With "base" the
     flange moves on a straight line at constant velocity in every OFF_HOLD span; with
     "camera" it does not (the camera screws about its own axes)."""
+    from helpers import FIRST_51_Q0_DEG
+
     import ebvs_hybrid
     from ebvs_hybrid import geometry as sm
-
-    from helpers import FIRST_51_Q0_DEG
 
     sc = paper51.replace(hold_frame=frame, q0=np.radians(FIRST_51_Q0_DEG), min_dwell=None)
     r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)

@@ -16,7 +16,7 @@ def toy_values(g):
 
 def test_restart_on_a_guard_does_not_refire():
     # y' = 1, guard g = y - 1: crossing located at t = 1; restart there and integrate on.
-    g = lambda t, y: y[0] - 1.0  # noqa: E731
+    g = lambda t, y: y[0] - 1.0
     ev = segment_events(toy_values(g), np.array([[False]]), 0.0)
     sol = solve_ivp(lambda t, y: [1.0], (0, 3), [0.0], events=ev, max_step=0.1)
     t1 = sol.t_events[0][0]
@@ -32,7 +32,7 @@ def test_restart_on_a_guard_does_not_refire():
 def test_restart_mask_does_not_hide_an_immediate_exit():
     # After entering at t = 1 the trajectory turns back at once (y' = -1): the exit must fire
     # even though the located root sat a hair on the outside.
-    g = lambda t, y: y[0] - 1.0  # noqa: E731
+    g = lambda t, y: y[0] - 1.0
     ev = segment_events(toy_values(g), np.array([[True]]), 1.0)
     sol = solve_ivp(lambda t, y: [-1.0], (1.0, 3), [1.0 - 1e-13], events=ev, max_step=0.1)
     assert sol.status == 1 and sol.t_events[0][0] == pytest.approx(1.0, abs=1e-9)
@@ -40,7 +40,7 @@ def test_restart_mask_does_not_hide_an_immediate_exit():
 
 def test_max_step_bound_catches_two_crossings_within_one_free_step():
     # A guard that is positive only for 0.02 s: with a free step solve_ivp strides over it.
-    g = lambda t, y: 0.01 - abs(y[0] - 1.0)  # noqa: E731
+    g = lambda t, y: 0.01 - abs(y[0] - 1.0)
     free = solve_ivp(lambda t, y: [1.0], (0, 3), [0.0], events=segment_events(toy_values(g), np.array([[False]]), 0.0))
     assert len(free.t_events[0]) == 0  # the pitfall is real
     bounded = solve_ivp(lambda t, y: [1.0], (0, 3), [0.0], events=segment_events(toy_values(g), np.array([[False]]), 0.0), max_step=0.005)
@@ -50,7 +50,7 @@ def test_max_step_bound_catches_two_crossings_within_one_free_step():
 @pytest.mark.parametrize("c", [1e-4, -1e-4, 0.0])
 def test_grazing_contact_gives_zero_or_two_crossings(c):
     # g(t) = c - (t - 1)^2: a touch at t = 1; membership must end consistent with the sign.
-    g = lambda t, y: c - (y[0] - 1.0) ** 2  # noqa: E731
+    g = lambda t, y: c - (y[0] - 1.0) ** 2
     member, t, y, n = False, 0.0, np.array([0.0]), 0
     while True:
         ev = segment_events(toy_values(g), np.array([[member]]), t)
@@ -124,15 +124,15 @@ def test_scan_finds_the_visit_a_free_step_strides_over():
     # The toy of test_max_step_bound_catches_two_crossings_within_one_free_step as one step
     # of [0, 3]: the guard 0.01 - |t - 1| is positive for 0.02 s only; with |ṁ| ≤ 1 the
     # bisection finds a point inside and the bracket holds the entry at 0.99.
-    m = lambda t: -(0.01 - abs(t - 1.0))  # noqa: E731 - outside: the margin is -g
-    settled = lambda a, fa, b, fb: abs(fa) + abs(fb) + 2e-6 > 1.0 * (b - a)  # noqa: E731
+    m = lambda t: -(0.01 - abs(t - 1.0))
+    settled = lambda a, fa, b, fb: abs(fa) + abs(fb) + 2e-6 > 1.0 * (b - a)
     c, fc, d, fd = gs.first_bracket(m, 0.0, m(0.0), 3.0, m(3.0), settled, [1000])
     assert fc >= 0 > fd and c <= 0.99 <= d
 
 
 def _bump(m0, slope, depth, centre, width):
     """m(t) = m0 + slope t - depth exp(-((t - c)/w)^2) on [0, 1], and a bound on |ṁ|."""
-    m = lambda t: m0 + slope * t - depth * np.exp(-(((t - centre) / width) ** 2))  # noqa: E731
+    m = lambda t: m0 + slope * t - depth * np.exp(-(((t - centre) / width) ** 2))
     return m, abs(slope) + depth * np.sqrt(2 / np.e) / width
 
 
@@ -145,7 +145,7 @@ def test_every_visit_deeper_than_eps_is_bracketed(seed):
         return
     grid = np.linspace(0, 1, 200_001)
     vals = m(grid)
-    settled = lambda a, fa, b, fb: abs(fa) + abs(fb) + 2 * eps > M * (b - a)  # noqa: E731
+    settled = lambda a, fa, b, fb: abs(fa) + abs(fb) + 2 * eps > M * (b - a)
     br = gs.first_bracket(m, 0.0, m(0.0), 1.0, m(1.0), settled, [100_000])
     deep = np.flatnonzero(vals < -eps)
     if br is None:
@@ -215,9 +215,9 @@ def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
     d = aut.initial_state(plant.observe(paper51.q0)).replace(v_last=np.array([0.05, -0.02, 0.03, 0.1, -0.1, 0.2]))
     if strategy == "hold":
         d = d.replace(mode=ebvs_hybrid.Mode.OFF_HOLD)
-    flow = lambda t, y: plant.joint_rates(y, aut.twist(d, t, plant.observe(y, t)))  # noqa: E731
+    flow = lambda t, y: plant.joint_rates(y, aut.twist(d, t, plant.observe(y, t)))
     sol = solve_ivp(flow, (0, 0.4), paper51.q0, dense_output=True, max_step=paper51.step_bound, rtol=1e-8, atol=1e-10)
-    point = lambda t, y: gs._Point(float(t), np.asarray(y, float), plant.observe(y, t))  # noqa: E731
+    point = lambda t, y: gs._Point(float(t), np.asarray(y, float), plant.observe(y, t))
     for k, interp in enumerate(sol.sol.interpolants):
         ta, tb = sol.t[k], sol.t[k + 1]
         lo, hi = scan.step_rates(interp, gs.dense_coefficients(interp), point(ta, sol.y[:, k]), point(tb, sol.y[:, k + 1]), point).range()
@@ -235,7 +235,7 @@ def test_the_visit_inside_one_step_is_seen_whatever_the_step_bound(paper51):
                          hold_frame="camera", min_dwell=None)
     default = ebvs_hybrid.simulate(sc, strategy="hold")
     fine = ebvs_hybrid.simulate(sc.replace(max_step=0.005), strategy="hold")
-    key = lambda r: [(c.feature, c.region, c.direction) for c in r.crossings]  # noqa: E731
+    key = lambda r: [(c.feature, c.region, c.direction) for c in r.crossings]
     assert key(default) == key(fine)
     assert (default.metrics["n_events"], default.metrics["off_intervals"]) == (2, 1)
     np.testing.assert_allclose([c.t for c in default.crossings], [c.t for c in fine.crossings], atol=1e-6)

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ebvs_hybrid import geometry as sm
 from ebvs_hybrid.camera import PinholeCamera

@@ -7,12 +7,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
 
-import ebvs_hybrid  # noqa: E402
-from ebvs_hybrid import figures  # noqa: E402
+import ebvs_hybrid
+from ebvs_hybrid import figures
 
 STRATEGIES = ("ibvs", "hold", "predict")
 

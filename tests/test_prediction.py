@@ -3,7 +3,8 @@ pose from cMo_start (tau = 0) to cMo_end (tau -> infinity), alpha = 1 - exp(-tau
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
 from ebvs_hybrid import geometry as sm

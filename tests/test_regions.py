@@ -3,7 +3,8 @@ detector and the crossing log."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ebvs_hybrid.errors import ModelError

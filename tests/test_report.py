@@ -8,14 +8,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import pytest  # noqa: E402
+import pytest
 
-import ebvs_hybrid  # noqa: E402
-from ebvs_hybrid import cli  # noqa: E402
-from ebvs_hybrid import report as report_module  # noqa: E402
-from ebvs_hybrid.errors import ModelError  # noqa: E402
-from ebvs_hybrid.report import ROBUSTNESS_COLUMNS, reproduce, robustness_rows  # noqa: E402
-from ebvs_hybrid.sweep import read_results  # noqa: E402
+import ebvs_hybrid
+from ebvs_hybrid import cli
+from ebvs_hybrid import report as report_module
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.report import ROBUSTNESS_COLUMNS, reproduce, robustness_rows
+from ebvs_hybrid.sweep import read_results
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")

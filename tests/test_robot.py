@@ -3,7 +3,8 @@ differences; the DLS inverse, resolved-rate control, IK and joint-limit margin."
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from ebvs_hybrid import geometry as sm
 from ebvs_hybrid.errors import ModelError

@@ -12,7 +12,7 @@ def seq(r):
 
 
 def test_frame_zero_is_on_and_one_image_per_on_frame(paper_runs):
-    for (name, strategy, engine), r in paper_runs.items():
+    for (_, _, engine), r in paper_runs.items():
         if engine != "sampled":
             continue
         assert r.mode[0] == "ON"

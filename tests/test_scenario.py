@@ -1,8 +1,9 @@
 """Scenario loading, validation, export round trip, and the exactly reachable target."""
 
+import tomllib
+
 import numpy as np
 import pytest
-import tomllib
 
 import ebvs_hybrid
 from ebvs_hybrid.errors import EbvsError, ModelError

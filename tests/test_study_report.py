@@ -5,7 +5,8 @@ import math
 import re
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from ebvs_hybrid import cli
 from ebvs_hybrid.errors import ModelError

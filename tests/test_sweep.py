@@ -5,14 +5,20 @@ import math
 
 import numpy as np
 import pytest
+from helpers import rows_equal as same
 
 from ebvs_hybrid import cli, load_scenario
 from ebvs_hybrid.sweep import (
-    COLUMNS, INVALID_START, DaskExecutor, LocalExecutor, draw_perturbations, read_results, run_one, sweep,
+    COLUMNS,
+    INVALID_START,
+    DaskExecutor,
+    LocalExecutor,
+    draw_perturbations,
+    read_results,
+    run_one,
+    sweep,
     write_results,
 )
-
-from helpers import rows_equal as same  # noqa: E402
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["ibvs", "hold", "predict"]

@@ -10,13 +10,12 @@ import sys
 import time
 
 import pytest
+from helpers import rows_equal as same
 
 import ebvs_hybrid.sweep as sweep_mod
 from ebvs_hybrid import cli
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
-
-from helpers import rows_equal as same  # noqa: E402
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["hold", "ibvs"]

@@ -6,7 +6,8 @@ import time
 import cv2
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from ebvs_hybrid import geometry as sm
