@@ -30,7 +30,7 @@ integrated.
   *crossing* (a jump of the event generator, ``j ← j + 1``); a crossing that flips "some
   feature is in ON" is an *event*; the detector then picks the mode (ON iff some feature is
   in ON; the first iteration is always ON).
-- **Dwell and hysteresis** (against chattering and Zeno, DESIGN.md §5). After every switch
+- **Dwell and hysteresis** (against chattering and Zeno, docs/engines.md). After every switch
   the detector is locked for ``min_dwell`` s (the crossings are still logged; the decision
   is taken when the lock ends); the first image starts such a lock, in ON, of
   ``scenario.first_lock`` s (the dwell; one frame period when the dwell is 0), so hybrid

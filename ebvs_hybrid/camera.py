@@ -1,7 +1,7 @@
 """Ideal pinhole camera: projection, interaction matrix, image-border margins.
 
 Pixels have their origin at the top-left corner, ``u`` to the right, ``v`` down
-(DESIGN.md §2). Camera-frame points are ``(3, N)`` arrays with ``z`` along the optical axis.
+(docs/design.md, *Conventions*). Camera-frame points are ``(3, N)`` arrays with ``z`` along the optical axis.
 
 Example
 -------

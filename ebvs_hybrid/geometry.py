@@ -1,6 +1,6 @@
 """SE(3) helpers on top of :mod:`scipy.spatial.transform`.
 
-Conventions (DESIGN.md §2): ``aMb`` is the 4×4 homogeneous pose of frame ``b`` expressed in
+Conventions (docs/design.md, *Conventions*): ``aMb`` is the 4×4 homogeneous pose of frame ``b`` expressed in
 frame ``a``; twists are ``[vx, vy, vz, ωx, ωy, ωz]`` (linear first), expressed in the frame
 their name says.
 
@@ -197,7 +197,7 @@ def chord_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 def interpolate(T0: np.ndarray, T1: np.ndarray, alpha) -> np.ndarray:
     """Straight-line pose interpolation: translation lerp and rotation SLERP
-    (seed eq. 7–8 with the start pose at ``alpha = 0``, see DESIGN.md §4).
+    (seed eq. 7–8 with the start pose at ``alpha = 0``, see docs/design.md, *The hybrid automaton*).
 
     ``alpha`` may be a scalar (returns 4×4) or an array (returns (K, 4, 4)).
 

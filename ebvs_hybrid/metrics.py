@@ -1,4 +1,4 @@
-"""Convergence, event and visibility figures of one run (DESIGN.md §6).
+"""Convergence, event and visibility figures of one run (docs/design.md, *Outcomes*).
 
 ``compute_metrics(result)`` returns exactly the keys of ``ebvs simulate --json``:
 ``scenario, strategy, engine, converged, outcome, final_error_px, t_final, n_events, events,

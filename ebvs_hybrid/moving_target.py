@@ -1,6 +1,6 @@
 """A target plate that slides on the table after a push: planar rigid-body motion by pymunk.
 
-The static-target assumption (DESIGN.md §3) is what the features' prediction rests on: in
+The static-target assumption (docs/design.md, *The plant*) is what the features' prediction rests on: in
 OFF_PREDICT the controller extrapolates the features from the last image *as if the target
 did not move*. This module breaks that assumption in a controlled way. A scenario's table
 ``[target.motion]`` describes a push; :func:`build_motion` simulates the plate and returns a

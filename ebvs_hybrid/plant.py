@@ -1,7 +1,7 @@
 """The plant: the PA-10 carrying the camera at ``eMc``, looking at a static target ``wMo``.
 
 It gives what the true camera sees, ``cMo(q) = inv(wMe(q) eMc) wMo`` and the features
-``s = pr_ξ(cMo oP)`` (DESIGN.md §2), and turns a commanded camera twist into joint rates.
+``s = pr_ξ(cMo oP)`` (docs/design.md, *Conventions*), and turns a commanded camera twist into joint rates.
 
 Example
 -------

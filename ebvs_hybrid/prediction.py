@@ -6,7 +6,7 @@ path parameter ``α(τ) = 1 - exp(-τ/β)`` (eq. 9), ``τ`` the time since predi
 
 **Deviation from the seed.** Eq. (7)–(8) put the *end* pose at ``α = 0`` while eq. (9) gives
 ``α = 0`` at ``τ = 0``, so read literally the prediction would jump to ``s*`` at once. We
-implement the text's intent (DESIGN.md §4): ``cMo(α) = [SLERP(R_s, R_e; α), t_s + α (t_e - t_s)]``,
+implement the text's intent (docs/design.md, *The hybrid automaton*): ``cMo(α) = [SLERP(R_s, R_e; α), t_s + α (t_e - t_s)]``,
 the start pose at ``τ = 0`` and the end pose as ``τ → ∞``. The predicted features are
 ``s(τ) = pr_ξ(cMo(α(τ)) oP)`` (eq. 10).
 

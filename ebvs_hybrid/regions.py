@@ -3,7 +3,7 @@
 Two ON regions per feature: the *band* of width ``band`` px along the whole image border,
 and the feature's own *square* of side ``square`` px centred on its desired position
 ``s*_i``. The rest of the image is OFF for that feature. Guards are signed distances in
-pixels, positive inside the region (DESIGN.md §4)::
+pixels, positive inside the region (docs/design.md, *The hybrid automaton*)::
 
     g_band_i   = band - min(u_i, W - u_i, v_i, H - v_i)
     g_square_i = square/2 - max(|u_i - u*_i|, |v_i - v*_i|)

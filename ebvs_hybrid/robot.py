@@ -2,7 +2,7 @@
 
 The API follows the Robotics Toolbox for Python's ``DHRobot``: ``fkine``, ``jacob0``,
 ``jacobe``, ``dh``, ``qlim``. Standard (distal) DH: ``T_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i)``
-with ``θ_i = q_i + offset_i`` (DESIGN.md §2).
+with ``θ_i = q_i + offset_i`` (docs/design.md, *Conventions*).
 
 Example
 -------

@@ -2,7 +2,7 @@
 
 A scenario is a frozen dataclass validated where it is built, read from a TOML file
 (``models/scenarios/*.toml`` for the built-ins). The target is defined so that ``s*`` is
-exactly reachable (DESIGN.md §3): the desired features ``s_d`` are back-projected at depth
+exactly reachable (docs/design.md, *The plant*): the desired features ``s_d`` are back-projected at depth
 ``Z*`` from the camera at the desired joint configuration ``q*``; the target frame ``o`` has
 its origin at the points' centroid and the desired camera's axes.
 
@@ -76,7 +76,7 @@ class Scenario:
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
-    smooth_mu: float = 0.0  # 1/s: decay of the e(0)·exp(-μt) term at an OFF→ON switch; 0 = off
+    smooth_mu: float = 0.0  # 1/s: decay μ of exp(-μ(t - t_s))·(v(t_s⁻) - v_ON(t_s)) after an OFF→ON switch; 0 = off
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (moving_target.py)
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist

@@ -1,7 +1,7 @@
 """What the controller believes, against what is: pixel noise and calibration errors.
 
 The plant always moves and images with the true camera and hand-eye transform. The
-controller works with its own model of them (DESIGN.md §3 assumes a perfect one; here each
+controller works with its own model of them (the paper assumes a perfect one; here each
 assumption can be broken on purpose):
 
 - ``pixel_noise_px``: the features extracted from each processed image carry i.i.d.

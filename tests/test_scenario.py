@@ -21,7 +21,7 @@ def test_s_star_is_exactly_reachable(name):
     obs = Plant.from_scenario(sc).observe(sc.q_star)
     np.testing.assert_allclose(obs.uv, sc.s_star, atol=1e-9)
     np.testing.assert_allclose(obs.Z, sc.Z_star, atol=1e-12)
-    # About a 0.1 m quadrilateral at 0.5 m (DESIGN.md §3).
+    # About a 0.1 m quadrilateral at 0.5 m (docs/design.md, *The plant*).
     side = np.linalg.norm(sc.P_o[:, 1] - sc.P_o[:, 0])
     assert 0.08 < side < 0.16
 

@@ -1,4 +1,4 @@
-"""The sampled engine: the real frame loop (DESIGN.md §5).
+"""The sampled engine: the real frame loop (docs/engines.md).
 
 A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
 
