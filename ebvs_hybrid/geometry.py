@@ -154,9 +154,10 @@ def flange_twist(wMc: np.ndarray, eMc: np.ndarray, v_c) -> np.ndarray:
 
 
 def compose_rotations(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A_i B_i`` for stacks of rotations ``(m, 3, 3)`` (or one ``(3, 3)`` for all),
-    element by element (the same bits for one product and for many)."""
-    return A[..., :, 0:1] * B[..., 0:1, :] + A[..., :, 1:2] * B[..., 1:2, :] + A[..., :, 2:3] * B[..., 2:3, :]
+    """``A_i B_i`` for stacks of rotations ``(m, 3, 3)`` (or one ``(3, 3)`` for all), each
+    entry the sum of three products in order (numpy's einsum loop: the same bits for one
+    product and for many, unlike a BLAS product)."""
+    return np.einsum("...ij,...jk->...ik", A, B)
 
 
 def _rotate(R, x):

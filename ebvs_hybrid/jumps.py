@@ -73,10 +73,9 @@ def locked(t, locked_until):
 def target_modes(member, off_code):
     """The free detector's decision per column of ``member`` ``(2N, m)``: ON (0) when some
     feature is in ON or there is no OFF mode (``off_code`` None), else ``off_code``."""
-    m = member.shape[1]
     if off_code is None:
-        return np.zeros(m, np.int8)
-    return np.where(member.any(axis=0), ON, off_code).astype(np.int8)
+        return np.zeros(member.shape[1], np.int8)
+    return np.where(np.logical_or.reduce(member, axis=0), np.int8(ON), np.int8(off_code))
 
 
 @dataclass
@@ -137,12 +136,12 @@ def plan_jumps(old, new, j, mode, is_locked, off_code) -> JumpPlan:
     P = ch.shape[0]
     slots, cols = np.nonzero(ch)
     if P <= _TABLE_SLOTS:  # the membership codes: bit s is slot s
-        o = np.packbits(old, axis=0, bitorder="little")[0]
-        mask = _event_table(P)[o, np.packbits(new, axis=0, bitorder="little")[0]]
+        o = np.packbits(old, axis=0, bitorder="little")[0].astype(np.intp)
+        mask = _event_table(P)[o, np.packbits(new, axis=0, bitorder="little")[0].astype(np.intp)]
         event = ((mask[cols] >> slots) & 1).astype(bool)
     else:
         event = event_slots(old, new)[slots, cols]
-    jc = np.asarray(j, dtype=np.int64) + np.cumsum(ch, axis=0)
+    jc = np.asarray(j, dtype=np.int64) + np.add.accumulate(ch, axis=0, dtype=np.int64)
     mode = np.asarray(mode, dtype=np.int8)
     mode_new = np.where(is_locked, mode, target_modes(new, off_code)).astype(np.int8)
     switched = mode_new != mode

@@ -32,7 +32,7 @@ from ..strategies.predict import PREDICT
 from .backends import FrameBackend, FrameOutputs
 from .kernels import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
 
-__all__ = ["CompiledBackend", "VMBackend", "singular_margins", "dls_rates"]
+__all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
 _O = {name: i for i, name in enumerate(OUTPUTS)}
 _MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
@@ -72,23 +72,16 @@ def _why_not(scenario, strategy) -> str | None:
     return next((why for bad, why in checks if bad), None)
 
 
-def singular_margins(J_cols, n):
-    """``σ_min(cJ) - 1e-3`` (``Automaton.fault_margins``) of each column of ``J_cols``
-    (``(6n, m)``, row-major ``cJ``): the stacked SVD is the per-matrix LAPACK call."""
+def dls_rates(J_cols, n, v_cols):
+    """``(robot.dls_inverse(cJ) v, σ_min(cJ))`` of each column (``(n, m)``, ``(m,)``): the
+    stacked SVD and products are the per-matrix LAPACK and BLAS calls of ``dls_inverse``."""
     Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
     with np.errstate(invalid="ignore"):
-        return np.linalg.svd(Js, compute_uv=False)[:, -1] - SIGMA_SINGULAR
-
-
-def dls_rates(J_cols, n, v_cols):
-    """``robot.dls_inverse(cJ) v`` of each column (``(n, m)``): the stacked SVD and products
-    are the per-matrix LAPACK and BLAS calls of ``dls_inverse``."""
-    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
-    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+        U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
     smin = sv[:, -1]
     mu2 = np.where(smin >= SIGMA_DLS, 0.0, DLS_DAMPING**2 * (1.0 - (smin / SIGMA_DLS) ** 2))
     Dinv = (np.swapaxes(Vt, 1, 2) * (sv / (sv * sv + mu2[:, None]))[:, None, :]) @ np.swapaxes(U, 1, 2)
-    return (Dinv @ np.ascontiguousarray(v_cols.T)[:, :, None])[:, :, 0].T
+    return (Dinv @ np.ascontiguousarray(v_cols.T)[:, :, None])[:, :, 0].T, smin
 
 
 class KernelOutputs(FrameOutputs):
@@ -184,18 +177,17 @@ class CompiledBackend(FrameBackend):
         for c in np.flatnonzero(pick & ~fin_uv).tolist():
             self._exact_image(c, t, bool(fin_qp[c]))
         J = self.bufs[_O["J"]]
-        unc = np.flatnonzero(pick & fin_uv & (fl[Flag.CERT_J] == 0))
-        if unc.size:
-            out.margins[3, unc] = singular_margins(J[:, unc], n)
-        law = np.flatnonzero(pick & fin_uv & ~hold & (fl[Flag.CERT_L] == 0))
+        unc = pick & fin_uv & (fl[Flag.CERT_J] == 0)
+        law = pick & fin_uv & ~hold & (fl[Flag.CERT_L] == 0)
         npts = self.spec.npts
         z = self.bufs[_O["z_ctrl"]]
-        for c in law.tolist():
+        for c in np.flatnonzero(law).tolist():
             out.v[:, c] = aut.law.twist(out.s_ctrl[:, c].reshape(2, npts), z[:, c])
-        redo = np.union1d(unc, law)
-        if redo.size:
-            T = aut.scenario.frame_period
-            out.qn[:, redo] = st.q[:, redo] + T * dls_rates(J[:, redo], n, out.v[:, redo])
+        redo = np.flatnonzero(unc | law)
+        if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
+            rates, smin = dls_rates(J[:, redo], n, out.v[:, redo])
+            out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * rates
+            out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
 
     def _exact_image(self, c, t, fin_qp):
         """A column with a non-finite pixel: the automaton's NaN-propagating functions."""
