@@ -45,7 +45,8 @@ MODELLED_FIELDS = frozenset({
     "name", "description", "strategy", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px",
     "lam", "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "min_dwell",
     "hysteresis_px", "hold_frame",
-    "joint_sigma_deg", "max_step", "guard_resolution_px",  # not the sampled engine's
+    # not the frame's: the draws, the continuous engine, the STL specs checked after the run
+    "joint_sigma_deg", "max_step", "guard_resolution_px", "specs",
 })
 CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
 
