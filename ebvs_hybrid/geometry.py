@@ -1,6 +1,6 @@
 """SE(3) helpers on top of :mod:`scipy.spatial.transform`.
 
-Conventions (DESIGN.md §2): ``aMb`` is the 4×4 homogeneous pose of frame ``b`` expressed in
+Conventions (docs/design.md, *Conventions*): ``aMb`` is the 4×4 homogeneous pose of frame ``b`` expressed in
 frame ``a``; twists are ``[vx, vy, vz, ωx, ωy, ωz]`` (linear first), expressed in the frame
 their name says.
 
@@ -154,9 +154,10 @@ def flange_twist(wMc: np.ndarray, eMc: np.ndarray, v_c) -> np.ndarray:
 
 
 def compose_rotations(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A_i B_i`` for stacks of rotations ``(m, 3, 3)`` (or one ``(3, 3)`` for all),
-    element by element (the same bits for one product and for many)."""
-    return A[..., :, 0:1] * B[..., 0:1, :] + A[..., :, 1:2] * B[..., 1:2, :] + A[..., :, 2:3] * B[..., 2:3, :]
+    """``A_i B_i`` for stacks of rotations ``(m, 3, 3)`` (or one ``(3, 3)`` for all), each
+    entry the sum of three products in order (numpy's einsum loop: the same bits for one
+    product and for many, unlike a BLAS product)."""
+    return np.einsum("...ij,...jk->...ik", A, B)
 
 
 def _rotate(R, x):
@@ -197,7 +198,7 @@ def chord_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 def interpolate(T0: np.ndarray, T1: np.ndarray, alpha) -> np.ndarray:
     """Straight-line pose interpolation: translation lerp and rotation SLERP
-    (seed eq. 7–8 with the start pose at ``alpha = 0``, see DESIGN.md §4).
+    (seed eq. 7–8 with the start pose at ``alpha = 0``, see docs/design.md, *The hybrid automaton*).
 
     ``alpha`` may be a scalar (returns 4×4) or an array (returns (K, 4, 4)).
 

@@ -2,7 +2,7 @@
 
 A scenario is a frozen dataclass validated where it is built, read from a TOML file
 (``models/scenarios/*.toml`` for the built-ins). The target is defined so that ``s*`` is
-exactly reachable (DESIGN.md §3): the desired features ``s_d`` are back-projected at depth
+exactly reachable (docs/design.md, *The plant*): the desired features ``s_d`` are back-projected at depth
 ``Z*`` from the camera at the desired joint configuration ``q*``; the target frame ``o`` has
 its origin at the points' centroid and the desired camera's axes.
 
@@ -27,10 +27,10 @@ from .control import AdaptiveGain, HoldFrame, Interaction
 from .errors import ModelError
 from .models_io import (
     Fields,
-    exact_degrees,
     builtin_names,
     builtin_path,
     camera_to_table,
+    exact_degrees,
     load_camera,
     load_robot,
     read_toml,
@@ -42,7 +42,6 @@ from .regions import Regions
 from .robot import DHRobot
 from .scenario_fields import FIELDS, SECTIONS
 from .uncertainty import Uncertainty
-
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_to_toml"]
 
@@ -77,7 +76,7 @@ class Scenario:
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
-    smooth_mu: float = 0.0  # 1/s: decay of the e(0)·exp(-μt) term at an OFF→ON switch; 0 = off
+    smooth_mu: float = 0.0  # 1/s: decay μ of exp(-μ(t - t_s))·(v(t_s⁻) - v_ON(t_s)) after an OFF→ON switch; 0 = off
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (moving_target.py)
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
@@ -90,7 +89,7 @@ class Scenario:
     target_motion: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        set_ = lambda k, v: object.__setattr__(self, k, v)
         for key, kind, fld in (("name", str, "name"), ("description", str, "description"),
                                ("robot", DHRobot, "robot"), ("camera", PinholeCamera, "camera")):
             if not isinstance(getattr(self, key), kind):
@@ -197,18 +196,18 @@ class Scenario:
     def cMo_star(self) -> np.ndarray:
         return sm.transl(*(self.camera.backproject(self.s_star, self.Z_star).mean(axis=1)))
 
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
 
-    def with_frame_period(self, T: float) -> "Scenario":
+    def with_frame_period(self, T: float) -> Scenario:
         """The same continuous-time loop sampled at period ``T``: ``λ`` scales with ``T`` so
         that ``k = λ/T`` and β stay fixed."""
         return self.replace(frame_period=T, lam=self.gain * T, beta=self.beta_s)
 
     # --------------------------------------------------------------------------- I/O
     @classmethod
-    def from_dict(cls, data: dict) -> "Scenario":
+    def from_dict(cls, data: dict) -> Scenario:
         f = Fields(data, "")
         name = f.string("name")
         description = f.string("description", "")
