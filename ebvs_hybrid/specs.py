@@ -78,6 +78,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import geometry as sm
+
 from .automaton import Z_MIN, Mode
 from .errors import ModelError
 
@@ -170,12 +172,28 @@ def _monitor(formula: str, period: float | None):
     return spec
 
 
+@functools.lru_cache(maxsize=64)
+def _parsed(formula: str, period: float | None):
+    """:func:`_monitor`, parsed once per formula and period: rtamt's offline evaluation of a
+    parsed specification keeps no state from one trace to the next (``tests/test_specs.py``
+    checks a reused monitor against fresh ones), and parsing costs more than evaluating."""
+    return _monitor(formula, period)
+
+
+@functools.lru_cache(maxsize=256)
+def _used(formula: str) -> tuple:
+    """The signals ``formula`` names (the only ones handed to rtamt: it evaluates every
+    signal it is given, and the others cannot change the robustness)."""
+    return tuple(n for n in SIGNALS if re.search(rf"(?<![A-Za-z0-9_]){n}(?![A-Za-z0-9_])", formula)) or SIGNALS[:1]
+
+
 def _evaluate(formula: str, t: np.ndarray, sig: dict, period: float | None) -> float:
-    spec = _monitor(formula, period)
+    spec = _parsed(formula, period)
+    names = _used(formula)
     if period is None:
-        out = spec.evaluate(*[[name, np.column_stack([t, sig[name]]).tolist()] for name in SIGNALS])
+        out = spec.evaluate(*[[name, np.column_stack([t, sig[name]]).tolist()] for name in names])
     else:
-        out = spec.evaluate({"time": t.tolist(), **{name: sig[name].tolist() for name in SIGNALS}})
+        out = spec.evaluate({"time": t.tolist(), **{name: sig[name].tolist() for name in names}})
     return float(out[0][1])
 
 
@@ -259,20 +277,50 @@ def signals(result, sc) -> tuple[np.ndarray, dict]:
         if off[k]:
             start = t[k] if k == 0 or not off[k - 1] else start
             off_time[k] = t[k] - start
-    plant = Plant.from_scenario(sc)
-    depth, sigma, joints = (np.full(len(t), np.nan) for _ in range(3))
-    for k, q in enumerate(np.asarray(result.q, dtype=float)):
-        if not np.all(np.isfinite(q)):
-            continue
-        with np.errstate(all="ignore"):
-            depth[k] = float(np.min(plant.observe(q, t[k]).P_c[2]))
-            sigma[k] = float(np.linalg.svd(sc.robot.jacobc(q, sc.eMc), compute_uv=False)[-1])
-        joints[k] = sc.robot.limit_margin(q)
+    depth, sigma, joints = _geometry(sc, Plant.from_scenario(sc), np.asarray(result.q, dtype=float), t)
     sig = {f"margin_{i + 1}": margins[:, i] for i in range(margins.shape[1])}
     sig.update(margin=margins.min(axis=1), error=error, mode=mode, off=off, off_time=off_time, depth=depth,
                sigma_min=sigma, joint_margin=joints, t=t)
     keep = np.all(np.isfinite(np.vstack([sig[n] for n in SIGNALS])), axis=0)
     return t[keep], {n: v[keep] for n, v in sig.items()}
+
+
+def _geometry(sc, plant, Q: np.ndarray, t: np.ndarray):
+    """``(depth, σ_min, joint margin)`` at every sample (NaN where ``q`` is not finite), all
+    samples at once: ``Plant.observe``'s points, ``robot.jacobc``'s camera Jacobian and
+    ``robot.limit_margin``, on stacks of the link poses ``wT_i = wT_(i-1) A_i(q_i)``."""
+    robot = sc.robot
+    K, n = Q.shape
+    ok = np.all(np.isfinite(Q), axis=1)
+    depth, sigma, joints = (np.full(K, np.nan) for _ in range(3))
+    if not ok.any():
+        return depth, sigma, joints
+    q = Q[ok]
+    a, d, _, off = robot.dh.T
+    th = q + off
+    ct, st = np.cos(th), np.sin(th)
+    ca, sa = np.cos(robot.dh[:, 2]), np.sin(robot.dh[:, 2])
+    A = np.zeros(th.shape + (4, 4))  # (k, n, 4, 4), as DHRobot.link_poses
+    A[..., 0, 0], A[..., 0, 1], A[..., 0, 2], A[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    A[..., 1, 0], A[..., 1, 1], A[..., 1, 2], A[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    A[..., 2, 1], A[..., 2, 2], A[..., 2, 3], A[..., 3, 3] = sa, ca, d, 1.0
+    T = [np.broadcast_to(np.eye(4), (len(q), 4, 4))]
+    for i in range(n):
+        T.append(T[-1] @ A[:, i])
+    T = np.stack(T, axis=1)  # (k, n + 1, 4, 4)
+    z, o, on = T[:, :-1, :3, 2], T[:, :-1, :3, 3], T[:, -1, :3, 3]
+    J0 = np.concatenate([np.cross(z, on[:, None, :] - o), z], axis=2).transpose(0, 2, 1)  # (k, 6, n)
+    Rt = T[:, -1, :3, :3].transpose(0, 2, 1)
+    Je = np.concatenate([Rt @ J0[:, :3], Rt @ J0[:, 3:]], axis=1)
+    with np.errstate(all="ignore"):
+        sigma[ok] = np.linalg.svd(sm.twist_transform(sm.inv(sc.eMc)) @ Je, compute_uv=False)[:, -1]
+        wMc = T[:, -1] @ sc.eMc
+        wMo = np.stack([plant.target_pose(tk) for tk in t[ok]]) if plant.time_varying else plant.wMo[None]
+        P_w = wMo[:, :3, :3] @ plant.P_o + wMo[:, :3, 3:4]  # (k or 1, 3, N)
+        Z = np.einsum("kr,krj->kj", wMc[:, :3, 2], P_w - wMc[:, :3, 3:4])  # the camera's z axis · (P - camera centre)
+        depth[ok] = np.min(Z, axis=1)
+    joints[ok] = np.min(np.minimum(q - robot.qlim[0], robot.qlim[1] - q), axis=1)
+    return depth, sigma, joints
 
 
 def dense_times(t) -> np.ndarray:

@@ -137,3 +137,38 @@ def test_sweep_rows_carry_the_builtin_robustness(sc):
         assert rows[0][f"robustness_{name}"] == v["robustness"]
         assert math.isnan(rows[1][f"robustness_{name}"])
     assert run_one("paper-5.1", 0, q0s[0], "hold") == rows[0]
+
+
+def test_a_parsed_monitor_is_reused_with_the_fresh_monitors_result(sc, runs):
+    """specs._parsed keeps one parsed rtamt monitor per formula and period, and _evaluate
+    hands it the signals the formula names: on every run of both engines that gives what a
+    monitor parsed for that run, given every signal, gives."""
+    from ebvs_hybrid import specs
+    from ebvs_hybrid.specs import builtin_specs, dense_times
+
+    for r in runs.values():
+        period = specs._period(r)
+        t, sig = signals(r, sc)
+        t = t if period is not None else dense_times(t)
+        for s in builtin_specs(sc):
+            fresh = specs._monitor(s.formula, period)
+            if period is None:
+                out = fresh.evaluate(*[[n, np.column_stack([t, sig[n]]).tolist()] for n in specs.SIGNALS])
+            else:
+                out = fresh.evaluate({"time": t.tolist(), **{n: sig[n].tolist() for n in specs.SIGNALS}})
+            assert specs._evaluate(s.formula, t, sig, period) == float(out[0][1])
+
+
+def test_the_geometric_signals_are_the_per_sample_functions(sc, runs):
+    """signals' depth, σ_min and joint margin (all samples at once) are Plant.observe's,
+    robot.jacobc's and robot.limit_margin's at each sample."""
+    from ebvs_hybrid.plant import Plant
+
+    plant = Plant.from_scenario(sc)
+    for r in runs.values():
+        t, sig = signals(r, sc)
+        for k in range(0, len(t), 7):
+            q = r.q[k]
+            assert sig["depth"][k] == pytest.approx(float(np.min(plant.observe(q, t[k]).P_c[2])), abs=1e-14)
+            assert sig["sigma_min"][k] == pytest.approx(float(np.linalg.svd(sc.robot.jacobc(q, sc.eMc), compute_uv=False)[-1]), abs=1e-14)
+            assert sig["joint_margin"][k] == sc.robot.limit_margin(q)
