@@ -73,7 +73,7 @@ from ..metrics import on_spans
 from ..results import SimulationResult
 from .continuous_models import select_model
 from .continuous_rk import Segment, integrate_rk45, model_samples
-from .scan_steps import cheap_settled, first_crossing, watched_margins
+from .scan_steps import cheap_settled, first_crossing
 
 __all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
 

@@ -22,7 +22,8 @@ from scipy.spatial.transform import Rotation
 
 from ..automaton import SIGMA_SINGULAR, Mode, Outcome
 from ..plant import Observation
-from .continuous_kernel import MODE_LAYOUT as L, ContinuousSpec, continuous_kernel
+from .continuous_kernel import MODE_LAYOUT as L, ContinuousSpec
+from .continuous_library import continuous_kernel
 from .continuous_models import ReferenceModel, _done
 from .guard_scan import _Point
 
@@ -93,14 +94,16 @@ class CompiledModel:
 
     # ------------------------------------------------------------------ evaluations
     def _eval(self, t, y) -> dict:
+        """The kernel's point outputs at ``(t, y)`` (the last call's, when it was this one:
+        the kernel and its buffers are shared by every model of the same spec)."""
         key = (t, y.tobytes())
-        if key != self._key:
-            k = self.kern
+        k = self.kern
+        if key != self._key or k.owner is not self:
             k.t[0] = t
             k.q[:] = y
             k.point()
-            self._key = key
-        return self.kern.p
+            self._key, k.owner = key, self
+        return k.p
 
     def _certified(self, p) -> bool:
         f = p["flags"]

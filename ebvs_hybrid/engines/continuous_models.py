@@ -28,7 +28,7 @@ import dataclasses
 
 import numpy as np
 
-from ..automaton import FAULTS, SIGMA_SINGULAR, Mode, Outcome
+from ..automaton import FAULTS, Outcome
 from ..errors import ModelError
 from ..plant import Observation
 from .guard_scan import GuardScan, _Point
@@ -36,7 +36,6 @@ from .guard_scan import GuardScan, _Point
 __all__ = ["ReferenceModel", "CompiledModel", "select_model", "why_not", "BACKENDS"]
 
 BACKENDS = ("auto", "reference", "compiled")
-_EXTRAS = 1 + len(FAULTS)
 
 
 class ReferenceModel:

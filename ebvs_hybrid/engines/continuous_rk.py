@@ -215,6 +215,7 @@ def integrate_rk45(model, spec) -> Segment:
     rtol, atol, certify) by the loop of the module docstring. An event on a margin the scan
     watches is located only when the scan finds no crossing (else the scan's is the end)."""
     lp = _Loop(model, spec)
+    model.points.clear()
     lp.start()
     k, t_end = 0, spec.t_end
     while True:
