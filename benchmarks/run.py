@@ -163,7 +163,8 @@ def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int 
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if proc.returncode != 0:
-            raise RuntimeError(f"sweep failed: {err.strip()[-500:]}")
+            lines = [x for x in err.splitlines() if "Warning" not in x and "warnings.warn" not in x]
+            raise RuntimeError(f"sweep failed ({proc.returncode}): " + "\n".join(lines)[-1500:])
         with open(out) as fh:
             rows = sum(1 for _ in fh) - 1
     # ru_maxrss (KiB on Linux): the largest single process (the CLI or one of its workers);

@@ -226,3 +226,23 @@ def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
         for name in fast.s_out:
             np.testing.assert_allclose(fast.s_out[name], slow.s_out[name], rtol=1e-12, atol=1e-11, equal_nan=True)
         np.testing.assert_allclose(fast.dout, slow.dout, rtol=1e-13, atol=1e-12)
+
+
+def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp_path, monkeypatch):
+    """``ebvs sweep --engine continuous``: tasks of CONTINUOUS_CHUNK runs through the same
+    executor and journal; the file is the per-run path's, byte for byte, and a journal cut
+    short (a killed sweep) resumes to the same file."""
+    from ebvs_hybrid import sweep as sweep_mod
+
+    todo = [("paper-5.2", i, [0.0] * 7, s, "continuous", "auto") for i in range(40) for s in ("ibvs", "hold")]
+    assert sorted(len(t[1]) for t in sweep_mod._batch_tasks(todo)) == [8, 8, 32, 32]
+    ex = sweep_mod.LocalExecutor(1)
+    a, b, c = tmp_path / "batch.csv", tmp_path / "single.csv", tmp_path / "resumed.csv"
+    rows = sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", a, ex, progress=False, engine="continuous")
+    monkeypatch.setattr(sweep_mod, "BATCH_MIN", 10**9)  # the per-run path
+    sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", b, ex, progress=False, engine="continuous")
+    assert a.read_bytes() == b.read_bytes() and len(rows) == 80
+    lines = a.read_text().splitlines(keepends=True)
+    c.write_text("".join(lines[:30]) + lines[30][:17])  # 29 whole rows and a row cut short
+    sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous", resume=True)
+    assert c.read_bytes() == a.read_bytes()

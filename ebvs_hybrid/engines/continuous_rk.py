@@ -18,9 +18,13 @@ events=segment_events(...), dense_output=True)`` does it, with the same numbers:
 
 With a model that has a fused step (:class:`~ebvs_hybrid.engines.continuous_compiled.CompiledModel`)
 one step is *one* compiled call: the seven flow evaluations, the error norm, the values
-at the step end, and whether an event is active; Python does the step-size arithmetic
-and copies one row. A step whose evaluations the kernel cannot all certify, and every
-step of another model, is taken by :func:`python_step` with the model's own ``flow``.
+at the step end, whether an event is active, and the scan's verdict on the step
+(:mod:`~ebvs_hybrid.engines.scan_kernel`); Python does the step-size arithmetic and copies
+one row. A step whose evaluations the kernel cannot all certify, and every step of another
+model, is taken by :func:`python_step` with the model's own ``flow``. When the active
+events are all on margins the scan watches (region guards, convergence, the image border),
+the scan runs first and its crossing ends the segment; the events' roots are located only
+when it finds none (solve_ivp locates them first, and the engine then takes the scan's).
 """
 
 from __future__ import annotations
