@@ -45,6 +45,7 @@ class ContinuousKernel:
         self.s_out = {k: np.zeros(self.step_fn.nnz_out(i)) for i, k in enumerate(STEP_OUTPUTS)}
         self._keep = []
         self.owner = None  # the model whose evaluation the point outputs hold
+        self.dense_owner = None  # whose step the dense inputs hold
         self.point = self._bind(self.point_fn, [self.t, self.q, self.m], [self.p[k] for k in POINT_OUTPUTS])
         self.step = self._bind(self.step_fn, [self.s_in[k] for k in STEP_INPUTS], [self.s_out[k] for k in STEP_OUTPUTS])
         self.din, self.dout = np.zeros(self.dense_fn.nnz_in(0)), np.zeros(self.dense_fn.nnz_out(0))

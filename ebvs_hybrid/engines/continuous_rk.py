@@ -3,8 +3,8 @@
 One flow segment of the hybrid arc, integrated exactly as ``solve_ivp(method="RK45",
 events=segment_events(...), dense_output=True)`` does it, with the same numbers:
 
-- the set-up is scipy's own: an :class:`scipy.integrate.RK45` object gives ``f(t_0)``, the
-  initial step (``select_initial_step``) and the validated tolerances;
+- the set-up is scipy's own: ``f(t_0)``, the initial step (``select_initial_step``) and the
+  validated tolerances as ``RK45.__init__`` computes them;
 - each step is scipy's ``RungeKutta._step_impl``: the step bounded by ``max_step`` and the
   segment end, ``min_step = 10 |nextafter(t, ∞) - t|``, the Dormand–Prince stages of the
   class's tableau, the error norm ``‖h Eᵀ K / (atol + max(|y|, |y_new|) rtol)‖₂/√n``,
@@ -29,10 +29,12 @@ when it finds none (solve_ivp locates them first, and the engine then takes the 
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
 from scipy.integrate import RK45
+from scipy.integrate._ivp import common as _ivp_common
 from scipy.integrate._ivp.ivp import find_active_events
 from scipy.integrate._ivp.rk import RkDenseOutput
 from scipy.optimize import brentq
@@ -48,6 +50,8 @@ _EPS = np.finfo(float).eps
 KERNEL_VERDICTS = True
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # scipy.integrate._ivp.rk
 _EXPONENT = -1 / (RK45.error_estimator_order + 1)
+# scipy >= 1.13's select_initial_step(fun, t0, y0, t_bound, max_step, f0, direction, order, rtol, atol)
+_DIRECT_SETUP = "t_bound" in inspect.signature(_ivp_common.select_initial_step).parameters
 
 
 class Segment:
@@ -104,7 +108,7 @@ class _Loop:
         self.inside = inside
         self.shift = np.where(inside, 0.5, -0.5) * spec.hysteresis
         self.dirs = np.concatenate([np.where(inside, -1.0, 1.0), spec.extra_dirs])
-        cap = int(min(2e5, 16 + 1.5 * (spec.t_end - spec.t0) / spec.max_step))
+        cap = int(min(64, 16 + 1.5 * (spec.t_end - spec.t0) / spec.max_step))  # grown by doubling
         self.rows = np.empty((cap, self.lay["size"]))
         self.ts = np.empty(cap)
         self.kern = getattr(model, "kern", None)
@@ -140,10 +144,9 @@ class _Loop:
     def start(self):
         """scipy's set-up (``f(t_0)``, the first step, the tolerances) and row 0."""
         spec, model = self.spec, self.model
-        solver = RK45(model.flow, spec.t0, spec.q0, spec.t_end, max_step=spec.max_step, rtol=spec.rtol, atol=spec.atol)
-        self.rtol, self.atol, self.max_step, self.h_abs = solver.rtol, solver.atol, solver.max_step, solver.h_abs
+        f0 = self.setup()
         K0 = np.zeros((RK45.n_stages + 1, self.n))
-        K0[-1] = solver.f
+        K0[-1] = f0
         self.ts[0] = spec.t0
         self.fill_row(self.rows[0], spec.t0, spec.q0, K0)
         # The scan's verdict on step k (ending at row k): 0 settled, 1 bracketed (its crossing
@@ -156,6 +159,23 @@ class _Loop:
             k_in["shift"][:] = self.shift
             k_in["dir"][:] = self.dirs
             k_in["prev"][:] = self.rows[0]
+
+    def setup(self) -> np.ndarray:
+        """``f(t_0)``, and the validated tolerances, step bound and first step as
+        ``RK45.__init__`` makes them (its own functions, called directly where this scipy
+        has them: ``select_initial_step(fun, t0, y0, t_bound, max_step, f0, ...)``)."""
+        spec, model = self.spec, self.model
+        if not _DIRECT_SETUP:
+            solver = RK45(model.flow, spec.t0, spec.q0, spec.t_end, max_step=spec.max_step, rtol=spec.rtol, atol=spec.atol)
+            self.rtol, self.atol, self.max_step, self.h_abs = solver.rtol, solver.atol, solver.max_step, solver.h_abs
+            return solver.f
+        y0 = np.asarray(spec.q0, dtype=float)
+        self.max_step = _ivp_common.validate_max_step(spec.max_step)
+        self.rtol, self.atol = _ivp_common.validate_tol(spec.rtol, spec.atol, y0.size)
+        f0 = np.asarray(model.flow(spec.t0, y0), dtype=float)
+        self.h_abs = _ivp_common.select_initial_step(model.flow, spec.t0, y0, spec.t_end, self.max_step, f0, 1,
+                                                     RK45.error_estimator_order, self.rtol, self.atol)
+        return f0
 
     def advance(self, k: int) -> bool:
         """One accepted step from row ``k`` into row ``k + 1`` (scipy's ``_step_impl``);
@@ -322,39 +342,55 @@ def _scan(lp, n_steps: int):
         code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps), 0, 2)
     for j in np.flatnonzero(code):
         interp = _dense(lp, j + 1)
-        pa, pb = lp_point(lp, j), lp_point(lp, j + 1)
-        if pb.t <= pa.t:
+        ta, tb = float(lp.ts[j]), float(lp.ts[j + 1])
+        if tb <= ta:
             continue
-        fast = () if lp.kern is None else (_margins_at(lp, interp),)
-        tiny = pb.t - pa.t <= 16 * _EPS * max(1.0, abs(pa.t), abs(pb.t))
+        fast = () if lp.kern is None else (_MarginsAt(lp, interp),)
+        tiny = tb - ta <= 16 * _EPS * max(1.0, abs(ta), abs(tb))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if code[j] == 1 and not tiny:
-                ma = np.abs(pa.m) if pa.t == spec.t0 else pa.m
-                hit = bracketed_crossing(fast[0], pa.t, ma, pb.t, pb.m, lp.cross[j + 1], spec.t0, interp)
+                rows = lp.rows[j:j + 2]
+                ma, mb = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
+                ma = np.abs(ma) if ta == spec.t0 else ma
+                hit = bracketed_crossing(fast[0].margin, ta, ma, tb, mb, lp.cross[j + 1], spec.t0, interp)
             else:
+                pa, pb = lp_point(lp, j), lp_point(lp, j + 1)
                 hit = scan._scan_step(interp, spec.member, spec.t0, pa, pb, model.point, model.light_point, *fast)
         if hit is not None:
             return hit
     return None
 
 
-def _margins_at(lp, interp):
-    """The scan's ``margins_at(t)`` on the step of ``interp``: one call of the kernel's
-    ``dense`` function (:func:`~ebvs_hybrid.engines.continuous_kernel.dense_math`)."""
-    kern, n = lp.kern, lp.n
-    din = np.empty_like(kern.din)
-    din[1], din[2] = interp.h, lp.model.scan.half_h
-    din[3:3 + n], din[3 + n:3 + 5 * n] = interp.y_old, interp.Q.ravel()
-    din[3 + 5 * n:] = np.where(lp.inside, 1.0, -1.0)
-    t_old, h, M = interp.t_old, interp.h, 2 * lp.N + 2
+class _MarginsAt:
+    """The scan's margins on the dense output of one step (``interp``): one call of the
+    kernel's ``dense`` function (:func:`~ebvs_hybrid.engines.continuous_kernel.dense_math`)
+    a time. ``self(t)``: ``(margins, (u1, v1, ...))``, what ``GuardScan._scan_step`` reads;
+    :meth:`margin`: margin ``j`` alone (the root finders')."""
 
-    def margins_at(t: float):
-        din[0] = (t - t_old) / h
-        kern.din[:] = din
+    def __init__(self, lp, interp):
+        kern, n = lp.kern, lp.n
+        self.kern, self.M = kern, 2 * lp.N + 2
+        din = self.din = np.empty_like(kern.din)
+        din[1], din[2] = interp.h, lp.model.scan.half_h
+        din[3:3 + n], din[3 + n:3 + 5 * n] = interp.y_old, interp.Q.ravel()
+        din[3 + 5 * n:] = np.where(lp.inside, 1.0, -1.0)
+        self.t_old, self.h = interp.t_old, interp.h
+
+    def _eval(self, t: float):
+        kern = self.kern
+        if kern.dense_owner is not self:  # another step's inputs are in the buffer
+            kern.din[:] = self.din
+            kern.dense_owner = self
+        kern.din[0] = (t - self.t_old) / self.h
         kern.dense()
-        return kern.dout[:M].copy(), kern.dout[M:].copy()
+        return kern.dout
 
-    return margins_at
+    def __call__(self, t: float):
+        out = self._eval(t)
+        return out[:self.M].copy(), out[self.M:].copy()
+
+    def margin(self, t: float, j: int) -> float:
+        return float(self._eval(t)[j])
 
 
 def lp_point(lp, i: int):

@@ -93,11 +93,11 @@ def first_crossing(scan, member: np.ndarray, t0: float, settled: np.ndarray, ste
     return None
 
 
-def bracketed_crossing(margins_at, ta: float, ma: np.ndarray, tb: float, mb: np.ndarray, cross: np.ndarray, t0: float, interp) -> Hit:
+def bracketed_crossing(margin_at, ta: float, ma: np.ndarray, tb: float, mb: np.ndarray, cross: np.ndarray, t0: float, interp) -> Hit:
     """The first crossing on a *bracketed* step (:mod:`~ebvs_hybrid.engines.scan_kernel`):
     each crossing margin's root on ``[ta, tb]`` by ``brentq`` (solve_ivp's tolerances), the
     earliest one (the first margin on a tie), as ``GuardScan._scan_step`` finds it; ``ma``
-    with the restart mask, ``margins_at(t)`` the margins on the dense output."""
+    with the restart mask, ``margin_at(t, j)`` margin j on the dense output."""
     best = None
     for j in np.flatnonzero(cross):
 
@@ -106,8 +106,8 @@ def bracketed_crossing(margins_at, ta: float, ma: np.ndarray, tb: float, mb: np.
                 return float(ma[j])
             if t == tb:
                 return float(mb[j])
-            v = margins_at(t)[0][j]
-            return float(abs(v) if t == t0 else v)
+            v = margin_at(t, j)
+            return abs(v) if t == t0 else v
 
         root = ta if ma[j] == 0 else brentq(m, ta, tb, xtol=4 * _EPS, rtol=4 * _EPS)
         if best is None or root < best[0]:
