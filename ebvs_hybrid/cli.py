@@ -335,7 +335,8 @@ def cmd_sweep(a):
         executor = LocalExecutor(None if a.workers is None else _int_arg("--workers", a.workers, 1, 256))
     t0 = time.perf_counter()
     try:
-        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume)
+        rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume,
+                     specs=a.specs)
     finally:
         executor.close()
     dt = time.perf_counter() - t0
@@ -438,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)")
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
+    s.add_argument("--specs", action="store_true",
+                   help="fill the robustness_<spec> columns (rtamt on every run's arc; about 100x slower on the sampled engine)")
     s.add_argument("--resume", action="store_true",
                    help="continue a killed sweep: keep the rows already in --out (or its .partial.csv), run the rest")
     s.set_defaults(func=cmd_sweep)

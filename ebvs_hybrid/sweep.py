@@ -129,11 +129,13 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> dict:
+def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", specs: bool = False) -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
     ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
+    ``specs``: monitor the built-in specifications (the ``robustness_<name>`` columns; NaN
+    otherwise).
     """
     from . import simulate
     from .specs import robustness_columns
@@ -152,7 +154,7 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled") -> d
         row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
         res = simulate(sc_run, strategy=strategy, engine=engine)
-        row.update(robustness_columns(res, sc_run))
+        row.update(robustness_columns(res, sc_run) if specs else dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         m = res.metrics
         converged = bool(m["converged"])
         row.update(
@@ -180,7 +182,7 @@ BATCH_MIN = 64
 BATCH_CHUNK = 2048
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
+def run_batch_rows(scenario, runs, q0s, strategy: str, specs: bool = False) -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians) on the
     sampled engine, computed together by :func:`ebvs_hybrid.simulate_batch` (the same
     numbers, bit for bit, as the single runs)."""
@@ -204,8 +206,11 @@ def run_batch_rows(scenario, runs, q0s, strategy: str) -> list[dict]:
             )
             row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
-            sc_run = sc.replace(q0=q0s[i])  # the batch keeps no arc: replay the run for the specs
-            row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled"), sc_run))
+            if specs:  # the batch keeps no arc: replay the run for the specs (about 100× the batch's cost)
+                sc_run = sc.replace(q0=q0s[i])
+                row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled"), sc_run))
+            else:
+                row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
             converged = bool(m["converged"][i])
             row.update(
                 converged=converged, outcome=str(m["outcome"][i]),
@@ -227,16 +232,16 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 
 def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine)`` into batch tasks
-    ``(key, runs, q0s, strategy)`` of at most :data:`BATCH_CHUNK` runs per strategy."""
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, specs)`` into batch tasks
+    ``(key, runs, q0s, strategy, specs)`` of at most :data:`BATCH_CHUNK` runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, _ in todo:
-        by_strategy.setdefault((key, strategy), []).append((run, q0))
+    for key, run, q0, strategy, _, specs in todo:
+        by_strategy.setdefault((key, strategy, specs), []).append((run, q0))
     out = []
-    for (key, strategy), items in by_strategy.items():
+    for (key, strategy, specs), items in by_strategy.items():
         for a in range(0, len(items), BATCH_CHUNK):
             chunk = items[a:a + BATCH_CHUNK]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy))
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, specs))
     return out
 
 
@@ -386,7 +391,8 @@ def _need_parquet(field: str, path) -> None:
 
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
-          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False) -> list[dict]:
+          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False,
+          specs: bool = False) -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
     (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
@@ -399,7 +405,9 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
 
     ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
-    ``False`` force it on / off.
+    ``False`` force it on / off. ``specs``: fill the ``robustness_<name>`` columns by
+    monitoring every valid run's arc with rtamt (on the sampled engine each run is replayed
+    alone, about 100× a batch's cost); otherwise they are empty (NaN).
     """
     key = _scenario_key(scenario)
     sc = _cached_scenario(key)
@@ -413,7 +421,7 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
-    tasks = [(key, i, q0s[i].tolist(), s, engine) for i in range(len(q0s)) for s in strategies]
+    tasks = [(key, i, q0s[i].tolist(), s, engine, bool(specs)) for i in range(len(q0s)) for s in strategies]
     done = _resume_rows(out, sc, q0s, strategies) if resume else []
     have = {(r["run"], r["strategy"]) for r in done}
     todo = [t for t in tasks if (t[1], t[3]) not in have]

@@ -130,10 +130,15 @@ def test_sweep_rows_carry_the_builtin_robustness(sc):
     from ebvs_hybrid.sweep import COLUMNS, run_batch_rows, run_one
 
     q0s = [sc.q0.tolist(), (sc.q0 + np.radians([0, 95, 0, 0, 0, 0, 0])).tolist()]  # the nominal start, one beyond joint 2's limit
-    rows = run_batch_rows("paper-5.1", [0, 1], q0s, "hold")
+    rows = run_batch_rows("paper-5.1", [0, 1], q0s, "hold", specs=True)
     assert [c for c in COLUMNS if c.startswith("robustness_")] == [f"robustness_{s.name}" for s in builtin_specs(sc)]
     ref = _by_name(check(ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled"), sc))
     for name, v in ref.items():
         assert rows[0][f"robustness_{name}"] == v["robustness"]
         assert math.isnan(rows[1][f"robustness_{name}"])
-    assert run_one("paper-5.1", 0, q0s[0], "hold") == rows[0]
+    assert run_one("paper-5.1", 0, q0s[0], "hold", specs=True) == rows[0]
+    # Without specs the columns are empty (the batch stays a batch: no replay).
+    plain = run_batch_rows("paper-5.1", [0], q0s[:1], "hold")[0]
+    assert all(math.isnan(plain[f"robustness_{name}"]) for name in ref)
+    assert {k: v for k, v in plain.items() if not k.startswith("robustness_")} == {
+        k: v for k, v in rows[0].items() if not k.startswith("robustness_")}
