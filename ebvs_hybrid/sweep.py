@@ -129,13 +129,12 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", specs: bool = False) -> dict:
+def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto",
+            specs: bool = False) -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
     ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
-    ``specs``: monitor the built-in specifications (the ``robustness_<name>`` columns; NaN
-    otherwise).
     """
     from . import simulate
     from .specs import robustness_columns
@@ -153,7 +152,8 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", spec
         )
         row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
-        res = simulate(sc_run, strategy=strategy, engine=engine)
+        res = simulate(sc_run, strategy=strategy, engine=engine, backend=backend)
+        # specs: monitor the built-in specifications (the robustness_<name> columns; NaN otherwise)
         row.update(robustness_columns(res, sc_run) if specs else dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         m = res.metrics
         converged = bool(m["converged"])
@@ -175,24 +175,31 @@ def _run_task(task: tuple) -> dict:
     return run_one(*task)
 
 
-# A sampled-engine sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks
-# of at most BATCH_CHUNK runs (run_batch_rows: the same rows, bit for bit, as run_one); each
-# batch's rows reach the journal when the batch ends. Smaller sweeps run pair by pair.
+# A sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks of at most
+# BATCH_CHUNK runs (sampled engine) or CONTINUOUS_CHUNK runs (continuous engine), each
+# giving the same rows, bit for bit, as run_one; each batch's rows reach the journal when
+# the batch ends. Smaller sweeps run pair by pair.
 BATCH_MIN = 64
 BATCH_CHUNK = 2048
+CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str, specs: bool = False) -> list[dict]:
-    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians) on the
-    sampled engine, computed together by :func:`ebvs_hybrid.simulate_batch` (the same
-    numbers, bit for bit, as the single runs)."""
+def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto",
+                   specs: bool = False) -> list[dict]:
+    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
+    sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
+    numbers, bit for bit, as the single runs); on the continuous engine one after the other
+    in this process (the scenario, the compiled kernel and the goal pose are built once per
+    process: a run's set-up is its own model and automaton)."""
+    if engine == Engine.CONTINUOUS.value:
+        return [run_one(scenario, run, q0, strategy, engine, backend, specs) for run, q0 in zip(runs, q0s)]
     from . import simulate
     from .engines.batch import simulate_batch
     from .specs import robustness_columns
 
     sc = _cached_scenario(str(scenario))
     q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
-    b = simulate_batch(sc, q0=q0s, strategy=strategy)
+    b = simulate_batch(sc, q0=q0s, strategy=strategy, backend=backend)
     m = b.metrics
     strategy = str(Strategy(strategy).value)
     rows = []
@@ -206,9 +213,9 @@ def run_batch_rows(scenario, runs, q0s, strategy: str, specs: bool = False) -> l
             )
             row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
-            if specs:  # the batch keeps no arc: replay the run for the specs (about 100× the batch's cost)
+            if specs:  # the batch keeps no arc: replay the run for the specs (tens of times a batch run's cost)
                 sc_run = sc.replace(q0=q0s[i])
-                row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled"), sc_run))
+                row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run))
             else:
                 row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
             converged = bool(m["converged"][i])
@@ -232,16 +239,18 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 
 def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, specs)`` into batch tasks
-    ``(key, runs, q0s, strategy, specs)`` of at most :data:`BATCH_CHUNK` runs per strategy."""
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend, specs)`` into batch
+    tasks ``(key, runs, q0s, strategy, engine, backend, specs)`` of at most :data:`BATCH_CHUNK` (sampled) or
+    :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, _, specs in todo:
-        by_strategy.setdefault((key, strategy, specs), []).append((run, q0))
+    for key, run, q0, strategy, engine, backend, specs in todo:
+        by_strategy.setdefault((key, strategy, engine, backend, specs), []).append((run, q0))
     out = []
-    for (key, strategy, specs), items in by_strategy.items():
-        for a in range(0, len(items), BATCH_CHUNK):
-            chunk = items[a:a + BATCH_CHUNK]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, specs))
+    for (key, strategy, engine, backend, specs), items in by_strategy.items():
+        size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
+        for a in range(0, len(items), size):
+            chunk = items[a:a + size]
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend, specs))
     return out
 
 
@@ -392,7 +401,7 @@ def _need_parquet(field: str, path) -> None:
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
           scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False,
-          specs: bool = False) -> list[dict]:
+          backend: str = "auto", specs: bool = False) -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
     (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
@@ -405,9 +414,11 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
 
     ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
-    ``False`` force it on / off. ``specs``: fill the ``robustness_<name>`` columns by
-    monitoring every valid run's arc with rtamt (on the sampled engine each run is replayed
-    alone, about 100× a batch's cost); otherwise they are empty (NaN).
+    ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
+    the backends give the same rows (to the last bits of the floats). ``specs``: fill the
+    ``robustness_<name>`` columns by monitoring every valid run's arc with rtamt (on the
+    sampled engine each run is replayed alone, tens of times a batch run's cost); otherwise
+    they are empty (NaN).
     """
     key = _scenario_key(scenario)
     sc = _cached_scenario(key)
@@ -421,7 +432,8 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
-    tasks = [(key, i, q0s[i].tolist(), s, engine, bool(specs)) for i in range(len(q0s)) for s in strategies]
+    _check_backend(sc, strategies, engine, backend)
+    tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
     done = _resume_rows(out, sc, q0s, strategies) if resume else []
     have = {(r["run"], r["strategy"]) for r in done}
     todo = [t for t in tasks if (t[1], t[3]) not in have]
@@ -435,8 +447,8 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     with _Journal(journal_path(out), append=resume) as journal, \
             tqdm(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", disable=not progress,
                  file=sys.stderr) as bar:
-        # The sampled engine runs chunks of runs together (run_batch_rows: the same rows).
-        batched = engine == Engine.SAMPLED.value and len(todo) >= BATCH_MIN
+        # Chunks of runs per task (run_batch_rows: the same rows).
+        batched = len(todo) >= BATCH_MIN
         work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
         for result in executor.imap_unordered(fn, work):
             for row in (result if batched else (result,)):
@@ -453,6 +465,25 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     if journal_path(out) != out:
         journal_path(out).unlink(missing_ok=True)
     return rows
+
+
+def _check_backend(sc, strategies, engine: str, backend: str):
+    """A :class:`ModelError` before any work when ``backend`` is not the engine's or does
+    not cover a strategy on this scenario (the starts do not change what it covers)."""
+    from .automaton import Automaton
+
+    if backend == "auto":
+        return
+    if engine == Engine.CONTINUOUS.value:
+        from .engines.continuous_models import select_model
+
+        for s in strategies:
+            select_model(backend, Automaton(sc, s))
+    else:
+        from .engines.backends import select_backend
+
+        for s in strategies:
+            select_backend(backend, sc, Strategy(s))
 
 
 def journal_path(out_path) -> Path:

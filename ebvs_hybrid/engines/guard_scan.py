@@ -357,7 +357,15 @@ class GuardScan:
 
     # margins and rates at one point
     def margins(self, member: np.ndarray, obs) -> np.ndarray:
-        """The watched margins (2N + 2,), positive on the discrete state's side."""
+        """The watched margins (2N + 2,), positive on the discrete state's side (from the
+        guards ``(2N,)`` and extras ``[tol - ‖s - s*‖∞, ..., border, ...]`` the caller's
+        ``obs`` carries, when it does: the compiled model's points)."""
+        pre = getattr(obs, "guards", None)
+        if pre is not None:
+            ex = obs.extras
+            with np.errstate(invalid="ignore"):
+                side = np.where(member.ravel(), pre + self.half_h, self.half_h - pre)
+            return np.concatenate([side, [-ex[0], ex[2]]])
         g = self.aut.regions.guards(obs.uv)
         side = np.where(member, g + self.half_h, self.half_h - g).ravel()
         with np.errstate(invalid="ignore"):
@@ -433,7 +441,10 @@ class GuardScan:
                 return hit
         return None
 
-    def _scan_step(self, interp, member, t0, pa, pb, point, light_point) -> Hit | None:
+    def _scan_step(self, interp, member, t0, pa, pb, point, light_point, margins_at=None) -> Hit | None:
+        """The scan of one step (module docstring); ``margins_at(t)``, when given, is
+        ``(margins, (u1, v1, u2, ...))`` on the dense output at ``t`` in one call (the
+        compiled model's), instead of ``light_point`` and :meth:`margins`."""
         for p in (pa, pb):  # a step's end is the next one's start: computed once
             if p.m is None:
                 p.m = self.margins(member, p.obs)
@@ -456,9 +467,13 @@ class GuardScan:
 
         def at(t: float):
             v = memo.get(t)
-            if v is None:
-                uv = light_point(t, interp(t)).obs.uv
-                m = self.margins(member, _UV(uv))
+            if v is None and margins_at is not None:
+                m, x = margins_at(t)
+                v = memo[t] = (np.abs(m) if t == t0 else m, x)
+            elif v is None:
+                obs = light_point(t, interp(t)).obs
+                uv = obs.uv
+                m = self.margins(member, obs)
                 v = memo[t] = (np.abs(m) if t == t0 else m, uv.T.ravel())
             return v
 
