@@ -306,8 +306,8 @@ def _capped(mp: pytest.MonkeyPatch):
     real_cached = sweep_mod._cached_scenario
     real_sweep = sweep_mod.sweep
 
-    def simulate(scenario, strategy=None, engine="continuous", q0=None):
-        return real_simulate(_short(load_scenario(scenario)), strategy=strategy, engine=engine, q0=q0)
+    def simulate(scenario, strategy=None, engine="continuous", q0=None, **kw):
+        return real_simulate(_short(load_scenario(scenario)), strategy=strategy, engine=engine, q0=q0, **kw)
 
     def cached(key):
         return _short(real_cached(key))

@@ -49,9 +49,14 @@ def test_end_pose_as_tau_grows(cMo_s, cMo_e, beta):
     tau = 50 * beta
     assert np.allclose(pred.pose(tau), cMo_e, atol=1e-9)
     assert np.allclose(pred.features(tau), project(cMo_e), atol=1e-6)
-    # monotone approach: the error to the end features shrinks over time
-    errs = [np.abs(pred.features(k * beta) - project(cMo_e)).max() for k in (0.5, 1, 2, 4, 8)]
-    assert all(b <= a + 1e-9 for a, b in zip(errs, errs[1:]))
+    # monotone approach: the pose's distance to the end pose shrinks over time (the features'
+    # pixel error need not: the projection is not monotone along a turning path)
+    def dist(T):
+        ang = Rotation.from_matrix(T[:3, :3] @ cMo_e[:3, :3].T).magnitude()
+        return np.linalg.norm(T[:3, 3] - cMo_e[:3, 3]), ang
+
+    errs = [dist(pred.pose(k * beta)) for k in (0.5, 1, 2, 4, 8)]
+    assert all(b[0] <= a[0] + 1e-12 and b[1] <= a[1] + 1e-9 for a, b in zip(errs, errs[1:]))
 
 
 @SETTINGS
