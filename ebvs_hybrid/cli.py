@@ -341,7 +341,7 @@ def cmd_sweep(a):
     t0 = time.perf_counter()
     try:
         rows = sweep(key, n, seed, strategies, a.out, executor, scale=scale, engine=a.engine, resume=a.resume,
-                     backend=a.backend)
+                     backend=a.backend, specs=a.specs)
     finally:
         executor.close()
     dt = time.perf_counter() - t0
@@ -446,6 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
     s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
+    s.add_argument("--specs", action="store_true",
+                   help="fill the robustness_<spec> columns (rtamt on every run's arc; tens of times slower on the sampled engine)")
     s.add_argument("--resume", action="store_true",
                    help="continue a killed sweep: keep the rows already in --out (or its .partial.csv), run the rest")
     s.set_defaults(func=cmd_sweep)

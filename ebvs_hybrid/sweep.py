@@ -129,7 +129,8 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto") -> dict:
+def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto",
+            specs: bool = False) -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
@@ -152,7 +153,8 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", back
         row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
         res = simulate(sc_run, strategy=strategy, engine=engine, backend=backend)
-        row.update(robustness_columns(res, sc_run))
+        # specs: monitor the built-in specifications (the robustness_<name> columns; NaN otherwise)
+        row.update(robustness_columns(res, sc_run) if specs else dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         m = res.metrics
         converged = bool(m["converged"])
         row.update(
@@ -182,14 +184,15 @@ BATCH_CHUNK = 2048
 CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto") -> list[dict]:
+def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto",
+                   specs: bool = False) -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
     sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
     numbers, bit for bit, as the single runs); on the continuous engine one after the other
     in this process (the scenario, the compiled kernel and the goal pose are built once per
     process: a run's set-up is its own model and automaton)."""
     if engine == Engine.CONTINUOUS.value:
-        return [run_one(scenario, run, q0, strategy, engine, backend) for run, q0 in zip(runs, q0s)]
+        return [run_one(scenario, run, q0, strategy, engine, backend, specs) for run, q0 in zip(runs, q0s)]
     from . import simulate
     from .engines.batch import simulate_batch
     from .specs import robustness_columns
@@ -210,8 +213,11 @@ def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", 
             )
             row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
-            sc_run = sc.replace(q0=q0s[i])  # the batch keeps no arc: replay the run for the specs
-            row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run))
+            if specs:  # the batch keeps no arc: replay the run for the specs (tens of times a batch run's cost)
+                sc_run = sc.replace(q0=q0s[i])
+                row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run))
+            else:
+                row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
             converged = bool(m["converged"][i])
             row.update(
                 converged=converged, outcome=str(m["outcome"][i]),
@@ -233,18 +239,18 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 
 def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend)`` into batch tasks
-    ``(key, runs, q0s, strategy, engine, backend)`` of at most :data:`BATCH_CHUNK` (sampled) or
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend, specs)`` into batch
+    tasks ``(key, runs, q0s, strategy, engine, backend, specs)`` of at most :data:`BATCH_CHUNK` (sampled) or
     :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, engine, backend in todo:
-        by_strategy.setdefault((key, strategy, engine, backend), []).append((run, q0))
+    for key, run, q0, strategy, engine, backend, specs in todo:
+        by_strategy.setdefault((key, strategy, engine, backend, specs), []).append((run, q0))
     out = []
-    for (key, strategy, engine, backend), items in by_strategy.items():
+    for (key, strategy, engine, backend, specs), items in by_strategy.items():
         size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
         for a in range(0, len(items), size):
             chunk = items[a:a + size]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend))
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend, specs))
     return out
 
 
@@ -395,7 +401,7 @@ def _need_parquet(field: str, path) -> None:
 
 def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
           scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False,
-          backend: str = "auto") -> list[dict]:
+          backend: str = "auto", specs: bool = False) -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
     (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
@@ -409,7 +415,10 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
 
     ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
     ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
-    the backends give the same rows (to the last bits of the floats).
+    the backends give the same rows (to the last bits of the floats). ``specs``: fill the
+    ``robustness_<name>`` columns by monitoring every valid run's arc with rtamt (on the
+    sampled engine each run is replayed alone, tens of times a batch run's cost); otherwise
+    they are empty (NaN).
     """
     key = _scenario_key(scenario)
     sc = _cached_scenario(key)
@@ -424,7 +433,7 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
     _check_backend(sc, strategies, engine, backend)
-    tasks = [(key, i, q0s[i].tolist(), s, engine, backend) for i in range(len(q0s)) for s in strategies]
+    tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
     done = _resume_rows(out, sc, q0s, strategies) if resume else []
     have = {(r["run"], r["strategy"]) for r in done}
     todo = [t for t in tasks if (t[1], t[3]) not in have]

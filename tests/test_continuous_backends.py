@@ -234,7 +234,7 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
     short (a killed sweep) resumes to the same file."""
     from ebvs_hybrid import sweep as sweep_mod
 
-    todo = [("paper-5.2", i, [0.0] * 7, s, "continuous", "auto") for i in range(40) for s in ("ibvs", "hold")]
+    todo = [("paper-5.2", i, [0.0] * 7, s, "continuous", "auto", False) for i in range(40) for s in ("ibvs", "hold")]
     assert sorted(len(t[1]) for t in sweep_mod._batch_tasks(todo)) == [8, 8, 32, 32]
     ex = sweep_mod.LocalExecutor(1)
     a, b, c = tmp_path / "batch.csv", tmp_path / "single.csv", tmp_path / "resumed.csv"
