@@ -4,13 +4,15 @@
 
     ebvs scenarios [--json]
     ebvs scenario export NAME
-    ebvs simulate NAME|FILE [--strategy S] [--engine {continuous,sampled}] [--json] [--out DIR] [--certificates]
+    ebvs simulate NAME|FILE [--strategy S] [--engine {continuous,sampled}] [--backend B] [--json] [--out DIR] [--certificates]
     ebvs check NAME|FILE [--spec NAME|FORMULA] [--json]      (ebvs_hybrid.cli_specs)
     ebvs falsify NAME|FILE --spec NAME --budget N --seed K --out worst.toml [--json]
     ebvs linear | reproduce | sweep | report | demo
 
 S is any registered strategy (``ebvs simulate --help`` lists them: the built-in ibvs, hold,
-predict, odometry, predict-fov, and any plug-in of :mod:`ebvs_hybrid.strategies`).
+predict, odometry, predict-fov, and any plug-in of :mod:`ebvs_hybrid.strategies`). B is what
+computes the numbers (``simulate`` and ``sweep``): ``auto`` (default), ``compiled``,
+``reference``, or the sampled engine's ``vm``.
 
 Bad input gets one line on stderr naming the field, the value and what is allowed, and
 exit status 2; nothing is written.
