@@ -29,7 +29,7 @@ from multiprocessing import Pool
 import numpy as np
 
 import ebvs_hybrid
-from ebvs_hybrid import geometry as sm
+from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.errors import EbvsError
 
 SEED_51 = [("band", "out"), ("band", "in"), ("band", "out"), ("band", "in"), ("band", "out"), ("square", "in")]
@@ -74,7 +74,7 @@ def evaluate(args):
         sc = candidate(name, seed, around, sigma)
     except EbvsError:
         return None
-    obs = ebvs_hybrid.plant.Plant.from_scenario(sc).observe(sc.q0)
+    obs = ebvs_hybrid.servo.plant.Plant.from_scenario(sc).observe(sc.q0)
     mem = sc.regions.membership(obs.uv)
     if mem[:, 0].sum() != 1 or mem[:, 1].any():  # exactly one feature in the band at the start
         return None

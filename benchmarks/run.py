@@ -63,7 +63,7 @@ def single_runs(repeat: int) -> dict:
     """Per frame of the sampled engine: the whole run (set-up included) over its frames, and
     the steady loop (a run held to 300+ frames by a tiny tolerance)."""
     import ebvs_hybrid
-    from ebvs_hybrid.engines.sampled import run_sampled, run_sampled_reference
+    from ebvs_hybrid.engines.sampled.driver import run_sampled, run_sampled_reference
 
     out = {}
     for name in PAPER:
@@ -97,8 +97,8 @@ def vvs_calls(repeat: int) -> dict:
     paper run's last image before its first switch), the compiled step against the numpy
     loop with ``np.linalg.pinv`` every iteration (the reference)."""
     import ebvs_hybrid
-    from ebvs_hybrid import vvs
-    from ebvs_hybrid.automaton import Automaton
+    from ebvs_hybrid.servo import vvs
+    from ebvs_hybrid.hybrid.automaton import Automaton
 
     out = {}
     for name in PAPER:
@@ -132,7 +132,7 @@ def continuous_runs(repeat: int) -> dict:
     (``backend="reference"``: numpy and solve_ivp, the arc of record), and the compiled
     model under solve_ivp."""
     import ebvs_hybrid
-    from ebvs_hybrid.engines.continuous import run_continuous
+    from ebvs_hybrid.engines.continuous.driver import run_continuous
 
     out = {}
     for name in PAPER:
@@ -152,7 +152,7 @@ def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int 
     wall time and the peak RSS of the sweep's processes."""
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "sweep.csv")
-        cmd = [sys.executable, "-m", "ebvs_hybrid.cli", "sweep", "paper-5.1", "--n", str(n), "--seed", str(seed),
+        cmd = [sys.executable, "-m", "ebvs_hybrid.cli.main", "sweep", "paper-5.1", "--n", str(n), "--seed", str(seed),
                "--strategies", ",".join(STRATEGIES), "--engine", engine, "--backend", backend, "--out", out]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()

@@ -6,50 +6,15 @@
 True
 """
 
-from .automaton import Mode, Outcome, Strategy
-from .engines import Engine
-from .engines.batch import simulate_batch
-from .errors import EbvsError, ModelError, VVSError
-from .scenario import Scenario, load_scenario, scenario_names
+from ebvs_hybrid.hybrid.automaton import Mode, Outcome, Strategy
+from ebvs_hybrid.engines import Engine
+from ebvs_hybrid.engines.api import simulate
+from ebvs_hybrid.engines.sampled.batch import simulate_batch
+from ebvs_hybrid.errors import EbvsError, ModelError, VVSError
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_names
 
 __all__ = [
     "simulate", "load_scenario", "scenario_names", "Scenario", "Mode", "Strategy", "Outcome",
     "Engine", "EbvsError", "ModelError", "VVSError", "simulate_batch",
 ]
 __version__ = "0.1.0"
-
-
-def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
-    """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
-    (``ibvs``, ``hold``, ``predict``; default the scenario's own) on an engine
-    (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that
-    covers the run: the sampled engine's ``compiled``, ``vm``, ``reference``; the continuous
-    engine's ``compiled``, ``reference``."""
-    sc = load_scenario(scenario)
-    strategy = sc.strategy if strategy is None else strategy
-    try:
-        strategy = Strategy(strategy)
-    except ValueError:
-        raise ModelError("strategy", strategy, "one of " + ", ".join(s.value for s in Strategy)) from None
-    try:
-        engine = Engine(engine)
-    except ValueError:
-        raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
-    if q0 is not None:  # a start of the right shape; NaN is allowed (the run ends as non_finite_state)
-        import numpy as np
-
-        allowed = f"{sc.q0.shape[0]} joint angles in radians"
-        try:
-            arr = np.asarray(q0, dtype=float)
-        except (TypeError, ValueError, OverflowError):
-            raise ModelError("q0", q0, allowed) from None
-        if arr.shape != sc.q0.shape:
-            raise ModelError("q0", q0, allowed)
-        q0 = arr
-    if engine is Engine.SAMPLED:
-        from .engines.sampled import run_sampled
-
-        return run_sampled(sc, strategy, q0=q0, backend=backend)
-    from .engines.continuous import run_continuous
-
-    return run_continuous(sc, strategy, q0=q0, backend=backend)

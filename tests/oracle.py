@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebvs_hybrid.automaton import Automaton, Mode
-from ebvs_hybrid.regions import REGION_NAMES
+from ebvs_hybrid.hybrid.automaton import Automaton, Mode
+from ebvs_hybrid.hybrid.regions import REGION_NAMES
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ebvs_hybrid import jumps
-from ebvs_hybrid.automaton import Automaton, Mode, Strategy, is_zeno
-from ebvs_hybrid.metrics import off_spans
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid.automaton import Automaton, Mode, Strategy, is_zeno
+from ebvs_hybrid.analysis.metrics import off_spans
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
     from helpers import FIRST_51_Q0_DEG
 
     import ebvs_hybrid
-    from ebvs_hybrid import geometry as sm
+    from ebvs_hybrid.model import geometry as sm
 
     sc = paper51.replace(hold_frame=frame, q0=np.radians(FIRST_51_Q0_DEG), min_dwell=None)
     r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)
@@ -220,7 +220,7 @@ def test_smoothing_removes_the_velocity_jump_at_off_to_on(paper51):
 
 
 def test_adaptive_gain_law(paper51):
-    from ebvs_hybrid.control import AdaptiveGain
+    from ebvs_hybrid.servo.control import AdaptiveGain
 
     g = AdaptiveGain(4.0, 1.0, 0.5)
     assert g(0.0) == pytest.approx(4.0) and g(1e4) == pytest.approx(1.0)

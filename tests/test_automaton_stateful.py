@@ -1,4 +1,4 @@
-"""Stateful property tests of :class:`ebvs_hybrid.automaton.Automaton` (issue 5).
+"""Stateful property tests of :class:`ebvs_hybrid.hybrid.automaton.Automaton` (issue 5).
 
 A hypothesis ``RuleBasedStateMachine`` drives the automaton the way the engines do, but with
 arbitrary inputs: it moves the features (new membership arrays, or new guard values through
@@ -30,8 +30,8 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
 from ebvs_hybrid import Mode, Strategy, load_scenario
-from ebvs_hybrid.automaton import Automaton
-from ebvs_hybrid.regions import REGION_NAMES, any_on
+from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.hybrid.regions import REGION_NAMES, any_on
 
 BASE = load_scenario("paper-5.1").replace(hold_frame="camera")  # the held command itself, bit for bit
 T = BASE.frame_period

@@ -12,14 +12,15 @@ import pytest
 from helpers import FIRST_51_Q0_DEG
 
 import ebvs_hybrid
-from ebvs_hybrid import jumps, load_scenario
-from ebvs_hybrid.engines.batch import METRIC_NAMES, simulate_batch
-from ebvs_hybrid.engines.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
-from ebvs_hybrid.engines.kernels import Flag, scenario_kernel
-from ebvs_hybrid.engines.sampled import run_sampled
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid import load_scenario
+from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
+from ebvs_hybrid.engines.sampled.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
+from ebvs_hybrid.engines.codegen.frame_kernel import Flag, scenario_kernel
+from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.scenario import Scenario
-from ebvs_hybrid.sweep import draw_perturbations
+from ebvs_hybrid.scenario.definition import Scenario
+from ebvs_hybrid.analysis.sweep import draw_perturbations
 
 FAST = ("compiled", "vm")
 CASES = [(n, s) for n in ("paper-5.1", "paper-5.2", "zeno-edge") for s in ("ibvs", "hold", "predict")]
@@ -150,9 +151,9 @@ def test_backend_names_and_refusals():
 def test_a_user_plugin_under_a_built_in_mode_is_not_compiled():
     """Coverage is by the built-in plug-in objects, not by their OFF mode (a plug-in with
     OFF_HOLD may reset otherwise: tests/test_strategies.py runs one)."""
-    from ebvs_hybrid.modes import Strategy
-    from ebvs_hybrid.strategies import REGISTRY, register
-    from ebvs_hybrid.strategies.hold import HOLD, Hold
+    from ebvs_hybrid.hybrid.modes import Strategy
+    from ebvs_hybrid.hybrid.strategies import REGISTRY, register
+    from ebvs_hybrid.hybrid.strategies.hold import HOLD, Hold
 
     register(Hold("hold-again", HOLD.off_mode, "hold again", "k"))
     try:
@@ -222,8 +223,8 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
 def test_the_compiled_margins_are_the_automatons_in_faults_order():
     """Each row of the compiled backend's margins is the automaton's margin of that fault
     (the singularity's a certified positive stand-in, or the exact one)."""
-    from ebvs_hybrid.automaton import Automaton
-    from ebvs_hybrid.engines.runs import RunStates
+    from ebvs_hybrid.hybrid.automaton import Automaton
+    from ebvs_hybrid.engines.sampled.runs import RunStates
 
     sc = load_scenario("paper-5.1")
     aut = Automaton(sc, "ibvs")

@@ -12,12 +12,12 @@ from helpers import assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.casadi_jit import NumpyVM
-from ebvs_hybrid.engines import kernels
-from ebvs_hybrid.engines.batch import METRIC_NAMES, simulate_batch
-from ebvs_hybrid.engines.sampled import run_sampled
+from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
+from ebvs_hybrid.engines.codegen import frame_kernel as kernels
+from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
+from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
+from ebvs_hybrid.analysis.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge")
 STRATEGIES = ("ibvs", "hold", "predict")
@@ -160,7 +160,7 @@ def test_batch_rows_are_the_run_one_rows():
 
 
 def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
-    from ebvs_hybrid import sweep as sweep_mod
+    from ebvs_hybrid.analysis import sweep as sweep_mod
 
     calls = []
     real = sweep_mod._run_batch_task

@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.camera against hand values, OpenCV, finite differences and MVTB."""
+"""Tests of ebvs_hybrid.model.camera against hand values, OpenCV, finite differences and MVTB."""
 
 import cv2
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.camera import PinholeCamera
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.errors import EbvsError, ModelError
 
 SETTINGS = settings(max_examples=40, deadline=None)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid import cli
-from ebvs_hybrid.certificates import certificates
-from ebvs_hybrid.scenario import load_scenario
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.analysis.certificates import certificates
+from ebvs_hybrid.scenario.definition import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from ebvs_hybrid.cli import main
-from ebvs_hybrid.metrics import METRIC_KEYS
+from ebvs_hybrid.cli.main import main
+from ebvs_hybrid.analysis.metrics import METRIC_KEYS
 
 
 def run(capsys, *argv):
@@ -85,7 +85,7 @@ def test_bad_scenario_file_writes_nothing(capsys, tmp_path):
 
 def test_console_script_exit_status(tmp_path):
     """The installed `ebvs` entry point returns status 2 and no traceback on bad input."""
-    exe = [sys.executable, "-m", "ebvs_hybrid.cli"]
+    exe = [sys.executable, "-m", "ebvs_hybrid.cli.main"]
     p = subprocess.run(exe + ["simulate", "paper-5.1", "--strategy", "x"], capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
 

@@ -5,8 +5,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ebvs_hybrid
-from ebvs_hybrid.engines.continuous import segment_events
-from ebvs_hybrid.regions import Regions
+from ebvs_hybrid.engines.continuous.driver import segment_events
+from ebvs_hybrid.hybrid.regions import Regions
 
 
 def toy_values(g):
@@ -65,8 +65,8 @@ def test_grazing_contact_gives_zero_or_two_crossings(c):
 def test_simultaneous_crossings_are_all_applied(paper51):
     # Two features cross at exactly the same time when the scene is symmetric; here force it:
     # membership from guards after a stop is g > 0 for every guard but the fired one.
-    from ebvs_hybrid.automaton import Automaton
-    from ebvs_hybrid.engines.continuous import _apply
+    from ebvs_hybrid.hybrid.automaton import Automaton
+    from ebvs_hybrid.engines.continuous.driver import _apply
 
     aut = Automaton(paper51, "hold")
     obs = aut.plant.observe(paper51.q0)
@@ -106,7 +106,7 @@ def test_no_crossing_is_missed_or_invented(paper_runs, name, strategy):
 
 
 def test_event_times_agree_with_a_tight_reference(paper52):
-    from ebvs_hybrid.engines.continuous import run_continuous
+    from ebvs_hybrid.engines.continuous.driver import run_continuous
 
     loose = run_continuous(paper52, "predict")
     tight = run_continuous(paper52, "predict", rtol=1e-11, atol=1e-13, method="DOP853")
@@ -117,7 +117,7 @@ def test_event_times_agree_with_a_tight_reference(paper52):
 
 
 # ------------------------------------------------------------------ the certified scan
-from ebvs_hybrid.engines import guard_scan as gs  # noqa: E402
+from ebvs_hybrid.engines.continuous import guard_scan as gs  # noqa: E402
 
 
 def test_scan_finds_the_visit_a_free_step_strides_over():
@@ -168,7 +168,7 @@ def test_exclusion_test_with_a_symmetric_range_is_the_magnitude_test(fa, fb):
 
 @pytest.mark.parametrize("hysteresis", [0.0, 4.0])
 def test_margin_pieces_are_the_margins(paper51, hysteresis):
-    from ebvs_hybrid.automaton import Automaton
+    from ebvs_hybrid.hybrid.automaton import Automaton
 
     aut = Automaton(paper51.replace(hysteresis_px=hysteresis), "hold")
     scan = gs.GuardScan(aut, 1e-6)
@@ -208,7 +208,7 @@ def test_bernstein_bound_and_reparametrization():
 def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
     # The signed bounds on every feature coordinate's velocity over each step contain the
     # velocity of the dense output itself (central differences at 21 points per step).
-    from ebvs_hybrid.automaton import Automaton
+    from ebvs_hybrid.hybrid.automaton import Automaton
 
     aut = Automaton(paper51, strategy)
     plant, scan = aut.plant, gs.GuardScan(aut, 1e-6)
@@ -269,7 +269,7 @@ def test_guard_resolution_is_validated(paper51, bad):
 
 
 def test_guard_resolution_reads_and_writes(paper51):
-    from ebvs_hybrid.scenario import Scenario
+    from ebvs_hybrid.scenario.definition import Scenario
 
     assert paper51.guard_resolution_px == 1e-6
     d = paper51.to_dict()

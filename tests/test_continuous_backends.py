@@ -21,13 +21,13 @@ from arcs import assert_same_arc
 
 import ebvs_hybrid
 from ebvs_hybrid import ModelError
-from ebvs_hybrid.automaton import Automaton
-from ebvs_hybrid.engines.continuous import run_continuous
-from ebvs_hybrid.engines.continuous_models import why_not
-from ebvs_hybrid.modes import Mode, Strategy
-from ebvs_hybrid.strategies import REGISTRY, StrategyPlugin, register
-from ebvs_hybrid.sweep import draw_perturbations
-from ebvs_hybrid.uncertainty import Uncertainty
+from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.engines.continuous.driver import run_continuous
+from ebvs_hybrid.engines.continuous.models import why_not
+from ebvs_hybrid.hybrid.modes import Mode, Strategy
+from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
+from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
 STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
@@ -179,7 +179,7 @@ def test_bad_backend_and_integrator(paper51):
 def test_the_kernels_scan_verdicts_are_the_scans(name, i, monkeypatch):
     """The fused step's verdicts on each step (settled; bracketed, with its crossing margins:
     ``scan_kernel``) give the very arc of ``GuardScan._scan_step`` deciding every step."""
-    from ebvs_hybrid.engines import continuous_rk
+    from ebvs_hybrid.engines.continuous import rk45 as continuous_rk
 
     sc = ebvs_hybrid.load_scenario(name) if i == 0 else _random_starts(name, 3)[i]
     for st in ("ibvs", "hold", "predict"):
@@ -194,9 +194,9 @@ def test_the_kernels_scan_verdicts_are_the_scans(name, i, monkeypatch):
 def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
     """EBVS_JIT=0 (or no C compiler): the traced functions on CasADi's virtual machine give
     the compiled library's numbers at random states, in every mode."""
-    from ebvs_hybrid.engines.continuous_kernel import MODE_LAYOUT as L
-    from ebvs_hybrid.engines.continuous_kernel import ContinuousSpec
-    from ebvs_hybrid.engines.continuous_library import ContinuousKernel, continuous_kernel
+    from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
+    from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
+    from ebvs_hybrid.engines.codegen.flow_library import ContinuousKernel, continuous_kernel
 
     spec = ContinuousSpec.from_automaton(Automaton(paper51, "predict"))
     fast = continuous_kernel(spec)
@@ -232,7 +232,7 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
     """``ebvs sweep --engine continuous``: tasks of CONTINUOUS_CHUNK runs through the same
     executor and journal; the file is the per-run path's, byte for byte, and a journal cut
     short (a killed sweep) resumes to the same file."""
-    from ebvs_hybrid import sweep as sweep_mod
+    from ebvs_hybrid.analysis import sweep as sweep_mod
 
     todo = [("paper-5.2", i, [0.0] * 7, s, "continuous", "auto", False) for i in range(40) for s in ("ibvs", "hold")]
     assert sorted(len(t[1]) for t in sweep_mod._batch_tasks(todo)) == [8, 8, 32, 32]

@@ -1,13 +1,13 @@
-"""Tests of ebvs_hybrid.control: the IBVS law v = -k L_hat^+ (s - s*) and the Interaction choice."""
+"""Tests of ebvs_hybrid.servo.control: the IBVS law v = -k L_hat^+ (s - s*) and the Interaction choice."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.camera import PinholeCamera
-from ebvs_hybrid.control import IBVSLaw, Interaction
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.camera import PinholeCamera
+from ebvs_hybrid.servo.control import IBVSLaw, Interaction
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.dataload import DATA_LOAD_KEYS, data_load, image_path_lengths
+from ebvs_hybrid.analysis.dataload import DATA_LOAD_KEYS, data_load, image_path_lengths
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.regions import Crossing
-from ebvs_hybrid.results import SimulationResult
+from ebvs_hybrid.hybrid.regions import Crossing
+from ebvs_hybrid.hybrid.results import SimulationResult
 
 
 def fake_run(strategy="hold", size=(640, 480)):
@@ -67,7 +67,7 @@ def test_bad_parameters(kw):
 
 
 def test_paper_scenario_event_based_sends_less():
-    from ebvs_hybrid.scenario import load_scenario
+    from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario("paper-5.2")
     loads = {s: data_load(ebvs_hybrid.simulate(sc, strategy=s, engine="sampled"), sc) for s in ("ibvs", "predict")}

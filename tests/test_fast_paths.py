@@ -10,12 +10,14 @@ import pytest
 from helpers import assert_columns_match_scalar
 from scipy.spatial.transform import Rotation
 
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid import load_scenario, vvs
-from ebvs_hybrid.automaton import Automaton
-from ebvs_hybrid.engines import kernels, path_params
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid import load_scenario
+from ebvs_hybrid.servo import vvs
+from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.engines.codegen import frame_kernel as kernels
+from ebvs_hybrid.engines.sampled import path_params
 from ebvs_hybrid.errors import VVSError
-from ebvs_hybrid.prediction import FeaturePredictor
+from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 
 def _images(n, seed=0, spread=0.12):
@@ -152,7 +154,7 @@ def test_column_loop_is_the_single_call():
 
 # ------------------------------------------------------------------- batch helpers
 def test_masked_row_sums_are_numpys_sums():
-    from ebvs_hybrid.engines.batch import masked_row_sums
+    from ebvs_hybrid.engines.sampled.batch import masked_row_sums
 
     rng = np.random.default_rng(4)
     for K in (2, 9, 61, 700, 5000):
@@ -164,7 +166,7 @@ def test_masked_row_sums_are_numpys_sums():
 
 
 def test_spawned_normals_are_the_seed_sequence_children():
-    from ebvs_hybrid.perturbation import _child_state_words, _spawned_normals
+    from ebvs_hybrid.analysis.perturbation import _child_state_words, _spawned_normals
 
     for seed in (0, 7, 2**33 + 5, 2**64 + 11):
         kids = np.random.SeedSequence(seed).spawn(60)

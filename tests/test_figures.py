@@ -1,4 +1,4 @@
-"""The figure functions of ebvs_hybrid.figures (seed Fig. 6-11): shapes and annotations.
+"""The figure functions of ebvs_hybrid.report.figures (seed Fig. 6-11): shapes and annotations.
 
 Sampled-engine runs only (a few hundredths of a second each); one figure per test.
 """
@@ -12,7 +12,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import ebvs_hybrid
-from ebvs_hybrid import figures
+from ebvs_hybrid.report import figures
 
 STRATEGIES = ("ibvs", "hold", "predict")
 
@@ -167,7 +167,7 @@ def test_squares_take_their_features_colour(runs):
 
 
 def test_on_spans_complement_off_spans():
-    from ebvs_hybrid.metrics import off_spans, on_spans
+    from ebvs_hybrid.analysis.metrics import off_spans, on_spans
 
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
     mode = np.array(["ON", "OFF_HOLD", "OFF_HOLD", "ON", "ON"])

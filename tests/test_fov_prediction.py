@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.fov_prediction import FovPredictor
-from ebvs_hybrid.prediction import FeaturePredictor
-from ebvs_hybrid.vvs import estimate_pose
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.fov_prediction import FovPredictor
+from ebvs_hybrid.servo.prediction import FeaturePredictor
+from ebvs_hybrid.servo.vvs import estimate_pose
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ Properties:
   inf / huge numbers, wrong list lengths and nested garbage; for random bytes (binary,
   empty, invalid UTF-8) and for randomly edited TOML text.
 - A scenario that loads also simulates (both engines, a clamped ``t_max``) to an outcome.
-- ``ebvs_hybrid.cli.main(argv)`` returns 0 or 2 and never raises; on 2 it prints exactly one
+- ``ebvs_hybrid.cli.main.main(argv)`` returns 0 or 2 and never raises; on 2 it prints exactly one
   line on stderr, starting with ``ebvs: error: ``.
 
 Nothing may hang: the simulations inside the CLI fuzz are capped (``ebvs_hybrid.simulate``
@@ -33,7 +33,8 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import ebvs_hybrid
-from ebvs_hybrid import EbvsError, Outcome, Scenario, cli, load_scenario
+from ebvs_hybrid import EbvsError, Outcome, Scenario, load_scenario
+from ebvs_hybrid.cli import main as cli
 
 BASE = load_scenario("paper-5.1").to_dict()
 # Every optional table present: the moving-target export with noise, calibration errors,
@@ -227,7 +228,7 @@ def cli_files(tmp_path_factory):
     small["termination"]["t_max_s"] = 0.2
     (d / "small.toml").write_text(tomli_w.dumps(small))
     (d / "broken.toml").write_bytes(b"name = [\xff")
-    from ebvs_hybrid.sweep import write_results
+    from ebvs_hybrid.analysis.sweep import write_results
 
     row = dict.fromkeys(["n_events", "off_intervals", "images_processed"], 1)
     row.update(run=0, strategy="hold", converged=True, outcome="converged", t_converge=1.0, final_error_px=0.1,
@@ -299,7 +300,7 @@ def _argv(tokens, d):
 @contextlib.contextmanager
 def _capped(mp: pytest.MonkeyPatch):
     """Cap every simulation the CLI can start (see the module docstring)."""
-    import ebvs_hybrid.sweep as sweep_mod
+    import ebvs_hybrid.analysis.sweep as sweep_mod
     from ebvs_hybrid.errors import ModelError
 
     real_simulate = ebvs_hybrid.simulate
@@ -393,7 +394,7 @@ def test_console_script_with_bytes_that_are_not_utf8(tmp_path):
     import subprocess
     import sys
 
-    p = subprocess.run([sys.executable, "-m", "ebvs_hybrid.cli", "simulate", os.fsencode("bad\udcff\udcfe.toml")],
+    p = subprocess.run([sys.executable, "-m", "ebvs_hybrid.cli.main", "simulate", os.fsencode("bad\udcff\udcfe.toml")],
                        capture_output=True, cwd=tmp_path)
     assert p.returncode == 2
     lines = p.stderr.splitlines()
@@ -422,7 +423,7 @@ def test_replace_returns_a_scenario_or_raises_ebvs_error(changes):
 @given(st.dictionaries(st.sampled_from(["pixel_noise_px", "noise_seed", "focal_error", "depth_error",
                                         "emc_translation_error_m", "emc_rpy_error_deg"]), replace_values, min_size=1, max_size=3))
 def test_uncertainty_returns_or_raises_ebvs_error(changes):
-    from ebvs_hybrid.uncertainty import Uncertainty
+    from ebvs_hybrid.servo.uncertainty import Uncertainty
 
     _load_or_error(lambda: _SC.replace(uncertainty=Uncertainty(**changes)))
 

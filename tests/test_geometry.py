@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.geometry against independent oracles (scipy expm, Slerp, spatialmath)."""
+"""Tests of ebvs_hybrid.model.geometry against independent oracles (scipy expm, Slerp, spatialmath)."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
-from ebvs_hybrid import geometry as sm
+from ebvs_hybrid.model import geometry as sm
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

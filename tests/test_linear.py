@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from ebvs_hybrid import load_scenario, simulate
-from ebvs_hybrid.cli import main
-from ebvs_hybrid.linear import closed_loop, linear_analysis, measured_rate
-from ebvs_hybrid.plant import Plant
+from ebvs_hybrid import load_scenario
+from ebvs_hybrid.engines.api import simulate
+from ebvs_hybrid.cli.main import main
+from ebvs_hybrid.analysis.linear import closed_loop, linear_analysis, measured_rate
+from ebvs_hybrid.servo.plant import Plant
 
 
 @pytest.mark.parametrize("name", ["paper-5.1", "paper-5.2"])

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.cli import main
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.moving_target import build_motion, parse_spec, simulate_plate
-from ebvs_hybrid.scenario import Scenario, load_scenario, scenario_to_toml
+from ebvs_hybrid.model.moving_target import build_motion, parse_spec, simulate_plate
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
 
 G = 9.81
 WMO0 = sm.transl(0.5, -0.1, 0.2) @ sm.rpy2tr(0.3, -0.2, 1.0)

@@ -35,10 +35,10 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid import Outcome, load_scenario
-from ebvs_hybrid.automaton import SIGMA_SINGULAR, Z_MIN, Automaton
+from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Z_MIN, Automaton
 from ebvs_hybrid.errors import VVSError
-from ebvs_hybrid.plant import Plant
-from ebvs_hybrid.sweep import draw_perturbations
+from ebvs_hybrid.servo.plant import Plant
+from ebvs_hybrid.analysis.sweep import draw_perturbations
 
 ENGINES = ["sampled", "continuous"]
 # The sampled engine has a fast loop (a compiled kernel, used where it covers the scenario)
@@ -48,7 +48,7 @@ VARIANTS = ["sampled", "sampled-reference", "continuous", "continuous-reference"
 
 def run(sc, strategy, variant, q0=None):
     if variant == "sampled-reference":
-        from ebvs_hybrid.engines.sampled import run_sampled_reference
+        from ebvs_hybrid.engines.sampled.driver import run_sampled_reference
 
         return run_sampled_reference(sc, strategy, q0=q0)
     if variant == "continuous-reference":
@@ -194,7 +194,7 @@ def test_non_finite_command_mid_run(engine, monkeypatch):
 def test_vvs_error_becomes_the_outcome(engine, monkeypatch):
     """The engine's error-to-outcome path on its own: VVS raising at the switch into
     OFF_PREDICT (monkeypatched) ends the run as vvs_failure at that switch."""
-    import ebvs_hybrid.strategies.predict as predict
+    import ebvs_hybrid.hybrid.strategies.predict as predict
 
     def fail(*a, **k):
         raise VVSError("vvs: injected failure; allowed: nothing")

@@ -11,7 +11,7 @@ def test_wheel_ships_models(tmp_path):
     (wheel,) = wheel_dir.glob("ebvs_hybrid-*.whl")
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)], check=True, capture_output=True)
     code = (
-        "import ebvs_hybrid, sys; from ebvs_hybrid.scenario import scenario_names, load_scenario;"
+        "import ebvs_hybrid, sys; from ebvs_hybrid.scenario.definition import scenario_names, load_scenario;"
         f"assert ebvs_hybrid.__file__.startswith({str(target)!r}), ebvs_hybrid.__file__;"
         "assert {'paper-5.1', 'paper-5.2'} <= set(scenario_names());"
         "print(load_scenario('paper-5.2').robot.name)"

@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.prediction.FeaturePredictor: the straight-line path of the target's
+"""Tests of ebvs_hybrid.servo.prediction.FeaturePredictor: the straight-line path of the target's
 pose from cMo_start (tau = 0) to cMo_end (tau -> infinity), alpha = 1 - exp(-tau/beta)."""
 
 import numpy as np
@@ -7,10 +7,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.camera import PinholeCamera
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.prediction import FeaturePredictor
+from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.regions: ON band / ON squares / OFF partition, guards, the event
+"""Tests of ebvs_hybrid.hybrid.regions: ON band / ON squares / OFF partition, guards, the event
 detector and the crossing log."""
 
 import numpy as np
@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.regions import REGION_NAMES, Crossing, Regions, any_on, crossings, detect_on, is_event
+from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, Regions, any_on, crossings, detect_on, is_event
 
 SETTINGS = settings(max_examples=50, deadline=None)
 

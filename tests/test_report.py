@@ -1,4 +1,4 @@
-"""ebvs_hybrid.report.reproduce and the `ebvs reproduce` command (sampled engine: fast)."""
+"""ebvs_hybrid.report.reproduce.reproduce and the `ebvs reproduce` command (sampled engine: fast)."""
 
 import csv
 import functools
@@ -11,11 +11,11 @@ matplotlib.use("Agg")
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid import cli
-from ebvs_hybrid import report as report_module
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.report import reproduce as report_module
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.report import ROBUSTNESS_COLUMNS, reproduce, robustness_rows
-from ebvs_hybrid.sweep import read_results
+from ebvs_hybrid.report.reproduce import ROBUSTNESS_COLUMNS, reproduce, robustness_rows
+from ebvs_hybrid.analysis.sweep import read_results
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")

@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.robot: the PA-10 model against roboticstoolbox-python and finite
+"""Tests of ebvs_hybrid.model.robot: the PA-10 model against roboticstoolbox-python and finite
 differences; the DLS inverse, resolved-rate control, IK and joint-limit margin."""
 
 import numpy as np
@@ -6,9 +6,9 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from ebvs_hybrid import geometry as sm
+from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.robot import DHRobot, dls_inverse, pa10
+from ebvs_hybrid.model.robot import DHRobot, dls_inverse, pa10
 
 SETTINGS = settings(max_examples=30, deadline=None)
 

@@ -7,8 +7,8 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid.errors import EbvsError, ModelError
-from ebvs_hybrid.plant import Plant
-from ebvs_hybrid.scenario import Scenario, load_scenario, scenario_names, scenario_to_toml
+from ebvs_hybrid.servo.plant import Plant
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_names, scenario_to_toml
 
 
 def test_builtins_listed():
@@ -124,7 +124,7 @@ def test_first_lock_is_the_dwell_in_seconds(paper51):
 def test_field_table_in_the_docs_is_the_declared_one():
     from pathlib import Path
 
-    from ebvs_hybrid.scenario_fields import field_table
+    from ebvs_hybrid.scenario.fields import field_table
 
     assert field_table() in (Path(__file__).parents[1] / "docs" / "scenario.md").read_text()
 
@@ -132,7 +132,7 @@ def test_field_table_in_the_docs_is_the_declared_one():
 def test_dataclass_defaults_are_the_declared_ones():
     import dataclasses
 
-    from ebvs_hybrid.scenario_fields import FIELDS
+    from ebvs_hybrid.scenario.fields import FIELDS
 
     defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
     for spec in FIELDS:
@@ -153,7 +153,7 @@ def test_export_is_exact_for_a_joint_one_ulp_inside_its_limit(paper51):
 
 def test_cli_ranges_are_the_scenarios(capsys):
     """--min-dwell accepts exactly the scenario's range [0, t_max]."""
-    from ebvs_hybrid.cli import main
+    from ebvs_hybrid.cli.main import main
 
     assert main(["simulate", "paper-5.1", "--min-dwell", "31"]) == 2
     err = capsys.readouterr().err

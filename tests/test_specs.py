@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid import cli
-from ebvs_hybrid.automaton import Z_MIN
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.hybrid.automaton import Z_MIN
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.metrics import off_spans
-from ebvs_hybrid.plant import Plant
-from ebvs_hybrid.scenario import Scenario, load_scenario, scenario_to_toml
-from ebvs_hybrid.specs import OFF_BOUND_S, Spec, builtin_specs, check, dense_times, resolve_specs, signals
+from ebvs_hybrid.analysis.metrics import off_spans
+from ebvs_hybrid.servo.plant import Plant
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
+from ebvs_hybrid.analysis.specs import OFF_BOUND_S, Spec, builtin_specs, check, dense_times, resolve_specs, signals
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_cli_check_json_and_errors(tmp_path, capsys):
 
 
 def test_sweep_rows_carry_the_builtin_robustness(sc):
-    from ebvs_hybrid.sweep import COLUMNS, run_batch_rows, run_one
+    from ebvs_hybrid.analysis.sweep import COLUMNS, run_batch_rows, run_one
 
     q0s = [sc.q0.tolist(), (sc.q0 + np.radians([0, 95, 0, 0, 0, 0, 0])).tolist()]  # the nominal start, one beyond joint 2's limit
     rows = run_batch_rows("paper-5.1", [0, 1], q0s, "hold", specs=True)
@@ -148,8 +148,8 @@ def test_a_parsed_monitor_is_reused_with_the_fresh_monitors_result(sc, runs):
     """specs._parsed keeps one parsed rtamt monitor per formula and period, and _evaluate
     hands it the signals the formula names: on every run of both engines that gives what a
     monitor parsed for that run, given every signal, gives."""
-    from ebvs_hybrid import specs
-    from ebvs_hybrid.specs import builtin_specs, dense_times
+    from ebvs_hybrid.analysis import specs
+    from ebvs_hybrid.analysis.specs import builtin_specs, dense_times
 
     for r in runs.values():
         period = specs._period(r)
@@ -167,7 +167,7 @@ def test_a_parsed_monitor_is_reused_with_the_fresh_monitors_result(sc, runs):
 def test_the_geometric_signals_are_the_per_sample_functions(sc, runs):
     """signals' depth, σ_min and joint margin (all samples at once) are Plant.observe's,
     robot.jacobc's and robot.limit_margin's at each sample."""
-    from ebvs_hybrid.plant import Plant
+    from ebvs_hybrid.servo.plant import Plant
 
     plant = Plant.from_scenario(sc)
     for r in runs.values():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.cli import main
-from ebvs_hybrid.modes import Mode, Strategy
-from ebvs_hybrid.strategies import REGISTRY, StrategyPlugin, plugin, plugins, register
+from ebvs_hybrid.cli.main import main
+from ebvs_hybrid.hybrid.modes import Mode, Strategy
+from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, plugin, plugins, register
 
 
 @dataclass(frozen=True)

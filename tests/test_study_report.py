@@ -1,4 +1,4 @@
-"""ebvs_hybrid.study_report: the sweep HTML report and the Wilson interval."""
+"""ebvs_hybrid.report.study: the sweep HTML report and the Wilson interval."""
 
 import base64
 import math
@@ -8,10 +8,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ebvs_hybrid import cli
+from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.study_report import build_report, wilson_interval, write_report
-from ebvs_hybrid.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
+from ebvs_hybrid.report.study import build_report, wilson_interval, write_report
+from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SECTIONS = ["convergence", "success-rate", "basin", "outcomes", "events", "images-saved", "visibility", "lost-features"]

@@ -1,4 +1,4 @@
-"""ebvs_hybrid.sweep: reproducible perturbations, executors that agree, file round-trips and
+"""ebvs_hybrid.analysis.sweep: reproducible perturbations, executors that agree, file round-trips and
 the `ebvs sweep` command. Kept small (a few runs, sampled engine)."""
 
 import math
@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from helpers import rows_equal as same
 
-from ebvs_hybrid import cli, load_scenario
-from ebvs_hybrid.sweep import (
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid import load_scenario
+from ebvs_hybrid.analysis.sweep import (
     COLUMNS,
     INVALID_START,
     DaskExecutor,
@@ -153,7 +154,7 @@ def test_parquet_without_its_extra_is_one_line_before_any_work(tmp_path):
     import sys
 
     out = tmp_path / "s.parquet"
-    code = ("import sys; sys.modules['pyarrow'] = None; from ebvs_hybrid.cli import main; "
+    code = ("import sys; sys.modules['pyarrow'] = None; from ebvs_hybrid.cli.main import main; "
             f"sys.exit(main(['sweep', 'paper-5.1', '--n', '2', '--workers', '1', '--out', {str(out)!r}]))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr

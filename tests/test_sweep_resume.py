@@ -12,10 +12,10 @@ import time
 import pytest
 from helpers import rows_equal as same
 
-import ebvs_hybrid.sweep as sweep_mod
-from ebvs_hybrid import cli
+import ebvs_hybrid.analysis.sweep as sweep_mod
+from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
+from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["hold", "ibvs"]
@@ -110,7 +110,7 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
     out = tmp_path / "k.csv"
     argv = ["sweep", SCENARIO, "--n", "6", "--seed", "5", "--strategies", ",".join(STRATEGIES), "--workers", "1",
             "--engine", "continuous", "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "ebvs_hybrid.cli", *argv], stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen([sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
@@ -166,7 +166,7 @@ class KillOneWorker:
 
 def test_dask_worker_killed_mid_sweep_loses_nothing(tmp_path):
     distributed = pytest.importorskip("distributed")
-    from ebvs_hybrid.sweep import DaskExecutor
+    from ebvs_hybrid.analysis.sweep import DaskExecutor
 
     n, seed = 4, 5
     local = sweep(SCENARIO, n, seed, STRATEGIES, tmp_path / "local.csv", LocalExecutor(1), progress=False,

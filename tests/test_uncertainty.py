@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.automaton import Automaton
+from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.uncertainty import FrameNoise, Uncertainty
+from ebvs_hybrid.servo.uncertainty import FrameNoise, Uncertainty
 
 
 def test_frame_noise_is_held_per_frame_and_seeded():
@@ -59,7 +59,7 @@ def test_noisy_runs_repeat_exactly(paper52):
 
 
 def test_scenario_file_round_trip_with_uncertainty(paper52, tmp_path):
-    from ebvs_hybrid.scenario import load_scenario, scenario_to_toml
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
 
     sc = paper52.replace(uncertainty=Uncertainty(pixel_noise_px=0.3, noise_seed=4, emc_rpy_error_deg=(0.5, 0, 0)),
                          smooth_mu=5.0, adaptive_gain=(0.3, 0.1, 0.01))

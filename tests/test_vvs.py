@@ -1,4 +1,4 @@
-"""Tests of ebvs_hybrid.vvs: pose recovery by virtual visual servoing, against the truth and
+"""Tests of ebvs_hybrid.servo.vvs: pose recovery by virtual visual servoing, against the truth and
 OpenCV's solvePnP; noisy data; failures raise VVSError."""
 
 import time
@@ -10,10 +10,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ebvs_hybrid import geometry as sm
-from ebvs_hybrid.camera import PinholeCamera
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.errors import EbvsError, VVSError
-from ebvs_hybrid.vvs import estimate_pose, planar_initial_pose
+from ebvs_hybrid.servo.vvs import estimate_pose, planar_initial_pose
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -1,0 +1,389 @@
+"""The continuous engine's flow, guards and rate bounds, traced once per scenario and compiled.
+
+Three :class:`casadi.Function` s are built from the same scalar code (CasADi ``SX``, model
+constants folded in as Python floats, the scalar helpers of :mod:`ebvs_hybrid.engines.codegen.casadi_jit`),
+compiled by the system C compiler into one shared library cached on disk under a key of the
+spec and of the tracing code (:func:`library`: a warm process loads it without tracing),
+each called through its zero-copy buffer interface (~1-2 µs of Python a call):
+
+``point(t, q, m)`` — everything the engine needs at one state, for the mode ``m``:
+
+- the camera-frame kinematics in one backward pass (``cMw`` and the camera Jacobian
+  ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` and pixels
+  ``s = (fx X/Z + cx, fy Y/Z + cy)``;
+- the camera twist of the mode (:data:`MODE_LAYOUT`): ON ``v = -k L̂⁺ (s - s*)`` on the true
+  features; OFF_HOLD the held camera twist ``v_hold``, or (``hold_base``) the held flange
+  twist of the base frame seen from the camera, ``v = [cRw v_e + ᶜp_e × (cRw ω); cRw ω]``
+  (= :func:`ebvs_hybrid.model.geometry.camera_twist`); OFF_PREDICT the law on the features of the
+  straight path at ``α = 1 - exp(-max(t - t_0, 0)/β)``: ``cMo(α) = [R_s exp(α ω), t(α)]``,
+  ``t(α) = t_s + α (t_e - t_s)`` (``seed``) or ``-R(α)(ᵒp_s + α (ᵒp_e - ᵒp_s))``
+  (``camera-line``), as :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`;
+  ``L̂⁺ e = (L̂ᵀL̂)⁻¹ L̂ᵀ e`` by a Cholesky solve and one step of iterative refinement;
+- the joint rates ``q̇ = Jᵀ (J Jᵀ)⁻¹ v`` (one refinement step), which is
+  :func:`~ebvs_hybrid.model.robot.dls_inverse` exactly when ``σ_min(J) > 0.02``: the certificate
+  ``cert_j`` (positive Cholesky pivots of ``J Jᵀ - 0.02² I``); ``cert_l``: ``L̂ᵀL̂`` positive
+  definite. An evaluation without both certificates is redone by the caller with the
+  reference functions;
+- the region guards ``g_band = band - min(u, W - u, v, H - v)``, ``g_square = square/2 -
+  max(|u - u*|, |v - v*|)`` (feature-major), the *extras* ``[tol - ‖s - s*‖∞, min Z - Z_min,
+  min border margin, joint-limit margin, σ-margin, z_retreat - mean Z]`` (the σ-margin is
+  1.0 when ``cert_j`` holds, else NaN: the caller computes ``σ_min(cJ) - 1e-3``);
+- the scan's image Jacobian ``A = L(s, Z) cJ(q)`` (2N × n, rows ``u1, v1, ...``).
+
+``step(t, h, prev, m, ...)`` — one Dormand–Prince 5(4) step exactly as scipy's ``RK45``
+(its tableau ``A, B, C, E`` read from the class): ``K_0 = f``, ``K_s = F(t + c_s h, y + h
+Σ_j a_sj K_j)``, ``y_new = y + h Σ_s b_s K_s``, ``K_6 = F(t + h, y_new)``, the error norm
+``‖h Σ_s e_s K_s / (atol + max(|y|, |y_new|) rtol)‖₂ / √n``, the certificates of all seven
+evaluations, the point outputs at ``y_new`` (one *row*, :func:`row_layout`; the previous
+row ``prev`` gives ``y``, ``f`` and the event values), and the step end's event values
+``ev = [g + shift, extras]`` with ``active = any((g_prev ≤ 0 ≤ ev) ∧ dir > 0 ∨ (g_prev ≥ 0
+≥ ev) ∧ dir < 0)`` (solve_ivp's ``find_active_events``), and the certified scan's verdict on
+the step (:mod:`~ebvs_hybrid.engines.codegen.scan_kernel`: settled, or bracketed with its crossing
+margins, or neither).
+
+``dense(x, h, y_a, Q, side)`` — the scan's watched margins and the pixels on a step's dense
+output ``y(x) = y_a + h Σ_j Q_j x^(j+1)`` (:func:`dense_math`; its root finders' one call).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ebvs_hybrid.engines.codegen.casadi_jit import add, all_of, chol_solve, dot, gram, mul, sub
+from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
+
+__all__ = ["ContinuousSpec", "row_layout", "flow_math", "point_math", "step_math", "dense_math", "STEP_INPUTS", "STEP_OUTPUTS", "POINT_OUTPUTS", "MODE_LAYOUT", "MODE_SIZE", "N_EXTRAS", "SIGMA_DLS"]
+
+SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
+N_EXTRAS = 6  # [convergence, FAULTS...]
+_FOLD = 1e-15
+# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth.
+MODE_LAYOUT = {"hold": 0, "pred": 1, "hold_base": 2, "vh": slice(3, 9), "pp": slice(9, 34), "beta": 34, "t0": 35, "zr": 36}
+MODE_SIZE = 37
+POINT_OUTPUTS = ("qd", "v", "s_ctrl", "uv", "Pc", "guards", "extras", "A", "J", "flags")  # flags: cert_j, cert_l, finite
+
+
+# ------------------------------------------------------------------------------ the spec
+@dataclasses.dataclass(frozen=True)
+class ContinuousSpec:
+    """The constants of one scenario that the functions fold in (Python floats)."""
+
+    links: tuple  # per link (a, d, cos α, sin α, offset)
+    cMe: tuple  # (R rows, p) of inv(eMc)
+    P_w: tuple  # world points, 3 rows of N
+    P_o: tuple  # target-frame points, 3 rows of N
+    cam: tuple  # fx, fy, cx, cy, W, H
+    s_star: tuple
+    band: float
+    half_square: float
+    qlim: tuple
+    gain: float
+    tolerance: float
+    interaction: str
+    L_star: tuple
+    L_star_pinv: tuple
+    z_min: float
+    path: str  # "seed" | "camera-line"
+
+    @classmethod
+    def from_automaton(cls, aut) -> "ContinuousSpec":
+        from ebvs_hybrid.model import geometry as sm
+        from ebvs_hybrid.hybrid.automaton import Z_MIN
+
+        sc, law = aut.scenario, aut.law
+
+        def rows(x):
+            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
+
+        def fold(x):
+            return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
+
+        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in np.asarray(sc.robot.dh, float).tolist())
+        cMe, cam = sm.inv(sc.eMc), sc.camera
+        return cls(
+            links=links, cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())), P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
+            P_o=rows(sc.P_o), cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
+            s_star=rows(sc.s_star), band=float(sc.regions.band), half_square=float(sc.regions.square) / 2, qlim=rows(sc.robot.qlim),
+            gain=float(sc.gain), tolerance=float(sc.tolerance_px), interaction=str(getattr(sc.interaction, "value", sc.interaction)),
+            L_star=rows(law._L_star), L_star_pinv=rows(law._L_star_pinv), z_min=float(Z_MIN),
+            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+        )
+
+    @property
+    def n(self) -> int:
+        return len(self.links)
+
+    @property
+    def npts(self) -> int:
+        return len(self.P_w[0])
+
+
+# ------------------------------------------------------------------------ the pieces
+def _kinematics(ops, spec, q):
+    """``(R, p, cols)``: ``cMw = [R, p]`` by one backward pass ``cT_{i} = cT_{i+1} inv(A_i)``
+    from ``cT_n = inv(eMc)``, and the camera Jacobian's columns ``[o_i × z_i; z_i]``."""
+    R = [list(r) for r in spec.cMe[0]]
+    p = list(spec.cMe[1])
+    cols = [None] * spec.n
+    for i in reversed(range(spec.n)):
+        a, d, ca, sa, off = spec.links[i]
+        th = q[i] if off == 0.0 else q[i] + off
+        c, s = ops.cos(th), ops.sin(th)
+        c0, c1, c2 = ([R[r][k] for r in range(3)] for k in range(3))
+        c1p = [sub(mul(ca, c1[r]), mul(sa, c2[r])) for r in range(3)]  # · Rx(-α)
+        c2p = [add(mul(sa, c1[r]), mul(ca, c2[r])) for r in range(3)]
+        p = [sub(sub(p[r], mul(a, c0[r])), mul(d, c2p[r])) for r in range(3)]  # · Tx(-a) Tz(-d)
+        n0 = [sub(mul(c, c0[r]), mul(s, c1p[r])) for r in range(3)]  # · Rz(-θ)
+        n1 = [add(mul(s, c0[r]), mul(c, c1p[r])) for r in range(3)]
+        R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
+        z, o = c2p, p
+        cols[i] = [o[1] * z[2] - o[2] * z[1], o[2] * z[0] - o[0] * z[2], o[0] * z[1] - o[1] * z[0], z[0], z[1], z[2]]
+    return R, p, cols
+
+
+def _transform(R, t, P):
+    """``R P_j + t`` for the constant points ``P`` (3 rows): lists X, Y, Z."""
+    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(len(P[0]))]
+    return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
+
+
+def _project(spec, X, Y, Z):
+    fx, fy, cx, cy = spec.cam[:4]
+    return [fx * X[j] / Z[j] + cx for j in range(len(X))], [fy * Y[j] / Z[j] + cy for j in range(len(X))]
+
+
+def _interaction(spec, u, v, Z):
+    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels (camera.interaction_matrix)."""
+    fx, fy, cx, cy = spec.cam[:4]
+    rows = []
+    for j in range(len(u)):
+        x, y = (u[j] - cx) / fx, (v[j] - cy) / fy
+        iz = 1.0 / Z[j]
+        rows.append([mul(fx, -iz), 0.0, mul(fx, x * iz), mul(fx, x * y), mul(fx, -(1.0 + x * x)), mul(fx, y)])
+        rows.append([0.0, mul(fy, -iz), mul(fy, y * iz), mul(fy, 1.0 + y * y), mul(fy, -(x * y)), mul(fy, -x)])
+    return rows
+
+
+def _law(ops, spec, u, v, Z):
+    """``(v_c, pivots)`` of ``-k L̂⁺ (s - s*)``: normal equations by Cholesky and one step of
+    iterative refinement (``dx = (L̂ᵀL̂)⁻¹ L̂ᵀ (e - L̂ x)``)."""
+    e = []
+    for j in range(len(u)):
+        e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
+    k = -spec.gain
+    if spec.interaction == "desired":
+        return [mul(k, dot(spec.L_star_pinv[a], e)) for a in range(6)], []
+    rows = _interaction(spec, u, v, Z)
+    if spec.interaction == "mean":
+        rows = [[mul(0.5, add(r[c], spec.L_star[i][c])) for c in range(6)] for i, r in enumerate(rows)]
+    G = gram(rows, rows)
+    x, piv = chol_solve(ops, G, [dot([r[a] for r in rows], e) for a in range(6)])
+    res = [sub(e[i], dot(rows[i], x)) for i in range(len(e))]
+    dx, _ = chol_solve(ops, G, [dot([r[a] for r in rows], res) for a in range(6)])
+    return [mul(k, add(x[a], dx[a])) for a in range(6)], piv
+
+
+def _predicted(ops, spec, pp, alpha):
+    """Camera-frame points of the straight path at ``α`` (pp: ``R_s`` row-major, unit axis,
+    angle, ``t_s``, ``t_e - t_s``, ``ᵒp_s``, ``ᵒp_e - ᵒp_s``): ``R(α) = R_s (I + sin θ K +
+    2 sin²(θ/2) K²)``, ``θ = α·angle``."""
+    Rs = [pp[0:3], pp[3:6], pp[6:9]]
+    k0, k1, k2 = pp[9], pp[10], pp[11]
+    th = alpha * pp[12]
+    sn, hs = ops.sin(th), ops.sin(0.5 * th)
+    vc = 2.0 * (hs * hs)
+    K = [[0.0, -k2, k1], [k2, 0.0, -k0], [-k1, k0, 0.0]]
+    KK = [[dot(K[r], [K[0][c], K[1][c], K[2][c]]) for c in range(3)] for r in range(3)]
+    Rr = [[add(add(1.0 if r == c else 0.0, mul(sn, K[r][c])), mul(vc, KK[r][c])) for c in range(3)] for r in range(3)]
+    Rp = [[dot(Rs[r], [Rr[0][c], Rr[1][c], Rr[2][c]]) for c in range(3)] for r in range(3)]
+    if spec.path == "camera-line":
+        centre = [pp[19 + r] + alpha * pp[22 + r] for r in range(3)]
+        tp = [-dot(Rp[r], centre) for r in range(3)]
+    else:
+        tp = [pp[13 + r] + alpha * pp[16 + r] for r in range(3)]
+    return _transform(Rp, tp, spec.P_o)
+
+
+def _held(spec, R, vh):
+    """The camera twist of the flange twist ``vh = [v_e; ω]`` held in the base frame:
+    ``[cRw v_e + ᶜp_e × (cRw ω); cRw ω]`` (``ᶜp_e`` the flange origin in the camera frame)."""
+    w = [dot(R[r], vh[3:6]) for r in range(3)]
+    ve = [dot(R[r], vh[0:3]) for r in range(3)]
+    pe = spec.cMe[1]
+    cross = [sub(mul(pe[1], w[2]), mul(pe[2], w[1])), sub(mul(pe[2], w[0]), mul(pe[0], w[2])), sub(mul(pe[0], w[1]), mul(pe[1], w[0]))]
+    return [add(ve[r], cross[r]) for r in range(3)] + w
+
+
+def _rates(ops, cols, vel):
+    """``(q̇, cert_j)``: ``Jᵀ (J Jᵀ)⁻¹ v`` with one refinement step, and ``σ_min(J) > 0.02``."""
+    n = len(cols)
+    JJ = gram(cols, cols)
+    s2 = SIGMA_DLS * SIGMA_DLS
+    _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
+    y, _ = chol_solve(ops, JJ, vel)
+    qd = [dot(cols[i], y) for i in range(n)]
+    res = [sub(vel[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(6)]
+    dy, _ = chol_solve(ops, JJ, res)
+    return [add(qd[i], dot(cols[i], dy)) for i in range(n)], all_of(ops, [x > 0 for x in jpiv])
+
+
+def _fmin_all(ops, xs):
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = ops.fmin(acc, x)
+    return acc
+
+
+# ------------------------------------------------------------------------ flow and point
+def flow_math(ops, spec, t, q, m) -> dict:
+    """The flow at ``(t, q)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it computed on
+    the way (kinematics, true image)."""
+    L = MODE_LAYOUT
+    hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
+    R, p, cols = _kinematics(ops, spec, q)
+    X, Y, Z = _transform(R, p, spec.P_w)
+    u, v = _project(spec, X, Y, Z)
+    tau = ops.fmax(t - m[L["t0"]], 0.0)
+    alpha = -ops.ca.expm1(-(tau / m[L["beta"]]))
+    Xp, Yp, Zp = _predicted(ops, spec, m[L["pp"]], alpha)
+    up, vp = _project(spec, Xp, Yp, Zp)
+    N = len(u)
+    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
+    Zs = [ops.where(pred, Zp[j], Z[j]) for j in range(N)]
+    v_law, lpiv = _law(ops, spec, us, vs, Zs)
+    cert_l = ops.or_(hold, all_of(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
+    vh = m[L["vh"]]
+    held = _held(spec, R, vh)
+    vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
+    qd, cert_j = _rates(ops, cols, vel)
+    s_ctrl = []
+    for x in us + vs:
+        s_ctrl.append(ops.where(hold, math.nan, x))
+    fin = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Z + qd])
+    return {"qd": qd, "v": vel, "s_ctrl": s_ctrl, "uv": u + v, "Pc": X + Y + Z, "cols": cols, "u": u, "vv": v, "Z": Z,
+            "cert": ops.and_(ops.and_(cert_j, cert_l), fin), "cert_j": cert_j, "cert_l": cert_l, "fin": fin}
+
+
+def _image_values(ops, spec, u, v):
+    """``(guards, ‖s - s*‖∞, border margin)``: the region guards (feature-major ``[band,
+    square]``) and the two scalars of the true image."""
+    W, H = spec.cam[4], spec.cam[5]
+    guards, border, errs = [], [], []
+    for j in range(len(u)):
+        dmin = ops.fmin(ops.fmin(u[j], W - u[j]), ops.fmin(v[j], H - v[j]))
+        border.append(dmin)
+        du, dv = ops.fabs(u[j] - spec.s_star[0][j]), ops.fabs(v[j] - spec.s_star[1][j])
+        errs += [du, dv]
+        guards += [spec.band - dmin, spec.half_square - ops.fmax(du, dv)]
+    return guards, _fmax_all(ops, errs), _fmin_all(ops, border)
+
+
+def point_math(ops, spec, t, q, m) -> dict:
+    """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
+    f = flow_math(ops, spec, t, q, m)
+    u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
+    guards, err, border = _image_values(ops, spec, u, v)
+    lo, hi = spec.qlim
+    zsum = Z[0]
+    for z in Z[1:]:
+        zsum = zsum + z
+    extras = [spec.tolerance - err, _fmin_all(ops, Z) - spec.z_min, border,
+              _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
+              ops.where(f["cert_j"], 1.0, math.nan), m[MODE_LAYOUT["zr"]] - zsum / float(len(Z))]
+    Lrows = _interaction(spec, u, v, Z)
+    A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
+    J = [cols[i][a] for a in range(6) for i in range(spec.n)]
+    flags = [f["cert_j"], f["cert_l"], f["fin"]]
+    return {**f, "guards": guards, "extras": extras, "A": A, "J": J, "flags": flags}
+
+
+def dense_math(ops, spec, din) -> list:
+    """The scan's margins on a step's dense output: ``din = [x, h, h/2 (hysteresis), y_a
+    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]``, ``y(x) = y_a + h Σ_j
+    Q_j x^(j+1)`` (scipy's ``RkDenseOutput``), then ``[side · g + h/2 (2N), ‖s - s*‖∞ - tol,
+    border margin, u1, v1, u2, v2, ...]``."""
+    n, N = spec.n, spec.npts
+    x, h, hh = din[0], din[1], din[2]
+    y0, Q, side = din[3:3 + n], din[3 + n:3 + 5 * n], din[3 + 5 * n:3 + 5 * n + 2 * N]
+    p = [x, x * x]
+    p += [p[1] * x, p[1] * x * x]
+    q = [add(mul(h, dot(Q[4 * i:4 * i + 4], p)), y0[i]) for i in range(n)]
+    R, pw, _ = _kinematics(ops, spec, q)
+    X, Y, Z = _transform(R, pw, spec.P_w)
+    u, v = _project(spec, X, Y, Z)
+    guards, err, border = _image_values(ops, spec, u, v)
+    margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
+    return margins + [c for j in range(N) for c in (u[j], v[j])]
+
+
+def row_layout(n: int, N: int) -> dict:
+    """Slices of a step's *row* (the step function's output, and its input ``prev``): the
+    state ``y``, the stages ``K`` (7 × n, ``K_6 = q̇(t_new)``), and at the step end the pixels
+    ``uv``, points ``Pc``, twist ``v``, controller features ``s_ctrl``, the scan's ``A``
+    (2N × n), the ``guards``, the ``extras`` and the event values ``ev``."""
+    sizes = (("y", n), ("K", 7 * n), ("uv", 2 * N), ("Pc", 3 * N), ("v", 6), ("s_ctrl", 2 * N), ("A", 2 * N * n),
+             ("guards", 2 * N), ("extras", N_EXTRAS), ("ev", 2 * N + N_EXTRAS))
+    out, at = {}, 0
+    for name, z in sizes:
+        out[name] = slice(at, at + z)
+        at += z
+    out["f"] = slice(out["K"].start + 6 * n, out["K"].stop)
+    out["size"] = at
+    return out
+
+
+def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
+    """One RK45 step from the row ``prev`` (its ``y``, ``f = K_6`` and ``ev``): the new row
+    and ``ctl = [error norm, all seven evaluations certified, an event is active, settled,
+    bracketed, crossing margins (2N + 2)]`` (the scan's tests: :mod:`~ebvs_hybrid.engines.codegen.scan_kernel`;
+    ``par = [rtol, atol, ε, first step of the segment, h/2]``)."""
+    A, B, C, E, P = tableau
+    n, N = spec.n, spec.npts
+    lay = row_layout(n, N)
+    y, g_prev = prev[lay["y"]], prev[lay["ev"]]
+    K = [list(prev[lay["f"]])]
+    cert = 1.0
+    for s in range(1, len(C)):
+        dy = [mul(dot([A[s][j] for j in range(s)], [K[j][i] for j in range(s)]), h) for i in range(n)]
+        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m)
+        K.append(fs["qd"])
+        cert = ops.and_(cert, fs["cert"])
+    y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(n)]
+    pt = point_math(ops, spec, t + h, y_new, m)
+    K.append(pt["qd"])
+    cert = ops.and_(cert, pt["cert"])
+    rtol, atol = par[0], par[1]
+    acc = 0.0
+    for i in range(n):
+        e_i = mul(dot(list(E), [K[j][i] for j in range(len(E))]), h)
+        x = e_i / (atol + ops.fmax(ops.fabs(y[i]), ops.fabs(y_new[i])) * rtol)
+        acc = add(acc, x * x)
+    err = ops.sqrt(acc) / (n ** 0.5)
+    ev = [add(g, s) for g, s in zip(pt["guards"], shift)] + pt["extras"]
+    active = 0.0
+    for gp, g, d in zip(g_prev, ev, direction):
+        up = ops.and_(ops.and_(gp <= 0, g >= 0), d > 0)
+        down = ops.and_(ops.and_(gp >= 0, g <= 0), d < 0)
+        active = ops.or_(active, ops.or_(up, down))
+    Q = [[dot([K[j][i] for j in range(len(K))], [P[j][c] for j in range(len(K))]) for c in range(len(P[0]))] for i in range(n)]
+    tests = step_tests(ops, spec, h, Q, prev[lay["A"]], pt["A"], g_prev, prev[lay["extras"]], ev, pt["extras"], prev[lay["uv"]],
+                       pt["uv"], direction, par)
+    parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(n)], "ev": ev, **pt}
+    row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
+    return {"row": row, "ctl": [err, cert, active, *tests]}
+
+
+def _fmax_all(ops, xs):
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = ops.fmax(acc, x)
+    return acc
+
+
+# ------------------------------------------------------------------- the functions' signatures
+STEP_INPUTS = ("t", "h", "prev", "m", "par", "shift", "dir")
+STEP_OUTPUTS = ("row", "ctl")

@@ -1,0 +1,155 @@
+"""The continuous engine's compiled kernel: the functions of
+:mod:`~ebvs_hybrid.engines.codegen.flow_kernel` traced, compiled, cached and bound.
+
+:func:`library` gives ``(point, step, dense)`` as CasADi functions: loaded from a shared
+library in the cache (``$EBVS_KERNEL_CACHE``, default ``~/.cache/ebvs_hybrid``) under a key of
+the spec and of every source the traced code depends on, or traced and compiled by the
+system C compiler (``-O2 -ffp-contract=off``: IEEE operations one by one) into that library;
+without a compiler (or with ``EBVS_JIT=0``) the traced functions themselves (CasADi's
+virtual machine: the same numbers, slower). :class:`ContinuousKernel` binds numpy buffers to
+each function's zero-copy evaluator; :func:`continuous_kernel` keeps one per spec and process.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, is_const
+from ebvs_hybrid.engines.codegen.flow_kernel import (MODE_SIZE, N_EXTRAS, POINT_OUTPUTS, STEP_INPUTS, STEP_OUTPUTS, ContinuousSpec, dense_math,
+                                point_math, row_layout, step_math)
+
+__all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace"]
+
+
+class ContinuousKernel:
+    """The compiled ``point`` and ``step`` functions of one spec, with numpy buffers.
+
+    ``point``: write ``t, q, m``, call :meth:`point`, read ``p[name]`` (:data:`POINT_OUTPUTS`).
+    ``step``: write ``s_in[name]`` (:data:`STEP_INPUTS`; ``m`` is shared with ``point``),
+    call :meth:`step`, read ``s_out[name]``. ``dense``: write ``din``, call, read ``dout``
+    (:func:`dense_math`). The functions live in one shared library,
+    cached on disk under a key of the spec and of the code that traces them
+    (:func:`library`): a process that finds it loads it without tracing anything."""
+
+    def __init__(self, spec: ContinuousSpec):
+        n, N = spec.n, spec.npts
+        self.spec, self.layout = spec, row_layout(n, N)
+        self.point_fn, self.step_fn, self.dense_fn = library(spec)
+        sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+        self.m = np.zeros(MODE_SIZE)
+        self.t, self.q = np.zeros(1), np.zeros(n)
+        self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
+        self.s_in = {k: (self.m if k == "m" else np.zeros(z)) for k, z in sizes.items()}
+        self.s_out = {k: np.zeros(self.step_fn.nnz_out(i)) for i, k in enumerate(STEP_OUTPUTS)}
+        self._keep = []
+        self.owner = None  # the model whose evaluation the point outputs hold
+        self.dense_owner = None  # whose step the dense inputs hold
+        self.point = self._bind(self.point_fn, [self.t, self.q, self.m], [self.p[k] for k in POINT_OUTPUTS])
+        self.step = self._bind(self.step_fn, [self.s_in[k] for k in STEP_INPUTS], [self.s_out[k] for k in STEP_OUTPUTS])
+        self.din, self.dout = np.zeros(self.dense_fn.nnz_in(0)), np.zeros(self.dense_fn.nnz_out(0))
+        self.dense = self._bind(self.dense_fn, [self.din], [self.dout])
+
+    def _bind(self, function, ins, outs):
+        """The function's zero-copy evaluator on the arrays ``ins``/``outs``."""
+        buf, ev = function.buffer()
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        self._keep.append((buf, ins, outs))  # alive as long as the kernel
+        return ev
+
+
+def trace(spec: ContinuousSpec):
+    """``(point, step, dense)`` as :class:`casadi.Function` s of SX (the module docstring,
+    :func:`dense_math`)."""
+    import casadi as ca
+    from scipy.integrate._ivp.rk import RK45
+
+    ops = CasadiOps()
+    n, N = spec.n, spec.npts
+    el = lambda x: [x[i] for i in range(x.numel())]  # noqa: E731
+    vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])  # noqa: E731
+    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", MODE_SIZE)
+    pt = point_math(ops, spec, t, el(q), el(m))
+    point = ca.Function("ebvs_cpoint", [t, q, m], [vec(pt[k]) for k in POINT_OUTPUTS], ["t", "q", "m"], list(POINT_OUTPUTS),
+                        {"cse": True})
+    sizes = {"t": 1, "h": 1, "prev": row_layout(n, N)["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+    syms = {k: ca.SX.sym(k, z) for k, z in sizes.items()}
+    tableau = (RK45.A.tolist(), RK45.B.tolist(), RK45.C.tolist(), RK45.E.tolist(), RK45.P.tolist())
+    st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
+    step = ca.Function("ebvs_cstep", [syms[k] for k in STEP_INPUTS], [vec(st[k]) for k in STEP_OUTPUTS], list(STEP_INPUTS),
+                       list(STEP_OUTPUTS), {"cse": True})
+    din = ca.SX.sym("din", 3 + 5 * n + 2 * N)
+    dense = ca.Function("ebvs_cdense", [din], [vec(dense_math(ops, spec, el(din)))], ["din"], ["dout"], {"cse": True})
+    return point, step, dense
+
+
+_FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as casadi_jit.compile_function
+
+
+def _library_key(spec: ContinuousSpec) -> str:
+    """A hash of the spec and of everything the traced code depends on: this module, the
+    scalar helpers, the scan's constants, the CasADi and scipy versions, the flags."""
+    import hashlib
+    import inspect
+
+    import casadi as ca
+    import scipy
+
+    from ebvs_hybrid.engines.codegen import casadi_jit
+    from ebvs_hybrid.engines.continuous import guard_scan
+    from ebvs_hybrid.engines.codegen import scan_kernel
+
+    h = hashlib.sha256(repr(spec).encode())
+    for mod in (inspect.getmodule(ContinuousSpec), inspect.getmodule(ContinuousKernel), casadi_jit, guard_scan, scan_kernel):
+        h.update(inspect.getsource(mod).encode())
+    h.update(f"{ca.__version__} {scipy.__version__} {' '.join(_FLAGS)}".encode())
+    return h.hexdigest()[:24]
+
+
+def library(spec: ContinuousSpec):
+    """``(point, step, dense)``: loaded from the cached shared library, or traced, compiled by the
+    system C compiler into one library and cached (``$EBVS_KERNEL_CACHE``, default
+    ``~/.cache/ebvs_hybrid``); without a compiler (or with ``EBVS_JIT=0``) the traced
+    functions themselves (CasADi's virtual machine: the same numbers, slower)."""
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    import casadi as ca
+
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if os.environ.get("EBVS_JIT", "1") == "0" or cc is None:
+        return trace(spec)
+    cache = os.environ.get("EBVS_KERNEL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "ebvs_hybrid")
+    so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
+    try:
+        if not os.path.exists(so):
+            functions = trace(spec)
+            os.makedirs(cache, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=cache) as tmp:
+                cg = ca.CodeGenerator("kernel.c", {"with_header": False})
+                for f in functions:
+                    cg.add(f)
+                cg.generate(tmp + os.sep)
+                out = os.path.join(tmp, "kernel.so")
+                subprocess.run([cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True, capture_output=True,
+                               timeout=600)
+                os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+        return tuple(ca.external(name, so) for name in ("ebvs_cpoint", "ebvs_cstep", "ebvs_cdense"))
+    except Exception:  # noqa: BLE001 - no usable compiler or cache: the virtual machine is exact too
+        return trace(spec)
+
+
+@functools.lru_cache(maxsize=16)
+def _kernel_for(spec: ContinuousSpec) -> ContinuousKernel:
+    return ContinuousKernel(spec)
+
+
+def continuous_kernel(spec: ContinuousSpec) -> ContinuousKernel:
+    """The kernel of ``spec`` (one per process and spec)."""
+    return _kernel_for(spec)

@@ -1,0 +1,402 @@
+"""The per-frame arithmetic of the sampled engine's compiled backend, written once and
+evaluated two ways.
+
+:func:`frame_math` is the whole numeric part of one frame (the outputs of the backend
+contract, :class:`~ebvs_hybrid.engines.sampled.backends.FrameBackend`) for the nominal model (static
+target, the controller's model equal to the truth):
+
+- the camera-frame kinematics in **one backward pass** over a precomputed per-link constant
+  table: ``cT_7 = inv(eMc)``, ``cT_{i} = cT_{i+1} inv(A_i(q_i))``, which gives the base pose in
+  the camera frame (so ``P_c = cMw · wP`` with the world points precomputed) and, for free,
+  each joint axis ``z_i`` and origin ``o_i`` in the camera frame: the camera Jacobian's
+  column ``i`` is ``[o_i × z_i; z_i]`` (= ``robot.jacobc``);
+- pixels, depths, the region guards, the fault margins, ``‖s - s*‖∞``;
+- the law ``v = -k L̂⁺ (s - s*)`` with ``L̂⁺ e = (L̂ᵀL̂)⁻¹ L̂ᵀ e`` by a Cholesky solve and one
+  step of iterative refinement (``L̂`` is 8×6 of full column rank; a non-positive pivot flags
+  the frame for the exact ``np.linalg.pinv``), on the real features (ON) or on the predicted ones (OFF_PREDICT:
+  ``cMo(α) = [R_s exp(α ω), t_s + α (t_e - t_s)]``, the straight-line path of
+  :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`), or the held command (OFF_HOLD: the
+  camera twist itself, or with ``hold_base`` the camera twist at ``q`` of the held flange
+  twist in the base frame, ``v_c = [cRw v_e − (cRw ω) × ᶜp_e; cRw ω]``);
+- the robot's rate controller ``q̇ = Jᵀ (J Jᵀ)⁻¹ v``. That is ``robot.dls_inverse`` exactly
+  when ``σ_min(J) ≥ 0.02`` (no damping), and the frame *certifies* it: the Cholesky
+  factorisation of ``J Jᵀ - 0.02² I`` has positive pivots iff ``λ_min(J Jᵀ) > 0.02²``. A
+  frame without the certificate (near a singularity) is redone by the backend with the exact
+  SVD (damping, and the fault test ``σ_min < 1e-3`` of ``Automaton.fault_margins``);
+- the flag :attr:`Flag.ROUTINE`: nothing in this frame needs the driver (every value finite
+  and certified, no membership change by the automaton's rule with its dead zone
+  (:func:`ebvs_hybrid.hybrid.jumps.update_membership`), no wish of the detector to switch, no
+  fault, not converged), an exact shortcut the driver may take.
+
+It is traced once per scenario into a CasADi ``SX`` expression graph, compiled into a
+:class:`casadi.Function` (about 2000 scalar instructions). A single run calls that function
+through its zero-copy buffer interface (:class:`CasadiKernel`, ~1 µs a call); many runs call
+the same compiled code on many columns at once (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.ColumnLoop`:
+a C loop in the same library, running the generated function column by column, or its
+instruction list on vectors of two columns with the same IEEE operations, used only when it
+agrees bit for bit), or without a compiler *the same instruction list* on numpy arrays with
+one element per run (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM`). A run gives bit for bit the
+same numbers either way (every instruction is one IEEE operation; ``sin``, ``cos`` and
+``sqrt`` of numpy and of the C library agree on this platform, which the tests check).
+Constants of the model (DH table, camera, target, gains) are folded in as Python floats:
+multiplications by exact 0, 1 and -1 are never emitted, so the PA-10's ``α = ±90°`` links
+cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the model of 6e-17.)
+
+Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
+feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
+command), ``pp`` (19, the path parameters of :mod:`~ebvs_hybrid.engines.sampled.path_params`),
+``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
+v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
+(3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
+feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
+Jacobian row-major).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import weakref
+from enum import IntEnum
+
+import numpy as np
+
+from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, add, all_of, any_of, chol_solve, compile_function, dot, gram, is_const, mul, sub
+
+__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "scenario_kernel", "Flag", "SELECTORS", "INPUTS",
+           "OUTPUTS", "SIGMA_DLS"]
+
+SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
+DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
+_FOLD = 1e-15  # |cos α|, |sin α| below this are exact zeros of the link table
+INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")
+OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
+SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
+
+
+class Flag(IntEnum):
+    """Rows of the output ``flags``."""
+
+    FIN_QP = 0  # the joints and the camera-frame points are finite
+    FIN_UV = 1  # every pixel is finite
+    ROUTINE = 2  # nothing for the driver in this frame (see the module docstring)
+    CERT_J = 3  # σ_min(cJ) ≥ 0.02: the rates are the undamped ones, the singularity margin > 0
+    CERT_L = 4  # L̂ᵀL̂ positive definite (the law's Cholesky solve is valid)
+    M_Z = 5  # the fault margins, in FAULTS order:
+    M_BORDER = 6
+    M_LIMIT = 7
+    M_SINGULAR = 8  # 1.0 with CERT_J (σ_min ≥ 0.02 > 1e-3), else NaN (the backend computes it)
+    M_RETREAT = 9
+    ERR = 10  # ‖s - s*‖∞ (px)
+
+
+# ------------------------------------------------------------------------------ the spec
+@dataclasses.dataclass(frozen=True)
+class KernelSpec:
+    """The constants of one scenario that the kernel folds in (all Python floats)."""
+
+    links: tuple  # per link (a, d, cos α, sin α, offset)
+    cMe: tuple  # (R rows, p) of inv(eMc); p is the flange origin in the camera frame
+    P_w: tuple  # world points, 3 rows of N
+    P_o: tuple  # target-frame points (prediction), 3 rows of N
+    cam: tuple  # fx, fy, cx, cy, W, H
+    s_star: tuple  # 2 rows of N
+    band: float
+    half_square: float
+    dead_zone: float  # the membership's ε (jumps.dead_zone)
+    qlim: tuple  # (lo, hi)
+    gain: float
+    T: float
+    tolerance: float
+    interaction: str
+    L_star: tuple  # 2N x 6 (rows u1, v1, ...)
+    L_star_pinv: tuple  # 6 x 2N
+    z_min: float
+
+    @classmethod
+    def from_scenario(cls, sc, law=None) -> KernelSpec:
+        from ebvs_hybrid.model import geometry as sm
+        from ebvs_hybrid.hybrid.automaton import Z_MIN
+        from ebvs_hybrid.servo.control import IBVSLaw
+        from ebvs_hybrid.hybrid.jumps import dead_zone
+
+        def f(x):
+            return tuple(np.asarray(x, dtype=float).ravel().tolist())
+
+        def rows(x):
+            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
+
+        def fold(x):
+            x = float(x)
+            return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
+
+        dh = np.asarray(sc.robot.dh, dtype=float).tolist()
+        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in dh)
+        cMe = sm.inv(sc.eMc)
+        cam = sc.camera
+        if law is None:
+            law = IBVSLaw(cam, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
+        L_star, L_star_pinv = law.desired_interaction
+        return cls(
+            links=links, cMe=(rows(cMe[:3, :3]), f(cMe[:3, 3])), P_w=rows(sm.transform_points(sc.wMo, sc.P_o)), P_o=rows(sc.P_o),
+            cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
+            s_star=rows(sc.s_star), band=float(sc.regions.band), half_square=float(sc.regions.square) / 2,
+            dead_zone=dead_zone(sc.hysteresis_px), qlim=rows(sc.robot.qlim), gain=float(sc.gain), T=float(sc.frame_period),
+            tolerance=float(sc.tolerance_px), interaction=str(getattr(sc.interaction, "value", sc.interaction)),
+            L_star=rows(L_star), L_star_pinv=rows(L_star_pinv), z_min=float(Z_MIN),
+        )
+
+    @property
+    def n(self) -> int:
+        return len(self.links)
+
+    @property
+    def npts(self) -> int:
+        return len(self.P_w[0])
+
+
+# ---------------------------------------------------------------------------- the frame
+def _interaction(spec, u, v, Z):
+    """Rows ``[Lu_1, Lv_1, Lu_2, …]`` of the pixel interaction matrix (camera.interaction_matrix)."""
+    fx, fy, cx, cy = spec.cam[:4]
+    rows = []
+    for j in range(len(u)):
+        x = (u[j] - cx) / fx
+        y = (v[j] - cy) / fy
+        # (x/Z, not x·(1/Z): CasADi rewrites c·(1/Z) as c/Z, and both backends must agree bit for bit)
+        xy = x * y
+        rows.append([-(fx / Z[j]), 0.0, mul(fx, x / Z[j]), mul(fx, xy), mul(fx, -(1.0 + x * x)), mul(fx, y)])
+        rows.append([0.0, -(fy / Z[j]), mul(fy, y / Z[j]), mul(fy, 1.0 + y * y), mul(fy, -xy), mul(fy, -x)])
+    if spec.interaction == "mean":
+        rows = [[mul(0.5, add(r[c], spec.L_star[i][c])) for c in range(6)] for i, r in enumerate(rows)]
+    return rows
+
+
+def _law(ops, spec, u, v, Z):
+    """``(v_c, pivots)`` of ``-k L̂⁺ (s - s*)``."""
+    N = len(u)
+    e = []
+    for j in range(N):
+        e.append(u[j] - spec.s_star[0][j])
+        e.append(v[j] - spec.s_star[1][j])
+    k = -spec.gain
+    if spec.interaction == "desired":
+        return [mul(k, dot(spec.L_star_pinv[a], e)) for a in range(6)], []
+    rows = _interaction(spec, u, v, Z)
+    A = gram(rows, rows)
+    b = [dot([r[a] for r in rows], e) for a in range(6)]
+    x, piv = chol_solve(ops, A, b)
+    # one step of iterative refinement: the least-squares error of the normal equations,
+    # κ(L̂)² ε, down to that of the reference's SVD pseudo-inverse (the same factor, by CSE)
+    res = [sub(e[i], dot(rows[i], x)) for i in range(2 * N)]
+    dx, _ = chol_solve(ops, A, [dot([r[a] for r in rows], res) for a in range(6)])
+    return [mul(k, add(x[a], dx[a])) for a in range(6)], piv
+
+
+def _transform(R, t, P, N):
+    """``R P_j + t`` for the ``N`` columns of the constant points ``P``: lists X, Y, Z."""
+    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(N)]
+    return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
+
+
+def _project(spec, X, Y, Z):
+    fx, fy, cx, cy = spec.cam[:4]
+    return [fx * X[j] / Z[j] + cx for j in range(len(X))], [fy * Y[j] / Z[j] + cy for j in range(len(X))]
+
+
+def _backward_pass(ops, spec, q):
+    """``(R, p, axes)``: ``cMw = [R, p]`` and each joint's axis and origin in the camera frame."""
+    R = [list(r) for r in spec.cMe[0]]
+    p = list(spec.cMe[1])
+    axes = [None] * spec.n
+    for i in reversed(range(spec.n)):
+        a, d, ca, sa, off = spec.links[i]
+        th = q[i] if off == 0.0 else q[i] + off
+        c, s = ops.cos(th), ops.sin(th)
+        c0 = [R[r][0] for r in range(3)]
+        c1 = [R[r][1] for r in range(3)]
+        c2 = [R[r][2] for r in range(3)]
+        # · Rx(-α)
+        c1p = [sub(mul(ca, c1[r]), mul(sa, c2[r])) for r in range(3)]
+        c2p = [add(mul(sa, c1[r]), mul(ca, c2[r])) for r in range(3)]
+        # · Tx(-a) Tz(-d)
+        p = [sub(sub(p[r], mul(a, c0[r])), mul(d, c2p[r])) for r in range(3)]
+        # · Rz(-θ)
+        n0 = [sub(mul(c, c0[r]), mul(s, c1p[r])) for r in range(3)]
+        n1 = [add(mul(s, c0[r]), mul(c, c1p[r])) for r in range(3)]
+        R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
+        axes[i] = (c2p, p)
+    return R, p, axes
+
+
+def _fmin_all(ops, xs):
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = ops.fmin(acc, x)
+    return acc
+
+
+def _image_values(ops, spec, q, mem, u, v, Zc):
+    """Guards (feature-major), the membership hint, the fault margins and ``‖s - s*‖∞``."""
+    N, W, H, eps = spec.npts, spec.cam[4], spec.cam[5], spec.dead_zone
+    guards, border, changed, new_mem, errs = [], [], [], [], []
+    for j in range(N):
+        dmin = ops.fmin(ops.fmin(u[j], W - u[j]), ops.fmin(v[j], H - v[j]))
+        border.append(dmin)
+        du, dv = ops.fabs(u[j] - spec.s_star[0][j]), ops.fabs(v[j] - spec.s_star[1][j])
+        errs += [du, dv]
+        for g, m in ((spec.band - dmin, mem[2 * j]), (spec.half_square - ops.fmax(du, dv), mem[2 * j + 1])):
+            guards.append(g)
+            nm = ops.where(m, g >= -eps, g > eps)  # jumps.update_membership
+            new_mem.append(nm)
+            changed.append(ops.ne(nm, m))
+    lo, hi = spec.qlim
+    margins = [_fmin_all(ops, Zc) - spec.z_min, _fmin_all(ops, border),
+               _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)])]
+    err = errs[0]
+    for x in errs[1:]:
+        err = ops.fmax(err, x)
+    return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
+
+
+def _predicted(ops, spec, pp, alpha):
+    """Camera-frame points on the straight path at ``α``: ``cMo(α) = [R_s Rodrigues(α·angle,
+    axis), t_s + α (t_e - t_s)]``."""
+    Rs = [pp[0:3], pp[3:6], pp[6:9]]
+    k0, k1, k2 = pp[9], pp[10], pp[11]
+    th = alpha * pp[12]
+    sn = ops.sin(th)
+    hs = ops.sin(0.5 * th)
+    vc = 2.0 * (hs * hs)  # 1 - cos θ without cancellation
+    K = [[0.0, -k2, k1], [k2, 0.0, -k0], [-k1, k0, 0.0]]
+    KK = [[dot(K[r], [K[0][c], K[1][c], K[2][c]]) for c in range(3)] for r in range(3)]
+    Rr = [[add(add(1.0 if r == c else 0.0, mul(sn, K[r][c])), mul(vc, KK[r][c])) for c in range(3)] for r in range(3)]
+    Rp = [[dot(Rs[r], [Rr[0][c], Rr[1][c], Rr[2][c]]) for c in range(3)] for r in range(3)]
+    tp = [pp[13 + r] + alpha * pp[16 + r] for r in range(3)]
+    return _transform(Rp, tp, spec.P_o, spec.npts)
+
+
+def _held(spec, R, vh):
+    """The camera twist at this frame of a flange twist ``vh = [v_e; ω]`` held in the base
+    frame: ``[cRw v_e − (cRw ω) × ᶜp_e; cRw ω]``."""
+    w = [dot(R[r], vh[3:6]) for r in range(3)]
+    ve = [dot(R[r], vh[0:3]) for r in range(3)]
+    pe = spec.cMe[1]
+    cross = [sub(mul(w[(r + 1) % 3], pe[(r + 2) % 3]), mul(w[(r + 2) % 3], pe[(r + 1) % 3])) for r in range(3)]
+    return [sub(ve[r], cross[r]) for r in range(3)] + w
+
+
+def _rates(ops, spec, q, axes, vel):
+    """``(qn, cert_j, J)``: ``q + T Jᵀ (J Jᵀ)⁻¹ v``, the certificate ``σ_min ≥ 0.02`` and ``cJ``."""
+    n = spec.n
+    cols = []
+    for i in range(n):
+        z, o = axes[i]
+        cols.append([o[1] * z[2] - o[2] * z[1], o[2] * z[0] - o[0] * z[2], o[0] * z[1] - o[1] * z[0], z[0], z[1], z[2]])
+    JJ = gram(cols, cols)
+    s2 = SIGMA_DLS * SIGMA_DLS
+    _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
+    y, _ = chol_solve(ops, JJ, vel)
+    qn = [q[i] + spec.T * dot(cols[i], y) for i in range(n)]
+    return qn, all_of(ops, [x > 0 for x in jpiv]), [cols[i][a] for a in range(6) for i in range(n)]
+
+
+def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> dict:
+    """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
+    N = spec.npts
+    hold, pred, hold_base, has_off = sel
+    R, p, axes = _backward_pass(ops, spec, q)  # R, p: cMw
+    X, Y, Zc = _transform(R, p, spec.P_w, N)
+    u, v = _project(spec, X, Y, Zc)
+    fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
+    fin_uv = all_of(ops, [ops.finite(x) for x in u + v])
+    guards, changed, any_on, margins, err = _image_values(ops, spec, q, mem, u, v, Zc)
+    zsum = Zc[0]
+    for z in Zc[1:]:
+        zsum = zsum + z
+    margins.append(z_retreat - zsum / float(N))
+    Xp, Yp, Zp = _predicted(ops, spec, pp, alpha)
+    up, vp = _project(spec, Xp, Yp, Zp)
+    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
+    Zs = [ops.where(pred, Zp[j], Zc[j]) for j in range(N)]
+    v_law, lpiv = _law(ops, spec, us, vs, Zs)
+    cert_l = ops.or_(hold, all_of(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
+    held = _held(spec, R, vh)
+    vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
+    qn, cert_j, J = _rates(ops, spec, q, axes, vel)
+    mode_on = (hold + pred) == 0.0
+    wants_switch = ops.and_(has_off, ops.ne(mode_on, any_on))
+    quiet = [fin_qp, fin_uv, changed == 0.0, wants_switch == 0.0, cert_j, cert_l, spec.tolerance - err <= 0.0]
+    margins.insert(3, ops.where(cert_j, 1.0, math.nan))  # FAULTS order: the singularity's, certified
+    routine = all_of(ops, quiet + [m >= 0.0 for m in margins])
+    flags = [fin_qp, fin_uv, routine, cert_j, cert_l, *margins, err]
+    s_ctrl = [ops.where(hold, math.nan, x) for x in us + vs]  # no law runs in OFF_HOLD
+    return {"uv": u + v, "s_ctrl": s_ctrl, "z_ctrl": Zs, "Pc": X + Y + Zc, "v": vel, "qn": qn, "guards": guards,
+            "flags": flags, "J": J}
+
+
+# ------------------------------------------------------------------- the compiled kernel
+class CasadiKernel:
+    """A compiled :func:`frame_math` with its input and output buffers: ``ins`` (one array
+    per :data:`INPUTS`) and ``outs`` (one per :data:`OUTPUTS`), each ``(size, 1)``; write the
+    inputs, call :meth:`ev`, read the outputs. :meth:`bind` points the buffers at other
+    ``(size, 1)`` arrays (no copy)."""
+
+    def __init__(self, spec: KernelSpec):
+        import casadi as ca
+
+        ops = CasadiOps()
+        n, N = spec.n, spec.npts
+        sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": 19, "alpha": 1, "zr": 1}
+        syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
+        el = lambda x: [x[i] for i in range(x.numel())]
+        q, mem, sel, vh, pp, al, zr = syms
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr)
+        outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
+        self.function = ca.Function("ebvs_frame", syms, outs, list(INPUTS), list(OUTPUTS), {"cse": True})
+        self.spec = spec
+        self.in_sizes = [sizes[k] for k in INPUTS]
+        self.out_sizes = [self.function.nnz_out(i) for i in range(len(OUTPUTS))]
+        self.compiled, self.columns = compile_function(self.function)
+        self._buf, self.ev = (self.compiled or self.function).buffer()
+        self.bind([np.zeros((z, 1)) for z in self.in_sizes], [np.zeros((z, 1)) for z in self.out_sizes])
+
+    def bind(self, ins, outs):
+        """Use the C-contiguous arrays ``ins`` and ``outs`` (sizes of :data:`INPUTS` and
+        :data:`OUTPUTS`, one column) as the buffers of :meth:`ev`."""
+        for i, a in enumerate(ins):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(outs):
+            self._buf.set_res(i, memoryview(a))
+        self.ins, self.outs = list(ins), list(outs)
+
+
+@functools.lru_cache(maxsize=32)
+def _kernel_for(spec: KernelSpec) -> CasadiKernel:
+    return CasadiKernel(spec)
+
+
+_BY_SCENARIO: dict = {}  # id(scenario) -> (weak reference, kernel): a run's set-up without the spec's hash
+
+
+def scenario_kernel(sc) -> CasadiKernel | None:
+    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc)``, remembered for the scenario object."""
+    hit = _BY_SCENARIO.get(id(sc))
+    if hit is not None and hit[0]() is sc:
+        return hit[1]
+    kern = casadi_kernel(KernelSpec.from_scenario(sc))
+    if len(_BY_SCENARIO) >= 64:
+        _BY_SCENARIO.clear()
+    _BY_SCENARIO[id(sc)] = (weakref.ref(sc), kern)
+    return kern
+
+
+def casadi_kernel(spec: KernelSpec) -> CasadiKernel | None:
+    """The compiled kernel of ``spec`` (cached), or None when CasADi is not installed."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return None
+    return _kernel_for(spec)

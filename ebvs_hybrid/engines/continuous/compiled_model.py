@@ -1,0 +1,196 @@
+"""The continuous engine's compiled model: every evaluation is one call of the kernel of
+:mod:`~ebvs_hybrid.engines.codegen.flow_kernel` (the contract: :mod:`~ebvs_hybrid.engines.continuous.models`).
+
+The discrete state of a segment is written once into the kernel's mode vector
+(:meth:`CompiledModel.set_state`): the selectors, the held twist (``v_last``, or the
+base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
+predictor (:func:`path_params`), ``β`` and ``t_0``. What the kernel cannot certify is redone
+by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
+
+- ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
+  (``L̂ᵀL̂`` not positive definite) or a non-finite value: the flow, the command and the
+  values of that evaluation are the reference's;
+- the singularity margin ``σ_min(cJ) - 1e-3`` is the SVD of the kernel's ``cJ`` whenever
+  ``cert_j`` is false (with it, ``σ_min > 0.02`` and the margin is reported as 1.0: an
+  event function is only read for its sign away from its root).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Mode, Outcome
+from ebvs_hybrid.servo.plant import Observation
+from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L, ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
+from ebvs_hybrid.engines.continuous.models import ReferenceModel, _done
+from ebvs_hybrid.engines.continuous.guard_scan import _Point
+
+__all__ = ["CompiledModel", "path_params"]
+
+_CERT_J, _CERT_L, _FIN = 0, 1, 2
+
+
+def path_params(predictor) -> np.ndarray:
+    """The 25 path parameters of a :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`:
+    ``R_s`` (row-major, as scipy's Slerp holds it), the unit axis and angle of
+    ``ω = rotvec(R_sᵀ R_e)``, ``t_s``, ``t_e - t_s``, the camera centres ``ᵒp_s`` and
+    ``ᵒp_e - ᵒp_s`` (``ᵒp = -Rᵀ t``): ``R(α) = R_s exp(α ω)`` as ``Slerp`` computes it."""
+    s, e = predictor.cMo_start, predictor.cMo_end
+    rots = Rotation.from_matrix(np.stack([s[:3, :3], e[:3, :3]]))
+    w = (rots[0].inv() * rots[1]).as_rotvec()
+    ang = float(np.linalg.norm(w))
+    axis = w / ang if ang > 0 else np.array([1.0, 0.0, 0.0])
+    ps, pe = predictor.centre(s), predictor.centre(e)
+    return np.concatenate([rots[0].as_matrix().ravel(), axis, [ang], s[:3, 3], e[:3, 3] - s[:3, 3], ps, pe - ps])
+
+
+class CompiledModel:
+    """The compiled kernel's evaluations (module docstring), with the reference model as
+    the fallback of the evaluations it cannot certify."""
+
+    name = "compiled"
+
+    def __init__(self, aut):
+        self.aut, self.sc = aut, aut.scenario
+        self.kern = continuous_kernel(ContinuousSpec.from_automaton(aut))
+        self.ref = ReferenceModel(aut)
+        self.scan = self.ref.scan
+        self.points = self.ref.points
+        self.N, self.n = self.sc.s_star.shape[1], self.sc.q0.shape[0]
+        self.d = None
+        self._key = None
+        self._pp: dict = {}  # id(predictor) -> (predictor, its path parameters)
+
+    @property
+    def reached(self) -> float:
+        return self.ref.reached
+
+    @reached.setter
+    def reached(self, value):
+        self.ref.reached = value
+
+    def set_state(self, d):
+        """Write the mode of ``d`` into the kernel's mode vector."""
+        self.d = d
+        self.ref.set_state(d)
+        m = self.kern.m
+        m[:] = 0.0
+        m[L["beta"]], m[L["zr"]] = 1.0, self.aut.z_retreat
+        if d.mode is Mode.OFF_HOLD:
+            m[L["hold"]] = 1.0
+            if d.v_hold is not None:
+                m[L["hold_base"]], m[L["vh"]] = 1.0, d.v_hold
+            else:
+                m[L["vh"]] = d.v_last
+        elif d.mode is Mode.OFF_PREDICT:
+            pred = d.predictor
+            hit = self._pp.get(id(pred))
+            if hit is None or hit[0] is not pred:
+                hit = self._pp[id(pred)] = (pred, path_params(pred))
+            m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
+        self._key = None
+
+    # ------------------------------------------------------------------ evaluations
+    def _eval(self, t, y) -> dict:
+        """The kernel's point outputs at ``(t, y)`` (the last call's, when it was this one:
+        the kernel and its buffers are shared by every model of the same spec)."""
+        key = (t, y.tobytes())
+        k = self.kern
+        if key != self._key or k.owner is not self:
+            k.t[0] = t
+            k.q[:] = y
+            k.point()
+            self._key, k.owner = key, self
+        return k.p
+
+    def _certified(self, p) -> bool:
+        f = p["flags"]
+        return bool(f[_CERT_J] and f[_CERT_L] and f[_FIN])
+
+    def flow(self, t, y):
+        p = self._eval(t, y)
+        if self._certified(p):
+            self.ref.reached = max(self.ref.reached, t)
+            return p["qd"].copy()
+        return self.ref.flow(t, y)
+
+    def observe(self, t, y) -> Observation:
+        p = self._eval(t, y)
+        N = self.N
+        return Observation(cMo=None, P_c=p["Pc"].reshape(3, N).copy(), uv=p["uv"].reshape(2, N).copy(), q=np.array(y, dtype=float),
+                           t=float(t))
+
+    def _extras(self, p) -> np.ndarray:
+        ex = p["extras"].copy()
+        if not p["flags"][_CERT_J]:
+            with np.errstate(invalid="ignore"):
+                ex[4] = float(np.linalg.svd(p["J"].reshape(6, self.n), compute_uv=False)[-1]) - SIGMA_SINGULAR
+        return ex
+
+    def values(self, t, y):
+        p = self._eval(t, y)
+        if not p["flags"][_FIN]:
+            return self.ref.values(t, y)
+        guards, extras = p["guards"].reshape(self.N, 2).copy(), self._extras(p)
+        key = (t, y.tobytes())
+        if key not in self.points:
+            self.points[key] = self._point_of(t, y, p)
+        return guards, extras
+
+    def _point_of(self, t, y, p) -> _Point:
+        N = self.N
+        obs = _Obs(p["uv"].reshape(2, N).copy(), p["Pc"].reshape(3, N).copy(), p["guards"].copy(), p["extras"].copy())
+        return _Point(float(t), np.array(y, dtype=float), obs, A=p["A"].reshape(2 * N, self.n).copy())
+
+    def command(self, t, y):
+        p = self._eval(t, y)
+        if not (p["flags"][_CERT_L] and p["flags"][_FIN]):
+            return self.ref.command(t, y)
+        return p["v"].copy(), p["s_ctrl"].reshape(2, self.N).copy()
+
+    def end(self, t, y) -> dict:
+        p = self._eval(t, y)
+        if not p["flags"][_FIN]:
+            return self.ref.end(t, y)
+        v, s = self.command(t, y)
+        p = self._eval(t, y)
+        return {"guards": p["guards"].copy(), "extras": self._extras(p), "uv": p["uv"].copy(), "Pc": p["Pc"].copy(), "v": v,
+                "s_ctrl": np.asarray(s, dtype=float).ravel(), "A": p["A"].reshape(2 * self.N, self.n).copy()}
+
+    def point(self, t, y) -> _Point:
+        key = (t, y.tobytes())
+        pt = self.points.get(key)
+        if pt is None:
+            p = self._eval(t, y)
+            pt = self._point_of(t, y, p) if p["flags"][_FIN] else self.ref.point(t, y)
+            self.points[key] = pt
+        return pt
+
+    def light_point(self, t, y) -> _Point:
+        p = self._eval(t, y)
+        if not p["flags"][_FIN]:
+            return self.ref.light_point(t, y)
+        return _Point(float(t), y, _Obs(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy()))
+
+    def done_at(self, t, q) -> Outcome | None:
+        p = self._eval(t, q)
+        if not p["flags"][_FIN] or not np.all(np.isfinite(p["Pc"])):
+            return self.ref.done_at(t, q)
+        ex = self._extras(p)
+        return _done(ex[1:], ex[0])
+
+
+class _Obs:
+    """The part of an observation the scan reads: pixels ``uv`` (2, N), points ``P_c``, and
+    the guards (2N) and extras the margins are made of (GuardScan.margins)."""
+
+    __slots__ = ("uv", "P_c", "guards", "extras")
+
+    def __init__(self, uv, P_c, guards=None, extras=None):
+        self.uv, self.P_c, self.guards, self.extras = uv, P_c, guards, extras
+
+    @property
+    def Z(self):
+        return self.P_c[2]

@@ -1,0 +1,392 @@
+"""The continuous engine: a hybrid arc over ``(t, j)`` integrated by ``solve_ivp``.
+
+Flows are integrated by :func:`scipy.integrate.solve_ivp`; the region guards, the
+convergence test and the fault margins are its terminal ``events``; each located crossing
+ends the segment, the automaton's jump is applied, and integration restarts from the jump
+state.
+
+**The guarantee.** Every visit of a feature into or out of a region that goes deeper than
+``hybrid.guard_resolution_px`` (default 1e-6 px) is reported, however short, with respect
+to the integrator's dense output (the same holds for the convergence test and the
+feature-left-image fault); the step bound ``hybrid.max_step_s`` changes the cost, not the
+crossings. How, and what the rate bound assumes: :mod:`ebvs_hybrid.engines.continuous.guard_scan`.
+
+The solve_ivp pitfalls and how each is handled:
+
+- *Events are only checked at step ends*, so a guard that goes in and out within one step
+  is missed by the events alone. After every segment the certified scan
+  (:class:`~ebvs_hybrid.engines.continuous.guard_scan.GuardScan`) goes over each accepted step of the
+  dense output: a step far from every boundary is certified from the values at its ends
+  (which the events computed already); elsewhere it bisects until it has either excluded
+  a visit deeper than the resolution or found a point on the other side, then locates the
+  first crossing with ``brentq`` on the dense output. The segment is cut there (the state
+  from the dense output), recorded up to that time only, and the crossing is applied as a
+  located event. ``max_step`` (default ``T/2``) now only bounds the step for accuracy.
+- *A guard that is zero at a restart fires at once*: every guard's ``direction`` is set from
+  the discrete membership (a feature inside only watches for ``+ → -``), and at the
+  restart time a guard's value is given the sign its membership says, so a root located a
+  hair short of the boundary can neither re-fire nor hide the next crossing (the scan uses
+  the same mask).
+- *Only the first of simultaneous terminal events is reported*: after every stop all
+  guards are evaluated again and every one whose sign disagrees with its membership is
+  applied at the same time, in a fixed priority order (feature, then region).
+- *A terminal event fires on a sign change only*: a segment that starts already past a
+  fault or within tolerance (a start that is done, or a fault reached at the instant of a
+  crossing) ends at its start, in the sampled engine's order: faults (in ``FAULTS`` order),
+  then convergence.
+- *Grazing contacts give zero or two crossings*, never one: membership is only ever
+  changed by sign changes, so it stays consistent with the guards after a touch.
+- *Accumulating jumps* (Zeno) end the run: ``k`` jumps within ``Δt``.
+
+**Backends and integrators.** The numbers come from a *model*
+(:mod:`ebvs_hybrid.engines.continuous.models`): ``backend="reference"`` the automaton's
+numpy functions (every scenario and strategy), ``"compiled"`` one call of a compiled
+kernel per evaluation (:mod:`ebvs_hybrid.engines.codegen.flow_kernel`; the built-in
+``ibvs``, ``hold``, ``predict`` on nominal scenarios), ``"auto"`` (the default) the compiled
+one where it covers the run. The segments are integrated by ``solve_ivp`` (the
+integrator of record: ``integrator="solve_ivp"``, and the default with the reference
+backend or a method other than RK45) or by the engine's own RK45 loop
+(:mod:`ebvs_hybrid.engines.continuous.rk45`: scipy's tableau, step control and event
+location without solve_ivp's machinery, one compiled call a step; the default with the
+compiled backend). Every combination gives the same arc (events, outcomes, values to
+1e-9; ``tests/test_continuous_backends.py``). A jump restarts the integrator from the
+jump state: the model, the kernel and the scan are built once per run.
+
+Example
+-------
+>>> from ebvs_hybrid.scenario.definition import load_scenario
+>>> r = run_continuous(load_scenario("paper-5.2"), "predict")
+>>> r.outcome
+'converged'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
+from ebvs_hybrid.errors import ModelError, VVSError
+from ebvs_hybrid.analysis.metrics import on_spans
+from ebvs_hybrid.hybrid.results import SimulationResult
+from ebvs_hybrid.engines.continuous.models import select_model
+from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
+from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
+
+__all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
+
+INTEGRATORS = ("auto", "solve_ivp", "rk45")
+
+_CONVERGED = "converged"
+# What numpy raises on a non-finite state deep inside the flow or a guard.
+_NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
+
+
+def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: float = 0.0):
+    """solve_ivp event functions for one segment.
+
+    ``values(t, y)`` returns ``(guards (N, 2), extras)``. Region guard ``(i, k)`` watches
+    ``- → +`` when the feature is outside and ``+ → -`` when inside, shifted by half the
+    hysteresis (``g - h/2`` to enter, ``g + h/2`` to leave); at ``t == t0`` its value is
+    forced to the side its membership says (the restart mask). ``extra`` lists
+    ``(index, direction)`` of further terminal events on the ``extras`` vector.
+    Each function carries ``.tag``: ``("guard", i, k)`` or ``("extra", index)``.
+    """
+    events = []
+    N = member.shape[0]
+    for i in range(N):
+        for k in range(member.shape[1]):
+            inside = bool(member[i, k])
+            shift = 0.5 * hysteresis if inside else -0.5 * hysteresis
+
+            def ev(t, y, i=i, k=k, inside=inside, shift=shift):
+                g = values(t, y)[0][i, k] + shift
+                if t == t0:
+                    return abs(g) if inside else -abs(g)
+                return g
+
+            ev.terminal = True
+            ev.direction = -1.0 if inside else 1.0
+            ev.tag = ("guard", i, k)
+            events.append(ev)
+    for idx, direction in extra:
+
+        def ev(t, y, idx=idx):
+            return values(t, y)[1][idx]
+
+        ev.terminal = True
+        ev.direction = direction
+        ev.tag = ("extra", idx)
+        events.append(ev)
+    return events
+
+
+@dataclass(frozen=True)
+class SegmentSpec:
+    """One flow segment to integrate: from ``(t0, q0)`` to ``t_end`` with the membership
+    ``member`` (the event directions and the restart mask), and the solver's settings."""
+
+    t0: float
+    t_end: float
+    q0: np.ndarray
+    member: np.ndarray
+    hysteresis: float
+    extra_dirs: tuple
+    max_step: float
+    rtol: float
+    atol: float
+    method: str
+    certify: bool
+
+
+_EXTRA = ((0, 1.0),) + tuple((1 + m, -1.0) for m in range(len(FAULTS)))
+
+
+def integrate_solve_ivp(model, spec: SegmentSpec) -> Segment:
+    """One segment by ``solve_ivp`` with the guards as terminal events, then the certified
+    scan of its dense output (module docstring)."""
+    events = segment_events(model.values, spec.member, spec.t0, _EXTRA, spec.hysteresis)
+    model.points.clear()
+    sol = solve_ivp(model.flow, (spec.t0, spec.t_end), spec.q0, method=spec.method, events=events, max_step=spec.max_step,
+                    rtol=spec.rtol, atol=spec.atol, dense_output=spec.certify)
+    hit = None
+    if spec.certify and sol.status != -1:
+        # Crossings between step ends that the events cannot see (module docstring).
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            hit = _scan_solution(model, sol, spec)
+    fired = [ev.tag for ev, te in zip(events, sol.t_events) if len(te)]
+    t, y = sol.t, sol.y.T
+    return Segment(t, y, fired, sol.status, hit, lambda k0, k1: model_samples(model, t[k0:k1], y[k0:k1]))
+
+
+def _scan_solution(model, sol, spec: SegmentSpec):
+    """The scan of every step of ``sol`` (the last one up to its interpolant's end): the
+    cheap test on all steps at once (:mod:`~ebvs_hybrid.engines.continuous.scan_steps`) where the dense
+    output is a Runge-Kutta polynomial, else step by step (``GuardScan.first_crossing``)."""
+    scan = model.scan
+    if sol.sol is None:
+        return None
+    interps = sol.sol.interpolants
+    if not all(type(i).__name__ == "RkDenseOutput" for i in interps) or model.aut.plant.time_varying:
+        return scan.first_crossing(sol, spec.member, spec.t0, model.point, model.light_point)
+    ts = np.append(sol.sol.ts[:-1], float(interps[-1].t_max))
+    last = ts[-1] == sol.t[-1]
+    pts = [model.point(float(ts[k]), sol.y[:, k]) for k in range(len(ts) - 1)]
+    pts.append(model.point(float(ts[-1]), sol.y[:, -1] if last else interps[-1](ts[-1])))
+    for p in pts:
+        if p.m is None:
+            p.m = scan.margins(spec.member, p.obs)
+    A = np.array([scan.jacobian(p) for p in pts])
+    Q = np.array([i.Q for i in interps])
+    settled = cheap_settled(ts, Q, A, np.array([p.m for p in pts]), spec.t0, scan.eps)
+    return first_crossing(scan, spec.member, spec.t0, settled, lambda k: (interps[k], pts[k], pts[k + 1]), model.point,
+                          model.light_point)
+
+
+def _integrator(integrator: str, method: str, model):
+    """The segment integrator: ``rk45`` (the engine's own loop; RK45 only) or ``solve_ivp``;
+    ``auto``: the own loop with the compiled model and RK45, else solve_ivp."""
+    if integrator not in INTEGRATORS:
+        raise ModelError("integrator", integrator, "one of " + ", ".join(INTEGRATORS))
+    if integrator == "rk45" and method != "RK45":
+        raise ModelError("integrator", integrator, "solve_ivp or auto with method " + repr(method) + " (rk45 is RK45's loop)")
+    own = integrator == "rk45" or (integrator == "auto" and method == "RK45" and model.name == "compiled")
+    if not own:
+        return integrate_solve_ivp
+
+    def integrate(model, spec):
+        if spec.t0 >= spec.t_end:  # no step to take: solve_ivp's corner cases
+            return integrate_solve_ivp(model, spec)
+        return integrate_rk45(model, spec)
+
+    return integrate
+
+
+def run_continuous(
+    scenario, strategy, q0=None, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45", certify: bool = True,
+    backend: str = "auto", integrator: str = "auto",
+) -> SimulationResult:
+    """Integrate the hybrid arc. ``certify=False`` switches the scan of the steps off (the
+    step-end events alone, as solve_ivp sees them: for comparisons and cost figures);
+    ``backend`` and ``integrator``: the module docstring."""
+    aut = Automaton(scenario, strategy)
+    model = select_model(backend, aut)
+    arc = _Arc(aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify))
+    return arc.run(np.array(scenario.q0 if q0 is None else q0, dtype=float))
+
+
+class _Arc:
+    """One run: the loop over segments and jumps (the module docstring's pitfalls)."""
+
+    def __init__(self, aut, model, integrate, opts: dict):
+        self.aut, self.model, self.integrate, self.opts = aut, model, integrate, opts
+        self.sc = aut.scenario
+        self.rec = _Record()
+        self.logged, self.jump_times = [], []
+
+    def record(self, t, q, d):
+        self.rec.add_block(np.array([t]), d.j, q[None, :], *model_samples(self.model, [t], [q]), d.mode)
+
+    def run(self, q) -> SimulationResult:
+        aut, model, sc = self.aut, self.model, self.sc
+        t = 0.0
+        d = aut.initial_state(model.observe(t, q))
+        model.set_state(d)
+        self.record(t, q, d)
+        outcome = None
+        while outcome is None:
+            # A locked detector (first frame, dwell) decides when the lock ends: stop there.
+            t_end = min(sc.t_max, d.locked_until) if aut.locked(d, t) else sc.t_max
+            if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
+                outcome = Outcome.NON_FINITE
+                break
+            # A terminal event fires on a sign change only: a segment that starts already past
+            # a fault or within tolerance ends here, in the sampled engine's order.
+            outcome = model.done_at(t, q)
+            if outcome is not None:
+                break
+            model.reached = t  # the latest time the flow was evaluated (where a failure is reported)
+            spec = SegmentSpec(t, t_end, q, d.member, sc.hysteresis_px, tuple(x for _, x in _EXTRA), sc.step_bound,
+                               certify=self.opts["certify"], rtol=self.opts["rtol"], atol=self.opts["atol"],
+                               method=self.opts["method"])
+            try:
+                seg = self.integrate(model, spec)
+            except _NUMERICAL:
+                # A trial step reached a non-finite state and the flow or a guard failed on it
+                # (an SVD of NaNs): the run ends there, at the last time the flow was evaluated.
+                t, outcome = float(model.reached), Outcome.NON_FINITE
+                break
+            t, q, fired, outcome = self.take(seg, d)
+            if outcome is None:
+                d, t, outcome = self.after(d, t, q, fired)
+        if outcome is Outcome.CONVERGED:
+            t = self.inside_the_tolerance(d, t)
+        return self.result(outcome, t)
+
+    def take(self, seg: Segment, d):
+        """Record a segment and find where it ends: ``(t, q, fired, outcome)``."""
+        scan = self.model.scan
+        fired, hit = seg.fired, seg.hit
+        unscanned = fired and fired[0][0] == "extra" and fired[0][1] not in (0, 1 + FAULTS.index(Outcome.LEFT_IMAGE))
+        if hit is not None and (not unscanned or hit.t <= seg.t[-1]):
+            # The scan's crossing comes first: the segment ends there. A located event's
+            # point is never kept: it is the same crossing (or a later one), and its root a
+            # few ulps before the scan's would record the crossing twice.
+            ends = len(seg.t) - 1 - (seg.status == 1)
+            m = min(ends, int(np.searchsorted(seg.t[1:], hit.t, side="left")))
+            self.rec.add_block(seg.t[1:1 + m], d.j, seg.y[1:1 + m], *seg.samples(1, 1 + m), d.mode)
+            t, q = hit.t, hit.y.copy()
+            self.record(t, q, d)
+            if hit.index == scan.conv_index:
+                return t, q, fired, Outcome.CONVERGED
+            if hit.index == scan.border_index:
+                return t, q, fired, Outcome.LEFT_IMAGE
+            return t, q, [("guard", *scan.region_of(hit.index))], None
+        K = len(seg.t)
+        self.rec.add_block(seg.t[1:], d.j, seg.y[1:], *seg.samples(1, K), d.mode)
+        t, q = float(seg.t[-1]), seg.y[-1].copy()
+        if seg.status == -1 or not np.all(np.isfinite(q)):
+            return t, q, fired, Outcome.NON_FINITE
+        return t, q, fired, None
+
+    def after(self, d, t, q, fired):
+        """The end of a segment without an outcome: the end of a lock, the end of time, a
+        fault or convergence event, or a jump. ``(d, t, outcome)``."""
+        aut, sc, model = self.aut, self.sc, self.model
+        if not fired:  # reached t_end
+            if t >= sc.t_max:
+                v = self.rec.last_v()
+                return d, t, Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
+            tag = None  # a lock is over: the detector decides on the present membership
+        else:
+            tag = fired[0]
+            if tag[0] == "extra":
+                return d, t, Outcome.CONVERGED if tag[1] == 0 else FAULTS[tag[1] - 1]
+            tag = (tag[1], tag[2])
+        j_before = d.j
+        try:
+            d, logged = _apply(aut, d, t, q, model.observe(t, q), tag, twist=lambda: model.command(t, q)[0])
+        except VVSError:
+            return d, t, Outcome.VVS_FAILURE
+        model.set_state(d)
+        self.logged.extend(logged)
+        if tag is None and d.j == j_before:
+            return d, t, None
+        self.jump_times.extend([t] * (d.j - j_before))
+        self.record(t, q, d)
+        if tag is not None and is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window):
+            return d, t, Outcome.ZENO
+        return d, t, None
+
+    def inside_the_tolerance(self, d, t: float) -> float:
+        """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A
+        located root of the convergence margin can sit ~1e-13 px outside: flow on for the
+        least ``δ`` (1e-12 s, 1e-11 s, ...) that enters, as one more sample of the arc."""
+        aut, model = self.aut, self.model
+        q = self.rec.last_q()
+        if aut.convergence_margin(model.observe(t, q)) > 0:
+            return t
+        v, s_ctrl = model.command(t, q)
+        qd = model.flow(t, q)
+        for delta in 10.0 ** np.arange(-12.0, -5.0):
+            q2 = q + delta * qd
+            o2 = model.observe(t + delta, q2)
+            if aut.convergence_margin(o2) > 0:
+                self.rec.add_block([t + delta], d.j, q2[None, :], o2.uv.reshape(1, -1), np.reshape(v, (1, 6)),
+                                   np.reshape(s_ctrl, (1, -1)), d.mode)
+                return t + delta
+        return t
+
+    def result(self, outcome, t) -> SimulationResult:
+        """Images: each ON span takes its frames at the scenario's rate, and at least one
+        image (the one that showed the event that opened it, even for a span of zero length)."""
+        T = self.sc.frame_period
+        cols = self.rec.columns(self.sc.s_star.shape[1])
+        images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(cols["t"], cols["mode"]))
+        return SimulationResult.of_run(self.aut, "continuous", crossings=self.logged, outcome=outcome, t_final=t,
+                                       images_processed=images, frames=int(round(t / T)) + 1, **cols)
+
+
+class _Record:
+    """The arc's samples, kept as blocks (one per segment) and joined at the end."""
+
+    def __init__(self):
+        self.blocks = []
+
+    def add_block(self, t, j, q, uv, v, s_ctrl, mode):
+        if len(t):
+            self.blocks.append((np.asarray(t, dtype=float), j, np.asarray(q, dtype=float), np.asarray(uv, dtype=float),
+                                np.asarray(v, dtype=float), np.asarray(s_ctrl, dtype=float), mode.value))
+
+    def last_v(self) -> np.ndarray:
+        return self.blocks[-1][4][-1]
+
+    def last_q(self) -> np.ndarray:
+        return self.blocks[-1][2][-1].copy()
+
+    def columns(self, N: int) -> dict:
+        """The arrays of :class:`~ebvs_hybrid.hybrid.results.SimulationResult` (``features`` and
+        ``controller_features`` ``(K, 2, N)``)."""
+        cat = lambda i: np.concatenate([b[i] for b in self.blocks])  # noqa: E731
+        sizes = [len(b[0]) for b in self.blocks]
+        K = sum(sizes)
+        return dict(t=cat(0), j=np.repeat(np.array([b[1] for b in self.blocks], dtype=int), sizes), q=cat(2),
+                    features=cat(3).reshape(K, 2, N), twist=cat(4), mode=np.repeat(np.array([b[6] for b in self.blocks]), sizes),
+                    controller_features=cat(5).reshape(K, 2, N))
+
+
+def _apply(aut: Automaton, d, t, q, obs, fired, twist=None):
+    """The jump at a located stop: the fired guard flips (trusting its direction, not the
+    sign of a root a hair short of the boundary); every other guard whose sign disagrees
+    with its membership crossed at the same instant and flips too. ``twist()``: the command
+    at the stop in ``d``'s mode (default ``aut.twist``)."""
+    member = aut.update_membership(d.member, aut.regions.guards(obs.uv))
+    if fired is not None:
+        member[fired] = not d.member[fired]
+    if d.mode is Mode.ON and t > d.t_entry:
+        # The last command the robot received: an ON visit of zero length (possible only
+        # with no minimum dwell) delivered nothing, and the held command stays as it was.
+        d = aut.record_image(d, obs, aut.twist(d, t, obs) if twist is None else twist())
+    return aut.jump(d, t, member, obs)

@@ -1,0 +1,512 @@
+"""Certified crossing detection between an integrator's step ends (the continuous engine).
+
+``solve_ivp`` compares the signs of its event functions at step ends only: a feature that
+enters a region and leaves it again within one step is not seen. This module scans every
+accepted step of a segment's dense output ``q(t)`` and either *certifies* that no watched
+margin crossed to the other side deeper than ``ε`` (``hybrid.guard_resolution_px``) within
+the step, or finds the first point on the other side and locates the crossing with
+:func:`scipy.optimize.brentq` on the dense output. The guarantee: every visit of a feature
+into or out of a region deeper than ``ε``, however short, is reported (with respect to the
+dense output, and under the rate bound's assumptions below).
+
+Watched margins (positive on the side the discrete state says, a crossing when negative),
+``N`` features, ``h`` the hysteresis::
+
+    m_(i,k) = g_(i,k) + h/2   (feature i inside region k)     m_(i,k) = h/2 - g_(i,k)   (outside)
+    m_conv  = ‖s - s*‖∞ - tolerance                           m_border = min_i border_margin(s_i)
+
+**The exclusion test.** If ``ṁ ∈ [lo, hi]`` on ``[a, b]`` (``lo ≤ 0 ≤ hi``), a visit to the
+other side deeper than ``ε`` and back takes at least ``(m(a) + ε)/(-lo)`` to go down and
+``(ε + m(b))/hi`` to come back, so it is impossible when those exceed ``b - a``; with
+``m(a) ≥ 0 > m(b)`` the same reasoning (``(m(a) + ε + |m(b)|)/(-lo) + ε/hi > b - a``) says no
+visit deeper than ``ε`` precedes the last sign change: the bracket is good for a root
+finder. For ``lo = -M``, ``hi = M`` both read ``|m(a)| + |m(b)| + 2ε > M (b - a)``: the cheap
+test every step gets first, from values at its ends only. A margin that fails it is tested
+again with the signed range of ``ṁ`` (a margin is a min/max of affine pieces of one
+feature coordinate, :func:`margin_pieces`; only the pieces that can be active on
+``[a, b]`` count), which settles a steady crossing at once; a piece that fails both is cut
+in two at its midpoint (one evaluation of the dense output), left half first, until every
+piece passes. This ends because ``M (b - a) < 2ε`` eventually.
+
+**The rate bound.** Every margin is 1-Lipschitz in the features' coordinates (the guards of
+:mod:`ebvs_hybrid.hybrid.regions` and the border margin are max/min of ``±u, ±v`` plus constants,
+the error ``‖s - s*‖∞`` likewise), so what is needed is a bound on each coordinate's rate
+over the step, with
+
+    ṡ = A(q) q̇ + ∂s/∂t,     A(q) = L(s, Z) cJ(q)      (2N × n)
+
+the interaction matrix of the true image times the true camera Jacobian (``cJ q̇`` is the
+camera twist in the camera frame); ``∂s/∂t`` is nonzero only for a moving target. Along
+one step, ``q̇(t)`` is the derivative of the dense-output polynomial itself (exact, no flow
+evaluation), and ``A`` is known at the step's ends (``A_a``, ``A_b``; the Jacobian comes
+from the fault margins' evaluation there). With ``A_lin`` its linear interpolation, the
+range of ``ṡ_r`` is that of the polynomial ``(A_lin q̇)_r`` (rigorously, by its Bernstein
+coefficients ``[l, u]``), widened::
+
+    [l - w, u + w],   w = (SAFETY - 1) max(|l|, |u|) + SAFETY (½ ‖A_b - A_a‖_F max_t ‖q̇‖₂ + |∂s/∂t|)
+
+*What it assumes.* (1) The Jacobian ``A(q(t))`` deviates from ``A_lin`` by at most
+``½ ‖A_b - A_a‖_F`` over the step. That holds when ``dA/dt`` stays within ``‖A_b - A_a‖``
+of its mean over the step (``A`` changes at a roughly steady rate): the deviation is then
+at most that times ``min(x, 1 - x) ≤ ½``. To keep this plausible a step over which ``A``
+changes by more than ``RHO_MAX`` (10 %, Frobenius) is cut in two, with ``A`` evaluated at
+the cut, up to ``MAX_SPLITS`` times; the joints move ~1e-2 rad in a step, so the actual
+deviation is second order, ~1e-4 of ``‖A‖``. (2) ``SAFETY = 1.25`` absorbs rounding and
+mild violations of (1). (3) For a moving target, the target's own image velocity
+``∂s/∂t`` over a step is at most its one-sided values at the step's ends (the plate of
+:mod:`ebvs_hybrid.model.moving_target` moves piecewise linearly and only slows down, except at
+the push and at a wall contact, where the later end sees the larger speed).
+``tests/test_continuous.py`` checks the ranges against the dense output's own velocity.
+
+Not scanned: the depth, joint-limit, singularity and camera-retreat faults (checked at
+step ends by solve_ivp's events, as before). A step whose bisection needs more than
+``BUDGET`` evaluations is accepted with a warning.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = ["GuardScan", "Hit", "first_bracket", "bernstein_abs_bound", "dense_coefficients", "reparametrize"]
+
+SAFETY = 1.25
+RHO_MAX = 0.1  # largest relative change of A over a piece before the piece is cut
+MAX_SPLITS = 6
+BUDGET = 20_000  # margin evaluations per step before the scan gives up on it (with a warning)
+_EPS = np.finfo(float).eps
+_DT_TARGET = 1e-7  # s: one-sided difference step for a moving target's ∂s/∂t
+
+
+# ----------------------------------------------------------------------- polynomials
+def dense_coefficients(interp) -> np.ndarray:
+    """Power coefficients ``C`` (n, D+1) of a step's dense output in ``x = (t - t_old)/h``:
+    ``y(x) = Σ_j C[:, j] x^j`` on ``x ∈ [0, 1]``.
+
+    Explicit Runge-Kutta interpolants (RK45, RK23: ``y = y_old + h Q [x, x², ...]``) are read
+    off exactly; any other (DOP853, Radau, BDF, LSODA: all polynomials of a known degree)
+    is interpolated at ``D + 1`` Chebyshev nodes, which reproduces a degree-D polynomial."""
+    t_old, t_new = float(interp.t_old), float(interp.t)
+    h = t_new - t_old
+    Q = getattr(interp, "Q", None)
+    if type(interp).__name__ == "RkDenseOutput" and Q is not None:
+        return np.column_stack([interp.y_old, h * Q])
+    deg = _degree(interp)
+    x = 0.5 - 0.5 * np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
+    Y = np.atleast_2d(interp(t_old + h * x))  # (n, D+1)
+    V = np.vander(x, deg + 1, increasing=True)
+    return np.linalg.solve(V, Y.T).T
+
+
+def _degree(interp) -> int:
+    """The polynomial degree of a scipy dense output (DOP853: its F rows; Radau: Q's
+    columns; BDF: its order; LSODA: its powers; 12, LSODA's largest order, otherwise)."""
+    if getattr(interp, "F", None) is not None:
+        return len(interp.F)
+    if getattr(interp, "Q", None) is not None:
+        return interp.Q.shape[1]
+    if getattr(interp, "p", None) is not None:
+        return len(interp.p) - 1
+    return int(getattr(interp, "order", 12))
+
+
+def derivative_coefficients(C: np.ndarray, h: float) -> np.ndarray:
+    """``dy/dt = (1/h) dy/dx`` as power coefficients in ``x`` (n, D)."""
+    j = np.arange(1, C.shape[1])
+    return C[:, 1:] * (j / h)
+
+
+def reparametrize(C: np.ndarray, x0: float, x1: float) -> np.ndarray:
+    """Coefficients of ``p(x0 + (x1 - x0) u)`` in ``u``: ``c'_k = Σ_{j≥k} C(j,k) x0^{j-k} w^k c_j``."""
+    if x0 == 0.0 and x1 == 1.0:
+        return C
+    D = C.shape[1] - 1
+    w = x1 - x0
+    S = np.zeros((D + 1, D + 1))
+    for j in range(D + 1):
+        for k in range(j + 1):
+            S[j, k] = comb(j, k) * x0 ** (j - k) * w**k
+    return C @ S
+
+
+_BERNSTEIN: dict[int, np.ndarray] = {}
+
+
+def bernstein_abs_bound(P: np.ndarray) -> np.ndarray:
+    """A bound on ``max_{u∈[0,1]} |p_r(u)|`` for each row of power coefficients ``P``: the
+    largest |Bernstein coefficient| ``b_j = Σ_{k≤j} C(j,k)/C(D,k) a_k`` (a polynomial lies in
+    the convex hull of its Bernstein coefficients)."""
+    return np.max(np.abs(P @ _bernstein_matrix(P.shape[1] - 1).T), axis=1)
+
+
+def _linear_times(A0: np.ndarray, dA: np.ndarray, Dq: np.ndarray) -> np.ndarray:
+    """Power coefficients of ``(A0 + u dA) q̇(u)`` with ``q̇`` given by coefficients ``Dq``."""
+    P = np.zeros((A0.shape[0], Dq.shape[1] + 1))
+    P[:, :-1] = A0 @ Dq
+    P[:, 1:] += dA @ Dq
+    return P
+
+
+# ----------------------------------------------------------------------- the bracket
+def first_bracket(m, ta: float, fa: float, tb: float, fb: float, settled, budget: list):
+    """The first bracket ``(c, m(c), d, m(d))`` with ``m(c) ≥ 0 > m(d)`` such that no visit
+    of ``m`` below ``-ε`` lies in ``[ta, c]``, or None when ``[ta, tb]`` holds no such visit;
+    ``fa = m(ta) ≥ 0``, ``fb = m(tb)``.
+
+    ``settled(a, fa, b, fb)`` is the exclusion test on a piece (True: no visit deeper than
+    ``ε`` on ``[a, b]`` when ``fb ≥ 0``; none before the last sign change when ``fb < 0``).
+    Depth first, left half first; a piece too short to cut counts as settled.
+    ``budget[0]`` counts the evaluations left (shared by the caller's margins)."""
+    stack = [(ta, fa, tb, fb)]
+    while stack:
+        a, fa_, b, fb_ = stack.pop()
+        if b - a <= 16 * _EPS * max(1.0, abs(a), abs(b)) or settled(a, fa_, b, fb_):
+            if fb_ < 0:
+                return a, fa_, b, fb_
+            continue
+        if budget[0] <= 0:
+            warnings.warn(f"guard scan: evaluation budget exhausted on [{ta:.9g}, {tb:.9g}] s; step accepted uncertified", RuntimeWarning, stacklevel=2)
+            return None
+        budget[0] -= 1
+        mid = 0.5 * (a + b)
+        fm = m(mid)
+        if not np.isfinite(fm):
+            return None  # a non-finite state inside the step: the engine's own checks end the run
+        stack.append((mid, fm, b, fb_))
+        stack.append((a, fa_, mid, fm))
+    return None
+
+
+def excluded(fa: float, fb: float, lo: float, hi: float, eps: float, h: float) -> bool:
+    """The exclusion test with ``ṁ ∈ [lo, hi]`` on a piece of length ``h``, ``fa ≥ 0``.
+
+    Same side (``fb ≥ 0``): a visit below ``-ε`` needs ``(fa + ε)/(-lo)`` to get there and
+    ``(fb + ε)/hi`` to come back; impossible when the two exceed ``h`` (or when ``m`` is
+    monotone). A bracket (``fb < 0``): an earlier visit deeper than ``ε`` needs
+    ``(fa + ε + |fb|)/(-lo) + ε/hi > h``. With ``lo = -M``, ``hi = M`` this is
+    ``|fa| + |fb| + 2ε > M h``."""
+    down, up = max(-lo, 0.0), max(hi, 0.0)
+    if fb >= 0:
+        if down == 0.0 or up == 0.0:
+            return True
+        return (fa + eps) * up + (fb + eps) * down > h * down * up
+    if up == 0.0 or down == 0.0:
+        return True
+    return (fa + eps - fb) * up + eps * down > h * down * up
+
+
+# ----------------------------------------------------------------------- the margins
+def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
+    """Each watched margin as an extremum of affine pieces of one feature coordinate,
+    ``m_j = ext_p (c_p + σ_p x_{r_p})`` with ``x = (u1, v1, u2, v2, ...)``. Returns
+    ``(rows, signs, consts, is_min)`` per margin (lists of arrays). From the definitions::
+
+        half - max(|u - u*|, |v - v*|) = min(half + u* - u, half - u* + u, (same in v))
+        band - min(u, W - u, v, H - v) = max(band - u, band - W + u, band - v, band - H + v)
+
+    and ``m = g + h/2`` inside, ``h/2 - g`` outside (the extremum flips with the sign)."""
+    W, H = float(regions.width), float(regions.height)
+    s = regions.s_star
+    half = regions.square / 2
+    out = []
+    for i in range(regions.n):
+        ru, rv = 2 * i, 2 * i + 1
+        rows = np.array([ru, ru, rv, rv])
+        band = (np.array([regions.band, regions.band - W, regions.band, regions.band - H]), np.array([-1.0, 1.0, -1.0, 1.0]), False)
+        square = (np.array([half + s[0, i], half - s[0, i], half + s[1, i], half - s[1, i]]), np.array([-1.0, 1.0, -1.0, 1.0]), True)
+        for k, (c, sg, is_min) in enumerate((band, square)):
+            if member[i, k]:
+                out.append((rows, sg, c + half_h, is_min))
+            else:
+                out.append((rows, -sg, half_h - c, not is_min))
+    rows = np.repeat(np.arange(2 * regions.n), 2)
+    x_star = np.repeat(s.T.ravel(), 2)
+    sg = np.tile([1.0, -1.0], 2 * regions.n)
+    out.append((rows, sg, -sg * x_star - tolerance, False))  # max_r |x_r - x*_r| - tol
+    lim = np.where(rows % 2 == 0, W, H)
+    out.append((rows, sg, np.where(sg > 0, 0.0, lim), True))  # min(u, W - u, v, H - v)
+    return out
+
+
+def derivative_range(piece, xa: np.ndarray, xb: np.ndarray, lo: np.ndarray, hi: np.ndarray, h: float):
+    """``[ṁ_lo, ṁ_hi]`` on a piece of length ``h`` for a margin given by ``piece`` (see
+    :func:`margin_pieces`), the coordinates ``x`` at its ends and ``ẋ_r ∈ [lo_r, hi_r]``.
+
+    An affine piece can be the active one somewhere in the piece only if its range there
+    (``(v_a + v_b ± R h)/2``, ``R`` its rate bound) meets the margin's own: for a minimum,
+    its lower end must not exceed the least upper end of all pieces (for a maximum, the
+    mirror). ``ṁ`` lies in the hull of the active pieces' ``σ ẋ_r``."""
+    rows, sg, c, is_min = piece
+    va, vb = c + sg * xa[rows], c + sg * xb[rows]
+    R = np.maximum(np.abs(lo[rows]), np.abs(hi[rows])) * (0.5 * h)
+    mid = 0.5 * (va + vb)
+    active = (mid - R <= np.min(mid + R)) if is_min else (mid + R >= np.max(mid - R))
+    d_lo = np.where(sg > 0, lo[rows], -hi[rows])[active]
+    d_hi = np.where(sg > 0, hi[rows], -lo[rows])[active]
+    return float(d_lo.min()), float(d_hi.max())
+
+
+# ----------------------------------------------------------------------- the rates
+@dataclass
+class _Point:
+    """A state on the dense output and what the scan needs of it (filled lazily)."""
+
+    t: float
+    y: np.ndarray
+    obs: object
+    J: np.ndarray | None = None
+    A: np.ndarray | None = None
+    s_t: np.ndarray | None = None  # |∂s/∂t| (2N,), moving target only
+    m: np.ndarray | None = None  # the watched margins (one segment, one membership)
+
+
+class _StepRates:
+    """Signed bounds ``[lo_r, hi_r]`` on ``ẋ_r`` (the features' image velocity, rows
+    ``u1, v1, ...``) over a step or any part of it (module docstring)::
+
+        P(u) = (A_a + u (A_b - A_a)) q̇(u)                      (Bernstein range [l, h])
+        lo = l - (SAFETY-1) max(|l|, |h|) - SAFETY (δ + |∂s/∂t|),  hi likewise,
+        δ = ½ ‖A_b - A_a‖_F max_t ‖q̇‖₂
+
+    A step over which ``A`` changes by more than ``RHO_MAX`` is held as several parts."""
+
+    def __init__(self, t_old: float, h: float):
+        self.t_old, self.h = t_old, h
+        self.parts = []  # (x0, x1, P, pad)
+
+    def add(self, x0: float, x1: float, P: np.ndarray, pad: np.ndarray):
+        self.parts.append((x0, x1, P, pad))
+
+    def range(self, ta: float | None = None, tb: float | None = None):
+        """``(lo, hi)`` over ``[ta, tb]`` (default: the whole step)."""
+        xa = 0.0 if ta is None else (ta - self.t_old) / self.h
+        xb = 1.0 if tb is None else (tb - self.t_old) / self.h
+        lo = hi = None
+        for x0, x1, P, pad in self.parts:
+            o0, o1 = max(xa, x0), min(xb, x1)
+            if o1 < o0:
+                continue
+            w = x1 - x0
+            Pp = P if (o0 == x0 and o1 == x1) else reparametrize(P, (o0 - x0) / w, (o1 - x0) / w)
+            b = Pp @ _bernstein_matrix(Pp.shape[1] - 1).T
+            l, u = b.min(axis=1), b.max(axis=1)
+            widen = (SAFETY - 1) * np.maximum(np.abs(l), np.abs(u)) + pad
+            l, u = l - widen, u + widen
+            lo = l if lo is None else np.minimum(lo, l)
+            hi = u if hi is None else np.maximum(hi, u)
+        return lo, hi
+
+
+def _bernstein_matrix(D: int) -> np.ndarray:
+    B = _BERNSTEIN.get(D)
+    if B is None:
+        B = np.array([[comb(j, k) / comb(D, k) if k <= j else 0.0 for k in range(D + 1)] for j in range(D + 1)])
+        _BERNSTEIN[D] = B
+    return B
+
+
+# ----------------------------------------------------------------------- the scan
+@dataclass(frozen=True)
+class Hit:
+    """The first crossing found: time, state there (from the dense output), margin index
+    (``2 i + k`` for feature ``i`` region ``k``; ``2N`` convergence; ``2N + 1`` border)."""
+
+    t: float
+    y: np.ndarray
+    index: int
+
+
+class GuardScan:
+    """The certified scan for one automaton (regions, hysteresis, tolerance, plant)."""
+
+    def __init__(self, aut, eps: float):
+        sc = aut.scenario
+        self.aut = aut
+        self.plant = aut.plant
+        self.eps = float(eps)
+        self.half_h = 0.5 * sc.hysteresis_px
+        self.n = sc.s_star.shape[1]
+        self.eMc = sc.eMc
+        self.robot = sc.robot
+        self.camera = sc.camera
+        self._pieces_key = None
+
+    # indices
+    @property
+    def conv_index(self) -> int:
+        return 2 * self.n
+
+    @property
+    def border_index(self) -> int:
+        return 2 * self.n + 1
+
+    @staticmethod
+    def region_of(index: int) -> tuple[int, int]:
+        return divmod(index, 2)
+
+    def pieces(self, member: np.ndarray):
+        key = member.tobytes()
+        if key != self._pieces_key:
+            self._pieces = margin_pieces(self.aut.regions, member, self.half_h, self.aut.scenario.tolerance_px)
+            self._pieces_key = key
+        return self._pieces
+
+    # margins and rates at one point
+    def margins(self, member: np.ndarray, obs) -> np.ndarray:
+        """The watched margins (2N + 2,), positive on the discrete state's side (from the
+        guards ``(2N,)`` and extras ``[tol - ‖s - s*‖∞, ..., border, ...]`` the caller's
+        ``obs`` carries, when it does: the compiled model's points)."""
+        pre = getattr(obs, "guards", None)
+        if pre is not None:
+            ex = obs.extras
+            with np.errstate(invalid="ignore"):
+                side = np.where(member.ravel(), pre + self.half_h, self.half_h - pre)
+            return np.concatenate([side, [-ex[0], ex[2]]])
+        g = self.aut.regions.guards(obs.uv)
+        side = np.where(member, g + self.half_h, self.half_h - g).ravel()
+        with np.errstate(invalid="ignore"):
+            conv = -self.aut.convergence_margin(obs)
+            border = float(np.min(self.camera.border_margin(obs.uv)))
+        return np.concatenate([side, [conv, border]])
+
+    def jacobian(self, p: _Point) -> np.ndarray:
+        """``A = L(s, Z) cJ(q)`` (2N × n), rows ``u1, v1, u2, ...``: ``ṡ = A q̇`` (static target)."""
+        if p.A is None:
+            J = p.J if p.J is not None else self.robot.jacobc(p.y, self.eMc)
+            p.A = self.camera.interaction_matrix(p.obs.uv, p.obs.Z) @ J
+        return p.A
+
+    def target_rate(self, p: _Point) -> np.ndarray:
+        """``|∂s/∂t|`` at fixed joints, the larger of the two one-sided differences (a moving
+        target's image velocity; its trajectory is piecewise linear in t)."""
+        if p.s_t is None:
+            d = _DT_TARGET * max(1.0, abs(p.t))
+            fwd = (self.plant.observe(p.y, p.t + d).uv - p.obs.uv) / d
+            bwd = (p.obs.uv - self.plant.observe(p.y, p.t - d).uv) / d
+            p.s_t = np.maximum(np.abs(fwd), np.abs(bwd)).T.ravel()
+        return p.s_t
+
+    def step_rates(self, interp, C: np.ndarray, pa: _Point, pb: _Point, point, rates: _StepRates | None = None, splits: int = 0) -> _StepRates:
+        """The :class:`_StepRates` of ``[pa.t, pb.t]`` inside the step of ``interp``
+        (dense-output coefficients ``C``)."""
+        h = float(interp.t) - float(interp.t_old)
+        rates = _StepRates(float(interp.t_old), h) if rates is None else rates
+        A0, A1 = self.jacobian(pa), self.jacobian(pb)
+        dA = A1 - A0
+        nA = float(np.linalg.norm(dA))
+        if nA > RHO_MAX * np.linalg.norm(A0) and splits < MAX_SPLITS:
+            # A changes fast over this piece: cut it, with A evaluated at the cut.
+            tm = 0.5 * (pa.t + pb.t)
+            pm = point(tm, interp(tm))
+            self.step_rates(interp, C, pa, pm, point, rates, splits + 1)
+            return self.step_rates(interp, C, pm, pb, point, rates, splits + 1)
+        x0, x1 = (pa.t - interp.t_old) / h, (pb.t - interp.t_old) / h
+        Dq = reparametrize(derivative_coefficients(C, h), x0, x1)
+        pad = 0.5 * nA * float(np.linalg.norm(bernstein_abs_bound(Dq)))
+        if self.plant.time_varying:
+            pad = pad + np.maximum(self.target_rate(pa), self.target_rate(pb))
+        rates.add(x0, x1, _linear_times(A0, dA, Dq), SAFETY * np.broadcast_to(pad, (A0.shape[0],)))
+        return rates
+
+    def margin_rates(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Per-margin bound on ``|ṁ|`` from the per-row ranges: feature i's ``‖ẋ_i‖∞`` for
+        its two regions, the largest over all features for convergence and border."""
+        rows = np.maximum(np.abs(lo), np.abs(hi))
+        feat = np.maximum(rows[0::2], rows[1::2])
+        return np.concatenate([np.repeat(feat, 2), [rows.max(), rows.max()]])
+
+    # the scan of a segment
+    def first_crossing(self, sol, member: np.ndarray, t0: float, point, light_point) -> Hit | None:
+        """Scan every step of ``sol`` (a solve_ivp result with dense output; the last step
+        up to the end of its interpolant, past a located event) for the first crossing of a
+        watched margin. ``point(t, y)`` gives a :class:`_Point` with its Jacobian (cached
+        at step ends), ``light_point(t, y)`` one without (for the bisection)."""
+        if sol.sol is None:
+            return None
+        ts, interps = sol.sol.ts, sol.sol.interpolants
+        last = len(interps) - 1
+        for k, interp in enumerate(interps):
+            pa = point(float(ts[k]), sol.y[:, k])
+            tb = float(interp.t_max) if k == last else float(ts[k + 1])
+            # The last step goes on to its interpolant's end when an event cut it short.
+            pb = point(tb, sol.y[:, k + 1] if tb == ts[k + 1] else interp(tb))
+            if pb.t <= pa.t:
+                continue
+            hit = self._scan_step(interp, member, t0, pa, pb, point, light_point)
+            if hit is not None:
+                return hit
+        return None
+
+    def _scan_step(self, interp, member, t0, pa, pb, point, light_point, margins_at=None) -> Hit | None:
+        """The scan of one step (module docstring); ``margins_at(t)``, when given, is
+        ``(margins, (u1, v1, u2, ...))`` on the dense output at ``t`` in one call (the
+        compiled model's), instead of ``light_point`` and :meth:`margins`."""
+        for p in (pa, pb):  # a step's end is the next one's start: computed once
+            if p.m is None:
+                p.m = self.margins(member, p.obs)
+        ma, mb = pa.m, pb.m
+        if pa.t == t0:
+            ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
+        if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
+            return None
+        rates = self.step_rates(interp, dense_coefficients(interp), pa, pb, point)
+        lo, hi = rates.range()
+        M = self.margin_rates(lo, hi)
+        if not np.all(np.isfinite(M)):
+            return None
+        # The cheap test, from the step ends only (the common case ends here).
+        settled = (mb >= 0) & (np.abs(ma) + np.abs(mb) + 2 * self.eps > M * (pb.t - pa.t))
+        if settled.all():
+            return None
+        pieces = self.pieces(member)
+        memo: dict[float, tuple] = {pa.t: (ma, pa.obs.uv.T.ravel()), pb.t: (mb, pb.obs.uv.T.ravel())}
+
+        def at(t: float):
+            v = memo.get(t)
+            if v is None and margins_at is not None:
+                m, x = margins_at(t)
+                v = memo[t] = (np.abs(m) if t == t0 else m, x)
+            elif v is None:
+                obs = light_point(t, interp(t)).obs
+                uv = obs.uv
+                m = self.margins(member, obs)
+                v = memo[t] = (np.abs(m) if t == t0 else m, uv.T.ravel())
+            return v
+
+        budget = [BUDGET]
+        best = None
+        for j in np.flatnonzero(~settled):
+            piece = pieces[j]
+
+            def settled_j(a, fa, b, fb, piece=piece):
+                # The refined test: ṁ's range from the pieces active on [a, b].
+                lo_ab, hi_ab = rates.range(a, b)
+                d_lo, d_hi = derivative_range(piece, at(a)[1], at(b)[1], lo_ab, hi_ab, b - a)
+                return excluded(fa, fb, d_lo, d_hi, self.eps, b - a)
+
+            m = lambda t, j=j: float(at(t)[0][j])  # noqa: E731
+            br = first_bracket(m, pa.t, float(ma[j]), pb.t, float(mb[j]), settled_j, budget)
+            if br is None:
+                continue
+            c, fc, d, _ = br
+            if best is not None and c >= best[0]:
+                continue  # an earlier crossing is already known
+            # The same tolerances as solve_ivp's own event location.
+            root = c if fc == 0 else brentq(m, c, d, xtol=4 * _EPS, rtol=4 * _EPS)
+            if best is None or root < best[0]:
+                best = (root, int(j))
+        if best is None:
+            return None
+        t = float(best[0])
+        return Hit(t, np.asarray(interp(t), dtype=float), best[1])
+
+
+@dataclass(frozen=True)
+class _UV:
+    """The part of an observation the margins read."""
+
+    uv: np.ndarray

@@ -1,0 +1,193 @@
+"""What computes the continuous engine's numbers: the *model* of a run (its backend).
+
+The engine (:mod:`ebvs_hybrid.engines.continuous.driver`) owns the hybrid arc: segments, jumps,
+outcomes. A model evaluates, for the discrete state of the current segment
+(:meth:`set_state`), at any ``(t, q)``:
+
+- ``flow(t, q)``: ``q̇ = Plant.joint_rates(q, Automaton.twist(d, t, Plant.observe(q, t)))``;
+- ``values(t, q)``: the region guards ``(N, 2)`` and the extras ``[tolerance - ‖s - s*‖∞,
+  fault margins in FAULTS order]`` (solve_ivp's event functions read them);
+- ``command(t, q)``: ``Automaton.command`` (the recorded twist and controller features);
+- ``observe(t, q)``: the :class:`~ebvs_hybrid.servo.plant.Observation` the jumps read;
+- ``end(t, q)``: all of the above for a step end in one dict (the rows of the RK45 loop),
+  with the scan's image Jacobian ``A = L(s, Z) cJ(q)``;
+- ``point`` / ``light_point``: the certified scan's points (:mod:`~ebvs_hybrid.engines.continuous.guard_scan`).
+
+Two models: :class:`ReferenceModel` (the automaton's numpy functions; every scenario and
+strategy) and :class:`CompiledModel` (one call of the compiled kernel of
+:mod:`~ebvs_hybrid.engines.codegen.flow_kernel` per evaluation, and the fused RK45 step;
+it covers the built-in strategies ``ibvs``, ``hold`` and ``predict`` *by name* on nominal
+scenarios, :func:`why_not`). An evaluation the kernel cannot certify (near a singularity,
+``σ_min(cJ) ≤ 0.02``: damped least squares; a singular ``L̂ᵀL̂``; a non-finite value) is
+redone by the reference functions, so both models are the same model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ebvs_hybrid.hybrid.automaton import FAULTS, Outcome
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.servo.plant import Observation
+from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, _Point
+
+__all__ = ["ReferenceModel", "CompiledModel", "select_model", "why_not", "BACKENDS"]
+
+BACKENDS = ("auto", "reference", "compiled")
+
+
+class ReferenceModel:
+    """The automaton's own numpy functions (the semantics; every scenario and strategy)."""
+
+    name = "reference"
+
+    def __init__(self, aut):
+        self.aut, self.plant, self.sc = aut, aut.plant, aut.scenario
+        self.scan = GuardScan(aut, self.sc.guard_resolution_px)
+        self.points: dict = {}  # (t, q bytes) -> _Point: this segment's step ends
+        self.d = None
+        self.reached = 0.0  # the latest time a flow evaluation succeeded
+        self._key, self._obs, self._vals = None, None, None
+
+    def set_state(self, d):
+        self.d = d
+
+    def observe(self, t, y) -> Observation:
+        key = (t, y.tobytes())
+        if key != self._key:
+            self._key, self._obs, self._vals = key, self.plant.observe(y, t), None
+        return self._obs
+
+    def flow(self, t, y):
+        qd = self.plant.joint_rates(y, self.aut.twist(self.d, t, self.observe(t, y)))
+        self.reached = max(self.reached, t)
+        return qd
+
+    def values(self, t, y):
+        """``(guards (N, 2), extras (6,))``; the step end is kept for the scan with its ``cJ``."""
+        o = self.observe(t, y)
+        if self._vals is None:
+            J = self.sc.robot.jacobc(y, self.sc.eMc)
+            extras = np.concatenate([[self.aut.convergence_margin(o)], self.aut.fault_margins(y, o, J)])
+            self._vals = (self.aut.regions.guards(o.uv), extras)
+            self.points[self._key] = _Point(float(t), np.array(y, dtype=float), o, J)
+        return self._vals
+
+    def command(self, t, y):
+        """``(v, s_ctrl)`` recorded at a sample (NaN at a non-finite state)."""
+        if not np.all(np.isfinite(y)):
+            return np.full(6, np.nan), np.full(self.sc.s_star.shape, np.nan)
+        v, s = self.aut.command(self.d, t, self.observe(t, y))
+        return v, s
+
+    def end(self, t, y) -> dict:
+        """A step end: guards (2N), extras, uv (2N), Pc (3N), v, s_ctrl (2N), A (2N, n)."""
+        guards, extras = self.values(t, y)
+        p = self.points[self._key]
+        v, s = self.command(t, y)
+        with np.errstate(invalid="ignore", over="ignore"):
+            A = self.scan.jacobian(p)
+        return {"guards": guards.ravel(), "extras": extras, "uv": p.obs.uv.ravel(), "Pc": p.obs.P_c.ravel(), "v": v,
+                "s_ctrl": np.asarray(s, dtype=float).ravel(), "A": A}
+
+    def point(self, t, y) -> _Point:
+        """A step end (or a cut) for the scan's rate bound: cached, with its Jacobian."""
+        p = self.points.get((t, y.tobytes()))
+        if p is None:
+            p = _Point(float(t), np.array(y, dtype=float), self.plant.observe(y, t))
+            self.points[(t, p.y.tobytes())] = p
+        return p
+
+    def light_point(self, t, y) -> _Point:
+        """A bisection or root-finding point: the observation only."""
+        return _Point(float(t), y, self.plant.observe(y, t))
+
+    def done_at(self, t, q) -> Outcome | None:
+        """The outcome of a state already past a fault (first in FAULTS order) or within
+        tolerance, else None."""
+        obs = self.observe(t, q)
+        if not np.all(np.isfinite(obs.P_c)):
+            return Outcome.NON_FINITE
+        return _done(self.aut.fault_margins(q, obs), self.aut.convergence_margin(obs))
+
+
+def _done(margins, conv) -> Outcome | None:
+    if np.any(margins < 0):
+        return FAULTS[int(np.argmax(margins < 0))]
+    if conv > 0:
+        return Outcome.CONVERGED
+    return None
+
+
+# ----------------------------------------------------------------------- coverage
+_HANDLED = {
+    "name", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px", "lam", "frame_period",
+    "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "max_step", "guard_resolution_px",
+    "min_dwell", "hysteresis_px", "joint_sigma_deg", "description", "strategy", "hold_frame", "prediction_path",
+    "specs",  # read from the finished arc, never by the dynamics
+}
+
+
+def _builtins() -> dict:
+    from ebvs_hybrid.hybrid.strategies.hold import HOLD
+    from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
+    from ebvs_hybrid.hybrid.strategies.predict import PREDICT
+
+    return {"ibvs": IBVS, "hold": HOLD, "predict": PREDICT}
+
+
+def why_not(scenario, strategy) -> str | None:
+    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: the
+    built-in ``ibvs``, ``hold`` and ``predict`` plug-ins (by name, the very objects), and
+    every other scenario field at its default (the nominal controller model, a static target,
+    a constant gain, no smoothing)."""
+    from ebvs_hybrid.hybrid.modes import Strategy
+
+    name = Strategy(strategy).value
+    plug = _builtins().get(name)
+    if plug is None or Strategy(name).plugin is not plug:
+        return f"strategy {name!r} is not one of the built-in ibvs, hold, predict"
+    if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
+        return "robot and start of different sizes"
+    for f in dataclasses.fields(scenario):
+        if not f.init or f.name in _HANDLED:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        val = getattr(scenario, f.name)
+        try:
+            same = default is not dataclasses.MISSING and not isinstance(val, np.ndarray) and bool(val == default)
+        except Exception:  # noqa: BLE001 - an uncomparable value is not the default
+            same = False
+        if not same:
+            return f"scenario field {f.name} is not at its default"
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "CasADi is not installed"
+    return None
+
+
+def select_model(backend, aut):
+    """The model for ``backend`` (``auto``: compiled where it covers the run, else reference);
+    a :class:`ModelError` for an unknown backend or a compiled backend that does not cover it."""
+    if backend not in BACKENDS:
+        raise ModelError("backend", backend, "one of " + ", ".join(BACKENDS) + " (continuous engine)")
+    reason = None if backend == "reference" else why_not(aut.scenario, aut.strategy)
+    if backend == "compiled" and reason is not None:
+        raise ModelError("backend", backend, f"a backend that covers this run ({reason}): auto, reference")
+    if backend == "reference" or reason is not None:
+        return ReferenceModel(aut)
+    from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
+
+    return CompiledModel(aut)
+
+
+def __getattr__(name):  # CompiledModel lives in its own module (it needs CasADi)
+    if name == "CompiledModel":
+        from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
+
+        return CompiledModel
+    raise AttributeError(name)

@@ -1,0 +1,255 @@
+"""The compiled backends of the sampled engine: the frame kernel of
+:mod:`~ebvs_hybrid.engines.codegen.frame_kernel` on the runs' columns.
+
+:class:`CompiledBackend` (``backend="compiled"``) calls the compiled kernel: through its
+buffer interface bound to the runs' arrays for one run (~1 µs a frame), through its C loop
+over the columns for many (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.ColumnLoop`); without a C
+compiler CasADi's own virtual machine runs the same instructions. :class:`VMBackend`
+(``backend="vm"``) runs the kernel's instruction list on numpy arrays, one element per run
+(:class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM`). Every path gives the same bits.
+
+A column the kernel cannot finish is finished with the automaton's exact functions applied to
+the kernel's values:
+
+- a non-finite pixel: ``Regions.guards``, ``Automaton.fault_margins`` and the error of the
+  automaton (NaN-propagating, as the reference backend);
+- ``σ_min(cJ) < 0.02`` (no certificate): the SVD of the kernel's ``cJ`` for the singularity
+  margin and ``robot.dls_inverse`` (damped least squares) for the joint rates;
+- ``L̂ᵀL̂`` not positive definite: ``IBVSLaw.twist`` (``np.linalg.pinv``) on the kernel's
+  controller features and depths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
+from ebvs_hybrid.servo.prediction import PredictionPath
+from ebvs_hybrid.hybrid.strategies.hold import HOLD
+from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
+from ebvs_hybrid.hybrid.strategies.predict import PREDICT
+from ebvs_hybrid.engines.sampled.backends import FrameBackend, FrameOutputs
+from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
+
+__all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
+
+_O = {name: i for i, name in enumerate(OUTPUTS)}
+_MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
+_PARTIAL = {_O[k] for k in ("s_ctrl", "z_ctrl", "Pc", "J")}  # written only where needed unless full
+_BUILTIN = {p.name: p for p in (IBVS, HOLD, PREDICT)}  # covered by name, and only as the built-in plug-ins
+
+
+# Scenario fields the kernel and the driver model, and those _why_not checks.
+MODELLED_FIELDS = frozenset({
+    "name", "description", "strategy", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px",
+    "lam", "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "min_dwell",
+    "hysteresis_px", "hold_frame",
+    # not the frame's: the draws, the continuous engine, the STL specs checked after the run
+    "joint_sigma_deg", "max_step", "guard_resolution_px", "specs",
+})
+CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
+
+
+def _why_not(scenario, strategy) -> str | None:
+    """What the kernel does not model in this run (None: it covers it)."""
+    from ebvs_hybrid.hybrid import strategies
+
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "CasADi is not installed"
+    name = str(getattr(strategy, "value", strategy))
+    if name not in _BUILTIN or strategies.REGISTRY.get(name) is not _BUILTIN[name]:
+        return f"strategy {name} (the kernel has the built-in ibvs, hold and predict)"
+    checks = (
+        (np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0], "a robot whose joints are not its DH rows"),
+        (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
+        (scenario.target_motion_spec is not None, "a moving target"),
+        (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
+        (scenario.adaptive_gain is not None, "an adaptive gain"),
+        (scenario.prediction_path is not PredictionPath.SEED, f"prediction.path = {scenario.prediction_path.value}"),
+    )
+    return next((why for bad, why in checks if bad), None)
+
+
+def dls_rates(J_cols, n, v_cols):
+    """``(robot.dls_inverse(cJ) v, σ_min(cJ))`` of each column (``(n, m)``, ``(m,)``): the
+    stacked SVD and products are the per-matrix LAPACK and BLAS calls of ``dls_inverse``."""
+    Js = np.ascontiguousarray(J_cols.T).reshape(-1, 6, n)
+    with np.errstate(invalid="ignore"):
+        U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    smin = sv[:, -1]
+    mu2 = np.where(smin >= SIGMA_DLS, 0.0, DLS_DAMPING**2 * (1.0 - (smin / SIGMA_DLS) ** 2))
+    Dinv = (np.swapaxes(Vt, 1, 2) * (sv / (sv * sv + mu2[:, None]))[:, None, :]) @ np.swapaxes(U, 1, 2)
+    return (Dinv @ np.ascontiguousarray(v_cols.T)[:, :, None])[:, :, 0].T, smin
+
+
+class KernelOutputs(FrameOutputs):
+    """The kernel's output buffers as :class:`FrameOutputs` (``finite`` read from its flags)."""
+
+    __slots__ = ("flags",)
+
+    @property
+    def finite(self):
+        return self.flags[Flag.FIN_QP] != 0
+
+
+class CompiledBackend(FrameBackend):
+    """The compiled frame kernel (see the module docstring)."""
+
+    name = "compiled"
+    vector_resets = True
+
+    @classmethod
+    def why_not(cls, scenario, strategy):
+        return _why_not(scenario, strategy)
+
+    def __init__(self, aut, states, full: bool = True):
+        super().__init__(aut, states, full)
+        self.kern = scenario_kernel(aut.scenario)
+        self.spec = self.kern.spec
+        self.all_bufs = _buffers(self.kern.out_sizes, states.size)  # column views of these follow the runs
+        self.first = True  # the first frame writes every output (the driver reads its points)
+        self.resize()
+
+    def resize(self):
+        A = self.states.size
+        self.single = A == 1
+        self.bufs = _buffers(self.kern.out_sizes, 1) if self.single else [b[:, :A] for b in self.all_bufs]
+        self.out = KernelOutputs()
+        self._views()
+        if self.single:
+            self.kern.bind(self.states.ins, self.bufs)
+            self.ev = self.kern.ev
+
+    def _views(self):
+        b, o = self.bufs, self.out
+        o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
+        o.meas = o.uv  # the nominal controller measures the true image
+        fl = b[_O["flags"]]
+        o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
+        o.flags, o.routine = fl, False
+        self.flags = fl
+        self.routine_flag = fl[Flag.ROUTINE]
+        self.partial = [None if i in _PARTIAL else x for i, x in enumerate(b)]
+
+    def _run_kernel(self, cols, full=False):
+        if self.kern.columns is not None:
+            self.kern.columns(self.states.ins, self.bufs if full or self.full or self.first else self.partial, cols)
+            self.first = False
+            return
+        for c in range(self.states.size) if cols is None else np.asarray(cols).tolist():  # no C compiler: CasADi's VM
+            self.kern.bind([a[:, c:c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes])
+            self.kern.ev()
+            for buf, res in zip(self.bufs, self.kern.outs):
+                buf[:, c] = res[:, 0]
+
+    def evaluate(self, t: float, cols=None) -> FrameOutputs:
+        out = self.out
+        if self.single:
+            self.ev()
+            out.routine = routine = cols is None and self.routine_flag[0] != 0
+        else:
+            self._run_kernel(cols)
+            out.routine = routine = cols is None and bool(self.routine_flag.all())
+        if not routine:
+            self._finish(t, cols)
+        return out
+
+    def _finish(self, t, cols):
+        """The exact functions for the columns the kernel could not finish."""
+        fl, out, aut, st = self.flags, self.out, self.aut, self.states
+        if self.single and fl[Flag.FIN_UV, 0] and fl[Flag.CERT_J, 0] and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD):
+            return  # the one run's frame is certified
+        n = self.spec.n
+        hold = st.mode == jumps.HOLD
+        fin_qp, fin_uv = fl[Flag.FIN_QP] != 0, fl[Flag.FIN_UV] != 0
+        bad = ~fin_uv | (fl[Flag.CERT_J] == 0) | (~hold & (fl[Flag.CERT_L] == 0))
+        if cols is None:
+            pick = bad
+        else:
+            pick = np.zeros(st.size, bool)
+            pick[cols] = bad[cols]
+        if not pick.any():
+            return
+        if not (self.full or self.single) and self.kern.columns is not None:
+            self._run_kernel(np.flatnonzero(pick), full=True)  # the points, controller features, Jacobian
+        for c in np.flatnonzero(pick & ~fin_uv).tolist():
+            self._exact_image(c, t, bool(fin_qp[c]))
+        J = self.bufs[_O["J"]]
+        unc = pick & fin_uv & (fl[Flag.CERT_J] == 0)
+        law = pick & fin_uv & ~hold & (fl[Flag.CERT_L] == 0)
+        npts = self.spec.npts
+        z = self.bufs[_O["z_ctrl"]]
+        for c in np.flatnonzero(law).tolist():
+            out.v[:, c] = aut.law.twist(out.s_ctrl[:, c].reshape(2, npts), z[:, c])
+        redo = np.flatnonzero(unc | law)
+        if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
+            rates, smin = dls_rates(J[:, redo], n, out.v[:, redo])
+            out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * rates
+            out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
+
+    def _exact_image(self, c, t, fin_qp):
+        """A column with a non-finite pixel: the automaton's NaN-propagating functions."""
+        from ebvs_hybrid.servo.plant import Observation
+
+        aut, out, st = self.aut, self.out, self.states
+        npts = self.spec.npts
+        uv = out.uv[:, c].reshape(2, npts)
+        out.guards[:, c] = aut.regions.guards(uv).ravel()
+        out.err[c] = aut.error_inf(uv)
+        with np.errstate(invalid="ignore"):
+            out.margins[1, c] = np.min(aut.scenario.camera.border_margin(uv))  # NaN-propagating
+        if fin_qp:
+            obs = Observation(cMo=None, P_c=out.Pc[:, c].reshape(3, npts), uv=uv, q=st.q[:, c], t=t)
+            out.margins[:, c] = aut.fault_margins(st.q[:, c], obs, z_retreat=float(st.zr[0, c]))
+
+
+def _buffers(sizes, A):
+    """NaN arrays ``(z, A)`` for the sizes, views of one block."""
+    block = np.full((sum(sizes), A), np.nan)
+    out, r = [], 0
+    for z in sizes:
+        out.append(block[r:r + z])
+        r += z
+    return out
+
+
+def _numpy_vm(kern):
+    """The kernel's :class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM` (built once per kernel)."""
+    from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
+
+    vm = getattr(kern, "numpy_vm", None)
+    if vm is None:
+        vm = kern.numpy_vm = NumpyVM(kern.function)
+    return vm
+
+
+class VMBackend(CompiledBackend):
+    """The frame kernel's instruction list on numpy arrays (the compiled kernel's bits)."""
+
+    name = "vm"
+
+    def __init__(self, aut, states, full: bool = True):
+        FrameBackend.__init__(self, aut, states, full)
+        self.kern = scenario_kernel(aut.scenario)
+        self.spec = self.kern.spec
+        self.vm = _numpy_vm(self.kern)
+        self.resize()
+
+    def resize(self):
+        self.bufs = _buffers(self.kern.out_sizes, self.states.size)
+        self.out = KernelOutputs()
+        self._views()
+        self.single, self.full = False, True
+
+    def _run_kernel(self, cols, full=False):
+        ins = self.states.ins
+        if cols is None:
+            for buf, res in zip(self.bufs, self.vm(ins, self.states.size)):
+                buf[:] = res
+            return
+        cols = np.asarray(cols)
+        for buf, res in zip(self.bufs, self.vm([a[:, cols] for a in ins], cols.size)):
+            buf[:, cols] = res

@@ -1,0 +1,118 @@
+"""The sampled engine's frame loop of one run (:func:`~ebvs_hybrid.engines.sampled.driver.run_sampled`).
+
+The per-frame sequence of :mod:`~ebvs_hybrid.engines.sampled.frame_loop` (non-finite state, jump,
+faults, the image, the sample, convergence and timeout, the step) on one run whose discrete
+state is the automaton's own :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState`: the membership
+by ``Automaton.update_membership``, the jump by ``Automaton.needs_jump`` and
+``Automaton.jump`` (its resets, the strategy plug-ins), the Zeno test by ``is_zeno``. The
+numbers of a frame come from the backend, on the one-column arrays of a
+:class:`~ebvs_hybrid.engines.sampled.runs.RunStates` that the driver updates at each jump.
+
+It is a second driver because the first, over arrays of runs, costs about three times as much
+per frame on one run (numpy's per-call overhead at every jump); both drivers call the same
+backends, rules and reset arithmetic, so a run gives the same bits in a batch and alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome, is_zeno
+from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.servo.plant import Observation
+from ebvs_hybrid.engines.sampled.path_params import path_alpha_one
+from ebvs_hybrid.engines.sampled.runs import RunStates
+
+__all__ = ["SingleRun"]
+
+
+class SingleRun:
+    """The frame loop of the run starting at ``q0`` of one automaton on a backend class,
+    into a :class:`~ebvs_hybrid.engines.sampled.records.RunRecord`."""
+
+    def __init__(self, aut, backend_cls, q0: np.ndarray, record):
+        self.aut, self.record = aut, record
+        self.states = RunStates(aut, np.asarray(q0, dtype=float)[None, :])
+        self.backend = backend_cls(aut, self.states)
+        self.T = aut.scenario.frame_period
+        self.npts = aut.scenario.s_star.shape[1]
+        self.jump_times = []
+        self.last_on, self.synced = -1, -1  # the last ON frame, and the one d's image is from
+
+    def run(self):
+        """Run to the end; the record holds the outcome."""
+        aut, st, rec, T = self.aut, self.states, self.record, self.T
+        self._start()
+        tol, k_max = aut.scenario.tolerance_px, int(np.ceil(aut.scenario.t_max / T))
+        for k in range(k_max + 1):
+            t = k * T
+            if self.mode == jumps.PREDICT:
+                st.alpha[0, 0] = path_alpha_one(t - self.d.pred_t0, aut.scenario.beta_s)
+            out = self.backend.evaluate(t)
+            outcome = None if k > 0 and out.routine else self._decide(k, t, out)
+            rec.sample(k, self.d.j, self.mode, ended=outcome is not None)
+            if outcome is None:
+                if self.mode == jumps.ON:
+                    self.last_on = k
+                    rec.images += 1
+                if not out.routine and tol - out.err[0] > 0:
+                    outcome = Outcome.CONVERGED
+                elif k >= k_max:
+                    outcome = Outcome.LOCAL_MINIMUM if np.linalg.norm(out.v[:, 0]) < V_LOCAL_MIN else Outcome.TIMEOUT
+            if outcome is not None:
+                rec.finish(k, outcome)
+                return rec
+            np.copyto(st.q, out.qn)
+        return rec
+
+    def _start(self):
+        """Frame 0: ``Automaton.initial_state`` (its membership and first lock)."""
+        aut, st, npts = self.aut, self.states, self.npts
+        out = self.backend.evaluate(0.0)
+        obs = Observation(cMo=None, P_c=out.Pc[:, 0].reshape(3, npts).copy(), uv=out.uv[:, 0].reshape(2, npts).copy(),
+                          q=st.q[:, 0].copy(), t=0.0)
+        self.d = aut.initial_state(obs)
+        self.record.bind(st.q, out)
+        st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts:]))
+        st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
+        self.mode = int(st.mode[0])
+
+    def _decide(self, k, t, out):
+        """Steps 1-3 of the frame: a non-finite state, the jump, the faults (an outcome or None)."""
+        aut, st, d = self.aut, self.states, self.d
+        if not out.finite[0]:
+            return Outcome.NON_FINITE
+        if k > 0:
+            member = aut.update_membership(d.member, out.guards[:, 0].reshape(self.npts, 2), jumps.DEAD_ZONE_PX)
+            if aut.needs_jump(d, t, member):
+                d = self._synced(d)
+                obs = aut.plant.observe(st.q[:, 0].copy(), t) if aut.scenario.smooth_mu > 0 else None
+                try:
+                    d2, logged = aut.jump(d, t, member, obs)
+                except VVSError:
+                    return Outcome.VVS_FAILURE
+                self.record.crossings.extend(logged)
+                self.jump_times.extend([t] * (d2.j - d.j))
+                self.d = d2
+                st.store(0, d2)
+                self.mode = int(st.mode[0])
+                if d2.mode is not d.mode:
+                    if self.mode == jumps.PREDICT:
+                        st.alpha[0, 0] = path_alpha_one(t - d2.pred_t0, aut.scenario.beta_s)
+                    out = self.backend.evaluate(t, [0])
+                if is_zeno(self.jump_times, aut.scenario.zeno_jumps, aut.scenario.zeno_window):
+                    return Outcome.ZENO
+        with np.errstate(invalid="ignore"):
+            neg = out.margins[:, 0] < 0
+        return FAULTS[int(np.argmax(neg))] if neg.any() else None
+
+    def _synced(self, d):
+        """``d`` with the last processed image (``Automaton.record_image``, done lazily)."""
+        k = self.last_on
+        if k < 0 or k == self.synced:
+            return d
+        rec = self.record
+        self.synced = k
+        return d.replace(last_uv=rec.MEAS[k].reshape(2, self.npts).copy(), last_q=rec.Q[k].copy(), last_t=k * self.T,
+                         v_last=rec.V[k].copy())

@@ -1,0 +1,135 @@
+"""The event generator's image regions (seed §3, Fig. 3; §5) and their guards.
+
+Two ON regions per feature: the *band* of width ``band`` px along the whole image border,
+and the feature's own *square* of side ``square`` px centred on its desired position
+``s*_i``. The rest of the image is OFF for that feature. Guards are signed distances in
+pixels, positive inside the region (docs/design.md, *The hybrid automaton*)::
+
+    g_band_i   = band - min(u_i, W - u_i, v_i, H - v_i)
+    g_square_i = square/2 - max(|u_i - u*_i|, |v_i - v*_i|)
+
+A feature is *in* a region when its guard is > 0 (boundaries have measure zero; a point
+exactly on a boundary is outside). Membership is an ``(N, 2)`` boolean array, columns
+``[band, square]`` in the order of :data:`REGION_NAMES`.
+
+Example
+-------
+>>> import numpy as np
+>>> r = Regions(640, 480, 60.0, 60.0, np.array([[320.0], [240.0]]))
+>>> r.membership(np.array([[10.0], [240.0]])).tolist()
+[[True, False]]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ebvs_hybrid.errors import ModelError
+
+__all__ = ["Regions", "REGION_NAMES", "Crossing", "crossings", "any_on", "detect_on", "is_event"]
+
+REGION_NAMES = ("band", "square")
+
+
+@dataclass(frozen=True)
+class Regions:
+    """ON band and inner ON squares for an image of ``width × height`` px and desired
+    features ``s_star`` ``(2, N)``."""
+
+    width: int
+    height: int
+    band: float
+    square: float
+    s_star: np.ndarray
+
+    def __post_init__(self):
+        s = np.asarray(self.s_star, dtype=float)
+        object.__setattr__(self, "s_star", s)
+        if not (np.isfinite(self.band) and 0 < self.band < min(self.width, self.height) / 2):
+            raise ModelError("regions.band_px", self.band, f"a width in (0, {min(self.width, self.height) / 2:g}) px")
+        if not (np.isfinite(self.square) and self.square > 0):
+            raise ModelError("regions.square_px", self.square, "a side > 0 px")
+        half = self.square / 2
+        inner = (
+            (s[0] - half >= self.band)
+            & (s[0] + half <= self.width - self.band)
+            & (s[1] - half >= self.band)
+            & (s[1] + half <= self.height - self.band)
+        )
+        if not np.all(inner):
+            i = int(np.argmin(inner))
+            raise ModelError(
+                "regions.square_px",
+                self.square,
+                f"squares clear of the {self.band:g} px band (feature {i + 1} at {s[:, i].round(1).tolist()})",
+            )
+
+    @property
+    def n(self) -> int:
+        return self.s_star.shape[1]
+
+    def band_guard(self, uv: np.ndarray) -> np.ndarray:
+        """``g_band`` (N,): positive in the band (and beyond the image border)."""
+        d = np.minimum(np.minimum(uv[0], self.width - uv[0]), np.minimum(uv[1], self.height - uv[1]))
+        return self.band - d
+
+    def square_guard(self, uv: np.ndarray) -> np.ndarray:
+        """``g_square`` (N,): positive inside each feature's own square."""
+        d = np.maximum(np.abs(uv[0] - self.s_star[0]), np.abs(uv[1] - self.s_star[1]))
+        return self.square / 2 - d
+
+    def guards(self, uv: np.ndarray) -> np.ndarray:
+        """All guards, ``(N, 2)``, columns ``[band, square]`` (for ``m`` images ``(2, m, N)``:
+        ``(m, N, 2)``)."""
+        uv = np.asarray(uv, dtype=float)
+        return np.stack([self.band_guard(uv), self.square_guard(uv)], axis=-1)
+
+    def membership(self, uv: np.ndarray) -> np.ndarray:
+        """``(N, 2)`` booleans: feature i is in region k (``(m, N, 2)`` for ``m`` images)."""
+        return self.guards(uv) > 0.0
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """One boundary crossing logged by the event generator, at hybrid time ``(t, j)``.
+
+    ``feature`` is 1-based as in the seed's figures; ``region`` is ``band`` or ``square``;
+    ``direction`` is ``in`` or ``out``. ``event`` says whether the crossing flipped the
+    detector's condition "some feature is in ON" (an *event* as the seed counts them).
+    """
+
+    t: float
+    j: int
+    feature: int
+    region: str
+    direction: str
+    event: bool = False
+
+    def as_dict(self) -> dict:
+        return {"t": self.t, "j": self.j, "feature": self.feature, "region": self.region, "direction": self.direction,
+                "event": self.event}
+
+
+def any_on(member: np.ndarray) -> bool:
+    """The detector's condition: some feature is in an ON region (band or its square)."""
+    return bool(member.any()) if isinstance(member, np.ndarray) else bool(np.any(member))
+
+
+def detect_on(member: np.ndarray, first_iteration: bool) -> bool:
+    """The event detector (seed §3): ON while any feature is in ON, OFF when all are in OFF,
+    and ON at the first iteration wherever the features are."""
+    return first_iteration or any_on(member)
+
+
+def is_event(before: np.ndarray, after: np.ndarray) -> bool:
+    """A change of membership is an *event* when it flips "some feature is in ON"."""
+    return any_on(before) != any_on(after)
+
+
+def crossings(before: np.ndarray, after: np.ndarray) -> list[tuple[int, int, str]]:
+    """The crossings between two membership samples, in a fixed priority order (feature,
+    then region): ``(feature_index, region_index, direction)`` with 0-based indices."""
+    changed = np.argwhere(before != after)
+    return [(int(i), int(k), "in" if after[i, k] else "out") for i, k in changed]

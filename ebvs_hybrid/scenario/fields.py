@@ -1,0 +1,182 @@
+"""The scalar fields of a scenario, each declared once.
+
+Every entry of :data:`FIELDS` names a :class:`~ebvs_hybrid.scenario.definition.Scenario` attribute,
+its place in the TOML file, its type, unit, allowed range, default and a line of
+documentation. The reader (:meth:`Scenario.from_dict`), the export
+(:meth:`Scenario.to_dict`), the validation (``Scenario.__post_init__``), the command line's
+ranges and the field table of ``docs/scenario.md`` (:func:`field_table`) all come from it.
+A range may depend on fields declared before it (``termination.tolerance_px < square/2``).
+
+Example
+-------
+>>> f = FIELD["lam"]
+>>> f.path, f.allowed(None)
+('control.lambda', 'a number in (0, 1]')
+>>> f.check(0.1, None)
+0.1
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+
+from ebvs_hybrid.servo.control import HoldFrame, Interaction
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.servo.prediction import PredictionPath
+
+__all__ = ["FieldSpec", "FIELDS", "FIELD", "SECTIONS", "field_table"]
+
+
+
+@dataclass(frozen=True)
+class Dep:
+    """A bound that depends on other fields: ``fn(scenario)``, printed as ``text`` in docs."""
+
+    fn: Callable[[object], float]
+    text: str
+
+    def __call__(self, sc) -> float:
+        return self.fn(sc)
+
+
+Bound = float | Dep | None
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One scalar field: ``attr`` on the Scenario, ``path`` (``section.key``) in TOML."""
+
+    attr: str
+    path: str
+    kind: type  # float, int or an Enum
+    default: object
+    unit: str
+    doc: str
+    lo: Bound = None
+    hi: Bound = None
+    lo_open: bool = False
+    hi_open: bool = False
+    optional: bool = False  # None is allowed and means what ``doc`` says
+
+    @property
+    def section(self) -> str:
+        return self.path.rpartition(".")[0]
+
+    @property
+    def key(self) -> str:
+        return self.path.rpartition(".")[2]
+
+    def bounds(self, sc) -> tuple[float | None, float | None]:
+        """The range, with the bounds that depend on other fields evaluated on ``sc``."""
+        lo, hi = (b(sc) if isinstance(b, Dep) else b for b in (self.lo, self.hi))
+        return lo, hi
+
+    def allowed(self, sc) -> str:
+        """The one-line description of what is allowed (``sc`` None: the dependent bounds
+        by name, for the docs)."""
+        if issubclass(self.kind, Enum):
+            return "one of " + ", ".join(m.value for m in self.kind)
+        lo, hi = (None if b is None else (b.text if sc is None else f"{b(sc):g}") if isinstance(b, Dep) else f"{b:g}"
+                  for b in (self.lo, self.hi))
+        noun = "an integer" if self.kind is int else "a number"
+        unit = f" {self.unit}" if self.unit else ""
+        if lo is not None and hi is not None:
+            text = f"{noun} in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}{unit}"
+        elif lo is not None:
+            text = f"{noun} {'>' if self.lo_open else '>='} {lo}{unit}"
+        else:
+            text = noun
+        return text + (" (or omitted)" if self.optional else "")
+
+    def check(self, value, sc):
+        """``value`` converted to the field's type, or a one-line :class:`ModelError`."""
+        if value is None and self.optional:
+            return None
+        if issubclass(self.kind, Enum):
+            try:
+                return self.kind(value)
+            except ValueError:
+                raise ModelError(self.path, value, self.allowed(sc)) from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_number(value):
+            raise ModelError(self.path, value, self.allowed(sc))
+        if self.kind is int:
+            if isinstance(value, float) or (_is_numpy_number(value) and not float(value).is_integer()):
+                raise ModelError(self.path, value, self.allowed(sc))
+            x = int(value)
+        else:
+            try:
+                x = float(value)
+            except OverflowError:
+                raise ModelError(self.path, value, self.allowed(sc)) from None
+            if not math.isfinite(x):
+                raise ModelError(self.path, value, self.allowed(sc))
+        lo, hi = self.bounds(sc)
+        if lo is not None and (x < lo or (self.lo_open and x == lo)):
+            raise ModelError(self.path, value, self.allowed(sc))
+        if hi is not None and (x > hi or (self.hi_open and x == hi)):
+            raise ModelError(self.path, value, self.allowed(sc))
+        return x
+
+    def to_toml(self, value):
+        return value.value if isinstance(value, Enum) else value
+
+
+def _is_numpy_number(x) -> bool:
+    import numpy as np
+
+    return isinstance(x, (np.integer, np.floating)) and not isinstance(x, np.bool_)
+
+
+_half_square = Dep(lambda sc: sc.square_px / 2, "square/2")
+_hysteresis_max = Dep(lambda sc: min(sc.square_px / 2, sc.band_px), "min(square/2, band)")
+_t_max = Dep(lambda sc: sc.t_max, "t_max")
+
+
+# In dependency order: a range that reads another field comes after it.
+FIELDS: tuple[FieldSpec, ...] = (
+    FieldSpec("band_px", "regions.band_px", float, 60.0, "px", "width of the ON band along the image border (seed §5)", 0.0, None, True),
+    FieldSpec("square_px", "regions.square_px", float, 60.0, "px", "side of each feature's inner ON square (seed §5)", 0.0, None, True),
+    FieldSpec("lam", "control.lambda", float, 0.1, "", "IBVS gain per iteration λ (eq. 1); k = λ/T in 1/s", 0.0, 1.0, True),
+    FieldSpec("frame_period", "control.frame_period_s", float, 0.04, "s", "camera frame period T", 1e-5, 10.0),
+    FieldSpec("interaction", "control.interaction", Interaction, Interaction.CURRENT, "",
+              "which L̂ the law uses: L(s, Z), L(s*, Z*) or their mean"),
+    FieldSpec("beta", "control.beta_s", float, None, "s", "prediction time constant β (eq. 9); omitted: T/λ", 0.0, 1000.0, True,
+              optional=True),
+    FieldSpec("hold_frame", "control.hold_frame", HoldFrame, HoldFrame.CAMERA, "",
+              "what OFF_HOLD keeps: the camera twist, or the flange's base-frame twist"),
+    FieldSpec("prediction_path", "prediction.path", PredictionPath, PredictionPath.SEED, "",
+              "the blind path: eq. (7)-(8) as written, or the camera centre on the chord"),
+    FieldSpec("tolerance_px", "termination.tolerance_px", float, 0.5, "px", "converged when ‖s − s*‖∞ is below this", 0.0,
+              _half_square, True, True),
+    FieldSpec("t_max", "termination.t_max_s", float, 30.0, "s", "the run ends (timeout or local minimum) at this time", 0.0, 3600.0,
+              True),
+    FieldSpec("zeno_jumps", "hybrid.zeno_jumps", int, 50, "", "k: this many jumps ...", 2, 100_000),
+    FieldSpec("zeno_window", "hybrid.zeno_window_s", float, 0.01, "s", "... within this window end the run as zeno", 0.0, 10.0, True),
+    FieldSpec("max_step", "hybrid.max_step_s", float, None, "s", "continuous engine's step bound (cost, not results); omitted: T/2",
+              1e-6, _t_max, optional=True),
+    FieldSpec("guard_resolution_px", "hybrid.guard_resolution_px", float, 1e-6, "px",
+              "continuous engine: every visit of a feature into or out of a region deeper than this is reported", 1e-9, 1.0),
+    FieldSpec("min_dwell", "hybrid.min_dwell_s", float, None, "s", "least time between mode switches, and the first-image lock; omitted: T",
+              0.0, _t_max, optional=True),
+    FieldSpec("hysteresis_px", "hybrid.hysteresis_px", float, 0.0, "px", "width of each guard's Schmitt trigger", 0.0, _hysteresis_max,
+              False, True),
+    FieldSpec("smooth_mu", "switching.smooth_mu_per_s", float, 0.0, "1/s", "decay of the OFF→ON smoothing term; 0: off", 0.0, 1e4),
+    FieldSpec("joint_sigma_deg", "perturbation.joint_sigma_deg", float, 2.0, "deg", "Monte Carlo standard deviation of each start joint",
+              0.0, 90.0),
+)
+
+FIELD = {f.attr: f for f in FIELDS}
+SECTIONS = tuple(dict.fromkeys(f.section for f in FIELDS))
+
+
+def field_table() -> str:
+    """The Markdown table of the scalar fields (``docs/scenario.md`` holds it)."""
+    lines = ["| TOML field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for f in FIELDS:
+        kind = "string" if issubclass(f.kind, Enum) else ("integer" if f.kind is int else "number")
+        default = "derived" if f.default is None else "`" + repr(f.to_toml(f.default)).replace("'", '"') + "`"
+        lines.append(f"| `{f.path}` | {kind} | {default} | {f.allowed(None)} | {f.doc} |")
+    return "\n".join(lines)

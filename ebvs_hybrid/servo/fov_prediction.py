@@ -1,0 +1,144 @@
+"""A blind-zone camera path planned to keep the predicted features in view (``predict-fov``).
+
+The seed's path (eq. 7–9, :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`) is a straight
+line between the start and end poses, and nothing stops it from carrying features towards
+the border band (which ends the blind phase) or out of the image. Here the same end points
+and the same timing ``α(τ) = 1 - exp(-τ/β)`` are kept, and the path is bent by a small
+camera displacement ``δ(α) ∈ R⁶`` (a twist in the camera frame, zero at both ends):
+
+    cMo(α) = exp(δ(α)) · cMo_line(α)
+
+``δ`` is piecewise linear over ``K + 1`` waypoints ``α_k = k/K`` and chosen by CasADi's
+``Opti`` with IPOPT:
+
+    minimise   Σ_k ‖W δ_k‖² + w_s Σ_k ‖δ_{k+1} - δ_k‖²
+    subject to δ_0 = δ_K = 0,
+               min(u, W_img - u, v, H_img - v)(feature i, waypoint k) ≥ band + m_k,
+               Z(feature i, waypoint k) ≥ 0.05 m,
+
+with the margin ``m_k`` ramping from 0 at the start (where a feature has just left the band)
+to ``margin_px``. When the straight line already keeps the margin, ``δ = 0`` is the
+optimum; when IPOPT finds no feasible path the straight line is kept (``planned = False``).
+
+Example
+-------
+>>> import numpy as np
+>>> from ebvs_hybrid.scenario.definition import load_scenario
+>>> from ebvs_hybrid.servo.vvs import estimate_pose
+>>> sc = load_scenario("paper-5.2")
+>>> cMo_e = estimate_pose(sc.camera, sc.P_o, sc.s_star).cMo
+>>> p = FovPredictor(sc.camera, sc.P_o, cMo_e, cMo_e, 0.4, sc.regions)
+>>> bool(np.allclose(p.features(1.0), sc.s_star))
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.prediction import FeaturePredictor
+
+__all__ = ["FovPredictor"]
+
+
+def _exp_twist_sym(ca, xi):
+    """SE(3) exponential of a CasADi 6-vector (Rodrigues; safe at zero rotation)."""
+    v, w = xi[:3], xi[3:]
+    th2 = ca.dot(w, w)
+    th = ca.sqrt(th2 + 1e-16)
+    W = ca.skew(w)
+    A = ca.sin(th) / th
+    B = (1 - ca.cos(th)) / (th2 + 1e-16)
+    C = (th - ca.sin(th)) / (th2 * th + 1e-24)
+    R = ca.DM.eye(3) + A * W + B * (W @ W)
+    V = ca.DM.eye(3) + B * W + C * (W @ W)
+    return R, V @ v
+
+
+class FovPredictor:
+    """Predicted pose and features along a planned path that keeps ``margin_px`` between the
+    predicted features and the border band; same interface as
+    :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`."""
+
+    def __init__(self, camera, P_o, cMo_start, cMo_end, beta, regions, margin_px: float = 15.0, waypoints: int = 16):
+        self.line = FeaturePredictor(camera, P_o, cMo_start, cMo_end, beta)
+        self.camera, self.P_o, self.beta = camera, np.asarray(P_o, dtype=float), float(beta)
+        self.regions, self.margin_px, self.K = regions, float(margin_px), int(waypoints)
+        self.alphas = np.linspace(0.0, 1.0, self.K + 1)
+        self.delta = np.zeros((self.K + 1, 6))
+        self.planned = False
+        self.straight_margin_px = self._path_margin()
+        if np.any(self._waypoint_margins() < self._required()):
+            self._plan()
+        self.planned_margin_px = self._path_margin()
+
+    # ------------------------------------------------------------------------- planning
+    def _plan(self):
+        import casadi as ca
+
+        cam, K = self.camera, self.K
+        opti = ca.Opti()
+        D = opti.variable(6, K + 1)
+        opti.subject_to(D[:, 0] == 0)
+        opti.subject_to(D[:, K] == 0)
+        scale = ca.DM([1 / 0.05] * 3 + [1 / 0.1] * 3)  # 5 cm and 0.1 rad are "one unit"
+        cost = 0
+        lo = self.regions.band
+        for k in range(K + 1):
+            cost += ca.sumsqr(scale * D[:, k])
+            if k < K:
+                cost += 4.0 * ca.sumsqr(scale * (D[:, k + 1] - D[:, k]))
+            if k in (0, K):
+                continue
+            m_k = self._required()[k]
+            R, t = _exp_twist_sym(ca, D[:, k])
+            P_line = sm.transform_points(self.line.pose(self._tau(self.alphas[k])), self.P_o)
+            P = R @ ca.DM(P_line) + ca.repmat(t, 1, P_line.shape[1])
+            u = cam.fx * P[0, :] / P[2, :] + cam.cx
+            v = cam.fy * P[1, :] / P[2, :] + cam.cy
+            opti.subject_to(P[2, :] >= 0.05)
+            for expr in (u, cam.width - u, v, cam.height - v):
+                opti.subject_to(expr >= lo + m_k)
+        opti.minimize(cost)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 300})
+        try:
+            sol = opti.solve()
+        except RuntimeError:  # infeasible or not converged: keep the seed's straight line
+            return
+        self.delta = np.array(sol.value(D)).T
+        self.planned = True
+
+    def _tau(self, alpha: float) -> float:
+        """The time after entry at which the path parameter reaches ``alpha``."""
+        return -self.beta * np.log1p(-min(alpha, 1 - 1e-15))
+
+    def _required(self) -> np.ndarray:
+        """Margin asked of the features beyond the band at each waypoint (ramped from 0)."""
+        return self.margin_px * np.minimum(1.0, 3.0 * np.arange(self.K + 1) / self.K)
+
+    def _waypoint_margins(self) -> np.ndarray:
+        """Distance beyond the band (px) of the worst feature at each waypoint."""
+        return np.array([np.min(self.camera.border_margin(self.features(self._tau(a)))) for a in self.alphas]) - self.regions.band
+
+    def _path_margin(self, samples: int = 64) -> float:
+        """Smallest distance (px) of any predicted feature to the image border along the path
+        once it has left its start (``α ≥ 1/K``: at the start a feature has just left the band)."""
+        alphas = np.linspace(self.alphas[1], 1.0, samples)
+        return float(min(np.min(self.camera.border_margin(self.features(self._tau(a)))) for a in alphas))
+
+    # ----------------------------------------------------------------- predictor interface
+    def alpha(self, tau: float) -> float:
+        return self.line.alpha(tau)
+
+    def pose(self, tau: float) -> np.ndarray:
+        """Predicted ``cMo`` at ``τ``: the straight-line pose bent by ``exp(δ(α))``."""
+        a = self.alpha(tau)
+        d = np.array([np.interp(a, self.alphas, self.delta[:, c]) for c in range(6)])
+        return sm.exp_twist(d) @ self.line.pose(tau)
+
+    def points(self, tau: float) -> np.ndarray:
+        return sm.transform_points(self.pose(tau), self.P_o)
+
+    def features(self, tau: float) -> np.ndarray:
+        return self.camera.project(self.points(tau))

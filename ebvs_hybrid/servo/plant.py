@@ -1,0 +1,85 @@
+"""The plant: the PA-10 carrying the camera at ``eMc``, looking at a static target ``wMo``.
+
+It gives what the true camera sees, ``cMo(q) = inv(wMe(q) eMc) wMo`` and the features
+``s = pr_ξ(cMo oP)`` (docs/design.md, *Conventions*), and turns a commanded camera twist into joint rates.
+
+Example
+-------
+>>> from ebvs_hybrid.scenario.definition import load_scenario
+>>> sc = load_scenario("paper-5.1")
+>>> plant = Plant.from_scenario(sc)
+>>> obs = plant.observe(sc.q_star)
+>>> bool(abs(obs.uv - sc.s_star).max() < 1e-9)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.camera import PinholeCamera
+from ebvs_hybrid.model.robot import DHRobot
+
+__all__ = ["Plant", "Observation"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the camera sees at one instant ``t`` with the arm at ``q``: ``cMo``, camera-frame
+    points ``P_c`` (3, N), pixels ``uv`` (2, N) and depths ``Z`` (N,)."""
+
+    cMo: np.ndarray
+    P_c: np.ndarray
+    uv: np.ndarray
+    q: np.ndarray | None = None
+    t: float = 0.0
+
+    @property
+    def Z(self) -> np.ndarray:
+        return self.P_c[2]
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The true robot, camera and target. ``eMc_model`` is the hand-eye transform the
+    robot's own controller believes (default: the true one); ``motion``, when given, moves
+    the target: ``motion.wMo(t)`` replaces the static ``wMo``."""
+
+    robot: DHRobot
+    camera: PinholeCamera
+    eMc: np.ndarray
+    wMo: np.ndarray
+    P_o: np.ndarray
+    eMc_model: np.ndarray | None = None
+    motion: object | None = None
+
+    @classmethod
+    def from_scenario(cls, sc) -> Plant:
+        return cls(sc.robot, sc.camera, sc.eMc, sc.wMo, sc.P_o, sc.uncertainty.eMc_model(sc.eMc), sc.target_motion)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.motion is not None
+
+    def target_pose(self, t: float = 0.0) -> np.ndarray:
+        """``wMo`` at time ``t``."""
+        return self.wMo if self.motion is None else self.motion.wMo(t)
+
+    def wMc(self, q) -> np.ndarray:
+        """Camera pose in the world, ``wMe(q) eMc``."""
+        return self.robot.fkine(q) @ self.eMc
+
+    def observe(self, q, t: float = 0.0) -> Observation:
+        cMo = sm.inv(self.wMc(q)) @ self.target_pose(t)
+        P_c = sm.transform_points(cMo, self.P_o)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = self.camera.project(P_c)
+        return Observation(cMo=cMo, P_c=P_c, uv=uv, q=np.asarray(q, dtype=float), t=float(t))
+
+    def joint_rates(self, q, v_c) -> np.ndarray:
+        """``q̇ = cJ(q)⁺ v_c``: the robot's resolved-rate controller (camera twist in the
+        camera frame), with the hand-eye transform it believes."""
+        return self.robot.joint_rates(q, v_c, self.eMc if self.eMc_model is None else self.eMc_model)

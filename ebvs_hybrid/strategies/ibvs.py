@@ -1,6 +1,0 @@
-"""``ibvs``: classical image-based visual servoing, always ON (the baseline; eq. 1)."""
-
-from ..modes import Mode  # noqa: F401 - the flows a plug-in may name
-from .base import StrategyPlugin
-
-IBVS = StrategyPlugin("ibvs", None, "IBVS (always ON)", "tab:gray", "--", help="classical IBVS on every image", marker="s")
