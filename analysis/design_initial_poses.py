@@ -29,8 +29,8 @@ from multiprocessing import Pool
 import numpy as np
 
 import ebvs_hybrid
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.errors import EbvsError
+from ebvs_hybrid.model import geometry as sm
 
 SEED_51 = [("band", "out"), ("band", "in"), ("band", "out"), ("band", "in"), ("band", "out"), ("square", "in")]
 STRATEGY = {"paper-5.1": "hold", "paper-5.2": "predict"}
@@ -79,8 +79,12 @@ def evaluate(args):
     if mem[:, 0].sum() != 1 or mem[:, 1].any():  # exactly one feature in the band at the start
         return None
     key = STRATEGY[name]
-    runs = [("sampled 25 fps", sc, "sampled"), ("sampled 100 fps", sc.with_frame_period(0.01), "sampled"),
-            ("continuous", sc, "continuous"), ("continuous, 1 ms step", sc.replace(max_step=1e-3), "continuous")]
+    runs = [
+        ("sampled 25 fps", sc, "sampled"),
+        ("sampled 100 fps", sc.with_frame_period(0.01), "sampled"),
+        ("continuous", sc, "continuous"),
+        ("continuous, 1 ms step", sc.replace(max_step=1e-3), "continuous"),
+    ]
     seqs = {}
     for label, s, engine in runs:  # cheapest first: most candidates fail on the first run
         m = ebvs_hybrid.simulate(s, strategy=key, engine=engine).metrics
@@ -101,7 +105,9 @@ def main(argv=None):
     ap.add_argument("scenario", choices=sorted(STRATEGY))
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--seed0", type=int, default=0)
-    ap.add_argument("--around", action="store_true", help="perturb the scenario's start instead of drawing displacements")
+    ap.add_argument(
+        "--around", action="store_true", help="perturb the scenario's start instead of drawing displacements"
+    )
     ap.add_argument("--sigma", type=float, default=1.0, help="joint perturbation with --around (deg)")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)

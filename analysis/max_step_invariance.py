@@ -65,7 +65,9 @@ def random_starts(name: str, n: int, seed: int):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=100, help="random starts in all (half paper-5.1 hold, half paper-5.2 predict)")
+    ap.add_argument(
+        "--n", type=int, default=100, help="random starts in all (half paper-5.1 hold, half paper-5.2 predict)"
+    )
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--divisor", type=float, default=50.0, help="the fine step bound is T/divisor")
     a = ap.parse_args(argv)
@@ -73,7 +75,10 @@ def main(argv=None):
     cases = [(name, ebvs_hybrid.load_scenario(name), st) for name in ebvs_hybrid.scenario_names() for st in STRATEGIES]
     half = a.n // 2
     cases += [(f"paper-5.1 start {i}", sc, "hold") for i, sc in enumerate(random_starts("paper-5.1", half, a.seed))]
-    cases += [(f"paper-5.2 start {i}", sc, "predict") for i, sc in enumerate(random_starts("paper-5.2", a.n - half, a.seed + 1))]
+    cases += [
+        (f"paper-5.2 start {i}", sc, "predict")
+        for i, sc in enumerate(random_starts("paper-5.2", a.n - half, a.seed + 1))
+    ]
 
     n_same, n_shipped_same, n_shipped, worst_dt, cost = 0, 0, 0, 0.0, [0.0, 0.0]
     for label, sc, st in cases:
@@ -86,16 +91,20 @@ def main(argv=None):
         cost[0] += tc
         cost[1] += tf
         if shipped or not same:
-            print(f"{label:22s} {st:8s} {'same' if same else 'DIFFERENT'}  outcome {coarse.outcome:18s} "
-                  f"crossings {len(coarse.crossings):2d}  max |dt| {dt:.1e} s  ({tc:.2f} s vs {tf:.2f} s)")
+            print(
+                f"{label:22s} {st:8s} {'same' if same else 'DIFFERENT'}  outcome {coarse.outcome:18s} "
+                f"crossings {len(coarse.crossings):2d}  max |dt| {dt:.1e} s  ({tc:.2f} s vs {tf:.2f} s)"
+            )
             if not same:
                 print("   T/2 :", signature(coarse))
                 print(f"   T/{a.divisor:g}:", signature(fine))
     n_random = len(cases) - n_shipped
     print(f"shipped scenarios x strategies: identical event sequences and outcomes: {n_shipped_same}/{n_shipped}")
     print(f"random starts: identical event sequences and outcomes: {n_same - n_shipped_same}/{n_random}")
-    print(f"identical event sequences and outcomes: {n_same}/{len(cases)}; largest crossing-time difference {worst_dt:.1e} s; "
-          f"time at T/2 {cost[0]:.1f} s, at T/{a.divisor:g} {cost[1]:.1f} s")
+    print(
+        f"identical event sequences and outcomes: {n_same}/{len(cases)}; largest crossing-time difference {worst_dt:.1e} s; "
+        f"time at T/2 {cost[0]:.1f} s, at T/{a.divisor:g} {cost[1]:.1f} s"
+    )
     return 0 if n_same == len(cases) else 1
 
 

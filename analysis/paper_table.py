@@ -13,7 +13,11 @@ import sys
 import ebvs_hybrid
 
 ROWS = (("paper-5.1", ("ibvs", "hold", "predict")), ("paper-5.2", ("ibvs", "hold", "predict")))
-RUNS = (("continuous", "continuous", None), ("sampled, 25 frames/s", "sampled", None), ("sampled, 100 frames/s", "sampled", 0.01))
+RUNS = (
+    ("continuous", "continuous", None),
+    ("sampled, 25 frames/s", "sampled", None),
+    ("sampled, 100 frames/s", "sampled", 0.01),
+)
 
 
 def _events(m) -> str:
@@ -23,18 +27,24 @@ def _events(m) -> str:
 def paper_table(results=None) -> str:
     """``results``: optional ``{(scenario, strategy, engine): SimulationResult}`` of the
     scenario's own frame rate, reused instead of running again."""
-    lines = ["| scenario | strategy | engine | outcome | events | OFF | images | t_final [s] | event sequence |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scenario | strategy | engine | outcome | events | OFF | images | t_final [s] | event sequence |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, strategies in ROWS:
         sc = ebvs_hybrid.load_scenario(name)
         for strategy in strategies:
             for label, engine, T in RUNS:
                 r = (results or {}).get((name, strategy, engine)) if T is None else None
                 if r is None:
-                    r = ebvs_hybrid.simulate(sc if T is None else sc.with_frame_period(T), strategy=strategy, engine=engine)
+                    r = ebvs_hybrid.simulate(
+                        sc if T is None else sc.with_frame_period(T), strategy=strategy, engine=engine
+                    )
                 m = r.metrics
-                lines.append(f"| {name} | {strategy} | {label} | {m['outcome']} | {m['n_events']} | {m['off_intervals']} | "
-                             f"{m['images_processed']} | {m['t_final']:.2f} | {_events(m)} |")
+                lines.append(
+                    f"| {name} | {strategy} | {label} | {m['outcome']} | {m['n_events']} | {m['off_intervals']} | "
+                    f"{m['images_processed']} | {m['t_final']:.2f} | {_events(m)} |"
+                )
     return "\n".join(lines)
 
 

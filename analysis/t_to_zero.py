@@ -26,8 +26,8 @@ from multiprocessing import Pool
 import numpy as np
 
 import ebvs_hybrid
-from ebvs_hybrid.errors import EbvsError
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.errors import EbvsError
 
 SCENARIOS = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")
@@ -47,7 +47,11 @@ def starts(name: str, n: int, seed: int) -> list[np.ndarray]:
 
 
 def arc_summary(r) -> dict:
-    return {"outcome": r.outcome, "events": [(c.feature, c.region, c.direction) for c in r.events], "t": [c.t for c in r.events]}
+    return {
+        "outcome": r.outcome,
+        "events": [(c.feature, c.region, c.direction) for c in r.events],
+        "t": [c.t for c in r.events],
+    }
 
 
 def compare(task) -> dict:
@@ -56,7 +60,9 @@ def compare(task) -> dict:
     ref = arc_summary(ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous"))
     row = {"scenario": name, "strategy": strategy}
     for div in DIVISORS:
-        s = arc_summary(ebvs_hybrid.simulate(sc.with_frame_period(sc.frame_period / div), strategy=strategy, engine="sampled"))
+        s = arc_summary(
+            ebvs_hybrid.simulate(sc.with_frame_period(sc.frame_period / div), strategy=strategy, engine="sampled")
+        )
         agree = s["outcome"] == ref["outcome"] and s["events"] == ref["events"]
         gap = max((abs(a - b) for a, b in zip(s["t"], ref["t"])), default=0.0) if agree else None
         row[f"T/{div}"] = {"agree": agree, "gap": gap}
@@ -64,8 +70,10 @@ def compare(task) -> dict:
 
 
 def table(rows: list[dict], T: float) -> str:
-    lines = ["| scenario | strategy | " + " | ".join(f"T/{d}: agree, max gap (gap/T)" for d in DIVISORS) + " |",
-             "|---|---|" + "---|" * len(DIVISORS)]
+    lines = [
+        "| scenario | strategy | " + " | ".join(f"T/{d}: agree, max gap (gap/T)" for d in DIVISORS) + " |",
+        "|---|---|" + "---|" * len(DIVISORS),
+    ]
     for name in SCENARIOS:
         for strategy in STRATEGIES:
             rs = [r for r in rows if r["scenario"] == name and r["strategy"] == strategy]

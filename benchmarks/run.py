@@ -72,7 +72,11 @@ def single_runs(repeat: int) -> dict:
             run_sampled(sc, st)  # compile / warm the kernel cache
             t, r = best(lambda: run_sampled(sc, st), repeat)
             t_ref, _ = best(lambda: run_sampled_reference(sc, st), max(1, repeat // 2))
-            out[f"{name}/{st}"] = {"frames": int(r.frames), "s_per_frame": t / r.frames, "reference_s_per_frame": t_ref / r.frames}
+            out[f"{name}/{st}"] = {
+                "frames": int(r.frames),
+                "s_per_frame": t / r.frames,
+                "reference_s_per_frame": t_ref / r.frames,
+            }
     sc = ebvs_hybrid.load_scenario("paper-5.1").replace(tolerance_px=1e-12)
     for st in STRATEGIES:
         t, r = best(lambda: run_sampled(sc, st), repeat)
@@ -88,7 +92,13 @@ def batch_runs(n: int, repeat: int) -> dict:
         for st in STRATEGIES:
             t, b = best(lambda: ebvs_hybrid.simulate_batch(name, n=n, seed=0, strategy=st), repeat)
             frames = int(b.metrics["frames"][b.valid].sum())
-            out[f"{name}/{st}"] = {"n": n, "valid": int(b.valid.sum()), "run_frames": frames, "s": t, "s_per_run_frame": t / max(frames, 1)}
+            out[f"{name}/{st}"] = {
+                "n": n,
+                "valid": int(b.valid.sum()),
+                "run_frames": frames,
+                "s": t,
+                "s_per_run_frame": t / max(frames, 1),
+            }
     return out
 
 
@@ -97,8 +107,8 @@ def vvs_calls(repeat: int) -> dict:
     paper run's last image before its first switch), the compiled step against the numpy
     loop with ``np.linalg.pinv`` every iteration (the reference)."""
     import ebvs_hybrid
-    from ebvs_hybrid.servo import vvs
     from ebvs_hybrid.hybrid.automaton import Automaton
+    from ebvs_hybrid.servo import vvs
 
     out = {}
     for name in PAPER:
@@ -121,8 +131,12 @@ def vvs_calls(repeat: int) -> dict:
 
         t, est = best(fast, repeat)
         t_ref, est_ref = best(ref, max(1, repeat // 2))
-        out[name] = {"iterations": int(est.iterations), "s_per_call": t / n, "reference_s_per_call": t_ref / (n // 10),
-                     "max_pose_difference": float(np.abs(est.cMo - est_ref.cMo).max())}
+        out[name] = {
+            "iterations": int(est.iterations),
+            "s_per_call": t / n,
+            "reference_s_per_call": t_ref / (n // 10),
+            "max_pose_difference": float(np.abs(est.cMo - est_ref.cMo).max()),
+        }
     return out
 
 
@@ -141,9 +155,17 @@ def continuous_runs(repeat: int) -> dict:
             run_continuous(sc, st)  # load / build the kernel
             t, r = best(lambda: run_continuous(sc, st), repeat)
             t_ref, ref = best(lambda: run_continuous(sc, st, backend="reference"), max(1, repeat // 2))
-            t_ivp, _ = best(lambda: run_continuous(sc, st, backend="compiled", integrator="solve_ivp"), max(1, repeat // 2))
-            out[f"{name}/{st}"] = {"s": t, "reference_s": t_ref, "compiled_solve_ivp_s": t_ivp, "outcome": r.outcome,
-                                   "same_outcome": r.outcome == ref.outcome, "samples": int(len(r.t))}
+            t_ivp, _ = best(
+                lambda: run_continuous(sc, st, backend="compiled", integrator="solve_ivp"), max(1, repeat // 2)
+            )
+            out[f"{name}/{st}"] = {
+                "s": t,
+                "reference_s": t_ref,
+                "compiled_solve_ivp_s": t_ivp,
+                "outcome": r.outcome,
+                "same_outcome": r.outcome == ref.outcome,
+                "samples": int(len(r.t)),
+            }
     return out
 
 
@@ -152,8 +174,25 @@ def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int 
     wall time and the peak RSS of the sweep's processes."""
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "sweep.csv")
-        cmd = [sys.executable, "-m", "ebvs_hybrid.cli.main", "sweep", "paper-5.1", "--n", str(n), "--seed", str(seed),
-               "--strategies", ",".join(STRATEGIES), "--engine", engine, "--backend", backend, "--out", out]
+        cmd = [
+            sys.executable,
+            "-m",
+            "ebvs_hybrid.cli.main",
+            "sweep",
+            "paper-5.1",
+            "--n",
+            str(n),
+            "--seed",
+            str(seed),
+            "--strategies",
+            ",".join(STRATEGIES),
+            "--engine",
+            engine,
+            "--backend",
+            backend,
+            "--out",
+            out,
+        ]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -169,9 +208,18 @@ def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int 
             rows = sum(1 for _ in fh) - 1
     # ru_maxrss (KiB on Linux): the largest single process (the CLI or one of its workers);
     # the tree figure sums the RSS of the CLI and its workers, sampled every 50 ms.
-    return {"n": n, "seed": seed, "engine": engine, "backend": backend, "strategies": len(STRATEGIES), "rows": rows, "s": wall,
-            "peak_rss_largest_process_mib": after.ru_maxrss / 1024, "peak_rss_tree_mib": tree_peak,
-            "cpu_s": (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)}
+    return {
+        "n": n,
+        "seed": seed,
+        "engine": engine,
+        "backend": backend,
+        "strategies": len(STRATEGIES),
+        "rows": rows,
+        "s": wall,
+        "peak_rss_largest_process_mib": after.ru_maxrss / 1024,
+        "peak_rss_tree_mib": tree_peak,
+        "cpu_s": (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime),
+    }
 
 
 def continuous_sweeps(n: int, n_before: int) -> dict:
@@ -269,22 +317,34 @@ def main(argv=None) -> int:
         print(f"{k:28s} {v['frames']:6d} {v['s_per_frame'] * us:9.2f} {v['speedup_vs_mvtb_step']:7.1f} {ref}")
     print(f"\n{'VVS at an OFF_PREDICT entry':28s} {'iter':>6s} {'us/call':>9s} {'ref us/call':>12s} {'pose diff':>10s}")
     for k, v in vv.items():
-        print(f"{k:28s} {v['iterations']:6d} {v['s_per_call'] * us:9.1f} {v['reference_s_per_call'] * us:12.1f} {v['max_pose_difference']:10.1e}")
+        print(
+            f"{k:28s} {v['iterations']:6d} {v['s_per_call'] * us:9.1f} {v['reference_s_per_call'] * us:12.1f} {v['max_pose_difference']:10.1e}"
+        )
     print(f"\n{f'batch (N={a.n_batch})':28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
     for k, v in batch.items():
-        print(f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}")
-    print(f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s}")
+        print(
+            f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}"
+        )
+    print(
+        f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s}"
+    )
     for k, v in cont.items():
-        print(f"{k:28s} {v['s'] * 1e3:7.1f} {v['in_mvtb_steps']:10.0f} {v['reference_s'] * 1e3:8.0f} "
-              f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f}")
+        print(
+            f"{k:28s} {v['s'] * 1e3:7.1f} {v['in_mvtb_steps']:10.0f} {v['reference_s'] * 1e3:8.0f} "
+            f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f}"
+        )
     tree = "n/a" if sw["peak_rss_tree_mib"] is None else f"{sw['peak_rss_tree_mib']:.0f} MiB"
-    print(f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "
-          f"{sw['s']:.1f} s wall, {sw['cpu_s']:.1f} s CPU; peak RSS: all processes {tree}, "
-          f"largest process {sw['peak_rss_largest_process_mib']:.0f} MiB")
+    print(
+        f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "
+        f"{sw['s']:.1f} s wall, {sw['cpu_s']:.1f} s CPU; peak RSS: all processes {tree}, "
+        f"largest process {sw['peak_rss_largest_process_mib']:.0f} MiB"
+    )
     ca, cb = csw["after"], csw["before"]
-    print(f"sweep paper-5.1 --seed 1 {ca['n']} runs x 3 strategies (continuous, {ca['rows']} rows): {ca['s']:.1f} s wall, "
-          f"{ca['cpu_s']:.1f} s CPU; reference backend: {cb['s']:.1f} s for {cb['n']} runs, {cb['projected_s_for_n']:.0f} s "
-          f"projected to {ca['n']}")
+    print(
+        f"sweep paper-5.1 --seed 1 {ca['n']} runs x 3 strategies (continuous, {ca['rows']} rows): {ca['s']:.1f} s wall, "
+        f"{ca['cpu_s']:.1f} s CPU; reference backend: {cb['s']:.1f} s for {cb['n']} runs, {cb['projected_s_for_n']:.0f} s "
+        f"projected to {ca['n']}"
+    )
     print(f"\nwritten {a.out}")
     return 0
 

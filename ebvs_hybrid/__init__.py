@@ -6,15 +6,25 @@
 True
 """
 
-from ebvs_hybrid.hybrid.automaton import Mode, Outcome, Strategy
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.engines.api import simulate
 from ebvs_hybrid.engines.sampled.batch import simulate_batch
 from ebvs_hybrid.errors import EbvsError, ModelError, VVSError
+from ebvs_hybrid.hybrid.automaton import Mode, Outcome, Strategy
 from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_names
 
 __all__ = [
-    "simulate", "load_scenario", "scenario_names", "Scenario", "Mode", "Strategy", "Outcome",
-    "Engine", "EbvsError", "ModelError", "VVSError", "simulate_batch",
+    "simulate",
+    "load_scenario",
+    "scenario_names",
+    "Scenario",
+    "Mode",
+    "Strategy",
+    "Outcome",
+    "Engine",
+    "EbvsError",
+    "ModelError",
+    "VVSError",
+    "simulate_batch",
 ]
 __version__ = "0.1.0"

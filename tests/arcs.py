@@ -40,7 +40,12 @@ def _kept(r) -> np.ndarray:
 
 def _trim(r, k: np.ndarray, other: int) -> np.ndarray:
     """``k`` without the δ-sample of convergence when the other arc has one sample less."""
-    if len(k) == other + 1 and r.outcome == "converged" and r.t[k[-1]] - r.t[k[-2]] <= 1e-6 and r.j[k[-1]] == r.j[k[-2]]:
+    if (
+        len(k) == other + 1
+        and r.outcome == "converged"
+        and r.t[k[-1]] - r.t[k[-2]] <= 1e-6
+        and r.j[k[-1]] == r.j[k[-2]]
+    ):
         return k[:-1]
     return k
 

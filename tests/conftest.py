@@ -1,4 +1,3 @@
-
 import matplotlib
 import pytest
 from hypothesis import settings

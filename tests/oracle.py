@@ -56,7 +56,11 @@ def segments(aut: Automaton, r) -> list[Segment]:
         if j[k] == j[k - 1]:
             continue
         cs = [c for c in r.crossings if j[k - 1] < c.j <= j[k]]
-        out.append(Segment(float(t[start]), float(t[k]), q[start], d, tuple((c.t, c.feature, c.region, c.direction) for c in cs)))
+        out.append(
+            Segment(
+                float(t[start]), float(t[k]), q[start], d, tuple((c.t, c.feature, c.region, c.direction) for c in cs)
+            )
+        )
         member = d.member.copy()
         for c in cs:
             member[c.feature - 1, REGION_NAMES.index(c.region)] = c.direction == "in"
@@ -95,14 +99,23 @@ def segment_crossings(aut: Automaton, seg: Segment, dt: float, t_stop: float) ->
             level = -h if member[i, kk] else h
             frac = (level - a) / (b - a) if b != a else 1.0
             frac = min(max(frac, 0.0), 1.0)
-            found.append((float(tk - step + frac * step), int(i) + 1, REGION_NAMES[kk], "out" if member[i, kk] else "in"))
+            found.append(
+                (float(tk - step + frac * step), int(i) + 1, REGION_NAMES[kk], "out" if member[i, kk] else "in")
+            )
             member[i, kk] = not member[i, kk]
         g_prev = g
     return sorted(found)
 
 
-def check_arc(aut: Automaton, r, dt: float = 2.5e-4, dt_on: float | None = None, t_until: float | None = None,
-              off_only: bool = False, tol: float = 1e-4):
+def check_arc(
+    aut: Automaton,
+    r,
+    dt: float = 2.5e-4,
+    dt_on: float | None = None,
+    t_until: float | None = None,
+    off_only: bool = False,
+    tol: float = 1e-4,
+):
     """``(engine, oracle)``: the crossings of the arc ``r`` up to ``t_until`` (default: the
     run's end) as the engine logged them and as the oracle finds them, over every flow
     segment (or only the OFF ones: ``off_only``) that starts before ``t_until``; the RK4
@@ -133,7 +146,9 @@ def check_arc(aut: Automaton, r, dt: float = 2.5e-4, dt_on: float | None = None,
 
 def assert_same_crossings(engine: list[tuple], oracle: list[tuple], tol: float = 1e-4):
     """Same crossings in the same order: feature, region, direction equal, times within tol."""
-    msg = f"\nengine: {[(round(c[0], 6), *c[1:]) for c in engine]}\noracle: {[(round(c[0], 6), *c[1:]) for c in oracle]}"
+    msg = (
+        f"\nengine: {[(round(c[0], 6), *c[1:]) for c in engine]}\noracle: {[(round(c[0], 6), *c[1:]) for c in oracle]}"
+    )
     assert len(engine) == len(oracle), msg
     for e, o in zip(engine, oracle):
         assert e[1:] == o[1:] and abs(e[0] - o[0]) <= tol, msg

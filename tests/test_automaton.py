@@ -6,9 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from ebvs_hybrid.analysis.metrics import off_spans
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import Automaton, Mode, Strategy, is_zeno
-from ebvs_hybrid.analysis.metrics import off_spans
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,9 @@ def test_detector_on_iff_some_feature_in_on_or_first(paper51, member, first):
 @given(before=members, after=members)
 def test_jump_logs_each_changed_membership_once_and_flags_events(paper51, before, after):
     aut = Automaton(paper51, "hold")
-    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(member=before, locked_until=0.0, v_last=np.ones(6), last_q=paper51.q0)
+    d = aut.initial_state(aut.plant.observe(paper51.q0)).replace(
+        member=before, locked_until=0.0, v_last=np.ones(6), last_q=paper51.q0
+    )
     d = d.replace(mode=aut.target_mode(before))
     d2, logged = aut.jump(d, 1.0, after)
     assert len(logged) == int(np.sum(before != after))
@@ -107,7 +109,9 @@ def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
         worst_line = max(worst_line, sm.chord_distance(p[k], p[k[0]], p[k[-1]]))
     if frame == "base":
         # the frame loop holds q̇ for a frame: straight to first order in T
-        assert worst_speed < (1e-6 if engine == "continuous" else 0.05) and worst_line < (1e-6 if engine == "continuous" else 1e-3)
+        assert worst_speed < (1e-6 if engine == "continuous" else 0.05) and worst_line < (
+            1e-6 if engine == "continuous" else 1e-3
+        )
     else:
         assert worst_speed > 0.1 and worst_line > 1e-3
 

@@ -37,6 +37,7 @@ BASE = load_scenario("paper-5.1").replace(hold_frame="camera")  # the held comma
 T = BASE.frame_period
 N = BASE.s_star.shape[1]
 
+
 def _one_in(i: int) -> np.ndarray:
     m = np.zeros(2 * N, dtype=bool)
     m[i] = True
@@ -55,7 +56,9 @@ guard_values = st.one_of(
 )
 guard_arrays = st.one_of(
     st.lists(guard_values, min_size=2 * N, max_size=2 * N).map(lambda g: np.array(g).reshape(N, 2)),
-    st.lists(st.floats(-80, 3, allow_nan=False), min_size=2 * N, max_size=2 * N).map(lambda g: np.array(g).reshape(N, 2)),
+    st.lists(st.floats(-80, 3, allow_nan=False), min_size=2 * N, max_size=2 * N).map(
+        lambda g: np.array(g).reshape(N, 2)
+    ),
 )
 
 

@@ -12,15 +12,15 @@ import pytest
 from helpers import FIRST_51_Q0_DEG
 
 import ebvs_hybrid
-from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid import load_scenario
+from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.engines.codegen.frame_kernel import Flag, scenario_kernel
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
-from ebvs_hybrid.engines.codegen.frame_kernel import Flag, scenario_kernel
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.scenario.definition import Scenario
-from ebvs_hybrid.analysis.sweep import draw_perturbations
 
 FAST = ("compiled", "vm")
 CASES = [(n, s) for n in ("paper-5.1", "paper-5.2", "zeno-edge") for s in ("ibvs", "hold", "predict")]
@@ -54,7 +54,9 @@ def assert_same_run(a, b, tol=RTOL):
 
 @pytest.mark.parametrize("name,strategy", CASES + [("paper-5.1-camera-hold", "hold")])
 def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
-    sc = load_scenario("paper-5.1").replace(hold_frame="camera") if name.endswith("camera-hold") else load_scenario(name)
+    sc = (
+        load_scenario("paper-5.1").replace(hold_frame="camera") if name.endswith("camera-hold") else load_scenario(name)
+    )
     ref = run_sampled(sc, strategy, backend="reference")
     for backend in FAST:
         r = run_sampled(sc, strategy, backend=backend)
@@ -133,9 +135,11 @@ def test_backend_names_and_refusals():
     with pytest.raises(ModelError, match="backend: got 'gpu'; allowed: one of auto, compiled, vm, reference"):
         run_sampled(sc, "hold", backend="gpu")
     for strategy, changes, why in (
-        ("odometry", {}, "strategy odometry"), ("predict-fov", {}, "strategy predict-fov"),
+        ("odometry", {}, "strategy odometry"),
+        ("predict-fov", {}, "strategy predict-fov"),
         ("predict", {"prediction_path": "camera-line"}, "prediction.path = camera-line"),
-        ("hold", {"smooth_mu": 2.0}, "smoothing"), ("hold", {"adaptive_gain": (0.2, 0.05, 0.01)}, "adaptive gain"),
+        ("hold", {"smooth_mu": 2.0}, "smoothing"),
+        ("hold", {"adaptive_gain": (0.2, 0.05, 0.01)}, "adaptive gain"),
     ):
         s = sc.replace(**changes)
         assert not CompiledBackend.covers(s, strategy)
@@ -181,9 +185,25 @@ def test_the_membership_dead_zone():
         eps = max(h / 2, 1e-9)
         g = np.array([-2 * eps, -eps, -0.5 * eps, 0.0, 0.5 * eps, eps, 2 * eps])
         assert jumps.update_membership(np.ones(7, bool), g, h).tolist() == [False, True, True, True, True, True, True]
-        assert jumps.update_membership(np.zeros(7, bool), g, h).tolist() == [False, False, False, False, False, False, True]
+        assert jumps.update_membership(np.zeros(7, bool), g, h).tolist() == [
+            False,
+            False,
+            False,
+            False,
+            False,
+            False,
+            True,
+        ]
         # without the dead zone (the continuous engine's roots) the sign decides
-        assert jumps.update_membership(np.zeros(7, bool), g, h, 0.0).tolist() == [False, False, False, False, True, True, True]
+        assert jumps.update_membership(np.zeros(7, bool), g, h, 0.0).tolist() == [
+            False,
+            False,
+            False,
+            False,
+            True,
+            True,
+            True,
+        ]
 
 
 def test_the_kernels_routine_flag_is_the_rules_verdict():
@@ -223,8 +243,8 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
 def test_the_compiled_margins_are_the_automatons_in_faults_order():
     """Each row of the compiled backend's margins is the automaton's margin of that fault
     (the singularity's a certified positive stand-in, or the exact one)."""
-    from ebvs_hybrid.hybrid.automaton import Automaton
     from ebvs_hybrid.engines.sampled.runs import RunStates
+    from ebvs_hybrid.hybrid.automaton import Automaton
 
     sc = load_scenario("paper-5.1")
     aut = Automaton(sc, "ibvs")

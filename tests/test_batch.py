@@ -12,12 +12,12 @@ from helpers import assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
+from ebvs_hybrid.analysis.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
+from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.analysis.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge")
 STRATEGIES = ("ibvs", "hold", "predict")
@@ -36,7 +36,7 @@ def starts(name, n=14, seed=3, scale=3.0):
 
 def single_metric(m, key):
     if key.startswith("time_in_mode_"):
-        return m["time_in_mode"][key[len("time_in_mode_"):]]
+        return m["time_in_mode"][key[len("time_in_mode_") :]]
     v = m[key]
     return math.nan if v is None else v
 
@@ -102,12 +102,22 @@ def test_batch_with_failing_runs_and_options():
     with hysteresis, the other interaction matrices and the camera-frame hold."""
     sc = load_scenario("paper-5.1")
     q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 60, 0, 5))  # about 24 valid starts
-    variants = [(sc, "hold"), (sc.replace(min_dwell=0.0, hysteresis_px=2.0), "hold"), (sc.replace(hold_frame="camera"), "hold"),
-                (sc.replace(interaction="mean"), "predict"), (sc.replace(interaction="desired"), "ibvs")]
+    variants = [
+        (sc, "hold"),
+        (sc.replace(min_dwell=0.0, hysteresis_px=2.0), "hold"),
+        (sc.replace(hold_frame="camera"), "hold"),
+        (sc.replace(interaction="mean"), "predict"),
+        (sc.replace(interaction="desired"), "ibvs"),
+    ]
     seen = Counter()
     for s0, strategy in variants:
         seen += assert_batch_is_the_single_runs(s0, q0s, strategy, "compiled")
-    assert seen["singularity"] >= 1 and seen["converged"] >= 1 and seen["joint_limit"] >= 1 and seen["feature_left_image"] >= 1
+    assert (
+        seen["singularity"] >= 1
+        and seen["converged"] >= 1
+        and seen["joint_limit"] >= 1
+        and seen["feature_left_image"] >= 1
+    )
 
 
 @pytest.mark.parametrize("jumps, window", [(2, 0.05), (3, 0.1), (8, 2.0), (8, 5.0)])
@@ -203,8 +213,15 @@ def random_inputs(rng, kern, sc, M):
     pp[12] = rng.uniform(0, 1, M)
     pp[15] = 0.5
     pp[16:19] = rng.normal(0, 0.01, (3, M))
-    return [Q, (rng.random((8, M)) < 0.3).astype(float), sel, rng.normal(0, 0.1, (6, M)), pp,
-            rng.uniform(0, 1, (1, M)), np.full((1, M), 2.0)]
+    return [
+        Q,
+        (rng.random((8, M)) < 0.3).astype(float),
+        sel,
+        rng.normal(0, 0.1, (6, M)),
+        pp,
+        rng.uniform(0, 1, (1, M)),
+        np.full((1, M), 2.0),
+    ]
 
 
 def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch):

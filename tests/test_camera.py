@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ebvs_hybrid.errors import EbvsError, ModelError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import EbvsError, ModelError
 
 SETTINGS = settings(max_examples=40, deadline=None)
 
@@ -54,9 +54,7 @@ def test_K():
 @SETTINGS
 @given(points_in_front(), st.sampled_from([CAM, CAM_ANISO]))
 def test_project_matches_opencv(P, cam):
-    img, _ = cv2.projectPoints(
-        P.T.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cam.K, np.zeros(5)
-    )
+    img, _ = cv2.projectPoints(P.T.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cam.K, np.zeros(5))
     assert np.allclose(cam.project(P), img.reshape(-1, 2).T, atol=1e-9)
 
 

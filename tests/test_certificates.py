@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.analysis.certificates import certificates
+from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.scenario.definition import load_scenario
 
 
@@ -71,7 +71,9 @@ def test_a_depth_error_makes_the_eigenvalue_negative_while_v_still_decreases(sc)
 
 
 def test_cli_simulate_certificates(capsys):
-    assert cli.main(["simulate", "paper-5.1", "--engine", "sampled", "--json", "--certificates", "--hysteresis", "5"]) == 0
+    assert (
+        cli.main(["simulate", "paper-5.1", "--engine", "sampled", "--json", "--certificates", "--hysteresis", "5"]) == 0
+    )
     out = json.loads(capsys.readouterr().out)
     c = out["certificates"]
     assert c["visibility_certified"] and c["inter_event_certified"] and c["lyapunov_on_decreasing"]

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.analysis.metrics import METRIC_KEYS
+from ebvs_hybrid.cli.main import main
 
 
 def run(capsys, *argv):
@@ -46,7 +46,9 @@ def test_export_is_accepted_unchanged(capsys, tmp_path):
 
 
 def test_out_dir_files(capsys, tmp_path):
-    code, _, _ = run(capsys, "simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--out", str(tmp_path / "o"))
+    code, _, _ = run(
+        capsys, "simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--out", str(tmp_path / "o")
+    )
     assert code == 0
     files = sorted(p.name for p in (tmp_path / "o").iterdir())
     assert files == ["crossings.csv", "metrics.json", "trajectory.csv"]
@@ -101,14 +103,18 @@ def test_zeno_edge_chatters_without_dwell_and_completes_with_defaults(capsys):
     assert json.loads(out)["outcome"] == "converged"
 
 
-@pytest.mark.parametrize("flag,value", [("--min-dwell", "-1"), ("--min-dwell", "nan"), ("--hysteresis", "abc"), ("--hysteresis", "1e9")])
+@pytest.mark.parametrize(
+    "flag,value", [("--min-dwell", "-1"), ("--min-dwell", "nan"), ("--hysteresis", "abc"), ("--hysteresis", "1e9")]
+)
 def test_bad_hybrid_flags(capsys, flag, value):
     code, out, err = run(capsys, "simulate", "zeno-edge", flag, value)
     assert code == 2 and err.startswith(f"ebvs: error: {flag}") and len(err.strip().splitlines()) == 1
 
 
 def test_diagnostics_flag_adds_the_prediction_error(capsys):
-    code, out, _ = run(capsys, "simulate", "paper-5.2", "--strategy", "odometry", "--engine", "sampled", "--json", "--diagnostics")
+    code, out, _ = run(
+        capsys, "simulate", "paper-5.2", "--strategy", "odometry", "--engine", "sampled", "--json", "--diagnostics"
+    )
     m = json.loads(out)
     assert code == 0 and tuple(m)[:-1] == METRIC_KEYS and m["diagnostics"]["prediction_error_px"] < 1e-6
 
@@ -116,14 +122,35 @@ def test_diagnostics_flag_adds_the_prediction_error(capsys):
 def test_hold_frame_and_prediction_path_flags(capsys):
     """--hold-frame and --prediction-path reach the run; --diagnostics reports the blind
     path's deviation from its chord (0 for the predicted camera on camera-line)."""
-    code, out, _ = run(capsys, "simulate", "paper-5.2", "--prediction-path", "camera-line", "--engine", "sampled", "--json", "--diagnostics")
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "paper-5.2",
+        "--prediction-path",
+        "camera-line",
+        "--engine",
+        "sampled",
+        "--json",
+        "--diagnostics",
+    )
     d = json.loads(out)["diagnostics"]
     assert code == 0 and d["predicted_path_deviation_mm"] < 1e-6 and d["max_chord_deviation_mm"] > 0
     code, out, _ = run(capsys, "simulate", "paper-5.2", "--engine", "sampled", "--json", "--diagnostics")
     assert json.loads(out)["diagnostics"]["predicted_path_deviation_mm"] > 1.0
     res = {}
     for frame in ("camera", "base"):
-        code, out, _ = run(capsys, "simulate", "paper-5.1", "--strategy", "hold", "--hold-frame", frame, "--engine", "sampled", "--json")
+        code, out, _ = run(
+            capsys,
+            "simulate",
+            "paper-5.1",
+            "--strategy",
+            "hold",
+            "--hold-frame",
+            frame,
+            "--engine",
+            "sampled",
+            "--json",
+        )
         res[frame] = json.loads(out)["events"]
     assert res["camera"] != res["base"]
     code, out, err = run(capsys, "simulate", "paper-5.1", "--hold-frame", "world")

@@ -43,7 +43,13 @@ def test_max_step_bound_catches_two_crossings_within_one_free_step():
     g = lambda t, y: 0.01 - abs(y[0] - 1.0)
     free = solve_ivp(lambda t, y: [1.0], (0, 3), [0.0], events=segment_events(toy_values(g), np.array([[False]]), 0.0))
     assert len(free.t_events[0]) == 0  # the pitfall is real
-    bounded = solve_ivp(lambda t, y: [1.0], (0, 3), [0.0], events=segment_events(toy_values(g), np.array([[False]]), 0.0), max_step=0.005)
+    bounded = solve_ivp(
+        lambda t, y: [1.0],
+        (0, 3),
+        [0.0],
+        events=segment_events(toy_values(g), np.array([[False]]), 0.0),
+        max_step=0.005,
+    )
     assert bounded.t_events[0][0] == pytest.approx(0.99, abs=1e-9)
 
 
@@ -65,8 +71,8 @@ def test_grazing_contact_gives_zero_or_two_crossings(c):
 def test_simultaneous_crossings_are_all_applied(paper51):
     # Two features cross at exactly the same time when the scene is symmetric; here force it:
     # membership from guards after a stop is g > 0 for every guard but the fired one.
-    from ebvs_hybrid.hybrid.automaton import Automaton
     from ebvs_hybrid.engines.continuous.driver import _apply
+    from ebvs_hybrid.hybrid.automaton import Automaton
 
     aut = Automaton(paper51, "hold")
     obs = aut.plant.observe(paper51.q0)
@@ -140,7 +146,9 @@ def _bump(m0, slope, depth, centre, width):
 def test_every_visit_deeper_than_eps_is_bracketed(seed):
     rng = np.random.default_rng(seed)
     eps = 10 ** rng.uniform(-7, -3)
-    m, M = _bump(rng.uniform(0, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(0, 1), rng.uniform(0, 1), 10 ** rng.uniform(-4, -1))
+    m, M = _bump(
+        rng.uniform(0, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(0, 1), rng.uniform(0, 1), 10 ** rng.uniform(-4, -1)
+    )
     if m(0.0) < 0:
         return
     grid = np.linspace(0, 1, 200_001)
@@ -178,14 +186,23 @@ def test_margin_pieces_are_the_margins(paper51, hysteresis):
         member = rng.random((4, 2)) < 0.5
         x = uv.T.ravel()
         ref = scan.margins(member, gs._UV(uv))
-        for j, (rows, sg, c, is_min) in enumerate(gs.margin_pieces(aut.regions, member, scan.half_h, paper51.tolerance_px)):
+        for j, (rows, sg, c, is_min) in enumerate(
+            gs.margin_pieces(aut.regions, member, scan.half_h, paper51.tolerance_px)
+        ):
             vals = c + sg * x[rows]
             assert (vals.min() if is_min else vals.max()) == pytest.approx(ref[j], abs=1e-9)
 
 
 @pytest.mark.parametrize("method", ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"])
 def test_dense_coefficients_reproduce_the_interpolant(method):
-    sol = solve_ivp(lambda t, y: [y[1], -np.sin(y[0]) + 0.3 * np.cos(2 * t)], (0, 2), [0.4, 0.0], method=method, dense_output=True, rtol=1e-6)
+    sol = solve_ivp(
+        lambda t, y: [y[1], -np.sin(y[0]) + 0.3 * np.cos(2 * t)],
+        (0, 2),
+        [0.4, 0.0],
+        method=method,
+        dense_output=True,
+        rtol=1e-6,
+    )
     for interp in sol.sol.interpolants[:: max(1, len(sol.sol.interpolants) // 5)]:
         C = gs.dense_coefficients(interp)
         h = interp.t - interp.t_old
@@ -201,7 +218,9 @@ def test_bernstein_bound_and_reparametrization():
     vals = P @ u[None, :] ** np.arange(6)[:, None]
     assert np.all(np.abs(vals).max(axis=1) <= gs.bernstein_abs_bound(P) + 1e-12)
     Q = gs.reparametrize(P, 0.25, 0.6)
-    np.testing.assert_allclose(Q @ u[None, :] ** np.arange(6)[:, None], P @ (0.25 + 0.35 * u)[None, :] ** np.arange(6)[:, None], atol=1e-12)
+    np.testing.assert_allclose(
+        Q @ u[None, :] ** np.arange(6)[:, None], P @ (0.25 + 0.35 * u)[None, :] ** np.arange(6)[:, None], atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("strategy", ["hold", "ibvs"])
@@ -220,10 +239,14 @@ def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
     point = lambda t, y: gs._Point(float(t), np.asarray(y, float), plant.observe(y, t))
     for k, interp in enumerate(sol.sol.interpolants):
         ta, tb = sol.t[k], sol.t[k + 1]
-        lo, hi = scan.step_rates(interp, gs.dense_coefficients(interp), point(ta, sol.y[:, k]), point(tb, sol.y[:, k + 1]), point).range()
+        lo, hi = scan.step_rates(
+            interp, gs.dense_coefficients(interp), point(ta, sol.y[:, k]), point(tb, sol.y[:, k + 1]), point
+        ).range()
         dt = (tb - ta) * 1e-5
         for t in np.linspace(ta + dt, tb - dt, 21):
-            rate = (plant.observe(interp(t + dt), t + dt).uv - plant.observe(interp(t - dt), t - dt).uv).T.ravel() / (2 * dt)
+            rate = (plant.observe(interp(t + dt), t + dt).uv - plant.observe(interp(t - dt), t - dt).uv).T.ravel() / (
+                2 * dt
+            )
             assert np.all(lo - 1e-6 <= rate) and np.all(rate <= hi + 1e-6)
 
 
@@ -231,8 +254,11 @@ def test_the_visit_inside_one_step_is_seen_whatever_the_step_bound(paper51):
     # On paper-5.1's first start (camera-frame hold, default dwell) feature 2 dips 0.12 px
     # into its square for 1.4 ms at t = 0.405 s during OFF_HOLD: a step of T/2 used to stride
     # over it (4 events, 2 OFF intervals); T/8 did not.
-    sc = paper51.replace(q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
-                         hold_frame="camera", min_dwell=None)
+    sc = paper51.replace(
+        q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
+        hold_frame="camera",
+        min_dwell=None,
+    )
     default = ebvs_hybrid.simulate(sc, strategy="hold")
     fine = ebvs_hybrid.simulate(sc.replace(max_step=0.005), strategy="hold")
     key = lambda r: [(c.feature, c.region, c.direction) for c in r.crossings]

@@ -21,12 +21,12 @@ from arcs import assert_same_arc
 
 import ebvs_hybrid
 from ebvs_hybrid import ModelError
-from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.analysis.sweep import draw_perturbations
 from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.engines.continuous.models import why_not
+from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
-from ebvs_hybrid.analysis.sweep import draw_perturbations
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
@@ -36,8 +36,11 @@ COVERED = {(s, st) for s in ("paper-5.1", "paper-5.2", "zeno-edge") for st in ("
 
 def _runs(sc, st):
     """``(reference / solve_ivp, compiled / rk45, compiled / solve_ivp)``."""
-    return (run_continuous(sc, st, backend="reference"), run_continuous(sc, st),
-            run_continuous(sc, st, backend="compiled", integrator="solve_ivp"))
+    return (
+        run_continuous(sc, st, backend="reference"),
+        run_continuous(sc, st),
+        run_continuous(sc, st, backend="compiled", integrator="solve_ivp"),
+    )
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
@@ -50,7 +53,10 @@ def test_every_shipped_scenario_and_strategy(name, strategy):
     assert_same_arc(ref, run_continuous(sc, strategy, backend="reference", integrator="rk45"), aut)
     if (name, strategy) in COVERED:
         assert why_not(sc, strategy) is None
-        fast, ivp = run_continuous(sc, strategy), run_continuous(sc, strategy, backend="compiled", integrator="solve_ivp")
+        fast, ivp = (
+            run_continuous(sc, strategy),
+            run_continuous(sc, strategy, backend="compiled", integrator="solve_ivp"),
+        )
         assert_same_arc(ref, fast, aut)
         assert_same_arc(ivp, fast, aut)
     else:
@@ -92,8 +98,20 @@ def test_random_starts(name, i):
         assert_same_arc(ivp, fast, aut)
 
 
-@pytest.mark.parametrize("outcome", ["timeout", "joint_limit", "singularity", "feature_left_image", "point_behind_camera",
-                                     "camera_retreat", "local_minimum", "vvs_failure", "zeno"])
+@pytest.mark.parametrize(
+    "outcome",
+    [
+        "timeout",
+        "joint_limit",
+        "singularity",
+        "feature_left_image",
+        "point_behind_camera",
+        "camera_retreat",
+        "local_minimum",
+        "vvs_failure",
+        "zeno",
+    ],
+)
 def test_every_outcome_start(outcome):
     """The starts that end each way (tests/test_outcomes.py): faults located by events, the
     damped rates near a singularity (the kernel's fallback), VVS failing at a reset."""
@@ -108,7 +126,9 @@ def test_every_outcome_start(outcome):
     assert_same_arc(ivp, fast, aut)
 
 
-@pytest.mark.parametrize("variant", ["hysteresis", "no-dwell", "mean", "desired", "camera-line", "camera-hold", "dop853"])
+@pytest.mark.parametrize(
+    "variant", ["hysteresis", "no-dwell", "mean", "desired", "camera-line", "camera-hold", "dop853"]
+)
 def test_model_variants(paper51, variant):
     """Options the compiled model covers: hysteresis, no dwell, the three L̂, both blind
     paths, both held frames; another solve_ivp method (the compiled model under solve_ivp)."""
@@ -157,8 +177,10 @@ def test_a_plugin_with_a_builtin_flow_is_not_compiled(half_hold, paper51):
     assert r.outcome == "converged" and r.metrics["time_in_mode"]["OFF_HOLD"] > 0
 
 
-@pytest.mark.parametrize("change", [dict(uncertainty=Uncertainty(pixel_noise_px=0.5)),
-                                    dict(smooth_mu=10.0), dict(adaptive_gain=(0.2, 0.05, 0.5))])
+@pytest.mark.parametrize(
+    "change",
+    [dict(uncertainty=Uncertainty(pixel_noise_px=0.5)), dict(smooth_mu=10.0), dict(adaptive_gain=(0.2, 0.05, 0.5))],
+)
 def test_what_the_kernel_does_not_model_runs_on_the_reference(paper51, change):
     sc = paper51.replace(**change)
     assert why_not(sc, "hold") is not None
@@ -209,13 +231,24 @@ def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
             k.m[L["beta"]], k.m[L["zr"]], k.m[L["t0"]] = 0.4, 2.0, 0.1
             k.m[L["hold"]], k.m[L["hold_base"]], k.m[L["pred"]] = trial % 3 == 1, trial % 2, trial % 3 == 2
             k.m[L["vh"]] = np.linspace(-0.1, 0.1, 6)
-            k.m[L["pp"]] = np.concatenate([np.eye(3).ravel(), [0, 0, 1, 0.3], [0.01, 0.02, 0.5], [0.0, 0.0, -0.02], [0.1, 0.0, -0.5], [0, 0, 0.02]])
+            k.m[L["pp"]] = np.concatenate(
+                [
+                    np.eye(3).ravel(),
+                    [0, 0, 1, 0.3],
+                    [0.01, 0.02, 0.5],
+                    [0.0, 0.0, -0.02],
+                    [0.1, 0.0, -0.5],
+                    [0, 0, 0.02],
+                ]
+            )
         q = paper51.q0 + rng.normal(0, 0.05, 7)
         for k in (fast, slow):
             k.t[0], k.q[:] = 0.3, q
             k.point()
             k.s_in["t"][0], k.s_in["h"][0] = 0.3, 0.01
-            k.s_in["prev"][:] = np.resize(np.r_[q, rng.normal(0, 0.1, 7)], k.s_in["prev"].size) if k is fast else fast.s_in["prev"]
+            k.s_in["prev"][:] = (
+                np.resize(np.r_[q, rng.normal(0, 0.1, 7)], k.s_in["prev"].size) if k is fast else fast.s_in["prev"]
+            )
             k.s_in["par"][:] = (1e-8, 1e-10, 1e-6, 1.0, 0.0)
             k.s_in["shift"][:], k.s_in["dir"][:] = 0.0, np.where(np.arange(14) % 3, 1.0, -1.0)
             k.step()

@@ -13,9 +13,9 @@ import pytest
 from oracle import assert_same_crossings, check_arc, segments
 
 import ebvs_hybrid
-from ebvs_hybrid.hybrid.automaton import Automaton
-from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.engines.continuous.driver import run_continuous
+from ebvs_hybrid.hybrid.automaton import Automaton
 
 DT_OFF, DT_ON = 2.5e-4, 1e-3
 
@@ -26,8 +26,14 @@ def _until(r, after: float = 0.02) -> float:
 
 @pytest.mark.parametrize(
     "name, strategy",
-    [("paper-5.1", "hold"), ("paper-5.1", "predict"), ("paper-5.1", "ibvs"), ("paper-5.2", "predict"),
-     ("paper-5.2", "hold"), ("zeno-edge", "hold")],
+    [
+        ("paper-5.1", "hold"),
+        ("paper-5.1", "predict"),
+        ("paper-5.1", "ibvs"),
+        ("paper-5.2", "predict"),
+        ("paper-5.2", "hold"),
+        ("zeno-edge", "hold"),
+    ],
 )
 def test_shipped_scenarios_cross_where_the_oracle_does(paper_runs, name, strategy):
     sc = ebvs_hybrid.load_scenario(name)
@@ -62,8 +68,11 @@ def test_random_hold_starts_cross_where_the_oracle_does_in_off(sc):
 
 # paper-5.1's first start with camera-frame hold and the default dwell: the run in which the
 # independent check found the visit that step-end events miss.
-FIRST_51 = dict(q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]), hold_frame="camera",
-                min_dwell=None)
+FIRST_51 = dict(
+    q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
+    hold_frame="camera",
+    min_dwell=None,
+)
 
 
 def test_the_oracle_sees_the_visit_step_end_events_miss(paper51):

@@ -36,7 +36,9 @@ def displaced(delta):
 # ---------------------------------------------------------------- Interaction
 
 
-@pytest.mark.parametrize("text, member", [("current", Interaction.CURRENT), ("desired", Interaction.DESIRED), ("mean", Interaction.MEAN)])
+@pytest.mark.parametrize(
+    "text, member", [("current", Interaction.CURRENT), ("desired", Interaction.DESIRED), ("mean", Interaction.MEAN)]
+)
 def test_interaction_parsing(text, member):
     assert Interaction(text) is member
     assert member.value == text

@@ -20,10 +20,23 @@ def fake_run(strategy="hold", size=(640, 480)):
     uv[:, :, 2:] = 50.0
     crossings = [Crossing(0.5, 1, 1, "band", "out", True), Crossing(1.5, 2, 2, "square", "in", True)]
     r = SimulationResult(
-        scenario="fake", strategy=strategy, engine="sampled", t=np.array([0.0, 1.0, 2.0]), j=np.array([0, 1, 2]),
-        q=np.zeros((3, 7)), features=uv, twist=np.zeros((3, 6)), mode=np.array(["ON", "OFF_HOLD", "ON"]),
-        crossings=crossings, outcome="converged", t_final=2.0, frame_period=0.04, images_processed=20,
-        frames=51, s_star=uv[-1], tolerance_px=0.5,
+        scenario="fake",
+        strategy=strategy,
+        engine="sampled",
+        t=np.array([0.0, 1.0, 2.0]),
+        j=np.array([0, 1, 2]),
+        q=np.zeros((3, 7)),
+        features=uv,
+        twist=np.zeros((3, 6)),
+        mode=np.array(["ON", "OFF_HOLD", "ON"]),
+        crossings=crossings,
+        outcome="converged",
+        t_final=2.0,
+        frame_period=0.04,
+        images_processed=20,
+        frames=51,
+        s_star=uv[-1],
+        tolerance_px=0.5,
     )
     r.extra["image_size"] = size
     return r
@@ -59,8 +72,16 @@ def test_hand_computed_ibvs_and_parameters():
     assert d["frame_bytes"] == 256 and d["dvs_events"] == 340 + 0.5 * 256 * 2.0
 
 
-@pytest.mark.parametrize("kw", [{"bytes_per_pixel": 0}, {"event_bytes": -8}, {"mark_diameter_px": float("nan")},
-                                {"contrast_levels": "2"}, {"background_rate_hz": -1.0}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"bytes_per_pixel": 0},
+        {"event_bytes": -8},
+        {"mark_diameter_px": float("nan")},
+        {"contrast_levels": "2"},
+        {"background_rate_hz": -1.0},
+    ],
+)
 def test_bad_parameters(kw):
     with pytest.raises(ModelError, match=f"^{next(iter(kw))}: got"):
         data_load(fake_run(), **kw)

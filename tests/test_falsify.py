@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
+from ebvs_hybrid.analysis.falsify import PENALTY, batch_robustness, falsify, random_search
+from ebvs_hybrid.analysis.specs import builtin_specs, check
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.analysis.falsify import PENALTY, batch_robustness, falsify, random_search
 from ebvs_hybrid.scenario.definition import load_scenario
-from ebvs_hybrid.analysis.specs import builtin_specs, check
 
 BUDGET, SEED = 60, 1
 
@@ -29,8 +29,21 @@ def test_the_optimisers_find_a_less_robust_start_than_random_sampling(method):
 
 def test_the_worst_start_file_reproduces_the_robustness(tmp_path, capsys):
     out = tmp_path / "worst.toml"
-    argv = ["falsify", "paper-5.1", "--strategy", "hold", "--spec", "visible", "--budget", "20", "--seed", "3",
-            "--out", str(out), "--json"]
+    argv = [
+        "falsify",
+        "paper-5.1",
+        "--strategy",
+        "hold",
+        "--spec",
+        "visible",
+        "--budget",
+        "20",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--json",
+    ]
     assert cli.main(argv) == 0
     found = json.loads(capsys.readouterr().out)
     assert {"robustness", "q0_deg", "evaluations"} <= set(found) and found["evaluations"] == 20
@@ -68,12 +81,15 @@ def test_a_formula_spec_and_the_uncertainty_box_run_on_single_runs():
     assert again == f.robustness
 
 
-@pytest.mark.parametrize("argv, field", [
-    (["--budget", "0"], "--budget"),
-    (["--budget", "5", "--out", "x.txt"], "--out"),
-    (["--budget", "5", "--spec", "bogus"], "--spec"),
-    (["--budget", "5", "--box-sigmas", "-1"], "--box-sigmas"),
-])
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["--budget", "0"], "--budget"),
+        (["--budget", "5", "--out", "x.txt"], "--out"),
+        (["--budget", "5", "--spec", "bogus"], "--spec"),
+        (["--budget", "5", "--box-sigmas", "-1"], "--box-sigmas"),
+    ],
+)
 def test_falsify_bad_arguments_are_one_line_errors(tmp_path, capsys, argv, field):
     base = ["falsify", "paper-5.1", "--spec", "visible", "--out", str(tmp_path / "w.toml")]
     assert cli.main(base + argv) == 2

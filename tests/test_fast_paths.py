@@ -10,13 +10,13 @@ import pytest
 from helpers import assert_columns_match_scalar
 from scipy.spatial.transform import Rotation
 
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.servo import vvs
-from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.engines.sampled import path_params
 from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo import vvs
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 
@@ -80,8 +80,13 @@ def test_vvs_step_virtual_machines_give_the_compiled_bits(monkeypatch):
     assert slow.compiled is None and slow.column_loop is None
     m = len(uvs)
     T0 = np.repeat(vvs._T_to_vec(cMo_end)[:, None], m, axis=1)
-    ins = [T0, np.stack([uv.ravel() for uv in uvs], axis=1), np.repeat(P_o.ravel()[:, None], m, axis=1),
-           np.repeat(np.array([cam.fx, cam.fy, cam.cx, cam.cy])[:, None], m, axis=1), np.ones((1, m))]
+    ins = [
+        T0,
+        np.stack([uv.ravel() for uv in uvs], axis=1),
+        np.repeat(P_o.ravel()[:, None], m, axis=1),
+        np.repeat(np.array([cam.fx, cam.fy, cam.cx, cam.cy])[:, None], m, axis=1),
+        np.ones((1, m)),
+    ]
     cols = np.arange(m)
     a, b = fast.columns(ins, cols), slow.columns(ins, cols)
     assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
@@ -142,7 +147,15 @@ def test_column_loop_is_the_single_call():
     pp[9] = 1.0
     pp[12] = rng.uniform(0, 1, M)
     pp[15] = 0.5
-    ins = [Q, (rng.random((8, M)) < 0.3).astype(float), sel, rng.normal(0, 0.1, (6, M)), pp, rng.uniform(0, 1, (1, M)), np.full((1, M), 2.0)]
+    ins = [
+        Q,
+        (rng.random((8, M)) < 0.3).astype(float),
+        sel,
+        rng.normal(0, 0.1, (6, M)),
+        pp,
+        rng.uniform(0, 1, (1, M)),
+        np.full((1, M), 2.0),
+    ]
     outs = [np.full((z, M), -7.0) for z in kern.columns.nnz_out]
     cols = np.array([5, 0, 149, 77])
     kern.columns(ins, outs, cols)
@@ -171,7 +184,9 @@ def test_spawned_normals_are_the_seed_sequence_children():
     for seed in (0, 7, 2**33 + 5, 2**64 + 11):
         kids = np.random.SeedSequence(seed).spawn(60)
         assert np.array_equal(_child_state_words(seed, 60), np.array([c.generate_state(4, np.uint64) for c in kids]))
-        assert np.array_equal(_spawned_normals(seed, 60, 7), np.array([np.random.default_rng(c).normal(0.0, 1.0, 7) for c in kids]))
+        assert np.array_equal(
+            _spawned_normals(seed, 60, 7), np.array([np.random.default_rng(c).normal(0.0, 1.0, 7) for c in kids])
+        )
 
 
 def test_the_element_by_element_hold_reset_is_the_same_for_one_run_and_many():
@@ -183,9 +198,13 @@ def test_the_element_by_element_hold_reset_is_the_same_for_one_run_and_many():
     V = rng.normal(0, 0.1, (6, 40))
     many = sm.flange_twists(sm.compose_rotations(sc.robot.rotations(Q), sc.eMc[:3, :3]), sc.eMc, V)
     for i in range(40):
-        one = sm.flange_twists(sm.compose_rotations(sc.robot.rotations(Q[:, i:i + 1]), sc.eMc[:3, :3]), sc.eMc, V[:, i:i + 1])
+        one = sm.flange_twists(
+            sm.compose_rotations(sc.robot.rotations(Q[:, i : i + 1]), sc.eMc[:3, :3]), sc.eMc, V[:, i : i + 1]
+        )
         assert np.array_equal(one[:, 0], many[:, i])
-        np.testing.assert_allclose(many[:, i], sm.flange_twist(sc.robot.fkine(Q[:, i]) @ sc.eMc, sc.eMc, V[:, i]), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            many[:, i], sm.flange_twist(sc.robot.fkine(Q[:, i]) @ sc.eMc, sc.eMc, V[:, i]), rtol=0, atol=1e-14
+        )
 
 
 def test_lane_loop_is_the_scalar_loop_bit_for_bit():

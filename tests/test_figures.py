@@ -152,8 +152,14 @@ def test_off_pieces_drawn_on_the_3d_path(runs):
 
 def test_figures_are_wide_enough_to_read(runs):
     sc, rs = runs["paper-5.1"]
-    for fig in (figures.trajectory_3d(rs, sc), figures.image_trajectories(rs["hold"], sc), figures.velocities(rs["hold"]),
-                figures.fig9(rs["hold"]), figures.hybrid_time_domain(rs["hold"]), figures.border_margins(rs, sc)):
+    for fig in (
+        figures.trajectory_3d(rs, sc),
+        figures.image_trajectories(rs["hold"], sc),
+        figures.velocities(rs["hold"]),
+        figures.fig9(rs["hold"]),
+        figures.hybrid_time_domain(rs["hold"]),
+        figures.border_margins(rs, sc),
+    ):
         assert fig.get_figwidth() * 100 >= 1200
 
 

@@ -35,13 +35,20 @@ from hypothesis import strategies as st
 import ebvs_hybrid
 from ebvs_hybrid import EbvsError, Outcome, Scenario, load_scenario
 from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.cli.args import out_dir
 
 BASE = load_scenario("paper-5.1").to_dict()
 # Every optional table present: the moving-target export with noise, calibration errors,
 # smoothing and an adaptive gain.
 EXTENDED = load_scenario("moving-target").to_dict() | {
-    "uncertainty": {"pixel_noise_px": 0.5, "noise_seed": 3, "focal_error": 0.02, "depth_error": 0.1,
-                    "emc_translation_error_m": [0.001, 0.0, 0.0], "emc_rpy_error_deg": [0.5, 0.0, 0.0]},
+    "uncertainty": {
+        "pixel_noise_px": 0.5,
+        "noise_seed": 3,
+        "focal_error": 0.02,
+        "depth_error": 0.1,
+        "emc_translation_error_m": [0.001, 0.0, 0.0],
+        "emc_rpy_error_deg": [0.5, 0.0, 0.0],
+    },
     "switching": {"smooth_mu_per_s": 5.0, "adaptive_gain": {"lambda_0": 0.3, "lambda_inf": 0.1, "slope_0": 0.05}},
 }
 OUTCOMES = {o.value for o in Outcome}
@@ -112,7 +119,7 @@ def mutated_tables(draw):
             parent[key] = (old * 3)[:n] if old else [draw(numbers) for _ in range(n)]
         elif action == "nan_in_list" and isinstance(old, list) and old:
             i = draw(st.integers(0, len(old) - 1))
-            parent[key] = old[:i] + [draw(numbers)] + old[i + 1:]
+            parent[key] = old[:i] + [draw(numbers)] + old[i + 1 :]
         elif action == "scale" and isinstance(old, (int, float)) and not isinstance(old, bool):
             factor = draw(st.sampled_from([-1, 0, 0.5, 2, 10, 1e6, 1e-6]))
             parent[key] = old * factor if isinstance(factor, int) or abs(old) < 1e300 else old * 2
@@ -184,12 +191,25 @@ def test_load_scenario_of_a_toml_file_returns_a_scenario_or_raises_ebvs_error(d)
 
 
 @LOADER
-@given(st.one_of(
-    st.binary(max_size=300),
-    st.just(b""),
-    st.sampled_from([b"\xff\xfe\x00", b"\x80abc", b"name = '\xc3\x28'", b"a = " + b"[" * 3000, b"a = {" * 1500,
-                     b"x = " + b"9" * 5000, b"\x00" * 64, b"[target]\n[target]\n", b"name = 1979-05-27"]),
-))
+@given(
+    st.one_of(
+        st.binary(max_size=300),
+        st.just(b""),
+        st.sampled_from(
+            [
+                b"\xff\xfe\x00",
+                b"\x80abc",
+                b"name = '\xc3\x28'",
+                b"a = " + b"[" * 3000,
+                b"a = {" * 1500,
+                b"x = " + b"9" * 5000,
+                b"\x00" * 64,
+                b"[target]\n[target]\n",
+                b"name = 1979-05-27",
+            ]
+        ),
+    )
+)
 def test_load_scenario_of_random_bytes(data):
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "s.toml"
@@ -201,13 +221,15 @@ EXPORT = tomli_w.dumps(BASE)
 
 
 @LOADER
-@given(st.lists(st.tuples(st.integers(0, len(EXPORT)), st.integers(0, 40), st.text(max_size=6)), min_size=1, max_size=4))
+@given(
+    st.lists(st.tuples(st.integers(0, len(EXPORT)), st.integers(0, 40), st.text(max_size=6)), min_size=1, max_size=4)
+)
 def test_load_scenario_of_edited_toml_text(edits):
     """Random splices into the exported text: mostly still TOML, often no longer a scenario."""
     text = EXPORT
     for pos, cut, insert in edits:
         pos = min(pos, len(text))
-        text = text[:pos] + insert + text[pos + cut:]
+        text = text[:pos] + insert + text[pos + cut :]
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "s.toml"
         p.write_bytes(text.encode("utf-8", "surrogatepass"))
@@ -231,15 +253,27 @@ def cli_files(tmp_path_factory):
     from ebvs_hybrid.analysis.sweep import write_results
 
     row = dict.fromkeys(["n_events", "off_intervals", "images_processed"], 1)
-    row.update(run=0, strategy="hold", converged=True, outcome="converged", t_converge=1.0, final_error_px=0.1,
-               min_border_margin_px=10.0, min_inter_event_time=math.nan, dq_norm_deg=0.0)
+    row.update(
+        run=0,
+        strategy="hold",
+        converged=True,
+        outcome="converged",
+        t_converge=1.0,
+        final_error_px=0.1,
+        min_border_margin_px=10.0,
+        min_inter_event_time=math.nan,
+        dq_norm_deg=0.0,
+    )
     row.update({f"dq{i}_deg": 0.0 for i in range(1, 8)})
     write_results([row], d / "rows.csv")
     return d
 
 
 # Value pools: (mostly valid, invalid); a value is drawn from the first four times in five.
-SCENARIOS = (["paper-5.1", "paper-5.2", "zeno-edge", "{d}/small.toml"], ["{d}/broken.toml", "paper-9", "/nonexistent/x.toml", "{d}"])
+SCENARIOS = (
+    ["paper-5.1", "paper-5.2", "zeno-edge", "{d}/small.toml"],
+    ["{d}/broken.toml", "paper-9", "/nonexistent/x.toml", "{d}"],
+)
 NUMBERS = (["0", "1", "0.5", "2", "3.7"], ["-1", "nan", "inf", "-inf", "1e400", "x", ""])
 STRATEGY = (["hold", "predict", "ibvs"], ["teleport", "HOLD"])
 ENGINE = (["sampled", "continuous"], ["quantum"])
@@ -247,22 +281,45 @@ ENGINE = (["sampled", "continuous"], ["quantum"])
 COMMANDS = {
     "scenarios": ([], {"--json": None}),
     "scenario": ([(["export"], ["import"]), (["paper-5.1", "paper-5.2"], ["paper-9", ""])], {}),
-    "simulate": ([SCENARIOS], {"--strategy": STRATEGY, "--engine": ENGINE, "--min-dwell": NUMBERS,
-                               "--hysteresis": NUMBERS, "--json": None, "--out": (["out", "a/b/c"], ["{d}/rows.csv", "", "a\x00b"])}),
+    "simulate": (
+        [SCENARIOS],
+        {
+            "--strategy": STRATEGY,
+            "--engine": ENGINE,
+            "--min-dwell": NUMBERS,
+            "--hysteresis": NUMBERS,
+            "--json": None,
+            "--out": (["out", "a/b/c"], ["{d}/rows.csv", "", "a\x00b"]),
+        },
+    ),
     "linear": ([SCENARIOS], {"--engine": ENGINE, "--strategy": STRATEGY, "--json": None}),
-    "sweep": ([SCENARIOS], {"--n": (["1", "2", "10000000"], ["0", "-3", "2.5", "x"]), "--seed": (["0", "7"], ["-1", "x"]),
-                            "--strategies": (["hold", "ibvs,predict"], ["hold,hold", "", "teleport"]),
-                            "--out": (["out.csv", "out.parquet", "sub/out.csv"], ["out.xlsx", "{d}"]),
-                            "--scale": NUMBERS, "--engine": ENGINE, "--workers": (["1", "2"], ["0", "x"]),
-                            "--scheduler": ([], ["tcp://127.0.0.1:1", "not an address"]), "--resume": None}),
-    "report": ([(["{d}/rows.csv"], ["{d}/broken.toml", "missing.csv", "{d}"])], {"--out": (["rep.html"], ["rep.txt", "{d}"])}),
+    "sweep": (
+        [SCENARIOS],
+        {
+            "--n": (["1", "2", "10000000"], ["0", "-3", "2.5", "x"]),
+            "--seed": (["0", "7"], ["-1", "x"]),
+            "--strategies": (["hold", "ibvs,predict"], ["hold,hold", "", "teleport"]),
+            "--out": (["out.csv", "out.parquet", "sub/out.csv"], ["out.xlsx", "{d}"]),
+            "--scale": NUMBERS,
+            "--engine": ENGINE,
+            "--workers": (["1", "2"], ["0", "x"]),
+            "--scheduler": ([], ["tcp://127.0.0.1:1", "not an address"]),
+            "--resume": None,
+        },
+    ),
+    "report": (
+        [(["{d}/rows.csv"], ["{d}/broken.toml", "missing.csv", "{d}"])],
+        {"--out": (["rep.html"], ["rep.txt", "{d}"])},
+    ),
     "demo": ([], {}),
     "reproduce": ([], {"--out": (["rep"], ["{d}/rows.csv"]), "--engine": ENGINE}),
     "frobnicate": ([], {}),
 }
 REQUIRED = {"sweep": ["--n", "--out"], "report": ["--out"]}
-JUNK = st.one_of(st.sampled_from(["--help", "-h", "--", "-", "--json", "--bogus", "\n", "é", "x" * 300, "a\x00b"]),
-                 st.text(max_size=8))
+JUNK = st.one_of(
+    st.sampled_from(["--help", "-h", "--", "-", "--json", "--bogus", "\n", "é", "x" * 300, "a\x00b"]),
+    st.text(max_size=8),
+)
 
 
 def _chance(draw, k: int) -> bool:
@@ -323,15 +380,19 @@ def _capped(mp: pytest.MonkeyPatch):
 
     def stub(a):
         if getattr(a, "out", None) is not None:
-            cli._out_dir(a.out)
+            out_dir(a.out)
         return 0
 
+    import ebvs_hybrid.engines.api as api_mod
+    from ebvs_hybrid.cli import commands
+
     mp.setattr(ebvs_hybrid, "simulate", simulate)
+    mp.setattr(api_mod, "simulate", simulate)
     mp.setattr(sweep_mod, "_cached_scenario", cached)
     mp.setattr(sweep_mod, "sweep", sweep)
     mp.setattr(sweep_mod, "DaskExecutor", NoScheduler)
-    mp.setattr(cli, "cmd_demo", stub)
-    mp.setattr(cli, "cmd_reproduce", stub)
+    mp.setattr(commands, "cmd_demo", stub)
+    mp.setattr(commands, "cmd_reproduce", stub)
     yield
 
 
@@ -370,18 +431,21 @@ def test_cli_of_arbitrary_text(cli_files, argv):
     _check_cli(argv, rc, err)
 
 
-@pytest.mark.parametrize("argv", [
-    ["simulate", "paper-5.1", "unexpected\nsecond line"],
-    ["frobnicate\u2028x"],
-    ["simulate", "paper-5.1", "--strategy", "a\rb"],
-    ["simulate", "\udcff.toml"],  # an argv byte that is not UTF-8 (surrogateescape)
-    ["simulate", "paper-5.1", "--out", "/proc/version/x"],  # cannot be written
-    ["sweep", "paper-5.1", "--n", "1", "--out", "a\x00b.csv"],  # a NUL (only possible in-process)
-    ["simulate", "paper-5.1", "--out", ""],  # an empty directory name
-    ["sweep", "paper-5.1", "--n", "1", "--out", "x.csv", "--workers", "100000"],
-    ["--help"],
-    ["simulate", "-h"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "paper-5.1", "unexpected\nsecond line"],
+        ["frobnicate\u2028x"],
+        ["simulate", "paper-5.1", "--strategy", "a\rb"],
+        ["simulate", "\udcff.toml"],  # an argv byte that is not UTF-8 (surrogateescape)
+        ["simulate", "paper-5.1", "--out", "/proc/version/x"],  # cannot be written
+        ["sweep", "paper-5.1", "--n", "1", "--out", "a\x00b.csv"],  # a NUL (only possible in-process)
+        ["simulate", "paper-5.1", "--out", ""],  # an empty directory name
+        ["sweep", "paper-5.1", "--n", "1", "--out", "x.csv", "--workers", "100000"],
+        ["--help"],
+        ["simulate", "-h"],
+    ],
+)
 def test_cli_odd_arguments(cli_files, argv):
     with tempfile.TemporaryDirectory() as cwd, pytest.MonkeyPatch.context() as mp, _capped(mp):
         mp.chdir(cwd)
@@ -394,8 +458,11 @@ def test_console_script_with_bytes_that_are_not_utf8(tmp_path):
     import subprocess
     import sys
 
-    p = subprocess.run([sys.executable, "-m", "ebvs_hybrid.cli.main", "simulate", os.fsencode("bad\udcff\udcfe.toml")],
-                       capture_output=True, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "ebvs_hybrid.cli.main", "simulate", os.fsencode("bad\udcff\udcfe.toml")],
+        capture_output=True,
+        cwd=tmp_path,
+    )
     assert p.returncode == 2
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(b"ebvs: error: ") and b"Traceback" not in p.stderr
@@ -420,8 +487,23 @@ def test_replace_returns_a_scenario_or_raises_ebvs_error(changes):
 
 
 @LOADER
-@given(st.dictionaries(st.sampled_from(["pixel_noise_px", "noise_seed", "focal_error", "depth_error",
-                                        "emc_translation_error_m", "emc_rpy_error_deg"]), replace_values, min_size=1, max_size=3))
+@given(
+    st.dictionaries(
+        st.sampled_from(
+            [
+                "pixel_noise_px",
+                "noise_seed",
+                "focal_error",
+                "depth_error",
+                "emc_translation_error_m",
+                "emc_rpy_error_deg",
+            ]
+        ),
+        replace_values,
+        min_size=1,
+        max_size=3,
+    )
+)
 def test_uncertainty_returns_or_raises_ebvs_error(changes):
     from ebvs_hybrid.servo.uncertainty import Uncertainty
 

@@ -186,9 +186,7 @@ def test_twist_transform_finite_differences(wMb, bMa, xi_b):
 @SETTINGS
 @given(poses(), poses())
 def test_twist_transform_composes_and_inverts(aMb, bMc):
-    assert np.allclose(
-        sm.twist_transform(aMb) @ sm.twist_transform(bMc), sm.twist_transform(aMb @ bMc), atol=1e-12
-    )
+    assert np.allclose(sm.twist_transform(aMb) @ sm.twist_transform(bMc), sm.twist_transform(aMb @ bMc), atol=1e-12)
     assert np.allclose(sm.twist_transform(sm.inv(aMb)), np.linalg.inv(sm.twist_transform(aMb)), atol=1e-9)
 
 
@@ -261,6 +259,7 @@ def test_rpy_round_trip(roll, pitch, yaw):
 @given(angles, st.floats(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3), angles)
 def test_rpy2tr_is_zyx(roll, pitch, yaw):
     """Rz(yaw) Ry(pitch) Rx(roll), checked against elementary rotations and spatialmath."""
+
     def rx(a):
         c, s = np.cos(a), np.sin(a)
         return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
@@ -307,4 +306,6 @@ def test_chord_distance_of_points_on_the_segment_is_zero():
     a, b = np.array([0.0, 1.0, 2.0]), np.array([1.0, -1.0, 0.5])
     P = a + np.linspace(0, 1, 7)[:, None] * (b - a)
     assert sm.chord_distance(P, a, b) < 1e-15
-    assert sm.chord_distance(np.array([b + [0.0, 0.0, 0.3]]), a, b) == pytest.approx(0.3 * np.sqrt(1 - 1.5**2 / 7.25), rel=1e-12)
+    assert sm.chord_distance(np.array([b + [0.0, 0.0, 0.3]]), a, b) == pytest.approx(
+        0.3 * np.sqrt(1 - 1.5**2 / 7.25), rel=1e-12
+    )

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.engines.api import simulate
-from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.analysis.linear import closed_loop, linear_analysis, measured_rate
+from ebvs_hybrid.cli.main import main
+from ebvs_hybrid.engines.api import simulate
 from ebvs_hybrid.servo.plant import Plant
 
 

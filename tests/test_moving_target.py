@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.moving_target import build_motion, parse_spec, simulate_plate
 from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
 
@@ -48,7 +48,11 @@ def test_friction_stopping_distance_and_time(v0, mu):
 
 
 def test_spin_decelerates_and_stops():
-    m = build_motion({"push_time_s": 0.0, "push_velocity_mps": [0.0, 0.0], "push_angular_velocity_dps": 90.0, "friction": 0.3}, WMO0, 5.0)
+    m = build_motion(
+        {"push_time_s": 0.0, "push_velocity_mps": [0.0, 0.0], "push_angular_velocity_dps": 90.0, "friction": 0.3},
+        WMO0,
+        5.0,
+    )
     w = m.trajectory.velocity[:, 2]
     assert w[0] == pytest.approx(np.pi / 2) and np.all(np.diff(w) <= 0) and w[-1] == 0
     # A uniform square of side a: torque μ m g r̄ with r̄ = a(√2 + ln(1 + √2))/6, k² = a²/6.
@@ -56,7 +60,11 @@ def test_spin_decelerates_and_stops():
     alpha = 0.3 * G * a * (np.sqrt(2) + np.log1p(np.sqrt(2))) / 6 / (a * a / 6)
     assert m.t_stop == pytest.approx((np.pi / 2) / alpha, abs=2e-3)
     x, y, th = m.planar(5.0)
-    assert abs(x) < 1e-9 and abs(y) < 1e-9 and th == pytest.approx((np.pi / 2) ** 2 / (2 * alpha) + np.pi / 2 * 1e-3 / 2, rel=1e-3)
+    assert (
+        abs(x) < 1e-9
+        and abs(y) < 1e-9
+        and th == pytest.approx((np.pi / 2) ** 2 / (2 * alpha) + np.pi / 2 * 1e-3 / 2, rel=1e-3)
+    )
 
 
 @pytest.mark.parametrize("e", [0.3, 0.8])
@@ -79,7 +87,11 @@ def test_bounces_off_the_wall(e):
 
 def test_wMo_is_continuous_and_rigid():
     wall = {"point_m": [0.0, 0.16], "angle_deg": 3.0, "restitution": 0.5}
-    m = build_motion({"push_time_s": 0.2, "push_velocity_mps": [0.1, 0.9], "push_angular_velocity_dps": 40.0, "wall": wall}, WMO0, 3.0)
+    m = build_motion(
+        {"push_time_s": 0.2, "push_velocity_mps": [0.1, 0.9], "push_angular_velocity_dps": 40.0, "wall": wall},
+        WMO0,
+        3.0,
+    )
     assert m.bounces()
     ts = np.arange(0.0, 1.0, 1e-4)
     P = np.array([m.wMo(t) for t in ts])
@@ -95,8 +107,15 @@ def test_wMo_is_continuous_and_rigid():
 
 
 def test_deterministic():
-    ms = parse_spec({"push_time_s": 0.1, "push_velocity_mps": [0.4, 0.3], "push_angular_velocity_dps": 30.0,
-                     "wall": {"point_m": [0.0, 0.15], "angle_deg": 10.0, "restitution": 0.6}}, 4.0)
+    ms = parse_spec(
+        {
+            "push_time_s": 0.1,
+            "push_velocity_mps": [0.4, 0.3],
+            "push_angular_velocity_dps": 30.0,
+            "wall": {"point_m": [0.0, 0.15], "angle_deg": 10.0, "restitution": 0.6},
+        },
+        4.0,
+    )
     a, b = simulate_plate.__wrapped__(ms, 4.0), simulate_plate.__wrapped__(ms, 4.0)
     assert np.array_equal(a.pose, b.pose) and np.array_equal(a.velocity, b.velocity) and a.t_stop == b.t_stop
 
@@ -177,7 +196,9 @@ def test_prediction_error_is_the_target_displacement():
     for strategy in ("predict", "odometry"):
         r = ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled")
         err = r.diagnostics["prediction_error_px"]
-        static = ebvs_hybrid.simulate("paper-5.2", strategy=strategy, engine="sampled").diagnostics["prediction_error_px"]
+        static = ebvs_hybrid.simulate("paper-5.2", strategy=strategy, engine="sampled").diagnostics[
+            "prediction_error_px"
+        ]
         # On the static paper-5.2 odometry is exact and the straight-line prediction is off
         # by ~14 px (the real IBVS path is not a straight line); the push adds the shift.
         assert static < (1e-6 if strategy == "odometry" else 20)

@@ -35,10 +35,10 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid import Outcome, load_scenario
-from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Z_MIN, Automaton
-from ebvs_hybrid.errors import VVSError
-from ebvs_hybrid.servo.plant import Plant
 from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Z_MIN, Automaton
+from ebvs_hybrid.servo.plant import Plant
 
 ENGINES = ["sampled", "continuous"]
 # The sampled engine has a fast loop (a compiled kernel, used where it covers the scenario)
@@ -59,7 +59,9 @@ def run(sc, strategy, variant, q0=None):
 # The outcome starts were found on paper-5.1's first start, camera-frame hold and the default
 # dwell; they are pinned here so that a new paper start does not move them.
 SC = load_scenario("paper-5.1").replace(
-    q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]), hold_frame="camera", min_dwell=None,
+    q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
+    hold_frame="camera",
+    min_dwell=None,
 )
 
 
@@ -105,7 +107,13 @@ def scenario(outcome: str):
     raise KeyError(outcome)
 
 
-FAULT_INDEX = {"point_behind_camera": 0, "feature_left_image": 1, "joint_limit": 2, "singularity": 3, "camera_retreat": 4}
+FAULT_INDEX = {
+    "point_behind_camera": 0,
+    "feature_left_image": 1,
+    "joint_limit": 2,
+    "singularity": 3,
+    "camera_retreat": 4,
+}
 
 
 def _margins(sc, q):
@@ -115,10 +123,21 @@ def _margins(sc, q):
 
 
 @pytest.mark.parametrize("engine", VARIANTS)
-@pytest.mark.parametrize("outcome", [
-    "converged", "timeout", "joint_limit", "singularity", "feature_left_image", "point_behind_camera",
-    "camera_retreat", "local_minimum", "vvs_failure", "zeno",
-])
+@pytest.mark.parametrize(
+    "outcome",
+    [
+        "converged",
+        "timeout",
+        "joint_limit",
+        "singularity",
+        "feature_left_image",
+        "point_behind_camera",
+        "camera_retreat",
+        "local_minimum",
+        "vvs_failure",
+        "zeno",
+    ],
+)
 def test_each_outcome_on_both_engines(outcome, engine):
     sc, strategy = scenario(outcome)
     r = run(sc, strategy, engine)
@@ -210,6 +229,17 @@ def test_vvs_error_becomes_the_outcome(engine, monkeypatch):
 
 
 def test_every_outcome_is_covered():
-    covered = {"converged", "timeout", "joint_limit", "singularity", "feature_left_image", "point_behind_camera",
-               "camera_retreat", "local_minimum", "vvs_failure", "zeno", "non_finite_state"}
+    covered = {
+        "converged",
+        "timeout",
+        "joint_limit",
+        "singularity",
+        "feature_left_image",
+        "point_behind_camera",
+        "camera_retreat",
+        "local_minimum",
+        "vvs_failure",
+        "zeno",
+        "non_finite_state",
+    }
     assert covered == {o.value for o in Outcome}

@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
+from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 SETTINGS = settings(max_examples=40, deadline=None)
@@ -49,6 +49,7 @@ def test_end_pose_as_tau_grows(cMo_s, cMo_e, beta):
     tau = 50 * beta
     assert np.allclose(pred.pose(tau), cMo_e, atol=1e-9)
     assert np.allclose(pred.features(tau), project(cMo_e), atol=1e-6)
+
     # monotone approach: the pose's distance to the end pose shrinks over time (the features'
     # pixel error need not: the projection is not monotone along a turning path)
     def dist(T):

@@ -196,7 +196,9 @@ def test_square_touching_the_band_is_allowed():
     Regions(W, H_IMG, BAND, SQUARE, np.array([[90.0, 550.0], [90.0, 390.0]]))
 
 
-@pytest.mark.parametrize("band, square", [(0.0, 60.0), (-1.0, 60.0), (240.0, 10.0), (float("nan"), 60.0), (60.0, 0.0), (60.0, -5.0)])
+@pytest.mark.parametrize(
+    "band, square", [(0.0, 60.0), (-1.0, 60.0), (240.0, 10.0), (float("nan"), 60.0), (60.0, 0.0), (60.0, -5.0)]
+)
 def test_bad_sizes_raise(band, square):
     with pytest.raises(ModelError):
         Regions(W, H_IMG, band, square, np.array([[320.0], [240.0]]))

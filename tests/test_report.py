@@ -11,18 +11,19 @@ matplotlib.use("Agg")
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.cli import main as cli
-from ebvs_hybrid.report import reproduce as report_module
-from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.report.reproduce import ROBUSTNESS_COLUMNS, reproduce, robustness_rows
 from ebvs_hybrid.analysis.sweep import read_results
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.report import reproduce as report_module
+from ebvs_hybrid.report.reproduce import ROBUSTNESS_COLUMNS, reproduce, robustness_rows
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")
 STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
 # A tiny report: the sections beyond the paper with the fewest runs that still show them.
-TINY = dict(sweep_runs=2, sweep_scenarios=("paper-5.2",), robustness_runs=1, noise_levels=(0.0, 2.0),
-            focal_errors=(0.0, 0.1))
+TINY = dict(
+    sweep_runs=2, sweep_scenarios=("paper-5.2",), robustness_runs=1, noise_levels=(0.0, 2.0), focal_errors=(0.0, 0.1)
+)
 
 
 @pytest.fixture(scope="module")
@@ -76,11 +77,13 @@ def test_report_tables_list_every_strategy(report):
 
 def test_pngs_exist_and_are_valid(report):
     out, _, _ = report
-    expected = [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")] + [
-        f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")
-    ] + ["moving-target_motion.png", "moving-target_predict_image.png"] + [
-        f"{n}_{s}_fig9.png" for n in EXPERIMENTS for s in STRATEGIES if s != "ibvs"
-    ] + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
+    expected = (
+        [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")]
+        + [f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")]
+        + ["moving-target_motion.png", "moving-target_predict_image.png"]
+        + [f"{n}_{s}_fig9.png" for n in EXPERIMENTS for s in STRATEGIES if s != "ibvs"]
+        + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
+    )
     for f in expected:
         data = (out / f).read_bytes()
         assert data[:8] == PNG_SIGNATURE, f
@@ -145,8 +148,18 @@ def test_comparison_section_lists_every_strategy_with_its_data_load(report):
     for name in EXPERIMENTS:
         assert f'id="comparison-{name}"' in sec
     for table in tables:
-        for head in ("outcome", "events", "OFF intervals", "images processed", "time to converge", "final error",
-                     "min border margin", "prediction error", "frame camera [MB]", "event camera [MB]"):
+        for head in (
+            "outcome",
+            "events",
+            "OFF intervals",
+            "images processed",
+            "time to converge",
+            "final error",
+            "min border margin",
+            "prediction error",
+            "frame camera [MB]",
+            "event camera [MB]",
+        ):
             assert head in table
         rows = _rows(table)
         assert set(rows) == {f"strategy-{s}" for s in STRATEGIES}
@@ -186,7 +199,12 @@ def test_robustness_section_and_file(report):
         lines = list(csv.DictReader(fh))
     assert tuple(lines[0]) == ROBUSTNESS_COLUMNS
     assert len(lines) == len(conditions) * len(STRATEGIES)
-    assert {(float(r["pixel_noise_px"]), float(r["focal_error"])) for r in lines} == {(0, 0), (0, 0.1), (2, 0), (2, 0.1)}
+    assert {(float(r["pixel_noise_px"]), float(r["focal_error"])) for r in lines} == {
+        (0, 0),
+        (0, 0.1),
+        (2, 0),
+        (2, 0.1),
+    }
 
 
 def test_moving_target_section(report):
@@ -196,7 +214,12 @@ def test_moving_target_section(report):
     rows = _rows(table)
     assert set(rows) == {f"strategy-{s}" for s in STRATEGIES}
     # The documented outcomes (models/scenarios/moving-target.toml).
-    for s, outcome in {"ibvs": "converged", "hold": "converged", "predict": "local_minimum", "odometry": "local_minimum"}.items():
+    for s, outcome in {
+        "ibvs": "converged",
+        "hold": "converged",
+        "predict": "local_minimum",
+        "odometry": "local_minimum",
+    }.items():
         assert rows[f"strategy-{s}"][1] == outcome
     assert float(rows["strategy-predict"][7]) > 40 and float(rows["strategy-odometry"][7]) > 40
     assert "bounces 1 time(s)" in sec and 'id="moving-target_motion"' in sec
@@ -212,7 +235,9 @@ def test_reproduce_rejects_bad_sizes(tmp_path):
 def test_robustness_rows_apply_the_uncertainty():
     rows = robustness_rows("paper-5.2", noise_levels=(0.0, 1.0), focal_errors=(0.1,), runs=1, strategies=["ibvs"])
     assert [(r["pixel_noise_px"], r["focal_error"], r["run"], r["strategy"]) for r in rows] == [
-        (0.0, 0.1, 0, "ibvs"), (1.0, 0.1, 0, "ibvs")]
+        (0.0, 0.1, 0, "ibvs"),
+        (1.0, 0.1, 0, "ibvs"),
+    ]
     assert all(tuple(r) == ROBUSTNESS_COLUMNS for r in rows)
     # The noise changes the run (a different path, so a different end).
     assert rows[0]["final_error_px"] != rows[1]["final_error_px"]

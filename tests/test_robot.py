@@ -6,8 +6,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.robot import DHRobot, dls_inverse, pa10
 
 SETTINGS = settings(max_examples=30, deadline=None)

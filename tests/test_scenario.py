@@ -7,8 +7,8 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid.errors import EbvsError, ModelError
-from ebvs_hybrid.servo.plant import Plant
 from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_names, scenario_to_toml
+from ebvs_hybrid.servo.plant import Plant
 
 
 def test_builtins_listed():
@@ -29,7 +29,10 @@ def test_s_star_is_exactly_reachable(name):
 @pytest.mark.parametrize("name", ["paper-5.1", "paper-5.2"])
 def test_seed_values(name):
     sc = load_scenario(name)
-    seed = {"paper-5.1": [249, 156, 382, 156, 388, 305, 247, 304], "paper-5.2": [249, 162, 381, 156, 389, 303, 247, 310]}
+    seed = {
+        "paper-5.1": [249, 156, 382, 156, 388, 305, 247, 304],
+        "paper-5.2": [249, 162, 381, 156, 389, 303, 247, 310],
+    }
     assert sc.s_star.T.reshape(-1).tolist() == seed[name]
     assert sc.lam == 0.1 and sc.band_px == 60 and sc.square_px == 60
     # The paper's start: exactly one feature in the outer band, none in a square.

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.cli import main as cli
-from ebvs_hybrid.hybrid.automaton import Z_MIN
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.analysis.metrics import off_spans
-from ebvs_hybrid.servo.plant import Plant
-from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
 from ebvs_hybrid.analysis.specs import OFF_BOUND_S, Spec, builtin_specs, check, dense_times, resolve_specs, signals
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import Z_MIN
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
+from ebvs_hybrid.servo.plant import Plant
 
 
 @pytest.fixture(scope="module")
@@ -94,13 +94,16 @@ def test_scenario_spec_tables_round_trip_and_are_checked(sc, runs, tmp_path):
     assert rows["near"]["robustness"] == pytest.approx(rows["visible"]["robustness"] - 10)
 
 
-@pytest.mark.parametrize("entry, field", [
-    ({"name": "x", "formula": "always (zz >= 0)"}, "spec[0].formula"),
-    ({"name": "x", "formula": "always ("}, "spec[0].formula"),
-    ({"name": "visible", "formula": "always (margin >= 0)"}, "spec[0].name"),
-    ({"name": "x"}, "spec[0].formula"),
-    ({"name": "x", "formula": "margin > 0", "unit": "px"}, "spec[0].unit"),
-])
+@pytest.mark.parametrize(
+    "entry, field",
+    [
+        ({"name": "x", "formula": "always (zz >= 0)"}, "spec[0].formula"),
+        ({"name": "x", "formula": "always ("}, "spec[0].formula"),
+        ({"name": "visible", "formula": "always (margin >= 0)"}, "spec[0].name"),
+        ({"name": "x"}, "spec[0].formula"),
+        ({"name": "x", "formula": "margin > 0", "unit": "px"}, "spec[0].unit"),
+    ],
+)
 def test_bad_spec_tables_are_one_line_errors(sc, entry, field):
     d = sc.to_dict()
     d["spec"] = [entry]
@@ -118,7 +121,10 @@ def test_cli_check_json_and_errors(tmp_path, capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [r["name"] for r in rows] == ["visible", "converges", "off_bounded", "in_front", "near"]
     assert all(set(r) == {"name", "formula", "robustness", "satisfied"} for r in rows)
-    assert cli.main(["check", str(f), "--engine", "sampled", "--spec", "near", "--spec", "always (error < 1e9)", "--json"]) == 0
+    assert (
+        cli.main(["check", str(f), "--engine", "sampled", "--spec", "near", "--spec", "always (error < 1e9)", "--json"])
+        == 0
+    )
     assert [r["name"] for r in json.loads(capsys.readouterr().out)] == ["near", "always (error < 1e9)"]
     for bad in ("always (zz > 0)", "nope", "always ("):
         assert cli.main(["check", "paper-5.1", "--spec", bad]) == 2
@@ -129,7 +135,10 @@ def test_cli_check_json_and_errors(tmp_path, capsys):
 def test_sweep_rows_carry_the_builtin_robustness(sc):
     from ebvs_hybrid.analysis.sweep import COLUMNS, run_batch_rows, run_one
 
-    q0s = [sc.q0.tolist(), (sc.q0 + np.radians([0, 95, 0, 0, 0, 0, 0])).tolist()]  # the nominal start, one beyond joint 2's limit
+    q0s = [
+        sc.q0.tolist(),
+        (sc.q0 + np.radians([0, 95, 0, 0, 0, 0, 0])).tolist(),
+    ]  # the nominal start, one beyond joint 2's limit
     rows = run_batch_rows("paper-5.1", [0, 1], q0s, "hold", specs=True)
     assert [c for c in COLUMNS if c.startswith("robustness_")] == [f"robustness_{s.name}" for s in builtin_specs(sc)]
     ref = _by_name(check(ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled"), sc))
@@ -141,7 +150,8 @@ def test_sweep_rows_carry_the_builtin_robustness(sc):
     plain = run_batch_rows("paper-5.1", [0], q0s[:1], "hold")[0]
     assert all(math.isnan(plain[f"robustness_{name}"]) for name in ref)
     assert {k: v for k, v in plain.items() if not k.startswith("robustness_")} == {
-        k: v for k, v in rows[0].items() if not k.startswith("robustness_")}
+        k: v for k, v in rows[0].items() if not k.startswith("robustness_")
+    }
 
 
 def test_a_parsed_monitor_is_reused_with_the_fresh_monitors_result(sc, runs):
@@ -175,5 +185,7 @@ def test_the_geometric_signals_are_the_per_sample_functions(sc, runs):
         for k in range(0, len(t), 7):
             q = r.q[k]
             assert sig["depth"][k] == pytest.approx(float(np.min(plant.observe(q, t[k]).P_c[2])), abs=1e-14)
-            assert sig["sigma_min"][k] == pytest.approx(float(np.linalg.svd(sc.robot.jacobc(q, sc.eMc), compute_uv=False)[-1]), abs=1e-14)
+            assert sig["sigma_min"][k] == pytest.approx(
+                float(np.linalg.svd(sc.robot.jacobc(q, sc.eMc), compute_uv=False)[-1]), abs=1e-14
+            )
             assert sig["joint_margin"][k] == sc.robot.limit_margin(q)

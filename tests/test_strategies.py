@@ -22,7 +22,9 @@ class Creep(StrategyPlugin):
         return d.replace(mode=self.off_mode, t_entry=t, v_last=v)
 
 
-CREEP = Creep("creep", Mode.OFF_HOLD, "EBVS, half the last velocity", "tab:olive", "--", help="half of the last command held")
+CREEP = Creep(
+    "creep", Mode.OFF_HOLD, "EBVS, half the last velocity", "tab:olive", "--", help="half of the last command held"
+)
 
 
 @pytest.fixture
@@ -56,8 +58,25 @@ def test_a_registered_strategy_goes_through_the_cli_a_sweep_and_the_report(creep
     assert main(["simulate", "paper-5.1", "--strategy", "creep", "--engine", "sampled", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["strategy"] == "creep"
     out = tmp_path / "s.csv"
-    assert main(["sweep", "paper-5.1", "--n", "3", "--seed", "1", "--strategies", "creep,hold", "--workers", "1",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "paper-5.1",
+                "--n",
+                "3",
+                "--seed",
+                "1",
+                "--strategies",
+                "creep,hold",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = out.read_text()
     assert text.count("\n0,creep,") + text.count("\n1,creep,") + text.count("\n2,creep,") == 3
     capsys.readouterr()

@@ -8,10 +8,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.report.study import build_report, wilson_interval, write_report
-from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SECTIONS = ["convergence", "success-rate", "basin", "outcomes", "events", "images-saved", "visibility", "lost-features"]
@@ -33,8 +33,15 @@ def test_report_has_the_sections_and_embedded_images(sweep_file, tmp_path):
     text = out.read_text(encoding="utf-8")
     for sec in SECTIONS:
         assert f'id="{sec}"' in text
-    for phrase in ("Wilson", "feature_left_image", "min_border_margin_px", "n_events", "off_intervals",
-                   "min_inter_event_time", "images_processed(ibvs)"):
+    for phrase in (
+        "Wilson",
+        "feature_left_image",
+        "min_border_margin_px",
+        "n_events",
+        "off_intervals",
+        "min_inter_event_time",
+        "images_processed(ibvs)",
+    ):
         assert phrase in text
     imgs = images(text)
     assert len(imgs) >= 7
@@ -56,11 +63,19 @@ def test_cli_report(sweep_file, tmp_path, capsys):
 def _row(run, strategy, outcome, dq=1.0, images=50):
     ok = outcome == "converged"
     invalid = outcome == "invalid_start"
-    r = dict(run=run, strategy=strategy, converged=ok, outcome=outcome,
-             n_events=None if invalid else 2, off_intervals=None if invalid else 1,
-             images_processed=None if invalid else images, t_converge=2.0 if ok else math.nan,
-             final_error_px=math.nan if invalid else 0.4, min_border_margin_px=math.nan if invalid else 30.0,
-             min_inter_event_time=math.nan)
+    r = dict(
+        run=run,
+        strategy=strategy,
+        converged=ok,
+        outcome=outcome,
+        n_events=None if invalid else 2,
+        off_intervals=None if invalid else 1,
+        images_processed=None if invalid else images,
+        t_converge=2.0 if ok else math.nan,
+        final_error_px=math.nan if invalid else 0.4,
+        min_border_margin_px=math.nan if invalid else 30.0,
+        min_inter_event_time=math.nan,
+    )
     r.update({c: dq * (j + 1) / 7 for j, c in enumerate(DQ_COLUMNS)})
     r["dq_norm_deg"] = dq
     return {c: r.get(c, math.nan) for c in COLUMNS}  # the robustness columns NaN

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from helpers import rows_equal as same
 
-from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import (
     COLUMNS,
@@ -20,6 +19,7 @@ from ebvs_hybrid.analysis.sweep import (
     sweep,
     write_results,
 )
+from ebvs_hybrid.cli import main as cli
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["ibvs", "hold", "predict"]
@@ -35,8 +35,9 @@ def local_rows(tmp_path_factory):
 @pytest.fixture(scope="module")
 def dask_cluster():
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
     try:
         yield cluster
     finally:
@@ -92,8 +93,16 @@ def test_csv_and_parquet_round_trip(local_rows, tmp_path):
 
 
 def test_invalid_starts_are_rows_not_crashes(tmp_path):
-    rows = sweep(SCENARIO, 4, 3, ["ibvs", "predict"], tmp_path / "bad.parquet", LocalExecutor(workers=1),
-                 scale=40.0, progress=False)
+    rows = sweep(
+        SCENARIO,
+        4,
+        3,
+        ["ibvs", "predict"],
+        tmp_path / "bad.parquet",
+        LocalExecutor(workers=1),
+        scale=40.0,
+        progress=False,
+    )
     assert len(rows) == 8
     assert all(r["outcome"] == INVALID_START and r["converged"] is False for r in rows)
     assert all(r["images_processed"] is None and math.isnan(r["final_error_px"]) for r in rows)
@@ -114,8 +123,22 @@ def test_dask_cluster_gives_the_local_rows(dask_cluster, local_rows, tmp_path):
 
 def test_cli_sweep_writes_and_summarises(tmp_path, capsys):
     out = tmp_path / "cli.csv"
-    rc = cli.main(["sweep", SCENARIO, "--n", "3", "--seed", "2", "--strategies", "ibvs,predict",
-                   "--out", str(out), "--workers", "1"])
+    rc = cli.main(
+        [
+            "sweep",
+            SCENARIO,
+            "--n",
+            "3",
+            "--seed",
+            "2",
+            "--strategies",
+            "ibvs,predict",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr().out.strip().splitlines()
     assert len(text) == 1 and "ibvs" in text[0] and "predict" in text[0]
@@ -123,15 +146,18 @@ def test_cli_sweep_writes_and_summarises(tmp_path, capsys):
     assert [(r["run"], r["strategy"]) for r in rows] == [(i, s) for i in range(3) for s in ("ibvs", "predict")]
 
 
-@pytest.mark.parametrize("args, field", [
-    (["--n", "0"], "--n"),
-    (["--n", "three"], "--n"),
-    (["--strategies", "ibvs,teleport"], "strategies"),
-    (["--out", "{tmp}/r.xlsx"], "--out"),
-    (["--scale", "-1"], "--scale"),
-    (["--scheduler", "not an address"], "--scheduler"),
-    (["--workers", "0"], "--workers"),
-])
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["--n", "0"], "--n"),
+        (["--n", "three"], "--n"),
+        (["--strategies", "ibvs,teleport"], "strategies"),
+        (["--out", "{tmp}/r.xlsx"], "--out"),
+        (["--scale", "-1"], "--scale"),
+        (["--scheduler", "not an address"], "--scheduler"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
 def test_cli_bad_input_is_one_line_and_exit_2(args, field, tmp_path, capsys):
     base = {"--n": "2", "--out": "{tmp}/r.csv"}
     argv = ["sweep", SCENARIO]
@@ -154,8 +180,10 @@ def test_parquet_without_its_extra_is_one_line_before_any_work(tmp_path):
     import sys
 
     out = tmp_path / "s.parquet"
-    code = ("import sys; sys.modules['pyarrow'] = None; from ebvs_hybrid.cli.main import main; "
-            f"sys.exit(main(['sweep', 'paper-5.1', '--n', '2', '--workers', '1', '--out', {str(out)!r}]))")
+    code = (
+        "import sys; sys.modules['pyarrow'] = None; from ebvs_hybrid.cli.main import main; "
+        f"sys.exit(main(['sweep', 'paper-5.1', '--n', '2', '--workers', '1', '--out', {str(out)!r}]))"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()

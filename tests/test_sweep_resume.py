@@ -13,9 +13,9 @@ import pytest
 from helpers import rows_equal as same
 
 import ebvs_hybrid.analysis.sweep as sweep_mod
+from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["hold", "ibvs"]
@@ -108,10 +108,25 @@ def test_resume_refuses_the_rows_of_another_sweep(tmp_path):
 def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
     """The real thing: `ebvs sweep` in a subprocess, SIGKILL after some rows, `--resume`."""
     out = tmp_path / "k.csv"
-    argv = ["sweep", SCENARIO, "--n", "6", "--seed", "5", "--strategies", ",".join(STRATEGIES), "--workers", "1",
-            "--engine", "continuous", "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    argv = [
+        "sweep",
+        SCENARIO,
+        "--n",
+        "6",
+        "--seed",
+        "5",
+        "--strategies",
+        ",".join(STRATEGIES),
+        "--workers",
+        "1",
+        "--engine",
+        "continuous",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
@@ -169,15 +184,18 @@ def test_dask_worker_killed_mid_sweep_loses_nothing(tmp_path):
     from ebvs_hybrid.analysis.sweep import DaskExecutor
 
     n, seed = 4, 5
-    local = sweep(SCENARIO, n, seed, STRATEGIES, tmp_path / "local.csv", LocalExecutor(1), progress=False,
-                  engine="continuous")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
+    local = sweep(
+        SCENARIO, n, seed, STRATEGIES, tmp_path / "local.csv", LocalExecutor(1), progress=False, engine="continuous"
+    )
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
     try:
         ex = KillOneWorker(DaskExecutor(cluster.scheduler_address, retries=3))
         try:
-            rows = sweep(SCENARIO, n, seed, STRATEGIES, tmp_path / "dask.parquet", ex, progress=False,
-                         engine="continuous")
+            rows = sweep(
+                SCENARIO, n, seed, STRATEGIES, tmp_path / "dask.parquet", ex, progress=False, engine="continuous"
+            )
         finally:
             ex.close()
     finally:

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.servo.uncertainty import FrameNoise, Uncertainty
 
 
@@ -37,8 +37,16 @@ def test_calibration_errors_change_the_controllers_model_only(paper52):
     assert aut.depth_scale == pytest.approx(1.2)
 
 
-@pytest.mark.parametrize("field,value", [("pixel_noise_px", -1.0), ("focal_error", 0.7), ("depth_error", float("nan")),
-                                         ("emc_rpy_error_deg", (90.0, 0.0, 0.0)), ("noise_seed", -2)])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("pixel_noise_px", -1.0),
+        ("focal_error", 0.7),
+        ("depth_error", float("nan")),
+        ("emc_rpy_error_deg", (90.0, 0.0, 0.0)),
+        ("noise_seed", -2),
+    ],
+)
 def test_bad_uncertainty_named(field, value):
     with pytest.raises(ModelError, match=f"uncertainty.{field}"):
         Uncertainty(**{field: value})
@@ -61,8 +69,11 @@ def test_noisy_runs_repeat_exactly(paper52):
 def test_scenario_file_round_trip_with_uncertainty(paper52, tmp_path):
     from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
 
-    sc = paper52.replace(uncertainty=Uncertainty(pixel_noise_px=0.3, noise_seed=4, emc_rpy_error_deg=(0.5, 0, 0)),
-                         smooth_mu=5.0, adaptive_gain=(0.3, 0.1, 0.01))
+    sc = paper52.replace(
+        uncertainty=Uncertainty(pixel_noise_px=0.3, noise_seed=4, emc_rpy_error_deg=(0.5, 0, 0)),
+        smooth_mu=5.0,
+        adaptive_gain=(0.3, 0.1, 0.01),
+    )
     p = tmp_path / "u.toml"
     p.write_text(scenario_to_toml(sc))
     back = load_scenario(p)

@@ -10,9 +10,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from ebvs_hybrid.errors import EbvsError, VVSError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import EbvsError, VVSError
 from ebvs_hybrid.servo.vvs import estimate_pose, planar_initial_pose
 
 SETTINGS = settings(max_examples=40, deadline=None)

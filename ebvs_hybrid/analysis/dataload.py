@@ -59,9 +59,18 @@ from ebvs_hybrid.errors import ModelError
 __all__ = ["data_load", "image_path_lengths", "DATA_LOAD_KEYS"]
 
 DATA_LOAD_KEYS = (
-    "strategy", "frame_bytes", "frames", "images_processed", "n_crossings",
-    "frame_camera_all_frames_bytes", "frame_camera_processed_bytes", "region_event_bytes",
-    "frame_camera_bytes", "dvs_events", "event_camera_bytes", "path_length_px",
+    "strategy",
+    "frame_bytes",
+    "frames",
+    "images_processed",
+    "n_crossings",
+    "frame_camera_all_frames_bytes",
+    "frame_camera_processed_bytes",
+    "region_event_bytes",
+    "frame_camera_bytes",
+    "dvs_events",
+    "event_camera_bytes",
+    "path_length_px",
 )
 
 
@@ -85,8 +94,15 @@ def _positive(name, value, allow_zero=False):
     return float(value)
 
 
-def data_load(result, scenario=None, bytes_per_pixel: float = 1, event_bytes: float = 8,
-              mark_diameter_px: float = 10.0, contrast_levels: float = 1, background_rate_hz: float = 0.0) -> dict:
+def data_load(
+    result,
+    scenario=None,
+    bytes_per_pixel: float = 1,
+    event_bytes: float = 8,
+    mark_diameter_px: float = 10.0,
+    contrast_levels: float = 1,
+    background_rate_hz: float = 0.0,
+) -> dict:
     """Bytes per channel of one run (see the module docstring for the model).
 
     ``scenario`` gives the image size (default: the run's ``extra["image_size"]``). Returns

@@ -41,10 +41,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.analysis.specs import Spec, builtin_specs, check, resolve_specs
+from ebvs_hybrid.errors import ModelError
 
-__all__ = ["falsify", "random_search", "METHODS", "Falsification", "worst_scenario", "batch_robustness", "PENALTY", "UNCERTAINTY_BOX"]
+__all__ = [
+    "falsify",
+    "random_search",
+    "METHODS",
+    "Falsification",
+    "worst_scenario",
+    "batch_robustness",
+    "PENALTY",
+    "UNCERTAINTY_BOX",
+]
 
 PENALTY = 1e9
 UNCERTAINTY_BOX = (("focal_error", 0.05), ("depth_error", 0.2))
@@ -67,10 +76,16 @@ class Falsification:
     def as_dict(self) -> dict:
         base = self.scenario
         return {
-            "spec": self.spec.name, "formula": self.spec.formula, "strategy": self.strategy, "engine": self.engine,
-            "method": self.method, "robustness": self.robustness, "q0_deg": np.degrees(self.q0).tolist(),
+            "spec": self.spec.name,
+            "formula": self.spec.formula,
+            "strategy": self.strategy,
+            "engine": self.engine,
+            "method": self.method,
+            "robustness": self.robustness,
+            "q0_deg": np.degrees(self.q0).tolist(),
             "evaluations": self.evaluations,
-            "focal_error": base.uncertainty.focal_error, "depth_error": base.uncertainty.depth_error,
+            "focal_error": base.uncertainty.focal_error,
+            "depth_error": base.uncertainty.depth_error,
         }
 
 
@@ -177,8 +192,8 @@ def _finish(obj: _Objective, method: str) -> Falsification:
 
 
 def _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty):
-    from ebvs_hybrid.hybrid.automaton import Strategy
     from ebvs_hybrid.engines import Engine
+    from ebvs_hybrid.hybrid.automaton import Strategy
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(scenario)
@@ -197,8 +212,17 @@ def _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertain
 METHODS = ("cma", "de", "random")
 
 
-def falsify(scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0,
-            uncertainty=False, method="cma") -> Falsification:
+def falsify(
+    scenario,
+    strategy=None,
+    spec="visible",
+    budget=200,
+    seed=0,
+    engine="sampled",
+    box_sigmas=3.0,
+    uncertainty=False,
+    method="cma",
+) -> Falsification:
     """The least robust start for ``spec`` (a name or a formula) found with exactly
     ``budget`` runs by ``method``: ``"cma"`` (CMA-ES), ``"de"`` (differential evolution) or
     ``"random"`` (uniform draws, the baseline); see the module docstring."""
@@ -219,8 +243,16 @@ def _de(obj: _Objective, budget: int, seed: int):
     if budget < pop:
         return
     differential_evolution(
-        obj, [(-1.0, 1.0)] * obj.dim, maxiter=budget // pop - 1, seed=seed, polish=False, updating="deferred",
-        vectorized=True, init=_init(pop, obj.dim, seed), tol=0.0, atol=0.0,
+        obj,
+        [(-1.0, 1.0)] * obj.dim,
+        maxiter=budget // pop - 1,
+        seed=seed,
+        polish=False,
+        updating="deferred",
+        vectorized=True,
+        init=_init(pop, obj.dim, seed),
+        tol=0.0,
+        atol=0.0,
     )
 
 
@@ -242,17 +274,18 @@ def _fill(obj: _Objective, budget: int, seed: int):
     if rest > 0:
         X = np.random.default_rng([seed, obj.n]).uniform(-1.0, 1.0, size=(rest, obj.dim))
         for a in range(0, rest, 64):
-            obj(X[a:a + 64].T)
+            obj(X[a : a + 64].T)
 
 
 def _random(obj: _Objective, budget: int, seed: int):
     X = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(budget, obj.dim))
     for a in range(0, budget, 64):
-        obj(X[a:a + 64].T)
+        obj(X[a : a + 64].T)
 
 
-def random_search(scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0,
-                  uncertainty=False) -> Falsification:
+def random_search(
+    scenario, strategy=None, spec="visible", budget=200, seed=0, engine="sampled", box_sigmas=3.0, uncertainty=False
+) -> Falsification:
     """The baseline: ``budget`` uniform points of the same box, the least robust kept."""
     return falsify(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty, method="random")
 
@@ -268,6 +301,8 @@ def worst_scenario(f: Falsification):
     """The scenario of the worst start, as a file would hold it: the strategy set to the
     falsified one and the description saying where it came from."""
     sc = f.scenario
-    text = (f"Falsified start of {sc.name} for spec {f.spec.name} with {f.strategy} on the {f.engine} engine "
-            f"({f.method}, {f.evaluations} runs): robustness {f.robustness!r}.")
+    text = (
+        f"Falsified start of {sc.name} for spec {f.spec.name} with {f.strategy} on the {f.engine} engine "
+        f"({f.method}, {f.evaluations} runs): robustness {f.robustness!r}."
+    )
     return sc.replace(strategy=f.strategy, description=text)

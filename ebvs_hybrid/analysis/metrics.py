@@ -16,9 +16,23 @@ from ebvs_hybrid.model.geometry import chord_distance
 __all__ = ["compute_metrics", "METRIC_KEYS", "time_in_mode", "border_margin", "off_spans", "chord_deviations_mm"]
 
 METRIC_KEYS = (
-    "scenario", "strategy", "engine", "converged", "outcome", "final_error_px", "t_final",
-    "n_events", "events", "n_crossings", "mode_switches", "off_intervals", "time_in_mode",
-    "frames", "images_processed", "min_border_margin_px", "min_inter_event_time",
+    "scenario",
+    "strategy",
+    "engine",
+    "converged",
+    "outcome",
+    "final_error_px",
+    "t_final",
+    "n_events",
+    "events",
+    "n_crossings",
+    "mode_switches",
+    "off_intervals",
+    "time_in_mode",
+    "frames",
+    "images_processed",
+    "min_border_margin_px",
+    "min_inter_event_time",
 )
 
 

@@ -78,21 +78,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import Z_MIN, Mode
 from ebvs_hybrid.model import geometry as sm
 
-from ebvs_hybrid.hybrid.automaton import Z_MIN, Mode
-from ebvs_hybrid.errors import ModelError
-
 __all__ = [
-    "SIGNALS", "Spec", "builtin_specs", "BUILTIN_NAMES", "OFF_BOUND_S", "signals", "dense_times", "robustness",
-    "check", "resolve_specs", "validate_formula", "robustness_columns", "ROBUSTNESS_COLUMNS",
+    "SIGNALS",
+    "Spec",
+    "builtin_specs",
+    "BUILTIN_NAMES",
+    "OFF_BOUND_S",
+    "signals",
+    "dense_times",
+    "robustness",
+    "check",
+    "resolve_specs",
+    "validate_formula",
+    "robustness_columns",
+    "ROBUSTNESS_COLUMNS",
 ]
 
 OFF_BOUND_S = 1.0  # s: off_bounded's bound on an OFF span
 N_FEATURES = 4
 SIGNALS = (
-    *(f"margin_{i + 1}" for i in range(N_FEATURES)), "margin", "error", "mode", "off", "off_time", "depth",
-    "sigma_min", "joint_margin", "t",
+    *(f"margin_{i + 1}" for i in range(N_FEATURES)),
+    "margin",
+    "error",
+    "mode",
+    "off",
+    "off_time",
+    "depth",
+    "sigma_min",
+    "joint_margin",
+    "t",
 )
 MODE_CODE = {Mode.ON.value: 0, Mode.OFF_HOLD.value: 1, Mode.OFF_PREDICT.value: 2, Mode.OFF_ODOMETRY.value: 3}
 BUILTIN_NAMES = ("visible", "converges", "off_bounded", "in_front")
@@ -250,8 +268,11 @@ def check_scenario_specs(entries, period: float) -> tuple:
         else:
             raise ModelError(where, entry, "a table with a name and a formula")
         if not isinstance(name, str) or not _NAME.match(name) or name in seen:
-            raise ModelError(f"{where}.name", name, "a new name (a letter, then letters, digits or _; not "
-                             + ", ".join(sorted(seen)) + ")")
+            raise ModelError(
+                f"{where}.name",
+                name,
+                "a new name (a letter, then letters, digits or _; not " + ", ".join(sorted(seen)) + ")",
+            )
         seen.add(name)
         out.append((name, validate_formula(formula, f"{where}.formula", period)))
     return tuple(out)
@@ -279,8 +300,17 @@ def signals(result, sc) -> tuple[np.ndarray, dict]:
             off_time[k] = t[k] - start
     depth, sigma, joints = _geometry(sc, Plant.from_scenario(sc), np.asarray(result.q, dtype=float), t)
     sig = {f"margin_{i + 1}": margins[:, i] for i in range(margins.shape[1])}
-    sig.update(margin=margins.min(axis=1), error=error, mode=mode, off=off, off_time=off_time, depth=depth,
-               sigma_min=sigma, joint_margin=joints, t=t)
+    sig.update(
+        margin=margins.min(axis=1),
+        error=error,
+        mode=mode,
+        off=off,
+        off_time=off_time,
+        depth=depth,
+        sigma_min=sigma,
+        joint_margin=joints,
+        t=t,
+    )
     keep = np.all(np.isfinite(np.vstack([sig[n] for n in SIGNALS])), axis=0)
     return t[keep], {n: v[keep] for n, v in sig.items()}
 

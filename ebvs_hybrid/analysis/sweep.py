@@ -75,16 +75,27 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import Strategy
-from ebvs_hybrid.engines import Engine
-from ebvs_hybrid.files import atomic_path
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.analysis.specs import ROBUSTNESS_COLUMNS
+from ebvs_hybrid.engines import Engine
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.files import atomic_path
+from ebvs_hybrid.hybrid.automaton import Strategy
 
 __all__ = [
-    "COLUMNS", "INVALID_START", "SUFFIXES", "draw_perturbations", "run_one", "run_batch_rows", "LocalExecutor",
-    "DaskExecutor", "sweep", "read_results", "write_results", "parse_strategies", "journal_path",
+    "COLUMNS",
+    "INVALID_START",
+    "SUFFIXES",
+    "draw_perturbations",
+    "run_one",
+    "run_batch_rows",
+    "LocalExecutor",
+    "DaskExecutor",
+    "sweep",
+    "read_results",
+    "write_results",
+    "parse_strategies",
+    "journal_path",
 ]
 
 INVALID_START = "invalid_start"
@@ -93,12 +104,30 @@ DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
 INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
 BOOL_COLUMNS = ["converged"]
 STR_COLUMNS = ["strategy", "outcome"]
-FLOAT_COLUMNS = ["t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time", *DQ_COLUMNS, "dq_norm_deg",
-                 *ROBUSTNESS_COLUMNS]
+FLOAT_COLUMNS = [
+    "t_converge",
+    "final_error_px",
+    "min_border_margin_px",
+    "min_inter_event_time",
+    *DQ_COLUMNS,
+    "dq_norm_deg",
+    *ROBUSTNESS_COLUMNS,
+]
 COLUMNS = [
-    "run", "strategy", "converged", "outcome", "n_events", "off_intervals", "images_processed",
-    "t_converge", "final_error_px", "min_border_margin_px", "min_inter_event_time",
-    *DQ_COLUMNS, "dq_norm_deg", *ROBUSTNESS_COLUMNS,
+    "run",
+    "strategy",
+    "converged",
+    "outcome",
+    "n_events",
+    "off_intervals",
+    "images_processed",
+    "t_converge",
+    "final_error_px",
+    "min_border_margin_px",
+    "min_inter_event_time",
+    *DQ_COLUMNS,
+    "dq_norm_deg",
+    *ROBUSTNESS_COLUMNS,
 ]
 OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
 SUFFIXES = (".csv", ".parquet")
@@ -129,15 +158,16 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto",
-            specs: bool = False) -> dict:
+def run_one(
+    scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
+) -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
     ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
     """
-    from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.analysis.specs import robustness_columns
+    from ebvs_hybrid.engines.api import simulate
 
     sc = _cached_scenario(str(scenario))
     q0 = np.asarray(q0, dtype=float)
@@ -147,8 +177,15 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", back
         sc_run = sc.replace(q0=q0)
     except ModelError:
         row.update(
-            converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
-            t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
+            converged=False,
+            outcome=INVALID_START,
+            n_events=None,
+            off_intervals=None,
+            images_processed=None,
+            t_converge=math.nan,
+            final_error_px=math.nan,
+            min_border_margin_px=math.nan,
+            min_inter_event_time=math.nan,
         )
         row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     else:
@@ -158,11 +195,14 @@ def run_one(scenario, run: int, q0, strategy: str, engine: str = "sampled", back
         m = res.metrics
         converged = bool(m["converged"])
         row.update(
-            converged=converged, outcome=str(getattr(m["outcome"], "value", m["outcome"])),
-            n_events=int(m["n_events"]), off_intervals=int(m["off_intervals"]),
+            converged=converged,
+            outcome=str(getattr(m["outcome"], "value", m["outcome"])),
+            n_events=int(m["n_events"]),
+            off_intervals=int(m["off_intervals"]),
             images_processed=int(m["images_processed"]),
             t_converge=float(m["t_final"]) if converged else math.nan,
-            final_error_px=_nan(m["final_error_px"]), min_border_margin_px=_nan(m["min_border_margin_px"]),
+            final_error_px=_nan(m["final_error_px"]),
+            min_border_margin_px=_nan(m["min_border_margin_px"]),
             min_inter_event_time=_nan(m["min_inter_event_time"]),
         )
     for name, v in zip(DQ_COLUMNS, dq):
@@ -184,8 +224,9 @@ BATCH_CHUNK = 2048
 CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
 
 
-def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto",
-                   specs: bool = False) -> list[dict]:
+def run_batch_rows(
+    scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
+) -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
     sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
     numbers, bit for bit, as the single runs); on the continuous engine one after the other
@@ -193,9 +234,9 @@ def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", 
     process: a run's set-up is its own model and automaton)."""
     if engine == Engine.CONTINUOUS.value:
         return [run_one(scenario, run, q0, strategy, engine, backend, specs) for run, q0 in zip(runs, q0s)]
+    from ebvs_hybrid.analysis.specs import robustness_columns
     from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.engines.sampled.batch import simulate_batch
-    from ebvs_hybrid.analysis.specs import robustness_columns
 
     sc = _cached_scenario(str(scenario))
     q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
@@ -208,23 +249,35 @@ def run_batch_rows(scenario, runs, q0s, strategy: str, engine: str = "sampled", 
         row = {"run": int(run), "strategy": strategy}
         if not b.valid[i]:
             row.update(
-                converged=False, outcome=INVALID_START, n_events=None, off_intervals=None, images_processed=None,
-                t_converge=math.nan, final_error_px=math.nan, min_border_margin_px=math.nan, min_inter_event_time=math.nan,
+                converged=False,
+                outcome=INVALID_START,
+                n_events=None,
+                off_intervals=None,
+                images_processed=None,
+                t_converge=math.nan,
+                final_error_px=math.nan,
+                min_border_margin_px=math.nan,
+                min_inter_event_time=math.nan,
             )
             row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
         else:
             if specs:  # the batch keeps no arc: replay the run for the specs (tens of times a batch run's cost)
                 sc_run = sc.replace(q0=q0s[i])
-                row.update(robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run))
+                row.update(
+                    robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run)
+                )
             else:
                 row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
             converged = bool(m["converged"][i])
             row.update(
-                converged=converged, outcome=str(m["outcome"][i]),
-                n_events=int(m["n_events"][i]), off_intervals=int(m["off_intervals"][i]),
+                converged=converged,
+                outcome=str(m["outcome"][i]),
+                n_events=int(m["n_events"][i]),
+                off_intervals=int(m["off_intervals"][i]),
                 images_processed=int(m["images_processed"][i]),
                 t_converge=float(m["t_final"][i]) if converged else math.nan,
-                final_error_px=float(m["final_error_px"][i]), min_border_margin_px=float(m["min_border_margin_px"][i]),
+                final_error_px=float(m["final_error_px"][i]),
+                min_border_margin_px=float(m["min_border_margin_px"][i]),
                 min_inter_event_time=float(m["min_inter_event_time"][i]),
             )
         for name, v in zip(DQ_COLUMNS, dq):
@@ -249,7 +302,7 @@ def _batch_tasks(todo: list) -> list[tuple]:
     for (key, strategy, engine, backend, specs), items in by_strategy.items():
         size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
         for a in range(0, len(items), size):
-            chunk = items[a:a + size]
+            chunk = items[a : a + size]
             out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend, specs))
     return out
 
@@ -332,8 +385,9 @@ class DaskExecutor:
         try:
             self.client = Client(address, timeout=timeout)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise ModelError("scheduler", address if isinstance(address, str) else repr(address),
-                             f"{allowed} ({type(exc).__name__})") from None
+            raise ModelError(
+                "scheduler", address if isinstance(address, str) else repr(address), f"{allowed} ({type(exc).__name__})"
+            ) from None
 
     def __repr__(self):
         return f"DaskExecutor({self.client.scheduler.address!r})"
@@ -396,12 +450,25 @@ def _need_parquet(field: str, path) -> None:
     import importlib.util
 
     if importlib.util.find_spec("pyarrow") is None:
-        raise ModelError(field, str(path), "a .csv file, or install the Parquet extra: pip install 'ebvs-hybrid[parquet]'")
+        raise ModelError(
+            field, str(path), "a .csv file, or install the Parquet extra: pip install 'ebvs-hybrid[parquet]'"
+        )
 
 
-def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path, executor=None,
-          scale: float = 1.0, progress: bool | None = None, engine: str = "sampled", resume: bool = False,
-          backend: str = "auto", specs: bool = False) -> list[dict]:
+def sweep(
+    scenario,
+    n: int,
+    seed: int,
+    strategies: Iterable[str] | str,
+    out_path,
+    executor=None,
+    scale: float = 1.0,
+    progress: bool | None = None,
+    engine: str = "sampled",
+    resume: bool = False,
+    backend: str = "auto",
+    specs: bool = False,
+) -> list[dict]:
     """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
     strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
     (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
@@ -444,14 +511,22 @@ def sweep(scenario, n: int, seed: int, strategies: Iterable[str] | str, out_path
     from tqdm import tqdm
 
     rows = list(done)
-    with _Journal(journal_path(out), append=resume) as journal, \
-            tqdm(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", disable=not progress,
-                 file=sys.stderr) as bar:
+    with (
+        _Journal(journal_path(out), append=resume) as journal,
+        tqdm(
+            total=len(tasks),
+            initial=len(done),
+            desc=f"sweep {sc.name}",
+            unit="run",
+            disable=not progress,
+            file=sys.stderr,
+        ) as bar,
+    ):
         # Chunks of runs per task (run_batch_rows: the same rows).
         batched = len(todo) >= BATCH_MIN
         work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
         for result in executor.imap_unordered(fn, work):
-            for row in (result if batched else (result,)):
+            for row in result if batched else (result,):
                 k = (row["run"], row["strategy"])
                 if k in have:  # delivered twice (a retried task): keep the first
                     continue

@@ -12,18 +12,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ebvs_hybrid.hybrid.automaton import Strategy
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import Strategy
 
 __all__ = ["add_commands"]
 
 
 def cmd_check(a):
-    from ebvs_hybrid.engines.api import simulate
-    from ebvs_hybrid.cli.main import dumps
-    from ebvs_hybrid.scenario.definition import load_scenario
     from ebvs_hybrid.analysis.specs import check, resolve_specs
+    from ebvs_hybrid.cli.output import dumps
+    from ebvs_hybrid.engines.api import simulate
+    from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(a.scenario)
     specs = resolve_specs(sc, a.spec, "--spec")
@@ -40,17 +40,18 @@ def cmd_check(a):
 
 
 def _int(flag, text, lo):
-    from ebvs_hybrid.cli.main import _int_arg
+    from ebvs_hybrid.cli.args import int_arg
 
-    return _int_arg(flag, text, lo)
+    return int_arg(flag, text, lo)
 
 
 def cmd_falsify(a):
-    from ebvs_hybrid.cli.main import dumps, parse_number
     from ebvs_hybrid.analysis.falsify import falsify, worst_scenario
+    from ebvs_hybrid.analysis.specs import resolve_specs
+    from ebvs_hybrid.cli.args import parse_number
+    from ebvs_hybrid.cli.output import dumps
     from ebvs_hybrid.files import write_atomic
     from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
-    from ebvs_hybrid.analysis.specs import resolve_specs
 
     budget = _int("--budget", a.budget, 1)
     seed = _int("--seed", a.seed, 0)
@@ -60,16 +61,27 @@ def cmd_falsify(a):
         raise ModelError("--out", a.out, "a .toml file to write the worst start to")
     sc = load_scenario(a.scenario)
     spec = resolve_specs(sc, [a.spec], "--spec")[0]
-    f = falsify(sc, a.strategy, spec, budget, seed, engine=a.engine, box_sigmas=k, uncertainty=a.uncertainty_box,
-                method=a.method)
+    f = falsify(
+        sc,
+        a.strategy,
+        spec,
+        budget,
+        seed,
+        engine=a.engine,
+        box_sigmas=k,
+        uncertainty=a.uncertainty_box,
+        method=a.method,
+    )
     write_atomic(out, scenario_to_toml(worst_scenario(f)))
     d = {**f.as_dict(), "out": str(out)}
     if a.json:
         print(dumps(d))
     else:
         q = ", ".join(f"{x:.4f}" for x in d["q0_deg"])
-        print(f"{f.spec.name} with {f.strategy} ({f.engine}, {f.method}): robustness {f.robustness:.6g} "
-              f"after {f.evaluations} runs at q0 = [{q}] deg; wrote {out}")
+        print(
+            f"{f.spec.name} with {f.strategy} ({f.engine}, {f.method}): robustness {f.robustness:.6g} "
+            f"after {f.evaluations} runs at q0 = [{q}] deg; wrote {out}"
+        )
     return 0
 
 
@@ -80,10 +92,17 @@ def add_commands(sub, strategy_help: str):
     s = sub.add_parser("check", help="STL robustness of a run for the built-in and the scenario's specs (rtamt)")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--strategy", default=None, choices=strategies, help=strategy_help)
-    s.add_argument("--engine", default="continuous", choices=engines, help="default: continuous (dense time on the arc)")
-    s.add_argument("--spec", action="append", default=None, metavar="NAME|FORMULA",
-                   help="a spec name (visible, converges, off_bounded, in_front or the scenario's) or an STL formula "
-                        "over the signals of ebvs_hybrid.analysis.specs; repeat for several; default: all")
+    s.add_argument(
+        "--engine", default="continuous", choices=engines, help="default: continuous (dense time on the arc)"
+    )
+    s.add_argument(
+        "--spec",
+        action="append",
+        default=None,
+        metavar="NAME|FORMULA",
+        help="a spec name (visible, converges, off_bounded, in_front or the scenario's) or an STL formula "
+        "over the signals of ebvs_hybrid.analysis.specs; repeat for several; default: all",
+    )
     s.add_argument("--json", action="store_true", help="print a list of {name, formula, robustness, satisfied}")
     s.set_defaults(func=cmd_check)
     s = sub.add_parser("falsify", help="search the start box for the least robust run of a spec")
@@ -95,9 +114,16 @@ def add_commands(sub, strategy_help: str):
     s.add_argument("--out", required=True, help="the .toml file to write the worst start to")
     s.add_argument("--engine", default="sampled", choices=engines, help="default: sampled (the batch path)")
     s.add_argument("--box-sigmas", default="3", metavar="K", help="joint offsets within ±K·joint_sigma_deg (default 3)")
-    s.add_argument("--uncertainty-box", action="store_true",
-                   help="search the controller's focal error (±0.05) and depth error (±0.2) too")
-    s.add_argument("--method", default="cma", choices=["cma", "de", "random"],
-                   help="cma: CMA-ES (default); de: differential evolution; random: uniform sampling (the baseline)")
+    s.add_argument(
+        "--uncertainty-box",
+        action="store_true",
+        help="search the controller's focal error (±0.05) and depth error (±0.2) too",
+    )
+    s.add_argument(
+        "--method",
+        default="cma",
+        choices=["cma", "de", "random"],
+        help="cma: CMA-ES (default); de: differential evolution; random: uniform sampling (the baseline)",
+    )
     s.add_argument("--json", action="store_true", help="print {robustness, q0_deg, evaluations, ...}")
     s.set_defaults(func=cmd_falsify)

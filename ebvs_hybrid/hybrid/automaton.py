@@ -59,13 +59,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.hybrid.modes import Mode, Outcome, Strategy
+from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.servo.plant import Observation, Plant
 from ebvs_hybrid.servo.prediction import FeaturePredictor
-from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
 from ebvs_hybrid.servo.uncertainty import FrameNoise
 from ebvs_hybrid.servo.vvs import estimate_pose
 
@@ -151,7 +151,11 @@ class Automaton:
         self.depth_scale = 1.0 + unc.depth_error
         self.noise = FrameNoise(unc.pixel_noise_px, unc.noise_seed, scenario.frame_period, scenario.s_star.shape[1])
         self.law = IBVSLaw(
-            self.camera_model, scenario.s_star, np.full(4, scenario.Z_star), scenario.gain, scenario.interaction,
+            self.camera_model,
+            scenario.s_star,
+            np.full(4, scenario.Z_star),
+            scenario.gain,
+            scenario.interaction,
             adaptive=scenario.gain_schedule,
         )
         self._cMo_end = None
@@ -177,7 +181,9 @@ class Automaton:
 
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
-        return DiscreteState(mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.first_lock)
+        return DiscreteState(
+            mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.first_lock
+        )
 
     def measure(self, obs: Observation) -> np.ndarray:
         """The features the controller extracts from the image at ``obs.t`` (with the
@@ -238,8 +244,9 @@ class Automaton:
         """Positive once ``‖s - s*‖∞`` is below the tolerance."""
         return self.scenario.tolerance_px - self.error_inf(obs.uv)
 
-    def fault_margins(self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None,
-                      z_retreat: float | None = None) -> np.ndarray:
+    def fault_margins(
+        self, q: np.ndarray, obs: Observation, J: np.ndarray | None = None, z_retreat: float | None = None
+    ) -> np.ndarray:
         """Signed margins in :data:`FAULTS` order; a negative one ends the run. ``J``: the
         camera Jacobian ``cJ(q)`` (true hand-eye) when the caller has it already;
         ``z_retreat``: the run's retreat depth (default that of the scenario's start)."""
@@ -293,9 +300,12 @@ class Automaton:
             out["predicted_path_deviation_mm"] = max(p.chord_deviation_mm() for p in self.predictors)
         if not self.plans:
             return out
-        return {**out,
+        return {
+            **out,
             "fov_plans": self.plans,
-            "fov_margin_gain_px": float(min(p["planned_margin_px"] for p in self.plans) - min(p["straight_margin_px"] for p in self.plans)),
+            "fov_margin_gain_px": float(
+                min(p["planned_margin_px"] for p in self.plans) - min(p["straight_margin_px"] for p in self.plans)
+            ),
         }
 
     def cMo_end(self):
@@ -337,10 +347,18 @@ class Automaton:
         set when it flipped "some feature is in ON" (the rules of :mod:`ebvs_hybrid.hybrid.jumps`).
         """
         off = self.off_mode
-        plan = jumps.plan_jumps(d.member.reshape(-1, 1), member.reshape(-1, 1), [d.j], [MODES.index(d.mode)],
-                                [self.locked(d, t)], None if off is None else MODES.index(off))
-        logged = [Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
-                  for slot, jj, into, ev in zip(*(a.tolist() for a in (plan.slots, plan.cross_j, plan.into, plan.event)))]
+        plan = jumps.plan_jumps(
+            d.member.reshape(-1, 1),
+            member.reshape(-1, 1),
+            [d.j],
+            [MODES.index(d.mode)],
+            [self.locked(d, t)],
+            None if off is None else MODES.index(off),
+        )
+        logged = [
+            Crossing(t, jj, slot // 2 + 1, REGION_NAMES[slot % 2], "in" if into else "out", event=ev)
+            for slot, jj, into, ev in zip(*(a.tolist() for a in (plan.slots, plan.cross_j, plan.into, plan.event)))
+        ]
         if not plan.switched[0]:
             return d.replace(member=member.copy(), j=int(plan.j[0])), logged
         d = d.replace(member=member.copy(), j=int(plan.j[0]), locked_until=t + self.scenario.dwell)  # the dwell lock

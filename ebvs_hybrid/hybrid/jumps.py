@@ -33,8 +33,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MODE_CODES", "ON", "HOLD", "PREDICT", "ODOMETRY", "DEAD_ZONE_PX", "dead_zone", "update_membership",
-           "lock_threshold", "locked", "target_modes", "JumpPlan", "event_slots", "plan_jumps", "resumed", "ZenoCounter"]
+__all__ = [
+    "MODE_CODES",
+    "ON",
+    "HOLD",
+    "PREDICT",
+    "ODOMETRY",
+    "DEAD_ZONE_PX",
+    "dead_zone",
+    "update_membership",
+    "lock_threshold",
+    "locked",
+    "target_modes",
+    "JumpPlan",
+    "event_slots",
+    "plan_jumps",
+    "resumed",
+    "ZenoCounter",
+]
 
 MODE_CODES = ("ON", "OFF_HOLD", "OFF_PREDICT", "OFF_ODOMETRY")
 ON, HOLD, PREDICT, ODOMETRY = range(4)
@@ -108,7 +124,7 @@ def event_slots(old, new):
     pre = np.zeros((P + 1, m), bool)  # pre[s]: some slot below s is in, on new
     np.logical_or.accumulate(new, axis=0, out=pre[1:])
     suf = np.zeros((P + 1, m), bool)  # suf[s]: some slot from s on is in, on old
-    np.logical_or.accumulate(old[::-1], axis=0, out=suf[P - 1::-1])
+    np.logical_or.accumulate(old[::-1], axis=0, out=suf[P - 1 :: -1])
     return (pre[:-1] | suf[:-1]) != (pre[1:] | suf[1:])
 
 
@@ -147,7 +163,9 @@ def plan_jumps(old, new, j, mode, is_locked, off_code) -> JumpPlan:
     switched = mode_new != mode
     ncross = jc[-1] - j
     alone = switched & (ncross == 0)  # the end of a lock: a jump without a crossing
-    return JumpPlan(slots, cols, jc[slots, cols], new[slots, cols], event, jc[-1] + alone, mode_new, switched, ncross + alone)
+    return JumpPlan(
+        slots, cols, jc[slots, cols], new[slots, cols], event, jc[-1] + alone, mode_new, switched, ncross + alone
+    )
 
 
 def resumed(mode_before, t, t_entry, j_after):

@@ -108,8 +108,14 @@ class Crossing:
     event: bool = False
 
     def as_dict(self) -> dict:
-        return {"t": self.t, "j": self.j, "feature": self.feature, "region": self.region, "direction": self.direction,
-                "event": self.event}
+        return {
+            "t": self.t,
+            "j": self.j,
+            "feature": self.feature,
+            "region": self.region,
+            "direction": self.direction,
+            "event": self.event,
+        }
 
 
 def any_on(member: np.ndarray) -> bool:

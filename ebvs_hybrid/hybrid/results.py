@@ -53,10 +53,18 @@ class SimulationResult:
         automaton's diagnostics are filled in here."""
         sc = aut.scenario
         res = cls(
-            scenario=sc.name, strategy=aut.strategy.value, engine=engine, crossings=crossings,
-            outcome=outcome.value if hasattr(outcome, "value") else str(outcome), t_final=float(t_final),
-            frame_period=sc.frame_period, images_processed=images_processed, frames=frames,
-            s_star=sc.s_star, tolerance_px=sc.tolerance_px, **arrays,
+            scenario=sc.name,
+            strategy=aut.strategy.value,
+            engine=engine,
+            crossings=crossings,
+            outcome=outcome.value if hasattr(outcome, "value") else str(outcome),
+            t_final=float(t_final),
+            frame_period=sc.frame_period,
+            images_processed=images_processed,
+            frames=frames,
+            s_star=sc.s_star,
+            tolerance_px=sc.tolerance_px,
+            **arrays,
         )
         res.extra["image_size"] = (sc.camera.width, sc.camera.height)
         res.extra["camera_pose"] = aut.plant.wMc  # wMc(q), for the blind-path diagnostics (on demand)

@@ -174,7 +174,9 @@ def flange_twists(wRc: np.ndarray, eMc: np.ndarray, V: np.ndarray) -> np.ndarray
     p_e = -eMc[:3, :3].T @ eMc[:3, 3]  # inv(eMc)'s translation
     w = _rotate(wRc, V[3:])
     pe_w = (wRc[:, :, 0] * p_e[0] + wRc[:, :, 1] * p_e[1] + wRc[:, :, 2] * p_e[2]).T
-    cross = np.stack([pe_w[1] * w[2] - pe_w[2] * w[1], pe_w[2] * w[0] - pe_w[0] * w[2], pe_w[0] * w[1] - pe_w[1] * w[0]])
+    cross = np.stack(
+        [pe_w[1] * w[2] - pe_w[2] * w[1], pe_w[2] * w[0] - pe_w[0] * w[2], pe_w[0] * w[1] - pe_w[1] * w[0]]
+    )
     return np.vstack([_rotate(wRc, V[:3]) - cross, w])
 
 

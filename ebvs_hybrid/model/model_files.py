@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.robot import DHRobot
 
 __all__ = ["Fields", "read_toml", "builtin_names", "builtin_path", "load_robot", "load_camera"]
@@ -145,7 +145,9 @@ class Fields:
         if isinstance(val, bool) or not isinstance(val, int):
             raise ModelError(self.name(key), val, "an integer")
         if (ge is not None and val < ge) or (le is not None and val > le):
-            span = f"{ge}..{le}" if ge is not None and le is not None else (f">= {ge}" if ge is not None else f"<= {le}")
+            span = (
+                f"{ge}..{le}" if ge is not None and le is not None else (f">= {ge}" if ge is not None else f"<= {le}")
+            )
             raise ModelError(self.name(key), val, f"an integer {'in ' if '..' in span else ''}{span}")
         return val
 

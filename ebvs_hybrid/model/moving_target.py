@@ -104,7 +104,9 @@ def parse_spec(spec: dict, t_max: float) -> MotionSpec:
     f = Fields(spec, FIELD)
     push_time = f.number("push_time_s", ge=0)
     if push_time >= t_max:
-        raise ModelError(f.name("push_time_s"), spec["push_time_s"], f"a time in [0, {t_max:g}) s (before termination.t_max_s)")
+        raise ModelError(
+            f.name("push_time_s"), spec["push_time_s"], f"a time in [0, {t_max:g}) s (before termination.t_max_s)"
+        )
     v = f.vector("push_velocity_mps", 2, lo=-10, hi=10)
     w = f.number("push_angular_velocity_dps", 0.0, ge=-3600, le=3600)
     mu = f.number("friction", 0.3, ge=0, le=5)
@@ -123,14 +125,27 @@ def parse_spec(spec: dict, t_max: float) -> MotionSpec:
         wall = WallSpec(tuple(float(x) for x in point), math.radians(angle), length, restitution, wall_mu)
     f.done()
     if (t_max - push_time) / step > MAX_STEPS and mu == 0:
-        raise ModelError(f.name("step_s"), spec.get("step_s", step), f"a step giving at most {MAX_STEPS} steps from the push to t_max (or friction > 0)")
+        raise ModelError(
+            f.name("step_s"),
+            spec.get("step_s", step),
+            f"a step giving at most {MAX_STEPS} steps from the push to t_max (or friction > 0)",
+        )
     ms = MotionSpec(
-        push_time=push_time, push_velocity=tuple(float(x) for x in v), push_angular_velocity=math.radians(w),
-        friction=mu, gravity=g, plate_size=tuple(float(x) for x in size), step=step, wall=wall,
+        push_time=push_time,
+        push_velocity=tuple(float(x) for x in v),
+        push_angular_velocity=math.radians(w),
+        friction=mu,
+        gravity=g,
+        plate_size=tuple(float(x) for x in size),
+        step=step,
+        wall=wall,
     )
     if wall is not None and _wall_overlaps_plate(ms):
-        raise ModelError(f"{FIELD}.wall.point_m", list(wall.point),
-                         f"a wall clear of the plate at rest ({size[0]:g} x {size[1]:g} m centred on the marks' centroid)")
+        raise ModelError(
+            f"{FIELD}.wall.point_m",
+            list(wall.point),
+            f"a wall clear of the plate at rest ({size[0]:g} x {size[1]:g} m centred on the marks' centroid)",
+        )
     return ms
 
 
@@ -283,8 +298,10 @@ class TargetMotion:
 
     def __repr__(self):
         s = self.summary()
-        return (f"TargetMotion(push at {s['push_time_s']:g} s, {s['push_speed_mps']:g} m/s, "
-                f"moved {s['displacement_m']:.4f} m, {s['bounces']} bounce(s))")
+        return (
+            f"TargetMotion(push at {s['push_time_s']:g} s, {s['push_speed_mps']:g} m/s, "
+            f"moved {s['displacement_m']:.4f} m, {s['bounces']} bounce(s))"
+        )
 
 
 def build_motion(spec: dict, wMo0: np.ndarray, t_max: float) -> TargetMotion:

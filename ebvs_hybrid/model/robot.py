@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model import geometry as sm
 
 __all__ = ["DHRobot", "pa10", "dls_inverse"]
 

@@ -47,8 +47,18 @@ from matplotlib.transforms import blended_transform_factory
 from ebvs_hybrid.analysis.metrics import border_margin, off_spans, on_spans
 from ebvs_hybrid.hybrid.strategies import plugin
 
-__all__ = ["trajectory_3d", "image_trajectories", "velocities", "fig9", "hybrid_time_domain", "border_margins",
-           "event_sample", "strategy_style", "Style", "FEATURE_COLORS"]
+__all__ = [
+    "trajectory_3d",
+    "image_trajectories",
+    "velocities",
+    "fig9",
+    "hybrid_time_domain",
+    "border_margins",
+    "event_sample",
+    "strategy_style",
+    "Style",
+    "FEATURE_COLORS",
+]
 
 FEATURE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 ON_COLOR, OFF_COLOR = "tab:green", "tab:red"
@@ -120,16 +130,34 @@ def trajectory_3d(results_by_strategy, scenario) -> Figure:
         p = np.array([robot.fkine(q)[:3, 3] for q in r.q])
         st = strategy_style(name)
         every = max(1, len(p) // 12)
-        (line,) = ax.plot(p[:, 0], p[:, 1], p[:, 2], color=st.colour, ls=st.linestyle, lw=2.2 - 0.3 * rank,
-                          marker=st.marker, markevery=(rank % every, every), ms=5, label=f"{st.label}: {r.outcome}",
-                          zorder=10 - rank)
+        (line,) = ax.plot(
+            p[:, 0],
+            p[:, 1],
+            p[:, 2],
+            color=st.colour,
+            ls=st.linestyle,
+            lw=2.2 - 0.3 * rank,
+            marker=st.marker,
+            markevery=(rank % every, every),
+            ms=5,
+            label=f"{st.label}: {r.outcome}",
+            zorder=10 - rank,
+        )
         ax.scatter(*p[0], color=line.get_color(), marker="o", s=40, depthshade=False, gid="start")
         for t0, t1, _ in off_spans(r.t, r.mode):
             k = np.flatnonzero((r.t >= t0) & (r.t <= t1))
             ax.add_collection3d(_piece3d(p[k]))
     p_star = robot.fkine(scenario.q_star)[:3, 3]
-    ax.scatter(*p_star, color="blue", marker="x", s=110, linewidths=2.5, depthshade=False, gid="desired",
-               label="desired position fkine(q*)")
+    ax.scatter(
+        *p_star,
+        color="blue",
+        marker="x",
+        s=110,
+        linewidths=2.5,
+        depthshade=False,
+        gid="desired",
+        label="desired position fkine(q*)",
+    )
     ax.scatter([], [], [], color="k", marker="o", s=40, label="start")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -157,8 +185,18 @@ def _regions(ax, reg):
     ax.add_patch(Rectangle((0, 0), W, H, fill=False, edgecolor="k", lw=1.2))
     for i in range(reg.s_star.shape[1]):
         c = FEATURE_COLORS[i % len(FEATURE_COLORS)]
-        ax.add_patch(Rectangle((reg.s_star[0, i] - sq / 2, reg.s_star[1, i] - sq / 2), sq, sq, facecolor=c,
-                               alpha=0.15, edgecolor=c, lw=1.4, gid="square"))
+        ax.add_patch(
+            Rectangle(
+                (reg.s_star[0, i] - sq / 2, reg.s_star[1, i] - sq / 2),
+                sq,
+                sq,
+                facecolor=c,
+                alpha=0.15,
+                edgecolor=c,
+                lw=1.4,
+                gid="square",
+            )
+        )
     ax.text(W / 2, b / 2, "ON (band)", ha="center", va="center", fontsize=10, color="darkgreen")
     ax.text(b + 6, b + 6, "OFF", ha="left", va="top", fontsize=11, color=OFF_COLOR)
 
@@ -182,7 +220,9 @@ def image_trajectories(result, scenario) -> Figure:
         ok = np.all(np.isfinite(uv[:, :, i]), axis=1)
         ax.plot(uv[ok, 0, i], uv[ok, 1, i], color=c, lw=1.8, label=f"feature {i + 1} (and its square)")
         ax.plot(uv[0, 0, i], uv[0, 1, i], "o", color=c, ms=7, mfc="white", gid="start")
-    ax.plot(reg.s_star[0], reg.s_star[1], "x", color="blue", ms=10, mew=2.4, ls="none", label="desired s*", gid="desired")
+    ax.plot(
+        reg.s_star[0], reg.s_star[1], "x", color="blue", ms=10, mew=2.4, ls="none", label="desired s*", gid="desired"
+    )
     ax.plot([], [], "o", color="k", mfc="white", ls="none", label="start")
     placed = []
     for n, ev in enumerate(result.events, start=1):
@@ -193,8 +233,16 @@ def image_trajectories(result, scenario) -> Figure:
         near = sum(1 for pu, pv in placed if abs(pu - u) < 25 and abs(pv - v) < 15)
         placed.append((u, v))
         offset = (7, -9) if near % 2 == 0 else (-28, 7)
-        ax.annotate(f"E{n}", (u, v), xytext=offset, textcoords="offset points", fontsize=12, fontweight="bold",
-                    gid="event-label", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="k", lw=0.6, alpha=0.85))
+        ax.annotate(
+            f"E{n}",
+            (u, v),
+            xytext=offset,
+            textcoords="offset points",
+            fontsize=12,
+            fontweight="bold",
+            gid="event-label",
+            bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="k", lw=0.6, alpha=0.85),
+        )
     ax.set_xlim(0, reg.width)
     ax.set_ylim(reg.height, 0)  # v down, origin top-left
     ax.set_aspect("equal")
@@ -225,8 +273,17 @@ def _events(axes, result, label_ax):
             ax.axvline(ev.t, color="k", lw=0.8, ls=":", gid="event-line")
         level = (level + 1) % 2 if (ev.t - last) < 0.04 * span else 0
         last = ev.t
-        label_ax.text(ev.t, 1.01 + 0.08 * level, f"E{n}", transform=trans, ha="center", va="bottom", fontsize=11,
-                      fontweight="bold", gid="event-label")
+        label_ax.text(
+            ev.t,
+            1.01 + 0.08 * level,
+            f"E{n}",
+            transform=trans,
+            ha="center",
+            va="bottom",
+            fontsize=11,
+            fontweight="bold",
+            gid="event-label",
+        )
 
 
 def _components(ax, t, values, names, drawstyle):
@@ -238,8 +295,10 @@ def _components(ax, t, values, names, drawstyle):
 
 
 def _decision_handles(result):
-    return ([Patch(color=ON_COLOR, alpha=0.25), Patch(color=OFF_COLOR, alpha=0.3)],
-            ["ON (IBVS on images)", f"OFF ({_off_name(result)})"])
+    return (
+        [Patch(color=ON_COLOR, alpha=0.25), Patch(color=OFF_COLOR, alpha=0.3)],
+        ["ON (IBVS on images)", f"OFF ({_off_name(result)})"],
+    )
 
 
 def velocities(result) -> Figure:
@@ -260,7 +319,9 @@ def velocities(result) -> Figure:
     style = "steps-post" if result.engine == "sampled" else "default"
     flange = result.flange_twist()
     for col, (tw, frame) in enumerate(((flange, "end-effector, base frame"), (result.twist, "camera, camera frame"))):
-        for row, (sl, names, unit) in enumerate(((slice(0, 3), ("vx", "vy", "vz"), "m/s"), (slice(3, 6), ("ωx", "ωy", "ωz"), "rad/s"))):
+        for row, (sl, names, unit) in enumerate(
+            ((slice(0, 3), ("vx", "vy", "vz"), "m/s"), (slice(3, 6), ("ωx", "ωy", "ωz"), "rad/s"))
+        ):
             ax = axes[row, col]
             _shade(ax, result)
             _components(ax, t, tw[:, sl], names, style)
@@ -295,7 +356,13 @@ def fig9(result) -> Figure:
     fig = Figure(figsize=(WIDE, 5.0), layout="constrained")
     ax = fig.add_subplot()
     _shade(ax, result)
-    _components(ax, t, result.flange_twist()[:, :3], ("vx", "vy", "vz"), "steps-post" if result.engine == "sampled" else "default")
+    _components(
+        ax,
+        t,
+        result.flange_twist()[:, :3],
+        ("vx", "vy", "vz"),
+        "steps-post" if result.engine == "sampled" else "default",
+    )
     _events([ax], result, ax)
     ax.set_xlim(lo, hi)
     ax.set_xlabel("t [s]")
@@ -303,8 +370,9 @@ def fig9(result) -> Figure:
     handles, labels = ax.get_legend_handles_labels()
     extra_h, extra_l = _decision_handles(result)
     ax.legend(handles + extra_h, labels + extra_l, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=10)
-    ax.set_title(f"Fig. 9 — {_title(result)}: zoom on the linear velocity, the event detector's decisions",
-                 fontsize=12, pad=36)
+    ax.set_title(
+        f"Fig. 9 — {_title(result)}: zoom on the linear velocity, the event detector's decisions", fontsize=12, pad=36
+    )
     return fig
 
 
@@ -361,8 +429,19 @@ def border_margins(results_by_strategy, scenario) -> Figure:
         st = strategy_style(name)
         m = border_margin(r)
         every = max(1, len(m) // 15)
-        ax.plot(r.t, m, color=st.colour, ls=st.linestyle, marker=st.marker, markevery=(rank % every, every), ms=5,
-                lw=2.0 - 0.25 * rank, zorder=10 - rank, gid="margin", label=f"{st.label}: min {np.nanmin(m):.1f} px")
+        ax.plot(
+            r.t,
+            m,
+            color=st.colour,
+            ls=st.linestyle,
+            marker=st.marker,
+            markevery=(rank % every, every),
+            ms=5,
+            lw=2.0 - 0.25 * rank,
+            zorder=10 - rank,
+            gid="margin",
+            label=f"{st.label}: min {np.nanmin(m):.1f} px",
+        )
     ax.axhline(scenario.regions.band, color=ON_COLOR, ls="--", lw=1, label=f"band edge ({scenario.regions.band:g} px)")
     ax.axhline(0.0, color="k", lw=1, label="image border")
     ax.set_xlabel("t [s]")

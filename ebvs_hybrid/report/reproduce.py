@@ -45,11 +45,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import Strategy
+from ebvs_hybrid.analysis.metrics import off_spans
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
-from ebvs_hybrid.analysis.metrics import off_spans
+from ebvs_hybrid.hybrid.automaton import Strategy
 from ebvs_hybrid.hybrid.strategies import predicting_modes
 
 __all__ = ["reproduce", "EXPERIMENTS", "robustness_rows", "ROBUSTNESS_COLUMNS"]
@@ -57,7 +57,13 @@ __all__ = ["reproduce", "EXPERIMENTS", "robustness_rows", "ROBUSTNESS_COLUMNS"]
 #: ``(scenario, section, title, seed figures (3D, image, velocity), the seed's own strategy)``.
 EXPERIMENTS = (
     ("paper-5.1", "§5.1", "Experiment without features' prediction", ("6", "7", "8–9"), "hold"),
-    ("paper-5.2", "§5.2", "Experiment with features' prediction", ("10", "11", "8–9, which the seed shows for §5.1 only"), "predict"),
+    (
+        "paper-5.2",
+        "§5.2",
+        "Experiment with features' prediction",
+        ("10", "11", "8–9, which the seed shows for §5.1 only"),
+        "predict",
+    ),
 )
 
 DEVIATIONS = (
@@ -105,26 +111,42 @@ def _off_list(result) -> str:
 
 
 def _table(results) -> str:
-    head = ("strategy", "outcome", "events (n)", "events", "OFF intervals", "images processed / frames",
-            "time to converge [s]", "final error [px]")
+    head = (
+        "strategy",
+        "outcome",
+        "events (n)",
+        "events",
+        "OFF intervals",
+        "images processed / frames",
+        "time to converge [s]",
+        "final error [px]",
+    )
     rows = ["<tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
     for strategy, r in results.items():
         m = r.metrics
         cells = (
-            html.escape(strategy), html.escape(m["outcome"]), str(m["n_events"]), _event_list(r), _off_list(r),
+            html.escape(strategy),
+            html.escape(m["outcome"]),
+            str(m["n_events"]),
+            _event_list(r),
+            _off_list(r),
             f"{m['images_processed']} / {m['frames']}",
             _fmt(m["t_final"], "{:.2f}") if m["converged"] else "— (not converged)",
             _fmt(m["final_error_px"]),
         )
-        rows.append(f'<tr class="strategy-{html.escape(strategy)}">' + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        rows.append(
+            f'<tr class="strategy-{html.escape(strategy)}">' + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
+        )
     return '<table class="results">\n' + "\n".join(rows) + "\n</table>"
 
 
 def _img(png: bytes, file: str, caption: str) -> str:
     b64 = base64.b64encode(png).decode("ascii")
-    return (f'<figure><img id="{html.escape(Path(file).stem)}" alt="{html.escape(caption)}" '
-            f'src="data:image/png;base64,{b64}"><figcaption>{html.escape(caption)} '
-            f"(<code>{html.escape(file)}</code>)</figcaption></figure>")
+    return (
+        f'<figure><img id="{html.escape(Path(file).stem)}" alt="{html.escape(caption)}" '
+        f'src="data:image/png;base64,{b64}"><figcaption>{html.escape(caption)} '
+        f"(<code>{html.escape(file)}</code>)</figcaption></figure>"
+    )
 
 
 _CSS = """
@@ -173,8 +195,17 @@ def _prediction_error(result):
 
 
 COMPARISON_HEAD = (
-    "strategy", "outcome", "events", "OFF intervals", "images processed / frames", "time to converge [s]",
-    "final error [px]", "min border margin [px]", "prediction error [px]", "frame camera [MB]", "event camera [MB]",
+    "strategy",
+    "outcome",
+    "events",
+    "OFF intervals",
+    "images processed / frames",
+    "time to converge [s]",
+    "final error [px]",
+    "min border margin [px]",
+    "prediction error [px]",
+    "frame camera [MB]",
+    "event camera [MB]",
 )
 
 
@@ -186,14 +217,24 @@ def _comparison_table(results, sc) -> str:
     for strategy, r in results.items():
         m = r.metrics
         d = data_load(r, sc)
-        rows.append((f"strategy-{strategy}", (
-            html.escape(strategy), html.escape(m["outcome"]), str(m["n_events"]), str(m["off_intervals"]),
-            f"{m['images_processed']} / {m['frames']}",
-            _num(m["t_final"]) if m["converged"] else "—",
-            _num(m["final_error_px"], "{:.3f}"), _num(m["min_border_margin_px"], "{:.1f}"),
-            _num(_prediction_error(r), "{:.1f}"),
-            _num(d["frame_camera_bytes"] / MB), _num(d["event_camera_bytes"] / MB, "{:.3f}"),
-        )))
+        rows.append(
+            (
+                f"strategy-{strategy}",
+                (
+                    html.escape(strategy),
+                    html.escape(m["outcome"]),
+                    str(m["n_events"]),
+                    str(m["off_intervals"]),
+                    f"{m['images_processed']} / {m['frames']}",
+                    _num(m["t_final"]) if m["converged"] else "—",
+                    _num(m["final_error_px"], "{:.3f}"),
+                    _num(m["min_border_margin_px"], "{:.1f}"),
+                    _num(_prediction_error(r), "{:.1f}"),
+                    _num(d["frame_camera_bytes"] / MB),
+                    _num(d["event_camera_bytes"] / MB, "{:.3f}"),
+                ),
+            )
+        )
     return _html_table(COMPARISON_HEAD, rows, "results comparison")
 
 
@@ -224,9 +265,18 @@ def _median(values):
 def _sweep_table(rows, strategies) -> str:
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
-    head = ("strategy", "converged (valid starts)", "invalid starts", "other outcomes", "events (mean)",
-            "OFF intervals (mean)", "images processed (mean)", "time to converge, median [s]",
-            "final error, median [px]", "min border margin, min [px]")
+    head = (
+        "strategy",
+        "converged (valid starts)",
+        "invalid starts",
+        "other outcomes",
+        "events (mean)",
+        "OFF intervals (mean)",
+        "images processed (mean)",
+        "time to converge, median [s]",
+        "final error, median [px]",
+        "min border margin, min [px]",
+    )
     out = []
     for s in strategies:
         rs = [r for r in rows if r["strategy"] == s]
@@ -235,25 +285,52 @@ def _sweep_table(rows, strategies) -> str:
         others = Counter(r["outcome"] for r in valid if not r["converged"])
         mean = lambda key: _num(float(np.mean([r[key] for r in valid])), "{:.1f}") if valid else "—"
         margins = [r["min_border_margin_px"] for r in valid if math.isfinite(r["min_border_margin_px"])]
-        out.append((f"strategy-{s}", (
-            html.escape(s), _rate_cell(len(conv), len(valid)), str(len(rs) - len(valid)),
-            html.escape(", ".join(f"{o}: {c}" for o, c in sorted(others.items()))) or "none",
-            mean("n_events"), mean("off_intervals"), mean("images_processed"),
-            _num(_median(r["t_converge"] for r in conv)),
-            _num(_median(r["final_error_px"] for r in valid), "{:.3f}"),
-            _num(min(margins) if margins else None, "{:.1f}"),
-        )))
+        out.append(
+            (
+                f"strategy-{s}",
+                (
+                    html.escape(s),
+                    _rate_cell(len(conv), len(valid)),
+                    str(len(rs) - len(valid)),
+                    html.escape(", ".join(f"{o}: {c}" for o, c in sorted(others.items()))) or "none",
+                    mean("n_events"),
+                    mean("off_intervals"),
+                    mean("images_processed"),
+                    _num(_median(r["t_converge"] for r in conv)),
+                    _num(_median(r["final_error_px"] for r in valid), "{:.3f}"),
+                    _num(min(margins) if margins else None, "{:.1f}"),
+                ),
+            )
+        )
     return _html_table(head, out, "results sweep")
 
 
 ROBUSTNESS_COLUMNS = (
-    "scenario", "pixel_noise_px", "focal_error", "run", "strategy", "outcome", "converged", "n_events",
-    "images_processed", "t_converge", "final_error_px", "prediction_error_px",
+    "scenario",
+    "pixel_noise_px",
+    "focal_error",
+    "run",
+    "strategy",
+    "outcome",
+    "converged",
+    "n_events",
+    "images_processed",
+    "t_converge",
+    "final_error_px",
+    "prediction_error_px",
 )
 
 
-def robustness_rows(scenario="paper-5.2", noise_levels=(0.0, 0.5, 1.0, 2.0), focal_errors=(-0.1, 0.0, 0.1),
-                    runs: int = 3, strategies=None, engine: str = "sampled", seed: int = 0, scale: float = 0.5) -> list[dict]:
+def robustness_rows(
+    scenario="paper-5.2",
+    noise_levels=(0.0, 0.5, 1.0, 2.0),
+    focal_errors=(-0.1, 0.0, 0.1),
+    runs: int = 3,
+    strategies=None,
+    engine: str = "sampled",
+    seed: int = 0,
+    scale: float = 0.5,
+) -> list[dict]:
     """Runs of ``scenario`` under every pixel noise σ (px) × focal-length error δ (the
     controller's ``fx, fy`` are ``(1 + δ)`` times the true ones) × start × strategy.
 
@@ -263,10 +340,9 @@ def robustness_rows(scenario="paper-5.2", noise_levels=(0.0, 0.5, 1.0, 2.0), foc
     left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
     """
     import ebvs_hybrid
-
     from ebvs_hybrid.analysis.perturbation import _check_n, draw_perturbations
-    from ebvs_hybrid.scenario.definition import load_scenario
     from ebvs_hybrid.analysis.sweep import parse_strategies
+    from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(scenario)
     runs = _check_n(runs)
@@ -282,19 +358,31 @@ def robustness_rows(scenario="paper-5.2", noise_levels=(0.0, 0.5, 1.0, 2.0), foc
     for sigma in noise_levels:
         for delta in focal_errors:
             for i, sc_i in starts:
-                unc = dataclasses.replace(sc_i.uncertainty, pixel_noise_px=float(sigma), focal_error=float(delta), noise_seed=i)
+                unc = dataclasses.replace(
+                    sc_i.uncertainty, pixel_noise_px=float(sigma), focal_error=float(delta), noise_seed=i
+                )
                 sc_run = sc_i.replace(uncertainty=unc)
                 for s in strategies:
                     r = ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
                     m = r.metrics
-                    rows.append({
-                        "scenario": sc.name, "pixel_noise_px": float(sigma), "focal_error": float(delta), "run": i,
-                        "strategy": s, "outcome": m["outcome"], "converged": bool(m["converged"]),
-                        "n_events": int(m["n_events"]), "images_processed": int(m["images_processed"]),
-                        "t_converge": float(m["t_final"]) if m["converged"] else math.nan,
-                        "final_error_px": float(m["final_error_px"]),
-                        "prediction_error_px": (lambda e: math.nan if e is None else float(e))(_prediction_error(r)),
-                    })
+                    rows.append(
+                        {
+                            "scenario": sc.name,
+                            "pixel_noise_px": float(sigma),
+                            "focal_error": float(delta),
+                            "run": i,
+                            "strategy": s,
+                            "outcome": m["outcome"],
+                            "converged": bool(m["converged"]),
+                            "n_events": int(m["n_events"]),
+                            "images_processed": int(m["images_processed"]),
+                            "t_converge": float(m["t_final"]) if m["converged"] else math.nan,
+                            "final_error_px": float(m["final_error_px"]),
+                            "prediction_error_px": (lambda e: math.nan if e is None else float(e))(
+                                _prediction_error(r)
+                            ),
+                        }
+                    )
     return rows
 
 
@@ -309,18 +397,27 @@ def _rows_csv(rows, columns) -> bytes:
 
 def _robustness_tables(rows, strategies, noise_levels, focal_errors) -> str:
     head = ["pixel noise σ [px]", "focal error"] + [
-        f"{html.escape(s)}: converged, median final error [px], median time to converge [s]" for s in strategies]
+        f"{html.escape(s)}: converged, median final error [px], median time to converge [s]" for s in strategies
+    ]
     body = []
     for sigma in noise_levels:
         for delta in focal_errors:
             cells = [f"{sigma:g}", f"{100 * delta:+.0f} %"]
             for s in strategies:
-                rs = [r for r in rows if r["strategy"] == s and r["pixel_noise_px"] == sigma and r["focal_error"] == delta]
+                rs = [
+                    r for r in rows if r["strategy"] == s and r["pixel_noise_px"] == sigma and r["focal_error"] == delta
+                ]
                 k = sum(r["converged"] for r in rs)
                 fails = Counter(r["outcome"] for r in rs if not r["converged"])
-                note = "" if not fails else " (" + html.escape(", ".join(f"{o} ×{c}" for o, c in sorted(fails.items()))) + ")"
+                note = (
+                    ""
+                    if not fails
+                    else " (" + html.escape(", ".join(f"{o} ×{c}" for o, c in sorted(fails.items()))) + ")"
+                )
                 t_conv = _median(r["t_converge"] for r in rs if r["converged"])
-                cells.append(f"{k}/{len(rs)}{note}, {_num(_median(r['final_error_px'] for r in rs), '{:.3f}')} px, {_num(t_conv)} s")
+                cells.append(
+                    f"{k}/{len(rs)}{note}, {_num(_median(r['final_error_px'] for r in rs), '{:.3f}')} px, {_num(t_conv)} s"
+                )
             body.append((f"condition-{sigma:g}-{delta:g}", cells))
     detail = _html_table(head, body, "results robustness")
     summary = []
@@ -328,15 +425,27 @@ def _robustness_tables(rows, strategies, noise_levels, focal_errors) -> str:
         rs = [r for r in rows if r["strategy"] == s]
         k = sum(r["converged"] for r in rs)
         conv = [r for r in rs if r["converged"]]
-        summary.append((f"strategy-{s}", (
-            html.escape(s), _rate_cell(k, len(rs)),
-            _num(_median(r["final_error_px"] for r in rs), "{:.3f}"),
-            _num(max((r["final_error_px"] for r in rs), default=None), "{:.3f}"),
-            _num(_median(r["t_converge"] for r in conv)),
-            _num(_median(r["prediction_error_px"] for r in rs), "{:.1f}"),
-        )))
-    head2 = ("strategy", "converged (all conditions)", "final error, median [px]", "final error, max [px]",
-             "time to converge, median [s]", "prediction error, median [px]")
+        summary.append(
+            (
+                f"strategy-{s}",
+                (
+                    html.escape(s),
+                    _rate_cell(k, len(rs)),
+                    _num(_median(r["final_error_px"] for r in rs), "{:.3f}"),
+                    _num(max((r["final_error_px"] for r in rs), default=None), "{:.3f}"),
+                    _num(_median(r["t_converge"] for r in conv)),
+                    _num(_median(r["prediction_error_px"] for r in rs), "{:.1f}"),
+                ),
+            )
+        )
+    head2 = (
+        "strategy",
+        "converged (all conditions)",
+        "final error, median [px]",
+        "final error, max [px]",
+        "time to converge, median [s]",
+        "prediction error, median [px]",
+    )
     return _html_table(head2, summary, "results robustness-summary") + "\n" + detail
 
 
@@ -379,8 +488,14 @@ def _motion_figure(results, sc):
 
 
 MOVING_HEAD = (
-    "strategy", "outcome", "events", "OFF intervals", "images processed / frames", "time to converge [s]",
-    "final error [px]", "prediction error [px]",
+    "strategy",
+    "outcome",
+    "events",
+    "OFF intervals",
+    "images processed / frames",
+    "time to converge [s]",
+    "final error [px]",
+    "prediction error [px]",
 )
 
 
@@ -388,11 +503,21 @@ def _moving_table(results) -> str:
     rows = []
     for s, r in results.items():
         m = r.metrics
-        rows.append((f"strategy-{s}", (
-            html.escape(s), html.escape(m["outcome"]), str(m["n_events"]), _off_list(r),
-            f"{m['images_processed']} / {m['frames']}", _num(m["t_final"]) if m["converged"] else "—",
-            _num(m["final_error_px"], "{:.3f}"), _num(_prediction_error(r), "{:.1f}"),
-        )))
+        rows.append(
+            (
+                f"strategy-{s}",
+                (
+                    html.escape(s),
+                    html.escape(m["outcome"]),
+                    str(m["n_events"]),
+                    _off_list(r),
+                    f"{m['images_processed']} / {m['frames']}",
+                    _num(m["t_final"]) if m["converged"] else "—",
+                    _num(m["final_error_px"], "{:.3f}"),
+                    _num(_prediction_error(r), "{:.1f}"),
+                ),
+            )
+        )
     return _html_table(MOVING_HEAD, rows, "results moving")
 
 
@@ -415,8 +540,14 @@ def _experiment_section(name, section, title, seed_figs, seed_strategy, engine, 
     """One paper experiment: the 3D paths, the visibility margins and, per strategy, seed
     Fig. 7/11, Fig. 8, Fig. 9 and (for the seed's strategy) the hybrid time domain."""
     import ebvs_hybrid
-
-    from ebvs_hybrid.report.figures import border_margins, fig9, hybrid_time_domain, image_trajectories, trajectory_3d, velocities
+    from ebvs_hybrid.report.figures import (
+        border_margins,
+        fig9,
+        hybrid_time_domain,
+        image_trajectories,
+        trajectory_3d,
+        velocities,
+    )
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(name)
@@ -425,44 +556,79 @@ def _experiment_section(name, section, title, seed_figs, seed_strategy, engine, 
     for s in strategies:
         results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
         bar.update()
-    body = [f"<h3>3D trajectory (seed Fig. {seed_figs[0]})</h3>",
-            figs.save(trajectory_3d(results, sc), f"{name}_trajectory3d.png",
-                      f"{section}: 3D trajectory of the end-effector, all strategies, OFF pieces in red (seed Fig. {seed_figs[0]})")]
+    body = [
+        f"<h3>3D trajectory (seed Fig. {seed_figs[0]})</h3>",
+        figs.save(
+            trajectory_3d(results, sc),
+            f"{name}_trajectory3d.png",
+            f"{section}: 3D trajectory of the end-effector, all strategies, OFF pieces in red (seed Fig. {seed_figs[0]})",
+        ),
+    ]
     lost = [s for s, r in results.items() if r.outcome == "feature_left_image"]
-    body += ["<h3>Visibility</h3>",
-             figs.save(border_margins(results, sc), f"{name}_visibility.png",
-                       f"{section}: smallest distance of any feature to the image border, all strategies"),
-             f"<p>Runs that lost a feature: {html.escape(', '.join(lost)) if lost else 'no run'}.</p>"]
+    body += [
+        "<h3>Visibility</h3>",
+        figs.save(
+            border_margins(results, sc),
+            f"{name}_visibility.png",
+            f"{section}: smallest distance of any feature to the image border, all strategies",
+        ),
+        f"<p>Runs that lost a feature: {html.escape(', '.join(lost)) if lost else 'no run'}.</p>",
+    ]
     for s in strategies:
         r = results[s]
         mark = " — the seed's strategy for this experiment" if s == seed_strategy else ""
         body.append(f'<h3 id="{name}-{s}">Strategy {html.escape(s)}{html.escape(mark)}</h3>')
-        body.append(figs.save(image_trajectories(r, sc), f"{name}_{s}_image.png",
-                              f"{section}, {s}: features in the image (seed Fig. {seed_figs[1]})"))
-        body.append(figs.save(velocities(r), f"{name}_{s}_velocity.png",
-                              f"{section}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF "
-                              f"decisions (seed Fig. {seed_figs[2]})"))
+        body.append(
+            figs.save(
+                image_trajectories(r, sc),
+                f"{name}_{s}_image.png",
+                f"{section}, {s}: features in the image (seed Fig. {seed_figs[1]})",
+            )
+        )
+        body.append(
+            figs.save(
+                velocities(r),
+                f"{name}_{s}_velocity.png",
+                f"{section}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF "
+                f"decisions (seed Fig. {seed_figs[2]})",
+            )
+        )
         if r.metrics["off_intervals"]:
-            body.append(figs.save(fig9(r), f"{name}_{s}_fig9.png",
-                                  f"{section}, {s}: zoom on the end-effector's linear velocity with the detector's decisions "
-                                  "(seed Fig. 9)"))
+            body.append(
+                figs.save(
+                    fig9(r),
+                    f"{name}_{s}_fig9.png",
+                    f"{section}, {s}: zoom on the end-effector's linear velocity with the detector's decisions "
+                    "(seed Fig. 9)",
+                )
+            )
         if s == seed_strategy:
-            body.append(figs.save(hybrid_time_domain(r), f"{name}_{s}_hybrid_time.png",
-                                  f"{section}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as "
-                                  "HyEQ draws it)"))
-    text = (f'<section id="{name}">\n<h2>{section} {html.escape(title)} (<code>{name}</code>)</h2>\n'
-            f"<p>{html.escape(sc.description)}</p>\n"
-            f"<p>Engine: <code>{engine}</code>; frame period {sc.frame_period:g} s; λ = {sc.lam:g}; "
-            f"band {sc.regions.band:g} px, squares {sc.regions.square:g} px; "
-            f"s* = {html.escape(str(sc.s_star.T.reshape(-1).round(1).tolist()))} px.</p>\n"
-            f"{_table(results)}\n" + "\n".join(body) + "\n</section>")
+            body.append(
+                figs.save(
+                    hybrid_time_domain(r),
+                    f"{name}_{s}_hybrid_time.png",
+                    f"{section}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as "
+                    "HyEQ draws it)",
+                )
+            )
+    text = (
+        f'<section id="{name}">\n<h2>{section} {html.escape(title)} (<code>{name}</code>)</h2>\n'
+        f"<p>{html.escape(sc.description)}</p>\n"
+        f"<p>Engine: <code>{engine}</code>; frame period {sc.frame_period:g} s; λ = {sc.lam:g}; "
+        f"band {sc.regions.band:g} px, squares {sc.regions.square:g} px; "
+        f"s* = {html.escape(str(sc.s_star.T.reshape(-1).round(1).tolist()))} px.</p>\n"
+        f"{_table(results)}\n" + "\n".join(body) + "\n</section>"
+    )
     return text, (section, sc, results)
 
 
 def _comparison_section(paper, engine) -> str:
-    body = [f"<p>Every strategy on both paper scenarios ({engine} engine). The prediction error is the "
-            "largest ‖s<sub>ctrl</sub> − s‖<sub>∞</sub> over the samples where the law ran on predicted features "
-            "(OFF_PREDICT, OFF_ODOMETRY); — where it never did.</p>", f'<p class="note">{DATA_LOAD_NOTE}</p>']
+    body = [
+        f"<p>Every strategy on both paper scenarios ({engine} engine). The prediction error is the "
+        "largest ‖s<sub>ctrl</sub> − s‖<sub>∞</sub> over the samples where the law ran on predicted features "
+        "(OFF_PREDICT, OFF_ODOMETRY); — where it never did.</p>",
+        f'<p class="note">{DATA_LOAD_NOTE}</p>',
+    ]
     for name, (section, sc, results) in paper.items():
         body += [f'<h3 id="comparison-{name}">{section} (<code>{name}</code>)</h3>', _comparison_table(results, sc)]
     return '<section id="comparison">\n<h2>All strategies side by side</h2>\n' + "\n".join(body) + "\n</section>"
@@ -471,19 +637,32 @@ def _comparison_section(paper, engine) -> str:
 def _sweep_section(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar) -> str:
     from ebvs_hybrid.analysis.sweep import LocalExecutor, sweep
 
-    body = [f"<p>{sweep_runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
-            f"scenario's σ, seed {sweep_seed}; <code>ebvs_hybrid.analysis.sweep</code>) × every strategy on the "
-            "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
-            "the image) are counted apart and left out of the rates. Rows in "
-            + ", ".join(f"<code>sweep_{html.escape(n)}.csv</code>" for n in sweep_scenarios) + ".</p>"]
+    body = [
+        f"<p>{sweep_runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
+        f"scenario's σ, seed {sweep_seed}; <code>ebvs_hybrid.analysis.sweep</code>) × every strategy on the "
+        "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
+        "the image) are counted apart and left out of the rates. Rows in "
+        + ", ".join(f"<code>sweep_{html.escape(n)}.csv</code>" for n in sweep_scenarios)
+        + ".</p>"
+    ]
     with LocalExecutor(workers) as ex:
         for name in sweep_scenarios:
             bar.set_description(f"reproduce sweep {name}")
-            rows = sweep(name, sweep_runs, sweep_seed, strategies, out / f"sweep_{name}.csv",
-                         executor=ex, progress=False, engine="sampled")
+            rows = sweep(
+                name,
+                sweep_runs,
+                sweep_seed,
+                strategies,
+                out / f"sweep_{name}.csv",
+                executor=ex,
+                progress=False,
+                engine="sampled",
+            )
             bar.update(sweep_runs * len(strategies))
-            body += [f'<h3 id="sweep-{html.escape(name)}"><code>{html.escape(name)}</code></h3>',
-                     _sweep_table(rows, strategies)]
+            body += [
+                f'<h3 id="sweep-{html.escape(name)}"><code>{html.escape(name)}</code></h3>',
+                _sweep_table(rows, strategies),
+            ]
     return '<section id="sweep">\n<h2>A small sweep: all strategies</h2>\n' + "\n".join(body) + "\n</section>"
 
 
@@ -495,22 +674,28 @@ def _robustness_section(out, scenario, runs, noise_levels, focal_errors, strateg
     bar.update(len(rows))
     file = f"robustness_{load_scenario(scenario).name}.csv"
     write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
-    body = [f"<p><code>{html.escape(scenario)}</code> on the sampled engine under pixel noise "
-            "σ ∈ {" + ", ".join(f"{x:g}" for x in noise_levels) + "} px (Gaussian, i.i.d. per feature and "
-            "frame, on the features the controller extracts; the event generator watches the true image) × "
-            "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
-            "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
-            f"prediction), {runs} start(s) each (the scenario's own start, then perturbed starts "
-            "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
-            f"features within the tolerance. Rows in <code>{html.escape(file)}</code>.</p>",
-            _robustness_tables(rows, strategies, tuple(float(x) for x in noise_levels), tuple(float(x) for x in focal_errors))]
-    return ('<section id="robustness">\n<h2>Robustness: pixel noise and focal-length error</h2>\n'
-            + "\n".join(body) + "\n</section>")
+    body = [
+        f"<p><code>{html.escape(scenario)}</code> on the sampled engine under pixel noise "
+        "σ ∈ {" + ", ".join(f"{x:g}" for x in noise_levels) + "} px (Gaussian, i.i.d. per feature and "
+        "frame, on the features the controller extracts; the event generator watches the true image) × "
+        "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
+        "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
+        f"prediction), {runs} start(s) each (the scenario's own start, then perturbed starts "
+        "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
+        f"features within the tolerance. Rows in <code>{html.escape(file)}</code>.</p>",
+        _robustness_tables(
+            rows, strategies, tuple(float(x) for x in noise_levels), tuple(float(x) for x in focal_errors)
+        ),
+    ]
+    return (
+        '<section id="robustness">\n<h2>Robustness: pixel noise and focal-length error</h2>\n'
+        + "\n".join(body)
+        + "\n</section>"
+    )
 
 
 def _moving_section(moving_target, engine, strategies, figs: _Figures, bar) -> str:
     import ebvs_hybrid
-
     from ebvs_hybrid.report.figures import image_trajectories
     from ebvs_hybrid.scenario.definition import load_scenario
 
@@ -521,49 +706,76 @@ def _moving_section(moving_target, engine, strategies, figs: _Figures, bar) -> s
         results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
         bar.update()
     n0 = len(figs.html)
-    figs.save(_motion_figure(results, sc), f"{sc.name}_motion.png",
-              f"{sc.name}: the plate's displacement and the prediction error over time")
-    figs.save(image_trajectories(results["predict"], sc), f"{sc.name}_predict_image.png",
-              f"{sc.name}, predict: features in the image (the plate moved while the controller predicted)")
+    figs.save(
+        _motion_figure(results, sc),
+        f"{sc.name}_motion.png",
+        f"{sc.name}: the plate's displacement and the prediction error over time",
+    )
+    figs.save(
+        image_trajectories(results["predict"], sc),
+        f"{sc.name}_predict_image.png",
+        f"{sc.name}, predict: features in the image (the plate moved while the controller predicted)",
+    )
     summ = sc.target_motion.summary() if sc.target_motion is not None else None
-    plate = ("<p>No target motion in this scenario.</p>" if summ is None else
-             f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
-             f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
-             f"time(s) off the wall, stops at t = {_num(summ['stop_time_s'], '{:.3f}')} s, "
-             f"{100 * summ['displacement_m']:.1f} cm from where it was "
-             f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>")
-    body = [f"<p>{html.escape(sc.description)}</p>", plate, _moving_table(results),
-            "<p>A real event camera would see the plate move (its marks' edges fire events even in OFF); "
-            "the modelled event generator only reports region crossings, so a strategy that predicts "
-            "a static target and stops with every feature in OFF is never woken up.</p>", *figs.html[n0:]]
-    return (f'<section id="moving-target">\n<h2>Beyond the paper: a moving target (<code>{html.escape(sc.name)}</code>, '
-            f"{engine} engine)</h2>\n" + "\n".join(body) + "\n</section>")
+    plate = (
+        "<p>No target motion in this scenario.</p>"
+        if summ is None
+        else f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
+        f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
+        f"time(s) off the wall, stops at t = {_num(summ['stop_time_s'], '{:.3f}')} s, "
+        f"{100 * summ['displacement_m']:.1f} cm from where it was "
+        f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>"
+    )
+    body = [
+        f"<p>{html.escape(sc.description)}</p>",
+        plate,
+        _moving_table(results),
+        "<p>A real event camera would see the plate move (its marks' edges fire events even in OFF); "
+        "the modelled event generator only reports region crossings, so a strategy that predicts "
+        "a static target and stops with every feature in OFF is never woken up.</p>",
+        *figs.html[n0:],
+    ]
+    return (
+        f'<section id="moving-target">\n<h2>Beyond the paper: a moving target (<code>{html.escape(sc.name)}</code>, '
+        f"{engine} engine)</h2>\n" + "\n".join(body) + "\n</section>"
+    )
 
 
 def _page(engine, strategies, sections) -> str:
     import ebvs_hybrid
-
     from ebvs_hybrid.hybrid.strategies import plugin
 
     names = ", ".join(f"<b>{html.escape(s)}</b> ({html.escape(plugin(s).help or plugin(s).label)})" for s in strategies)
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>EBVS reproduction of the seed's §5 ({engine} engine)</title><style>{_CSS}</style></head><body>\n"
         f"<h1>Event-based visual servoing with features' prediction: reproduction of §5 (Fig. 6–11)</h1>\n"
         f"<p>Both paper experiments, each run with every strategy: {names}. Engine: "
         f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
-        f"flip \"some feature is in an ON region\" (E1…En as in the seed). After the experiments: all "
+        f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
         f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
         f"focal-length error, and a moving target.</p>\n"
         f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
-        + "\n".join(sections) + "\n</body></html>\n"
+        + "\n".join(sections)
+        + "\n</body></html>\n"
     )
 
 
-def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed: int = 1,
-              sweep_scenarios=("paper-5.1", "paper-5.2"), robustness_scenario: str = "paper-5.2",
-              robustness_runs: int = 3, noise_levels=(0.0, 0.5, 1.0, 2.0), focal_errors=(-0.1, 0.0, 0.1),
-              moving_target: str | None = "moving-target", workers: int = 1, progress: bool = False) -> Path:
+def reproduce(
+    out_dir,
+    engine="continuous",
+    *,
+    sweep_runs: int = 24,
+    sweep_seed: int = 1,
+    sweep_scenarios=("paper-5.1", "paper-5.2"),
+    robustness_scenario: str = "paper-5.2",
+    robustness_runs: int = 3,
+    noise_levels=(0.0, 0.5, 1.0, 2.0),
+    focal_errors=(-0.1, 0.0, 0.1),
+    moving_target: str | None = "moving-target",
+    workers: int = 1,
+    progress: bool = False,
+) -> Path:
     """Run ``paper-5.1`` and ``paper-5.2`` × every strategy on ``engine``, save every figure as
     PNG in ``out_dir`` and write ``out_dir/report.html`` (self-contained).
 
@@ -602,14 +814,19 @@ def reproduce(out_dir, engine="continuous", *, sweep_runs: int = 24, sweep_seed:
     sections, paper = [], {}
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
         for name, section, title, seed_figs, seed_strategy in EXPERIMENTS:
-            text, paper[name] = _experiment_section(name, section, title, seed_figs, seed_strategy, engine, strategies, figs, bar)
+            text, paper[name] = _experiment_section(
+                name, section, title, seed_figs, seed_strategy, engine, strategies, figs, bar
+            )
             sections.append(text)
         sections.append(_comparison_section(paper, engine))
         if do_sweep:
             sections.append(_sweep_section(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar))
         if do_robust:
-            sections.append(_robustness_section(out, robustness_scenario, robustness_runs, noise_levels, focal_errors,
-                                                strategies, sweep_seed, bar))
+            sections.append(
+                _robustness_section(
+                    out, robustness_scenario, robustness_runs, noise_levels, focal_errors, strategies, sweep_seed, bar
+                )
+            )
         if moving_target is not None:
             sections.append(_moving_section(moving_target, engine, strategies, figs, bar))
     report = out / "report.html"

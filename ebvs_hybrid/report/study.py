@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.analysis.sweep import DQ_COLUMNS, INVALID_START, _atomic, read_results
+from ebvs_hybrid.errors import ModelError
 
 __all__ = ["wilson_interval", "build_report", "write_report"]
 
@@ -140,8 +140,15 @@ def _hist_panel(ax, data_by_strategy: dict, strategies, title, xlabel, integer=F
             bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 25)
         for k, (s, a) in enumerate(zip(strategies, arrays)):
             if a.size:
-                ax.hist(a, bins=bins, histtype="step", linewidth=2.4 - 0.5 * (k % 3), linestyle=("-", "--", ":")[k % 3],
-                        color=_colour(s, k), label=f"{s} (n={a.size})")
+                ax.hist(
+                    a,
+                    bins=bins,
+                    histtype="step",
+                    linewidth=2.4 - 0.5 * (k % 3),
+                    linestyle=("-", "--", ":")[k % 3],
+                    color=_colour(s, k),
+                    label=f"{s} (n={a.size})",
+                )
         ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel(xlabel)
@@ -149,8 +156,13 @@ def _hist_panel(ax, data_by_strategy: dict, strategies, title, xlabel, integer=F
 
 
 # ---------------------------------------------------------------------------- report
-def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str = "",
-                 components: tuple[str, str] | None = None, bins: int = 8) -> str:
+def build_report(
+    rows: Sequence[dict],
+    title: str = "Sweep report",
+    source: str = "",
+    components: tuple[str, str] | None = None,
+    bins: int = 8,
+) -> str:
     """The report as one HTML string. ``components``: the two perturbation columns of the
     basin scatter (default: the two components whose magnitude differs most between
     converged and failed runs, over all strategies; ``dq1_deg, dq2_deg`` when that cannot
@@ -167,11 +179,14 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
 
     # ----------------------------------------------------------------- overview
     add(f"<h1>{html.escape(title)}</h1>")
-    add("<p>" + (f"Source: <code>{html.escape(source)}</code>. " if source else "")
+    add(
+        "<p>"
+        + (f"Source: <code>{html.escape(source)}</code>. " if source else "")
         + f"{len(runs)} perturbed starts × {len(strategies)} strategies ({', '.join(map(html.escape, strategies))}), "
         f"{len(rows)} rows. {len(invalid_runs)} start(s) were rejected by the scenario "
         f"(<code>{INVALID_START}</code>: a joint outside its limits or the target not wholly in the image); "
-        "they appear in the outcome table but not in any rate, histogram or difference below.</p>")
+        "they appear in the outcome table but not in any rate, histogram or difference below.</p>"
+    )
 
     # --------------------------------------------------------------- convergence
     add('<h2 id="convergence">1. Convergence</h2>')
@@ -183,9 +198,21 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
         lo, hi = wilson_interval(k, n)
         rates[s] = (k, n, lo, hi)
         tconv = _finite(r["t_converge"] for r in valid[s] if r["converged"])
-        trows.append([s, n, k, _fmt(k / n if n else math.nan, "{:.1%}"), f"[{_fmt(lo, '{:.1%}')}, {_fmt(hi, '{:.1%}')}]",
-                      _fmt(float(np.median(tconv)) if tconv.size else math.nan, "{:.2f}")])
-    add(_table(["strategy", "valid runs", "converged", "success rate", "95 % CI (Wilson)", "median t_converge [s]"], trows))
+        trows.append(
+            [
+                s,
+                n,
+                k,
+                _fmt(k / n if n else math.nan, "{:.1%}"),
+                f"[{_fmt(lo, '{:.1%}')}, {_fmt(hi, '{:.1%}')}]",
+                _fmt(float(np.median(tconv)) if tconv.size else math.nan, "{:.2f}"),
+            ]
+        )
+    add(
+        _table(
+            ["strategy", "valid runs", "converged", "success rate", "95 % CI (Wilson)", "median t_converge [s]"], trows
+        )
+    )
     fig, ax = _figure(5.5, 3.0)
     ax = ax[0, 0]
     for k, s in enumerate(strategies):
@@ -223,7 +250,9 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
                 p.append(kk / n if n else np.nan)
                 lo.append(l)
                 hi.append(h)
-                brows.append((s, f"{edges[b]:.2f}–{edges[b + 1]:.2f}", n, kk, _fmt(kk / n if n else math.nan, "{:.0%}")))
+                brows.append(
+                    (s, f"{edges[b]:.2f}–{edges[b + 1]:.2f}", n, kk, _fmt(kk / n if n else math.nan, "{:.0%}"))
+                )
             c = _colour(s, k)
             ax.plot(centres, p, "o-", color=c, label=s)
             ax.fill_between(centres, lo, hi, color=c, alpha=0.12)
@@ -233,8 +262,11 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
     ax.set_ylabel("success rate")
     ax.set_title("Success rate against the perturbation size (band: 95 % Wilson)", fontsize=10)
     add(_img(fig, "success rate against perturbation size"))
-    add("<details><summary>Binned counts</summary>"
-        + _table(["strategy", "‖dq‖ bin [deg]", "valid runs", "converged", "rate"], brows) + "</details>")
+    add(
+        "<details><summary>Binned counts</summary>"
+        + _table(["strategy", "‖dq‖ bin [deg]", "valid runs", "converged", "rate"], brows)
+        + "</details>"
+    )
 
     cx, cy = components or _pick_components(rows)
     fig, axs = _figure(3.2 * len(strategies) + 0.4, 3.4, ncols=len(strategies), sharex=True, sharey=True)
@@ -259,17 +291,32 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
 
     # outcomes
     add('<h3 id="outcomes">Outcomes</h3>')
-    outcomes = list(dict.fromkeys(["converged"] + sorted({r["outcome"] for r in rows} - {"converged", INVALID_START})
-                                  + ([INVALID_START] if invalid_runs else [])))
+    outcomes = list(
+        dict.fromkeys(
+            ["converged"]
+            + sorted({r["outcome"] for r in rows} - {"converged", INVALID_START})
+            + ([INVALID_START] if invalid_runs else [])
+        )
+    )
     counts = {s: Counter(r["outcome"] for r in by[s]) for s in strategies}
-    add(_table(["strategy"] + outcomes + ["total"],
-               [[s] + [counts[s].get(o, 0) for o in outcomes] + [len(by[s])] for s in strategies], cls="outcomes"))
+    add(
+        _table(
+            ["strategy"] + outcomes + ["total"],
+            [[s] + [counts[s].get(o, 0) for o in outcomes] + [len(by[s])] for s in strategies],
+            cls="outcomes",
+        )
+    )
     fig, axs = _figure(7.0, 3.4)
     ax = axs[0, 0]
     width = 0.8 / max(1, len(strategies))
     for k, s in enumerate(strategies):
-        ax.bar(np.arange(len(outcomes)) + (k - (len(strategies) - 1) / 2) * width,
-               [counts[s].get(o, 0) for o in outcomes], width, color=_colour(s, k), label=s)
+        ax.bar(
+            np.arange(len(outcomes)) + (k - (len(strategies) - 1) / 2) * width,
+            [counts[s].get(o, 0) for o in outcomes],
+            width,
+            color=_colour(s, k),
+            label=s,
+        )
     ax.set_xticks(range(len(outcomes)), outcomes, rotation=25, ha="right", fontsize=8)
     ax.set_ylabel("runs")
     ax.legend(fontsize=8)
@@ -278,8 +325,11 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
 
     # -------------------------------------------------------------------- events
     add('<h2 id="events">2. Events</h2>')
-    cols = [("n_events", "events per run", True), ("off_intervals", "OFF intervals per run", True),
-            ("min_inter_event_time", "minimum inter-event time [s]", False)]
+    cols = [
+        ("n_events", "events per run", True),
+        ("off_intervals", "OFF intervals per run", True),
+        ("min_inter_event_time", "minimum inter-event time [s]", False),
+    ]
     data = {c: {s: _finite(r[c] for r in valid[s]) for s in strategies} for c, _, _ in cols}
     fig, axs = _figure(12.0, 3.4, ncols=3)
     for j, (c, label, integer) in enumerate(cols):
@@ -297,20 +347,34 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
         others = [s for s in strategies if s != "ibvs"]
         irows, diffs = [], {}
         for s in others:
-            pairs = [(ib[r["run"]], r) for r in valid[s] if r["run"] in ib
-                     and ib[r["run"]]["images_processed"] is not None and r["images_processed"] is not None]
+            pairs = [
+                (ib[r["run"]], r)
+                for r in valid[s]
+                if r["run"] in ib and ib[r["run"]]["images_processed"] is not None and r["images_processed"] is not None
+            ]
             d_all = np.array([a["images_processed"] - b["images_processed"] for a, b in pairs], dtype=float)
             both = [(a, b) for a, b in pairs if a["converged"] and b["converged"]]
             d_conv = np.array([a["images_processed"] - b["images_processed"] for a, b in both], dtype=float)
-            frac = np.array([(a["images_processed"] - b["images_processed"]) / a["images_processed"]
-                             for a, b in both if a["images_processed"] > 0], dtype=float)
+            frac = np.array(
+                [
+                    (a["images_processed"] - b["images_processed"]) / a["images_processed"]
+                    for a, b in both
+                    if a["images_processed"] > 0
+                ],
+                dtype=float,
+            )
             diffs[s] = d_conv
             irows.append([s, "all matched runs"] + _summary(d_all)[:3] + ["–"])
-            irows.append([s, "both converged"] + _summary(d_conv)[:3]
-                         + [_fmt(float(np.median(frac)), "{:.1%}") if frac.size else "–"])
-        add("<p>Per run, <code>images_processed(ibvs) − images_processed(strategy)</code>, matched by run "
+            irows.append(
+                [s, "both converged"]
+                + _summary(d_conv)[:3]
+                + [_fmt(float(np.median(frac)), "{:.1%}") if frac.size else "–"]
+            )
+        add(
+            "<p>Per run, <code>images_processed(ibvs) − images_processed(strategy)</code>, matched by run "
             "(positive: the strategy took fewer images from the camera). Runs that fail stop early and "
-            "process few images, so the comparison over runs where both converged is the fair one.</p>")
+            "process few images, so the comparison over runs where both converged is the fair one.</p>"
+        )
         add(_table(["strategy", "runs", "n", "mean saved", "median saved", "median saved / ibvs images"], irows))
         if others:
             fig, axs = _figure(6.0, 3.2)
@@ -320,11 +384,19 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
     # ---------------------------------------------------------------- visibility
     add('<h2 id="visibility">3. Visibility</h2>')
     margins = {s: _finite(r["min_border_margin_px"] for r in valid[s]) for s in strategies}
-    add("<p>Per run, <code>min_border_margin_px</code>: the smallest distance of any feature to the image "
-        "border over the run (≤ 0: a feature reached or left the border).</p>")
+    add(
+        "<p>Per run, <code>min_border_margin_px</code>: the smallest distance of any feature to the image "
+        "border over the run (≤ 0: a feature reached or left the border).</p>"
+    )
     fig, axs = _figure(10.0, 3.4, ncols=2)
-    _hist_panel(axs[0, 0], margins, strategies, "min_border_margin_px", "minimum margin to the image border [px]",
-                clip_below=-50.0)
+    _hist_panel(
+        axs[0, 0],
+        margins,
+        strategies,
+        "min_border_margin_px",
+        "minimum margin to the image border [px]",
+        clip_below=-50.0,
+    )
     ax = axs[0, 1]
     present = [s for s in strategies if margins[s].size]
     if present:
@@ -346,13 +418,18 @@ def build_report(rows: Sequence[dict], title: str = "Sweep report", source: str 
     add(_table(["strategy", "runs with feature_left_image", "run ids"], lrows, cls="lost"))
     _specs_section(add, valid, strategies)
 
-    css = ("body{font-family:system-ui,sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;color:#222}"
-           "table{border-collapse:collapse;margin:0.6em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
-           "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%;display:block;margin:0.5em 0}"
-           "code{background:#f5f5f5;padding:0 3px}")
-    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>{html.escape(title)}</title><style>{css}</style></head><body>\n"
-            + "\n".join(parts) + "\n</body></html>\n")
+    css = (
+        "body{font-family:system-ui,sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;color:#222}"
+        "table{border-collapse:collapse;margin:0.6em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+        "th{background:#f3f3f3}td:first-child{text-align:left}img{max-width:100%;display:block;margin:0.5em 0}"
+        "code{background:#f5f5f5;padding:0 3px}"
+    )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(title)}</title><style>{css}</style></head><body>\n"
+        + "\n".join(parts)
+        + "\n</body></html>\n"
+    )
 
 
 def _specs_section(add, valid: dict, strategies: list):
@@ -360,10 +437,12 @@ def _specs_section(add, valid: dict, strategies: list):
     from ebvs_hybrid.analysis.specs import BUILTIN_NAMES
 
     add('<h2 id="specs">4. Specifications</h2>')
-    add("<p>Per run, the STL robustness ρ of each built-in spec on the run's arc (rtamt; "
+    add(
+        "<p>Per run, the STL robustness ρ of each built-in spec on the run's arc (rtamt; "
         "<code>ebvs check</code> gives the formulas): ρ ≥ 0 satisfied, ρ &lt; 0 violated, |ρ| how far from the "
         "boundary (px for visible and converges, s for off_bounded, m for in_front). The least robust run is the "
-        "one to replay, or to start <code>ebvs falsify</code> from.</p>")
+        "one to replay, or to start <code>ebvs falsify</code> from.</p>"
+    )
     srows = []
     for name in BUILTIN_NAMES:
         col = f"robustness_{name}"
@@ -374,8 +453,17 @@ def _specs_section(add, valid: dict, strategies: list):
                 continue
             rho = np.array([p[0] for p in pairs])
             worst = min(pairs)
-            srows.append([name, st, rho.size, _fmt(float(np.mean(rho >= 0)), "{:.1%}"), _fmt(float(np.median(rho))),
-                          _fmt(worst[0]), worst[1]])
+            srows.append(
+                [
+                    name,
+                    st,
+                    rho.size,
+                    _fmt(float(np.mean(rho >= 0)), "{:.1%}"),
+                    _fmt(float(np.median(rho))),
+                    _fmt(worst[0]),
+                    worst[1],
+                ]
+            )
     add(_table(["spec", "strategy", "n", "satisfied", "median ρ", "min ρ", "least robust run"], srows, cls="specs"))
 
 
@@ -407,8 +495,14 @@ def write_report(results_path, out_path, title: str | None = None, progress: boo
     from tqdm import tqdm
 
     rows = read_results(results_path)
-    with tqdm(total=1, desc=f"report: {len(rows)} rows, building the figures", disable=not progress, file=sys.stderr,
-              leave=False, bar_format="{desc} [{elapsed}]") as bar:
+    with tqdm(
+        total=1,
+        desc=f"report: {len(rows)} rows, building the figures",
+        disable=not progress,
+        file=sys.stderr,
+        leave=False,
+        bar_format="{desc} [{elapsed}]",
+    ) as bar:
         text = build_report(rows, title=title or f"Sweep report: {Path(results_path).name}", source=str(results_path))
         bar.update()
 

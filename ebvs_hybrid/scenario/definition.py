@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.modes import Strategy
+from ebvs_hybrid.hybrid.regions import Regions
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.servo.control import AdaptiveGain, HoldFrame, Interaction
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model.model_files import (
     Fields,
     builtin_names,
@@ -36,11 +37,10 @@ from ebvs_hybrid.model.model_files import (
     read_toml,
     robot_to_table,
 )
-from ebvs_hybrid.hybrid.modes import Strategy
-from ebvs_hybrid.servo.prediction import PredictionPath
-from ebvs_hybrid.hybrid.regions import Regions
 from ebvs_hybrid.model.robot import DHRobot
 from ebvs_hybrid.scenario.fields import FIELDS, SECTIONS
+from ebvs_hybrid.servo.control import AdaptiveGain, HoldFrame, Interaction
+from ebvs_hybrid.servo.prediction import PredictionPath
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_to_toml"]
@@ -80,7 +80,9 @@ class Scenario:
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (model/moving_target.py)
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
-    prediction_path: PredictionPath = PredictionPath.SEED  # the blind path: eq. (7)-(8) as written, or the camera on a line
+    prediction_path: PredictionPath = (
+        PredictionPath.SEED
+    )  # the blind path: eq. (7)-(8) as written, or the camera on a line
     specs: tuple = ()  # ((name, formula), ...): the [[spec]] tables, STL over the signals of ebvs_hybrid.analysis.specs
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
@@ -90,8 +92,12 @@ class Scenario:
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)
-        for key, kind, fld in (("name", str, "name"), ("description", str, "description"),
-                               ("robot", DHRobot, "robot"), ("camera", PinholeCamera, "camera")):
+        for key, kind, fld in (
+            ("name", str, "name"),
+            ("description", str, "description"),
+            ("robot", DHRobot, "robot"),
+            ("camera", PinholeCamera, "camera"),
+        ):
             if not isinstance(getattr(self, key), kind):
                 raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
         n = self.robot.n
@@ -104,7 +110,9 @@ class Scenario:
             set_(key, q)
         s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
         if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
-            raise ModelError("target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)")
+            raise ModelError(
+                "target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)"
+            )
         _check_quadrilateral(s)
         set_("s_star", s)
         # The scalar fields, declared once in scenario_fields.FIELDS (in dependency order).
@@ -116,10 +124,16 @@ class Scenario:
         if self.adaptive_gain is not None:
             ag = self.adaptive_gain
             if not isinstance(ag, (tuple, list)) or len(ag) != 3:
-                raise ModelError("switching.adaptive_gain", ag, "three numbers (lambda_0, lambda_inf, slope_0), or None")
-            lam0, lam_inf, slope = (_real("switching.adaptive_gain", x, lambda x: x > 0, "three finite numbers > 0") for x in ag)
+                raise ModelError(
+                    "switching.adaptive_gain", ag, "three numbers (lambda_0, lambda_inf, slope_0), or None"
+                )
+            lam0, lam_inf, slope = (
+                _real("switching.adaptive_gain", x, lambda x: x > 0, "three finite numbers > 0") for x in ag
+            )
             if not (0 < lam_inf < lam0 <= 1):
-                raise ModelError("switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)")
+                raise ModelError(
+                    "switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)"
+                )
             AdaptiveGain(lam0 / self.frame_period, lam_inf / self.frame_period, slope / self.frame_period)
         if not isinstance(self.uncertainty, Uncertainty):
             raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
@@ -132,7 +146,9 @@ class Scenario:
             or not np.allclose(eMc[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-12)
             or np.max(np.abs(eMc[:3, 3])) > 5
         ):
-            raise ModelError("camera_mount", eMc.tolist(), "a rigid 4x4 transform (a rotation, a translation within 5 m)")
+            raise ModelError(
+                "camera_mount", eMc.tolist(), "a rigid 4x4 transform (a rotation, a translation within 5 m)"
+            )
         set_("eMc", eMc)
         set_("regions", Regions(self.camera.width, self.camera.height, self.band_px, self.square_px, s))
         # The target: s* back-projected at depth Z* from the desired camera pose.
@@ -151,10 +167,16 @@ class Scenario:
         set_("specs", check_scenario_specs(self.specs, self.frame_period))
         P_c0 = sm.transform_points(sm.inv(self.robot.fkine(self.q0) @ eMc) @ self.wMo, self.P_o)
         if np.any(P_c0[2] <= 0.01):
-            raise ModelError("initial.q_deg", np.degrees(self.q0).round(3).tolist(), "a start with the target in front of the camera")
+            raise ModelError(
+                "initial.q_deg", np.degrees(self.q0).round(3).tolist(), "a start with the target in front of the camera"
+            )
         uv0 = self.camera.project(P_c0)
         if np.any(self.camera.border_margin(uv0) <= 0):
-            raise ModelError("initial.q_deg", np.degrees(self.q0).round(3).tolist(), "a start with all four features inside the image")
+            raise ModelError(
+                "initial.q_deg",
+                np.degrees(self.q0).round(3).tolist(),
+                "a start with all four features inside the image",
+            )
 
     # ----------------------------------------------------------------- derived quantities
     @property
@@ -256,9 +278,21 @@ class Scenario:
         specs = f.raw("spec", ())
         f.done()
         return cls(
-            name=name, description=description, robot=robot, camera=camera, eMc=eMc,
-            s_star=s_flat.reshape(4, 2).T, Z_star=Z_star, q_star=q_star, q0=q0, strategy=strategy,
-            uncertainty=uncertainty, adaptive_gain=adaptive, target_motion_spec=motion, specs=specs, **scalars,
+            name=name,
+            description=description,
+            robot=robot,
+            camera=camera,
+            eMc=eMc,
+            s_star=s_flat.reshape(4, 2).T,
+            Z_star=Z_star,
+            q_star=q_star,
+            q0=q0,
+            strategy=strategy,
+            uncertainty=uncertainty,
+            adaptive_gain=adaptive,
+            target_motion_spec=motion,
+            specs=specs,
+            **scalars,
         )
 
     def to_dict(self) -> dict:
@@ -333,7 +367,8 @@ def _check_quadrilateral(s: np.ndarray):
         area2 = abs((P[0, 1] - P[0, 0]) * (P[1, 2] - P[1, 0]) - (P[0, 2] - P[0, 0]) * (P[1, 1] - P[1, 0]))
         if min(sides) < MIN_FEATURE_SEPARATION_PX or area2 / max(sides) < MIN_FEATURE_SEPARATION_PX:
             raise ModelError(
-                "target.desired_features_px", s.T.reshape(-1).tolist(),
+                "target.desired_features_px",
+                s.T.reshape(-1).tolist(),
                 f"four distinct points, no three on a line (features {', '.join(str(i + 1) for i in tri)} are)",
             )
 

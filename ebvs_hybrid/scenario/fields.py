@@ -23,12 +23,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
-from ebvs_hybrid.servo.control import HoldFrame, Interaction
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.servo.control import HoldFrame, Interaction
 from ebvs_hybrid.servo.prediction import PredictionPath
 
 __all__ = ["FieldSpec", "FIELDS", "FIELD", "SECTIONS", "field_table"]
-
 
 
 @dataclass(frozen=True)
@@ -79,8 +78,10 @@ class FieldSpec:
         by name, for the docs)."""
         if issubclass(self.kind, Enum):
             return "one of " + ", ".join(m.value for m in self.kind)
-        lo, hi = (None if b is None else (b.text if sc is None else f"{b(sc):g}") if isinstance(b, Dep) else f"{b:g}"
-                  for b in (self.lo, self.hi))
+        lo, hi = (
+            None if b is None else (b.text if sc is None else f"{b(sc):g}") if isinstance(b, Dep) else f"{b:g}"
+            for b in (self.lo, self.hi)
+        )
         noun = "an integer" if self.kind is int else "a number"
         unit = f" {self.unit}" if self.unit else ""
         if lo is not None and hi is not None:
@@ -137,35 +138,167 @@ _t_max = Dep(lambda sc: sc.t_max, "t_max")
 
 # In dependency order: a range that reads another field comes after it.
 FIELDS: tuple[FieldSpec, ...] = (
-    FieldSpec("band_px", "regions.band_px", float, 60.0, "px", "width of the ON band along the image border (seed §5)", 0.0, None, True),
-    FieldSpec("square_px", "regions.square_px", float, 60.0, "px", "side of each feature's inner ON square (seed §5)", 0.0, None, True),
-    FieldSpec("lam", "control.lambda", float, 0.1, "", "IBVS gain per iteration λ (eq. 1); k = λ/T in 1/s", 0.0, 1.0, True),
+    FieldSpec(
+        "band_px",
+        "regions.band_px",
+        float,
+        60.0,
+        "px",
+        "width of the ON band along the image border (seed §5)",
+        0.0,
+        None,
+        True,
+    ),
+    FieldSpec(
+        "square_px",
+        "regions.square_px",
+        float,
+        60.0,
+        "px",
+        "side of each feature's inner ON square (seed §5)",
+        0.0,
+        None,
+        True,
+    ),
+    FieldSpec(
+        "lam", "control.lambda", float, 0.1, "", "IBVS gain per iteration λ (eq. 1); k = λ/T in 1/s", 0.0, 1.0, True
+    ),
     FieldSpec("frame_period", "control.frame_period_s", float, 0.04, "s", "camera frame period T", 1e-5, 10.0),
-    FieldSpec("interaction", "control.interaction", Interaction, Interaction.CURRENT, "",
-              "which L̂ the law uses: L(s, Z), L(s*, Z*) or their mean"),
-    FieldSpec("beta", "control.beta_s", float, None, "s", "prediction time constant β (eq. 9); omitted: T/λ", 0.0, 1000.0, True,
-              optional=True),
-    FieldSpec("hold_frame", "control.hold_frame", HoldFrame, HoldFrame.CAMERA, "",
-              "what OFF_HOLD keeps: the camera twist, or the flange's base-frame twist"),
-    FieldSpec("prediction_path", "prediction.path", PredictionPath, PredictionPath.SEED, "",
-              "the blind path: eq. (7)-(8) as written, or the camera centre on the chord"),
-    FieldSpec("tolerance_px", "termination.tolerance_px", float, 0.5, "px", "converged when ‖s − s*‖∞ is below this", 0.0,
-              _half_square, True, True),
-    FieldSpec("t_max", "termination.t_max_s", float, 30.0, "s", "the run ends (timeout or local minimum) at this time", 0.0, 3600.0,
-              True),
+    FieldSpec(
+        "interaction",
+        "control.interaction",
+        Interaction,
+        Interaction.CURRENT,
+        "",
+        "which L̂ the law uses: L(s, Z), L(s*, Z*) or their mean",
+    ),
+    FieldSpec(
+        "beta",
+        "control.beta_s",
+        float,
+        None,
+        "s",
+        "prediction time constant β (eq. 9); omitted: T/λ",
+        0.0,
+        1000.0,
+        True,
+        optional=True,
+    ),
+    FieldSpec(
+        "hold_frame",
+        "control.hold_frame",
+        HoldFrame,
+        HoldFrame.CAMERA,
+        "",
+        "what OFF_HOLD keeps: the camera twist, or the flange's base-frame twist",
+    ),
+    FieldSpec(
+        "prediction_path",
+        "prediction.path",
+        PredictionPath,
+        PredictionPath.SEED,
+        "",
+        "the blind path: eq. (7)-(8) as written, or the camera centre on the chord",
+    ),
+    FieldSpec(
+        "tolerance_px",
+        "termination.tolerance_px",
+        float,
+        0.5,
+        "px",
+        "converged when ‖s − s*‖∞ is below this",
+        0.0,
+        _half_square,
+        True,
+        True,
+    ),
+    FieldSpec(
+        "t_max",
+        "termination.t_max_s",
+        float,
+        30.0,
+        "s",
+        "the run ends (timeout or local minimum) at this time",
+        0.0,
+        3600.0,
+        True,
+    ),
     FieldSpec("zeno_jumps", "hybrid.zeno_jumps", int, 50, "", "k: this many jumps ...", 2, 100_000),
-    FieldSpec("zeno_window", "hybrid.zeno_window_s", float, 0.01, "s", "... within this window end the run as zeno", 0.0, 10.0, True),
-    FieldSpec("max_step", "hybrid.max_step_s", float, None, "s", "continuous engine's step bound (cost, not results); omitted: T/2",
-              1e-6, _t_max, optional=True),
-    FieldSpec("guard_resolution_px", "hybrid.guard_resolution_px", float, 1e-6, "px",
-              "continuous engine: every visit of a feature into or out of a region deeper than this is reported", 1e-9, 1.0),
-    FieldSpec("min_dwell", "hybrid.min_dwell_s", float, None, "s", "least time between mode switches, and the first-image lock; omitted: T",
-              0.0, _t_max, optional=True),
-    FieldSpec("hysteresis_px", "hybrid.hysteresis_px", float, 0.0, "px", "width of each guard's Schmitt trigger", 0.0, _hysteresis_max,
-              False, True),
-    FieldSpec("smooth_mu", "switching.smooth_mu_per_s", float, 0.0, "1/s", "decay of the OFF→ON smoothing term; 0: off", 0.0, 1e4),
-    FieldSpec("joint_sigma_deg", "perturbation.joint_sigma_deg", float, 2.0, "deg", "Monte Carlo standard deviation of each start joint",
-              0.0, 90.0),
+    FieldSpec(
+        "zeno_window",
+        "hybrid.zeno_window_s",
+        float,
+        0.01,
+        "s",
+        "... within this window end the run as zeno",
+        0.0,
+        10.0,
+        True,
+    ),
+    FieldSpec(
+        "max_step",
+        "hybrid.max_step_s",
+        float,
+        None,
+        "s",
+        "continuous engine's step bound (cost, not results); omitted: T/2",
+        1e-6,
+        _t_max,
+        optional=True,
+    ),
+    FieldSpec(
+        "guard_resolution_px",
+        "hybrid.guard_resolution_px",
+        float,
+        1e-6,
+        "px",
+        "continuous engine: every visit of a feature into or out of a region deeper than this is reported",
+        1e-9,
+        1.0,
+    ),
+    FieldSpec(
+        "min_dwell",
+        "hybrid.min_dwell_s",
+        float,
+        None,
+        "s",
+        "least time between mode switches, and the first-image lock; omitted: T",
+        0.0,
+        _t_max,
+        optional=True,
+    ),
+    FieldSpec(
+        "hysteresis_px",
+        "hybrid.hysteresis_px",
+        float,
+        0.0,
+        "px",
+        "width of each guard's Schmitt trigger",
+        0.0,
+        _hysteresis_max,
+        False,
+        True,
+    ),
+    FieldSpec(
+        "smooth_mu",
+        "switching.smooth_mu_per_s",
+        float,
+        0.0,
+        "1/s",
+        "decay of the OFF→ON smoothing term; 0: off",
+        0.0,
+        1e4,
+    ),
+    FieldSpec(
+        "joint_sigma_deg",
+        "perturbation.joint_sigma_deg",
+        float,
+        2.0,
+        "deg",
+        "Monte Carlo standard deviation of each start joint",
+        0.0,
+        90.0,
+    ),
 )
 
 FIELD = {f.attr: f for f in FIELDS}

@@ -26,8 +26,8 @@ from enum import Enum
 
 import numpy as np
 
-from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model.camera import PinholeCamera
 
 __all__ = ["Interaction", "IBVSLaw", "AdaptiveGain"]
 

@@ -119,7 +119,10 @@ class FovPredictor:
 
     def _waypoint_margins(self) -> np.ndarray:
         """Distance beyond the band (px) of the worst feature at each waypoint."""
-        return np.array([np.min(self.camera.border_margin(self.features(self._tau(a)))) for a in self.alphas]) - self.regions.band
+        return (
+            np.array([np.min(self.camera.border_margin(self.features(self._tau(a)))) for a in self.alphas])
+            - self.regions.band
+        )
 
     def _path_margin(self, samples: int = 64) -> float:
         """Smallest distance (px) of any predicted feature to the image border along the path

@@ -36,9 +36,9 @@ from enum import Enum
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import ModelError
 
 __all__ = ["FeaturePredictor", "PredictionPath"]
 
@@ -54,7 +54,15 @@ class PredictionPath(str, Enum):
 class FeaturePredictor:
     """Predicted camera pose and features along the path ``cMo_start → cMo_end``."""
 
-    def __init__(self, camera: PinholeCamera, P_o, cMo_start, cMo_end, beta: float, path: PredictionPath | str = PredictionPath.SEED):
+    def __init__(
+        self,
+        camera: PinholeCamera,
+        P_o,
+        cMo_start,
+        cMo_end,
+        beta: float,
+        path: PredictionPath | str = PredictionPath.SEED,
+    ):
         if not (np.isfinite(beta) and beta > 0):
             raise ModelError("control.beta_s", beta, "a time constant > 0 s")
         self.camera = camera

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import ModelError
 
 __all__ = ["Uncertainty", "FrameNoise"]
 
@@ -45,7 +45,12 @@ class Uncertainty:
 
     def __post_init__(self):
         checks = [
-            ("uncertainty.pixel_noise_px", self.pixel_noise_px, lambda x: 0 <= x <= 50, "a standard deviation in [0, 50] px"),
+            (
+                "uncertainty.pixel_noise_px",
+                self.pixel_noise_px,
+                lambda x: 0 <= x <= 50,
+                "a standard deviation in [0, 50] px",
+            ),
             ("uncertainty.focal_error", self.focal_error, lambda x: -0.5 < x < 0.5, "a relative error in (-0.5, 0.5)"),
             ("uncertainty.depth_error", self.depth_error, lambda x: -0.9 < x < 9, "a relative error in (-0.9, 9)"),
         ]
@@ -58,9 +63,16 @@ class Uncertainty:
                 x = float("nan")
             if not (np.isfinite(x) and ok(x)):
                 raise ModelError(name, val, allowed)
-        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, (int, np.integer)) or self.noise_seed < 0:
+        if (
+            isinstance(self.noise_seed, bool)
+            or not isinstance(self.noise_seed, (int, np.integer))
+            or self.noise_seed < 0
+        ):
             raise ModelError("uncertainty.noise_seed", self.noise_seed, "an integer >= 0")
-        for name, val, lim in (("emc_translation_error_m", self.emc_translation_error_m, 0.5), ("emc_rpy_error_deg", self.emc_rpy_error_deg, 45.0)):
+        for name, val, lim in (
+            ("emc_translation_error_m", self.emc_translation_error_m, 0.5),
+            ("emc_rpy_error_deg", self.emc_rpy_error_deg, 45.0),
+        ):
             try:
                 arr = np.asarray(val, dtype=float) if np.size(val) == 3 else None
             except (TypeError, ValueError, OverflowError):
@@ -86,7 +98,9 @@ class Uncertainty:
         if self.focal_error == 0:
             return camera
         s = 1.0 + self.focal_error
-        return PinholeCamera(camera.fx * s, camera.fy * s, camera.cx, camera.cy, camera.width, camera.height, camera.name + "-model")
+        return PinholeCamera(
+            camera.fx * s, camera.fy * s, camera.cx, camera.cy, camera.width, camera.height, camera.name + "-model"
+        )
 
     def eMc_model(self, eMc: np.ndarray) -> np.ndarray:
         """The hand-eye transform the controller believes."""

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
-from ebvs_hybrid.errors import VVSError
 
 __all__ = ["PoseEstimate", "estimate_pose", "estimate_poses", "planar_initial_pose"]
 
@@ -115,7 +115,9 @@ def estimate_pose(
         return PoseEstimate(cMo=T, residual=residual, iterations=it)
     except (np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
         # A degenerate image (features on a line, coincident) has no pose: fail as VVS does.
-        raise VVSError(f"vvs: {type(exc).__name__} ({exc}); allowed: features of a non-degenerate view of the target") from None
+        raise VVSError(
+            f"vvs: {type(exc).__name__} ({exc}); allowed: features of a non-degenerate view of the target"
+        ) from None
 
 
 def _residual(camera, P_o, p_d, cMo) -> float:
@@ -141,7 +143,9 @@ def _vvs(camera, P_o, p_d, cMo, gain, max_iter, step_tol, max_residual) -> PoseE
     for it in range(1, max_iter + 1):
         cMo, vn = _pinv_step(camera, P_o, p_d, cMo, gain)
         if cMo is None:
-            raise VVSError(f"vvs: a model point went behind the virtual camera at iteration {it}; allowed: a pose in front")
+            raise VVSError(
+                f"vvs: a model point went behind the virtual camera at iteration {it}; allowed: a pose in front"
+            )
         if not np.all(np.isfinite(cMo)):
             raise VVSError(f"vvs: non-finite pose at iteration {it}; allowed: a convergent estimate")
         if vn < step_tol:
@@ -214,9 +218,11 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     qx, qy, qz, qw = scale * w[0], scale * w[1], scale * w[2], ops.cos(0.5 * th)
     x2, y2, z2, w2 = qx * qx, qy * qy, qz * qz, qw * qw
     xy, zw, xz, yw, yz, xw = qx * qy, qz * qw, qx * qz, qy * qw, qy * qz, qx * qw
-    Re = [[x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
-          [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
-          [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2]]
+    Re = [
+        [x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+        [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+        [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2],
+    ]
     Wm = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
     W2 = [[sum(Wm[r][k] * Wm[k][c] for k in range(3)) for c in range(3)] for r in range(3)]
     tiny = th < 1e-9
@@ -264,11 +270,23 @@ class VVSStep:
         cam, g = ca.SX.sym("cam", 4), ca.SX.sym("gain")
         el = lambda x, m: [x[i] for i in range(m)]
         Tn, flags = step_math(ops, n, el(T, 12), el(pd, 2 * n), el(Po, 3 * n), el(cam, 4), g)
-        self.function = ca.Function(f"ebvs_vvs_{n}", [T, pd, Po, cam, g], [ca.vertcat(*Tn), ca.vertcat(*flags)],
-                                    ["T", "pd", "Po", "cam", "gain"], ["Tn", "flags"], {"cse": True})
+        self.function = ca.Function(
+            f"ebvs_vvs_{n}",
+            [T, pd, Po, cam, g],
+            [ca.vertcat(*Tn), ca.vertcat(*flags)],
+            ["T", "pd", "Po", "cam", "gain"],
+            ["Tn", "flags"],
+            {"cse": True},
+        )
         self.n = n
         self.compiled, self.column_loop = compile_function(self.function)
-        self.T, self.pd, self.Po, self.cam, self.gain = np.zeros(12), np.zeros(2 * n), np.zeros(3 * n), np.zeros(4), np.zeros(1)
+        self.T, self.pd, self.Po, self.cam, self.gain = (
+            np.zeros(12),
+            np.zeros(2 * n),
+            np.zeros(3 * n),
+            np.zeros(4),
+            np.zeros(1),
+        )
         self.Tn, self.flags = np.zeros(12), np.zeros(len(STEP_FLAGS))
         self._buf, self.ev = (self.compiled or self.function).buffer()
         for i, a in enumerate((self.T, self.pd, self.Po, self.cam, self.gain)):
@@ -307,7 +325,12 @@ class VVSStep:
                 self.ev()
                 behind, cert, vn, _, fin = self.flags.tolist()
                 if behind:
-                    return None, it, f"vvs: a model point went behind the virtual camera at iteration {it}; allowed: a pose in front", None
+                    return (
+                        None,
+                        it,
+                        f"vvs: a model point went behind the virtual camera at iteration {it}; allowed: a pose in front",
+                        None,
+                    )
                 if cert:
                     self.T[:] = self.Tn
                 else:
@@ -319,7 +342,12 @@ class VVSStep:
                 if vn < step_tol:
                     self.ev()  # Σ e² at the estimate
                     return _vec_to_T(self.T), it, None, _rms(self.flags[3], self.pd.size)
-            return None, max_iter, f"vvs: no convergence in {max_iter} iterations (|v| = {vn:.3g}); allowed: a convergent estimate", None
+            return (
+                None,
+                max_iter,
+                f"vvs: no convergence in {max_iter} iterations (|v| = {vn:.3g}); allowed: a convergent estimate",
+                None,
+            )
 
 
 def estimate_poses(camera, P_o, uv_cols, cMo0, gain=1.0, max_iter=200, step_tol=1e-10, max_residual=5.0):
@@ -339,7 +367,9 @@ def estimate_poses(camera, P_o, uv_cols, cMo0, gain=1.0, max_iter=200, step_tol=
     if step is None or cMo0 is None:
         for i in range(m):
             try:
-                out[i] = estimate_pose(camera, P_o, uv_cols[:, i].reshape(2, n), cMo0, gain, max_iter, step_tol, max_residual).cMo
+                out[i] = estimate_pose(
+                    camera, P_o, uv_cols[:, i].reshape(2, n), cMo0, gain, max_iter, step_tol, max_residual
+                ).cMo
                 ok[i] = True
             except VVSError:
                 pass
@@ -348,8 +378,13 @@ def estimate_poses(camera, P_o, uv_cols, cMo0, gain=1.0, max_iter=200, step_tol=
     if not np.all(np.isfinite(cMo0)):
         return out, ok
     T = np.repeat(_T_to_vec(cMo0)[:, None], m, axis=1)
-    ins = [T, np.ascontiguousarray(uv_cols), np.repeat(P_o.ravel()[:, None], m, axis=1),
-           np.repeat(np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=float)[:, None], m, axis=1), np.full((1, m), float(gain))]
+    ins = [
+        T,
+        np.ascontiguousarray(uv_cols),
+        np.repeat(P_o.ravel()[:, None], m, axis=1),
+        np.repeat(np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=float)[:, None], m, axis=1),
+        np.full((1, m), float(gain)),
+    ]
     active = np.flatnonzero(fin)
     done = np.zeros(m, bool)
     with step.lock:

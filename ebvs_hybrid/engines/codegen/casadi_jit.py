@@ -402,19 +402,30 @@ class ColumnLoop:
             self(ins, outs, cc)
         sub = [np.full((z, m), 7.0) for z in self.nnz_out]
         self._fn = vfn
-        self(ins, sub, cols[:m // 2])
+        self(ins, sub, cols[: m // 2])
         self._fn = self.scalar_fn
         with np.errstate(invalid="ignore"):
-            same = all(np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a) | np.isnan(a), np.signbit(b) | np.isnan(b))
-                       for a, b in zip(ref, got))
-            part = all(np.array_equal(a[:, cols[:m // 2]], b[:, cols[:m // 2]], equal_nan=True) for a, b in zip(ref, sub))
+            same = all(
+                np.array_equal(a, b, equal_nan=True)
+                and np.array_equal(np.signbit(a) | np.isnan(a), np.signbit(b) | np.isnan(b))
+                for a, b in zip(ref, got)
+            )
+            part = all(
+                np.array_equal(a[:, cols[: m // 2]], b[:, cols[: m // 2]], equal_nan=True) for a, b in zip(ref, sub)
+            )
         return bool(same and part)
 
     @staticmethod
     def _ld(a, nnz):
         """The row stride (in elements) of ``a``, checked."""
-        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.shape[0] == nnz
-                and (a.shape[1] <= 1 or a.strides[1] == 8) and a.strides[0] % 8 == 0):
+        if not (
+            isinstance(a, np.ndarray)
+            and a.dtype == np.float64
+            and a.ndim == 2
+            and a.shape[0] == nnz
+            and (a.shape[1] <= 1 or a.strides[1] == 8)
+            and a.strides[0] % 8 == 0
+        ):
             raise ValueError("ColumnLoop: (nnz, m) float64 arrays with unit column stride")
         return a.strides[0] // 8
 
@@ -433,9 +444,14 @@ class ColumnLoop:
                 raise IndexError("ColumnLoop: column out of range")
         if m == 0:
             return
-        rc = self._fn(m, None if cols is None else cols.ctypes.data,
-                      self._Pin(*[a.ctypes.data for a in ins]), self._Iin(*in_ld),
-                      self._Pout(*[None if o is None else o.ctypes.data for o in outs]), self._Iout(*out_ld))
+        rc = self._fn(
+            m,
+            None if cols is None else cols.ctypes.data,
+            self._Pin(*[a.ctypes.data for a in ins]),
+            self._Iin(*in_ld),
+            self._Pout(*[None if o is None else o.ctypes.data for o in outs]),
+            self._Iout(*out_ld),
+        )
         if rc:
             raise RuntimeError("ColumnLoop: the kernel failed")
 
@@ -484,8 +500,12 @@ def compile_function(function):
                     fh.write(src)
                 out = os.path.join(tmp, "kernel.so")
                 try:
-                    subprocess.run([cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True,
-                                   capture_output=True, timeout=120)
+                    subprocess.run(
+                        [cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
+                        check=True,
+                        capture_output=True,
+                        timeout=120,
+                    )
                 except subprocess.CalledProcessError:
                     if n_try + 1 < len(variants):
                         continue
@@ -512,12 +532,25 @@ class NumpyVM:
     """
 
     _BINARY = {
-        "OP_ADD": np.add, "OP_SUB": np.subtract, "OP_MUL": np.multiply, "OP_DIV": np.divide,
-        "OP_FMIN": np.fmin, "OP_FMAX": np.fmax, "OP_LT": np.less, "OP_LE": np.less_equal,
-        "OP_EQ": np.equal, "OP_NE": np.not_equal, "OP_AND": np.logical_and, "OP_OR": np.logical_or,
+        "OP_ADD": np.add,
+        "OP_SUB": np.subtract,
+        "OP_MUL": np.multiply,
+        "OP_DIV": np.divide,
+        "OP_FMIN": np.fmin,
+        "OP_FMAX": np.fmax,
+        "OP_LT": np.less,
+        "OP_LE": np.less_equal,
+        "OP_EQ": np.equal,
+        "OP_NE": np.not_equal,
+        "OP_AND": np.logical_and,
+        "OP_OR": np.logical_or,
     }
     _UNARY = {
-        "OP_NEG": np.negative, "OP_SQRT": np.sqrt, "OP_SIN": np.sin, "OP_COS": np.cos, "OP_FABS": np.abs,
+        "OP_NEG": np.negative,
+        "OP_SQRT": np.sqrt,
+        "OP_SIN": np.sin,
+        "OP_COS": np.cos,
+        "OP_FABS": np.abs,
         "OP_ASSIGN": np.positive,
     }
 

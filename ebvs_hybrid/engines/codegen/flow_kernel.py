@@ -55,15 +55,49 @@ import numpy as np
 from ebvs_hybrid.engines.codegen.casadi_jit import add, all_of, chol_solve, dot, gram, mul, sub
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 
-__all__ = ["ContinuousSpec", "row_layout", "flow_math", "point_math", "step_math", "dense_math", "STEP_INPUTS", "STEP_OUTPUTS", "POINT_OUTPUTS", "MODE_LAYOUT", "MODE_SIZE", "N_EXTRAS", "SIGMA_DLS"]
+__all__ = [
+    "ContinuousSpec",
+    "row_layout",
+    "flow_math",
+    "point_math",
+    "step_math",
+    "dense_math",
+    "STEP_INPUTS",
+    "STEP_OUTPUTS",
+    "POINT_OUTPUTS",
+    "MODE_LAYOUT",
+    "MODE_SIZE",
+    "N_EXTRAS",
+    "SIGMA_DLS",
+]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 N_EXTRAS = 6  # [convergence, FAULTS...]
 _FOLD = 1e-15
 # The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth.
-MODE_LAYOUT = {"hold": 0, "pred": 1, "hold_base": 2, "vh": slice(3, 9), "pp": slice(9, 34), "beta": 34, "t0": 35, "zr": 36}
+MODE_LAYOUT = {
+    "hold": 0,
+    "pred": 1,
+    "hold_base": 2,
+    "vh": slice(3, 9),
+    "pp": slice(9, 34),
+    "beta": 34,
+    "t0": 35,
+    "zr": 36,
+}
 MODE_SIZE = 37
-POINT_OUTPUTS = ("qd", "v", "s_ctrl", "uv", "Pc", "guards", "extras", "A", "J", "flags")  # flags: cert_j, cert_l, finite
+POINT_OUTPUTS = (
+    "qd",
+    "v",
+    "s_ctrl",
+    "uv",
+    "Pc",
+    "guards",
+    "extras",
+    "A",
+    "J",
+    "flags",
+)  # flags: cert_j, cert_l, finite
 
 
 # ------------------------------------------------------------------------------ the spec
@@ -89,9 +123,9 @@ class ContinuousSpec:
     path: str  # "seed" | "camera-line"
 
     @classmethod
-    def from_automaton(cls, aut) -> "ContinuousSpec":
-        from ebvs_hybrid.model import geometry as sm
+    def from_automaton(cls, aut) -> ContinuousSpec:
         from ebvs_hybrid.hybrid.automaton import Z_MIN
+        from ebvs_hybrid.model import geometry as sm
 
         sc, law = aut.scenario, aut.law
 
@@ -101,14 +135,27 @@ class ContinuousSpec:
         def fold(x):
             return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
 
-        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in np.asarray(sc.robot.dh, float).tolist())
+        links = tuple(
+            (a, d, fold(math.cos(al)), fold(math.sin(al)), off)
+            for a, d, al, off in np.asarray(sc.robot.dh, float).tolist()
+        )
         cMe, cam = sm.inv(sc.eMc), sc.camera
         return cls(
-            links=links, cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())), P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
-            P_o=rows(sc.P_o), cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=rows(sc.s_star), band=float(sc.regions.band), half_square=float(sc.regions.square) / 2, qlim=rows(sc.robot.qlim),
-            gain=float(sc.gain), tolerance=float(sc.tolerance_px), interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=rows(law._L_star), L_star_pinv=rows(law._L_star_pinv), z_min=float(Z_MIN),
+            links=links,
+            cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())),
+            P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
+            P_o=rows(sc.P_o),
+            cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
+            s_star=rows(sc.s_star),
+            band=float(sc.regions.band),
+            half_square=float(sc.regions.square) / 2,
+            qlim=rows(sc.robot.qlim),
+            gain=float(sc.gain),
+            tolerance=float(sc.tolerance_px),
+            interaction=str(getattr(sc.interaction, "value", sc.interaction)),
+            L_star=rows(law._L_star),
+            L_star_pinv=rows(law._L_star_pinv),
+            z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
         )
 
@@ -213,7 +260,11 @@ def _held(spec, R, vh):
     w = [dot(R[r], vh[3:6]) for r in range(3)]
     ve = [dot(R[r], vh[0:3]) for r in range(3)]
     pe = spec.cMe[1]
-    cross = [sub(mul(pe[1], w[2]), mul(pe[2], w[1])), sub(mul(pe[2], w[0]), mul(pe[0], w[2])), sub(mul(pe[0], w[1]), mul(pe[1], w[0]))]
+    cross = [
+        sub(mul(pe[1], w[2]), mul(pe[2], w[1])),
+        sub(mul(pe[2], w[0]), mul(pe[0], w[2])),
+        sub(mul(pe[0], w[1]), mul(pe[1], w[0])),
+    ]
     return [add(ve[r], cross[r]) for r in range(3)] + w
 
 
@@ -264,8 +315,21 @@ def flow_math(ops, spec, t, q, m) -> dict:
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
     fin = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Z + qd])
-    return {"qd": qd, "v": vel, "s_ctrl": s_ctrl, "uv": u + v, "Pc": X + Y + Z, "cols": cols, "u": u, "vv": v, "Z": Z,
-            "cert": ops.and_(ops.and_(cert_j, cert_l), fin), "cert_j": cert_j, "cert_l": cert_l, "fin": fin}
+    return {
+        "qd": qd,
+        "v": vel,
+        "s_ctrl": s_ctrl,
+        "uv": u + v,
+        "Pc": X + Y + Z,
+        "cols": cols,
+        "u": u,
+        "vv": v,
+        "Z": Z,
+        "cert": ops.and_(ops.and_(cert_j, cert_l), fin),
+        "cert_j": cert_j,
+        "cert_l": cert_l,
+        "fin": fin,
+    }
 
 
 def _image_values(ops, spec, u, v):
@@ -291,9 +355,14 @@ def point_math(ops, spec, t, q, m) -> dict:
     zsum = Z[0]
     for z in Z[1:]:
         zsum = zsum + z
-    extras = [spec.tolerance - err, _fmin_all(ops, Z) - spec.z_min, border,
-              _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
-              ops.where(f["cert_j"], 1.0, math.nan), m[MODE_LAYOUT["zr"]] - zsum / float(len(Z))]
+    extras = [
+        spec.tolerance - err,
+        _fmin_all(ops, Z) - spec.z_min,
+        border,
+        _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
+        ops.where(f["cert_j"], 1.0, math.nan),
+        m[MODE_LAYOUT["zr"]] - zsum / float(len(Z)),
+    ]
     Lrows = _interaction(spec, u, v, Z)
     A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
@@ -308,10 +377,10 @@ def dense_math(ops, spec, din) -> list:
     border margin, u1, v1, u2, v2, ...]``."""
     n, N = spec.n, spec.npts
     x, h, hh = din[0], din[1], din[2]
-    y0, Q, side = din[3:3 + n], din[3 + n:3 + 5 * n], din[3 + 5 * n:3 + 5 * n + 2 * N]
+    y0, Q, side = din[3 : 3 + n], din[3 + n : 3 + 5 * n], din[3 + 5 * n : 3 + 5 * n + 2 * N]
     p = [x, x * x]
     p += [p[1] * x, p[1] * x * x]
-    q = [add(mul(h, dot(Q[4 * i:4 * i + 4], p)), y0[i]) for i in range(n)]
+    q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = _kinematics(ops, spec, q)
     X, Y, Z = _transform(R, pw, spec.P_w)
     u, v = _project(spec, X, Y, Z)
@@ -325,8 +394,18 @@ def row_layout(n: int, N: int) -> dict:
     state ``y``, the stages ``K`` (7 × n, ``K_6 = q̇(t_new)``), and at the step end the pixels
     ``uv``, points ``Pc``, twist ``v``, controller features ``s_ctrl``, the scan's ``A``
     (2N × n), the ``guards``, the ``extras`` and the event values ``ev``."""
-    sizes = (("y", n), ("K", 7 * n), ("uv", 2 * N), ("Pc", 3 * N), ("v", 6), ("s_ctrl", 2 * N), ("A", 2 * N * n),
-             ("guards", 2 * N), ("extras", N_EXTRAS), ("ev", 2 * N + N_EXTRAS))
+    sizes = (
+        ("y", n),
+        ("K", 7 * n),
+        ("uv", 2 * N),
+        ("Pc", 3 * N),
+        ("v", 6),
+        ("s_ctrl", 2 * N),
+        ("A", 2 * N * n),
+        ("guards", 2 * N),
+        ("extras", N_EXTRAS),
+        ("ev", 2 * N + N_EXTRAS),
+    )
     out, at = {}, 0
     for name, z in sizes:
         out[name] = slice(at, at + z)
@@ -362,16 +441,33 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         e_i = mul(dot(list(E), [K[j][i] for j in range(len(E))]), h)
         x = e_i / (atol + ops.fmax(ops.fabs(y[i]), ops.fabs(y_new[i])) * rtol)
         acc = add(acc, x * x)
-    err = ops.sqrt(acc) / (n ** 0.5)
+    err = ops.sqrt(acc) / (n**0.5)
     ev = [add(g, s) for g, s in zip(pt["guards"], shift)] + pt["extras"]
     active = 0.0
     for gp, g, d in zip(g_prev, ev, direction):
         up = ops.and_(ops.and_(gp <= 0, g >= 0), d > 0)
         down = ops.and_(ops.and_(gp >= 0, g <= 0), d < 0)
         active = ops.or_(active, ops.or_(up, down))
-    Q = [[dot([K[j][i] for j in range(len(K))], [P[j][c] for j in range(len(K))]) for c in range(len(P[0]))] for i in range(n)]
-    tests = step_tests(ops, spec, h, Q, prev[lay["A"]], pt["A"], g_prev, prev[lay["extras"]], ev, pt["extras"], prev[lay["uv"]],
-                       pt["uv"], direction, par)
+    Q = [
+        [dot([K[j][i] for j in range(len(K))], [P[j][c] for j in range(len(K))]) for c in range(len(P[0]))]
+        for i in range(n)
+    ]
+    tests = step_tests(
+        ops,
+        spec,
+        h,
+        Q,
+        prev[lay["A"]],
+        pt["A"],
+        g_prev,
+        prev[lay["extras"]],
+        ev,
+        pt["extras"],
+        prev[lay["uv"]],
+        pt["uv"],
+        direction,
+        par,
+    )
     parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(n)], "ev": ev, **pt}
     row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
     return {"row": row, "ctl": [err, cert, active, *tests]}

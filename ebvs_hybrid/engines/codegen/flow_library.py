@@ -17,8 +17,18 @@ import functools
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, is_const
-from ebvs_hybrid.engines.codegen.flow_kernel import (MODE_SIZE, N_EXTRAS, POINT_OUTPUTS, STEP_INPUTS, STEP_OUTPUTS, ContinuousSpec, dense_math,
-                                point_math, row_layout, step_math)
+from ebvs_hybrid.engines.codegen.flow_kernel import (
+    MODE_SIZE,
+    N_EXTRAS,
+    POINT_OUTPUTS,
+    STEP_INPUTS,
+    STEP_OUTPUTS,
+    ContinuousSpec,
+    dense_math,
+    point_math,
+    row_layout,
+    step_math,
+)
 
 __all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace"]
 
@@ -37,7 +47,15 @@ class ContinuousKernel:
         n, N = spec.n, spec.npts
         self.spec, self.layout = spec, row_layout(n, N)
         self.point_fn, self.step_fn, self.dense_fn = library(spec)
-        sizes = {"t": 1, "h": 1, "prev": self.layout["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+        sizes = {
+            "t": 1,
+            "h": 1,
+            "prev": self.layout["size"],
+            "m": MODE_SIZE,
+            "par": 5,
+            "shift": 2 * N,
+            "dir": 2 * N + N_EXTRAS,
+        }
         self.m = np.zeros(MODE_SIZE)
         self.t, self.q = np.zeros(1), np.zeros(n)
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
@@ -70,18 +88,40 @@ def trace(spec: ContinuousSpec):
 
     ops = CasadiOps()
     n, N = spec.n, spec.npts
-    el = lambda x: [x[i] for i in range(x.numel())]  # noqa: E731
-    vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])  # noqa: E731
+    el = lambda x: [x[i] for i in range(x.numel())]
+    vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])
     t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", MODE_SIZE)
     pt = point_math(ops, spec, t, el(q), el(m))
-    point = ca.Function("ebvs_cpoint", [t, q, m], [vec(pt[k]) for k in POINT_OUTPUTS], ["t", "q", "m"], list(POINT_OUTPUTS),
-                        {"cse": True})
-    sizes = {"t": 1, "h": 1, "prev": row_layout(n, N)["size"], "m": MODE_SIZE, "par": 5, "shift": 2 * N, "dir": 2 * N + N_EXTRAS}
+    point = ca.Function(
+        "ebvs_cpoint",
+        [t, q, m],
+        [vec(pt[k]) for k in POINT_OUTPUTS],
+        ["t", "q", "m"],
+        list(POINT_OUTPUTS),
+        {"cse": True},
+    )
+    sizes = {
+        "t": 1,
+        "h": 1,
+        "prev": row_layout(n, N)["size"],
+        "m": MODE_SIZE,
+        "par": 5,
+        "shift": 2 * N,
+        "dir": 2 * N + N_EXTRAS,
+    }
     syms = {k: ca.SX.sym(k, z) for k, z in sizes.items()}
     tableau = (RK45.A.tolist(), RK45.B.tolist(), RK45.C.tolist(), RK45.E.tolist(), RK45.P.tolist())
-    st = step_math(ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir")))
-    step = ca.Function("ebvs_cstep", [syms[k] for k in STEP_INPUTS], [vec(st[k]) for k in STEP_OUTPUTS], list(STEP_INPUTS),
-                       list(STEP_OUTPUTS), {"cse": True})
+    st = step_math(
+        ops, spec, tableau, syms["t"], syms["h"], *(el(syms[k]) for k in ("prev", "m", "par", "shift", "dir"))
+    )
+    step = ca.Function(
+        "ebvs_cstep",
+        [syms[k] for k in STEP_INPUTS],
+        [vec(st[k]) for k in STEP_OUTPUTS],
+        list(STEP_INPUTS),
+        list(STEP_OUTPUTS),
+        {"cse": True},
+    )
     din = ca.SX.sym("din", 3 + 5 * n + 2 * N)
     dense = ca.Function("ebvs_cdense", [din], [vec(dense_math(ops, spec, el(din)))], ["din"], ["dout"], {"cse": True})
     return point, step, dense
@@ -99,12 +139,17 @@ def _library_key(spec: ContinuousSpec) -> str:
     import casadi as ca
     import scipy
 
-    from ebvs_hybrid.engines.codegen import casadi_jit
+    from ebvs_hybrid.engines.codegen import casadi_jit, scan_kernel
     from ebvs_hybrid.engines.continuous import guard_scan
-    from ebvs_hybrid.engines.codegen import scan_kernel
 
     h = hashlib.sha256(repr(spec).encode())
-    for mod in (inspect.getmodule(ContinuousSpec), inspect.getmodule(ContinuousKernel), casadi_jit, guard_scan, scan_kernel):
+    for mod in (
+        inspect.getmodule(ContinuousSpec),
+        inspect.getmodule(ContinuousKernel),
+        casadi_jit,
+        guard_scan,
+        scan_kernel,
+    ):
         h.update(inspect.getsource(mod).encode())
     h.update(f"{ca.__version__} {scipy.__version__} {' '.join(_FLAGS)}".encode())
     return h.hexdigest()[:24]
@@ -137,11 +182,15 @@ def library(spec: ContinuousSpec):
                     cg.add(f)
                 cg.generate(tmp + os.sep)
                 out = os.path.join(tmp, "kernel.so")
-                subprocess.run([cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"], check=True, capture_output=True,
-                               timeout=600)
+                subprocess.run(
+                    [cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
+                    check=True,
+                    capture_output=True,
+                    timeout=600,
+                )
                 os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
         return tuple(ca.external(name, so) for name in ("ebvs_cpoint", "ebvs_cstep", "ebvs_cdense"))
-    except Exception:  # noqa: BLE001 - no usable compiler or cache: the virtual machine is exact too
+    except Exception:
         return trace(spec)
 
 

@@ -62,10 +62,32 @@ from enum import IntEnum
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, add, all_of, any_of, chol_solve, compile_function, dot, gram, is_const, mul, sub
+from ebvs_hybrid.engines.codegen.casadi_jit import (
+    CasadiOps,
+    add,
+    all_of,
+    any_of,
+    chol_solve,
+    compile_function,
+    dot,
+    gram,
+    is_const,
+    mul,
+    sub,
+)
 
-__all__ = ["KernelSpec", "frame_math", "CasadiKernel", "casadi_kernel", "scenario_kernel", "Flag", "SELECTORS", "INPUTS",
-           "OUTPUTS", "SIGMA_DLS"]
+__all__ = [
+    "KernelSpec",
+    "frame_math",
+    "CasadiKernel",
+    "casadi_kernel",
+    "scenario_kernel",
+    "Flag",
+    "SELECTORS",
+    "INPUTS",
+    "OUTPUTS",
+    "SIGMA_DLS",
+]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
@@ -116,10 +138,10 @@ class KernelSpec:
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
-        from ebvs_hybrid.model import geometry as sm
         from ebvs_hybrid.hybrid.automaton import Z_MIN
-        from ebvs_hybrid.servo.control import IBVSLaw
         from ebvs_hybrid.hybrid.jumps import dead_zone
+        from ebvs_hybrid.model import geometry as sm
+        from ebvs_hybrid.servo.control import IBVSLaw
 
         def f(x):
             return tuple(np.asarray(x, dtype=float).ravel().tolist())
@@ -139,12 +161,23 @@ class KernelSpec:
             law = IBVSLaw(cam, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
         L_star, L_star_pinv = law.desired_interaction
         return cls(
-            links=links, cMe=(rows(cMe[:3, :3]), f(cMe[:3, 3])), P_w=rows(sm.transform_points(sc.wMo, sc.P_o)), P_o=rows(sc.P_o),
+            links=links,
+            cMe=(rows(cMe[:3, :3]), f(cMe[:3, 3])),
+            P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
+            P_o=rows(sc.P_o),
             cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=rows(sc.s_star), band=float(sc.regions.band), half_square=float(sc.regions.square) / 2,
-            dead_zone=dead_zone(sc.hysteresis_px), qlim=rows(sc.robot.qlim), gain=float(sc.gain), T=float(sc.frame_period),
-            tolerance=float(sc.tolerance_px), interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=rows(L_star), L_star_pinv=rows(L_star_pinv), z_min=float(Z_MIN),
+            s_star=rows(sc.s_star),
+            band=float(sc.regions.band),
+            half_square=float(sc.regions.square) / 2,
+            dead_zone=dead_zone(sc.hysteresis_px),
+            qlim=rows(sc.robot.qlim),
+            gain=float(sc.gain),
+            T=float(sc.frame_period),
+            tolerance=float(sc.tolerance_px),
+            interaction=str(getattr(sc.interaction, "value", sc.interaction)),
+            L_star=rows(L_star),
+            L_star_pinv=rows(L_star_pinv),
+            z_min=float(Z_MIN),
         )
 
     @property
@@ -252,8 +285,11 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
             new_mem.append(nm)
             changed.append(ops.ne(nm, m))
     lo, hi = spec.qlim
-    margins = [_fmin_all(ops, Zc) - spec.z_min, _fmin_all(ops, border),
-               _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)])]
+    margins = [
+        _fmin_all(ops, Zc) - spec.z_min,
+        _fmin_all(ops, border),
+        _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
+    ]
     err = errs[0]
     for x in errs[1:]:
         err = ops.fmax(err, x)
@@ -333,8 +369,17 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
     routine = all_of(ops, quiet + [m >= 0.0 for m in margins])
     flags = [fin_qp, fin_uv, routine, cert_j, cert_l, *margins, err]
     s_ctrl = [ops.where(hold, math.nan, x) for x in us + vs]  # no law runs in OFF_HOLD
-    return {"uv": u + v, "s_ctrl": s_ctrl, "z_ctrl": Zs, "Pc": X + Y + Zc, "v": vel, "qn": qn, "guards": guards,
-            "flags": flags, "J": J}
+    return {
+        "uv": u + v,
+        "s_ctrl": s_ctrl,
+        "z_ctrl": Zs,
+        "Pc": X + Y + Zc,
+        "v": vel,
+        "qn": qn,
+        "guards": guards,
+        "flags": flags,
+        "J": J,
+    }
 
 
 # ------------------------------------------------------------------- the compiled kernel

@@ -128,16 +128,23 @@ def step_tests(ops, spec, h, Q, A_a, A_b, ev_a, ex_a, ev_b, ex_b, uv_a, uv_b, di
     rows = [ops.fmax(ops.fabs(a), ops.fabs(b)) for a, b in zip(lo, hi)]
     top = _fmax_all(ops, rows)
     M = [ops.fmax(rows[2 * (k // 2)], rows[2 * (k // 2) + 1]) for k in range(R)] + [top, top]
-    ma = [-(d * g) for d, g in zip(direction[:R], ev_a[:R])] + [ops.where(first, ops.fabs(x), x) for x in (-ex_a[0], ex_a[2])]
+    ma = [-(d * g) for d, g in zip(direction[:R], ev_a[:R])] + [
+        ops.where(first, ops.fabs(x), x) for x in (-ex_a[0], ex_a[2])
+    ]
     mb = [-(d * g) for d, g in zip(direction[:R], ev_b[:R])] + [-ex_b[0], ex_b[2]]
     ranges = []
     for m in range(R):
         i, k = divmod(m, 2)
-        both = [_derivative_range(ops, *_pieces(spec, i, k, inside)[:2], half_h, xa, xb, lo, hi, h) for inside in (True, False)]
+        both = [
+            _derivative_range(ops, *_pieces(spec, i, k, inside)[:2], half_h, xa, xb, lo, hi, h)
+            for inside in (True, False)
+        ]
         ins = direction[m] < 0
         ranges.append((ops.where(ins, both[0][0], both[1][0]), ops.where(ins, both[0][1], both[1][1])))
     conv = [(r, s, -s * spec.s_star[r % 2][r // 2] - spec.tolerance) for r in range(R) for s in (1.0, -1.0)]
-    border = [(r, s, 0.0 if s > 0 else (spec.cam[4] if r % 2 == 0 else spec.cam[5])) for r in range(R) for s in (1.0, -1.0)]
+    border = [
+        (r, s, 0.0 if s > 0 else (spec.cam[4] if r % 2 == 0 else spec.cam[5])) for r in range(R) for s in (1.0, -1.0)
+    ]
     ranges.append(_derivative_range(ops, conv, False, 0.0, xa, xb, lo, hi, h))
     ranges.append(_derivative_range(ops, border, True, 0.0, xa, xb, lo, hi, h))
     settled, ok, cross, anyc = 1.0, 1.0, [], 0.0

@@ -20,12 +20,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
+from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
+from ebvs_hybrid.engines.continuous.guard_scan import _Point
+from ebvs_hybrid.engines.continuous.models import ReferenceModel, _done
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Mode, Outcome
 from ebvs_hybrid.servo.plant import Observation
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L, ContinuousSpec
-from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
-from ebvs_hybrid.engines.continuous.models import ReferenceModel, _done
-from ebvs_hybrid.engines.continuous.guard_scan import _Point
 
 __all__ = ["CompiledModel", "path_params"]
 
@@ -119,8 +120,13 @@ class CompiledModel:
     def observe(self, t, y) -> Observation:
         p = self._eval(t, y)
         N = self.N
-        return Observation(cMo=None, P_c=p["Pc"].reshape(3, N).copy(), uv=p["uv"].reshape(2, N).copy(), q=np.array(y, dtype=float),
-                           t=float(t))
+        return Observation(
+            cMo=None,
+            P_c=p["Pc"].reshape(3, N).copy(),
+            uv=p["uv"].reshape(2, N).copy(),
+            q=np.array(y, dtype=float),
+            t=float(t),
+        )
 
     def _extras(self, p) -> np.ndarray:
         ex = p["extras"].copy()
@@ -156,8 +162,15 @@ class CompiledModel:
             return self.ref.end(t, y)
         v, s = self.command(t, y)
         p = self._eval(t, y)
-        return {"guards": p["guards"].copy(), "extras": self._extras(p), "uv": p["uv"].copy(), "Pc": p["Pc"].copy(), "v": v,
-                "s_ctrl": np.asarray(s, dtype=float).ravel(), "A": p["A"].reshape(2 * self.N, self.n).copy()}
+        return {
+            "guards": p["guards"].copy(),
+            "extras": self._extras(p),
+            "uv": p["uv"].copy(),
+            "Pc": p["Pc"].copy(),
+            "v": v,
+            "s_ctrl": np.asarray(s, dtype=float).ravel(),
+            "A": p["A"].reshape(2 * self.N, self.n).copy(),
+        }
 
     def point(self, t, y) -> _Point:
         key = (t, y.tobytes())
@@ -172,7 +185,9 @@ class CompiledModel:
         p = self._eval(t, y)
         if not p["flags"][_FIN]:
             return self.ref.light_point(t, y)
-        return _Point(float(t), y, _Obs(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy()))
+        return _Point(
+            float(t), y, _Obs(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy())
+        )
 
     def done_at(self, t, q) -> Outcome | None:
         p = self._eval(t, q)

@@ -67,13 +67,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
-from ebvs_hybrid.errors import ModelError, VVSError
 from ebvs_hybrid.analysis.metrics import on_spans
-from ebvs_hybrid.hybrid.results import SimulationResult
 from ebvs_hybrid.engines.continuous.models import select_model
 from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
+from ebvs_hybrid.errors import ModelError, VVSError
+from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
+from ebvs_hybrid.hybrid.results import SimulationResult
 
 __all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
 
@@ -149,8 +149,17 @@ def integrate_solve_ivp(model, spec: SegmentSpec) -> Segment:
     scan of its dense output (module docstring)."""
     events = segment_events(model.values, spec.member, spec.t0, _EXTRA, spec.hysteresis)
     model.points.clear()
-    sol = solve_ivp(model.flow, (spec.t0, spec.t_end), spec.q0, method=spec.method, events=events, max_step=spec.max_step,
-                    rtol=spec.rtol, atol=spec.atol, dense_output=spec.certify)
+    sol = solve_ivp(
+        model.flow,
+        (spec.t0, spec.t_end),
+        spec.q0,
+        method=spec.method,
+        events=events,
+        max_step=spec.max_step,
+        rtol=spec.rtol,
+        atol=spec.atol,
+        dense_output=spec.certify,
+    )
     hit = None
     if spec.certify and sol.status != -1:
         # Crossings between step ends that the events cannot see (module docstring).
@@ -181,8 +190,9 @@ def _scan_solution(model, sol, spec: SegmentSpec):
     A = np.array([scan.jacobian(p) for p in pts])
     Q = np.array([i.Q for i in interps])
     settled = cheap_settled(ts, Q, A, np.array([p.m for p in pts]), spec.t0, scan.eps)
-    return first_crossing(scan, spec.member, spec.t0, settled, lambda k: (interps[k], pts[k], pts[k + 1]), model.point,
-                          model.light_point)
+    return first_crossing(
+        scan, spec.member, spec.t0, settled, lambda k: (interps[k], pts[k], pts[k + 1]), model.point, model.light_point
+    )
 
 
 def _integrator(integrator: str, method: str, model):
@@ -191,7 +201,9 @@ def _integrator(integrator: str, method: str, model):
     if integrator not in INTEGRATORS:
         raise ModelError("integrator", integrator, "one of " + ", ".join(INTEGRATORS))
     if integrator == "rk45" and method != "RK45":
-        raise ModelError("integrator", integrator, "solve_ivp or auto with method " + repr(method) + " (rk45 is RK45's loop)")
+        raise ModelError(
+            "integrator", integrator, "solve_ivp or auto with method " + repr(method) + " (rk45 is RK45's loop)"
+        )
     own = integrator == "rk45" or (integrator == "auto" and method == "RK45" and model.name == "compiled")
     if not own:
         return integrate_solve_ivp
@@ -205,15 +217,24 @@ def _integrator(integrator: str, method: str, model):
 
 
 def run_continuous(
-    scenario, strategy, q0=None, rtol: float = 1e-8, atol: float = 1e-10, method: str = "RK45", certify: bool = True,
-    backend: str = "auto", integrator: str = "auto",
+    scenario,
+    strategy,
+    q0=None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    method: str = "RK45",
+    certify: bool = True,
+    backend: str = "auto",
+    integrator: str = "auto",
 ) -> SimulationResult:
     """Integrate the hybrid arc. ``certify=False`` switches the scan of the steps off (the
     step-end events alone, as solve_ivp sees them: for comparisons and cost figures);
     ``backend`` and ``integrator``: the module docstring."""
     aut = Automaton(scenario, strategy)
     model = select_model(backend, aut)
-    arc = _Arc(aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify))
+    arc = _Arc(
+        aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify)
+    )
     return arc.run(np.array(scenario.q0 if q0 is None else q0, dtype=float))
 
 
@@ -248,9 +269,19 @@ class _Arc:
             if outcome is not None:
                 break
             model.reached = t  # the latest time the flow was evaluated (where a failure is reported)
-            spec = SegmentSpec(t, t_end, q, d.member, sc.hysteresis_px, tuple(x for _, x in _EXTRA), sc.step_bound,
-                               certify=self.opts["certify"], rtol=self.opts["rtol"], atol=self.opts["atol"],
-                               method=self.opts["method"])
+            spec = SegmentSpec(
+                t,
+                t_end,
+                q,
+                d.member,
+                sc.hysteresis_px,
+                tuple(x for _, x in _EXTRA),
+                sc.step_bound,
+                certify=self.opts["certify"],
+                rtol=self.opts["rtol"],
+                atol=self.opts["atol"],
+                method=self.opts["method"],
+            )
             try:
                 seg = self.integrate(model, spec)
             except _NUMERICAL:
@@ -276,7 +307,7 @@ class _Arc:
             # few ulps before the scan's would record the crossing twice.
             ends = len(seg.t) - 1 - (seg.status == 1)
             m = min(ends, int(np.searchsorted(seg.t[1:], hit.t, side="left")))
-            self.rec.add_block(seg.t[1:1 + m], d.j, seg.y[1:1 + m], *seg.samples(1, 1 + m), d.mode)
+            self.rec.add_block(seg.t[1 : 1 + m], d.j, seg.y[1 : 1 + m], *seg.samples(1, 1 + m), d.mode)
             t, q = hit.t, hit.y.copy()
             self.record(t, q, d)
             if hit.index == scan.conv_index:
@@ -334,8 +365,15 @@ class _Arc:
             q2 = q + delta * qd
             o2 = model.observe(t + delta, q2)
             if aut.convergence_margin(o2) > 0:
-                self.rec.add_block([t + delta], d.j, q2[None, :], o2.uv.reshape(1, -1), np.reshape(v, (1, 6)),
-                                   np.reshape(s_ctrl, (1, -1)), d.mode)
+                self.rec.add_block(
+                    [t + delta],
+                    d.j,
+                    q2[None, :],
+                    o2.uv.reshape(1, -1),
+                    np.reshape(v, (1, 6)),
+                    np.reshape(s_ctrl, (1, -1)),
+                    d.mode,
+                )
                 return t + delta
         return t
 
@@ -345,8 +383,16 @@ class _Arc:
         T = self.sc.frame_period
         cols = self.rec.columns(self.sc.s_star.shape[1])
         images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(cols["t"], cols["mode"]))
-        return SimulationResult.of_run(self.aut, "continuous", crossings=self.logged, outcome=outcome, t_final=t,
-                                       images_processed=images, frames=int(round(t / T)) + 1, **cols)
+        return SimulationResult.of_run(
+            self.aut,
+            "continuous",
+            crossings=self.logged,
+            outcome=outcome,
+            t_final=t,
+            images_processed=images,
+            frames=int(round(t / T)) + 1,
+            **cols,
+        )
 
 
 class _Record:
@@ -357,8 +403,17 @@ class _Record:
 
     def add_block(self, t, j, q, uv, v, s_ctrl, mode):
         if len(t):
-            self.blocks.append((np.asarray(t, dtype=float), j, np.asarray(q, dtype=float), np.asarray(uv, dtype=float),
-                                np.asarray(v, dtype=float), np.asarray(s_ctrl, dtype=float), mode.value))
+            self.blocks.append(
+                (
+                    np.asarray(t, dtype=float),
+                    j,
+                    np.asarray(q, dtype=float),
+                    np.asarray(uv, dtype=float),
+                    np.asarray(v, dtype=float),
+                    np.asarray(s_ctrl, dtype=float),
+                    mode.value,
+                )
+            )
 
     def last_v(self) -> np.ndarray:
         return self.blocks[-1][4][-1]
@@ -369,12 +424,18 @@ class _Record:
     def columns(self, N: int) -> dict:
         """The arrays of :class:`~ebvs_hybrid.hybrid.results.SimulationResult` (``features`` and
         ``controller_features`` ``(K, 2, N)``)."""
-        cat = lambda i: np.concatenate([b[i] for b in self.blocks])  # noqa: E731
+        cat = lambda i: np.concatenate([b[i] for b in self.blocks])
         sizes = [len(b[0]) for b in self.blocks]
         K = sum(sizes)
-        return dict(t=cat(0), j=np.repeat(np.array([b[1] for b in self.blocks], dtype=int), sizes), q=cat(2),
-                    features=cat(3).reshape(K, 2, N), twist=cat(4), mode=np.repeat(np.array([b[6] for b in self.blocks]), sizes),
-                    controller_features=cat(5).reshape(K, 2, N))
+        return dict(
+            t=cat(0),
+            j=np.repeat(np.array([b[1] for b in self.blocks], dtype=int), sizes),
+            q=cat(2),
+            features=cat(3).reshape(K, 2, N),
+            twist=cat(4),
+            mode=np.repeat(np.array([b[6] for b in self.blocks]), sizes),
+            controller_features=cat(5).reshape(K, 2, N),
+        )
 
 
 def _apply(aut: Automaton, d, t, q, obs, fired, twist=None):

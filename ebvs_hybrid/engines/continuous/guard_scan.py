@@ -169,7 +169,11 @@ def first_bracket(m, ta: float, fa: float, tb: float, fb: float, settled, budget
                 return a, fa_, b, fb_
             continue
         if budget[0] <= 0:
-            warnings.warn(f"guard scan: evaluation budget exhausted on [{ta:.9g}, {tb:.9g}] s; step accepted uncertified", RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"guard scan: evaluation budget exhausted on [{ta:.9g}, {tb:.9g}] s; step accepted uncertified",
+                RuntimeWarning,
+                stacklevel=2,
+            )
             return None
         budget[0] -= 1
         mid = 0.5 * (a + b)
@@ -216,8 +220,16 @@ def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
     for i in range(regions.n):
         ru, rv = 2 * i, 2 * i + 1
         rows = np.array([ru, ru, rv, rv])
-        band = (np.array([regions.band, regions.band - W, regions.band, regions.band - H]), np.array([-1.0, 1.0, -1.0, 1.0]), False)
-        square = (np.array([half + s[0, i], half - s[0, i], half + s[1, i], half - s[1, i]]), np.array([-1.0, 1.0, -1.0, 1.0]), True)
+        band = (
+            np.array([regions.band, regions.band - W, regions.band, regions.band - H]),
+            np.array([-1.0, 1.0, -1.0, 1.0]),
+            False,
+        )
+        square = (
+            np.array([half + s[0, i], half - s[0, i], half + s[1, i], half - s[1, i]]),
+            np.array([-1.0, 1.0, -1.0, 1.0]),
+            True,
+        )
         for k, (c, sg, is_min) in enumerate((band, square)):
             if member[i, k]:
                 out.append((rows, sg, c + half_h, is_min))
@@ -390,7 +402,9 @@ class GuardScan:
             p.s_t = np.maximum(np.abs(fwd), np.abs(bwd)).T.ravel()
         return p.s_t
 
-    def step_rates(self, interp, C: np.ndarray, pa: _Point, pb: _Point, point, rates: _StepRates | None = None, splits: int = 0) -> _StepRates:
+    def step_rates(
+        self, interp, C: np.ndarray, pa: _Point, pb: _Point, point, rates: _StepRates | None = None, splits: int = 0
+    ) -> _StepRates:
         """The :class:`_StepRates` of ``[pa.t, pb.t]`` inside the step of ``interp``
         (dense-output coefficients ``C``)."""
         h = float(interp.t) - float(interp.t_old)
@@ -488,7 +502,7 @@ class GuardScan:
                 d_lo, d_hi = derivative_range(piece, at(a)[1], at(b)[1], lo_ab, hi_ab, b - a)
                 return excluded(fa, fb, d_lo, d_hi, self.eps, b - a)
 
-            m = lambda t, j=j: float(at(t)[0][j])  # noqa: E731
+            m = lambda t, j=j: float(at(t)[0][j])
             br = first_bracket(m, pa.t, float(ma[j]), pb.t, float(mb[j]), settled_j, budget)
             if br is None:
                 continue

@@ -28,12 +28,12 @@ import dataclasses
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import FAULTS, Outcome
-from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.servo.plant import Observation
 from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, _Point
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import FAULTS, Outcome
+from ebvs_hybrid.servo.plant import Observation
 
-__all__ = ["ReferenceModel", "CompiledModel", "select_model", "why_not", "BACKENDS"]
+__all__ = ["ReferenceModel", "select_model", "why_not", "BACKENDS"]
 
 BACKENDS = ("auto", "reference", "compiled")
 
@@ -89,8 +89,15 @@ class ReferenceModel:
         v, s = self.command(t, y)
         with np.errstate(invalid="ignore", over="ignore"):
             A = self.scan.jacobian(p)
-        return {"guards": guards.ravel(), "extras": extras, "uv": p.obs.uv.ravel(), "Pc": p.obs.P_c.ravel(), "v": v,
-                "s_ctrl": np.asarray(s, dtype=float).ravel(), "A": A}
+        return {
+            "guards": guards.ravel(),
+            "extras": extras,
+            "uv": p.obs.uv.ravel(),
+            "Pc": p.obs.P_c.ravel(),
+            "v": v,
+            "s_ctrl": np.asarray(s, dtype=float).ravel(),
+            "A": A,
+        }
 
     def point(self, t, y) -> _Point:
         """A step end (or a cut) for the scan's rate bound: cached, with its Jacobian."""
@@ -123,9 +130,33 @@ def _done(margins, conv) -> Outcome | None:
 
 # ----------------------------------------------------------------------- coverage
 _HANDLED = {
-    "name", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px", "lam", "frame_period",
-    "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "max_step", "guard_resolution_px",
-    "min_dwell", "hysteresis_px", "joint_sigma_deg", "description", "strategy", "hold_frame", "prediction_path",
+    "name",
+    "robot",
+    "camera",
+    "eMc",
+    "s_star",
+    "Z_star",
+    "q_star",
+    "q0",
+    "band_px",
+    "square_px",
+    "lam",
+    "frame_period",
+    "interaction",
+    "beta",
+    "tolerance_px",
+    "t_max",
+    "zeno_jumps",
+    "zeno_window",
+    "max_step",
+    "guard_resolution_px",
+    "min_dwell",
+    "hysteresis_px",
+    "joint_sigma_deg",
+    "description",
+    "strategy",
+    "hold_frame",
+    "prediction_path",
     "specs",  # read from the finished arc, never by the dynamics
 }
 
@@ -154,12 +185,15 @@ def why_not(scenario, strategy) -> str | None:
     for f in dataclasses.fields(scenario):
         if not f.init or f.name in _HANDLED:
             continue
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        )
         val = getattr(scenario, f.name)
         try:
             same = default is not dataclasses.MISSING and not isinstance(val, np.ndarray) and bool(val == default)
-        except Exception:  # noqa: BLE001 - an uncomparable value is not the default
+        except Exception:
             same = False
         if not same:
             return f"scenario field {f.name} is not at its default"

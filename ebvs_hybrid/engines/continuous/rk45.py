@@ -93,7 +93,7 @@ def python_step(model, t, y, f, h, rtol, atol):
     K[-1] = model.flow(t + h, y_new)
     scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
     x = (np.dot(K.T, RK45.E) * h) / scale
-    return y_new, K, float(np.linalg.norm(x) / x.size ** 0.5)
+    return y_new, K, float(np.linalg.norm(x) / x.size**0.5)
 
 
 class _Loop:
@@ -118,7 +118,7 @@ class _Loop:
         """Event values with solve_ivp's restart mask at ``t == t_0``."""
         if t == self.spec.t0:
             g = np.abs(ev[: self.inside.size])
-            ev = np.concatenate([np.where(self.inside, g, -g), ev[self.inside.size:]])
+            ev = np.concatenate([np.where(self.inside, g, -g), ev[self.inside.size :]])
         return ev
 
     def event_values(self, t, y) -> np.ndarray:
@@ -166,15 +166,18 @@ class _Loop:
         has them: ``select_initial_step(fun, t0, y0, t_bound, max_step, f0, ...)``)."""
         spec, model = self.spec, self.model
         if not _DIRECT_SETUP:
-            solver = RK45(model.flow, spec.t0, spec.q0, spec.t_end, max_step=spec.max_step, rtol=spec.rtol, atol=spec.atol)
+            solver = RK45(
+                model.flow, spec.t0, spec.q0, spec.t_end, max_step=spec.max_step, rtol=spec.rtol, atol=spec.atol
+            )
             self.rtol, self.atol, self.max_step, self.h_abs = solver.rtol, solver.atol, solver.max_step, solver.h_abs
             return solver.f
         y0 = np.asarray(spec.q0, dtype=float)
         self.max_step = _ivp_common.validate_max_step(spec.max_step)
         self.rtol, self.atol = _ivp_common.validate_tol(spec.rtol, spec.atol, y0.size)
         f0 = np.asarray(model.flow(spec.t0, y0), dtype=float)
-        self.h_abs = _ivp_common.select_initial_step(model.flow, spec.t0, y0, spec.t_end, self.max_step, f0, 1,
-                                                     RK45.error_estimator_order, self.rtol, self.atol)
+        self.h_abs = _ivp_common.select_initial_step(
+            model.flow, spec.t0, y0, spec.t_end, self.max_step, f0, 1, RK45.error_estimator_order, self.rtol, self.atol
+        )
         return f0
 
     def advance(self, k: int) -> bool:
@@ -206,10 +209,10 @@ class _Loop:
             if not cert:
                 y_new, K, err = python_step(model, t, y, f, h, self.rtol, self.atol)
             if err < 1:
-                factor = MAX_FACTOR if err == 0 else min(MAX_FACTOR, SAFETY * err ** _EXPONENT)
+                factor = MAX_FACTOR if err == 0 else min(MAX_FACTOR, SAFETY * err**_EXPONENT)
                 self.h_abs = h_abs * (min(1, factor) if rejected else factor)
                 break
-            h_abs *= max(MIN_FACTOR, SAFETY * err ** _EXPONENT)
+            h_abs *= max(MIN_FACTOR, SAFETY * err**_EXPONENT)
             rejected = True
         if k + 2 >= len(self.ts):
             self.grow()
@@ -276,7 +279,10 @@ def _locate(lp, k: int):
         return None, [], None
     sol = _dense(lp, k)
     t_old, t_new = lp.ts[k - 1], lp.ts[k]
-    roots = [brentq(lambda tt, i=i: lp.event_values(tt, sol(tt))[i], t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS) for i in active]
+    roots = [
+        brentq(lambda tt, i=i: lp.event_values(tt, sol(tt))[i], t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS)
+        for i in active
+    ]
     roots = np.asarray(roots)
     order = np.argsort(roots)
     idx, root = int(active[order][0]), float(roots[order][0])
@@ -288,7 +294,7 @@ def _locate(lp, k: int):
 def _finish(lp, k: int, status, fired, t_e) -> Segment:
     """The segment's samples, the scan and the recorded values (``fired`` None: the event
     is located here, if the scan finds no crossing)."""
-    lay, model, spec = lp.lay, lp.model, lp.spec
+    lay, spec = lp.lay, lp.spec
     hit = None
     if spec.certify and status != -1 and k > 0:
         hit = _scan(lp, k)
@@ -316,7 +322,7 @@ def _segment(lp, t, y, fired, status, hit, n_rows: int) -> Segment:
         part = (rows[k0:a, lay["uv"]], rows[k0:a, lay["v"]], rows[k0:a, lay["s_ctrl"]])
         if k1 <= n_rows:
             return part
-        extra = model_samples(model, t[max(k0, n_rows):k1], y[max(k0, n_rows):k1])
+        extra = model_samples(model, t[max(k0, n_rows) : k1], y[max(k0, n_rows) : k1])
         return tuple(np.vstack([p, e]) for p, e in zip(part, extra))
 
     return Segment(t, y, fired, status, hit, samples)
@@ -333,7 +339,7 @@ def _scan(lp, n_steps: int):
     if model.aut.plant.time_varying:
         code = np.full(n_steps, 2)
     elif lp.kern is not None:
-        code = lp.code[1:n_steps + 1] if KERNEL_VERDICTS else np.full(n_steps, 2)
+        code = lp.code[1 : n_steps + 1] if KERNEL_VERDICTS else np.full(n_steps, 2)
     else:
         rows, ts = lp.rows[: n_steps + 1], lp.ts[: n_steps + 1]
         K = rows[1:, lay["K"]].reshape(n_steps, RK45.n_stages + 1, lp.n)
@@ -349,7 +355,7 @@ def _scan(lp, n_steps: int):
         tiny = tb - ta <= 16 * _EPS * max(1.0, abs(ta), abs(tb))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if code[j] == 1 and not tiny:
-                rows = lp.rows[j:j + 2]
+                rows = lp.rows[j : j + 2]
                 ma, mb = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
                 ma = np.abs(ma) if ta == spec.t0 else ma
                 hit = bracketed_crossing(fast[0].margin, ta, ma, tb, mb, lp.cross[j + 1], spec.t0, interp)
@@ -372,8 +378,8 @@ class _MarginsAt:
         self.kern, self.M = kern, 2 * lp.N + 2
         din = self.din = np.empty_like(kern.din)
         din[1], din[2] = interp.h, lp.model.scan.half_h
-        din[3:3 + n], din[3 + n:3 + 5 * n] = interp.y_old, interp.Q.ravel()
-        din[3 + 5 * n:] = np.where(lp.inside, 1.0, -1.0)
+        din[3 : 3 + n], din[3 + n : 3 + 5 * n] = interp.y_old, interp.Q.ravel()
+        din[3 + 5 * n :] = np.where(lp.inside, 1.0, -1.0)
         self.t_old, self.h = interp.t_old, interp.h
 
     def _eval(self, t: float):
@@ -387,7 +393,7 @@ class _MarginsAt:
 
     def __call__(self, t: float):
         out = self._eval(t)
-        return out[:self.M].copy(), out[self.M:].copy()
+        return out[: self.M].copy(), out[self.M :].copy()
 
     def margin(self, t: float, j: int) -> float:
         return float(self._eval(t)[j])

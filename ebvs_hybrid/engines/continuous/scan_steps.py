@@ -26,7 +26,6 @@ when anything is non-finite, or always for a moving target (its ``∂s/∂t`` te
 from __future__ import annotations
 
 import numpy as np
-
 from scipy.optimize import brentq
 
 from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, _bernstein_matrix
@@ -93,7 +92,9 @@ def first_crossing(scan, member: np.ndarray, t0: float, settled: np.ndarray, ste
     return None
 
 
-def bracketed_crossing(margin_at, ta: float, ma: np.ndarray, tb: float, mb: np.ndarray, cross: np.ndarray, t0: float, interp) -> Hit:
+def bracketed_crossing(
+    margin_at, ta: float, ma: np.ndarray, tb: float, mb: np.ndarray, cross: np.ndarray, t0: float, interp
+) -> Hit:
     """The first crossing on a *bracketed* step (:mod:`~ebvs_hybrid.engines.codegen.scan_kernel`):
     each crossing margin's root on ``[ta, tb]`` by ``brentq`` (solve_ivp's tolerances), the
     earliest one (the first margin on a tie), as ``GuardScan._scan_step`` finds it; ``ma``

@@ -23,20 +23,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.frame_loop import FrameLoop
 from ebvs_hybrid.engines.sampled.records import MetricsRecord
 from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
 
 __all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START"]
 
 INVALID_START = "invalid_start"
 METRIC_NAMES = (
-    "converged", "outcome", "final_error_px", "t_final", "n_events", "n_crossings", "mode_switches",
-    "off_intervals", "time_in_mode_ON", "time_in_mode_OFF_HOLD", "time_in_mode_OFF_PREDICT", "frames",
-    "images_processed", "min_border_margin_px", "min_inter_event_time",
+    "converged",
+    "outcome",
+    "final_error_px",
+    "t_final",
+    "n_events",
+    "n_crossings",
+    "mode_switches",
+    "off_intervals",
+    "time_in_mode_ON",
+    "time_in_mode_OFF_HOLD",
+    "time_in_mode_OFF_PREDICT",
+    "frames",
+    "images_processed",
+    "min_border_margin_px",
+    "min_inter_event_time",
 )
 _INT_METRICS = ("n_events", "n_crossings", "mode_switches", "off_intervals", "frames", "images_processed")
 _OUTCOME_NAMES = np.array([INVALID_START] + [o.value for o in Outcome], dtype=object)
@@ -88,12 +100,14 @@ def valid_starts(sc, q0s, uv0, Pc0):
     inside = fin & ~np.any(q0s <= lo, axis=1) & ~np.any(q0s >= hi, axis=1)
     W, H = sc.camera.width, sc.camera.height
     u, v = uv0[:npts], uv0[npts:]
-    Z = Pc0[2 * npts:]
+    Z = Pc0[2 * npts :]
     with np.errstate(invalid="ignore"):
         border = np.minimum.reduce([u, W - u, v, H - v]).min(axis=0)
         zmin = Z.min(axis=0)
         ok = inside & (zmin > 0.01) & (border > 0)
-        close = inside & (~np.isfinite(border) | ~np.isfinite(zmin) | (np.abs(zmin - 0.01) < 1e-6) | (np.abs(border) < 1e-6))
+        close = inside & (
+            ~np.isfinite(border) | ~np.isfinite(zmin) | (np.abs(zmin - 0.01) < 1e-6) | (np.abs(border) < 1e-6)
+        )
     for i in np.flatnonzero(close):
         try:
             sc.replace(q0=q0s[i])
@@ -163,7 +177,9 @@ def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
     metrics["images_processed"][runs] = record.images[runs]
     s = np.asarray(sc.s_star, dtype=float)
     with np.errstate(invalid="ignore"):
-        metrics["final_error_px"][runs] = np.max(np.abs(record.final_uv[:, runs] - np.concatenate([s[0], s[1]])[:, None]), axis=0)
+        metrics["final_error_px"][runs] = np.max(
+            np.abs(record.final_uv[:, runs] - np.concatenate([s[0], s[1]])[:, None]), axis=0
+        )
     b = record.border[runs]
     metrics["min_border_margin_px"][runs] = np.where(np.isinf(b), np.nan, b)
     n_cross, n_ev, min_iet = record.crossings.counts()
@@ -183,7 +199,7 @@ def _mode_metrics(metrics, mode_rec, frames, runs, T):
     step = max(1, (1 << 22) // max(Kmax, 1))
     kk = np.arange(Kmax)
     for a in range(0, runs.size, step):
-        rr = runs[a:a + step]
+        rr = runs[a : a + step]
         codes = mode_rec[rr]
         n = frames[rr]
         inside = kk[None, :] < n[:, None]

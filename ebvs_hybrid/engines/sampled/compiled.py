@@ -23,14 +23,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
+from ebvs_hybrid.engines.sampled.backends import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
-from ebvs_hybrid.servo.prediction import PredictionPath
 from ebvs_hybrid.hybrid.strategies.hold import HOLD
 from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
 from ebvs_hybrid.hybrid.strategies.predict import PREDICT
-from ebvs_hybrid.engines.sampled.backends import FrameBackend, FrameOutputs
-from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
+from ebvs_hybrid.servo.prediction import PredictionPath
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
@@ -41,13 +41,38 @@ _BUILTIN = {p.name: p for p in (IBVS, HOLD, PREDICT)}  # covered by name, and on
 
 
 # Scenario fields the kernel and the driver model, and those _why_not checks.
-MODELLED_FIELDS = frozenset({
-    "name", "description", "strategy", "robot", "camera", "eMc", "s_star", "Z_star", "q_star", "q0", "band_px", "square_px",
-    "lam", "frame_period", "interaction", "beta", "tolerance_px", "t_max", "zeno_jumps", "zeno_window", "min_dwell",
-    "hysteresis_px", "hold_frame",
-    # not the frame's: the draws, the continuous engine, the STL specs checked after the run
-    "joint_sigma_deg", "max_step", "guard_resolution_px", "specs",
-})
+MODELLED_FIELDS = frozenset(
+    {
+        "name",
+        "description",
+        "strategy",
+        "robot",
+        "camera",
+        "eMc",
+        "s_star",
+        "Z_star",
+        "q_star",
+        "q0",
+        "band_px",
+        "square_px",
+        "lam",
+        "frame_period",
+        "interaction",
+        "beta",
+        "tolerance_px",
+        "t_max",
+        "zeno_jumps",
+        "zeno_window",
+        "min_dwell",
+        "hysteresis_px",
+        "hold_frame",
+        # not the frame's: the draws, the continuous engine, the STL specs checked after the run
+        "joint_sigma_deg",
+        "max_step",
+        "guard_resolution_px",
+        "specs",
+    }
+)
 CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
 
 
@@ -63,7 +88,10 @@ def _why_not(scenario, strategy) -> str | None:
     if name not in _BUILTIN or strategies.REGISTRY.get(name) is not _BUILTIN[name]:
         return f"strategy {name} (the kernel has the built-in ibvs, hold and predict)"
     checks = (
-        (np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0], "a robot whose joints are not its DH rows"),
+        (
+            np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
+            "a robot whose joints are not its DH rows",
+        ),
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
         (scenario.target_motion_spec is not None, "a moving target"),
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
@@ -140,7 +168,9 @@ class CompiledBackend(FrameBackend):
             self.first = False
             return
         for c in range(self.states.size) if cols is None else np.asarray(cols).tolist():  # no C compiler: CasADi's VM
-            self.kern.bind([a[:, c:c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes])
+            self.kern.bind(
+                [a[:, c : c + 1].copy() for a in self.states.ins], [np.empty((z, 1)) for z in self.kern.out_sizes]
+            )
             self.kern.ev()
             for buf, res in zip(self.bufs, self.kern.outs):
                 buf[:, c] = res[:, 0]
@@ -160,7 +190,12 @@ class CompiledBackend(FrameBackend):
     def _finish(self, t, cols):
         """The exact functions for the columns the kernel could not finish."""
         fl, out, aut, st = self.flags, self.out, self.aut, self.states
-        if self.single and fl[Flag.FIN_UV, 0] and fl[Flag.CERT_J, 0] and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD):
+        if (
+            self.single
+            and fl[Flag.FIN_UV, 0]
+            and fl[Flag.CERT_J, 0]
+            and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD)
+        ):
             return  # the one run's frame is certified
         n = self.spec.n
         hold = st.mode == jumps.HOLD
@@ -211,7 +246,7 @@ def _buffers(sizes, A):
     block = np.full((sum(sizes), A), np.nan)
     out, r = [], 0
     for z in sizes:
-        out.append(block[r:r + z])
+        out.append(block[r : r + z])
         r += z
     return out
 

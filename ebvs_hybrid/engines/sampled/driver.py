@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import Automaton
-from ebvs_hybrid.hybrid.results import SimulationResult
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.records import RunRecord
 from ebvs_hybrid.engines.sampled.single_run import SingleRun
+from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.hybrid.results import SimulationResult
 
 __all__ = ["run_sampled", "run_sampled_reference"]
 

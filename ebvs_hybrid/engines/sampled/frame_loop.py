@@ -25,15 +25,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES, RunStates, apply_jumps
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome
 from ebvs_hybrid.servo.plant import Observation
-from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES, RunStates, apply_jumps
 
 __all__ = ["FrameLoop"]
 
-_NONFIN, _CONV, _LMIN, _TOUT = (OUTCOME_CODES[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM,
-                                                             Outcome.TIMEOUT))
+_NONFIN, _CONV, _LMIN, _TOUT = (
+    OUTCOME_CODES[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM, Outcome.TIMEOUT)
+)
 _FAULT_CODES = np.array([OUTCOME_CODES[o] for o in FAULTS], np.int8)
 
 
@@ -80,7 +81,7 @@ class FrameLoop:
         npts = uv.shape[0] // 2
         uv = uv.reshape(2, npts, -1).transpose(0, 2, 1)  # (2, A, N): A images
         d0 = aut.initial_state(Observation(cMo=None, P_c=Pc[:, 0].reshape(3, npts), uv=uv[:, 0], q=st.q[:, 0], t=0.0))
-        st.start(d0, aut.regions.membership(uv).reshape(st.size, 2 * npts).T, aut.retreat_depth(Pc[2 * npts:]))
+        st.start(d0, aut.regions.membership(uv).reshape(st.size, 2 * npts).T, aut.retreat_depth(Pc[2 * npts :]))
 
     def _frame(self, k: int):
         st, T = self.states, self.T

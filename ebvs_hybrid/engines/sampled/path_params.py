@@ -24,8 +24,15 @@ def predictor_params(predictor) -> np.ndarray:
     ``R_s`` (row-major), the unit axis and angle of ``R_sᵀ R_e`` (the rotation scipy's Slerp
     interpolates), ``t_s``, ``t_e - t_s`` (:func:`prediction_params` of one path)."""
     s, e = predictor.cMo_start, predictor.cMo_end
-    return np.array(_pp_math(_SCALAR, [float(x) for x in s[:3, :3].ravel()], [float(x) for x in s[:3, 3]],
-                             [float(x) for x in e[:3, :3].ravel()], [float(x) for x in e[:3, 3]]))
+    return np.array(
+        _pp_math(
+            _SCALAR,
+            [float(x) for x in s[:3, :3].ravel()],
+            [float(x) for x in s[:3, 3]],
+            [float(x) for x in e[:3, :3].ravel()],
+            [float(x) for x in e[:3, 3]],
+        )
+    )
 
 
 def prediction_params(cMo_start, cMo_end) -> np.ndarray:
@@ -74,7 +81,11 @@ def _pp_math(ops, Rs, ts, Re, te):
     E = [Re[0:3], Re[3:6], Re[6:9]]
     m = [[S[0][r] * E[0][c] + S[1][r] * E[1][c] + S[2][r] * E[2][c] for c in range(3)] for r in range(3)]
     tr = m[0][0] + m[1][1] + m[2][2]
-    c0 = (tr >= m[0][0]) & (tr >= m[1][1]) & (tr >= m[2][2]) if ops is _ARRAY else (tr >= m[0][0] and tr >= m[1][1] and tr >= m[2][2])
+    c0 = (
+        (tr >= m[0][0]) & (tr >= m[1][1]) & (tr >= m[2][2])
+        if ops is _ARRAY
+        else (tr >= m[0][0] and tr >= m[1][1] and tr >= m[2][2])
+    )
     c1 = (m[0][0] >= m[1][1]) & (m[0][0] >= m[2][2]) if ops is _ARRAY else (m[0][0] >= m[1][1] and m[0][0] >= m[2][2])
     c2 = m[1][1] >= m[2][2]
     w_ = ops.where

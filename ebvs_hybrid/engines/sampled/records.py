@@ -39,10 +39,14 @@ class CrossingLogs(Sequence):
         fixed feature/region order within a frame)."""
         if self._chunks:
             ch = self._chunks
-            cols = (np.concatenate([np.full(len(c[1]), c[0]) for c in ch]), np.concatenate([c[1] for c in ch]),
-                    np.concatenate([c[2] for c in ch]),
-                    np.concatenate([np.broadcast_to(np.asarray(c[3], np.int64), (len(c[1]),)) for c in ch]),
-                    np.concatenate([c[4] for c in ch]), np.concatenate([c[5] for c in ch]))
+            cols = (
+                np.concatenate([np.full(len(c[1]), c[0]) for c in ch]),
+                np.concatenate([c[1] for c in ch]),
+                np.concatenate([c[2] for c in ch]),
+                np.concatenate([np.broadcast_to(np.asarray(c[3], np.int64), (len(c[1]),)) for c in ch]),
+                np.concatenate([c[4] for c in ch]),
+                np.concatenate([c[5] for c in ch]),
+            )
         else:
             cols = (np.zeros(0), *(np.zeros(0, np.int64) for _ in range(3)), np.zeros(0, bool), np.zeros(0, bool))
         order = np.argsort(cols[1], kind="stable")
@@ -74,8 +78,10 @@ class CrossingLogs(Sequence):
         if lst is None:
             a, b = self._bounds[i], self._bounds[i + 1]
             t, _, j, slot, into, ev = (c[a:b].tolist() for c in self._cols)
-            lst = self._lists[i] = [Crossing(tt, jj, sl // 2 + 1, REGION_NAMES[sl % 2], "in" if d else "out", e)
-                                    for tt, jj, sl, d, e in zip(t, j, slot, into, ev)]
+            lst = self._lists[i] = [
+                Crossing(tt, jj, sl // 2 + 1, REGION_NAMES[sl % 2], "in" if d else "out", e)
+                for tt, jj, sl, d, e in zip(t, j, slot, into, ev)
+            ]
         return lst
 
 
@@ -120,9 +126,20 @@ class RunRecord:
         T, npts = aut.scenario.frame_period, self.UV.shape[1] // 2
         names = np.array([m.value for m in MODES])
         return SimulationResult.of_run(
-            aut, "sampled", crossings=self.crossings, outcome=self.outcome, t_final=(K - 1) * T, images_processed=self.images,
-            frames=K, t=np.arange(K) * T, j=self.J[:K].copy(), q=self.Q[:K].copy(), features=self.UV[:K].reshape(K, 2, npts),
-            twist=self.V[:K].copy(), mode=names[self.M[:K]], controller_features=self.SC[:K].reshape(K, 2, npts),
+            aut,
+            "sampled",
+            crossings=self.crossings,
+            outcome=self.outcome,
+            t_final=(K - 1) * T,
+            images_processed=self.images,
+            frames=K,
+            t=np.arange(K) * T,
+            j=self.J[:K].copy(),
+            q=self.Q[:K].copy(),
+            features=self.UV[:K].reshape(K, 2, npts),
+            twist=self.V[:K].copy(),
+            mode=names[self.M[:K]],
+            controller_features=self.SC[:K].reshape(K, 2, npts),
         )
 
 

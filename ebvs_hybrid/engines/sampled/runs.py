@@ -21,15 +21,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
-from ebvs_hybrid.servo.control import HoldFrame
-from ebvs_hybrid.errors import VVSError
-from ebvs_hybrid.servo.prediction import FeaturePredictor, PredictionPath
-from ebvs_hybrid.servo.vvs import estimate_poses
 from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
 from ebvs_hybrid.engines.sampled.path_params import IDENTITY_PATH, path_alpha, prediction_params, predictor_params
+from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.control import HoldFrame
+from ebvs_hybrid.servo.prediction import FeaturePredictor, PredictionPath
+from ebvs_hybrid.servo.vvs import estimate_poses
 
 __all__ = ["RunStates", "apply_jumps", "OUTCOME_CODES"]
 
@@ -48,12 +48,26 @@ class RunStates:
         A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
         # the float rows in one block (views: one allocation for a single run)
-        rows = {"q": n, "mem": 2 * npts, "sel": len(SELECTORS), "vh": 6, "pp": 19, "alpha": 1, "zr": 1,
-                "last_uv": 2 * npts, "last_q": n, "v_last": 6, "locked_until": 1, "t_entry": 1, "pred_t0": 1, "last_t": 1}
+        rows = {
+            "q": n,
+            "mem": 2 * npts,
+            "sel": len(SELECTORS),
+            "vh": 6,
+            "pp": 19,
+            "alpha": 1,
+            "zr": 1,
+            "last_uv": 2 * npts,
+            "last_q": n,
+            "v_last": 6,
+            "locked_until": 1,
+            "t_entry": 1,
+            "pred_t0": 1,
+            "last_t": 1,
+        }
         block = np.zeros((sum(rows.values()), A))
         r = 0
         for name, z in rows.items():
-            setattr(self, name, block[r:r + z] if z > 1 or name in INPUTS else block[r])
+            setattr(self, name, block[r : r + z] if z > 1 or name in INPUTS else block[r])
             r += z
         self.q[:] = q0s.T  # a copy: the runs write their joints here
         self.sel[_SEL["has_off"]] = aut.off_mode is not None
@@ -85,7 +99,12 @@ class RunStates:
         """Frame 0: every run in the initial state ``d0`` (``Automaton.initial_state``: mode,
         counter, first lock) with its own membership ``(2N, A)`` and retreat depth ``(A,)``."""
         self.mode[:] = MODES.index(d0.mode)
-        self.j[:], self.locked_until[:], self.t_entry[:], self.pred_t0[:] = d0.j, d0.locked_until, d0.t_entry, d0.pred_t0
+        self.j[:], self.locked_until[:], self.t_entry[:], self.pred_t0[:] = (
+            d0.j,
+            d0.locked_until,
+            d0.t_entry,
+            d0.pred_t0,
+        )
         self.mem[:] = member
         self.zr[0] = z_retreat
         self._selectors(slice(None))
@@ -152,12 +171,23 @@ class RunStates:
         npts = self.mem.shape[0] // 2
         img = {}
         if self.images[c] > 0:
-            img = dict(last_uv=self.last_uv[:, c].reshape(2, npts).copy(), last_q=self.last_q[:, c].copy(),
-                       last_t=float(self.last_t[c]), v_last=self.v_last[:, c].copy())
+            img = dict(
+                last_uv=self.last_uv[:, c].reshape(2, npts).copy(),
+                last_q=self.last_q[:, c].copy(),
+                last_t=float(self.last_t[c]),
+                v_last=self.v_last[:, c].copy(),
+            )
         return DiscreteState(
-            mode=MODES[self.mode[c]], member=(self.mem[:, c] > 0.5).reshape(npts, 2), j=int(self.j[c]),
-            locked_until=float(self.locked_until[c]), predictor=self.predictor[c], wMo_est=self.wMo_est[c],
-            v_offset=self.v_offset[c], pred_t0=float(self.pred_t0[c]), t_entry=float(self.t_entry[c]), v_hold=self.v_hold[c],
+            mode=MODES[self.mode[c]],
+            member=(self.mem[:, c] > 0.5).reshape(npts, 2),
+            j=int(self.j[c]),
+            locked_until=float(self.locked_until[c]),
+            predictor=self.predictor[c],
+            wMo_est=self.wMo_est[c],
+            v_offset=self.v_offset[c],
+            pred_t0=float(self.pred_t0[c]),
+            t_entry=float(self.t_entry[c]),
+            v_hold=self.v_hold[c],
             **img,
         )
 
@@ -202,8 +232,14 @@ def apply_jumps(states: RunStates, cols, t: float, new_mem, code, crossings, zen
     aut = states.aut
     off = aut.off_mode
     new = new_mem[:, cols]
-    plan = jumps.plan_jumps(states.mem[:, cols] > 0.5, new, states.j[cols], states.mode[cols],
-                            jumps.locked(t, states.locked_until[cols]), None if off is None else MODES.index(off))
+    plan = jumps.plan_jumps(
+        states.mem[:, cols] > 0.5,
+        new,
+        states.j[cols],
+        states.mode[cols],
+        jumps.locked(t, states.locked_until[cols]),
+        None if off is None else MODES.index(off),
+    )
     sw = np.flatnonzero(plan.switched)
     failed = None
     if sw.size:

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome, is_zeno
-from ebvs_hybrid.errors import VVSError
-from ebvs_hybrid.servo.plant import Observation
 from ebvs_hybrid.engines.sampled.path_params import path_alpha_one
 from ebvs_hybrid.engines.sampled.runs import RunStates
+from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome, is_zeno
+from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["SingleRun"]
 
@@ -70,11 +70,16 @@ class SingleRun:
         """Frame 0: ``Automaton.initial_state`` (its membership and first lock)."""
         aut, st, npts = self.aut, self.states, self.npts
         out = self.backend.evaluate(0.0)
-        obs = Observation(cMo=None, P_c=out.Pc[:, 0].reshape(3, npts).copy(), uv=out.uv[:, 0].reshape(2, npts).copy(),
-                          q=st.q[:, 0].copy(), t=0.0)
+        obs = Observation(
+            cMo=None,
+            P_c=out.Pc[:, 0].reshape(3, npts).copy(),
+            uv=out.uv[:, 0].reshape(2, npts).copy(),
+            q=st.q[:, 0].copy(),
+            t=0.0,
+        )
         self.d = aut.initial_state(obs)
         self.record.bind(st.q, out)
-        st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts:]))
+        st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts :]))
         st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
         self.mode = int(st.mode[0])
 
@@ -114,5 +119,9 @@ class SingleRun:
             return d
         rec = self.record
         self.synced = k
-        return d.replace(last_uv=rec.MEAS[k].reshape(2, self.npts).copy(), last_q=rec.Q[k].copy(), last_t=k * self.T,
-                         v_last=rec.V[k].copy())
+        return d.replace(
+            last_uv=rec.MEAS[k].reshape(2, self.npts).copy(),
+            last_q=rec.Q[k].copy(),
+            last_t=k * self.T,
+            v_last=rec.V[k].copy(),
+        )

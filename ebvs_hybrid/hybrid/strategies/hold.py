@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.hybrid.modes import Mode
 from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.control import HoldFrame
 
 
 @dataclass(frozen=True)
@@ -23,8 +23,17 @@ class Hold(StrategyPlugin):
         if aut.scenario.hold_frame is HoldFrame.BASE:
             # flange_twist at fkine(last_q) eMc, element by element (as the batch computes it for many runs)
             wRc = sm.compose_rotations(aut.scenario.robot.rotations(d.last_q[:, None]), aut.eMc_model[:3, :3])
-            return d.replace(mode=self.off_mode, t_entry=t, v_hold=sm.flange_twists(wRc, aut.eMc_model, d.v_last[:, None])[:, 0])
+            return d.replace(
+                mode=self.off_mode, t_entry=t, v_hold=sm.flange_twists(wRc, aut.eMc_model, d.v_last[:, None])[:, 0]
+            )
         return d.replace(mode=self.off_mode, t_entry=t)
 
 
-HOLD = Hold("hold", Mode.OFF_HOLD, "EBVS, hold (seed Fig. 2)", "tab:orange", help="the last command held while blind", marker="o")
+HOLD = Hold(
+    "hold",
+    Mode.OFF_HOLD,
+    "EBVS, hold (seed Fig. 2)",
+    "tab:orange",
+    help="the last command held while blind",
+    marker="o",
+)

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.servo.vvs import estimate_pose
 from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo.vvs import estimate_pose
 
 
 @dataclass(frozen=True)
@@ -30,5 +30,13 @@ class Odometry(StrategyPlugin):
         return aut.camera_model.project(P_c), P_c[2]
 
 
-ODOMETRY = Odometry("odometry", Mode.OFF_ODOMETRY, "EBVS, odometry prediction", "tab:cyan", ":", predicts=True,
-                    help="IBVS on features predicted from the joint readings", marker="D")
+ODOMETRY = Odometry(
+    "odometry",
+    Mode.OFF_ODOMETRY,
+    "EBVS, odometry prediction",
+    "tab:cyan",
+    ":",
+    predicts=True,
+    help="IBVS on features predicted from the joint readings",
+    marker="D",
+)

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.servo.vvs import estimate_pose
 from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.servo.vvs import estimate_pose
 
 
 @dataclass(frozen=True)
@@ -32,5 +32,12 @@ class Predict(StrategyPlugin):
         return aut.camera_model.project(P_c), P_c[2]
 
 
-PREDICT = Predict("predict", Mode.OFF_PREDICT, "EBVS, prediction (seed Fig. 5)", "tab:purple", predicts=True,
-                  help="IBVS on features predicted along a straight path (VVS)", marker="^")
+PREDICT = Predict(
+    "predict",
+    Mode.OFF_PREDICT,
+    "EBVS, prediction (seed Fig. 5)",
+    "tab:purple",
+    predicts=True,
+    help="IBVS on features predicted along a straight path (VVS)",
+    marker="^",
+)

@@ -16,10 +16,23 @@ class PredictFov(Predict):
 
         sc = aut.scenario
         pred = FovPredictor(aut.camera_model, sc.P_o, cMo_start, aut.cMo_end(), sc.beta_s, sc.regions)
-        aut.plans.append({"planned": pred.planned, "straight_margin_px": pred.straight_margin_px,
-                          "planned_margin_px": pred.planned_margin_px})
+        aut.plans.append(
+            {
+                "planned": pred.planned,
+                "straight_margin_px": pred.straight_margin_px,
+                "planned_margin_px": pred.planned_margin_px,
+            }
+        )
         return pred
 
 
-PREDICT_FOV = PredictFov("predict-fov", Mode.OFF_PREDICT, "EBVS, prediction on a planned path", "tab:brown", "-.",
-                         predicts=True, help="prediction on a path planned to keep the features in view", marker="v")
+PREDICT_FOV = PredictFov(
+    "predict-fov",
+    Mode.OFF_PREDICT,
+    "EBVS, prediction on a planned path",
+    "tab:brown",
+    "-.",
+    predicts=True,
+    help="prediction on a path planned to keep the features in view",
+    marker="v",
+)

@@ -1,0 +1,155 @@
+"""The command line's arguments read into a scenario: numbers, flags, ranges from the scenario's declared fields.
+
+Every bad value raises :class:`~ebvs_hybrid.errors.ModelError` naming the flag, the value and the range."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ebvs_hybrid.errors import EbvsError, ModelError
+from ebvs_hybrid.scenario.fields import FIELD
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit status 2."""
+
+    def error(self, message):
+        raise EbvsError(f"{message} (see '{self.prog} --help')")
+
+
+def out_dir(value: str | None) -> Path | None:
+    if value is None:
+        return None
+    if not value.strip():
+        raise ModelError("--out", value, "a directory path (not empty)")
+    p = Path(value)
+    if p.exists() and not p.is_dir():
+        raise ModelError("--out", value, "a directory (it exists and is a file)")
+    return p
+
+
+def parse_number(flag: str, text: str | None, lo: float, hi: float) -> float | None:
+    """A finite number from the command line, or a one-line error naming the flag."""
+    if text is None:
+        return None
+    try:
+        val = float(text)
+    except ValueError:
+        raise ModelError(flag, text, f"a number in [{lo:g}, {hi:g}]") from None
+    if not (np.isfinite(val) and lo <= val <= hi):
+        raise ModelError(flag, text, f"a number in [{lo:g}, {hi:g}]")
+    return val
+
+
+def field_flag(flag: str, text: str | None, attr: str, sc):
+    """A scenario field given on the command line: the range is the field's own
+    (:data:`~ebvs_hybrid.scenario.fields.FIELD`), evaluated on the scenario it changes; an
+    error names the flag."""
+    if text is None:
+        return None
+    spec = FIELD[attr]
+    try:
+        return spec.check(float(text), sc)
+    except (ValueError, OverflowError):  # ModelError is a ValueError
+        raise ModelError(flag, text, spec.allowed(sc)) from None
+
+
+def add_uncertainty_arguments(p):
+    """Noise, calibration-error and switching flags (see :mod:`ebvs_hybrid.servo.uncertainty`)."""
+    g = p.add_argument_group("noise and calibration errors of the controller")
+    g.add_argument("--pixel-noise", default=None, metavar="SIGMA", help="feature noise per processed image (px)")
+    g.add_argument("--noise-seed", default=None, metavar="N", help="seed of the pixel noise")
+    g.add_argument("--focal-error", default=None, metavar="REL", help="relative error of the controller's focal length")
+    g.add_argument("--depth-error", default=None, metavar="REL", help="relative error of the controller's depths")
+    g.add_argument("--emc-translation-error", default=None, metavar="X,Y,Z", help="hand-eye translation error (m)")
+    g.add_argument("--emc-rotation-error", default=None, metavar="R,P,Y", help="hand-eye rotation error (deg)")
+    g.add_argument(
+        "--smooth-mu", default=None, metavar="MU", help="remove the velocity jump at OFF->ON with exp(-MU t) (1/s)"
+    )
+
+
+def _triple(flag: str, text: str | None, lim: float):
+    if text is None:
+        return None
+    parts = text.split(",")
+    vals = [parse_number(flag, p, -lim, lim) for p in parts] if len(parts) == 3 else None
+    if vals is None:
+        raise ModelError(flag, text, f"three comma-separated numbers in [{-lim:g}, {lim:g}]")
+    return tuple(vals)
+
+
+def scenario_from_args(a):
+    """The scenario named on the command line with the hybrid overrides applied (each value
+    is validated again by the scenario itself)."""
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario(a.scenario)
+    changes = {}
+    for flag, attr in (("--min-dwell", "min_dwell"), ("--hysteresis", "hysteresis_px"), ("--smooth-mu", "smooth_mu")):
+        val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
+        if val is not None:
+            changes[attr] = val
+    for key in ("hold_frame", "prediction_path"):
+        if getattr(a, key, None) is not None:
+            changes[key] = getattr(a, key)
+    unc = {}
+    for flag, key, lo, hi in (
+        ("--pixel-noise", "pixel_noise_px", 0.0, 50.0),
+        ("--focal-error", "focal_error", -0.49, 0.49),
+        ("--depth-error", "depth_error", -0.89, 8.9),
+    ):
+        val = parse_number(flag, getattr(a, flag[2:].replace("-", "_"), None), lo, hi)
+        if val is not None:
+            unc[key] = val
+    seed = parse_number("--noise-seed", getattr(a, "noise_seed", None), 0, 2**62)
+    if seed is not None:
+        if seed != int(seed):
+            raise ModelError("--noise-seed", a.noise_seed, "a whole number >= 0")
+        unc["noise_seed"] = int(seed)
+    for flag, key, lim in (
+        ("--emc-translation-error", "emc_translation_error_m", 0.5),
+        ("--emc-rotation-error", "emc_rpy_error_deg", 45.0),
+    ):
+        val = _triple(flag, getattr(a, flag[2:].replace("-", "_"), None), lim)
+        if val is not None:
+            unc[key] = val
+    if unc:
+        import dataclasses
+
+        changes["uncertainty"] = dataclasses.replace(sc.uncertainty, **unc)
+    return sc.replace(**changes) if changes else sc
+
+
+BACKEND_CHOICES = ("auto", "compiled", "vm", "reference")
+
+
+BACKEND_HELP = (
+    "what computes the numbers: auto (default: the fastest that covers the run), compiled, reference; "
+    "vm (the sampled engine's compiled kernel run by numpy)"
+)
+
+
+def progress(a) -> bool:
+    """A progress bar on stderr: when it is a terminal (as sweeps do) and not ``--quiet``."""
+    return not a.quiet and bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
+def int_arg(field, text, lo, hi=None):
+    allowed = f"an integer >= {lo}" if hi is None else f"an integer in {lo}..{hi}"
+    try:
+        v = int(str(text), 10)
+    except ValueError:
+        raise ModelError(field, text, allowed) from None
+    if v < lo or (hi is not None and v > hi):
+        raise ModelError(field, text, allowed)
+    return v
+
+
+def strategy_help() -> str:
+    from ebvs_hybrid.hybrid.strategies import plugins
+
+    return "; ".join(f"{p.name}: {p.help}" for p in plugins()) + ". Default: the scenario's own"

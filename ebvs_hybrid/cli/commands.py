@@ -1,0 +1,189 @@
+"""The ``ebvs`` sub-commands: one function per command, called with the parsed arguments; each returns the exit status."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ebvs_hybrid.cli.args import int_arg, out_dir, progress, scenario_from_args
+from ebvs_hybrid.cli.output import crossings_csv, dumps, format_table, trajectory_csv
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.files import write_atomic
+from ebvs_hybrid.hybrid.automaton import Strategy
+
+
+# ----------------------------------------------------------------------------- commands
+def cmd_scenarios(a):
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_names
+
+    rows = []
+    for name in scenario_names():
+        sc = load_scenario(name)
+        rows.append({"name": name, "description": sc.description, "frame_period_s": sc.frame_period, "lambda": sc.lam})
+    if a.json:
+        print(dumps(rows))
+    else:
+        for r in rows:
+            print(f"{r['name']:<14} {r['description']}")
+    return 0
+
+
+def cmd_scenario_export(a):
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+
+    sys.stdout.write(scenario_to_toml(load_scenario(a.name)))
+    return 0
+
+
+def cmd_simulate(a):
+    from ebvs_hybrid.engines.api import simulate
+
+    out = out_dir(a.out)
+    sc = scenario_from_args(a)
+    r = simulate(sc, strategy=a.strategy, engine=a.engine, backend=a.backend)
+    m = r.metrics
+    if out is not None:
+        write_atomic(out / "metrics.json", dumps(m) + "\n")
+        write_atomic(out / "trajectory.csv", trajectory_csv(r))
+        write_atomic(out / "crossings.csv", crossings_csv(r))
+    extra = {}
+    if a.diagnostics:
+        extra["diagnostics"] = r.diagnostics
+    if a.certificates:
+        from ebvs_hybrid.analysis.certificates import certificates
+
+        extra["certificates"] = certificates(r, sc)
+    if a.json:
+        print(dumps({**m, **extra}))
+    else:
+        print(format_table([m]))
+        for value in extra.values():
+            print(dumps(value))
+    return 0
+
+
+def cmd_demo(a):
+    """Both paper scenarios × every strategy × both engines as a table, then the report."""
+    from tqdm import tqdm
+
+    from ebvs_hybrid.engines.api import simulate
+    from ebvs_hybrid.report.reproduce import reproduce
+
+    runs = [
+        (name, engine, strategy.value)
+        for name in ("paper-5.1", "paper-5.2")
+        for engine in ("continuous", "sampled")
+        for strategy in Strategy
+    ]
+    rows = []
+    with tqdm(
+        runs, desc="demo: the paper scenarios", unit="run", disable=not progress(a), file=sys.stderr, leave=False
+    ) as bar:
+        for name, engine, strategy in bar:
+            rows.append(simulate(name, strategy=strategy, engine=engine).metrics)
+    print(format_table(rows), flush=True)
+    print(f"report: {reproduce(Path('out/reproduce'), progress=progress(a))}")
+    return 0
+
+
+def cmd_reproduce(a):
+    """Both paper experiments × all strategies: PNG figures and a self-contained report.html."""
+    from ebvs_hybrid.report.reproduce import reproduce
+
+    out = out_dir(a.out)
+    print(reproduce(out, engine=a.engine, progress=progress(a)))
+    return 0
+
+
+def cmd_sweep(a):
+    """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.analysis.sweep`)."""
+    import time
+
+    from ebvs_hybrid.analysis.perturbation import _check_scale
+    from ebvs_hybrid.analysis.sweep import (
+        DaskExecutor,
+        LocalExecutor,
+        _check_out,
+        _scenario_key,
+        parse_strategies,
+        sweep,
+    )
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    n = int_arg("--n", a.n, 1)
+    seed = int_arg("--seed", a.seed, 0)
+    strategies = parse_strategies(a.strategies)
+    try:
+        scale = _check_scale(a.scale)
+    except ModelError:
+        raise ModelError("--scale", a.scale, "a finite number >= 0") from None
+    try:
+        _check_out(a.out)
+    except ModelError as exc:
+        raise ModelError("--out", a.out, exc.allowed) from None
+    sc = load_scenario(a.scenario)
+    key = _scenario_key(a.scenario)
+    if a.scheduler is not None and a.workers is not None:
+        raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
+    if a.scheduler is not None:
+        try:
+            executor = DaskExecutor(a.scheduler)
+        except ModelError as exc:
+            raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
+    else:
+        # at most 256 local processes: --workers 100000 must not fork a process per run
+        executor = LocalExecutor(None if a.workers is None else int_arg("--workers", a.workers, 1, 256))
+    t0 = time.perf_counter()
+    try:
+        rows = sweep(
+            key,
+            n,
+            seed,
+            strategies,
+            a.out,
+            executor,
+            scale=scale,
+            engine=a.engine,
+            resume=a.resume,
+            backend=a.backend,
+            specs=a.specs,
+        )
+    finally:
+        executor.close()
+    dt = time.perf_counter() - t0
+    invalid = len({r["run"] for r in rows if r["outcome"] == "invalid_start"})
+    parts = []
+    for st in strategies:
+        valid = [r for r in rows if r["strategy"] == st and r["outcome"] != "invalid_start"]
+        k = sum(1 for r in valid if r["converged"])
+        parts.append(f"{st} {k}/{len(valid)}" + (f" ({k / len(valid):.1%})" if valid else ""))
+    print(
+        f"{sc.name}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s); "
+        f"success {', '.join(parts)}; wrote {a.out} in {dt:.1f} s"
+    )
+    return 0
+
+
+def cmd_report(a):
+    """``ebvs report``: HTML report of a sweep file (see :mod:`ebvs_hybrid.report.study`)."""
+    from ebvs_hybrid.report.study import write_report
+
+    out = write_report(a.results, a.out, progress=progress(a))
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_linear(a):
+    from ebvs_hybrid.analysis.linear import linear_analysis
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    res = linear_analysis(load_scenario(a.scenario), engine=a.engine, strategy=a.strategy)
+    if a.json:
+        print(dumps(res))
+    else:
+        print(
+            f"{res['scenario']} {res['engine']}: predicted rate {res['predicted_rate']:.4f} 1/s, "
+            f"simulated {res['simulated_rate']:.4f} 1/s ({100 * (res['relative_difference'] or float('nan')):.2f}% apart); "
+            f"poles " + ", ".join(f"{p[0]:.4g}" for p in res["poles"])
+        )
+    return 0
