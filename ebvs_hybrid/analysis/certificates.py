@@ -112,7 +112,8 @@ def pixel_rates(result, sc) -> np.ndarray:
 
 def _same_guard_interval(crossings) -> float | None:
     """The shortest time between two successive crossings of one guard (feature, region)."""
-    last, best = {}, math.inf
+    last: dict[tuple[int, int], float] = {}
+    best = math.inf
     for c in crossings:
         key = (c.feature, c.region)
         if key in last:
@@ -132,7 +133,7 @@ def lyapunov(result, sc) -> dict:
     V = np.sum(e * e, axis=1)
     on = np.asarray(result.mode) == Mode.ON.value
     min_eig, max_rate, decreasing = math.inf, -math.inf, True
-    for k in np.flatnonzero(on):
+    for k in np.flatnonzero(on).tolist():
         q, v = np.asarray(result.q[k]), np.asarray(result.twist[k])
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             continue
@@ -142,7 +143,7 @@ def lyapunov(result, sc) -> dict:
         min_eig = min(min_eig, float(np.linalg.eigvalsh(0.5 * (M + M.T))[0]))
         rate = float(2.0 * e[k] @ (L @ executed_twist(plant, sc, q, v)))
         max_rate = max(max_rate, rate)
-        decreasing &= rate <= _REL * max(V[k], 1.0)
+        decreasing &= bool(rate <= _REL * max(V[k], 1.0))
     for k in range(len(t) - 1):  # consecutive samples of one ON flow
         if on[k] and on[k + 1] and j[k] == j[k + 1] and t[k + 1] > t[k] and np.isfinite(V[k + 1]):
             decreasing &= bool(V[k + 1] <= V[k] * (1 + _REL))

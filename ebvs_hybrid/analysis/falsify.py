@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,7 @@ class Falsification:
     engine: str
     robustness: float
     q0: np.ndarray
-    scenario: object
+    scenario: Any  # the Scenario searched
     evaluations: int
     method: str
     history: list  # best robustness after each evaluation

@@ -334,10 +334,10 @@ def _geometry(sc, plant, Q: np.ndarray, t: np.ndarray):
     A[..., 0, 0], A[..., 0, 1], A[..., 0, 2], A[..., 0, 3] = ct, -st * ca, st * sa, a * ct
     A[..., 1, 0], A[..., 1, 1], A[..., 1, 2], A[..., 1, 3] = st, ct * ca, -ct * sa, a * st
     A[..., 2, 1], A[..., 2, 2], A[..., 2, 3], A[..., 3, 3] = sa, ca, d, 1.0
-    T = [np.broadcast_to(np.eye(4), (len(q), 4, 4))]
+    chain = [np.broadcast_to(np.eye(4), (len(q), 4, 4))]
     for i in range(n):
-        T.append(T[-1] @ A[:, i])
-    T = np.stack(T, axis=1)  # (k, n + 1, 4, 4)
+        chain.append(chain[-1] @ A[:, i])
+    T = np.stack(chain, axis=1)  # (k, n + 1, 4, 4)
     z, o, on = T[:, :-1, :3, 2], T[:, :-1, :3, 3], T[:, -1, :3, 3]
     J0 = np.concatenate([np.cross(z, on[:, None, :] - o), z], axis=2).transpose(0, 2, 1)  # (k, 6, n)
     Rt = T[:, -1, :3, :3].transpose(0, 2, 1)

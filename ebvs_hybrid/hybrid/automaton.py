@@ -159,9 +159,9 @@ class Automaton:
             adaptive=scenario.gain_schedule,
         )
         self._cMo_end = None
-        self.plans = []  # one record per planned blind-zone path (predict-fov)
-        self.predictors = []  # the straight-path predictors of the run (their path diagnostics)
-        self._z_retreat = None
+        self.plans: list = []  # one record per planned blind-zone path (predict-fov)
+        self.predictors: list = []  # the straight-path predictors of the run (their path diagnostics)
+        self._z_retreat: float | None = None
 
     @property
     def z_retreat(self) -> float:
@@ -223,6 +223,7 @@ class Automaton:
         twist, ``v_c = cVw(q) v_hold`` (``"base"``, :func:`~ebvs_hybrid.model.geometry.camera_twist`
         with the controller's hand-eye model)."""
         if d.v_hold is None:
+            assert d.v_last is not None  # OFF_HOLD is entered from ON, which sets it
             return d.v_last
         return sm.camera_twist(self.scenario.robot.fkine(obs.q) @ self.eMc_model, self.eMc_model, d.v_hold)
 

@@ -183,7 +183,7 @@ class ZenoCounter:
         self.jumps, self.window, self.T = jumps, window, T
         depth = int(np.ceil(window / T)) + 2
         self.ring = np.zeros((depth, m), np.int32) if depth <= ring_max else None
-        self.times = None if self.ring is not None else [[] for _ in range(m)]
+        self.times: list[list[float]] = [] if self.ring is not None else [[] for _ in range(m)]
         self.frame_of = [-1] * depth  # the frame each row of the ring counts
 
     def add(self, k: int, cols, count) -> np.ndarray:

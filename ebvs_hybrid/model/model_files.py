@@ -12,6 +12,7 @@ import stat
 import tomllib
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ class Fields:
             raise ModelError(self.name(key), val, "a table")
         return Fields(val, self.name(key))
 
-    def number(self, key, default=..., gt=None, ge=None, le=None, lt=None) -> float:
+    def number(self, key, default=..., gt=None, ge=None, le=None, lt=None) -> Any:  # float; None if default None
         val = self.raw(key, default)
         if val is None:
             return None
@@ -163,7 +164,7 @@ class Fields:
             raise ModelError(self.name(key), val, "one of " + ", ".join(choices))
         return val
 
-    def vector(self, key, n: int, default=..., lo=None, hi=None) -> np.ndarray:
+    def vector(self, key, n: int, default=..., lo=None, hi=None) -> Any:  # ndarray; None if default None
         val = self.raw(key, default)
         if val is None:
             return None

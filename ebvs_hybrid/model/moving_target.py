@@ -265,7 +265,8 @@ class TargetMotion:
     def planar(self, t: float) -> tuple[float, float, float]:
         """``(x, y, θ)`` of the plate at ``t`` (o-frame plane; zero before the push)."""
         tr = self.trajectory
-        return tuple(float(np.interp(t, tr.t, tr.pose[:, i])) for i in range(3))
+        x, y, th = (float(np.interp(t, tr.t, tr.pose[:, i])) for i in range(3))
+        return x, y, th
 
     def wMo(self, t: float) -> np.ndarray:
         if t <= self.spec.push_time:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -298,7 +299,7 @@ class Scenario:
     def to_dict(self) -> dict:
         """A self-contained TOML-ready table (robot and camera inline) that
         :meth:`from_dict` reads back to an equal scenario."""
-        d = {
+        d: dict[str, Any] = {
             "name": self.name,
             "description": self.description,
             "strategy": self.strategy,

@@ -22,6 +22,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.servo.control import HoldFrame, Interaction
@@ -34,7 +35,7 @@ __all__ = ["FieldSpec", "FIELDS", "FIELD", "SECTIONS", "field_table"]
 class Dep:
     """A bound that depends on other fields: ``fn(scenario)``, printed as ``text`` in docs."""
 
-    fn: Callable[[object], float]
+    fn: Callable[[Any], float]  # called with the Scenario being validated
     text: str
 
     def __call__(self, sc) -> float:
@@ -131,7 +132,7 @@ def _is_numpy_number(x) -> bool:
     return isinstance(x, (np.integer, np.floating)) and not isinstance(x, np.bool_)
 
 
-_half_square = Dep(lambda sc: sc.square_px / 2, "square/2")
+_half_square = Dep(lambda sc: sc.square_px / 2, "square/2")  # sc: the Scenario being validated
 _hysteresis_max = Dep(lambda sc: min(sc.square_px / 2, sc.band_px), "min(square/2, band)")
 _t_max = Dep(lambda sc: sc.t_max, "t_max")
 

@@ -16,6 +16,7 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -54,7 +55,7 @@ class Plant:
     wMo: np.ndarray
     P_o: np.ndarray
     eMc_model: np.ndarray | None = None
-    motion: object | None = None
+    motion: Any = None  # a TargetMotion (model/moving_target.py) or None
 
     @classmethod
     def from_scenario(cls, sc) -> Plant:

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -406,7 +407,8 @@ def row_layout(n: int, N: int) -> dict:
         ("extras", N_EXTRAS),
         ("ev", 2 * N + N_EXTRAS),
     )
-    out, at = {}, 0
+    out: dict[str, Any] = {}
+    at = 0
     for name, z in sizes:
         out[name] = slice(at, at + z)
         at += z

@@ -13,6 +13,7 @@ each function's zero-copy evaluator; :func:`continuous_kernel` keeps one per spe
 from __future__ import annotations
 
 import functools
+import sys
 
 import numpy as np
 
@@ -61,7 +62,7 @@ class ContinuousKernel:
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
         self.s_in = {k: (self.m if k == "m" else np.zeros(z)) for k, z in sizes.items()}
         self.s_out = {k: np.zeros(self.step_fn.nnz_out(i)) for i, k in enumerate(STEP_OUTPUTS)}
-        self._keep = []
+        self._keep: list = []
         self.owner = None  # the model whose evaluation the point outputs hold
         self.dense_owner = None  # whose step the dense inputs hold
         self.point = self._bind(self.point_fn, [self.t, self.q, self.m], [self.p[k] for k in POINT_OUTPUTS])
@@ -144,14 +145,14 @@ def _library_key(spec: ContinuousSpec) -> str:
 
     h = hashlib.sha256(repr(spec).encode())
     for mod in (
-        inspect.getmodule(ContinuousSpec),
-        inspect.getmodule(ContinuousKernel),
+        sys.modules[ContinuousSpec.__module__],
+        sys.modules[ContinuousKernel.__module__],
         casadi_jit,
         guard_scan,
         scan_kernel,
     ):
         h.update(inspect.getsource(mod).encode())
-    h.update(f"{ca.__version__} {scipy.__version__} {' '.join(_FLAGS)}".encode())
+    h.update(f"{getattr(ca, '__version__', '')} {scipy.__version__} {' '.join(_FLAGS)}".encode())
     return h.hexdigest()[:24]
 
 

@@ -59,6 +59,7 @@ import functools
 import math
 import weakref
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -405,6 +406,7 @@ class CasadiKernel:
         self.in_sizes = [sizes[k] for k in INPUTS]
         self.out_sizes = [self.function.nnz_out(i) for i in range(len(OUTPUTS))]
         self.compiled, self.columns = compile_function(self.function)
+        self._buf: Any
         self._buf, self.ev = (self.compiled or self.function).buffer()
         self.bind([np.zeros((z, 1)) for z in self.in_sizes], [np.zeros((z, 1)) for z in self.out_sizes])
 

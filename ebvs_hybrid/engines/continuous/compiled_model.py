@@ -121,7 +121,7 @@ class CompiledModel:
         p = self._eval(t, y)
         N = self.N
         return Observation(
-            cMo=None,
+            cMo=None,  # type: ignore[arg-type]  # the kernel returns no pose; nothing downstream reads it
             P_c=p["Pc"].reshape(3, N).copy(),
             uv=p["uv"].reshape(2, N).copy(),
             q=np.array(y, dtype=float),

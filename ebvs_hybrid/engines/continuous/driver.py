@@ -84,6 +84,12 @@ _CONVERGED = "converged"
 _NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
 
 
+def _tagged(fn, direction: float, tag: tuple):
+    """``fn`` as a terminal solve_ivp event watching ``direction``, carrying ``.tag``."""
+    fn.terminal, fn.direction, fn.tag = True, direction, tag
+    return fn
+
+
 def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: float = 0.0):
     """solve_ivp event functions for one segment.
 
@@ -107,19 +113,13 @@ def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: 
                     return abs(g) if inside else -abs(g)
                 return g
 
-            ev.terminal = True
-            ev.direction = -1.0 if inside else 1.0
-            ev.tag = ("guard", i, k)
-            events.append(ev)
+            events.append(_tagged(ev, -1.0 if inside else 1.0, ("guard", i, k)))
     for idx, direction in extra:
 
-        def ev(t, y, idx=idx):
+        def extra_ev(t, y, idx=idx):
             return values(t, y)[1][idx]
 
-        ev.terminal = True
-        ev.direction = direction
-        ev.tag = ("extra", idx)
-        events.append(ev)
+        events.append(_tagged(extra_ev, direction, ("extra", idx)))
     return events
 
 
@@ -245,7 +245,8 @@ class _Arc:
         self.aut, self.model, self.integrate, self.opts = aut, model, integrate, opts
         self.sc = aut.scenario
         self.rec = _Record()
-        self.logged, self.jump_times = [], []
+        self.logged: list = []
+        self.jump_times: list[float] = []
 
     def record(self, t, q, d):
         self.rec.add_block(np.array([t]), d.j, q[None, :], *model_samples(self.model, [t], [q]), d.mode)

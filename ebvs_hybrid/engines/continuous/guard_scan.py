@@ -68,6 +68,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from math import comb
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -269,7 +270,7 @@ class _Point:
 
     t: float
     y: np.ndarray
-    obs: object
+    obs: Any
     J: np.ndarray | None = None
     A: np.ndarray | None = None
     s_t: np.ndarray | None = None  # |∂s/∂t| (2N,), moving target only
@@ -288,7 +289,7 @@ class _StepRates:
 
     def __init__(self, t_old: float, h: float):
         self.t_old, self.h = t_old, h
-        self.parts = []  # (x0, x1, P, pad)
+        self.parts: list[tuple] = []  # (x0, x1, P, pad)
 
     def add(self, x0: float, x1: float, P: np.ndarray, pad: np.ndarray):
         self.parts.append((x0, x1, P, pad))
@@ -345,7 +346,7 @@ class GuardScan:
         self.eMc = sc.eMc
         self.robot = sc.robot
         self.camera = sc.camera
-        self._pieces_key = None
+        self._pieces_key: bytes | None = None
 
     # indices
     @property

@@ -64,7 +64,7 @@ class Segment:
     def __init__(self, t, y, fired, status, hit, samples):
         self.t, self.y, self.fired, self.status, self.hit, self._samples = t, y, fired, status, hit, samples
 
-    def samples(self, k0: int, k1: int):
+    def samples(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(uv (m, 2N), v (m, 6), s_ctrl (m, 2N))`` at samples ``k0 .. k1-1``."""
         return self._samples(k0, k1)
 
@@ -279,11 +279,12 @@ def _locate(lp, k: int):
         return None, [], None
     sol = _dense(lp, k)
     t_old, t_new = lp.ts[k - 1], lp.ts[k]
-    roots = [
-        brentq(lambda tt, i=i: lp.event_values(tt, sol(tt))[i], t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS)
-        for i in active
-    ]
-    roots = np.asarray(roots)
+    roots = np.array(
+        [
+            brentq(lambda tt, i=i: lp.event_values(tt, sol(tt))[i], t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS)
+            for i in active
+        ]
+    )
     order = np.argsort(roots)
     idx, root = int(active[order][0]), float(roots[order][0])
     n_guards = lp.inside.size
@@ -346,12 +347,12 @@ def _scan(lp, n_steps: int):
         marg = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
         A = rows[:, lay["A"]].reshape(n_steps + 1, 2 * lp.N, lp.n)
         code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps), 0, 2)
-    for j in np.flatnonzero(code):
+    for j in np.flatnonzero(code).tolist():
         interp = _dense(lp, j + 1)
         ta, tb = float(lp.ts[j]), float(lp.ts[j + 1])
         if tb <= ta:
             continue
-        fast = () if lp.kern is None else (_MarginsAt(lp, interp),)
+        fast: tuple = () if lp.kern is None else (_MarginsAt(lp, interp),)
         tiny = tb - ta <= 16 * _EPS * max(1.0, abs(ta), abs(tb))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if code[j] == 1 and not tiny:

@@ -113,4 +113,5 @@ def bracketed_crossing(
         root = ta if ma[j] == 0 else brentq(m, ta, tb, xtol=4 * _EPS, rtol=4 * _EPS)
         if best is None or root < best[0]:
             best = (root, int(j))
+    assert best is not None  # the caller passes at least one bracketed margin
     return Hit(float(best[0]), np.asarray(interp(best[0]), dtype=float), best[1])

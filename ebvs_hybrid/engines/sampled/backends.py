@@ -33,6 +33,16 @@ class FrameOutputs:
     asked to redo). See :class:`FrameBackend` for what each holds."""
 
     __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
+    uv: np.ndarray
+    Pc: np.ndarray
+    guards: np.ndarray
+    margins: np.ndarray
+    err: np.ndarray
+    v: np.ndarray
+    s_ctrl: np.ndarray
+    qn: np.ndarray
+    meas: np.ndarray
+    routine: bool
 
     @classmethod
     def allocate(cls, A: int, n: int, npts: int) -> FrameOutputs:
@@ -51,6 +61,7 @@ class FrameOutputs:
 
 class ReferenceOutputs(FrameOutputs):
     __slots__ = ("finite",)
+    finite: np.ndarray
 
 
 class FrameBackend:

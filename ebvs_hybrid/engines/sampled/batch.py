@@ -19,6 +19,7 @@ Example
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,7 +72,7 @@ class BatchResult:
     q0: np.ndarray
     metrics: dict
     valid: np.ndarray
-    crossings: list = field(repr=False)
+    crossings: Sequence = field(repr=False)
 
     @property
     def n(self) -> int:

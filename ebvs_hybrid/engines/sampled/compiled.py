@@ -135,7 +135,9 @@ class CompiledBackend(FrameBackend):
 
     def __init__(self, aut, states, full: bool = True):
         super().__init__(aut, states, full)
-        self.kern = scenario_kernel(aut.scenario)
+        kern = scenario_kernel(aut.scenario)
+        assert kern is not None  # why_not() admitted the scenario
+        self.kern = kern
         self.spec = self.kern.spec
         self.all_bufs = _buffers(self.kern.out_sizes, states.size)  # column views of these follow the runs
         self.first = True  # the first frame writes every output (the driver reads its points)
@@ -268,7 +270,9 @@ class VMBackend(CompiledBackend):
 
     def __init__(self, aut, states, full: bool = True):
         FrameBackend.__init__(self, aut, states, full)
-        self.kern = scenario_kernel(aut.scenario)
+        kern = scenario_kernel(aut.scenario)
+        assert kern is not None  # why_not() admitted the scenario
+        self.kern = kern
         self.spec = self.kern.spec
         self.vm = _numpy_vm(self.kern)
         self.resize()

@@ -97,7 +97,8 @@ class RunRecord:
         self.Q, self.UV, self.V, self.SC = (np.empty((K, m)) for m in (n, 2 * npts, 6, 2 * npts))
         self.MEAS = np.empty((K, 2 * npts)) if aut.noise.sigma else self.UV
         self.J, self.M = np.empty(K, np.int64), np.empty(K, np.int8)
-        self.crossings, self.images, self.frames, self.outcome = [], 0, 0, None
+        self.crossings: list = []
+        self.images, self.frames, self.outcome = 0, 0, None
 
     def bind(self, q, out):
         """Record from these one-column arrays: the joints and the backend's outputs."""

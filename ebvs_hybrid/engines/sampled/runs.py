@@ -19,6 +19,8 @@ OFF_PREDICT on the seed's straight path: the VVS of all entering runs at once,
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
@@ -42,6 +44,28 @@ _OBJECTS = ("predictor", "wMo_est", "v_offset", "v_hold", "current")
 
 class RunStates:
     """The discrete state of ``A`` active runs (column ``c`` is run ``run[c]`` of the batch)."""
+
+    # Rows of one float block (set in __init__ by name): (size, A), or (A,) for scalars
+    q: np.ndarray
+    mem: np.ndarray
+    sel: np.ndarray
+    vh: np.ndarray
+    pp: np.ndarray
+    alpha: np.ndarray
+    zr: np.ndarray
+    last_uv: np.ndarray
+    last_q: np.ndarray
+    v_last: np.ndarray
+    locked_until: np.ndarray
+    t_entry: np.ndarray
+    pred_t0: np.ndarray
+    last_t: np.ndarray
+    # Per-column Python objects (None where unused)
+    predictor: list
+    wMo_est: list
+    v_offset: list
+    v_hold: list
+    current: list
 
     def __init__(self, aut, q0s: np.ndarray):
         sc = aut.scenario
@@ -169,7 +193,7 @@ class RunStates:
         if self.current[c] is not None:
             return self.current[c]
         npts = self.mem.shape[0] // 2
-        img = {}
+        img: dict[str, Any] = {}
         if self.images[c] > 0:
             img = dict(
                 last_uv=self.last_uv[:, c].reshape(2, npts).copy(),

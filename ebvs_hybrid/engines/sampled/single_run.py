@@ -37,7 +37,7 @@ class SingleRun:
         self.backend = backend_cls(aut, self.states)
         self.T = aut.scenario.frame_period
         self.npts = aut.scenario.s_star.shape[1]
-        self.jump_times = []
+        self.jump_times: list[float] = []
         self.last_on, self.synced = -1, -1  # the last ON frame, and the one d's image is from
 
     def run(self):
