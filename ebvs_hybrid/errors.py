@@ -17,7 +17,7 @@ class EbvsError(ValueError):
     """Base class of every error the library raises on purpose."""
 
 
-def _one_line(text: str) -> str:
+def one_line(text: str) -> str:
     """``text`` on one line of printable text: line breaks (every separator
     :meth:`str.splitlines` knows) become spaces, lone surrogates become escapes."""
     text = " ".join(str(text).splitlines())
@@ -49,7 +49,7 @@ class ModelError(EbvsError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(_one_line(f"{_field(field)}: got {_short(value)}; allowed: {allowed}"))
+        super().__init__(one_line(f"{_field(field)}: got {_short(value)}; allowed: {allowed}"))
 
 
 class VVSError(EbvsError):

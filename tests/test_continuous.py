@@ -236,7 +236,7 @@ def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
         d = d.replace(mode=ebvs_hybrid.Mode.OFF_HOLD)
     flow = lambda t, y: plant.joint_rates(y, aut.twist(d, t, plant.observe(y, t)))
     sol = solve_ivp(flow, (0, 0.4), paper51.q0, dense_output=True, max_step=paper51.step_bound, rtol=1e-8, atol=1e-10)
-    point = lambda t, y: gs._Point(float(t), np.asarray(y, float), plant.observe(y, t))
+    point = lambda t, y: gs.ScanPoint(float(t), np.asarray(y, float), plant.observe(y, t))
     for k, interp in enumerate(sol.sol.interpolants):
         ta, tb = sol.t[k], sol.t[k + 1]
         lo, hi = scan.step_rates(

@@ -22,8 +22,8 @@ from arcs import assert_same_arc
 import ebvs_hybrid
 from ebvs_hybrid import ModelError
 from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.engines.continuous.backends import why_not
 from ebvs_hybrid.engines.continuous.driver import run_continuous
-from ebvs_hybrid.engines.continuous.models import why_not
 from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register

@@ -8,7 +8,8 @@ from hypothesis import strategies as st
 
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.model.robot import DHRobot, dls_inverse, pa10
+from ebvs_hybrid.model.model_files import pa10
+from ebvs_hybrid.model.robot import DHRobot, dls_inverse
 
 SETTINGS = settings(max_examples=30, deadline=None)
 

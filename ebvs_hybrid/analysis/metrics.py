@@ -11,9 +11,18 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.hybrid.automaton import Mode
+from ebvs_hybrid.hybrid.spans import off_spans, on_spans
 from ebvs_hybrid.model.geometry import chord_distance
 
-__all__ = ["compute_metrics", "METRIC_KEYS", "time_in_mode", "border_margin", "off_spans", "chord_deviations_mm"]
+__all__ = [
+    "compute_metrics",
+    "METRIC_KEYS",
+    "time_in_mode",
+    "border_margin",
+    "off_spans",
+    "on_spans",
+    "chord_deviations_mm",
+]
 
 METRIC_KEYS = (
     "scenario",
@@ -40,28 +49,6 @@ def time_in_mode(t: np.ndarray, mode: np.ndarray) -> dict:
     """Seconds spent in each mode: each sample's mode holds until the next sample."""
     dt = np.diff(t)
     return {m.value: float(np.sum(dt[mode[:-1] == m.value])) for m in Mode}
-
-
-def _spans(t, mode, wanted) -> list[tuple[float, float, str]]:
-    spans, start = [], None
-    for k in range(len(t)):
-        inside = wanted(mode[k])
-        if inside and start is None:
-            start = k
-        if start is not None and (not inside or k == len(t) - 1):
-            spans.append((float(t[start]), float(t[k]), str(mode[start])))
-            start = None
-    return spans
-
-
-def off_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
-    """Maximal intervals ``(t_start, t_end, mode)`` spent in an OFF mode."""
-    return _spans(t, mode, lambda m: m != Mode.ON.value)
-
-
-def on_spans(t: np.ndarray, mode: np.ndarray) -> list[tuple[float, float, str]]:
-    """Maximal intervals ``(t_start, t_end, "ON")`` spent in ON (a zero-length visit counts)."""
-    return _spans(t, mode, lambda m: m == Mode.ON.value)
 
 
 def chord_deviations_mm(t: np.ndarray, mode: np.ndarray, centres: np.ndarray) -> list[float]:

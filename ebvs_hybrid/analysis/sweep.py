@@ -550,7 +550,7 @@ def _check_backend(sc, strategies, engine: str, backend: str):
     if backend == "auto":
         return
     if engine == Engine.CONTINUOUS.value:
-        from ebvs_hybrid.engines.continuous.models import select_model
+        from ebvs_hybrid.engines.continuous.backends import select_model
 
         for s in strategies:
             select_model(backend, Automaton(sc, s))

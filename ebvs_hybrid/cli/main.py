@@ -30,9 +30,9 @@ __all__ = ["main"]
 
 def _error(message) -> int:
     """Bad input: one line on stderr (line breaks and lone surrogates escaped), status 2."""
-    from ebvs_hybrid.errors import _one_line
+    from ebvs_hybrid.errors import one_line
 
-    print(f"ebvs: error: {_one_line(message)}", file=sys.stderr)
+    print(f"ebvs: error: {one_line(message)}", file=sys.stderr)
     return 2
 
 

@@ -62,6 +62,7 @@ import numpy as np
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.modes import Mode, Outcome, Strategy
 from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
+from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.servo.plant import Observation, Plant
@@ -141,7 +142,7 @@ class Automaton:
     def __init__(self, scenario, strategy: Strategy | str):
         self.scenario = scenario
         self.strategy = Strategy(strategy)
-        self.plugin = self.strategy.plugin
+        self.plugin = plugin(self.strategy)
         self.plant = Plant.from_scenario(scenario)
         self.regions = scenario.regions
         unc = scenario.uncertainty

@@ -89,13 +89,6 @@ class Strategy(str, metaclass=_Open):
     def name(self) -> str:
         return self.value.upper().replace("-", "_")
 
-    @property
-    def plugin(self):
-        """The registered :class:`~ebvs_hybrid.hybrid.strategies.base.StrategyPlugin`."""
-        from ebvs_hybrid.hybrid.strategies import plugin
-
-        return plugin(self)
-
     def __repr__(self) -> str:
         return f"<Strategy.{self.name}: {self.value!r}>"
 

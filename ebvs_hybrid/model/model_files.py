@@ -20,7 +20,7 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.robot import DHRobot
 
-__all__ = ["Fields", "read_toml", "builtin_names", "builtin_path", "load_robot", "load_camera"]
+__all__ = ["Fields", "read_toml", "builtin_names", "builtin_path", "load_robot", "load_camera", "pa10"]
 
 
 def _models_root():
@@ -292,3 +292,8 @@ def load_camera(name_or_table="webcam-640x480", path: str = "camera") -> Pinhole
     if isinstance(name_or_table, str):
         return camera_from_table(Fields(read_toml(builtin_path("cameras", name_or_table)), ""))
     return camera_from_table(Fields(name_or_table, path))
+
+
+def pa10(model: str = "pa10") -> DHRobot:
+    """The Mitsubishi PA-10 (PA10-7C) built from ``models/robots/<model>.toml``."""
+    return load_robot(model)

@@ -1,4 +1,5 @@
-"""Serial-link robots from standard DH tables, and the PA-10 built from ``models/``.
+"""Serial-link robots from standard DH tables (the PA-10 is read from ``models/`` by
+:func:`~ebvs_hybrid.model.model_files.pa10`).
 
 The API follows the Robotics Toolbox for Python's ``DHRobot``: ``fkine``, ``jacob0``,
 ``jacobe``, ``dh``, ``qlim``. Standard (distal) DH: ``T_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i)``
@@ -7,6 +8,7 @@ with ``θ_i = q_i + offset_i`` (docs/design.md, *Conventions*).
 Example
 -------
 >>> import numpy as np
+>>> from ebvs_hybrid.model.model_files import pa10
 >>> r = pa10()
 >>> r.n, r.dh.shape, r.qlim.shape
 (7, (7, 4), (2, 7))
@@ -23,7 +25,7 @@ import numpy as np
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 
-__all__ = ["DHRobot", "pa10", "dls_inverse"]
+__all__ = ["DHRobot", "dls_inverse"]
 
 
 def dls_inverse(J: np.ndarray, sigma_min: float = 0.02, damping_max: float = 0.05) -> np.ndarray:
@@ -180,10 +182,3 @@ class DHRobot:
             nrm = np.linalg.norm(step)
             q = q + (step if nrm < 0.5 else step * (0.5 / nrm))
         raise ModelError("ikine", "goal pose", f"a pose reachable from q0 (no convergence in {max_iter} iterations)")
-
-
-def pa10(model: str = "pa10") -> DHRobot:
-    """The Mitsubishi PA-10 (PA10-7C) built from ``models/robots/<model>.toml``."""
-    from ebvs_hybrid.model.model_files import load_robot
-
-    return load_robot(model)

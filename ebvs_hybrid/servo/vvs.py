@@ -179,7 +179,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     image ``pd`` (``u1..uN, v1..vN``), the model points ``Po`` (``X1..XN, Y.., Z..``), the
     intrinsics ``(fx, fy, cx, cy)``. Returns ``(T', flags)`` (:data:`STEP_FLAGS`): a point
     at depth ≤ 1e-6, the Cholesky certificate, ``|v|``, ``Σ e²`` at ``T``, ``T'`` finite."""
-    from ebvs_hybrid.engines.codegen.casadi_jit import all_of, any_of, chol_solve, gram
+    from ebvs_hybrid.jit.ops import all_of, any_of, chol_solve, gram
 
     fx, fy, cx, cy = cam
     R = [T[0:3], T[3:6], T[6:9]]
@@ -242,7 +242,7 @@ def step_math(ops, n, T, pd, Po, cam, gain):
 class VVSStep:
     """The compiled :func:`step_math` for N points (one per N, cached): ``ev()`` on its
     buffers for one pose, :meth:`columns` for many (the same machine code, so the same
-    bits; CasADi's virtual machine and :class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM`
+    bits; CasADi's virtual machine and :class:`~ebvs_hybrid.jit.runtime.NumpyVM`
     without a compiler)."""
 
     _cache: dict = {}
@@ -263,7 +263,8 @@ class VVSStep:
 
         import casadi as ca
 
-        from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, compile_function
+        from ebvs_hybrid.jit.ops import CasadiOps
+        from ebvs_hybrid.jit.runtime import compile_function
 
         ops = CasadiOps()
         T, pd, Po = ca.SX.sym("T", 12), ca.SX.sym("pd", 2 * n), ca.SX.sym("Po", 3 * n)
@@ -303,7 +304,7 @@ class VVSStep:
             outs = [np.empty((12, ins[0].shape[1])), np.empty((len(STEP_FLAGS), ins[0].shape[1]))]
             self.column_loop(ins, outs, cols)
             return outs[0][:, cols], outs[1][:, cols]
-        from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
+        from ebvs_hybrid.jit.runtime import NumpyVM
 
         if self._vm is None:
             self._vm = NumpyVM(self.function)

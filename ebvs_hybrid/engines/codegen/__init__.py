@@ -1,3 +1,3 @@
-"""Code generation for the engines: CasADi expressions compiled to C (:mod:`.casadi_jit`),
-the sampled engine's frame kernel, the continuous engine's flow kernel and the certified
-scan's per-step tests."""
+"""The engines' kernels, written once as scalar code and compiled with :mod:`ebvs_hybrid.jit`:
+the sampled engine's frame kernel, the continuous engine's flow kernel and its library, and the
+certified scan's per-step tests."""

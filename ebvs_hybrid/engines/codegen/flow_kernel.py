@@ -1,7 +1,7 @@
 """The continuous engine's flow, guards and rate bounds, traced once per scenario and compiled.
 
 Three :class:`casadi.Function` s are built from the same scalar code (CasADi ``SX``, model
-constants folded in as Python floats, the scalar helpers of :mod:`ebvs_hybrid.engines.codegen.casadi_jit`),
+constants folded in as Python floats, the scalar helpers of :mod:`ebvs_hybrid.jit.runtime`),
 compiled by the system C compiler into one shared library cached on disk under a key of the
 spec and of the tracing code (:func:`library`: a warm process loads it without tracing),
 each called through its zero-copy buffer interface (~1-2 µs of Python a call):
@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.casadi_jit import add, all_of, chol_solve, dot, gram, mul, sub
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
+from ebvs_hybrid.jit.ops import add, all_of, chol_solve, dot, gram, mul, sub
 
 __all__ = [
     "ContinuousSpec",

@@ -17,7 +17,6 @@ import sys
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.casadi_jit import CasadiOps, is_const
 from ebvs_hybrid.engines.codegen.flow_kernel import (
     MODE_SIZE,
     N_EXTRAS,
@@ -30,6 +29,7 @@ from ebvs_hybrid.engines.codegen.flow_kernel import (
     row_layout,
     step_math,
 )
+from ebvs_hybrid.jit.ops import CasadiOps, is_const
 
 __all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace"]
 
@@ -128,7 +128,7 @@ def trace(spec: ContinuousSpec):
     return point, step, dense
 
 
-_FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as casadi_jit.compile_function
+_FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as jit.runtime.compile_function
 
 
 def _library_key(spec: ContinuousSpec) -> str:
@@ -140,14 +140,17 @@ def _library_key(spec: ContinuousSpec) -> str:
     import casadi as ca
     import scipy
 
-    from ebvs_hybrid.engines.codegen import casadi_jit, scan_kernel
+    from ebvs_hybrid.engines.codegen import scan_kernel
     from ebvs_hybrid.engines.continuous import guard_scan
+    from ebvs_hybrid.jit import c_source, ops, runtime
 
     h = hashlib.sha256(repr(spec).encode())
     for mod in (
         sys.modules[ContinuousSpec.__module__],
         sys.modules[ContinuousKernel.__module__],
-        casadi_jit,
+        ops,
+        c_source,
+        runtime,
         guard_scan,
         scan_kernel,
     ):

@@ -2,7 +2,7 @@
 evaluated two ways.
 
 :func:`frame_math` is the whole numeric part of one frame (the outputs of the backend
-contract, :class:`~ebvs_hybrid.engines.sampled.backends.FrameBackend`) for the nominal model (static
+contract, :class:`~ebvs_hybrid.engines.sampled.frame_backend.FrameBackend`) for the nominal model (static
 target, the controller's model equal to the truth):
 
 - the camera-frame kinematics in **one backward pass** over a precomputed per-link constant
@@ -31,11 +31,11 @@ target, the controller's model equal to the truth):
 It is traced once per scenario into a CasADi ``SX`` expression graph, compiled into a
 :class:`casadi.Function` (about 2000 scalar instructions). A single run calls that function
 through its zero-copy buffer interface (:class:`CasadiKernel`, ~1 µs a call); many runs call
-the same compiled code on many columns at once (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.ColumnLoop`:
+the same compiled code on many columns at once (:class:`~ebvs_hybrid.jit.runtime.ColumnLoop`:
 a C loop in the same library, running the generated function column by column, or its
 instruction list on vectors of two columns with the same IEEE operations, used only when it
 agrees bit for bit), or without a compiler *the same instruction list* on numpy arrays with
-one element per run (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM`). A run gives bit for bit the
+one element per run (:class:`~ebvs_hybrid.jit.runtime.NumpyVM`). A run gives bit for bit the
 same numbers either way (every instruction is one IEEE operation; ``sin``, ``cos`` and
 ``sqrt`` of numpy and of the C library agree on this platform, which the tests check).
 Constants of the model (DH table, camera, target, gains) are folded in as Python floats:
@@ -63,19 +63,8 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.casadi_jit import (
-    CasadiOps,
-    add,
-    all_of,
-    any_of,
-    chol_solve,
-    compile_function,
-    dot,
-    gram,
-    is_const,
-    mul,
-    sub,
-)
+from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, chol_solve, dot, gram, is_const, mul, sub
+from ebvs_hybrid.jit.runtime import compile_function
 
 __all__ = [
     "KernelSpec",

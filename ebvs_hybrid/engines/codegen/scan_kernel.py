@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from ebvs_hybrid.engines.codegen.casadi_jit import add, dot, mul
+from ebvs_hybrid.jit.ops import add, dot, mul
 
 __all__ = ["step_tests"]
 
@@ -49,12 +49,12 @@ def _row_ranges(ops, spec, h, Q, A_a, A_b):
     """``(lo, hi, split)``: the signed rate bounds of each feature coordinate over the step
     (rows ``u1, v1, ...``; GuardScan.step_rates and _StepRates.range on the whole step) and
     whether ``A`` changes by more than ``RHO_MAX``."""
-    from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, _bernstein_matrix
+    from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, bernstein_matrix
 
     n, R = spec.n, 2 * spec.npts
     D = len(Q[0])
     Dq = [[mul(mul(h, Q[i][j]), (j + 1) / h) for j in range(D)] for i in range(n)]
-    B3, B4 = _bernstein_matrix(D - 1).tolist(), _bernstein_matrix(D).tolist()
+    B3, B4 = bernstein_matrix(D - 1).tolist(), bernstein_matrix(D).tolist()
     qb = [_fmax_all(ops, [ops.fabs(dot(B3[r], Dq[i])) for r in range(D)]) for i in range(n)]
     Aa = [[A_a[r * n + i] for i in range(n)] for r in range(R)]
     dA = [[A_b[r * n + i] - A_a[r * n + i] for i in range(n)] for r in range(R)]

@@ -23,8 +23,8 @@ from scipy.spatial.transform import Rotation
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
 from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
-from ebvs_hybrid.engines.continuous.guard_scan import _Point
-from ebvs_hybrid.engines.continuous.models import ReferenceModel, _done
+from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
+from ebvs_hybrid.engines.continuous.models import ReferenceModel, settled_outcome
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Mode, Outcome
 from ebvs_hybrid.servo.plant import Observation
 
@@ -145,10 +145,12 @@ class CompiledModel:
             self.points[key] = self._point_of(t, y, p)
         return guards, extras
 
-    def _point_of(self, t, y, p) -> _Point:
+    def _point_of(self, t, y, p) -> ScanPoint:
         N = self.N
-        obs = _Obs(p["uv"].reshape(2, N).copy(), p["Pc"].reshape(3, N).copy(), p["guards"].copy(), p["extras"].copy())
-        return _Point(float(t), np.array(y, dtype=float), obs, A=p["A"].reshape(2 * N, self.n).copy())
+        obs = KernelObservation(
+            p["uv"].reshape(2, N).copy(), p["Pc"].reshape(3, N).copy(), p["guards"].copy(), p["extras"].copy()
+        )
+        return ScanPoint(float(t), np.array(y, dtype=float), obs, A=p["A"].reshape(2 * N, self.n).copy())
 
     def command(self, t, y):
         p = self._eval(t, y)
@@ -172,7 +174,7 @@ class CompiledModel:
             "A": p["A"].reshape(2 * self.N, self.n).copy(),
         }
 
-    def point(self, t, y) -> _Point:
+    def point(self, t, y) -> ScanPoint:
         key = (t, y.tobytes())
         pt = self.points.get(key)
         if pt is None:
@@ -181,12 +183,14 @@ class CompiledModel:
             self.points[key] = pt
         return pt
 
-    def light_point(self, t, y) -> _Point:
+    def light_point(self, t, y) -> ScanPoint:
         p = self._eval(t, y)
         if not p["flags"][_FIN]:
             return self.ref.light_point(t, y)
-        return _Point(
-            float(t), y, _Obs(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy())
+        return ScanPoint(
+            float(t),
+            y,
+            KernelObservation(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy()),
         )
 
     def done_at(self, t, q) -> Outcome | None:
@@ -194,10 +198,10 @@ class CompiledModel:
         if not p["flags"][_FIN] or not np.all(np.isfinite(p["Pc"])):
             return self.ref.done_at(t, q)
         ex = self._extras(p)
-        return _done(ex[1:], ex[0])
+        return settled_outcome(ex[1:], ex[0])
 
 
-class _Obs:
+class KernelObservation:
     """The part of an observation the scan reads: pixels ``uv`` (2, N), points ``P_c``, and
     the guards (2N) and extras the margins are made of (GuardScan.margins)."""
 

@@ -67,13 +67,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ebvs_hybrid.analysis.metrics import on_spans
-from ebvs_hybrid.engines.continuous.models import select_model
+from ebvs_hybrid.engines.continuous.backends import select_model
 from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
 from ebvs_hybrid.errors import ModelError, VVSError
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ebvs_hybrid.hybrid.results import SimulationResult
+from ebvs_hybrid.hybrid.spans import on_spans
 
 __all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
 

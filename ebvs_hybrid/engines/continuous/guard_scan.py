@@ -141,7 +141,7 @@ def bernstein_abs_bound(P: np.ndarray) -> np.ndarray:
     """A bound on ``max_{u∈[0,1]} |p_r(u)|`` for each row of power coefficients ``P``: the
     largest |Bernstein coefficient| ``b_j = Σ_{k≤j} C(j,k)/C(D,k) a_k`` (a polynomial lies in
     the convex hull of its Bernstein coefficients)."""
-    return np.max(np.abs(P @ _bernstein_matrix(P.shape[1] - 1).T), axis=1)
+    return np.max(np.abs(P @ bernstein_matrix(P.shape[1] - 1).T), axis=1)
 
 
 def _linear_times(A0: np.ndarray, dA: np.ndarray, Dq: np.ndarray) -> np.ndarray:
@@ -265,7 +265,7 @@ def derivative_range(piece, xa: np.ndarray, xb: np.ndarray, lo: np.ndarray, hi: 
 
 # ----------------------------------------------------------------------- the rates
 @dataclass
-class _Point:
+class ScanPoint:
     """A state on the dense output and what the scan needs of it (filled lazily)."""
 
     t: float
@@ -305,7 +305,7 @@ class _StepRates:
                 continue
             w = x1 - x0
             Pp = P if (o0 == x0 and o1 == x1) else reparametrize(P, (o0 - x0) / w, (o1 - x0) / w)
-            b = Pp @ _bernstein_matrix(Pp.shape[1] - 1).T
+            b = Pp @ bernstein_matrix(Pp.shape[1] - 1).T
             l, u = b.min(axis=1), b.max(axis=1)
             widen = (SAFETY - 1) * np.maximum(np.abs(l), np.abs(u)) + pad
             l, u = l - widen, u + widen
@@ -314,7 +314,7 @@ class _StepRates:
         return lo, hi
 
 
-def _bernstein_matrix(D: int) -> np.ndarray:
+def bernstein_matrix(D: int) -> np.ndarray:
     B = _BERNSTEIN.get(D)
     if B is None:
         B = np.array([[comb(j, k) / comb(D, k) if k <= j else 0.0 for k in range(D + 1)] for j in range(D + 1)])
@@ -386,14 +386,14 @@ class GuardScan:
             border = float(np.min(self.camera.border_margin(obs.uv)))
         return np.concatenate([side, [conv, border]])
 
-    def jacobian(self, p: _Point) -> np.ndarray:
+    def jacobian(self, p: ScanPoint) -> np.ndarray:
         """``A = L(s, Z) cJ(q)`` (2N × n), rows ``u1, v1, u2, ...``: ``ṡ = A q̇`` (static target)."""
         if p.A is None:
             J = p.J if p.J is not None else self.robot.jacobc(p.y, self.eMc)
             p.A = self.camera.interaction_matrix(p.obs.uv, p.obs.Z) @ J
         return p.A
 
-    def target_rate(self, p: _Point) -> np.ndarray:
+    def target_rate(self, p: ScanPoint) -> np.ndarray:
         """``|∂s/∂t|`` at fixed joints, the larger of the two one-sided differences (a moving
         target's image velocity; its trajectory is piecewise linear in t)."""
         if p.s_t is None:
@@ -404,7 +404,14 @@ class GuardScan:
         return p.s_t
 
     def step_rates(
-        self, interp, C: np.ndarray, pa: _Point, pb: _Point, point, rates: _StepRates | None = None, splits: int = 0
+        self,
+        interp,
+        C: np.ndarray,
+        pa: ScanPoint,
+        pb: ScanPoint,
+        point,
+        rates: _StepRates | None = None,
+        splits: int = 0,
     ) -> _StepRates:
         """The :class:`_StepRates` of ``[pa.t, pb.t]`` inside the step of ``interp``
         (dense-output coefficients ``C``)."""
@@ -438,7 +445,7 @@ class GuardScan:
     def first_crossing(self, sol, member: np.ndarray, t0: float, point, light_point) -> Hit | None:
         """Scan every step of ``sol`` (a solve_ivp result with dense output; the last step
         up to the end of its interpolant, past a located event) for the first crossing of a
-        watched margin. ``point(t, y)`` gives a :class:`_Point` with its Jacobian (cached
+        watched margin. ``point(t, y)`` gives a :class:`ScanPoint` with its Jacobian (cached
         at step ends), ``light_point(t, y)`` one without (for the bisection)."""
         if sol.sol is None:
             return None

@@ -24,18 +24,13 @@ redone by the reference functions, so both models are the same model.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
-from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, _Point
-from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, ScanPoint
 from ebvs_hybrid.hybrid.automaton import FAULTS, Outcome
 from ebvs_hybrid.servo.plant import Observation
 
-__all__ = ["ReferenceModel", "select_model", "why_not", "BACKENDS"]
-
-BACKENDS = ("auto", "reference", "compiled")
+__all__ = ["ReferenceModel", "settled_outcome"]
 
 
 class ReferenceModel:
@@ -46,7 +41,7 @@ class ReferenceModel:
     def __init__(self, aut):
         self.aut, self.plant, self.sc = aut, aut.plant, aut.scenario
         self.scan = GuardScan(aut, self.sc.guard_resolution_px)
-        self.points: dict = {}  # (t, q bytes) -> _Point: this segment's step ends
+        self.points: dict = {}  # (t, q bytes) -> ScanPoint: this segment's step ends
         self.d = None
         self.reached = 0.0  # the latest time a flow evaluation succeeded
         self._key, self._obs, self._vals = None, None, None
@@ -72,7 +67,7 @@ class ReferenceModel:
             J = self.sc.robot.jacobc(y, self.sc.eMc)
             extras = np.concatenate([[self.aut.convergence_margin(o)], self.aut.fault_margins(y, o, J)])
             self._vals = (self.aut.regions.guards(o.uv), extras)
-            self.points[self._key] = _Point(float(t), np.array(y, dtype=float), o, J)
+            self.points[self._key] = ScanPoint(float(t), np.array(y, dtype=float), o, J)
         return self._vals
 
     def command(self, t, y):
@@ -99,17 +94,17 @@ class ReferenceModel:
             "A": A,
         }
 
-    def point(self, t, y) -> _Point:
+    def point(self, t, y) -> ScanPoint:
         """A step end (or a cut) for the scan's rate bound: cached, with its Jacobian."""
         p = self.points.get((t, y.tobytes()))
         if p is None:
-            p = _Point(float(t), np.array(y, dtype=float), self.plant.observe(y, t))
+            p = ScanPoint(float(t), np.array(y, dtype=float), self.plant.observe(y, t))
             self.points[(t, p.y.tobytes())] = p
         return p
 
-    def light_point(self, t, y) -> _Point:
+    def light_point(self, t, y) -> ScanPoint:
         """A bisection or root-finding point: the observation only."""
-        return _Point(float(t), y, self.plant.observe(y, t))
+        return ScanPoint(float(t), y, self.plant.observe(y, t))
 
     def done_at(self, t, q) -> Outcome | None:
         """The outcome of a state already past a fault (first in FAULTS order) or within
@@ -117,111 +112,12 @@ class ReferenceModel:
         obs = self.observe(t, q)
         if not np.all(np.isfinite(obs.P_c)):
             return Outcome.NON_FINITE
-        return _done(self.aut.fault_margins(q, obs), self.aut.convergence_margin(obs))
+        return settled_outcome(self.aut.fault_margins(q, obs), self.aut.convergence_margin(obs))
 
 
-def _done(margins, conv) -> Outcome | None:
+def settled_outcome(margins, conv) -> Outcome | None:
     if np.any(margins < 0):
         return FAULTS[int(np.argmax(margins < 0))]
     if conv > 0:
         return Outcome.CONVERGED
     return None
-
-
-# ----------------------------------------------------------------------- coverage
-_HANDLED = {
-    "name",
-    "robot",
-    "camera",
-    "eMc",
-    "s_star",
-    "Z_star",
-    "q_star",
-    "q0",
-    "band_px",
-    "square_px",
-    "lam",
-    "frame_period",
-    "interaction",
-    "beta",
-    "tolerance_px",
-    "t_max",
-    "zeno_jumps",
-    "zeno_window",
-    "max_step",
-    "guard_resolution_px",
-    "min_dwell",
-    "hysteresis_px",
-    "joint_sigma_deg",
-    "description",
-    "strategy",
-    "hold_frame",
-    "prediction_path",
-    "specs",  # read from the finished arc, never by the dynamics
-}
-
-
-def _builtins() -> dict:
-    from ebvs_hybrid.hybrid.strategies.hold import HOLD
-    from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
-    from ebvs_hybrid.hybrid.strategies.predict import PREDICT
-
-    return {"ibvs": IBVS, "hold": HOLD, "predict": PREDICT}
-
-
-def why_not(scenario, strategy) -> str | None:
-    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: the
-    built-in ``ibvs``, ``hold`` and ``predict`` plug-ins (by name, the very objects), and
-    every other scenario field at its default (the nominal controller model, a static target,
-    a constant gain, no smoothing)."""
-    from ebvs_hybrid.hybrid.modes import Strategy
-
-    name = Strategy(strategy).value
-    plug = _builtins().get(name)
-    if plug is None or Strategy(name).plugin is not plug:
-        return f"strategy {name!r} is not one of the built-in ibvs, hold, predict"
-    if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
-        return "robot and start of different sizes"
-    for f in dataclasses.fields(scenario):
-        if not f.init or f.name in _HANDLED:
-            continue
-        default = (
-            f.default
-            if f.default is not dataclasses.MISSING
-            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
-        )
-        val = getattr(scenario, f.name)
-        try:
-            same = default is not dataclasses.MISSING and not isinstance(val, np.ndarray) and bool(val == default)
-        except Exception:
-            same = False
-        if not same:
-            return f"scenario field {f.name} is not at its default"
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return "CasADi is not installed"
-    return None
-
-
-def select_model(backend, aut):
-    """The model for ``backend`` (``auto``: compiled where it covers the run, else reference);
-    a :class:`ModelError` for an unknown backend or a compiled backend that does not cover it."""
-    if backend not in BACKENDS:
-        raise ModelError("backend", backend, "one of " + ", ".join(BACKENDS) + " (continuous engine)")
-    reason = None if backend == "reference" else why_not(aut.scenario, aut.strategy)
-    if backend == "compiled" and reason is not None:
-        raise ModelError("backend", backend, f"a backend that covers this run ({reason}): auto, reference")
-    if backend == "reference" or reason is not None:
-        return ReferenceModel(aut)
-    from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
-
-    return CompiledModel(aut)
-
-
-def __getattr__(name):  # CompiledModel lives in its own module (it needs CasADi)
-    if name == "CompiledModel":
-        from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
-
-        return CompiledModel
-    raise AttributeError(name)

@@ -402,11 +402,11 @@ class _MarginsAt:
 
 def lp_point(lp, i: int):
     """The scan's point at step end ``i`` from its row (pixels, points, ``A``, margins)."""
-    from ebvs_hybrid.engines.continuous.compiled_model import _Obs
-    from ebvs_hybrid.engines.continuous.guard_scan import _Point
+    from ebvs_hybrid.engines.continuous.compiled_model import KernelObservation
+    from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 
     lay, r = lp.lay, lp.rows[i]
     g, ex = r[lay["guards"]].copy(), r[lay["extras"]].copy()
-    obs = _Obs(r[lay["uv"]].reshape(2, lp.N).copy(), r[lay["Pc"]].reshape(3, lp.N).copy(), g, ex)
+    obs = KernelObservation(r[lay["uv"]].reshape(2, lp.N).copy(), r[lay["Pc"]].reshape(3, lp.N).copy(), g, ex)
     m = watched_margins(g[None, :], ex[None, :], lp.spec.member, lp.model.scan.half_h)[0]
-    return _Point(float(lp.ts[i]), r[lay["y"]].copy(), obs, A=r[lay["A"]].reshape(2 * lp.N, lp.n).copy(), m=m)
+    return ScanPoint(float(lp.ts[i]), r[lay["y"]].copy(), obs, A=r[lay["A"]].reshape(2 * lp.N, lp.n).copy(), m=m)

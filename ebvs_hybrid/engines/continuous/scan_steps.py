@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, _bernstein_matrix
+from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, bernstein_matrix
 
 __all__ = ["watched_margins", "cheap_settled", "first_crossing", "bracketed_crossing"]
 
@@ -57,12 +57,12 @@ def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray
         A0, dA = A[:-1], A[1:] - A[:-1]
         nA = np.sqrt(np.einsum("krn,krn->k", dA, dA))
         split = nA > RHO_MAX * np.sqrt(np.einsum("krn,krn->k", A0, A0))
-        qbound = np.max(np.abs(Dq @ _bernstein_matrix(D - 1).T), axis=2)  # (K, n)
+        qbound = np.max(np.abs(Dq @ bernstein_matrix(D - 1).T), axis=2)  # (K, n)
         pad = SAFETY * (0.5 * nA * np.sqrt(np.einsum("kn,kn->k", qbound, qbound)))
         P = np.zeros((len(h), A.shape[1], D + 1))
         P[:, :, :-1] = A0 @ Dq
         P[:, :, 1:] += dA @ Dq
-        b = P @ _bernstein_matrix(D).T
+        b = P @ bernstein_matrix(D).T
         lo, hi = b.min(axis=2), b.max(axis=2)
         widen = (SAFETY - 1) * np.maximum(np.abs(lo), np.abs(hi)) + pad[:, None]
         rows = np.maximum(np.abs(lo - widen), np.abs(hi + widen))

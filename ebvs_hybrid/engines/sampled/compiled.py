@@ -3,10 +3,10 @@
 
 :class:`CompiledBackend` (``backend="compiled"``) calls the compiled kernel: through its
 buffer interface bound to the runs' arrays for one run (~1 µs a frame), through its C loop
-over the columns for many (:class:`~ebvs_hybrid.engines.codegen.casadi_jit.ColumnLoop`); without a C
+over the columns for many (:class:`~ebvs_hybrid.jit.runtime.ColumnLoop`); without a C
 compiler CasADi's own virtual machine runs the same instructions. :class:`VMBackend`
 (``backend="vm"``) runs the kernel's instruction list on numpy arrays, one element per run
-(:class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM`). Every path gives the same bits.
+(:class:`~ebvs_hybrid.jit.runtime.NumpyVM`). Every path gives the same bits.
 
 A column the kernel cannot finish is finished with the automaton's exact functions applied to
 the kernel's values:
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
-from ebvs_hybrid.engines.sampled.backends import FrameBackend, FrameOutputs
+from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
 from ebvs_hybrid.hybrid.strategies.hold import HOLD
@@ -254,8 +254,8 @@ def _buffers(sizes, A):
 
 
 def _numpy_vm(kern):
-    """The kernel's :class:`~ebvs_hybrid.engines.codegen.casadi_jit.NumpyVM` (built once per kernel)."""
-    from ebvs_hybrid.engines.codegen.casadi_jit import NumpyVM
+    """The kernel's :class:`~ebvs_hybrid.jit.runtime.NumpyVM` (built once per kernel)."""
+    from ebvs_hybrid.jit.runtime import NumpyVM
 
     vm = getattr(kern, "numpy_vm", None)
     if vm is None:

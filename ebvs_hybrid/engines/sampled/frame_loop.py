@@ -4,7 +4,7 @@ sequence by :class:`~ebvs_hybrid.engines.sampled.single_run.SingleRun`).
 
 All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active run:
 
-1. the backend evaluates the frame (:class:`~ebvs_hybrid.engines.sampled.backends.FrameBackend`);
+1. the backend evaluates the frame (:class:`~ebvs_hybrid.engines.sampled.frame_backend.FrameBackend`);
    a non-finite state ends the run (``non_finite_state``);
 2. from the first frame on, ``Automaton.update_membership`` of the backend's guards (with
    the frames' dead zone); a run whose membership changed, or whose free detector wants another
