@@ -21,7 +21,11 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed
 	$(BIN)/ebvs demo
 
+# The linter, the formatter's check and the type checker first (seconds), then the tests.
 test: $(VENV)/.installed-test
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 # Speed figures, each also a ratio against the Machine Vision Toolbox's IBVS step measured in

@@ -49,7 +49,8 @@ def _row_ranges(ops, spec, h, Q, A_a, A_b):
     """``(lo, hi, split)``: the signed rate bounds of each feature coordinate over the step
     (rows ``u1, v1, ...``; GuardScan.step_rates and _StepRates.range on the whole step) and
     whether ``A`` changes by more than ``RHO_MAX``."""
-    from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, bernstein_matrix
+    from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY
+    from ebvs_hybrid.engines.continuous.polynomials import bernstein_matrix
 
     n, R = spec.n, 2 * spec.npts
     D = len(Q[0])

@@ -28,7 +28,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, bernstein_matrix
+from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit
+from ebvs_hybrid.engines.continuous.polynomials import bernstein_matrix
 
 __all__ = ["watched_margins", "cheap_settled", "first_crossing", "bracketed_crossing"]
 
