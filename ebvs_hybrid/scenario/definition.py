@@ -92,15 +92,49 @@ class Scenario:
     target_motion: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)
-        for key, kind, fld in (
-            ("name", str, "name"),
-            ("description", str, "description"),
-            ("robot", DHRobot, "robot"),
-            ("camera", PinholeCamera, "camera"),
-        ):
+        """Validate every field (one line naming the field, its value and the range on the
+        first bad one) and derive the regions, the target points and pose, and its motion."""
+        self._check_objects()
+        self._check_joints()
+        s = self._check_features()
+        # The scalar fields, declared once in scenario.fields.FIELDS (in dependency order).
+        for spec in FIELDS:
+            self._set(spec.attr, spec.check(getattr(self, spec.attr), self))
+        self._set(
+            "Z_star", _real("target.desired_depth_m", self.Z_star, lambda x: 0.05 <= x <= 20, "a depth in 0.05..20 m")
+        )
+        if not isinstance(self.strategy, str) or self.strategy not in Strategy:
+            raise ModelError("strategy", self.strategy, "one of " + ", ".join(s.value for s in Strategy))
+        self._check_adaptive_gain()
+        if not isinstance(self.uncertainty, Uncertainty):
+            raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
+        eMc = self._check_mount()
+        self._set("regions", Regions(self.camera.width, self.camera.height, self.band_px, self.square_px, s))
+        # The target: s* back-projected at depth Z* from the desired camera pose.
+        P_c = self.camera.backproject(s, self.Z_star)
+        centroid = P_c.mean(axis=1)
+        self._set("P_o", P_c - centroid[:, None])
+        self._set("wMo", self.robot.fkine(self.q_star) @ eMc @ sm.transl(*centroid))
+        motion = None
+        if self.target_motion_spec is not None:
+            from ebvs_hybrid.model.moving_target import build_motion
+
+            motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
+        self._set("target_motion", motion)
+        from ebvs_hybrid.analysis.specs import check_scenario_specs
+
+        self._set("specs", check_scenario_specs(self.specs, self.frame_period))
+        self._check_start_view(eMc)
+
+    def _set(self, key: str, value) -> None:
+        object.__setattr__(self, key, value)  # frozen: validation normalises in place once
+
+    def _check_objects(self) -> None:
+        for key, kind in (("name", str), ("description", str), ("robot", DHRobot), ("camera", PinholeCamera)):
             if not isinstance(getattr(self, key), kind):
-                raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
+                raise ModelError(key, getattr(self, key), f"a {kind.__name__}")
+
+    def _check_joints(self) -> None:
         n = self.robot.n
         for key in ("q_star", "q0"):
             q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
@@ -108,36 +142,34 @@ class Scenario:
                 raise ModelError(_FIELD[key], q.tolist(), f"{n} finite joint angles")
             if np.any(q <= self.robot.qlim[0]) or np.any(q >= self.robot.qlim[1]):
                 raise ModelError(_FIELD[key], np.degrees(q).round(3).tolist(), "joint angles inside the robot's limits")
-            set_(key, q)
+            self._set(key, q)
+
+    def _check_features(self) -> np.ndarray:
         s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
         if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
             raise ModelError(
                 "target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)"
             )
         _check_quadrilateral(s)
-        set_("s_star", s)
-        # The scalar fields, declared once in scenario_fields.FIELDS (in dependency order).
-        for spec in FIELDS:
-            set_(spec.attr, spec.check(getattr(self, spec.attr), self))
-        set_("Z_star", _real("target.desired_depth_m", self.Z_star, lambda x: 0.05 <= x <= 20, "a depth in 0.05..20 m"))
-        if not isinstance(self.strategy, str) or self.strategy not in Strategy:
-            raise ModelError("strategy", self.strategy, "one of " + ", ".join(s.value for s in Strategy))
-        if self.adaptive_gain is not None:
-            ag = self.adaptive_gain
-            if not isinstance(ag, (tuple, list)) or len(ag) != 3:
-                raise ModelError(
-                    "switching.adaptive_gain", ag, "three numbers (lambda_0, lambda_inf, slope_0), or None"
-                )
-            lam0, lam_inf, slope = (
-                _real("switching.adaptive_gain", x, lambda x: x > 0, "three finite numbers > 0") for x in ag
+        self._set("s_star", s)
+        return s
+
+    def _check_adaptive_gain(self) -> None:
+        if self.adaptive_gain is None:
+            return
+        ag = self.adaptive_gain
+        if not isinstance(ag, (tuple, list)) or len(ag) != 3:
+            raise ModelError("switching.adaptive_gain", ag, "three numbers (lambda_0, lambda_inf, slope_0), or None")
+        lam0, lam_inf, slope = (
+            _real("switching.adaptive_gain", x, lambda x: x > 0, "three finite numbers > 0") for x in ag
+        )
+        if not (0 < lam_inf < lam0 <= 1):
+            raise ModelError(
+                "switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)"
             )
-            if not (0 < lam_inf < lam0 <= 1):
-                raise ModelError(
-                    "switching.adaptive_gain", [lam0, lam_inf], "0 < lambda_inf < lambda_0 <= 1 (per iteration)"
-                )
-            AdaptiveGain(lam0 / self.frame_period, lam_inf / self.frame_period, slope / self.frame_period)
-        if not isinstance(self.uncertainty, Uncertainty):
-            raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
+        AdaptiveGain(lam0 / self.frame_period, lam_inf / self.frame_period, slope / self.frame_period)
+
+    def _check_mount(self) -> np.ndarray:
         eMc = _array("camera_mount", self.eMc, "a rigid 4x4 transform")
         if (
             eMc.shape != (4, 4)
@@ -150,22 +182,10 @@ class Scenario:
             raise ModelError(
                 "camera_mount", eMc.tolist(), "a rigid 4x4 transform (a rotation, a translation within 5 m)"
             )
-        set_("eMc", eMc)
-        set_("regions", Regions(self.camera.width, self.camera.height, self.band_px, self.square_px, s))
-        # The target: s* back-projected at depth Z* from the desired camera pose.
-        P_c = self.camera.backproject(s, self.Z_star)
-        centroid = P_c.mean(axis=1)
-        set_("P_o", P_c - centroid[:, None])
-        set_("wMo", self.robot.fkine(self.q_star) @ eMc @ sm.transl(*centroid))
-        motion = None
-        if self.target_motion_spec is not None:
-            from ebvs_hybrid.model.moving_target import build_motion
+        self._set("eMc", eMc)
+        return eMc
 
-            motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
-        set_("target_motion", motion)
-        from ebvs_hybrid.analysis.specs import check_scenario_specs
-
-        set_("specs", check_scenario_specs(self.specs, self.frame_period))
+    def _check_start_view(self, eMc: np.ndarray) -> None:
         P_c0 = sm.transform_points(sm.inv(self.robot.fkine(self.q0) @ eMc) @ self.wMo, self.P_o)
         if np.any(P_c0[2] <= 0.01):
             raise ModelError(
