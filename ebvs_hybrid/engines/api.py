@@ -18,7 +18,7 @@ from ebvs_hybrid.scenario.definition import load_scenario
 
 def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
-    (``ibvs``, ``hold``, ``predict``; default the scenario's own) on an engine
+    (any registered plug-in: the built-in ``ibvs``, ``hold``, ``predict``, ``odometry``, ``predict-fov``; default the scenario's own) on an engine
     (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that
     covers the run: the sampled engine's ``compiled``, ``vm``, ``reference``; the continuous
     engine's ``compiled``, ``reference``."""

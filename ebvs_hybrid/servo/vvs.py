@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
@@ -159,7 +160,17 @@ def _vvs(camera, P_o, p_d, cMo, gain, max_iter, step_tol, max_residual) -> PoseE
 
 
 # ------------------------------------------------------------------ the compiled step
-STEP_FLAGS = ("behind", "cert", "vnorm", "sse", "finite")
+class StepFlag(IntEnum):
+    """The rows of the compiled VVS step's ``flags`` output (:func:`step_math`)."""
+
+    BEHIND = 0  # a model point at depth <= 1e-6
+    CERT = 1  # the Cholesky certificate held (else the pinv step)
+    VNORM = 2  # |v| of the step
+    SSE = 3  # sum of squared pixel errors at T
+    FINITE = 4  # T' finite
+
+
+STEP_FLAGS = tuple(f.name.lower() for f in StepFlag)
 _CERT = 1e-8  # a Cholesky pivot of LᵀL below this fraction of its diagonal entry: the pinv step
 
 
@@ -236,7 +247,8 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     tn = [Re[0][r] * d[0] + Re[1][r] * d[1] + Re[2][r] * d[2] for r in range(3)]
     Tn = [Rn[r][c] for r in range(3) for c in range(3)] + tn
     fin = all_of(ops, [ops.finite(x) for x in Tn])
-    return Tn, [behind, cert, vnorm, sse, fin]
+    flags = [behind, cert, vnorm, sse, fin]  # in StepFlag order
+    return Tn, flags
 
 
 class VVSStep:
@@ -342,7 +354,7 @@ class VVSStep:
                     return None, it, f"vvs: non-finite pose at iteration {it}; allowed: a convergent estimate", None
                 if vn < step_tol:
                     self.ev()  # Σ e² at the estimate
-                    return _vec_to_T(self.T), it, None, _rms(self.flags[3], self.pd.size)
+                    return _vec_to_T(self.T), it, None, _rms(self.flags[StepFlag.SSE], self.pd.size)
             return (
                 None,
                 max_iter,
@@ -393,7 +405,8 @@ def estimate_poses(camera, P_o, uv_cols, cMo0, gain=1.0, max_iter=200, step_tol=
             if not active.size:
                 break
             Tn, fl = step.columns(ins, active)
-            behind, cert, vn, fin_t = fl[0] != 0, fl[1] != 0, fl[2].copy(), fl[4] != 0
+            behind, cert, fin_t = fl[StepFlag.BEHIND] != 0, fl[StepFlag.CERT] != 0, fl[StepFlag.FINITE] != 0
+            vn = fl[StepFlag.VNORM].copy()
             T[:, active[cert]] = Tn[:, cert]
             for c in np.flatnonzero(~cert & ~behind):
                 i = active[c]
