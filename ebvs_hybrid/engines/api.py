@@ -10,13 +10,27 @@ True
 
 from __future__ import annotations
 
+import os
+from typing import TYPE_CHECKING
+
+from numpy.typing import ArrayLike
+
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.modes import Strategy
-from ebvs_hybrid.scenario.definition import load_scenario
+from ebvs_hybrid.scenario.definition import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from ebvs_hybrid.hybrid.results import SimulationResult
 
 
-def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
+def simulate(
+    scenario: Scenario | str | os.PathLike,
+    strategy: str | None = None,
+    engine: str = "continuous",
+    q0: ArrayLike | None = None,
+    backend: str = "auto",
+) -> SimulationResult:
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
     (any registered plug-in: the built-in ``ibvs``, ``hold``, ``predict``, ``odometry``, ``predict-fov``; default the scenario's own) on an engine
     (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that

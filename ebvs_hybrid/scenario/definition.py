@@ -16,6 +16,7 @@ Example
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -399,7 +400,7 @@ def scenario_names() -> list[str]:
     return builtin_names("scenarios")
 
 
-def load_scenario(name_or_path) -> Scenario:
+def load_scenario(name_or_path: Scenario | str | os.PathLike) -> Scenario:
     """A built-in scenario by name (``paper-5.1``, ``paper-5.2``, …) or a TOML file path."""
     if isinstance(name_or_path, Scenario):
         return name_or_path
