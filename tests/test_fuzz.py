@@ -361,7 +361,9 @@ def _capped(mp: pytest.MonkeyPatch):
     from ebvs_hybrid.errors import ModelError
 
     real_simulate = ebvs_hybrid.simulate
-    real_cached = sweep_mod._cached_scenario
+    import ebvs_hybrid.analysis.sweep_rows as rows_mod
+
+    real_cached = rows_mod.cached_scenario
     real_sweep = sweep_mod.sweep
 
     def simulate(scenario, strategy=None, engine="continuous", q0=None, **kw):
@@ -389,6 +391,7 @@ def _capped(mp: pytest.MonkeyPatch):
     mp.setattr(ebvs_hybrid, "simulate", simulate)
     mp.setattr(api_mod, "simulate", simulate)
     mp.setattr(sweep_mod, "_cached_scenario", cached)
+    mp.setattr(rows_mod, "cached_scenario", cached)
     mp.setattr(sweep_mod, "sweep", sweep)
     mp.setattr(sweep_mod, "DaskExecutor", NoScheduler)
     mp.setattr(commands, "cmd_demo", stub)

@@ -63,154 +63,63 @@ resume with the same ``--engine``.
 
 from __future__ import annotations
 
-import csv
-import functools
-import io
-import math
-import os
-import re
 import sys
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from pathlib import Path
+from collections.abc import Iterable
 
 import numpy as np
 
+from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
+from ebvs_hybrid.analysis.journal import Journal, journal_path, resume_rows
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
-from ebvs_hybrid.analysis.specs import ROBUSTNESS_COLUMNS
+from ebvs_hybrid.analysis.sweep_files import (
+    SUFFIXES,
+    atomic_write,
+    check_out,
+    need_parquet,
+    read_results,
+    write_results,
+)
+from ebvs_hybrid.analysis.sweep_rows import (
+    COLUMNS,
+    DQ_COLUMNS,
+    INVALID_START,
+    N_JOINTS,
+    run_batch_rows,
+    run_one,
+    scenario_key,
+)
+from ebvs_hybrid.analysis.sweep_rows import cached_scenario as _cached_scenario
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.files import atomic_path
 from ebvs_hybrid.hybrid.automaton import Strategy
 
 __all__ = [
     "COLUMNS",
+    "DQ_COLUMNS",
     "INVALID_START",
     "SUFFIXES",
-    "draw_perturbations",
-    "run_one",
-    "run_batch_rows",
-    "LocalExecutor",
     "DaskExecutor",
-    "sweep",
-    "read_results",
-    "write_results",
-    "parse_strategies",
+    "LocalExecutor",
+    "check_out",
+    "draw_perturbations",
     "journal_path",
+    "need_parquet",
+    "parse_strategies",
+    "read_results",
+    "run_batch_rows",
+    "run_one",
+    "scenario_key",
+    "sweep",
+    "write_results",
 ]
 
-INVALID_START = "invalid_start"
-N_JOINTS = 7
-DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
-INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
-BOOL_COLUMNS = ["converged"]
-STR_COLUMNS = ["strategy", "outcome"]
-FLOAT_COLUMNS = [
-    "t_converge",
-    "final_error_px",
-    "min_border_margin_px",
-    "min_inter_event_time",
-    *DQ_COLUMNS,
-    "dq_norm_deg",
-    *ROBUSTNESS_COLUMNS,
-]
-COLUMNS = [
-    "run",
-    "strategy",
-    "converged",
-    "outcome",
-    "n_events",
-    "off_intervals",
-    "images_processed",
-    "t_converge",
-    "final_error_px",
-    "min_border_margin_px",
-    "min_inter_event_time",
-    *DQ_COLUMNS,
-    "dq_norm_deg",
-    *ROBUSTNESS_COLUMNS,
-]
-OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
-SUFFIXES = (".csv", ".parquet")
+# the names other layers imported before the split
+_atomic = atomic_write
+_check_out = check_out
+_scenario_key = scenario_key
 
 
-# ------------------------------------------------------------------------- one run
-@functools.lru_cache(maxsize=16)
-def _cached_scenario(key: str):
-    from ebvs_hybrid.scenario.definition import load_scenario
-
-    return load_scenario(key)
-
-
-def _scenario_key(scenario) -> str:
-    """A picklable name for a scenario: a built-in name as is, a file as an absolute path
-    (so a worker in another directory finds it)."""
-    from ebvs_hybrid.scenario.definition import Scenario, scenario_names
-
-    if isinstance(scenario, Scenario):
-        raise ModelError("scenario", scenario.name, "a built-in scenario name or a .toml path (workers reload it)")
-    text = str(scenario)
-    if text in scenario_names():
-        return text
-    return str(Path(text).resolve())
-
-
-def _nan(x) -> float:
-    return float("nan") if x is None else float(x)
-
-
-def run_one(
-    scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
-) -> dict:
-    """Simulate one perturbed start and return its row (:data:`COLUMNS`).
-
-    ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
-    ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
-    """
-    from ebvs_hybrid.analysis.specs import robustness_columns
-    from ebvs_hybrid.engines.api import simulate
-
-    sc = _cached_scenario(str(scenario))
-    q0 = np.asarray(q0, dtype=float)
-    dq = np.degrees(q0 - sc.q0)
-    row = {"run": int(run), "strategy": str(Strategy(strategy).value)}
-    try:
-        sc_run = sc.replace(q0=q0)
-    except ModelError:
-        row.update(
-            converged=False,
-            outcome=INVALID_START,
-            n_events=None,
-            off_intervals=None,
-            images_processed=None,
-            t_converge=math.nan,
-            final_error_px=math.nan,
-            min_border_margin_px=math.nan,
-            min_inter_event_time=math.nan,
-        )
-        row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
-    else:
-        res = simulate(sc_run, strategy=strategy, engine=engine, backend=backend)
-        # specs: monitor the built-in specifications (the robustness_<name> columns; NaN otherwise)
-        row.update(robustness_columns(res, sc_run) if specs else dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
-        m = res.metrics
-        converged = bool(m["converged"])
-        row.update(
-            converged=converged,
-            outcome=str(getattr(m["outcome"], "value", m["outcome"])),
-            n_events=int(m["n_events"]),
-            off_intervals=int(m["off_intervals"]),
-            images_processed=int(m["images_processed"]),
-            t_converge=float(m["t_final"]) if converged else math.nan,
-            final_error_px=_nan(m["final_error_px"]),
-            min_border_margin_px=_nan(m["min_border_margin_px"]),
-            min_inter_event_time=_nan(m["min_inter_event_time"]),
-        )
-    for name, v in zip(DQ_COLUMNS, dq):
-        row[name] = float(v)
-    row["dq_norm_deg"] = float(np.linalg.norm(dq))
-    return {k: row[k] for k in COLUMNS}
-
-
+# --------------------------------------------------------------------------- tasks
 def _run_task(task: tuple) -> dict:
     return run_one(*task)
 
@@ -222,69 +131,6 @@ def _run_task(task: tuple) -> dict:
 BATCH_MIN = 64
 BATCH_CHUNK = 2048
 CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
-
-
-def run_batch_rows(
-    scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
-) -> list[dict]:
-    """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
-    sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
-    numbers, bit for bit, as the single runs); on the continuous engine one after the other
-    in this process (the scenario, the compiled kernel and the goal pose are built once per
-    process: a run's set-up is its own model and automaton)."""
-    if engine == Engine.CONTINUOUS.value:
-        return [run_one(scenario, run, q0, strategy, engine, backend, specs) for run, q0 in zip(runs, q0s)]
-    from ebvs_hybrid.analysis.specs import robustness_columns
-    from ebvs_hybrid.engines.api import simulate
-    from ebvs_hybrid.engines.sampled.batch import simulate_batch
-
-    sc = _cached_scenario(str(scenario))
-    q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
-    b = simulate_batch(sc, q0=q0s, strategy=strategy, backend=backend)
-    m = b.metrics
-    strategy = str(Strategy(strategy).value)
-    rows = []
-    for i, run in enumerate(runs):
-        dq = np.degrees(q0s[i] - sc.q0)
-        row = {"run": int(run), "strategy": strategy}
-        if not b.valid[i]:
-            row.update(
-                converged=False,
-                outcome=INVALID_START,
-                n_events=None,
-                off_intervals=None,
-                images_processed=None,
-                t_converge=math.nan,
-                final_error_px=math.nan,
-                min_border_margin_px=math.nan,
-                min_inter_event_time=math.nan,
-            )
-            row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
-        else:
-            if specs:  # the batch keeps no arc: replay the run for the specs (tens of times a batch run's cost)
-                sc_run = sc.replace(q0=q0s[i])
-                row.update(
-                    robustness_columns(simulate(sc_run, strategy=strategy, engine="sampled", backend=backend), sc_run)
-                )
-            else:
-                row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
-            converged = bool(m["converged"][i])
-            row.update(
-                converged=converged,
-                outcome=str(m["outcome"][i]),
-                n_events=int(m["n_events"][i]),
-                off_intervals=int(m["off_intervals"][i]),
-                images_processed=int(m["images_processed"][i]),
-                t_converge=float(m["t_final"][i]) if converged else math.nan,
-                final_error_px=float(m["final_error_px"][i]),
-                min_border_margin_px=float(m["min_border_margin_px"][i]),
-                min_inter_event_time=float(m["min_inter_event_time"][i]),
-            )
-        for name, v in zip(DQ_COLUMNS, dq):
-            row[name] = float(v)
-        row["dq_norm_deg"] = float(np.linalg.norm(dq))
-        rows.append({k: row[k] for k in COLUMNS})
-    return rows
 
 
 def _run_batch_task(task: tuple) -> list[dict]:
@@ -307,113 +153,6 @@ def _batch_tasks(todo: list) -> list[tuple]:
     return out
 
 
-# ------------------------------------------------------------------------ executors
-class LocalExecutor:
-    """Runs tasks on this machine: a :class:`concurrent.futures.ProcessPoolExecutor` with
-    ``workers`` processes (default ``os.cpu_count()``), or in this process when
-    ``workers == 1``. Worker processes are started with ``spawn`` (safe when the caller has
-    threads running, e.g. a dask client)."""
-
-    def __init__(self, workers: int | None = None):
-        if workers is None:
-            workers = os.cpu_count() or 1
-        if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
-            raise ModelError("workers", workers, "an integer >= 1")
-        self.workers = workers
-
-    def __repr__(self):
-        return f"LocalExecutor(workers={self.workers})"
-
-    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
-        """``fn(task)`` for every task, yielded in completion order."""
-        tasks = list(tasks)
-        if self.workers == 1 or len(tasks) <= 1:
-            for t in tasks:
-                yield fn(t)
-            return
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
-            futures = [pool.submit(fn, t) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    yield f.result()
-            finally:
-                for f in futures:
-                    f.cancel()
-
-    def close(self):
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-_ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
-
-
-class DaskExecutor:
-    """Runs tasks on a ``dask.distributed`` scheduler.
-
-    ``address`` is a scheduler address (``tcp://host:port``), a ``LocalCluster`` (or any
-    object ``Client`` accepts), or an existing ``Client`` (used as is, not closed). An
-    address that is malformed or where no scheduler answers within ``timeout`` seconds
-    raises :class:`ModelError`. Tasks are submitted with ``pure=False`` (each is run, never
-    deduplicated) and ``retries`` (a task that fails, e.g. on a worker that died, runs again
-    up to that many times; the scheduler also moves the tasks of a dead worker to the
-    others) and gathered as they complete.
-    """
-
-    def __init__(self, address, timeout: float = 10.0, retries: int = 3):
-        from distributed import Client
-
-        self.retries = retries
-        self._own = True
-        if isinstance(address, Client):
-            self.client, self._own = address, False
-            return
-        allowed = "the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786"
-        if isinstance(address, str):
-            if not _ADDRESS.match(address.strip()):
-                raise ModelError("scheduler", address, allowed)
-            address = address.strip()
-        try:
-            self.client = Client(address, timeout=timeout)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ModelError(
-                "scheduler", address if isinstance(address, str) else repr(address), f"{allowed} ({type(exc).__name__})"
-            ) from None
-
-    def __repr__(self):
-        return f"DaskExecutor({self.client.scheduler.address!r})"
-
-    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
-        from distributed import as_completed
-
-        futures = [self.client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
-        try:
-            for f in as_completed(futures):
-                yield f.result()
-                f.release()
-        finally:
-            self.client.cancel([f for f in futures if not f.done()])
-
-    def close(self):
-        if self._own:
-            self.client.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
 # ----------------------------------------------------------------------------- sweep
 def parse_strategies(strategies) -> list[str]:
     """``"ibvs,hold"`` or a sequence of names → a list of distinct strategy values."""
@@ -432,114 +171,6 @@ def parse_strategies(strategies) -> list[str]:
     if not out:
         raise ModelError("strategies", strategies, allowed)
     return out
-
-
-def _check_out(out_path) -> Path:
-    p = Path(out_path)
-    if p.suffix.lower() not in SUFFIXES:
-        raise ModelError("out", str(out_path), "a file name ending in .csv or .parquet")
-    if p.exists() and p.is_dir():
-        raise ModelError("out", str(out_path), "a file (it is a directory)")
-    if p.suffix.lower() == ".parquet":
-        _need_parquet("out", out_path)
-    return p
-
-
-def _need_parquet(field: str, path) -> None:
-    """Parquet is an extra: say so before any work is done, in one line."""
-    import importlib.util
-
-    if importlib.util.find_spec("pyarrow") is None:
-        raise ModelError(
-            field, str(path), "a .csv file, or install the Parquet extra: pip install 'ebvs-hybrid[parquet]'"
-        )
-
-
-def sweep(
-    scenario,
-    n: int,
-    seed: int,
-    strategies: Iterable[str] | str,
-    out_path,
-    executor=None,
-    scale: float = 1.0,
-    progress: bool | None = None,
-    engine: str = "sampled",
-    resume: bool = False,
-    backend: str = "auto",
-    specs: bool = False,
-) -> list[dict]:
-    """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
-    strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
-    (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
-
-    Each finished row is appended to the journal at once and flushed (the ``.csv`` itself, or
-    the sidecar ``<out>.partial.csv`` of a ``.parquet``; see :func:`journal_path`), so a
-    killed sweep loses no finished run; at the end the sorted file replaces it atomically.
-    ``resume=True`` continues a killed sweep: the rows already in the journal (or in a
-    finished file) are checked against this sweep's draws and kept, only the missing
-    (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
-
-    ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
-    ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
-    the backends give the same rows (to the last bits of the floats). ``specs``: fill the
-    ``robustness_<name>`` columns by monitoring every valid run's arc with rtamt (on the
-    sampled engine each run is replayed alone, tens of times a batch run's cost); otherwise
-    they are empty (NaN).
-    """
-    key = _scenario_key(scenario)
-    sc = _cached_scenario(key)
-    strategies = parse_strategies(strategies)
-    try:
-        engine = Engine(engine).value
-    except ValueError:
-        raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
-    out = _check_out(out_path)
-    if sc.q0.shape[0] != N_JOINTS:
-        raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
-    dq = draw_perturbations(sc, n, seed, scale)
-    q0s = sc.q0[None, :] + np.radians(dq)
-    _check_backend(sc, strategies, engine, backend)
-    tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
-    done = _resume_rows(out, sc, q0s, strategies) if resume else []
-    have = {(r["run"], r["strategy"]) for r in done}
-    todo = [t for t in tasks if (t[1], t[3]) not in have]
-    if executor is None:
-        executor = LocalExecutor()
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    from tqdm import tqdm
-
-    rows = list(done)
-    with (
-        _Journal(journal_path(out), append=resume) as journal,
-        tqdm(
-            total=len(tasks),
-            initial=len(done),
-            desc=f"sweep {sc.name}",
-            unit="run",
-            disable=not progress,
-            file=sys.stderr,
-        ) as bar,
-    ):
-        # Chunks of runs per task (run_batch_rows: the same rows).
-        batched = len(todo) >= BATCH_MIN
-        work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
-        for result in executor.imap_unordered(fn, work):
-            for row in result if batched else (result,):
-                k = (row["run"], row["strategy"])
-                if k in have:  # delivered twice (a retried task): keep the first
-                    continue
-                journal.append(row)
-                have.add(k)
-                rows.append(row)
-                bar.update(1)
-    order = {s: k for k, s in enumerate(strategies)}
-    rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
-    write_results(rows, out)
-    if journal_path(out) != out:
-        journal_path(out).unlink(missing_ok=True)
-    return rows
 
 
 def _check_backend(sc, strategies, engine: str, backend: str):
@@ -561,179 +192,92 @@ def _check_backend(sc, strategies, engine: str, backend: str):
             select_backend(backend, sc, Strategy(s))
 
 
-def journal_path(out_path) -> Path:
-    """Where a sweep appends its rows as they finish: the ``.csv`` output itself, or the
-    sidecar ``<name>.parquet.partial.csv`` for a Parquet output (a Parquet file is only
-    readable once its footer is written, so it is written whole at the end)."""
-    out = Path(out_path)
-    return out if out.suffix.lower() == ".csv" else out.with_name(out.name + ".partial.csv")
+def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs):
+    """Everything a sweep checks before any work: the scenario's key, the scenario, the
+    strategies, the engine, the output path, the starts (radians) and the tasks."""
+    key = scenario_key(scenario)
+    sc = _cached_scenario(key)
+    strategies = parse_strategies(strategies)
+    try:
+        engine = Engine(engine).value
+    except ValueError:
+        raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
+    out = check_out(out_path)
+    if sc.q0.shape[0] != N_JOINTS:
+        raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
+    dq = draw_perturbations(sc, n, seed, scale)
+    q0s = sc.q0[None, :] + np.radians(dq)
+    _check_backend(sc, strategies, engine, backend)
+    tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
+    return sc, strategies, out, q0s, tasks
 
 
-class _Journal:
-    """The incremental CSV: header once, then one complete line per row, flushed."""
-
-    def __init__(self, path: Path, append: bool):
-        self.path, self.append_mode = path, append
-
-    def __enter__(self):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fresh = not (self.append_mode and self.path.exists() and self.path.stat().st_size > 0)
-        self.fh = open(self.path, "w" if fresh else "a", newline="")
-        if fresh:
-            self._write(COLUMNS)
-        return self
-
-    def _write(self, cells):
-        buf = io.StringIO()
-        csv.writer(buf).writerow(cells)
-        self.fh.write(buf.getvalue())  # one write per line: a kill leaves whole lines
-        self.fh.flush()
-
-    def append(self, row: dict):
-        self._write([_csv_cell(c, _cell(row, c)) for c in COLUMNS])
-
-    def __exit__(self, *exc):
-        self.fh.close()
-
-
-def _resume_rows(out: Path, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
-    """The rows a killed (or finished) sweep already wrote, checked against this sweep.
-
-    Reads the journal (:func:`journal_path`), else a finished output file; a last line cut
-    short by the kill is dropped (and cut from the file). Every row must be a (run, strategy)
-    of this sweep, once, with this sweep's perturbation of its run; otherwise the file
-    belongs to another sweep and resuming is refused."""
-    journal = journal_path(out)
-    source = journal if journal.exists() else out
-    if not source.exists():
-        return []
-    if source.suffix.lower() == ".csv":
-        data = source.read_bytes()
-        if data and not data.endswith(b"\n"):
-            with open(source, "r+b") as fh:  # a row cut short by the kill
-                fh.truncate(data.rfind(b"\n") + 1)
-        if source.stat().st_size == 0:
-            return []
-    rows = read_results(source)
-    allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
-    seen = set()
-    dq_cols = np.degrees(q0s - sc.q0[None, :])
-    for r in rows:
-        k = (r["run"], r["strategy"])
-        if r["strategy"] not in strategies or not 0 <= r["run"] < len(q0s) or k in seen:
-            raise ModelError("resume", f"{source} (run {r['run']}, {r['strategy']})", allowed)
-        if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
-            raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
-        seen.add(k)
-    if source != journal:  # a finished Parquet: its rows start the journal the rest appends to
-        write_results(rows, journal)
-    return rows
-
-
-# ------------------------------------------------------------------------------ I/O
-def _csv_cell(col, v) -> str:
-    if v is None:
-        return ""
-    if col in BOOL_COLUMNS:
-        return "true" if v else "false"
-    if col in FLOAT_COLUMNS:
-        return repr(float(v))
-    return str(v)
-
-
-def _cell(row: dict, col: str):
-    """``row[col]``; NaN for an optional column the row has not got (rows made elsewhere)."""
-    return row.get(col, math.nan) if col in OPTIONAL_COLUMNS else row[col]
-
-
-def _parse_cell(col, text: str):
-    if col in STR_COLUMNS:
-        return text
-    if text == "":
-        return math.nan if col in FLOAT_COLUMNS else None
-    if col in BOOL_COLUMNS:
-        if text.lower() not in ("true", "false"):
-            raise ModelError(col, text, "true or false")
-        return text.lower() == "true"
-    if col in INT_COLUMNS:
-        return int(text)
-    return float(text)
-
-
-def _atomic(path: Path, write: Callable[[str], None]):
-    """Call ``write(tmp)`` on a fresh name beside ``path``, then rename it onto ``path``."""
-    with atomic_path(path) as tmp:
-        write(tmp)
-
-
-def _arrow_table(rows):
-    import pyarrow as pa
-
-    types = {c: pa.int64() for c in INT_COLUMNS} | {c: pa.bool_() for c in BOOL_COLUMNS}
-    types |= {c: pa.string() for c in STR_COLUMNS} | {c: pa.float64() for c in FLOAT_COLUMNS}
-    schema = pa.schema([(c, types[c]) for c in COLUMNS])
-    return pa.table({c: pa.array([_cell(r, c) for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
-
-
-def write_results(rows: Sequence[dict], out_path):
-    """Write rows (:data:`COLUMNS`) as CSV or Parquet (by suffix), atomically."""
-    out = _check_out(out_path)
-    if out.suffix.lower() == ".parquet":
-        import pyarrow.parquet as pq
-
-        table = _arrow_table(rows)
-        _atomic(out, lambda tmp: pq.write_table(table, tmp))
-        return
-
-    def write_csv(tmp):
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(COLUMNS)
-            for r in rows:
-                w.writerow([_csv_cell(c, _cell(r, c)) for c in COLUMNS])
-
-    _atomic(out, write_csv)
-
-
-def read_results(path) -> list[dict]:
-    """Read a sweep file (CSV or Parquet) back into typed rows (ints, bools, floats with
-    NaN, None for empty counts)."""
-    p = Path(path)
-    if p.suffix.lower() not in SUFFIXES:
-        raise ModelError("results", str(path), "a sweep file ending in .csv or .parquet")
-    if not p.is_file():
-        raise ModelError("results", str(path), "an existing sweep file")
-    if p.suffix.lower() == ".parquet":
-        _need_parquet("results", path)
-        import pyarrow.parquet as pq
-
-        try:
-            table = pq.read_table(p)
-        except Exception as exc:  # pyarrow raises several types for a bad file
-            raise ModelError("results", str(path), f"a readable Parquet file ({type(exc).__name__})") from None
-        missing = [c for c in COLUMNS if c not in table.column_names and c not in OPTIONAL_COLUMNS]
-        if missing:
-            raise ModelError("results", str(path), "a sweep file with columns " + ", ".join(missing))
-        cols = {c: table.column(c).to_pylist() if c in table.column_names else [None] * table.num_rows for c in COLUMNS}
-        rows = []
-        for k in range(table.num_rows):
-            r = {c: cols[c][k] for c in COLUMNS}
-            for c in FLOAT_COLUMNS:
-                r[c] = math.nan if r[c] is None else float(r[c])
-            rows.append(r)
-        return rows
-    with open(p, newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None or any(c not in header for c in COLUMNS if c not in OPTIONAL_COLUMNS):
-            raise ModelError("results", str(path), "a sweep CSV with the header " + ",".join(COLUMNS))
-        idx = {c: header.index(c) for c in COLUMNS if c in header}
-        rows = []
-        for line_no, rec in enumerate(reader, start=2):
-            if not rec:
+def _collect(executor, todo, journal, have, rows, bar):
+    """Run ``todo`` on ``executor``, appending each new row to the journal and ``rows``."""
+    # Chunks of runs per task (run_batch_rows: the same rows).
+    batched = len(todo) >= BATCH_MIN
+    work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
+    for result in executor.imap_unordered(fn, work):
+        for row in result if batched else (result,):
+            k = (row["run"], row["strategy"])
+            if k in have:  # delivered twice (a retried task): keep the first
                 continue
-            try:
-                rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else math.nan for c in COLUMNS})
-            except (IndexError, ValueError):
-                raise ModelError("results", f"{path}:{line_no}", "a well-formed sweep row") from None
-        return rows
+            journal.append(row)
+            have.add(k)
+            rows.append(row)
+            bar.update(1)
+
+
+def sweep(
+    scenario,
+    n: int,
+    seed: int,
+    strategies: Iterable[str] | str,
+    out_path,
+    executor=None,
+    scale: float = 1.0,
+    progress: bool | None = None,
+    engine: str = "sampled",
+    resume: bool = False,
+    backend: str = "auto",
+    specs: bool = False,
+) -> list[dict]:
+    """Run ``n`` perturbed starts of ``scenario`` (a built-in name or a TOML path) with each
+    strategy on ``executor`` (default ``LocalExecutor()``), write the rows to ``out_path``
+    (``.csv`` or ``.parquet``) and return them, sorted by (run, strategy order).
+
+    Each finished row is appended to the journal at once and flushed (see
+    :func:`journal_path`), so a killed sweep loses no finished run; at the end the sorted
+    file replaces it atomically. ``resume=True`` continues a killed sweep: the rows already
+    in the journal (or in a finished file) are checked against this sweep and kept, only the
+    missing (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
+
+    ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
+    ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
+    the backends give the same rows (to the last bits of the floats). ``specs``: fill the
+    ``robustness_<name>`` columns by monitoring every valid run's arc with rtamt (on the
+    sampled engine each run is replayed alone, tens of times a batch run's cost); otherwise
+    they are empty (NaN).
+
+    >>> rows = sweep("paper-5.2", 2, 0, "hold", "out/s.csv", LocalExecutor(1))  # doctest: +SKIP
+    """
+    sc, names, out, q0s, tasks = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
+    done = resume_rows(out, sc, q0s, names) if resume else []
+    have = {(r["run"], r["strategy"]) for r in done}
+    todo = [t for t in tasks if (t[1], t[3]) not in have]
+    if executor is None:
+        executor = LocalExecutor()
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    from tqdm import tqdm
+
+    rows = list(done)
+    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", file=sys.stderr)
+    with Journal(journal_path(out), append=resume) as journal, tqdm(disable=not progress, **bar_args) as bar:
+        _collect(executor, todo, journal, have, rows, bar)
+    order = {s: k for k, s in enumerate(names)}
+    rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
+    write_results(rows, out)
+    if journal_path(out) != out:
+        journal_path(out).unlink(missing_ok=True)
+    return rows

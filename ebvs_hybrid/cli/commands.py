@@ -103,9 +103,9 @@ def cmd_sweep(a):
     from ebvs_hybrid.analysis.sweep import (
         DaskExecutor,
         LocalExecutor,
-        _check_out,
-        _scenario_key,
+        check_out,
         parse_strategies,
+        scenario_key,
         sweep,
     )
     from ebvs_hybrid.scenario.definition import load_scenario
@@ -118,11 +118,11 @@ def cmd_sweep(a):
     except ModelError:
         raise ModelError("--scale", a.scale, "a finite number >= 0") from None
     try:
-        _check_out(a.out)
+        check_out(a.out)
     except ModelError as exc:
         raise ModelError("--out", a.out, exc.allowed) from None
     sc = load_scenario(a.scenario)
-    key = _scenario_key(a.scenario)
+    key = scenario_key(a.scenario)
     if a.scheduler is not None and a.workers is not None:
         raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
     if a.scheduler is not None:

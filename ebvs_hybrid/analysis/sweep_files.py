@@ -1,0 +1,261 @@
+"""Sweep files: the rows of :data:`~ebvs_hybrid.analysis.sweep_rows.COLUMNS` as CSV or Parquet.
+
+CSV floats are written with ``repr`` (they read back bit-identical; NaN as ``nan``, empty
+counts as an empty field); a name ending in ``.parquet`` gives Parquet (the optional extra).
+Every write is atomic (:func:`ebvs_hybrid.files.atomic_path`); every read of a user's file
+ends in typed rows or one :class:`~ebvs_hybrid.errors.ModelError` naming the file (and the line).
+
+>>> import tempfile, pathlib
+>>> p = pathlib.Path(tempfile.mkdtemp()) / "empty.csv"
+>>> write_results([], p); read_results(p)
+[]
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ebvs_hybrid.analysis.sweep_rows import (
+    BOOL_COLUMNS,
+    COLUMNS,
+    FLOAT_COLUMNS,
+    INT_COLUMNS,
+    INVALID_START,
+    OPTIONAL_COLUMNS,
+    STR_COLUMNS,
+)
+from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.files import atomic_path
+
+__all__ = [
+    "SUFFIXES",
+    "atomic_write",
+    "cell",
+    "check_out",
+    "csv_line_cells",
+    "need_parquet",
+    "parse_csv_rows",
+    "read_results",
+    "write_results",
+]
+
+SUFFIXES = (".csv", ".parquet")
+MAX_FIELD = 1 << 12  # no cell of a sweep file is longer: a longer one is not a sweep's
+_OUTCOME = re.compile(r"^[a-z_]{1,40}$")
+
+
+def check_out(out_path) -> Path:
+    """``out_path`` as a sweep output: a ``.csv`` or ``.parquet`` name that is not a directory."""
+    p = Path(out_path)
+    if p.suffix.lower() not in SUFFIXES:
+        raise ModelError("out", str(out_path), "a file name ending in .csv or .parquet")
+    if p.exists() and p.is_dir():
+        raise ModelError("out", str(out_path), "a file (it is a directory)")
+    if p.suffix.lower() == ".parquet":
+        need_parquet("out", out_path)
+    return p
+
+
+def need_parquet(field: str, path) -> None:
+    """Parquet is an extra: say so before any work is done, in one line."""
+    import importlib.util
+
+    if importlib.util.find_spec("pyarrow") is None:
+        raise ModelError(
+            field, str(path), "a .csv file, or install the Parquet extra: pip install 'ebvs-hybrid[parquet]'"
+        )
+
+
+def _csv_cell(col, v) -> str:
+    if v is None:
+        return ""
+    if col in BOOL_COLUMNS:
+        return "true" if v else "false"
+    if col in FLOAT_COLUMNS:
+        return repr(float(v))
+    return str(v)
+
+
+def cell(row: dict, col: str):
+    """``row[col]``; NaN for an optional column the row has not got (rows made elsewhere)."""
+    return row.get(col, math.nan) if col in OPTIONAL_COLUMNS else row[col]
+
+
+def csv_line_cells(row: dict) -> list[str]:
+    """The CSV cells of one row, in :data:`COLUMNS` order."""
+    return [_csv_cell(c, cell(row, c)) for c in COLUMNS]
+
+
+def _known_strategy(text: str) -> str:
+    from ebvs_hybrid.hybrid.automaton import Strategy
+
+    try:
+        return Strategy(text).value
+    except ValueError:
+        raise ModelError("strategy", text, "a registered strategy: " + ", ".join(s.value for s in Strategy)) from None
+
+
+def _known_outcome(text: str) -> str:
+    """An outcome is a short lower-case name (the engines' outcomes, ``invalid_start``)."""
+    if not _OUTCOME.match(text):
+        raise ModelError("outcome", text, f"a name of lower-case letters and _ (e.g. converged, {INVALID_START})")
+    return text
+
+
+def _parse_cell(col, text: str):
+    if col == "strategy":
+        return _known_strategy(text)
+    if col == "outcome":
+        return _known_outcome(text)
+    if text == "":
+        return math.nan if col in FLOAT_COLUMNS else None
+    if col in BOOL_COLUMNS:
+        if text.lower() not in ("true", "false"):
+            raise ModelError(col, text, "true or false")
+        return text.lower() == "true"
+    if col in INT_COLUMNS:
+        return int(text)
+    value = float(text)
+    if isinstance(value, complex):  # pragma: no cover - float() never gives one; kept for clarity
+        raise ModelError(col, text, "a real number")
+    return value
+
+
+def atomic_write(path: Path, write: Callable[[str], None]):
+    """Call ``write(tmp)`` on a fresh name beside ``path``, then rename it onto ``path``."""
+    with atomic_path(path) as tmp:
+        write(tmp)
+
+
+def _arrow_table(rows):
+    import pyarrow as pa
+
+    types = {c: pa.int64() for c in INT_COLUMNS} | {c: pa.bool_() for c in BOOL_COLUMNS}
+    types |= {c: pa.string() for c in STR_COLUMNS} | {c: pa.float64() for c in FLOAT_COLUMNS}
+    schema = pa.schema([(c, types[c]) for c in COLUMNS])
+    return pa.table({c: pa.array([cell(r, c) for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
+
+
+def write_results(rows: Sequence[dict], out_path):
+    """Write rows (:data:`COLUMNS`) as CSV or Parquet (by suffix), atomically."""
+    out = check_out(out_path)
+    if out.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq
+
+        table = _arrow_table(rows)
+        atomic_write(out, lambda tmp: pq.write_table(table, tmp))
+        return
+
+    def write_csv(tmp):
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            for r in rows:
+                w.writerow(csv_line_cells(r))
+
+    atomic_write(out, write_csv)
+
+
+def _parquet_rows(p: Path, shown: str) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(p)
+    except Exception as exc:  # pyarrow raises several types for a bad file
+        raise ModelError("results", shown, f"a readable Parquet file ({type(exc).__name__})") from None
+    missing = [c for c in COLUMNS if c not in table.column_names and c not in OPTIONAL_COLUMNS]
+    if missing:
+        raise ModelError("results", shown, "a sweep file with columns " + ", ".join(missing))
+    cols = {c: table.column(c).to_pylist() if c in table.column_names else [None] * table.num_rows for c in COLUMNS}
+    rows = []
+    for k in range(table.num_rows):
+        try:
+            rows.append({c: _typed(c, cols[c][k]) for c in COLUMNS})
+        except (TypeError, ValueError, OverflowError):
+            raise ModelError("results", f"{shown} (row {k})", "a sweep row (ints, bools, floats, names)") from None
+    return rows
+
+
+def _typed(col: str, v):
+    """One Parquet cell as the type its column holds (a string where a number belongs is refused)."""
+    if col in FLOAT_COLUMNS:
+        if v is None:
+            return math.nan
+        if isinstance(v, (str, bytes, bool)):
+            raise TypeError(col)
+        return float(v)
+    if v is None:
+        if col in STR_COLUMNS or col in BOOL_COLUMNS or col == "run":
+            raise TypeError(col)
+        return None
+    if col in STR_COLUMNS:
+        return _parse_cell(col, v) if isinstance(v, str) else _parse_cell(col, "\x00")
+    if col in BOOL_COLUMNS:
+        if not isinstance(v, bool):
+            raise TypeError(col)
+        return v
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(col)
+    return v
+
+
+def parse_csv_rows(lines, shown: str, first_line: Callable[[], int] = lambda: 1) -> list[dict]:
+    """Typed rows from the lines of a sweep CSV (its header first, on line ``first_line()``);
+    one :class:`ModelError` naming ``shown`` and the line for anything else."""
+    csv.field_size_limit(max(MAX_FIELD, 1 << 17))
+    reader = csv.reader(lines)
+    line_no = 1
+    try:
+        header = next(reader, None)
+        line_no = first_line()
+        if header is None or any(c not in header for c in COLUMNS if c not in OPTIONAL_COLUMNS):
+            raise ModelError("results", shown, "a sweep CSV with the header " + ",".join(COLUMNS))
+        idx = {c: header.index(c) for c in COLUMNS if c in header}
+        rows = []
+        for rec in reader:
+            line_no += 1
+            if not rec:
+                continue
+            if any(len(x) > MAX_FIELD for x in rec):
+                raise ValueError("field too long")
+            rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else math.nan for c in COLUMNS})
+        return rows
+    except ModelError as exc:
+        if exc.field == "results":
+            raise
+        raise ModelError("results", f"{shown}:{line_no}", f"a well-formed sweep row ({exc})") from None
+    except (IndexError, ValueError, csv.Error):  # UnicodeDecodeError is a ValueError
+        raise ModelError("results", f"{shown}:{line_no}", "a well-formed sweep row (UTF-8 text)") from None
+
+
+def read_results(path) -> list[dict]:
+    """Read a sweep file (CSV or Parquet) back into typed rows (ints, bools, floats with
+    NaN, None for empty counts). Lines starting with ``#`` before the header (a journal's
+    fingerprint) are skipped."""
+    p = Path(path)
+    shown = str(path)
+    if p.suffix.lower() not in SUFFIXES:
+        raise ModelError("results", shown, "a sweep file ending in .csv or .parquet")
+    if not p.is_file():
+        raise ModelError("results", shown, "an existing sweep file")
+    if p.suffix.lower() == ".parquet":
+        need_parquet("results", path)
+        return _parquet_rows(p, shown)
+    with open(p, newline="", encoding="utf-8") as fh:
+        skipped = [0]
+        return parse_csv_rows(_skip_comments(fh, skipped), shown, first_line=lambda: skipped[0] + 1)
+
+
+def _skip_comments(lines, skipped: list[int]):
+    """The lines after any leading ``#`` lines (counted in ``skipped[0]``)."""
+    started = False
+    for line in lines:
+        if not started and line.startswith("#"):
+            skipped[0] += 1
+            continue
+        started = True
+        yield line
