@@ -224,13 +224,13 @@ def image_trajectories(result, scenario) -> Figure:
         reg.s_star[0], reg.s_star[1], "x", color="blue", ms=10, mew=2.4, ls="none", label="desired s*", gid="desired"
     )
     ax.plot([], [], "o", color="k", mfc="white", ls="none", label="start")
-    placed = []
+    placed: list[tuple[float, float]] = []
     for n, ev in enumerate(result.events, start=1):
         k = event_sample(result, ev)
         u, v = uv[k, :, ev.feature - 1]
         ax.plot(u, v, "D", color="k", ms=5)
         # Events a frame apart sit at nearly the same point: put the later label on the other side.
-        near = sum(1 for pu, pv in placed if abs(pu - u) < 25 and abs(pv - v) < 15)
+        near = sum(abs(pu - u) < 25 and abs(pv - v) < 15 for pu, pv in placed)
         placed.append((u, v))
         offset = (7, -9) if near % 2 == 0 else (-28, 7)
         ax.annotate(

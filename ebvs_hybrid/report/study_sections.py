@@ -1,0 +1,339 @@
+"""The sections of the sweep page (:mod:`ebvs_hybrid.report.study`), each a list of HTML parts.
+
+Every function takes the rows already grouped per strategy (``by``: all rows; ``valid``: the
+rows whose start the scenario accepted) and returns the section's headings, tables and
+embedded figures (:mod:`ebvs_hybrid.report.study_plots`). Nothing here reads or writes a file.
+
+Example
+-------
+>>> row = dict(strategy="hold", run=0, outcome="converged", converged=True, t_converge=1.0)
+>>> "100.0%" in "".join(success_rate({"hold": [row]}, ["hold"]))
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+from ebvs_hybrid.analysis.sweep import DQ_COLUMNS, INVALID_START
+from ebvs_hybrid.report.html import fmt, img_html, text_table
+from ebvs_hybrid.report.stats import wilson_interval
+from ebvs_hybrid.report.study_plots import FONT, basin_panel, colour, figure, hist_panel, legend_right
+
+__all__ = [
+    "finite",
+    "summary",
+    "success_rate",
+    "basin",
+    "scatter",
+    "outcomes",
+    "events",
+    "images_saved",
+    "visibility",
+    "specs",
+    "pick_components",
+]
+
+
+def finite(values) -> np.ndarray:
+    """The finite values as a float array (None and NaN dropped)."""
+    a = np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+    return a[np.isfinite(a)]
+
+
+def summary(a: np.ndarray) -> list[str]:
+    """``n, mean, median, min, max`` as cells."""
+    if a.size == 0:
+        return ["0", "–", "–", "–", "–"]
+    return [str(a.size), fmt(float(a.mean())), fmt(float(np.median(a))), fmt(float(a.min())), fmt(float(a.max()))]
+
+
+def success_rate(valid: dict, strategies) -> list[str]:
+    """The success rate per strategy with its 95 % Wilson interval: a table and a bar chart."""
+    parts = ['<h3 id="success-rate">Success rate (95 % Wilson interval)</h3>']
+    trows, rates = [], {}
+    for s in strategies:
+        n = len(valid[s])
+        k = sum(1 for r in valid[s] if r["converged"])
+        lo, hi = wilson_interval(k, n)
+        rates[s] = (k, n, lo, hi)
+        tconv = finite(r["t_converge"] for r in valid[s] if r["converged"])
+        trows.append(
+            [
+                s,
+                n,
+                k,
+                fmt(k / n if n else math.nan, "{:.1%}"),
+                f"[{fmt(lo, '{:.1%}')}, {fmt(hi, '{:.1%}')}]",
+                fmt(float(np.median(tconv)) if tconv.size else math.nan, "{:.2f}"),
+            ]
+        )
+    head = ["strategy", "valid runs", "converged", "success rate", "95 % CI (Wilson)", "median t_converge [s]"]
+    parts.append(text_table(head, trows))
+    fig, ax = figure(5.5, 3.0)
+    ax = ax[0, 0]
+    for k, s in enumerate(strategies):
+        kk, n, lo, hi = rates[s]
+        if n:
+            p = kk / n
+            ax.bar(k, p, color=colour(s, k), alpha=0.75)
+            ax.errorbar(k, p, yerr=[[p - lo], [hi - p]], color="k", capsize=6)
+    ax.set_xticks(range(len(strategies)), strategies, fontsize=FONT)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate", fontsize=FONT)
+    ax.set_title("Success rate per strategy, 95 % Wilson interval", fontsize=FONT)
+    parts.append(img_html(fig, "success rate per strategy"))
+    return parts
+
+
+def basin(valid: dict, strategies, bins: int) -> list[str]:
+    """Success rate against the size of the perturbation, in bins of equal count."""
+    parts = ['<h3 id="basin">Basin of attraction</h3>']
+    norms = finite(r["dq_norm_deg"] for s in strategies for r in valid[s])
+    fig, axs = figure(7.0, 3.4)
+    ax = axs[0, 0]
+    brows = []
+    if norms.size:
+        edges = np.unique(np.quantile(norms, np.linspace(0, 1, bins + 1)))
+        if edges.size < 2:
+            edges = np.array([norms.min(), norms.min() + 1e-9])
+        data = {
+            s: (
+                np.array([r["dq_norm_deg"] for r in valid[s]], dtype=float),
+                np.array([bool(r["converged"]) for r in valid[s]]),
+            )
+            for s in strategies
+        }
+        for s, b, n, kk in basin_panel(ax, edges, data, strategies):
+            brows.append((s, f"{edges[b]:.2f}–{edges[b + 1]:.2f}", n, kk, fmt(kk / n if n else math.nan, "{:.0%}")))
+    ax.set_title("Success rate against the perturbation size (bars: 95 % Wilson interval)", fontsize=FONT)
+    parts.append(img_html(fig, "success rate against perturbation size"))
+    parts.append(
+        "<details><summary>Binned counts</summary>"
+        + text_table(["strategy", "‖dq‖ bin [deg]", "valid runs", "converged", "rate"], brows)
+        + "</details>"
+    )
+    return parts
+
+
+def scatter(rows, by: dict, strategies, components) -> list[str]:
+    """Two perturbation components, one panel per strategy, coloured by success."""
+    cx, cy = components or pick_components(rows)
+    fig, axs = figure(3.2 * len(strategies) + 0.4, 3.6, ncols=len(strategies), sharex=True, sharey=True)
+    kinds = (
+        ("converged", lambda r: r["outcome"] != INVALID_START and r["converged"], dict(c="#2ca02c", marker="o")),
+        ("failed", lambda r: r["outcome"] != INVALID_START and not r["converged"], dict(c="#d62728", marker="o")),
+        ("invalid start", lambda r: r["outcome"] == INVALID_START, dict(c="0.6", marker="x")),
+    )
+    for k, s in enumerate(strategies):
+        ax = axs[0, k]
+        for label, sel, st in kinds:
+            pts = [(r[cx], r[cy]) for r in by[s] if sel(r)]
+            if pts:
+                a = np.array(pts, dtype=float)
+                ax.scatter(a[:, 0], a[:, 1], s=16, label=f"{label} ({len(pts)})", alpha=0.8, **st)
+        ax.set_title(s, fontsize=FONT)
+        ax.set_xlabel(cx, fontsize=FONT)
+        if k == 0:
+            ax.set_ylabel(cy, fontsize=FONT)
+        ax.legend(fontsize=FONT - 3, loc="lower center", bbox_to_anchor=(0.5, 1.08), ncols=1, frameon=False)
+    return [
+        f"<p>Two components of the perturbation, <code>{cx}</code> and <code>{cy}</code>, coloured by success.</p>",
+        img_html(fig, "perturbation scatter coloured by success"),
+    ]
+
+
+def outcomes(rows, by: dict, strategies, invalid_runs) -> list[str]:
+    """The outcome breakdown per strategy: a table and a grouped bar chart."""
+    names = list(
+        dict.fromkeys(
+            ["converged"]
+            + sorted({r["outcome"] for r in rows} - {"converged", INVALID_START})
+            + ([INVALID_START] if invalid_runs else [])
+        )
+    )
+    counts = {s: Counter(r["outcome"] for r in by[s]) for s in strategies}
+    parts = [
+        '<h3 id="outcomes">Outcomes</h3>',
+        text_table(
+            ["strategy"] + names + ["total"],
+            [[s] + [counts[s].get(o, 0) for o in names] + [len(by[s])] for s in strategies],
+            cls="outcomes",
+        ),
+    ]
+    fig, axs = figure(7.0, 3.4)
+    ax = axs[0, 0]
+    width = 0.8 / max(1, len(strategies))
+    for k, s in enumerate(strategies):
+        x = np.arange(len(names)) + (k - (len(strategies) - 1) / 2) * width
+        ax.bar(x, [counts[s].get(o, 0) for o in names], width, color=colour(s, k), label=s)
+    ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=FONT - 1)
+    ax.set_ylabel("runs", fontsize=FONT)
+    legend_right(ax)
+    ax.set_title("Outcomes per strategy", fontsize=FONT)
+    parts.append(img_html(fig, "outcomes per strategy"))
+    return parts
+
+
+EVENT_COLUMNS = (
+    ("n_events", "events per run", True),
+    ("off_intervals", "OFF intervals per run", True),
+    ("min_inter_event_time", "minimum inter-event time [s]", False),
+)
+
+
+def events(valid: dict, strategies) -> list[str]:
+    """Histograms of the event counts, OFF spans and minimum inter-event times."""
+    data = {c: {s: finite(r[c] for r in valid[s]) for s in strategies} for c, _, _ in EVENT_COLUMNS}
+    fig, axs = figure(12.0, 3.6, ncols=3)
+    for j, (c, label, integer) in enumerate(EVENT_COLUMNS):
+        hist_panel(axs[0, j], data[c], strategies, c, label, integer, legend=False)
+    legend_right(axs[0, -1])
+    srows = [[c, s] + summary(data[c][s]) for c, _, _ in EVENT_COLUMNS for s in strategies]
+    return [
+        '<h2 id="events">2. Events</h2>',
+        img_html(fig, "histograms of event counts"),
+        text_table(["metric", "strategy", "n", "mean", "median", "min", "max"], srows),
+        "<p><code>min_inter_event_time</code> is defined only for runs with at least two events.</p>",
+    ]
+
+
+def _saved_rows(ib: dict, rows) -> tuple[list, np.ndarray]:
+    """The table rows and the per-run savings (both converged) of one strategy against ibvs."""
+    pairs = [
+        (ib[r["run"]], r)
+        for r in rows
+        if r["run"] in ib and ib[r["run"]]["images_processed"] is not None and r["images_processed"] is not None
+    ]
+    d_all = np.array([a["images_processed"] - b["images_processed"] for a, b in pairs], dtype=float)
+    both = [(a, b) for a, b in pairs if a["converged"] and b["converged"]]
+    d_conv = np.array([a["images_processed"] - b["images_processed"] for a, b in both], dtype=float)
+    frac = np.array(
+        [
+            (a["images_processed"] - b["images_processed"]) / a["images_processed"]
+            for a, b in both
+            if a["images_processed"] > 0
+        ],
+        dtype=float,
+    )
+    med = fmt(float(np.median(frac)), "{:.1%}") if frac.size else "–"
+    return [["all matched runs"] + summary(d_all)[:3] + ["–"], ["both converged"] + summary(d_conv)[:3] + [med]], d_conv
+
+
+def images_saved(valid: dict, strategies) -> list[str]:
+    """Images saved against classical IBVS, matched by run."""
+    parts = ['<h3 id="images-saved">Images saved against classical IBVS</h3>']
+    if "ibvs" not in strategies:
+        return parts + ["<p>No <code>ibvs</code> rows in this sweep: nothing to compare with.</p>"]
+    ib = {r["run"]: r for r in valid["ibvs"]}
+    others = [s for s in strategies if s != "ibvs"]
+    irows, diffs = [], {}
+    for s in others:
+        table, diffs[s] = _saved_rows(ib, valid[s])
+        irows += [[s] + row for row in table]
+    parts.append(
+        "<p>Per run, <code>images_processed(ibvs) − images_processed(strategy)</code>, matched by run "
+        "(positive: the strategy took fewer images from the camera). Runs that fail stop early and "
+        "process few images, so the comparison over runs where both converged is the fair one.</p>"
+    )
+    parts.append(
+        text_table(["strategy", "runs", "n", "mean saved", "median saved", "median saved / ibvs images"], irows)
+    )
+    if others:
+        fig, axs = figure(6.0, 3.2)
+        hist_panel(axs[0, 0], diffs, others, "images saved vs ibvs (both converged)", "images", True, legend=False)
+        legend_right(axs[0, 0])
+        parts.append(img_html(fig, "images saved against ibvs"))
+    return parts
+
+
+def visibility(valid: dict, by: dict, strategies) -> list[str]:
+    """The smallest border margin per run: histogram, box plot, table and the runs that lost a feature."""
+    margins = {s: finite(r["min_border_margin_px"] for r in valid[s]) for s in strategies}
+    parts = [
+        '<h2 id="visibility">3. Visibility</h2>',
+        "<p>Per run, <code>min_border_margin_px</code>: the smallest distance of any feature to the image "
+        "border over the run (≤ 0: a feature reached or left the border).</p>",
+    ]
+    fig, axs = figure(10.0, 3.6, ncols=2)
+    label = "minimum margin to the image border [px]"
+    hist_panel(axs[0, 0], margins, strategies, "min_border_margin_px", label, clip_below=-50.0)
+    ax = axs[0, 1]
+    present = [s for s in strategies if margins[s].size]
+    if present:
+        ax.boxplot([margins[s] for s in present], tick_labels=present)
+    ax.axhline(0, color="k", linewidth=0.8, linestyle=":")
+    if present and min(float(margins[s].min()) for s in present) < -50:
+        ax.set_yscale("symlog", linthresh=50.0)
+    ax.set_ylabel("px", fontsize=FONT)
+    ax.set_title("min_border_margin_px (≤ 0: a feature left the image)", fontsize=FONT)
+    parts.append(img_html(fig, "distribution of the minimum border margin"))
+    parts.append(
+        text_table(["strategy", "n", "mean", "median", "min", "max"], [[s] + summary(margins[s]) for s in strategies])
+    )
+    lost = {s: sorted(r["run"] for r in by[s] if r["outcome"] == "feature_left_image") for s in strategies}
+    lrows = []
+    for s in strategies:
+        ids = lost[s]
+        shown = ", ".join(map(str, ids[:60])) + (f", … ({len(ids) - 60} more)" if len(ids) > 60 else "")
+        lrows.append([s, len(ids), shown or "–"])
+    parts.append('<h3 id="lost-features">Runs that lost a feature</h3>')
+    parts.append(text_table(["strategy", "runs with feature_left_image", "run ids"], lrows, cls="lost"))
+    return parts
+
+
+def specs(valid: dict, strategies) -> list[str]:
+    """Section 4: the built-in specs' robustness over the sweep (``robustness_<name>``)."""
+    from ebvs_hybrid.analysis.specs import BUILTIN_NAMES
+
+    parts = [
+        '<h2 id="specs">4. Specifications</h2>',
+        "<p>Per run, the STL robustness ρ of each built-in spec on the run's arc (rtamt; "
+        "<code>ebvs check</code> gives the formulas): ρ ≥ 0 satisfied, ρ &lt; 0 violated, |ρ| how far from the "
+        "boundary (px for visible and converges, s for off_bounded, m for in_front). The least robust run is the "
+        "one to replay, or to start <code>ebvs falsify</code> from.</p>",
+    ]
+    srows = []
+    for name in BUILTIN_NAMES:
+        col = f"robustness_{name}"
+        for st in strategies:
+            pairs = [(float(r[col]), r["run"]) for r in valid[st] if r.get(col) is not None and np.isfinite(r[col])]
+            if not pairs:
+                srows.append([name, st, 0, "–", "–", "–", "–"])
+                continue
+            rho = np.array([p[0] for p in pairs])
+            worst = min(pairs)
+            srows.append(
+                [
+                    name,
+                    st,
+                    rho.size,
+                    fmt(float(np.mean(rho >= 0)), "{:.1%}"),
+                    fmt(float(np.median(rho))),
+                    fmt(worst[0]),
+                    worst[1],
+                ]
+            )
+    head = ["spec", "strategy", "n", "satisfied", "median ρ", "min ρ", "least robust run"]
+    parts.append(text_table(head, srows, cls="specs"))
+    return parts
+
+
+def pick_components(rows) -> tuple[str, str]:
+    """The two perturbation components whose mean |dq| differs most between converged and
+    failed runs (pooled over strategies); ``dq1_deg, dq2_deg`` when there is no contrast."""
+    ok = [r for r in rows if r["outcome"] != INVALID_START and r["converged"]]
+    bad = [r for r in rows if r["outcome"] != INVALID_START and not r["converged"]]
+    if not ok or not bad:
+        return (DQ_COLUMNS[0], DQ_COLUMNS[1])
+    score = []
+    for c in DQ_COLUMNS:
+        a = np.abs([r[c] for r in ok])
+        b = np.abs([r[c] for r in bad])
+        spread = np.std(np.concatenate([a, b])) or 1.0
+        score.append(abs(b.mean() - a.mean()) / spread)
+    best = sorted(np.argsort(score)[::-1][:2])
+    return (DQ_COLUMNS[best[0]], DQ_COLUMNS[best[1]])
