@@ -53,7 +53,7 @@ def field_flag(flag: str, text: str | None, attr: str, sc):
         return None
     spec = FIELD[attr]
     try:
-        return spec.check(float(text), sc)
+        return spec.check(int(text, 10) if spec.kind is int else float(text), sc)
     except (ValueError, OverflowError):  # ModelError is a ValueError
         raise ModelError(flag, text, spec.allowed(sc)) from None
 
@@ -69,6 +69,20 @@ def add_uncertainty_arguments(p):
     g.add_argument("--emc-rotation-error", default=None, metavar="R,P,Y", help="hand-eye rotation error (deg)")
     g.add_argument(
         "--smooth-mu", default=None, metavar="MU", help="remove the velocity jump at OFF->ON with exp(-MU t) (1/s)"
+    )
+
+
+def add_trigger_arguments(p):
+    """The trigger rules' parameters (:mod:`ebvs_hybrid.hybrid.triggers`)."""
+    g = p.add_argument_group("trigger rules (strategies periodic, threshold, self-triggered)")
+    g.add_argument(
+        "--image-every", default=None, metavar="M", help="periodic: IBVS on every M-th frame (default 4; 1: ibvs)"
+    )
+    g.add_argument(
+        "--sigma", default=None, metavar="S", help="threshold, self-triggered: |s - s_k| >= S |s - s*| (default 0.5)"
+    )
+    g.add_argument(
+        "--trigger-safety", default=None, metavar="RHO", help="self-triggered: safety factor on the speed bound (2)"
     )
 
 
@@ -89,7 +103,14 @@ def scenario_from_args(a):
 
     sc = load_scenario(a.scenario)
     changes = {}
-    for flag, attr in (("--min-dwell", "min_dwell"), ("--hysteresis", "hysteresis_px"), ("--smooth-mu", "smooth_mu")):
+    for flag, attr in (
+        ("--min-dwell", "min_dwell"),
+        ("--hysteresis", "hysteresis_px"),
+        ("--smooth-mu", "smooth_mu"),
+        ("--image-every", "image_every"),
+        ("--sigma", "sigma"),
+        ("--trigger-safety", "trigger_safety"),
+    ):
         val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
         if val is not None:
             changes[attr] = val

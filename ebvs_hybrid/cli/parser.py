@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 
 from ebvs_hybrid.cli import commands
-from ebvs_hybrid.cli.args import BACKEND_CHOICES, BACKEND_HELP, Parser, add_uncertainty_arguments, strategy_help
+from ebvs_hybrid.cli.args import (
+    BACKEND_CHOICES,
+    BACKEND_HELP,
+    Parser,
+    add_trigger_arguments,
+    add_uncertainty_arguments,
+    strategy_help,
+)
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -73,6 +80,7 @@ def _add_simulate(sub) -> None:
         help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's",
     )
     add_uncertainty_arguments(s)
+    add_trigger_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument(
         "--diagnostics",

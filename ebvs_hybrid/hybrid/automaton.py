@@ -182,7 +182,9 @@ class Automaton:
     # ------------------------------------------------------------------ state and flows
     def initial_state(self, obs: Observation) -> DiscreteState:
         return DiscreteState(
-            mode=Mode.ON, member=self.regions.membership(obs.uv), locked_until=self.scenario.first_lock
+            mode=Mode.ON,
+            member=self.regions.membership(obs.uv),
+            locked_until=self.plugin.detector_lock(self.scenario),
         )
 
     def measure(self, obs: Observation) -> np.ndarray:

@@ -113,5 +113,5 @@ class Strategy(str, metaclass=_Open):
 
 
 # The built-ins, in the order the command line and the reports list them.
-for _name in ("ibvs", "hold", "predict", "odometry", "predict-fov"):
+for _name in ("ibvs", "hold", "predict", "odometry", "predict-fov", "periodic", "threshold", "self-triggered"):
     Strategy.add(_name)

@@ -80,6 +80,9 @@ class Scenario:
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (model/moving_target.py)
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
+    image_every: int = 4  # periodic: IBVS on every m-th frame
+    sigma: float = 0.5  # threshold, self-triggered: σ of |s - s_k| >= σ |s - s*|
+    trigger_safety: float = 2.0  # self-triggered: safety factor ρ on the feature speed bound
     prediction_path: PredictionPath = (
         PredictionPath.SEED
     )  # the blind path: eq. (7)-(8) as written, or the camera on a line

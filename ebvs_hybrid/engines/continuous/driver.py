@@ -256,10 +256,15 @@ class _Arc:
         d = aut.initial_state(model.observe(t, q))
         model.set_state(d)
         self.record(t, q, d)
+        self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
+        if self.sampler is not None and np.all(np.isfinite(q)):
+            d = self.sample(d, t, q, recorded=True)
         outcome = None
         while outcome is None:
             # A locked detector (first frame, dwell) decides when the lock ends: stop there.
             t_end = min(sc.t_max, d.locked_until) if aut.locked(d, t) else sc.t_max
+            if self.sampler is not None:  # the next image instant is a timed stop too
+                t_end = min(t_end, self.sampler.next_check * sc.frame_period)
             if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
                 outcome = Outcome.NON_FINITE
                 break
@@ -330,6 +335,8 @@ class _Arc:
             if t >= sc.t_max:
                 v = self.rec.last_v()
                 return d, t, Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
+            if self.sampler is not None:  # an image instant (the regions are locked: nothing else ends here)
+                return self.sample(d, t, q), t, None
             tag = None  # a lock is over: the detector decides on the present membership
         else:
             tag = fired[0]
@@ -350,6 +357,28 @@ class _Arc:
         if tag is not None and is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window):
             return d, t, Outcome.ZENO
         return d, t, None
+
+    def sample(self, d, t: float, q, recorded: bool = False):
+        """A trigger rule's check at the frame instant ``t`` (:mod:`ebvs_hybrid.hybrid.triggers`):
+        an image gives one ON sample (IBVS on it, eq. 1) and the flow goes on holding its
+        command; ``recorded``: the ON sample at ``t`` is in the record already (the start)."""
+        aut, sm, model = self.aut, self.sampler, self.model
+        k = int(round(t / self.sc.frame_period))
+        obs = model.observe(t, q)
+        s, Z = aut.measured_view(obs)
+        if not sm.decide(k, s):
+            sm.skipped(k)
+            return d
+        d = d.replace(mode=Mode.ON, t_entry=t)
+        model.set_state(d)
+        v = aut.on_twist(obs)
+        if not recorded:
+            self.record(t, q, d)
+        d = aut.plugin.enter(aut, aut.record_image(d, obs, v), t, False)
+        model.set_state(d)
+        self.record(t, q, d)
+        sm.imaged(aut, k, s, Z, v)
+        return d
 
     def inside_the_tolerance(self, d, t: float) -> float:
         """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A

@@ -158,6 +158,9 @@ _HANDLED = {
     "hold_frame",
     "prediction_path",
     "specs",  # read from the finished arc, never by the dynamics
+    "image_every",  # image_every, sigma, trigger_safety: read only by the trigger strategies (not covered)
+    "sigma",
+    "trigger_safety",
 }
 
 

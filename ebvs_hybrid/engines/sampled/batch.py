@@ -142,6 +142,11 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
             raise ModelError("q0", q0s.shape, f"an (N, {sc.q0.shape[0]}) array of starts")
     cls = select_backend(backend, sc, strategy)
     aut = Automaton(sc, strategy)
+    if aut.plugin.sampler(aut) is not None:  # a trigger rule: its own image clock, run by run
+        from ebvs_hybrid.engines.sampled.batch_runs import metrics_by_run
+
+        metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, cls.name)
+        return BatchResult(sc.name, strategy.value, q0s, metrics, valid, crossings)
     K = int(np.ceil(sc.t_max / sc.frame_period)) + 1
     record = MetricsRecord(len(q0s), K, sc.s_star.shape[1])
     FrameLoop(aut, cls, q0s, record, admit=lambda q, uv, Pc: valid_starts(sc, q, uv, Pc)).run()
@@ -149,7 +154,7 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
     return BatchResult(sc.name, strategy.value, q0s, batch_metrics(record, valid, sc), valid, record.crossings)
 
 
-def _empty_metrics(N):
+def empty_metrics(N):
     m = {}
     for k in METRIC_NAMES:
         if k == "converged":
@@ -166,7 +171,7 @@ def _empty_metrics(N):
 def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
     """The metrics of every valid run from the record, as ``compute_metrics`` gives them."""
     T = sc.frame_period
-    metrics = _empty_metrics(len(valid))
+    metrics = empty_metrics(len(valid))
     runs = np.flatnonzero(valid)
     code = record.code[runs]
     metrics["outcome"][runs] = _OUTCOME_NAMES[code]

@@ -71,6 +71,10 @@ MODELLED_FIELDS = frozenset(
         "max_step",
         "guard_resolution_px",
         "specs",
+        # read only by the trigger strategies, which no kernel covers (strategy check above)
+        "image_every",
+        "sigma",
+        "trigger_safety",
     }
 )
 CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})

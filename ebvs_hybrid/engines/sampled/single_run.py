@@ -21,7 +21,7 @@ from ebvs_hybrid.engines.sampled.path_params import path_alpha_one
 from ebvs_hybrid.engines.sampled.runs import RunStates
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome, is_zeno
+from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Mode, Outcome, is_zeno
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["SingleRun"]
@@ -39,6 +39,7 @@ class SingleRun:
         self.npts = aut.scenario.s_star.shape[1]
         self.jump_times = []
         self.last_on, self.synced = -1, -1  # the last ON frame, and the one d's image is from
+        self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
 
     def run(self):
         """Run to the end; the record holds the outcome."""
@@ -51,6 +52,8 @@ class SingleRun:
                 st.alpha[0, 0] = path_alpha_one(t - self.d.pred_t0, aut.scenario.beta_s)
             out = self.backend.evaluate(t)
             outcome = None if k > 0 and out.routine else self._decide(k, t, out)
+            if outcome is None and self.sampler is not None:
+                out = self._sample(k, t, out)
             rec.sample(k, self.d.j, self.mode, ended=outcome is not None)
             if outcome is None:
                 if self.mode == jumps.ON:
@@ -111,6 +114,26 @@ class SingleRun:
         with np.errstate(invalid="ignore"):
             neg = out.margins[:, 0] < 0
         return FAULTS[int(np.argmax(neg))] if neg.any() else None
+
+    def _sample(self, k, t, out):
+        """A trigger rule's frame (:mod:`ebvs_hybrid.hybrid.triggers`): ON when the rule processes
+        this frame, else the held command; the switch is the sampler's, not a jump."""
+        aut, st, sm, npts = self.aut, self.states, self.sampler, self.npts
+        due = sm.due(k)
+        image = due and sm.decide(k, out.meas[:, 0].reshape(2, npts))
+        if due and not image:
+            sm.skipped(k)
+        if (self.mode == jumps.ON) != image:
+            d = self._synced(self.d)
+            d = d.replace(mode=Mode.ON, t_entry=t) if image else aut.plugin.enter(aut, d, t, False)
+            self.d = d
+            st.store(0, d)
+            self.mode = int(st.mode[0])
+            out = self.backend.evaluate(t, [0])
+        if image:
+            Z = out.Pc[2 * npts :, 0] * aut.depth_scale
+            sm.imaged(aut, k, out.meas[:, 0].reshape(2, npts), Z, out.v[:, 0])
+        return out
 
     def _synced(self, d):
         """``d`` with the last processed image (``Automaton.record_image``, done lazily)."""

@@ -10,7 +10,7 @@ Example
 >>> plugin("hold").off_mode
 <Mode.OFF_HOLD: 'OFF_HOLD'>
 >>> [p.name for p in plugins()]
-['ibvs', 'hold', 'predict', 'odometry', 'predict-fov']
+['ibvs', 'hold', 'predict', 'odometry', 'predict-fov', 'periodic', 'threshold', 'self-triggered']
 """
 
 from __future__ import annotations
@@ -50,9 +50,13 @@ from ebvs_hybrid.hybrid.strategies.ibvs import IBVS  # noqa: E402
 from ebvs_hybrid.hybrid.strategies.odometry import ODOMETRY  # noqa: E402
 from ebvs_hybrid.hybrid.strategies.predict import PREDICT  # noqa: E402
 from ebvs_hybrid.hybrid.strategies.predict_fov import PREDICT_FOV  # noqa: E402
+from ebvs_hybrid.hybrid.strategies.triggered import PERIODIC, SELF_TRIGGERED, THRESHOLD  # noqa: E402
 
 register(IBVS)
 register(HOLD)
 register(PREDICT)
 register(ODOMETRY)
 register(PREDICT_FOV)
+register(PERIODIC)
+register(THRESHOLD)
+register(SELF_TRIGGERED)

@@ -16,7 +16,13 @@ registered once (:func:`ebvs_hybrid.hybrid.strategies.register`), with:
    readings), or ``None`` when no law runs and ``aut.held_twist`` is the command;
 5. ``label``, ``colour``, ``linestyle``, ``marker``, ``help``: how figures, legends,
    reports and ``--help`` show it (one style per strategy everywhere);
-6. ``predicts``: the law runs on predicted features (the prediction error is reported).
+6. ``predicts``: the law runs on predicted features (the prediction error is reported);
+7. ``sampler(aut)``: ``None`` (the default: an image at every ON frame), or a
+   :class:`~ebvs_hybrid.hybrid.triggers.Sampler` that says at which frames an image is
+   processed (the trigger rules of :mod:`ebvs_hybrid.hybrid.strategies.triggered`: the
+   engines switch to ON at those frames and to ``off_mode`` at the others), with
+   ``detector_lock(scenario)`` the first lock of the region detector (default
+   ``scenario.first_lock``; ``inf`` for a strategy whose regions never decide the mode).
 
 A plug-in never integrates time and never decides when to switch: the automaton's detector
 does, and the engines drive it.
@@ -49,3 +55,11 @@ class StrategyPlugin:
     def view(self, aut, d, t: float, obs):
         """The features and depths the law uses in ``off_mode`` (default: none, hold)."""
         return None
+
+    def sampler(self, aut):
+        """The run's image clock (default None: the regions decide, an image at every ON frame)."""
+        return None
+
+    def detector_lock(self, scenario) -> float:
+        """How long the first image locks the region detector (default the scenario's first lock)."""
+        return scenario.first_lock
