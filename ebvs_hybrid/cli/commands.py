@@ -187,3 +187,45 @@ def cmd_linear(a):
             f"poles " + ", ".join(f"{p[0]:.4g}" for p in res["poles"])
         )
     return 0
+
+
+def _sigmas(flag: str, text: str) -> tuple[float, ...]:
+    """A comma-separated list of σ in [0, 1) (may be empty)."""
+    allowed = "comma-separated numbers in [0, 1)"
+    try:
+        vals = tuple(float(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ModelError(flag, text, allowed) from None
+    if not all(0.0 <= v < 1.0 for v in vals):  # NaN fails too
+        raise ModelError(flag, text, allowed)
+    return vals
+
+
+def cmd_compare(a):
+    """``ebvs compare``: every strategy against periodic IBVS at the same image budget
+    (:mod:`ebvs_hybrid.analysis.compare`; the page: :mod:`ebvs_hybrid.report.compare_page`)."""
+    from ebvs_hybrid.analysis.compare import compare, verdicts, write_csv
+    from ebvs_hybrid.report.compare_page import write_page
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    n = int_arg("--n", a.n, 1)
+    seed = int_arg("--seed", a.seed, 0)
+    out = out_dir(a.out)
+    sigmas, self_sigmas = _sigmas("--sigmas", a.sigmas), _sigmas("--self-sigmas", a.self_sigmas)
+    sc = load_scenario(a.scenario)
+    show = progress(a)
+    rows = compare(
+        sc, n, seed, sigmas, self_sigmas, progress=(lambda label: print(label, file=sys.stderr)) if show else None
+    )
+    write_csv(rows, out / "compare.csv")
+    command = f"ebvs compare {a.scenario} --n {n} --seed {seed} --sigmas {a.sigmas} --self-sigmas {a.self_sigmas}"
+    write_page(rows, out / "compare.html", sc.name, n, seed, command)
+    for r in rows:
+        print(
+            f"{r['label']:<22} images {r['images_processed']:7.1f}  converged {r['success_rate']:6.1%}  "
+            f"t_converge {r['t_converge_s']:6.3f} s"
+        )
+    for v in verdicts(rows):
+        print(f"{v['label']} vs {v['periodic']}: {v['verdict']}")
+    print(f"wrote {out / 'compare.csv'} and {out / 'compare.html'}")
+    return 0

@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_reproduce(sub)
     _add_sweep(sub)
     _add_report(sub)
+    _add_compare(sub)
     return p
 
 
@@ -162,3 +163,17 @@ def _add_report(sub) -> None:
     s.add_argument("--out", required=True, help="the HTML file to write")
     s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
     s.set_defaults(func=commands.cmd_report)
+
+
+def _add_compare(sub) -> None:
+    s = sub.add_parser(
+        "compare", help="every strategy against periodic IBVS at the same image budget (compare.csv, compare.html)"
+    )
+    s.add_argument("scenario", help="a built-in name or a .toml file")
+    s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")
+    s.add_argument("--seed", default="0", help="random seed (>= 0)")
+    s.add_argument("--out", required=True, help="directory for compare.csv and compare.html")
+    s.add_argument("--sigmas", default="0.2,0.5,0.8", help="threshold rule's sigmas (default 0.2,0.5,0.8)")
+    s.add_argument("--self-sigmas", default="0.5,0.9", help="self-triggered rule's sigmas (default 0.5,0.9)")
+    s.add_argument("--quiet", action="store_true", help="no progress lines (shown on stderr when it is a terminal)")
+    s.set_defaults(func=commands.cmd_compare)

@@ -68,7 +68,7 @@ PERIODIC = TriggerPlugin(
     "tab:green",
     "-",
     help="IBVS on every m-th frame (--image-every), the command held in between",
-    marker="x",
+    marker="X",
     kind="periodic",
 )
 THRESHOLD = TriggerPlugin(

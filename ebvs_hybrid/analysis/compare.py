@@ -1,0 +1,225 @@
+"""``ebvs compare``: every strategy against periodic IBVS at the same image budget.
+
+A triggering rule must be judged against periodic control at the same average rate, not
+against full-rate control alone (Antunes and Hespanha, arXiv 2310.17033). For ``n`` perturbed
+starts of one scenario (:func:`~ebvs_hybrid.analysis.perturbation.draw_perturbations`, on the
+batch path :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`, sampled engine) this runs
+
+- the paper's region rules ``hold``, ``predict`` and ``odometry`` (seed §3-4),
+- the literature's rules: ``threshold`` at a few ``σ`` and ``self-triggered`` at a few ``σ``
+  (:mod:`ebvs_hybrid.hybrid.triggers`),
+- ``ibvs`` (every frame) and ``periodic`` at ``m = 2, 3, 4, 6, 8, ...`` until its mean image count
+  is below every event-based strategy's, so that the periodic ladder brackets them all,
+
+and reports per configuration (:data:`COLUMNS`): the mean number of images processed, the
+success rate (converged) with its 95 % Wilson interval, the mean time to converge of the
+runs that converged, the median final error, the smallest border margin over all runs, and the
+data load of a frame camera (the model of :mod:`ebvs_hybrid.analysis.dataload`; the threshold
+rule reads every frame's features, so it needs every frame).
+
+:func:`verdicts` says, for each event-based configuration, whether it beats periodic IBVS at
+the same budget: against the periodic configuration that processes the most images without
+processing more (``mean images ≤``), it *beats* it when its success rate is at least as high
+and its time to converge no longer, *loses* when the periodic one is at least as good on both,
+is *mixed* otherwise, and *ties* when both are equal.
+
+Example
+-------
+>>> rows = compare("paper-5.1", n=1, seed=0, sigmas=(0.5,), self_sigmas=(), paper=("hold",))
+>>> [r["label"] for r in rows][:3]
+['hold', 'threshold σ=0.5', 'ibvs']
+>>> verdicts(rows)[0]["verdict"] in ("beats", "loses", "mixed", "ties")
+True
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ebvs_hybrid.errors import ModelError
+
+__all__ = ["Config", "COLUMNS", "compare", "verdicts", "csv_text", "write_csv", "PERIODS"]
+
+COLUMNS = (
+    "strategy",
+    "image_every",
+    "sigma",
+    "label",
+    "family",
+    "runs",
+    "images_processed",
+    "frames",
+    "success_rate",
+    "success_lo",
+    "success_hi",
+    "t_converge_s",
+    "final_error_px",
+    "min_border_margin_px",
+    "frame_camera_mb",
+)
+PERIODS = (2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 48, 64)  # the periodic ladder after m = 1 (ibvs)
+PAPER = ("hold", "predict", "odometry")
+
+
+@dataclass(frozen=True)
+class Config:
+    """One row: a strategy with its trigger parameter (``image_every`` for periodic, ``sigma``
+    for threshold and self-triggered, else None)."""
+
+    strategy: str
+    image_every: int | None = None
+    sigma: float | None = None
+
+    @property
+    def family(self) -> str:
+        if self.strategy in ("ibvs", "periodic"):
+            return "periodic"
+        return "event-triggered" if self.strategy in ("threshold", "self-triggered") else "paper"
+
+    @property
+    def label(self) -> str:
+        if self.image_every is not None:
+            return f"periodic m={self.image_every}"
+        return self.strategy if self.sigma is None else f"{self.strategy} σ={self.sigma:g}"
+
+    def scenario(self, sc):
+        changes = {}
+        if self.image_every is not None:
+            changes["image_every"] = self.image_every
+        if self.sigma is not None:
+            changes["sigma"] = self.sigma
+        return sc.replace(**changes) if changes else sc
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of ``k`` successes in ``n`` runs (scipy's)."""
+    if n == 0:
+        return math.nan, math.nan
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def frame_camera_bytes(cfg: Config, frames, images, crossings, frame_bytes: float, event_bytes: float = 8.0):
+    """What the strategy needs from a frame camera (the model of :mod:`~ebvs_hybrid.analysis.dataload`):
+    every frame for ``ibvs`` and ``threshold`` (which checks each frame's features); the
+    processed frames for ``periodic`` and ``self-triggered`` (nothing is watched in between);
+    the processed frames plus one message per region crossing for the paper's rules."""
+    if cfg.strategy in ("ibvs", "threshold"):
+        return frames * frame_bytes
+    if cfg.strategy in ("periodic", "self-triggered"):
+        return images * frame_bytes
+    return images * frame_bytes + crossings * event_bytes
+
+
+def summarise(cfg: Config, batch, sc) -> dict:
+    """One row of :data:`COLUMNS` from a :class:`~ebvs_hybrid.engines.sampled.batch.BatchResult`."""
+    m, ok = batch.metrics, batch.valid
+    conv = m["converged"][ok]
+    n, k = int(ok.sum()), int(conv.sum())
+    lo, hi = wilson(k, n)
+    frames, images, cross = (m[key][ok].astype(float) for key in ("frames", "images_processed", "n_crossings"))
+    W, H = sc.camera.width, sc.camera.height
+    load = frame_camera_bytes(cfg, frames, images, cross, float(W * H))
+    with np.errstate(invalid="ignore"):
+        return {
+            "strategy": cfg.strategy,
+            "image_every": "" if cfg.image_every is None else cfg.image_every,
+            "sigma": "" if cfg.sigma is None else cfg.sigma,
+            "label": cfg.label,
+            "family": cfg.family,
+            "runs": n,
+            "images_processed": float(np.mean(images)) if n else math.nan,
+            "frames": float(np.mean(frames)) if n else math.nan,
+            "success_rate": k / n if n else math.nan,
+            "success_lo": lo,
+            "success_hi": hi,
+            "t_converge_s": float(np.mean(m["t_final"][ok][conv])) if k else math.nan,
+            "final_error_px": float(np.median(m["final_error_px"][ok])) if n else math.nan,
+            "min_border_margin_px": float(np.nanmin(m["min_border_margin_px"][ok])) if n else math.nan,
+            "frame_camera_mb": float(np.mean(load)) / 1e6 if n else math.nan,
+        }
+
+
+def _starts(sc, n: int, seed: int) -> np.ndarray:
+    from ebvs_hybrid.analysis.perturbation import draw_perturbations
+
+    return sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed))
+
+
+def compare(
+    scenario, n: int, seed: int = 0, sigmas=(0.2, 0.5, 0.8), self_sigmas=(0.5, 0.9), paper=PAPER, progress=None
+) -> list[dict]:
+    """The rows of the comparison (module docstring), event-based first, then ``ibvs`` and the
+    periodic ladder. ``progress(label)``, when given, is called before each configuration."""
+    from ebvs_hybrid.engines.sampled.batch import simulate_batch
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario(scenario)
+    for s in tuple(sigmas) + tuple(self_sigmas):
+        if not (isinstance(s, (int, float)) and 0 <= s < 1):
+            raise ModelError("--sigmas", s, "numbers in [0, 1)")
+    q0s = _starts(sc, n, seed)
+    events = [Config(p) for p in paper]
+    events += [Config("threshold", sigma=float(s)) for s in sigmas]
+    events += [Config("self-triggered", sigma=float(s)) for s in self_sigmas]
+
+    def row(cfg):
+        if progress is not None:
+            progress(cfg.label)
+        return summarise(cfg, simulate_batch(cfg.scenario(sc), q0=q0s, strategy=cfg.strategy), sc)
+
+    rows = [row(c) for c in events]
+    rows.append(row(Config("ibvs")))
+    floor = min((r["images_processed"] for r in rows[:-1] if math.isfinite(r["images_processed"])), default=0.0)
+    for m in PERIODS:
+        rows.append(row(Config("periodic", image_every=m)))
+        if not rows[-1]["images_processed"] > floor:  # the ladder is below every event-based strategy
+            break
+    return rows
+
+
+def verdicts(rows: list[dict]) -> list[dict]:
+    """For each event-based row: the periodic row at the same budget and the verdict (module docstring)."""
+    periodic = [r for r in rows if r["family"] == "periodic" and math.isfinite(r["images_processed"])]
+    out = []
+    for r in rows:
+        if r["family"] == "periodic":
+            continue
+        under = [p for p in periodic if p["images_processed"] <= r["images_processed"]]
+        if not under:
+            out.append({"label": r["label"], "periodic": None, "verdict": "unbracketed"})
+            continue
+        p = max(under, key=lambda p: p["images_processed"])
+        t_r = r["t_converge_s"] if math.isfinite(r["t_converge_s"]) else math.inf
+        t_p = p["t_converge_s"] if math.isfinite(p["t_converge_s"]) else math.inf
+        better = (r["success_rate"] >= p["success_rate"], t_r <= t_p)
+        worse = (p["success_rate"] >= r["success_rate"], t_p <= t_r)
+        verdict = (
+            "ties" if all(better) and all(worse) else "beats" if all(better) else "loses" if all(worse) else "mixed"
+        )
+        out.append({"label": r["label"], "periodic": p["label"], "verdict": verdict, "row": r, "against": p})
+    return out
+
+
+def csv_text(rows: list[dict]) -> str:
+    """The rows as CSV with the header :data:`COLUMNS`."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r[k] for k in COLUMNS})
+    return buf.getvalue()
+
+
+def write_csv(rows: list[dict], path) -> None:
+    """``csv_text(rows)`` written atomically (:func:`ebvs_hybrid.files.write_atomic`)."""
+    from ebvs_hybrid.files import write_atomic
+
+    write_atomic(path, csv_text(rows))
