@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 
 from ebvs_hybrid.cli import commands
-from ebvs_hybrid.cli.args import BACKEND_CHOICES, BACKEND_HELP, Parser, add_uncertainty_arguments, strategy_help
+from ebvs_hybrid.cli.args import (
+    BACKEND_CHOICES,
+    BACKEND_HELP,
+    Parser,
+    add_trigger_arguments,
+    add_uncertainty_arguments,
+    strategy_help,
+)
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -25,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_reproduce(sub)
     _add_sweep(sub)
     _add_report(sub)
+    _add_compare(sub)
     return p
 
 
@@ -73,6 +81,7 @@ def _add_simulate(sub) -> None:
         help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's",
     )
     add_uncertainty_arguments(s)
+    add_trigger_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument(
         "--diagnostics",
@@ -154,3 +163,17 @@ def _add_report(sub) -> None:
     s.add_argument("--out", required=True, help="the HTML file to write")
     s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
     s.set_defaults(func=commands.cmd_report)
+
+
+def _add_compare(sub) -> None:
+    s = sub.add_parser(
+        "compare", help="every strategy against periodic IBVS at the same image budget (compare.csv, compare.html)"
+    )
+    s.add_argument("scenario", help="a built-in name or a .toml file")
+    s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")
+    s.add_argument("--seed", default="0", help="random seed (>= 0)")
+    s.add_argument("--out", required=True, help="directory for compare.csv and compare.html")
+    s.add_argument("--sigmas", default="0.2,0.5,0.8", help="threshold rule's sigmas (default 0.2,0.5,0.8)")
+    s.add_argument("--self-sigmas", default="0.5,0.9", help="self-triggered rule's sigmas (default 0.5,0.9)")
+    s.add_argument("--quiet", action="store_true", help="no progress lines (shown on stderr when it is a terminal)")
+    s.set_defaults(func=commands.cmd_compare)

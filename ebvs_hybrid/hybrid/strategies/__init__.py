@@ -10,7 +10,7 @@ Example
 >>> plugin("hold").off_mode
 <Mode.OFF_HOLD: 'OFF_HOLD'>
 >>> [p.name for p in plugins()]
-['ibvs', 'hold', 'predict', 'odometry', 'predict-fov']
+['ibvs', 'hold', 'predict', 'odometry', 'predict-fov', 'periodic', 'threshold', 'self-triggered']
 """
 
 from __future__ import annotations
@@ -22,11 +22,15 @@ from ebvs_hybrid.hybrid.strategies.odometry import ODOMETRY
 from ebvs_hybrid.hybrid.strategies.predict import PREDICT
 from ebvs_hybrid.hybrid.strategies.predict_fov import PREDICT_FOV
 from ebvs_hybrid.hybrid.strategies.registry import REGISTRY, plugin, plugins, predicting_modes, register
+from ebvs_hybrid.hybrid.strategies.triggered import PERIODIC, SELF_TRIGGERED, THRESHOLD
 
 register(IBVS)
 register(HOLD)
 register(PREDICT)
 register(ODOMETRY)
 register(PREDICT_FOV)
+register(PERIODIC)
+register(THRESHOLD)
+register(SELF_TRIGGERED)
 
 __all__ = ["REGISTRY", "register", "plugin", "plugins", "predicting_modes", "StrategyPlugin"]
