@@ -82,7 +82,7 @@ def backend_names() -> tuple:
     return ("auto",) + AUTO_ORDER
 
 
-def select_backend(backend, scenario, strategy) -> type:
+def select_backend(backend, scenario, strategy) -> type[FrameBackend]:
     """The backend class for ``backend`` (a name, ``"auto"`` the fastest that covers the
     scenario and strategy); a :class:`ModelError` naming ``backend`` when it is unknown or
     does not cover them."""
