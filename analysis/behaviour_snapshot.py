@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 import ebvs_hybrid
 
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
     p.add_argument("--compare", nargs=2, metavar=("A", "B"))
     a = p.parse_args(argv)
     if a.compare:
-        diffs = compare(*(json.load(open(f)) for f in a.compare))
+        diffs = compare(*(json.loads(Path(f).read_text()) for f in a.compare))
         print("\n".join(diffs) or "no differences")
         return 1 if diffs else 0
     snap = snapshot()
