@@ -81,7 +81,13 @@ def test_pngs_exist_and_are_valid(report):
         [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")]
         + [f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")]
         + ["moving-target_motion.png", "moving-target_predict_image.png"]
-        + [f"{n}_{s}_fig9.png" for n in EXPERIMENTS for s in STRATEGIES if s != "ibvs"]
+        # Fig. 9 zooms on the OFF spans: drawn for each run that has one
+        + [
+            f"{n}_{s}_fig9.png"
+            for n in EXPERIMENTS
+            for s in STRATEGIES
+            if ebvs_hybrid.simulate(n, strategy=s, engine="sampled").metrics["off_intervals"]
+        ]
         + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
     )
     for f in expected:
