@@ -10,18 +10,38 @@ line naming the field, the value and what is allowed.
 
 from __future__ import annotations
 
-__all__ = ["EbvsError", "ModelError", "VVSError"]
+__all__ = ["EbvsError", "ModelError", "VVSError", "printable"]
+
+import unicodedata
 
 
 class EbvsError(ValueError):
     """Base class of every error the library raises on purpose."""
 
 
+def printable(text) -> str:
+    r"""``text`` safe for a terminal: control characters (the escape that starts a terminal
+    sequence included), format characters (the bidi overrides) and lone surrogates become
+    Python escapes; everything else is kept.
+
+    >>> print(printable("a\x1b[31mb\u202ec"))
+    a\x1b[31mb\u202ec
+    """
+    out = []
+    for ch in str(text):
+        if unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Zl", "Zp"):
+            out.append(ch.encode("unicode_escape", "backslashreplace").decode("ascii"))
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
 def _one_line(text: str) -> str:
     """``text`` on one line of printable text: line breaks (every separator
-    :meth:`str.splitlines` knows) become spaces, lone surrogates become escapes."""
+    :meth:`str.splitlines` knows) become spaces, other control and format characters and
+    lone surrogates become escapes."""
     text = " ".join(str(text).splitlines())
-    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return printable(text)
 
 
 def _short(value) -> str:

@@ -276,6 +276,14 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
     sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", b, ex, progress=False, engine="continuous")
     assert a.read_bytes() == b.read_bytes() and len(rows) == 80
     lines = a.read_text().splitlines(keepends=True)
-    c.write_text("".join(lines[:30]) + lines[30][:17])  # 29 whole rows and a row cut short
+
+    def killed(*args):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m, pytest.raises(KeyboardInterrupt):  # a journal with no rows yet
+        m.setattr(sweep_mod, "_collect", killed)
+        sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous")
+    with open(sweep_mod.journal_path(c), "a") as fh:  # 29 whole rows and a row cut short
+        fh.write("".join(lines[1:30]) + lines[30][:17])
     sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous", resume=True)
     assert c.read_bytes() == a.read_bytes()

@@ -13,6 +13,7 @@ import pytest
 from helpers import rows_equal as same
 
 import ebvs_hybrid.analysis.sweep as sweep_mod
+from ebvs_hybrid.analysis.journal import meta_path
 from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
@@ -63,7 +64,7 @@ def test_each_row_is_in_the_file_as_soon_as_it_is_finished(tmp_path, reference, 
     rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, Watch(after), progress=False)
     assert seen == list(range(1, 13))
     assert same(rows, reference) and same(read_results(out), reference)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # the sidecar is gone
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name, meta_path(out).name]  # the journal is gone
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -91,7 +92,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference, suff
     ran.clear()
     rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False, resume=True)
     assert ran == [] and same(rows, reference) and same(read_results(out), reference)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name, meta_path(out).name]
 
 
 def test_resume_refuses_the_rows_of_another_sweep(tmp_path):
@@ -130,7 +131,9 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            if out.exists() and out.read_bytes().count(b"\n") >= 1 + 3:  # header + 3 rows
+            if (
+                journal_path(out).exists() and journal_path(out).read_bytes().count(b"\n") >= 2 + 3
+            ):  # fingerprint, header, 3 rows
                 break
             time.sleep(0.02)
         assert proc.poll() is None, "the sweep finished before it could be killed"
@@ -138,7 +141,7 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
     finally:
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
-    partial = read_results(out)  # whatever the kill left is readable
+    partial = read_results(journal_path(out))  # whatever the kill left is readable
     assert 3 <= len(partial) < 12 and len(set(keys(partial))) == len(partial)
     assert cli.main(argv + ["--resume"]) == 0
     resumed = read_results(out)

@@ -1,7 +1,13 @@
 """Where a sweep's tasks run: :class:`LocalExecutor` (a process pool, or in-process) and :class:`DaskExecutor`.
 
-Both yield ``fn(task)`` for every task *as they complete*; the sweep sorts the rows, so one
-seed gives the same file whatever executed it.
+Both yield ``fn(task)`` for every task *as they complete*, with a bounded number of tasks in
+flight (memory does not grow with the number of tasks beyond the task list itself); the
+sweep sorts the rows, so one seed gives the same file whatever executed it.
+
+No orphans: a local worker process asks the kernel to kill it when the sweep's process dies
+(``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux) and runs a watchdog thread that exits when
+its parent changes (every platform), so a SIGTERM or SIGKILL of the sweep never leaves its
+workers running. No hang: every scheduler interaction has a deadline (:data:`SCHEDULER_TIMEOUT`).
 
 >>> list(LocalExecutor(1).imap_unordered(abs, [-1, -2]))
 [1, 2]
@@ -9,50 +15,109 @@ seed gives the same file whatever executed it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
-from collections.abc import Callable, Iterator, Sequence
+import sys
+import threading
+from collections.abc import Callable, Iterable, Iterator
 
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["DaskExecutor", "LocalExecutor"]
+__all__ = ["DaskExecutor", "LocalExecutor", "die_with_parent", "max_workers", "probe_scheduler"]
+
+WORKER_BYTES = 300 * 2**20  # what a worker process holds once it has simulated (measured ~200 MB)
+SCHEDULER_TIMEOUT = 10.0  # seconds: connecting, the handshake, a liveness probe
+POLL = 30.0  # seconds without a finished task before the scheduler is probed
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _available_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def max_workers() -> int:
+    """The most local worker processes worth starting: one per core this process may run
+    on, and no more than the available memory holds at :data:`WORKER_BYTES` each."""
+    avail = _available_bytes()
+    by_memory = _cores() if avail is None else max(1, avail // WORKER_BYTES)
+    return max(1, min(_cores(), by_memory))
+
+
+def die_with_parent(parent: int) -> None:
+    """A worker's initializer: die with the process that started it (``parent``), however
+    that process dies. On Linux the kernel sends SIGKILL (``PR_SET_PDEATHSIG``); everywhere a
+    daemon thread polls ``os.getppid()`` once a second and exits when it changed."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError, AttributeError):  # no libc prctl: the watchdog alone
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+    def watch():
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="ebvs-watchdog", daemon=True).start()
 
 
 class LocalExecutor:
     """Runs tasks on this machine: a :class:`concurrent.futures.ProcessPoolExecutor` with
-    ``workers`` processes (default ``os.cpu_count()``), or in this process when
+    ``workers`` processes (default and at most :func:`max_workers`), or in this process when
     ``workers == 1``. Worker processes are started with ``spawn`` (safe when the caller has
-    threads running, e.g. a dask client)."""
+    threads running, e.g. a dask client) and die with this process (:func:`die_with_parent`).
+    An interrupted run (Ctrl-C, an error) stops its workers at once."""
 
     def __init__(self, workers: int | None = None):
+        cap = max_workers()
         if workers is None:
-            workers = os.cpu_count() or 1
-        if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
-            raise ModelError("workers", workers, "an integer >= 1")
+            workers = cap
+        if not (isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= cap):
+            raise ModelError("workers", workers, f"an integer in [1, {cap}] ({worker_limits()})")
         self.workers = workers
 
     def __repr__(self):
         return f"LocalExecutor(workers={self.workers})"
 
-    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
-        """``fn(task)`` for every task, yielded in completion order."""
+    def imap_unordered(self, fn: Callable, tasks: Iterable) -> Iterator:
+        """``fn(task)`` for every task, yielded in completion order; at most twice as many
+        tasks in flight as there are workers."""
         tasks = list(tasks)
         if self.workers == 1 or len(tasks) <= 1:
             for t in tasks:
                 yield fn(t)
             return
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import ProcessPoolExecutor
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
-            futures = [pool.submit(fn, t) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    yield f.result()
-            finally:
-                for f in futures:
-                    f.cancel()
+        workers = min(self.workers, len(tasks))
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),))
+        clean = False
+        try:
+            yield from _bounded(pool, fn, tasks, 2 * workers)
+            clean = True
+        finally:
+            _stop(pool, clean)
 
     def close(self):
         pass
@@ -64,58 +129,160 @@ class LocalExecutor:
         self.close()
 
 
-_ADDRESS = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+def worker_limits() -> str:
+    avail = _available_bytes()
+    mem = "" if avail is None else f", {avail / 2**30:.1f} GiB available at {WORKER_BYTES / 2**30:.1f} GiB a worker"
+    return f"{_cores()} core(s){mem}"
+
+
+def _bounded(pool, fn, tasks: list, in_flight: int) -> Iterator:
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    it = iter(tasks)
+    pending = set()
+    for t in it:
+        pending.add(pool.submit(fn, t))
+        if len(pending) >= in_flight:
+            break
+    while pending:
+        done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        for f in done:
+            yield f.result()
+            nxt = next(it, None)
+            if nxt is not None:
+                pending.add(pool.submit(fn, nxt))
+
+
+def _stop(pool, clean: bool) -> None:
+    """Shut the pool down; after an interruption or an error, kill its workers rather than
+    wait for their tasks."""
+    if clean:
+        pool.shutdown(wait=True)
+        return
+    procs = list(getattr(pool, "_processes", {}).values())  # the stdlib has no public handle on them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.kill()
+    for p in procs:
+        p.join(5)
+
+
+_ADDRESS = re.compile(r"^(?:tcp://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+_ALLOWED = "the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786"
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Ask the scheduler at ``address`` who it is, within ``timeout`` seconds (connect,
+    handshake, answer): a :class:`ModelError` for nothing listening, a listener that never
+    answers, or a peer answering something else."""
+    import asyncio
+
+    async def identity():
+        from distributed.comm import connect
+
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except Exception as exc:
+        raise ModelError("scheduler", address, f"{_ALLOWED} (no scheduler answered: {type(exc).__name__})") from None
+    if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
+        raise ModelError("scheduler", address, f"{_ALLOWED} (it answered, but is not a dask scheduler)")
 
 
 class DaskExecutor:
     """Runs tasks on a ``dask.distributed`` scheduler.
 
     ``address`` is a scheduler address (``tcp://host:port``), a ``LocalCluster`` (or any
-    object ``Client`` accepts), or an existing ``Client`` (used as is, not closed). An
-    address that is malformed or where no scheduler answers within ``timeout`` seconds
-    raises :class:`ModelError`. Tasks are submitted with ``pure=False`` (each is run, never
-    deduplicated) and ``retries`` (a task that fails, e.g. on a worker that died, runs again
-    up to that many times; the scheduler also moves the tasks of a dead worker to the
-    others) and gathered as they complete.
+    object with a ``scheduler_address``), or an existing ``Client`` (used as is, not
+    closed). An address that is malformed, where nothing answers as a scheduler within
+    ``timeout`` seconds, or a scheduler lost mid-sweep raises :class:`ModelError` (the rows
+    already finished are in the sweep's journal). Tasks are submitted with ``pure=False``
+    (each is run, never deduplicated) and ``retries`` (a task that fails, e.g. on a worker
+    that died, runs again up to that many times) and gathered as they complete.
     """
 
-    def __init__(self, address, timeout: float = 10.0, retries: int = 3):
+    def __init__(self, address, timeout: float = SCHEDULER_TIMEOUT, retries: int = 3):
         from distributed import Client
 
-        self.retries = retries
-        self._own = True
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise ModelError("retries", retries, "an integer >= 0")
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout <= 3600:
+            raise ModelError("timeout", timeout, "a number of seconds in (0, 3600]")
+        self.retries, self.timeout, self._own = retries, float(timeout), True
         if isinstance(address, Client):
             self.client, self._own = address, False
             return
-        allowed = "the address of a running dask scheduler, e.g. tcp://127.0.0.1:8786"
-        if isinstance(address, str):
-            if not _ADDRESS.match(address.strip()):
-                raise ModelError("scheduler", address, allowed)
-            address = address.strip()
+        if not isinstance(address, str):  # a cluster object of this process (no remote peer to probe)
+            if not isinstance(getattr(address, "scheduler_address", None), str):
+                raise ModelError("scheduler", repr(address), f"{_ALLOWED}, a LocalCluster or a Client")
+            self.address = address.scheduler_address
+            self.client = Client(address, timeout=self.timeout)
+            return
+        if not _ADDRESS.match(address.strip()):
+            raise ModelError("scheduler", address, _ALLOWED)
+        self.address = address.strip()
+        probe_scheduler(self.address, self.timeout)
         try:
-            self.client = Client(address, timeout=timeout)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ModelError(
-                "scheduler", address if isinstance(address, str) else repr(address), f"{allowed} ({type(exc).__name__})"
-            ) from None
+            self.client = Client(self.address, timeout=self.timeout)
+        except Exception as exc:
+            raise ModelError("scheduler", self.address, f"{_ALLOWED} ({type(exc).__name__})") from None
 
     def __repr__(self):
         return f"DaskExecutor({self.client.scheduler.address!r})"
 
-    def imap_unordered(self, fn: Callable, tasks: Sequence) -> Iterator:
-        from distributed import as_completed
-
+    def imap_unordered(self, fn: Callable, tasks: Iterable) -> Iterator:
+        """``fn(task)`` for every task, yielded as they complete; a scheduler silent for
+        :data:`POLL` seconds is probed, and one that is gone raises :class:`ModelError`."""
         futures = [self.client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
+        pending = set(futures)
         try:
-            for f in as_completed(futures):
-                yield f.result()
-                f.release()
+            while pending:
+                done, pending = self._wait(pending)
+                for f in done:
+                    yield self._result(f)
+                    f.release()
         finally:
-            self.client.cancel([f for f in futures if not f.done()])
+            left = [f for f in futures if not f.done()]
+            if left and self.client.status == "running":
+                with contextlib.suppress(Exception):
+                    self.client.cancel(left)
+
+    def _lost(self) -> ModelError:
+        where = str(self.client.scheduler.address)
+        return ModelError("scheduler", where, "a scheduler that stays reachable (lost mid-sweep; --resume continues)")
+
+    def _wait(self, pending):
+        from distributed import wait
+
+        try:
+            done, rest = wait(list(pending), timeout=POLL, return_when="FIRST_COMPLETED")
+        except TimeoutError:  # nothing finished for POLL seconds: is the scheduler still there?
+            if self.client.status != "running":
+                raise self._lost() from None
+            probe_scheduler(str(self.client.scheduler.address), self.timeout)
+            return set(), set(pending)
+        except OSError:
+            raise self._lost() from None
+        return set(done), set(rest)
+
+    def _result(self, f):
+        from concurrent.futures import CancelledError
+
+        try:
+            return f.result(timeout=self.timeout * 6)
+        except (CancelledError, OSError, TimeoutError):
+            raise self._lost() from None
 
     def close(self):
         if self._own:
-            self.client.close()
+            with contextlib.suppress(Exception):
+                self.client.close(timeout=self.timeout)
 
     def __enter__(self):
         return self

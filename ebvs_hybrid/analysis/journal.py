@@ -1,77 +1,256 @@
-"""The resume journal of a sweep: every finished row appended and flushed at once, read back by ``--resume``.
+"""The resume journal of a sweep, its fingerprint, and the lock that makes one sweep the only writer of an output.
 
-See :mod:`ebvs_hybrid.analysis.sweep` for what a killed sweep keeps and how it resumes.
+Beside an output ``<name>`` (``.csv`` or ``.parquet``) a running sweep keeps
+
+- ``<name>.lock``: an exclusive ``flock`` held for the whole sweep (the kernel drops it when
+  the process dies, however it dies); a second sweep on the same output is refused;
+- ``<name>.partial.csv``, the journal: a first line ``# ebvs sweep {json}`` holding the
+  sweep's :func:`fingerprint`, the CSV header, then one whole row per line, appended and
+  flushed as each finishes (one ``write`` per line: a kill leaves whole lines and at most
+  one line cut short);
+- when it has finished, ``<name>.sweep.json``: the fingerprint of the rows in ``<name>``.
+
+The fingerprint is what defines the rows: the scenario as simulated (its name and the
+SHA-256 of its exact TOML export, so an edited file differs), the engine, the backend, the
+seed, ``n``, the scale, the strategies (in order), whether the spec columns are filled, and
+the project version. ``--resume`` refuses a journal (or a finished file) whose fingerprint
+differs, naming the first entry that does. Every file is opened with ``O_NOFOLLOW``: a
+symbolic link in place of one of them is refused, never followed.
+
+>>> fp = {"scenario": "paper-5.2 sha256:ab", "seed": 1}
+>>> first_difference(fp, dict(fp, seed=2))
+('seed', 1, 2)
 """
 
 from __future__ import annotations
 
 import csv
+import errno
+import fcntl
+import hashlib
 import io
+import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.sweep_files import csv_line_cells, read_results, write_results
+from ebvs_hybrid.analysis.sweep_files import csv_line_cells, parse_csv_rows, read_results, write_results
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.files import write_atomic
 
-__all__ = ["Journal", "journal_path", "resume_rows"]
+__all__ = [
+    "Journal",
+    "OutputLock",
+    "fingerprint",
+    "finish",
+    "first_difference",
+    "journal_path",
+    "lock_path",
+    "meta_path",
+    "open_nofollow",
+    "resume_rows",
+]
+
+MAGIC = "# ebvs sweep "
 
 
 def journal_path(out_path) -> Path:
-    """Where a sweep appends its rows as they finish: the ``.csv`` output itself, or the
-    sidecar ``<name>.parquet.partial.csv`` for a Parquet output (a Parquet file is only
-    readable once its footer is written, so it is written whole at the end)."""
+    """Where a sweep appends its rows as they finish: the sidecar ``<name>.partial.csv``
+    (the output itself is written whole at the end, so a finished file is replaced only
+    by a complete one)."""
     out = Path(out_path)
-    return out if out.suffix.lower() == ".csv" else out.with_name(out.name + ".partial.csv")
+    return out.with_name(out.name + ".partial.csv")
 
 
-class Journal:
-    """The incremental CSV: header once, then one complete line per row, flushed."""
+def lock_path(out_path) -> Path:
+    """The lock file of an output: ``<name>.lock``."""
+    out = Path(out_path)
+    return out.with_name(out.name + ".lock")
 
-    def __init__(self, path: Path, append: bool):
-        self.path, self.append_mode = path, append
+
+def meta_path(out_path) -> Path:
+    """The fingerprint of a finished output: ``<name>.sweep.json``."""
+    out = Path(out_path)
+    return out.with_name(out.name + ".sweep.json")
+
+
+def fingerprint(sc, *, engine: str, backend: str, seed: int, n: int, scale: float, strategies, specs: bool) -> dict:
+    """What defines a sweep's rows (see the module docstring), as a JSON-able dict."""
+    from ebvs_hybrid import __version__
+    from ebvs_hybrid.scenario.definition import scenario_to_toml
+
+    digest = hashlib.sha256(scenario_to_toml(sc).encode("utf-8", "surrogatepass")).hexdigest()[:16]
+    return {
+        "scenario": f"{sc.name} sha256:{digest}",
+        "engine": str(engine),
+        "backend": str(backend),
+        "seed": int(seed),
+        "n": int(n),
+        "scale": repr(float(scale)),
+        "strategies": list(strategies),
+        "specs": bool(specs),
+        "version": __version__,
+    }
+
+
+def first_difference(theirs: dict, ours: dict):
+    """``(entry, their value, our value)`` of the first entry that differs, or None."""
+    for k in ours:
+        if theirs.get(k) != ours[k]:
+            return k, theirs.get(k), ours[k]
+    for k in theirs:
+        if k not in ours:
+            return k, theirs[k], None
+    return None
+
+
+def open_nofollow(path: Path, flags: int, field: str = "out") -> int:
+    """``os.open`` that refuses a symbolic link (``O_NOFOLLOW``) in one line."""
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ModelError(field, str(path), "a path that is not a symbolic link") from None
+        raise
+
+
+class OutputLock:
+    """An exclusive, non-blocking ``flock`` on ``<out>.lock`` for the life of a sweep."""
+
+    def __init__(self, out: Path):
+        self.out, self.path, self.fd = out, lock_path(out), -1
 
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fresh = not (self.append_mode and self.path.exists() and self.path.stat().st_size > 0)
-        self.fh = open(self.path, "w" if fresh else "a", newline="")
-        if fresh:
+        while True:
+            fd = open_nofollow(self.path, os.O_RDWR | os.O_CREAT)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 32).decode("ascii", "replace").strip() or "another process"
+                os.close(fd)
+                raise ModelError(
+                    "out", str(self.out), f"an output no other sweep is writing (pid {holder} holds {self.path.name})"
+                ) from None
+            try:  # the file we locked may have been unlinked by a sweep that just finished
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path, follow_symlinks=False))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        self.path.unlink(missing_ok=True)  # while still holding it: the next sweep makes a new one
+        os.close(self.fd)
+
+
+class Journal:
+    """The incremental CSV: the fingerprint line and the header once, then one complete
+    line per row, flushed. ``append=True`` continues an existing journal."""
+
+    def __init__(self, path: Path, fp: dict, append: bool):
+        self.path, self.fp, self.append_mode = path, fp, append
+
+    def __enter__(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.append_mode and self.path.exists():
+            self.fd = open_nofollow(self.path, os.O_WRONLY | os.O_APPEND)
+        else:
+            self.fd = open_nofollow(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
+            self._write_text(MAGIC + json.dumps(self.fp, sort_keys=True) + "\n")
             self._write(COLUMNS)
         return self
+
+    def _write_text(self, text: str):
+        data = text.encode("utf-8")
+        while data:  # one write per line in practice: a kill leaves whole lines
+            data = data[os.write(self.fd, data) :]
 
     def _write(self, cells):
         buf = io.StringIO()
         csv.writer(buf).writerow(cells)
-        self.fh.write(buf.getvalue())  # one write per line: a kill leaves whole lines
-        self.fh.flush()
+        self._write_text(buf.getvalue())
 
     def append(self, row: dict):
         self._write(csv_line_cells(row))
 
     def __exit__(self, *exc):
-        self.fh.close()
+        os.close(self.fd)
 
 
-def resume_rows(out: Path, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
+def _read_journal(journal: Path, fp: dict) -> list[dict]:
+    """The rows of a journal whose fingerprint is ``fp``; a last line cut short is cut off."""
+    fd = open_nofollow(journal, os.O_RDWR, "resume")
+    with os.fdopen(fd, "r+b") as fh:
+        data = fh.read()
+        if data and not data.endswith(b"\n"):  # a row cut short by the kill
+            fh.truncate(data.rfind(b"\n") + 1)
+            data = data[: data.rfind(b"\n") + 1]
+    first, _, rest = data.partition(b"\n")
+    try:
+        theirs = json.loads(first.decode("utf-8")[len(MAGIC) :]) if first.startswith(MAGIC.encode()) else None
+    except (UnicodeDecodeError, ValueError):
+        theirs = None
+    if not isinstance(theirs, dict):
+        raise ModelError(
+            "resume", str(journal), "a sweep journal starting with its fingerprint line '# ebvs sweep {...}'"
+        )
+    _same_sweep(str(journal), theirs, fp)
+    try:
+        text = rest.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelError("resume", str(journal), "a sweep journal of UTF-8 text") from None
+    return parse_csv_rows(io.StringIO(text, newline=""), str(journal), first_line=lambda: 2)
+
+
+def _same_sweep(shown: str, theirs: dict, fp: dict) -> None:
+    diff = first_difference(theirs, fp)
+    if diff is not None:
+        k, a, b = diff
+        raise ModelError("resume", shown, f"the journal of this same sweep (its {k} is {a!r}, this sweep's {b!r})")
+
+
+def _finished_rows(out: Path, fp: dict) -> list[dict]:
+    """The rows of a finished output whose recorded fingerprint is ``fp``."""
+    meta = meta_path(out)
+    try:
+        fd = open_nofollow(meta, os.O_RDONLY, "resume")
+    except FileNotFoundError:
+        raise ModelError(
+            "resume", str(out), f"a sweep file with its fingerprint {meta.name} (run without --resume to replace it)"
+        ) from None
+    with os.fdopen(fd, "rb") as fh:
+        try:
+            theirs = json.loads(fh.read(1 << 16).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            theirs = None
+    if not isinstance(theirs, dict):
+        raise ModelError("resume", str(meta), "a sweep fingerprint (JSON object)")
+    _same_sweep(str(out), theirs, fp)
+    return read_results(out)
+
+
+def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
     """The rows a killed (or finished) sweep already wrote, checked against this sweep.
 
-    Reads the journal (:func:`journal_path`), else a finished output file; a last line cut
-    short by the kill is dropped (and cut from the file). Every row must be a (run, strategy)
-    of this sweep, once, with this sweep's perturbation of its run; otherwise the file
-    belongs to another sweep and resuming is refused."""
+    Reads the journal (:func:`journal_path`), else a finished output file; its fingerprint
+    must be ``fp``, and every row a (run, strategy) of this sweep, once, with this sweep's
+    perturbation of its run; otherwise resuming is refused. Rows of a finished file start
+    a new journal the rest appends to."""
     journal = journal_path(out)
-    source = journal if journal.exists() else out
-    if not source.exists():
+    if journal.exists() or journal.is_symlink():
+        rows, source = _read_journal(journal, fp), journal
+    elif out.exists():
+        rows, source = _finished_rows(out, fp), out
+    else:
         return []
-    if source.suffix.lower() == ".csv":
-        data = source.read_bytes()
-        if data and not data.endswith(b"\n"):
-            with open(source, "r+b") as fh:  # a row cut short by the kill
-                fh.truncate(data.rfind(b"\n") + 1)
-        if source.stat().st_size == 0:
-            return []
-    rows = read_results(source)
     allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
     seen = set()
     dq_cols = np.degrees(q0s - sc.q0[None, :])
@@ -82,6 +261,16 @@ def resume_rows(out: Path, sc, q0s: np.ndarray, strategies: list[str]) -> list[d
         if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
             raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
         seen.add(k)
-    if source != journal:  # a finished Parquet: its rows start the journal the rest appends to
-        write_results(rows, journal)
+    if source != journal:
+        with Journal(journal, fp, append=False) as j:
+            for r in rows:
+                j.append(r)
     return rows
+
+
+def finish(out: Path, rows: list[dict], fp: dict) -> None:
+    """Replace ``out`` by the complete sorted rows (atomically), record their fingerprint,
+    then drop the journal: a kill at any point leaves either the journal or a finished file."""
+    write_results(rows, out)
+    write_atomic(meta_path(out), json.dumps(fp, sort_keys=True, indent=1) + "\n")
+    journal_path(out).unlink(missing_ok=True)

@@ -69,7 +69,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
-from ebvs_hybrid.analysis.journal import Journal, journal_path, resume_rows
+from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path, resume_rows
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
@@ -209,7 +209,10 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     q0s = sc.q0[None, :] + np.radians(dq)
     _check_backend(sc, strategies, engine, backend)
     tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
-    return sc, strategies, out, q0s, tasks
+    fp = fingerprint(
+        sc, engine=engine, backend=backend, seed=seed, n=n, scale=scale, strategies=strategies, specs=bool(specs)
+    )
+    return sc, strategies, out, q0s, tasks, fp
 
 
 def _collect(executor, todo, journal, have, rows, bar):
@@ -226,6 +229,19 @@ def _collect(executor, todo, journal, have, rows, bar):
             have.add(k)
             rows.append(row)
             bar.update(1)
+
+
+def _run_rest(executor, tasks, done, fp, journal, resume, progress, name) -> list[dict]:
+    """Run the tasks whose rows are not in ``done``, journalling each row; all the rows."""
+    from tqdm import tqdm
+
+    have = {(r["run"], r["strategy"]) for r in done}
+    todo = [t for t in tasks if (t[1], t[3]) not in have]
+    rows = list(done)
+    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {name}", unit="run", file=sys.stderr)
+    with Journal(journal, fp, append=resume) as j, tqdm(disable=not progress, **bar_args) as bar:
+        _collect(executor, todo, j, have, rows, bar)
+    return rows
 
 
 def sweep(
@@ -261,23 +277,22 @@ def sweep(
 
     >>> rows = sweep("paper-5.2", 2, 0, "hold", "out/s.csv", LocalExecutor(1))  # doctest: +SKIP
     """
-    sc, names, out, q0s, tasks = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
-    done = resume_rows(out, sc, q0s, names) if resume else []
-    have = {(r["run"], r["strategy"]) for r in done}
-    todo = [t for t in tasks if (t[1], t[3]) not in have]
+    sc, names, out, q0s, tasks, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
     if executor is None:
         executor = LocalExecutor()
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    from tqdm import tqdm
-
-    rows = list(done)
-    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", file=sys.stderr)
-    with Journal(journal_path(out), append=resume) as journal, tqdm(disable=not progress, **bar_args) as bar:
-        _collect(executor, todo, journal, have, rows, bar)
-    order = {s: k for k, s in enumerate(names)}
-    rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
-    write_results(rows, out)
-    if journal_path(out) != out:
-        journal_path(out).unlink(missing_ok=True)
+    with OutputLock(out):
+        journal = journal_path(out)
+        if not resume and (journal.exists() or journal.is_symlink()):
+            raise ModelError(
+                "out",
+                str(out),
+                f"an output without an unfinished sweep ({journal.name} holds one: resume it or delete it)",
+            )
+        done = resume_rows(out, fp, sc, q0s, names) if resume else []
+        rows = _run_rest(executor, tasks, done, fp, journal, resume, progress, sc.name)
+        order = {s: k for k, s in enumerate(names)}
+        rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
+        finish(out, rows, fp)
     return rows

@@ -53,6 +53,8 @@ def check_out(out_path) -> Path:
     p = Path(out_path)
     if p.suffix.lower() not in SUFFIXES:
         raise ModelError("out", str(out_path), "a file name ending in .csv or .parquet")
+    if p.is_symlink():
+        raise ModelError("out", str(out_path), "a path that is not a symbolic link (it is never followed)")
     if p.exists() and p.is_dir():
         raise ModelError("out", str(out_path), "a file (it is a directory)")
     if p.suffix.lower() == ".parquet":

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -72,11 +73,22 @@ OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
 
 
 @functools.lru_cache(maxsize=16)
-def cached_scenario(key: str):
-    """The scenario a key names, loaded once per process (workers reload it from the key)."""
+def _load(key: str, stamp):
     from ebvs_hybrid.scenario.definition import load_scenario
 
     return load_scenario(key)
+
+
+def cached_scenario(key: str):
+    """The scenario a key names, loaded once per process (workers reload it from the key)
+    and again when its file changes (size or modification time): an edited file is never
+    simulated from a stale copy."""
+    try:
+        st = os.stat(key)
+        stamp = (st.st_mtime_ns, st.st_size, st.st_ino)
+    except (OSError, ValueError):  # a built-in name
+        stamp = None
+    return _load(key, stamp)
 
 
 def scenario_key(scenario) -> str:

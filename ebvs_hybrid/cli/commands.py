@@ -7,8 +7,8 @@ from pathlib import Path
 
 from ebvs_hybrid.cli.args import int_arg, out_dir, progress, scenario_from_args
 from ebvs_hybrid.cli.output import crossings_csv, dumps, format_table, trajectory_csv
-from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.files import write_atomic
+from ebvs_hybrid.errors import ModelError, printable
+from ebvs_hybrid.files import atomic_files, write_atomic
 from ebvs_hybrid.hybrid.automaton import Strategy
 
 
@@ -24,7 +24,7 @@ def cmd_scenarios(a):
         print(dumps(rows))
     else:
         for r in rows:
-            print(f"{r['name']:<14} {r['description']}")
+            print(f"{r['name']:<14} {printable(r['description'])}")
     return 0
 
 
@@ -42,10 +42,11 @@ def cmd_simulate(a):
     sc = scenario_from_args(a)
     r = simulate(sc, strategy=a.strategy, engine=a.engine, backend=a.backend)
     m = r.metrics
-    if out is not None:
-        write_atomic(out / "metrics.json", dumps(m) + "\n")
-        write_atomic(out / "trajectory.csv", trajectory_csv(r))
-        write_atomic(out / "crossings.csv", crossings_csv(r))
+    if out is not None:  # all three files or none
+        with atomic_files(out) as stage:
+            write_atomic(stage / "metrics.json", dumps(m) + "\n")
+            write_atomic(stage / "trajectory.csv", trajectory_csv(r))
+            write_atomic(stage / "crossings.csv", crossings_csv(r))
     extra = {}
     if a.diagnostics:
         extra["diagnostics"] = r.diagnostics
@@ -67,7 +68,6 @@ def cmd_demo(a):
     from tqdm import tqdm
 
     from ebvs_hybrid.engines.api import simulate
-    from ebvs_hybrid.report.reproduce import reproduce
 
     runs = [
         (name, engine, strategy.value)
@@ -82,17 +82,25 @@ def cmd_demo(a):
         for name, engine, strategy in bar:
             rows.append(simulate(name, strategy=strategy, engine=engine).metrics)
     print(format_table(rows), flush=True)
-    print(f"report: {reproduce(Path('out/reproduce'), progress=progress(a))}")
+    print(f"report: {_reproduce_whole(Path('out/reproduce'), dict(progress=progress(a)))}")
     return 0
 
 
 def cmd_reproduce(a):
     """Both paper experiments × all strategies: PNG figures and a self-contained report.html."""
+    out = out_dir(a.out)
+    print(_reproduce_whole(out, dict(engine=a.engine, progress=progress(a))))
+    return 0
+
+
+def _reproduce_whole(out: Path, kw: dict) -> Path:
+    """:func:`~ebvs_hybrid.report.reproduce.reproduce` into a staging directory, its files
+    moved into ``out`` only once the report is complete (Ctrl-C leaves ``out`` as it was)."""
     from ebvs_hybrid.report.reproduce import reproduce
 
-    out = out_dir(a.out)
-    print(reproduce(out, engine=a.engine, progress=progress(a)))
-    return 0
+    with atomic_files(out) as stage:
+        report = reproduce(stage, **kw)
+    return out / Path(report).name
 
 
 def cmd_sweep(a):
@@ -126,13 +134,15 @@ def cmd_sweep(a):
     if a.scheduler is not None and a.workers is not None:
         raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
     if a.scheduler is not None:
+        import logging
+
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its reconnection chatter: the error says it
         try:
             executor = DaskExecutor(a.scheduler)
         except ModelError as exc:
             raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
     else:
-        # at most 256 local processes: --workers 100000 must not fork a process per run
-        executor = LocalExecutor(None if a.workers is None else int_arg("--workers", a.workers, 1, 256))
+        executor = LocalExecutor(None if a.workers is None else _workers_arg(a.workers))
     t0 = time.perf_counter()
     try:
         rows = sweep(
@@ -158,10 +168,21 @@ def cmd_sweep(a):
         k = sum(1 for r in valid if r["converged"])
         parts.append(f"{st} {k}/{len(valid)}" + (f" ({k / len(valid):.1%})" if valid else ""))
     print(
-        f"{sc.name}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s); "
-        f"success {', '.join(parts)}; wrote {a.out} in {dt:.1f} s"
+        f"{printable(sc.name)}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s); "
+        f"success {', '.join(parts)}; wrote {printable(a.out)} in {dt:.1f} s"
     )
     return 0
+
+
+def _workers_arg(text) -> int:
+    """``--workers``: at most one process per core, and what the memory holds."""
+    from ebvs_hybrid.analysis.executors import max_workers, worker_limits
+
+    cap = max_workers()
+    try:
+        return int_arg("--workers", text, 1, cap)
+    except ModelError as exc:
+        raise ModelError("--workers", text, f"{exc.allowed} ({worker_limits()})") from None
 
 
 def cmd_report(a):
@@ -169,7 +190,7 @@ def cmd_report(a):
     from ebvs_hybrid.report.study import write_report
 
     out = write_report(a.results, a.out, progress=progress(a))
-    print(f"wrote {out}")
+    print(f"wrote {printable(out)}")
     return 0
 
 

@@ -20,7 +20,9 @@ exit status 2; nothing is written.
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 from ebvs_hybrid.cli.parser import build_parser
 from ebvs_hybrid.errors import EbvsError, ModelError
@@ -30,9 +32,9 @@ __all__ = ["main"]
 
 def _error(message) -> int:
     """Bad input: one line on stderr (line breaks and lone surrogates escaped), status 2."""
-    from ebvs_hybrid.errors import _one_line
+    from ebvs_hybrid.errors import printable
 
-    print(f"ebvs: error: {_one_line(message)}", file=sys.stderr)
+    print(f"ebvs: error: {printable(' '.join(str(message).splitlines()))}", file=sys.stderr)
     return 2
 
 
@@ -44,7 +46,26 @@ def _check_argv(argv):
             raise ModelError("argument", arg, "a string without NUL characters")
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the process is so that files are closed, locks released and
+    staging directories removed on the way out (as for Ctrl-C)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv=None) -> int:
+    in_main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _terminate) if in_main else None
+    try:
+        return _main(argv)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _main(argv) -> int:
     try:
         if argv is not None:
             _check_argv(argv)
@@ -55,6 +76,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("ebvs: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("ebvs: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except BrokenPipeError:
         return 0
     except OSError as exc:  # an output path that cannot be written (permission, not a directory...)

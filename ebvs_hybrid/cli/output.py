@@ -8,6 +8,8 @@ import json
 
 import numpy as np
 
+from ebvs_hybrid.errors import printable
+
 
 def _json_default(o):
     if isinstance(o, np.generic):
@@ -81,6 +83,7 @@ TABLE_COLUMNS = [
 def format_table(rows) -> str:
     cells = [[h for _, h, _ in TABLE_COLUMNS]]
     for m in rows:
-        cells.append([fmt.format(m[k]) if m[k] is not None else "-" for k, _, fmt in TABLE_COLUMNS])
+        # names come from the user's files: escape what a terminal would interpret
+        cells.append([printable(fmt.format(m[k])) if m[k] is not None else "-" for k, _, fmt in TABLE_COLUMNS])
     widths = [max(len(r[i]) for r in cells) for i in range(len(TABLE_COLUMNS))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in cells)
