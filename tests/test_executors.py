@@ -1,0 +1,182 @@
+"""ebvs_hybrid.analysis.executors: no orphans, no hang (issue 12).
+
+A real ``ebvs sweep`` with two worker processes is killed (SIGKILL, SIGTERM): its workers
+die with it and a caller reading its pipes is not left hanging. A scheduler address where a
+listener accepts and never answers, or answers garbage, is one error within the deadline."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor, max_workers
+from ebvs_hybrid.analysis.journal import journal_path, lock_path
+from ebvs_hybrid.analysis.sweep import read_results
+from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.errors import ModelError
+
+
+def children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat[stat.rfind(")") + 2 :].split()
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rfind(")") + 2] != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.cpu_count() < 2, reason="Linux /proc, 2 cores")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_die_with_the_sweep(tmp_path, sig):
+    out = tmp_path / "o.csv"
+    argv = ["sweep", "paper-5.1", "--n", "2000", "--strategies", "hold,ibvs", "--engine", "continuous"]
+    argv += ["--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 90
+        workers = []
+        while time.monotonic() < deadline and proc.poll() is None:
+            workers = [p for p in children(proc.pid) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+            if len(workers) == 2 and journal_path(out).exists() and len(read_results(journal_path(out))) >= 1:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None and len(workers) == 2, "the sweep ended before it was killed"
+        everyone = children(proc.pid)
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=30)  # the workers do not hold the pipes open
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(alive(p) for p in everyone):
+        time.sleep(0.1)
+    assert not [p for p in everyone if alive(p)], "orphans left"
+    assert len(read_results(journal_path(out))) >= 1 and not out.exists()  # the rows so far are kept
+    if sig == signal.SIGTERM:  # a clean exit: one line, the lock gone
+        assert proc.returncode == 128 + signal.SIGTERM and err.decode().splitlines() == ["ebvs: terminated"]
+        assert not lock_path(out).exists()
+    else:
+        assert proc.returncode == -signal.SIGKILL
+
+
+class Listener:
+    """A TCP listener on 127.0.0.1 that accepts and then says nothing (or garbage)."""
+
+    def __init__(self, reply: bytes = b""):
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.reply, self.conns = reply, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            if self.reply:
+                c.sendall(self.reply)
+            self.conns.append(c)
+
+    @property
+    def address(self):
+        return f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+@pytest.mark.parametrize("reply", [b"", b"\xff" * 64 + b"garbage"])
+def test_a_listener_that_is_no_scheduler_is_one_error_within_the_deadline(reply):
+    pytest.importorskip("distributed")
+    listener = Listener(reply)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(ModelError, match="no scheduler answered"):
+            DaskExecutor(listener.address, timeout=1.0)
+        assert time.monotonic() - t0 < 10
+    finally:
+        listener.close()
+
+
+def test_cli_scheduler_garbage_peer_and_other_schemes_are_one_line(capsys, tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.chdir(tmp_path)
+    listener = Listener(b"\x00\x01" * 40)
+    try:
+        for address in [listener.address, "tls://127.0.0.1:1", "ucx://127.0.0.1:1", "inproc://x:1"]:
+            rc = cli.main(["sweep", "paper-5.2", "--n", "1", "--out", "x.csv", "--scheduler", address])
+            err = capsys.readouterr().err
+            assert rc == 2 and err.startswith("ebvs: error: --scheduler") and len(err.splitlines()) == 1, err
+    finally:
+        listener.close()
+    assert not Path("x.csv").exists()
+
+
+def test_library_misuse_of_the_executors_is_an_ebvs_error():
+    pytest.importorskip("distributed")
+    for bad in [42, None, 1.5]:
+        with pytest.raises(ModelError, match="scheduler"):
+            DaskExecutor(bad)
+    with pytest.raises(ModelError, match="retries"):
+        DaskExecutor("tcp://127.0.0.1:1", retries=-1)
+    with pytest.raises(ModelError, match="workers"):
+        LocalExecutor(max_workers() + 1)
+
+
+def test_workers_are_capped_by_cores_and_memory(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert 1 <= max_workers() <= len(os.sched_getaffinity(0))
+    rc = cli.main(["sweep", "paper-5.2", "--n", "1", "--out", "x.csv", "--workers", "256"])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"1..{max_workers()}" in err and "core" in err and len(err.splitlines()) == 1
+
+
+def test_at_most_twice_the_workers_tasks_are_in_flight():
+    from ebvs_hybrid.analysis.executors import _bounded
+
+    lock, state = threading.Lock(), {"now": 0, "most": 0}
+
+    def task(x):
+        with lock:
+            state["now"] += 1
+            state["most"] = max(state["most"], state["now"])
+        time.sleep(0.001)
+        return x
+
+    with ThreadPoolExecutor(2) as pool:
+        got = []
+        for x in _bounded(pool, task, list(range(50)), 4):
+            got.append(x)
+            with lock:
+                state["now"] -= 1
+    assert sorted(got) == list(range(50)) and state["most"] <= 4
