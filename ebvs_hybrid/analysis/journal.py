@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.sweep_files import csv_line_cells, parse_csv_rows, read_results, write_results
+from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results, write_results
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
@@ -203,11 +203,7 @@ def _read_journal(journal: Path, fp: dict) -> list[dict]:
             "resume", str(journal), "a sweep journal starting with its fingerprint line '# ebvs sweep {...}'"
         )
     _same_sweep(str(journal), theirs, fp)
-    try:
-        text = rest.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ModelError("resume", str(journal), "a sweep journal of UTF-8 text") from None
-    return parse_csv_rows(io.StringIO(text, newline=""), str(journal), first_line=lambda: 2)
+    return parse_csv_rows(Lines(io.BytesIO(rest), str(journal), start=1))
 
 
 def _same_sweep(shown: str, theirs: dict, fp: dict) -> None:

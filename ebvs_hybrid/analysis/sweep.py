@@ -101,6 +101,7 @@ __all__ = [
     "DaskExecutor",
     "LocalExecutor",
     "check_out",
+    "check_sweep_size",
     "draw_perturbations",
     "journal_path",
     "need_parquet",
@@ -192,6 +193,27 @@ def _check_backend(sc, strategies, engine: str, backend: str):
             select_backend(backend, sc, Strategy(s))
 
 
+SWEEP_BYTES_PER_ROW = 3072  # a row, its task and its journal key in memory (measured ~1.6 kB, rounded up)
+
+
+def check_sweep_size(n, n_strategies: int, field: str = "n") -> None:
+    """Refuse up front a sweep whose rows (all held, sorted at the end) would not fit in half
+    the available memory."""
+    from ebvs_hybrid.engines.work import available_bytes
+
+    avail = available_bytes()
+    if avail is None or isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        return
+    most = max(1, avail // 2 // (SWEEP_BYTES_PER_ROW * max(1, n_strategies)))
+    if n > most:
+        raise ModelError(
+            field,
+            int(n),
+            f"at most {most} runs with {n_strategies} strategies ({avail / 2**30:.1f} GiB available; "
+            "split the sweep by seed)",
+        )
+
+
 def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs):
     """Everything a sweep checks before any work: the scenario's key, the scenario, the
     strategies, the engine, the output path, the starts (radians) and the tasks."""
@@ -205,6 +227,10 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     out = check_out(out_path)
     if sc.q0.shape[0] != N_JOINTS:
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
+    check_sweep_size(n, len(strategies))
+    from ebvs_hybrid.engines.work import check_work
+
+    check_work(sc, engine)
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
     _check_backend(sc, strategies, engine, backend)

@@ -37,6 +37,7 @@ __all__ = [
     "cell",
     "check_out",
     "csv_line_cells",
+    "Lines",
     "need_parquet",
     "parse_csv_rows",
     "read_results",
@@ -45,6 +46,7 @@ __all__ = [
 
 SUFFIXES = (".csv", ".parquet")
 MAX_FIELD = 1 << 12  # no cell of a sweep file is longer: a longer one is not a sweep's
+MAX_LINE = 1 << 17  # nor any line
 _OUTCOME = re.compile(r"^[a-z_]{1,40}$")
 
 
@@ -205,21 +207,49 @@ def _typed(col: str, v):
     return v
 
 
-def parse_csv_rows(lines, shown: str, first_line: Callable[[], int] = lambda: 1) -> list[dict]:
-    """Typed rows from the lines of a sweep CSV (its header first, on line ``first_line()``);
-    one :class:`ModelError` naming ``shown`` and the line for anything else."""
-    csv.field_size_limit(max(MAX_FIELD, 1 << 17))
+class Lines:
+    """The text lines of a binary file, decoded one by one (a byte that is not UTF-8 is an
+    error naming its line), leading ``#`` lines (a journal's fingerprint) skipped; ``n`` is
+    the number of the line last read."""
+
+    def __init__(self, fh, shown: str, start: int = 0):
+        self.fh, self.shown, self.n, self.started = fh, shown, start, False
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> str:
+        while True:
+            raw = self.fh.readline(MAX_LINE + 1)
+            if not raw:
+                raise StopIteration
+            self.n += 1
+            if len(raw) > MAX_LINE:
+                raise ModelError(
+                    "results", f"{self.shown}:{self.n}", f"a sweep row (a line of at most {MAX_LINE} bytes)"
+                )
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ModelError("results", f"{self.shown}:{self.n}", "a sweep row of UTF-8 text") from None
+            if not self.started and line.startswith("#"):
+                continue
+            self.started = True
+            return line
+
+
+def parse_csv_rows(lines: Lines) -> list[dict]:
+    """Typed rows from the lines of a sweep CSV (its header first); one
+    :class:`ModelError` naming the file and the line for anything else."""
+    csv.field_size_limit(MAX_LINE)
     reader = csv.reader(lines)
-    line_no = 1
     try:
         header = next(reader, None)
-        line_no = first_line()
         if header is None or any(c not in header for c in COLUMNS if c not in OPTIONAL_COLUMNS):
-            raise ModelError("results", shown, "a sweep CSV with the header " + ",".join(COLUMNS))
+            raise ModelError("results", lines.shown, "a sweep CSV with the header " + ",".join(COLUMNS))
         idx = {c: header.index(c) for c in COLUMNS if c in header}
         rows = []
         for rec in reader:
-            line_no += 1
             if not rec:
                 continue
             if any(len(x) > MAX_FIELD for x in rec):
@@ -229,9 +259,12 @@ def parse_csv_rows(lines, shown: str, first_line: Callable[[], int] = lambda: 1)
     except ModelError as exc:
         if exc.field == "results":
             raise
-        raise ModelError("results", f"{shown}:{line_no}", f"a well-formed sweep row ({exc})") from None
-    except (IndexError, ValueError, csv.Error):  # UnicodeDecodeError is a ValueError
-        raise ModelError("results", f"{shown}:{line_no}", "a well-formed sweep row (UTF-8 text)") from None
+        raise ModelError("results", f"{lines.shown}:{lines.n}", f"a well-formed sweep row ({exc})") from None
+    except (IndexError, ValueError, csv.Error):
+        where = f"{lines.shown}:{lines.n}"
+        raise ModelError(
+            "results", where, f"a well-formed sweep row (cells of at most {MAX_FIELD} characters)"
+        ) from None
 
 
 def read_results(path) -> list[dict]:
@@ -247,17 +280,5 @@ def read_results(path) -> list[dict]:
     if p.suffix.lower() == ".parquet":
         need_parquet("results", path)
         return _parquet_rows(p, shown)
-    with open(p, newline="", encoding="utf-8") as fh:
-        skipped = [0]
-        return parse_csv_rows(_skip_comments(fh, skipped), shown, first_line=lambda: skipped[0] + 1)
-
-
-def _skip_comments(lines, skipped: list[int]):
-    """The lines after any leading ``#`` lines (counted in ``skipped[0]``)."""
-    started = False
-    for line in lines:
-        if not started and line.startswith("#"):
-            skipped[0] += 1
-            continue
-        started = True
-        yield line
+    with open(p, "rb") as fh:
+        return parse_csv_rows(Lines(fh, shown))

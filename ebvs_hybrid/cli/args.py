@@ -105,11 +105,8 @@ def scenario_from_args(a):
         val = parse_number(flag, getattr(a, flag[2:].replace("-", "_"), None), lo, hi)
         if val is not None:
             unc[key] = val
-    seed = parse_number("--noise-seed", getattr(a, "noise_seed", None), 0, 2**62)
-    if seed is not None:
-        if seed != int(seed):
-            raise ModelError("--noise-seed", a.noise_seed, "a whole number >= 0")
-        unc["noise_seed"] = int(seed)
+    if getattr(a, "noise_seed", None) is not None:  # an integer read as one: float() would merge seeds above 2**53
+        unc["noise_seed"] = int_arg("--noise-seed", a.noise_seed.strip(), 0, 2**64 - 1)
     for flag, key, lim in (
         ("--emc-translation-error", "emc_translation_error_m", 0.5),
         ("--emc-rotation-error", "emc_rpy_error_deg", 45.0),

@@ -112,6 +112,7 @@ def cmd_sweep(a):
         DaskExecutor,
         LocalExecutor,
         check_out,
+        check_sweep_size,
         parse_strategies,
         scenario_key,
         sweep,
@@ -121,6 +122,7 @@ def cmd_sweep(a):
     n = int_arg("--n", a.n, 1)
     seed = int_arg("--seed", a.seed, 0)
     strategies = parse_strategies(a.strategies)
+    check_sweep_size(n, len(strategies), "--n")
     try:
         scale = _check_scale(a.scale)
     except ModelError:
@@ -185,10 +187,21 @@ def _workers_arg(text) -> int:
         raise ModelError("--workers", text, f"{exc.allowed} ({worker_limits()})") from None
 
 
+def _utf8(name) -> bool:
+    try:
+        str(name).encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def cmd_report(a):
     """``ebvs report``: HTML report of a sweep file (see :mod:`ebvs_hybrid.report.study`)."""
     from ebvs_hybrid.report.study import write_report
 
+    for flag, name in (("results", a.results), ("--out", a.out)):
+        if name is not None and not _utf8(name):  # the page names its file: it must be text
+            raise ModelError(flag, name, "a file name that is valid UTF-8 (rename the file)")
     out = write_report(a.results, a.out, progress=progress(a))
     print(f"wrote {printable(out)}")
     return 0

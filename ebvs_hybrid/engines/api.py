@@ -11,9 +11,10 @@ True
 from __future__ import annotations
 
 from ebvs_hybrid.engines import Engine
+from ebvs_hybrid.engines.work import check_work
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.modes import Strategy
-from ebvs_hybrid.scenario.definition import load_scenario
+from ebvs_hybrid.scenario.definition import is_complex, load_scenario
 
 
 def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="auto"):
@@ -36,6 +37,8 @@ def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="aut
         import numpy as np
 
         allowed = f"{sc.q0.shape[0]} joint angles in radians"
+        if is_complex(q0):
+            raise ModelError("q0", q0, allowed + " (real numbers)")
         try:
             arr = np.asarray(q0, dtype=float)
         except (TypeError, ValueError, OverflowError):
@@ -43,6 +46,7 @@ def simulate(scenario, strategy=None, engine="continuous", q0=None, backend="aut
         if arr.shape != sc.q0.shape:
             raise ModelError("q0", q0, allowed)
         q0 = arr
+    check_work(sc, engine.value)  # before any work: what cannot finish is refused
     if engine is Engine.SAMPLED:
         from ebvs_hybrid.engines.sampled.driver import run_sampled
 

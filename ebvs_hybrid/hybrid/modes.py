@@ -68,8 +68,10 @@ class Strategy(str, metaclass=_Open):
 
     def __new__(cls, value):
         member = cls._members.get(str(value)) if isinstance(value, str) else None
-        if member is None:
-            raise ValueError(f"{value!r} is not a registered Strategy (one of {', '.join(cls._members)})")
+        if member is None:  # a ModelError is a ValueError: callers catching ValueError still do
+            from ebvs_hybrid.errors import ModelError
+
+            raise ModelError("strategy", value, "a registered strategy: " + ", ".join(cls._members))
         return member
 
     @classmethod

@@ -188,7 +188,16 @@ class Fields:
         extra = sorted(set(self.table) - self.used)
         if extra:
             allowed = ", ".join(sorted(self.used)) or "none"
-            raise ModelError(self.name(extra[0]), "unknown key", f"one of {allowed}")
+            key = extra[0]
+            if isinstance(key, str) and "." in key:  # "control.lambda" = 1 is one key with a dot in it
+                section, _, rest = key.partition(".")
+                raise ModelError(
+                    self.name(repr(key)),
+                    "a quoted key with a dot",
+                    f"a key of this table ({allowed}); for the field write {section}.{rest} unquoted, "
+                    f"or {rest} under [{section}]",
+                )
+            raise ModelError(self.name(key), "unknown key", f"one of {allowed}")
 
 
 def exact_degrees(rad) -> list[float]:

@@ -38,7 +38,7 @@ from ebvs_hybrid.model.model_files import (
     robot_to_table,
 )
 from ebvs_hybrid.model.robot import DHRobot
-from ebvs_hybrid.scenario.fields import FIELDS, SECTIONS
+from ebvs_hybrid.scenario.fields import FIELD, FIELDS, SECTIONS
 from ebvs_hybrid.servo.control import AdaptiveGain, HoldFrame, Interaction
 from ebvs_hybrid.servo.prediction import PredictionPath
 from ebvs_hybrid.servo.uncertainty import Uncertainty
@@ -105,8 +105,7 @@ class Scenario:
             q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
             if q.shape != (n,) or not np.all(np.isfinite(q)):
                 raise ModelError(_FIELD[key], q.tolist(), f"{n} finite joint angles")
-            if np.any(q <= self.robot.qlim[0]) or np.any(q >= self.robot.qlim[1]):
-                raise ModelError(_FIELD[key], np.degrees(q).round(3).tolist(), "joint angles inside the robot's limits")
+            _check_limits(_FIELD[key], q, self.robot.qlim)
             set_(key, q)
         s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
         if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
@@ -219,12 +218,18 @@ class Scenario:
         return sm.transl(*(self.camera.backproject(self.s_star, self.Z_star).mean(axis=1)))
 
     def replace(self, **changes) -> Scenario:
-        """A copy with some fields changed, validated again."""
+        """A copy with some fields changed, validated again; a name that is not a field one
+        can set (a typo, a derived field such as ``wMo``) is a :class:`ModelError`."""
+        settable = [f.name for f in dataclasses.fields(self) if f.init]
+        for name in changes:
+            if name not in settable:
+                raise ModelError(name, changes[name], "a field of Scenario.replace: " + ", ".join(settable))
         return dataclasses.replace(self, **changes)
 
     def with_frame_period(self, T: float) -> Scenario:
         """The same continuous-time loop sampled at period ``T``: ``λ`` scales with ``T`` so
         that ``k = λ/T`` and β stay fixed."""
+        T = FIELD["frame_period"].check(T, self)
         return self.replace(frame_period=T, lam=self.gain * T, beta=self.beta_s)
 
     # --------------------------------------------------------------------------- I/O
@@ -331,12 +336,37 @@ class Scenario:
 _FIELD = {"q_star": "target.desired_q_deg", "q0": "initial.q_deg"}
 
 
+def _check_limits(field: str, q: np.ndarray, qlim: np.ndarray) -> None:
+    """The first joint outside its open limits, named with its value unrounded (degrees)."""
+    for i in range(q.shape[0]):
+        lo, hi = qlim[0, i], qlim[1, i]
+        if not lo < q[i] < hi:
+            raise ModelError(
+                f"{field}[{i}]",
+                float(np.degrees(q[i])),
+                f"joint {i + 1} strictly inside its limits ({float(np.degrees(lo))!r}, {float(np.degrees(hi))!r}) deg",
+            )
+
+
 def _array(field: str, value, allowed: str) -> np.ndarray:
     """``value`` as a float array, or a one-line error (a ragged list, a string...)."""
+    if is_complex(value):  # float() would drop the imaginary part without a word
+        raise ModelError(field, value, allowed + " (real numbers)")
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
         raise ModelError(field, value, allowed) from None
+
+
+def is_complex(value) -> bool:
+    """Whether ``value`` (a number or an array-like) holds complex numbers."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):  # ragged: refused as such by the caller
+        return False
+    if arr.dtype == object:
+        return any(isinstance(x, (complex, np.complexfloating)) for x in arr.ravel())
+    return bool(np.iscomplexobj(arr))
 
 
 def _real(field: str, value, ok, allowed: str) -> float:

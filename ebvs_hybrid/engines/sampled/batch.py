@@ -124,18 +124,28 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
     ``q0`` (an ``(N, 7)`` array, radians), with ``strategy`` (default the scenario's) on the
     sampled engine's ``backend`` (``"auto"``, ``"compiled"``, ``"vm"``, ``"reference"``), all
     at once. Returns a :class:`BatchResult`."""
-    from ebvs_hybrid.scenario.definition import load_scenario
+    from ebvs_hybrid.engines.work import check_batch, check_work
+    from ebvs_hybrid.scenario.definition import is_complex, load_scenario
 
     sc = load_scenario(scenario)
     strategy = Strategy(sc.strategy if strategy is None else getattr(strategy, "value", strategy))
+    check_work(sc, "sampled")
     if q0 is None:
         if n is None:
             raise ModelError("n", n, "a number of runs (or q0, an (N, 7) array of starts)")
         from ebvs_hybrid.analysis.perturbation import draw_perturbations
 
+        if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
+            check_batch(int(n), "n")  # before the draws: n = 10**9 is one line, not a MemoryError
         q0s = sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed, scale))
     else:
-        q0s = np.array(q0, dtype=float)
+        if is_complex(q0):
+            raise ModelError("q0", "complex numbers", f"an (N, {sc.q0.shape[0]}) array of real starts")
+        try:
+            q0s = np.array(q0, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ModelError("q0", q0, f"an (N, {sc.q0.shape[0]}) array of starts") from None
+        check_batch(len(q0s) if q0s.ndim else 1, "q0")
         if q0s.ndim == 1:
             q0s = q0s[None, :]
         if q0s.ndim != 2 or q0s.shape[1] != sc.q0.shape[0] or len(q0s) < 1:

@@ -18,6 +18,8 @@ __all__ = ["CrossingLogs", "RunRecord", "MetricsRecord", "OUTCOMES"]
 
 OUTCOMES = [None] + list(Outcome)  # outcome codes (0: not ended)
 
+GROW_FROM = 256  # frames the records hold before they first grow
+
 
 class CrossingLogs(Sequence):
     """The crossing logs of ``n`` runs, ``logs[i]`` run i's list of :class:`Crossing` (in the
@@ -93,11 +95,25 @@ class RunRecord:
     def __init__(self, aut, K: int):
         sc = aut.scenario
         n, npts = sc.q0.shape[0], sc.s_star.shape[1]
-        self.aut = aut
-        self.Q, self.UV, self.V, self.SC = (np.empty((K, m)) for m in (n, 2 * npts, 6, 2 * npts))
-        self.MEAS = np.empty((K, 2 * npts)) if aut.noise.sigma else self.UV
-        self.J, self.M = np.empty(K, np.int64), np.empty(K, np.int8)
+        self.aut, self.K = aut, K
+        # The buffers grow as frames come (doubling, up to K): a run that converges in a few
+        # frames holds a few frames, not every frame up to t_max.
+        cap = min(K, GROW_FROM)
+        self.Q, self.UV, self.V, self.SC = (np.empty((cap, m)) for m in (n, 2 * npts, 6, 2 * npts))
+        self.MEAS = np.empty((cap, 2 * npts)) if aut.noise.sigma else self.UV
+        self.J, self.M = np.empty(cap, np.int64), np.empty(cap, np.int8)
         self.crossings, self.images, self.frames, self.outcome = [], 0, 0, None
+
+    def _grow(self, k: int):
+        cap = min(self.K, max(2 * len(self.J), k + 1))
+        shared = self.MEAS is self.UV
+        for name in ("Q", "UV", "V", "SC", "J", "M") + (() if shared else ("MEAS",)):
+            old = getattr(self, name)
+            new = np.empty((cap, *old.shape[1:]), old.dtype)
+            new[: len(old)] = old
+            setattr(self, name, new)
+        if shared:
+            self.MEAS = self.UV
 
     def bind(self, q, out):
         """Record from these one-column arrays: the joints and the backend's outputs."""
@@ -107,6 +123,8 @@ class RunRecord:
         """Frame ``k`` (from the bound arrays); ``ended``: the run stopped before its command
         (NaN twist and controller features, as the reference loop records)."""
         q, uv, meas, v, s_ctrl = self.src
+        if k >= len(self.J):
+            self._grow(k)
         self.Q[k] = q
         self.UV[k] = uv
         if self.MEAS is not self.UV:
@@ -147,7 +165,8 @@ class MetricsRecord:
     """What the batch metrics need of ``N0`` runs of at most ``K`` frames."""
 
     def __init__(self, N0: int, K: int, npts: int):
-        self.mode_rec = np.zeros((N0, K), np.int8)
+        self.K = K
+        self.mode_rec = np.zeros((N0, min(K, GROW_FROM)), np.int8)  # grows with the frames (see RunRecord)
         self.border = np.full(N0, np.inf)
         self.final_uv = np.full((2 * npts, N0), np.nan)
         self.frames, self.code = np.full(N0, -1, np.int64), np.zeros(N0, np.int8)
@@ -155,6 +174,11 @@ class MetricsRecord:
         self.crossings = CrossingLogs(N0)
 
     def sample(self, k, sel, states, out, ended=None):
+        if k >= self.mode_rec.shape[1]:
+            cap = min(self.K, max(2 * self.mode_rec.shape[1], k + 1))
+            grown = np.zeros((self.mode_rec.shape[0], cap), np.int8)
+            grown[:, : self.mode_rec.shape[1]] = self.mode_rec
+            self.mode_rec = grown
         self.mode_rec[sel, k] = states.mode
         # the sample's border margin, finite samples only (metrics.border_margin, then the finite
         # ones): the margin of FAULTS' feature_left_image, NaN with any non-finite pixel
