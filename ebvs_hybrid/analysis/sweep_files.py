@@ -180,7 +180,7 @@ def _parquet_rows(p: Path, shown: str) -> list[dict]:
         try:
             rows.append({c: _typed(c, cols[c][k]) for c in COLUMNS})
         except (TypeError, ValueError, OverflowError):
-            raise ModelError("results", f"{shown} (row {k})", "a sweep row (ints, bools, floats, names)") from None
+            raise ModelError("results", shown, f"a sweep row of ints, bools, floats, names (row {k})") from None
     return rows
 
 
@@ -225,13 +225,11 @@ class Lines:
                 raise StopIteration
             self.n += 1
             if len(raw) > MAX_LINE:
-                raise ModelError(
-                    "results", f"{self.shown}:{self.n}", f"a sweep row (a line of at most {MAX_LINE} bytes)"
-                )
+                raise ModelError("results", self.shown, f"a sweep row of at most {MAX_LINE} bytes (line {self.n})")
             try:
                 line = raw.decode("utf-8")
             except UnicodeDecodeError:
-                raise ModelError("results", f"{self.shown}:{self.n}", "a sweep row of UTF-8 text") from None
+                raise ModelError("results", self.shown, f"a sweep row of UTF-8 text (line {self.n})") from None
             if not self.started and line.startswith("#"):
                 continue
             self.started = True
@@ -259,11 +257,10 @@ def parse_csv_rows(lines: Lines) -> list[dict]:
     except ModelError as exc:
         if exc.field == "results":
             raise
-        raise ModelError("results", f"{lines.shown}:{lines.n}", f"a well-formed sweep row ({exc})") from None
+        raise ModelError("results", lines.shown, f"a well-formed sweep row (line {lines.n}: {exc})") from None
     except (IndexError, ValueError, csv.Error):
-        where = f"{lines.shown}:{lines.n}"
         raise ModelError(
-            "results", where, f"a well-formed sweep row (cells of at most {MAX_FIELD} characters)"
+            "results", lines.shown, f"a well-formed sweep row, cells of at most {MAX_FIELD} characters (line {lines.n})"
         ) from None
 
 

@@ -223,7 +223,9 @@ FIELDS: tuple[FieldSpec, ...] = (
         3600.0,
         True,
     ),
-    FieldSpec("zeno_jumps", "hybrid.zeno_jumps", int, 50, "", "k: this many jumps ...", 2, 100_000),
+    # at most 1000: a chattering continuous run costs more than linearly in its jumps (zeno-edge, hold:
+    # 1000 jumps 0.5 s, 5000 jumps 3 s; 100000 extrapolates to tens of minutes)
+    FieldSpec("zeno_jumps", "hybrid.zeno_jumps", int, 50, "", "k: this many jumps ...", 2, 1000),
     FieldSpec(
         "zeno_window",
         "hybrid.zeno_window_s",
