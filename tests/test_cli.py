@@ -1,6 +1,7 @@
 """The `ebvs` command: outputs, exit codes, one-line errors, nothing half-written."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -155,3 +156,125 @@ def test_hold_frame_and_prediction_path_flags(capsys):
     assert res["camera"] != res["base"]
     code, out, err = run(capsys, "simulate", "paper-5.1", "--hold-frame", "world")
     assert code == 2 and "--hold-frame" in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ issue 12: all files or none
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """A 256 KiB tmpfs (where the machine lets this process mount one): a real full disk."""
+    d = tmp_path / "small"
+    d.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(d)], capture_output=True).returncode:
+        pytest.skip("no tmpfs can be mounted here")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], check=False)
+
+
+def simulate_out(capsys, out, strategy="hold"):
+    return run(capsys, "simulate", "paper-5.1", "--strategy", strategy, "--engine", "sampled", "--out", str(out))
+
+
+def test_simulate_out_on_a_full_disk_leaves_the_older_run_whole(capsys, small_tmpfs):
+    out = small_tmpfs / "run"
+    assert simulate_out(capsys, out)[0] == 0  # a short run fits
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    filler = small_tmpfs / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:  # fill the disk, then free two pages: room for a new metrics.json, not for its trajectory
+        while os.write(fd, b"\0" * 4096):
+            pass
+    except OSError:
+        pass
+    finally:
+        os.truncate(filler, max(0, os.path.getsize(filler) - 8192))
+        os.close(fd)
+    code, _, err = simulate_out(capsys, out, "ibvs")  # another run, which cannot be written whole
+    assert code == 2 and err.startswith("ebvs: error: ") and len(err.splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no new metrics.json beside old files
+
+
+def test_simulate_out_interrupted_mid_write_changes_nothing(capsys, tmp_path, monkeypatch):
+    from ebvs_hybrid.cli import commands
+
+    out = tmp_path / "run"
+    assert simulate_out(capsys, out)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def killed(r):
+        raise KeyboardInterrupt  # as Ctrl-C after metrics.json and before the trajectory
+
+    monkeypatch.setattr(commands, "trajectory_csv", killed)
+    assert simulate_out(capsys, out, "ibvs")[0] == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_reproduce_interrupted_leaves_the_directory_as_it_was(capsys, tmp_path, monkeypatch):
+    import ebvs_hybrid.report.reproduce as rep
+
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "report.html").write_text("the last complete report")
+
+    def partial(stage, **kw):
+        (stage / "fig1.png").write_bytes(b"png")  # figures written, then Ctrl-C before report.html
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rep, "reproduce", partial)
+    assert run(capsys, "reproduce", "--out", str(out))[0] == 130
+    assert sorted(p.name for p in out.iterdir()) == ["report.html"]
+    assert (out / "report.html").read_text() == "the last complete report"
+
+    def complete(stage, **kw):
+        (stage / "fig1.png").write_bytes(b"png")
+        (stage / "report.html").write_text("new")
+        return stage / "report.html"
+
+    monkeypatch.setattr(rep, "reproduce", complete)
+    code, printed, _ = run(capsys, "reproduce", "--out", str(out))
+    assert code == 0 and printed.strip() == str(out / "report.html")
+    assert sorted(p.name for p in out.iterdir()) == ["fig1.png", "report.html"]
+
+
+# ------------------------------------------------------------------- issue 12: messages that help
+def test_names_from_files_reach_the_terminal_escaped(capsys, tmp_path):
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+
+    text = scenario_to_toml(load_scenario("paper-5.2")).replace('name = "paper-5.2"', 'name = "x\\u001b[2J\\u202ey"')
+    f = tmp_path / "esc.toml"
+    f.write_text(text)
+    code, out, _ = run(capsys, "simulate", str(f), "--engine", "sampled")
+    assert code == 0 and "\x1b" not in out and "\u202e" not in out and "x\\x1b[2J\\u202ey" in out
+
+
+def test_noise_seeds_stay_integers(capsys):
+    big = 2**53 + 1  # float(big) == float(2**53): they must not give the same noise
+    runs = []
+    for seed in (big, big - 1):
+        code, out, _ = run(
+            capsys,
+            "simulate",
+            "paper-5.2",
+            "--engine",
+            "sampled",
+            "--pixel-noise",
+            "2",
+            "--noise-seed",
+            str(seed),
+            "--json",
+        )
+        assert code == 0
+        runs.append(json.loads(out)["final_error_px"])
+    assert runs[0] != runs[1]
+    code, _, err = run(capsys, "simulate", "paper-5.2", "--noise-seed", "1e3")
+    assert code == 2 and "--noise-seed" in err and "integer" in err
+
+
+def test_a_quoted_dotted_key_is_explained(capsys, tmp_path):
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+
+    f = tmp_path / "dotted.toml"
+    f.write_text('"control.lambda" = 0.2\n' + scenario_to_toml(load_scenario("paper-5.2")))
+    code, _, err = run(capsys, "simulate", str(f))
+    assert code == 2 and "'control.lambda'" in err and "lambda under [control]" in err and len(err.splitlines()) == 1

@@ -26,3 +26,30 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
         raise RuntimeError("killed")
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
+
+
+def test_atomic_files_moves_all_or_none(tmp_path):
+    from ebvs_hybrid.files import atomic_files
+
+    d = tmp_path / "out"
+    d.mkdir()
+    (d / "a.txt").write_text("old a")
+    (d / "keep.txt").write_text("the user's")
+    with pytest.raises(OSError), atomic_files(d) as stage:
+        write_atomic(stage / "a.txt", "new a")
+        raise OSError(28, "No space left on device")
+    assert sorted(p.name for p in d.iterdir()) == ["a.txt", "keep.txt"] and (d / "a.txt").read_text() == "old a"
+    with atomic_files(d) as stage:
+        write_atomic(stage / "a.txt", "new a")
+        write_atomic(stage / "b.txt", "new b")
+    assert sorted(p.name for p in d.iterdir()) == ["a.txt", "b.txt", "keep.txt"]  # other files untouched
+    assert (d / "a.txt").read_text() == "new a"
+
+
+def test_a_symlink_at_the_target_is_replaced_not_followed(tmp_path):
+    target = tmp_path / "precious"
+    target.write_text("keep")
+    link = tmp_path / "out.txt"
+    link.symlink_to(target)
+    write_atomic(link, "new")
+    assert target.read_text() == "keep" and not link.is_symlink() and link.read_text() == "new"

@@ -47,18 +47,24 @@ Output: CSV (floats written with ``repr``, so they read back bit-identical; NaN 
 empty counts as an empty field) or Parquet when the file name ends in ``.parquet``.
 :func:`read_results` reads either back into the same typed rows.
 
-Nothing is lost when a sweep is killed. Each finished row is appended to a CSV *journal*
-and flushed at once: for a ``.csv`` output the journal is the output file itself (always
-readable: the header, then whole rows in completion order), for a ``.parquet`` output the
-sidecar ``<name>.parquet.partial.csv`` (a Parquet file is unreadable until its footer is
-written, so it is written whole at the end). When the sweep finishes, the sorted rows
-replace the file atomically (temporary file, then :func:`os.replace`) and the sidecar is
-removed. ``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a
-finished file), drops a last line cut short by the kill, checks every row against this
-sweep (a (run, strategy) of it, once, with its run's perturbation; otherwise it refuses)
-and runs only the missing pairs: the final file equals an uninterrupted sweep's. A row
-delivered twice (a retried Dask task) is kept once. The rows do not record the engine:
-resume with the same ``--engine``.
+Nothing is lost or mixed when a sweep is killed. Each finished row is appended to a CSV
+*journal* ``<name>.partial.csv`` beside the output and flushed at once; its first line is
+the sweep's fingerprint (:func:`ebvs_hybrid.analysis.journal.fingerprint`: the scenario as
+simulated, engine, backend, seed, n, scale, strategies, specs, version). When the sweep
+finishes, the sorted rows replace the output atomically (temporary file, fsync, then
+:func:`os.replace`: a finished file is replaced only by a complete one), ``<name>.sweep.json``
+records their fingerprint and the journal is removed. A sweep holds ``<name>.lock``
+(:class:`~ebvs_hybrid.analysis.journal.OutputLock`) from start to end: one writer per output.
+``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a finished
+file), refuses another fingerprint naming what differs, drops a last line cut short by the
+kill, checks every row against this sweep (a (run, strategy) of it, once, with its run's
+perturbation) and runs only the missing pairs: the final file equals an uninterrupted
+sweep's. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
+sweep refuses to start over an unfinished sweep's journal.
+
+Work is bounded up front: a sweep whose rows would not fit in half the available memory
+(:func:`check_sweep_size`) or whose runs could not finish
+(:func:`ebvs_hybrid.engines.work.check_work`) is refused before any run.
 """
 
 from __future__ import annotations

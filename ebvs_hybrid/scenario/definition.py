@@ -100,13 +100,8 @@ class Scenario:
         ):
             if not isinstance(getattr(self, key), kind):
                 raise ModelError(fld, getattr(self, key), f"a {kind.__name__}")
-        n = self.robot.n
         for key in ("q_star", "q0"):
-            q = _array(_FIELD[key], getattr(self, key), f"{n} finite joint angles")
-            if q.shape != (n,) or not np.all(np.isfinite(q)):
-                raise ModelError(_FIELD[key], q.tolist(), f"{n} finite joint angles")
-            _check_limits(_FIELD[key], q, self.robot.qlim)
-            set_(key, q)
+            set_(key, _joints(_FIELD[key], getattr(self, key), self.robot))
         s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
         if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
             raise ModelError(
@@ -334,6 +329,16 @@ class Scenario:
 
 
 _FIELD = {"q_star": "target.desired_q_deg", "q0": "initial.q_deg"}
+
+
+def _joints(field: str, value, robot) -> np.ndarray:
+    """``value`` as the robot's ``n`` finite joint angles strictly inside its limits."""
+    n = robot.n
+    q = _array(field, value, f"{n} finite joint angles")
+    if q.shape != (n,) or not np.all(np.isfinite(q)):
+        raise ModelError(field, q.tolist(), f"{n} finite joint angles")
+    _check_limits(field, q, robot.qlim)
+    return q
 
 
 def _check_limits(field: str, q: np.ndarray, qlim: np.ndarray) -> None:
