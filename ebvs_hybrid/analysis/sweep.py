@@ -47,18 +47,24 @@ Output: CSV (floats written with ``repr``, so they read back bit-identical; NaN 
 empty counts as an empty field) or Parquet when the file name ends in ``.parquet``.
 :func:`read_results` reads either back into the same typed rows.
 
-Nothing is lost when a sweep is killed. Each finished row is appended to a CSV *journal*
-and flushed at once: for a ``.csv`` output the journal is the output file itself (always
-readable: the header, then whole rows in completion order), for a ``.parquet`` output the
-sidecar ``<name>.parquet.partial.csv`` (a Parquet file is unreadable until its footer is
-written, so it is written whole at the end). When the sweep finishes, the sorted rows
-replace the file atomically (temporary file, then :func:`os.replace`) and the sidecar is
-removed. ``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a
-finished file), drops a last line cut short by the kill, checks every row against this
-sweep (a (run, strategy) of it, once, with its run's perturbation; otherwise it refuses)
-and runs only the missing pairs: the final file equals an uninterrupted sweep's. A row
-delivered twice (a retried Dask task) is kept once. The rows do not record the engine:
-resume with the same ``--engine``.
+Nothing is lost or mixed when a sweep is killed. Each finished row is appended to a CSV
+*journal* ``<name>.partial.csv`` beside the output and flushed at once; its first line is
+the sweep's fingerprint (:func:`ebvs_hybrid.analysis.journal.fingerprint`: the scenario as
+simulated, engine, backend, seed, n, scale, strategies, specs, version). When the sweep
+finishes, the sorted rows replace the output atomically (temporary file, fsync, then
+:func:`os.replace`: a finished file is replaced only by a complete one), ``<name>.sweep.json``
+records their fingerprint and the journal is removed. A sweep holds ``<name>.lock``
+(:class:`~ebvs_hybrid.analysis.journal.OutputLock`) from start to end: one writer per output.
+``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a finished
+file), refuses another fingerprint naming what differs, drops a last line cut short by the
+kill, checks every row against this sweep (a (run, strategy) of it, once, with its run's
+perturbation) and runs only the missing pairs: the final file equals an uninterrupted
+sweep's. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
+sweep refuses to start over an unfinished sweep's journal.
+
+Work is bounded up front: a sweep whose rows would not fit in half the available memory
+(:func:`check_sweep_size`) or whose runs could not finish
+(:func:`ebvs_hybrid.engines.work.check_work`) is refused before any run.
 """
 
 from __future__ import annotations
@@ -69,7 +75,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
-from ebvs_hybrid.analysis.journal import Journal, journal_path, resume_rows
+from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path, resume_rows
 from ebvs_hybrid.analysis.perturbation import draw_perturbations
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
@@ -101,6 +107,7 @@ __all__ = [
     "DaskExecutor",
     "LocalExecutor",
     "check_out",
+    "check_sweep_size",
     "draw_perturbations",
     "journal_path",
     "need_parquet",
@@ -192,6 +199,27 @@ def _check_backend(sc, strategies, engine: str, backend: str):
             select_backend(backend, sc, Strategy(s))
 
 
+SWEEP_BYTES_PER_ROW = 3072  # a row, its task and its journal key in memory (measured ~1.6 kB, rounded up)
+
+
+def check_sweep_size(n, n_strategies: int, field: str = "n") -> None:
+    """Refuse up front a sweep whose rows (all held, sorted at the end) would not fit in half
+    the available memory."""
+    from ebvs_hybrid.engines.work import available_bytes
+
+    avail = available_bytes()
+    if avail is None or isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        return
+    most = max(1, avail // 2 // (SWEEP_BYTES_PER_ROW * max(1, n_strategies)))
+    if n > most:
+        raise ModelError(
+            field,
+            int(n),
+            f"at most {most} runs with {n_strategies} strategies ({avail / 2**30:.1f} GiB available; "
+            "split the sweep by seed)",
+        )
+
+
 def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs):
     """Everything a sweep checks before any work: the scenario's key, the scenario, the
     strategies, the engine, the output path, the starts (radians) and the tasks."""
@@ -205,11 +233,18 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     out = check_out(out_path)
     if sc.q0.shape[0] != N_JOINTS:
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
+    check_sweep_size(n, len(strategies))
+    from ebvs_hybrid.engines.work import check_work
+
+    check_work(sc, engine)
     dq = draw_perturbations(sc, n, seed, scale)
     q0s = sc.q0[None, :] + np.radians(dq)
     _check_backend(sc, strategies, engine, backend)
     tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
-    return sc, strategies, out, q0s, tasks
+    fp = fingerprint(
+        sc, engine=engine, backend=backend, seed=seed, n=n, scale=scale, strategies=strategies, specs=bool(specs)
+    )
+    return sc, strategies, out, q0s, tasks, fp
 
 
 def _collect(executor, todo, journal, have, rows, bar):
@@ -226,6 +261,19 @@ def _collect(executor, todo, journal, have, rows, bar):
             have.add(k)
             rows.append(row)
             bar.update(1)
+
+
+def _run_rest(executor, tasks, done, fp, journal, resume, progress, name) -> list[dict]:
+    """Run the tasks whose rows are not in ``done``, journalling each row; all the rows."""
+    from tqdm import tqdm
+
+    have = {(r["run"], r["strategy"]) for r in done}
+    todo = [t for t in tasks if (t[1], t[3]) not in have]
+    rows = list(done)
+    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {name}", unit="run", file=sys.stderr)
+    with Journal(journal, fp, append=resume) as j, tqdm(disable=not progress, **bar_args) as bar:
+        _collect(executor, todo, j, have, rows, bar)
+    return rows
 
 
 def sweep(
@@ -261,23 +309,22 @@ def sweep(
 
     >>> rows = sweep("paper-5.2", 2, 0, "hold", "out/s.csv", LocalExecutor(1))  # doctest: +SKIP
     """
-    sc, names, out, q0s, tasks = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
-    done = resume_rows(out, sc, q0s, names) if resume else []
-    have = {(r["run"], r["strategy"]) for r in done}
-    todo = [t for t in tasks if (t[1], t[3]) not in have]
+    sc, names, out, q0s, tasks, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
     if executor is None:
         executor = LocalExecutor()
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    from tqdm import tqdm
-
-    rows = list(done)
-    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {sc.name}", unit="run", file=sys.stderr)
-    with Journal(journal_path(out), append=resume) as journal, tqdm(disable=not progress, **bar_args) as bar:
-        _collect(executor, todo, journal, have, rows, bar)
-    order = {s: k for k, s in enumerate(names)}
-    rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
-    write_results(rows, out)
-    if journal_path(out) != out:
-        journal_path(out).unlink(missing_ok=True)
+    with OutputLock(out):
+        journal = journal_path(out)
+        if not resume and (journal.exists() or journal.is_symlink()):
+            raise ModelError(
+                "out",
+                str(out),
+                f"an output without an unfinished sweep ({journal.name} holds one: resume it or delete it)",
+            )
+        done = resume_rows(out, fp, sc, q0s, names) if resume else []
+        rows = _run_rest(executor, tasks, done, fp, journal, resume, progress, sc.name)
+        order = {s: k for k, s in enumerate(names)}
+        rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
+        finish(out, rows, fp)
     return rows

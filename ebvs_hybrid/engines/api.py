@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING
 from numpy.typing import ArrayLike
 
 from ebvs_hybrid.engines import Engine
+from ebvs_hybrid.engines.work import check_work
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.modes import Strategy
-from ebvs_hybrid.scenario.definition import Scenario, load_scenario
+from ebvs_hybrid.scenario.definition import Scenario, is_complex, load_scenario
 
 if TYPE_CHECKING:
     from ebvs_hybrid.hybrid.results import SimulationResult
@@ -50,6 +51,8 @@ def simulate(
         import numpy as np
 
         allowed = f"{sc.q0.shape[0]} joint angles in radians"
+        if is_complex(q0):
+            raise ModelError("q0", q0, allowed + " (real numbers)")
         try:
             arr = np.asarray(q0, dtype=float)
         except (TypeError, ValueError, OverflowError):
@@ -57,6 +60,7 @@ def simulate(
         if arr.shape != sc.q0.shape:
             raise ModelError("q0", q0, allowed)
         q0 = arr
+    check_work(sc, engine.value)  # before any work: what cannot finish is refused
     if engine is Engine.SAMPLED:
         from ebvs_hybrid.engines.sampled.driver import run_sampled
 
