@@ -14,7 +14,7 @@ from ebvs_hybrid.cli.main import main
 
 @pytest.fixture(scope="module")
 def rows():
-    return compare("paper-5.1", n=3, seed=2, sigmas=(0.5,), self_sigmas=(0.9,), paper=("hold",))
+    return compare("paper-5.1", n=3, seed=2, sigmas=(0.5,), self_sigmas=(0.9,), paper=("hold",), delays=(0.0, 0.3))
 
 
 def test_a_row_is_the_mean_of_its_runs(rows):
@@ -37,6 +37,16 @@ def test_a_row_is_the_mean_of_its_runs(rows):
     assert row["t_converge_s"] == pytest.approx(np.mean(conv))
     # self-triggered and periodic need only the processed frames, threshold reads every frame
     assert row["frame_camera_mb"] == pytest.approx(np.mean([r.frames for r in runs]) * 640 * 480 / 1e6)
+
+
+def test_the_delay_column_is_the_largest_delay_that_still_converges(rows):
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario("paper-5.1").replace(image_every=4)
+    row = next(r for r in rows if r["label"] == "periodic m=4")
+    ok = [ebvs_hybrid.simulate(sc.replace(delay_s=d), "periodic", engine="sampled").converged for d in (0.0, 0.3)]
+    assert ok[0]  # no delay: it converges
+    assert row["max_delay_s"] == (0.3 if ok[1] else 0.0)
 
 
 def test_the_periodic_ladder_brackets_every_event_based_strategy(rows):
@@ -83,7 +93,7 @@ def test_wilson_is_the_textbook_interval():
 def test_the_cli_writes_the_csv_and_the_page(tmp_path, capsys):
     out = tmp_path / "cmp"
     args = ["compare", "paper-5.1", "--n", "2", "--seed", "1", "--out", str(out), "--sigmas", "0.5"]
-    assert main(args + ["--self-sigmas", ""]) == 0
+    assert main(args + ["--self-sigmas", "", "--delays", "0.1"]) == 0
     text = (out / "compare.csv").read_text()
     table = list(csv.DictReader(text.splitlines()))
     assert tuple(table[0]) == COLUMNS and {"strategy", "image_every", "sigma", "t_converge_s"} <= set(COLUMNS)

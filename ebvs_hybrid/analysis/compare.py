@@ -13,9 +13,11 @@ batch path :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`, sampled en
 
 and reports per configuration (:data:`COLUMNS`): the mean number of images processed, the
 success rate (converged) with its 95 % Wilson interval, the mean time to converge of the
-runs that converged, the median final error, the smallest border margin over all runs, and the
+runs that converged, the median final error, the smallest border margin over all runs, the
 data load of a frame camera (the model of :mod:`ebvs_hybrid.analysis.dataload`; the threshold
-rule reads every frame's features, so it needs every frame).
+rule reads every frame's features, so it needs every frame), and the largest delay
+(``timing.delay_s``, :mod:`ebvs_hybrid.servo.latency`) up to which the run from the scenario's
+own start still converges (:func:`max_delay`).
 
 :func:`verdicts` says, for each event-based configuration, whether it beats periodic IBVS at
 the same budget: against the periodic configuration that processes the most images without
@@ -25,7 +27,7 @@ is *mixed* otherwise, and *ties* when both are equal.
 
 Example
 -------
->>> rows = compare("paper-5.1", n=1, seed=0, sigmas=(0.5,), self_sigmas=(), paper=("hold",))
+>>> rows = compare("paper-5.1", n=1, seed=0, sigmas=(0.5,), self_sigmas=(), paper=("hold",), delays=(0.0,))
 >>> [r["label"] for r in rows][:3]
 ['hold', 'threshold σ=0.5', 'ibvs']
 >>> verdicts(rows)[0]["verdict"] in ("beats", "loses", "mixed", "ties")
@@ -61,9 +63,11 @@ COLUMNS = (
     "final_error_px",
     "min_border_margin_px",
     "frame_camera_mb",
+    "max_delay_s",
 )
 PERIODS = (2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 48, 64)  # the periodic ladder after m = 1 (ibvs)
 PAPER = ("hold", "predict", "odometry")
+DELAYS = (0.0, 0.04, 0.08, 0.12, 0.2, 0.3, 0.4)  # s: the delay sweep on the scenario's own start
 
 
 @dataclass(frozen=True)
@@ -153,11 +157,32 @@ def _starts(sc, n: int, seed: int) -> np.ndarray:
     return sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed))
 
 
+def max_delay(cfg: Config, sc, delays) -> float:
+    """The largest of ``delays`` (ascending) up to which the run from the scenario's own start
+    converges at every listed delay (``timing.delay_s``, sampled engine; NaN: not even at the first)."""
+    from ebvs_hybrid.engines.sampled.driver import run_sampled
+
+    best = math.nan
+    for d in sorted(delays):
+        if run_sampled(cfg.scenario(sc).replace(delay_s=d), cfg.strategy).outcome != "converged":
+            break
+        best = float(d)
+    return best
+
+
 def compare(
-    scenario, n: int, seed: int = 0, sigmas=(0.2, 0.5, 0.8), self_sigmas=(0.5, 0.9), paper=PAPER, progress=None
+    scenario,
+    n: int,
+    seed: int = 0,
+    sigmas=(0.2, 0.5, 0.8),
+    self_sigmas=(0.5, 0.9),
+    paper=PAPER,
+    progress=None,
+    delays=DELAYS,
 ) -> list[dict]:
     """The rows of the comparison (module docstring), event-based first, then ``ibvs`` and the
-    periodic ladder. ``progress(label)``, when given, is called before each configuration."""
+    periodic ladder. ``progress(label)``, when given, is called before each configuration;
+    ``delays``: the delay sweep of the ``max_delay_s`` column (empty: NaN)."""
     from ebvs_hybrid.engines.sampled.batch import simulate_batch
     from ebvs_hybrid.scenario.definition import load_scenario
 
@@ -173,7 +198,8 @@ def compare(
     def row(cfg):
         if progress is not None:
             progress(cfg.label)
-        return summarise(cfg, simulate_batch(cfg.scenario(sc), q0=q0s, strategy=cfg.strategy), sc)
+        out = summarise(cfg, simulate_batch(cfg.scenario(sc), q0=q0s, strategy=cfg.strategy), sc)
+        return {**out, "max_delay_s": max_delay(cfg, sc, delays) if len(delays) else math.nan}
 
     rows = [row(c) for c in events]
     rows.append(row(Config("ibvs")))

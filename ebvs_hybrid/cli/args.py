@@ -84,6 +84,11 @@ def add_trigger_arguments(p):
     g.add_argument(
         "--trigger-safety", default=None, metavar="RHO", help="self-triggered: safety factor on the speed bound (2)"
     )
+    g = p.add_argument_group("delay and processing time (ebvs_hybrid/servo/latency.py)")
+    g.add_argument(
+        "--delay", default=None, metavar="S", help="a command from an image at t acts from t + S (default 0)"
+    )
+    g.add_argument("--processing", default=None, metavar="S", help="processing time per image, added to the delay")
 
 
 def _triple(flag: str, text: str | None, lim: float):
@@ -110,6 +115,8 @@ def scenario_from_args(a):
         ("--image-every", "image_every"),
         ("--sigma", "sigma"),
         ("--trigger-safety", "trigger_safety"),
+        ("--delay", "delay_s"),
+        ("--processing", "processing_s"),
     ):
         val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
         if val is not None:

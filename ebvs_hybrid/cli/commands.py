@@ -201,6 +201,18 @@ def _sigmas(flag: str, text: str) -> tuple[float, ...]:
     return vals
 
 
+def _delays(text: str) -> tuple[float, ...]:
+    """A comma-separated list of delays in [0, 10] s (may be empty)."""
+    allowed = "comma-separated delays in [0, 10] s"
+    try:
+        vals = tuple(float(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ModelError("--delays", text, allowed) from None
+    if not all(0.0 <= v <= 10.0 for v in vals):
+        raise ModelError("--delays", text, allowed)
+    return vals
+
+
 def cmd_compare(a):
     """``ebvs compare``: every strategy against periodic IBVS at the same image budget
     (:mod:`ebvs_hybrid.analysis.compare`; the page: :mod:`ebvs_hybrid.report.compare_page`)."""
@@ -212,18 +224,28 @@ def cmd_compare(a):
     seed = int_arg("--seed", a.seed, 0)
     out = out_dir(a.out)
     sigmas, self_sigmas = _sigmas("--sigmas", a.sigmas), _sigmas("--self-sigmas", a.self_sigmas)
+    delays = _delays(a.delays)
     sc = load_scenario(a.scenario)
     show = progress(a)
     rows = compare(
-        sc, n, seed, sigmas, self_sigmas, progress=(lambda label: print(label, file=sys.stderr)) if show else None
+        sc,
+        n,
+        seed,
+        sigmas,
+        self_sigmas,
+        progress=(lambda label: print(label, file=sys.stderr)) if show else None,
+        delays=delays,
     )
     write_csv(rows, out / "compare.csv")
-    command = f"ebvs compare {a.scenario} --n {n} --seed {seed} --sigmas {a.sigmas} --self-sigmas {a.self_sigmas}"
+    command = (
+        f"ebvs compare {a.scenario} --n {n} --seed {seed} --sigmas {a.sigmas} --self-sigmas {a.self_sigmas} "
+        f"--delays {a.delays}"
+    )
     write_page(rows, out / "compare.html", sc.name, n, seed, command)
     for r in rows:
         print(
             f"{r['label']:<22} images {r['images_processed']:7.1f}  converged {r['success_rate']:6.1%}  "
-            f"t_converge {r['t_converge_s']:6.3f} s"
+            f"t_converge {r['t_converge_s']:6.3f} s  max delay {r['max_delay_s']:.2f} s"
         )
     for v in verdicts(rows):
         print(f"{v['label']} vs {v['periodic']}: {v['verdict']}")

@@ -72,6 +72,10 @@ class Scenario:
     guard_resolution_px: float = 1e-6  # continuous engine: every visit deeper than this is reported, px
     min_dwell: float | None = None  # least time between mode switches, s; None → T
     hysteresis_px: float = 0.0  # width of the guards' hysteresis, px
+    delay_s: float = 0.0  # s: a command from an image taken at t acts from t + delay (+ processing)
+    processing_s: float = 0.0  # s per processed image
+    processing_px_s: float = 0.0  # s per pixel of the region of interest
+    roi_margin_px: float = 20.0  # px around the features' bounding box
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)

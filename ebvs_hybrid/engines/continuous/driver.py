@@ -74,6 +74,7 @@ from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_cross
 from ebvs_hybrid.errors import ModelError, VVSError
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ebvs_hybrid.hybrid.results import SimulationResult
+from ebvs_hybrid.servo.latency import CommandQueue, Latency
 
 __all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
 
@@ -231,6 +232,14 @@ def run_continuous(
     step-end events alone, as solve_ivp sees them: for comparisons and cost figures);
     ``backend`` and ``integrator``: the module docstring."""
     aut = Automaton(scenario, strategy)
+    if Latency.of(scenario).active and aut.plugin.sampler(aut) is None:
+        raise ModelError(
+            "timing.delay_s",
+            f"{scenario.delay_s} (processing {scenario.processing_s} s, {scenario.processing_px_s} s/px)",
+            "no delay or processing time on the continuous engine but for periodic, threshold and "
+            "self-triggered (their held commands; a delayed continuous ON flow is a delay differential "
+            "equation): the sampled engine models it for every strategy",
+        )
     model = select_model(backend, aut)
     arc = _Arc(
         aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify)
@@ -257,6 +266,10 @@ class _Arc:
         model.set_state(d)
         self.record(t, q, d)
         self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
+        self.latency = Latency.of(sc)
+        self.queue = CommandQueue() if self.latency.active else None  # the commands not acting yet
+        if self.queue is not None:
+            d = d.replace(v_last=np.zeros(6))  # at rest until the first command acts
         if self.sampler is not None and np.all(np.isfinite(q)):
             d = self.sample(d, t, q, recorded=True)
         outcome = None
@@ -265,6 +278,8 @@ class _Arc:
             t_end = min(sc.t_max, d.locked_until) if aut.locked(d, t) else sc.t_max
             if self.sampler is not None:  # the next image instant is a timed stop too
                 t_end = min(t_end, self.sampler.next_check * sc.frame_period)
+            if self.queue is not None:  # and so is the next command's activation
+                t_end = min(t_end, self.queue.next_change(t / sc.frame_period) * sc.frame_period)
             if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
                 outcome = Outcome.NON_FINITE
                 break
@@ -335,8 +350,8 @@ class _Arc:
             if t >= sc.t_max:
                 v = self.rec.last_v()
                 return d, t, Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
-            if self.sampler is not None:  # an image instant (the regions are locked: nothing else ends here)
-                return self.sample(d, t, q), t, None
+            if self.sampler is not None:  # an image instant or an activation (the regions are locked)
+                return self.timed_stop(d, t, q), t, None
             tag = None  # a lock is over: the detector decides on the present membership
         else:
             tag = fired[0]
@@ -358,6 +373,20 @@ class _Arc:
             return d, t, Outcome.ZENO
         return d, t, None
 
+    def timed_stop(self, d, t: float, q):
+        """A trigger rule's timed stop: a delayed command starts acting, and/or an image instant."""
+        T = self.sc.frame_period
+        if self.queue is not None:
+            v = self.queue.acting(t / T)
+            if not np.array_equal(v, d.v_last):
+                d = d.replace(v_last=v)
+                self.model.set_state(d)
+                self.record(t, q, d)
+        k = int(round(t / T))
+        if k * T == t and self.sampler.due(k):
+            d = self.sample(d, t, q)
+        return d
+
     def sample(self, d, t: float, q, recorded: bool = False):
         """A trigger rule's check at the frame instant ``t`` (:mod:`ebvs_hybrid.hybrid.triggers`):
         an image gives one ON sample (IBVS on it, eq. 1) and the flow goes on holding its
@@ -375,6 +404,9 @@ class _Arc:
         if not recorded:
             self.record(t, q, d)
         d = aut.plugin.enter(aut, aut.record_image(d, obs, v), t, False)
+        if self.queue is not None:  # the command acts later: the flow holds the one acting now
+            self.queue.push(k + self.latency.image_frames(s), v)
+            d = d.replace(v_last=self.queue.acting(t / self.sc.frame_period))
         model.set_state(d)
         self.record(t, q, d)
         sm.imaged(aut, k, s, Z, v)

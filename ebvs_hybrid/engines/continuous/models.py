@@ -161,6 +161,7 @@ _HANDLED = {
     "image_every",  # image_every, sigma, trigger_safety: read only by the trigger strategies (not covered)
     "sigma",
     "trigger_safety",
+    "roi_margin_px",  # read only with processing_px_s > 0 (the timing fields are not covered)
 }
 
 

@@ -29,6 +29,7 @@ from ebvs_hybrid.engines.sampled.records import MetricsRecord
 from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
+from ebvs_hybrid.servo.latency import Latency
 
 __all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START"]
 
@@ -142,7 +143,7 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
             raise ModelError("q0", q0s.shape, f"an (N, {sc.q0.shape[0]}) array of starts")
     cls = select_backend(backend, sc, strategy)
     aut = Automaton(sc, strategy)
-    if aut.plugin.sampler(aut) is not None:  # a trigger rule: its own image clock, run by run
+    if aut.plugin.sampler(aut) is not None or Latency.of(sc).active:  # an image clock or a delay: run by run
         from ebvs_hybrid.engines.sampled.batch_runs import metrics_by_run
 
         metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, cls.name)

@@ -30,6 +30,7 @@ from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
 from ebvs_hybrid.hybrid.strategies.hold import HOLD
 from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
 from ebvs_hybrid.hybrid.strategies.predict import PREDICT
+from ebvs_hybrid.servo.latency import Latency
 from ebvs_hybrid.servo.prediction import PredictionPath
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
@@ -77,7 +78,19 @@ MODELLED_FIELDS = frozenset(
         "trigger_safety",
     }
 )
-CHECKED_FIELDS = frozenset({"uncertainty", "smooth_mu", "adaptive_gain", "target_motion_spec", "prediction_path"})
+CHECKED_FIELDS = frozenset(
+    {
+        "uncertainty",
+        "smooth_mu",
+        "adaptive_gain",
+        "target_motion_spec",
+        "prediction_path",
+        "delay_s",
+        "processing_s",
+        "processing_px_s",
+        "roi_margin_px",
+    }
+)
 
 
 def _why_not(scenario, strategy) -> str | None:
@@ -99,6 +112,7 @@ def _why_not(scenario, strategy) -> str | None:
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
         (scenario.target_motion_spec is not None, "a moving target"),
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
+        (Latency.of(scenario).active, "a command delay or processing time (timing)"),
         (scenario.adaptive_gain is not None, "an adaptive gain"),
         (scenario.prediction_path is not PredictionPath.SEED, f"prediction.path = {scenario.prediction_path.value}"),
     )

@@ -22,6 +22,7 @@ from ebvs_hybrid.engines.sampled.runs import RunStates
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Mode, Outcome, is_zeno
+from ebvs_hybrid.servo.latency import CommandQueue, Latency
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["SingleRun"]
@@ -40,6 +41,8 @@ class SingleRun:
         self.jump_times = []
         self.last_on, self.synced = -1, -1  # the last ON frame, and the one d's image is from
         self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
+        self.latency = Latency.of(aut.scenario)
+        self.queue = CommandQueue() if self.latency.active else None  # the commands not acting yet
 
     def run(self):
         """Run to the end; the record holds the outcome."""
@@ -66,8 +69,22 @@ class SingleRun:
             if outcome is not None:
                 rec.finish(k, outcome)
                 return rec
-            np.copyto(st.q, out.qn)
+            if self.queue is None:
+                np.copyto(st.q, out.qn)
+            else:
+                self._delayed_step(k, out)
         return rec
+
+    def _delayed_step(self, k, out):
+        """The step with a delay or processing time (:mod:`ebvs_hybrid.servo.latency`): the
+        frame's new command joins the queue, the joints move on the frame's average acting one."""
+        aut, lat, v = self.aut, self.latency, out.v[:, 0]
+        if self.mode == jumps.ON:
+            self.queue.push(k + lat.image_frames(out.meas[:, 0].reshape(2, self.npts)), v)
+        elif not (self.mode == jumps.HOLD and self.d.v_hold is None):  # a held camera twist is no new command
+            self.queue.push(k + lat.command_frames(), v)
+        q = self.states.q[:, 0].copy()
+        self.states.q[:, 0] = q + self.T * aut.plant.joint_rates(q, self.queue.average(float(k), k + 1.0))
 
     def _start(self):
         """Frame 0: ``Automaton.initial_state`` (its membership and first lock)."""
