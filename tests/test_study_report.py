@@ -78,6 +78,7 @@ def _row(run, strategy, outcome, dq=1.0, images=50):
     )
     r.update({c: dq * (j + 1) / 7 for j, c in enumerate(DQ_COLUMNS)})
     r["dq_norm_deg"] = dq
+    r["invalid_reason"] = f"joint 2 at {91 + run}.5° beyond [-91, 91]°" if invalid else ""
     return {c: r.get(c, math.nan) for c in COLUMNS}  # the robustness columns NaN
 
 
@@ -89,6 +90,9 @@ def test_report_without_ibvs_or_with_only_invalid_starts(tmp_path):
     write_results(rows, tmp_path / "inv.csv")
     text = write_report(tmp_path / "inv.csv", tmp_path / "inv.html").read_text()
     assert "invalid_start" in text
+    # each rejected start once, with the sweep's reason
+    assert [f"joint 2 at {91 + i}.5° beyond [-91, 91]°" in text for i in range(3)] == [True] * 3
+    assert text.count("joint 2 at 91.5°") == 1
     with pytest.raises(ModelError):
         build_report([])
 

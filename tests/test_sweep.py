@@ -2,12 +2,14 @@
 the `ebvs sweep` command. Kept small (a few runs, sampled engine)."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 from helpers import rows_equal as same
 
 from ebvs_hybrid import load_scenario
+from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep import (
     COLUMNS,
     INVALID_START,
@@ -60,7 +62,7 @@ def test_rows_have_the_documented_columns(local_rows):
 
 
 def test_perturbation_columns_match_the_draws(local_rows):
-    dq = draw_perturbations(SCENARIO, N, SEED)
+    dq = draw_valid_perturbations(SCENARIO, N, SEED).dq  # the first draws, the invalid ones redrawn
     got = np.array([[r[f"dq{j}_deg"] for j in range(1, 8)] for r in local_rows if r["strategy"] == "ibvs"])
     np.testing.assert_allclose(got, dq, atol=1e-9)
 
@@ -100,11 +102,12 @@ def test_invalid_starts_are_rows_not_crashes(tmp_path):
         ["ibvs", "predict"],
         tmp_path / "bad.parquet",
         LocalExecutor(workers=1),
-        scale=40.0,
+        scale=400.0,  # σ = 800°: no draw of 20 is inside the joint limits
         progress=False,
     )
     assert len(rows) == 8
     assert all(r["outcome"] == INVALID_START and r["converged"] is False for r in rows)
+    assert all(re.fullmatch(r"joint \d at -?[\d.]+° beyond \[-\d+, \d+\]°", r["invalid_reason"]) for r in rows)
     assert all(r["images_processed"] is None and math.isnan(r["final_error_px"]) for r in rows)
     assert all(r["dq_norm_deg"] > 0 for r in rows)
     assert same(read_results(tmp_path / "bad.parquet"), rows)
@@ -142,6 +145,7 @@ def test_cli_sweep_writes_and_summarises(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out.strip().splitlines()
     assert len(text) == 1 and "ibvs" in text[0] and "predict" in text[0]
+    assert re.search(r"\b0 invalid start\(s\) \(\d+ invalid draw\(s\) redrawn\)", text[0]), text[0]
     rows = read_results(out)
     assert [(r["run"], r["strategy"]) for r in rows] == [(i, s) for i in range(3) for s in ("ibvs", "predict")]
 

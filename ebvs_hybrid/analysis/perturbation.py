@@ -5,15 +5,43 @@ joint_sigma_deg)² I)`` per joint (degrees; ``joint_sigma_deg`` from the scenari
 ``[perturbation]`` table), drawn from child ``i`` of ``np.random.SeedSequence(seed)``: a row
 depends only on ``(seed, i)``, not on ``n`` nor on who executes it. Used by the sweeps
 (:mod:`ebvs_hybrid.analysis.sweep`) and the batch engine (:mod:`ebvs_hybrid.engines.sampled.batch`).
+
+A drawn start may be one the scenario rejects: a joint beyond its limits, a point of the
+target behind the camera, a feature outside the image (the paper scenarios start with the
+features near the border, so about a third of their N(0, (2°)²) draws leave the image).
+:func:`invalid_reason` says which, in words; :func:`draw_valid_perturbations` redraws such a
+start, attempt ``a ≥ 1`` of run ``i`` from ``SeedSequence(seed, spawn_key=(i, a))``, at most
+``attempts`` draws in all (the first is :func:`draw_perturbations`' row ``i``), so run ``i``
+still depends only on ``(seed, i)``. The starts are then drawn from the normal conditioned on
+being valid (a truncated normal), which is what a study of the valid starts wants.
+
+Example
+-------
+>>> from ebvs_hybrid.scenario.definition import load_scenario
+>>> sc = load_scenario("paper-5.1")
+>>> d = draw_valid_perturbations(sc, 20, 1)
+>>> int((d.attempts > 1).sum()), int(d.invalid.sum())  # redrawn runs, runs still invalid
+(7, 0)
+>>> invalid_reason(sc, sc.q0 + np.radians(draw_perturbations(sc, 20, 1)[0]))
+'feature 4 outside the image (u = 339.4, v = 539.6 px; the image is 640 × 480 px)'
 """
 
 from __future__ import annotations
 
+import functools
+from pathlib import Path
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model import geometry as sm
 
-__all__ = ["draw_perturbations"]
+__all__ = ["draw_perturbations", "draw_valid_perturbations", "invalid_reason", "Draws", "ATTEMPTS"]
+
+#: Draws per run, the first included, before a sweep keeps an invalid start (as a row that
+#: says why): with a third of the draws invalid, 20 leave one run in ~3·10⁹ invalid.
+ATTEMPTS = 20
 
 
 def _check_n(n):
@@ -54,6 +82,102 @@ def draw_perturbations(scenario, n: int, seed: int, scale: float = 1.0) -> np.nd
     return _spawned_normals(seed, n, dim) * sigma
 
 
+def invalid_reason(scenario, q0) -> str | None:
+    """Why ``scenario.replace(q0=q0)`` rejects the start ``q0`` (radians), in words, or None
+    when it accepts it. The checks are the start-dependent ones of the scenario's validation,
+    with the same inequalities: every joint strictly inside its limits, every point of the
+    target more than 1 cm in front of the camera, every feature strictly inside the image.
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> sc = load_scenario("paper-5.1")
+    >>> invalid_reason(sc, sc.q0) is None
+    True
+    >>> invalid_reason(sc, sc.q0 + np.radians([0, 95, 0, 0, 0, 0, 0]))
+    'joint 2 at 96.0° beyond [-91, 91]°'
+    """
+    q = np.asarray(q0, dtype=float)
+    if q.shape != scenario.q0.shape or not np.all(np.isfinite(q)):
+        return f"not {scenario.q0.size} finite joint angles"
+    lo, hi = scenario.robot.qlim
+    for j in np.flatnonzero((q <= lo) | (q >= hi)):
+        return f"joint {j + 1} at {np.degrees(q[j]):.1f}° beyond [{np.degrees(lo[j]):.0f}, {np.degrees(hi[j]):.0f}]°"
+    P_c0 = sm.transform_points(sm.inv(scenario.robot.fkine(q) @ scenario.eMc) @ scenario.wMo, scenario.P_o)
+    for k in np.flatnonzero(P_c0[2] <= 0.01):
+        return f"point {k + 1} behind the camera (depth {P_c0[2, k]:.3f} m, at least 0.01 m needed)"
+    cam = scenario.camera
+    uv0 = cam.project(P_c0)
+    for k in np.flatnonzero(cam.border_margin(uv0) <= 0):
+        return (
+            f"feature {k + 1} outside the image (u = {uv0[0, k]:.1f}, v = {uv0[1, k]:.1f} px; "
+            f"the image is {cam.width:g} × {cam.height:g} px)"
+        )
+    return None
+
+
+class Draws(NamedTuple):
+    """The perturbations of a sweep after redrawing: ``dq`` ``(n, dof)`` degrees, ``attempts``
+    ``(n,)`` the draws each run took (1: its first draw was valid), ``invalid`` ``(n,)`` the
+    runs still invalid after :data:`ATTEMPTS` draws (they keep their first draw)."""
+
+    dq: np.ndarray
+    attempts: np.ndarray
+    invalid: np.ndarray
+
+    @property
+    def redraws(self) -> int:
+        """The draws beyond the first, over all runs."""
+        return int(self.attempts.sum() - self.attempts.size)
+
+
+def draw_valid_perturbations(scenario, n: int, seed: int, scale: float = 1.0, attempts: int = ATTEMPTS) -> Draws:
+    """:func:`draw_perturbations`, each start the scenario rejects redrawn (attempt ``a`` of
+    run ``i`` from ``SeedSequence(seed, spawn_key=(i, a))``) until valid or ``attempts``
+    draws are spent; a run that never draws a valid start keeps its first draw (and is an
+    ``invalid_start`` row of the sweep). Row ``i`` depends only on ``(seed, i)``.
+
+    For a scenario given by name or path the last few results are kept (read-only arrays), so
+    a caller that wants the counts of a sweep it just ran (``ebvs sweep``'s summary line) gets
+    them without drawing again."""
+    if isinstance(attempts, bool) or not isinstance(attempts, (int, np.integer)) or attempts < 1:
+        raise ModelError("attempts", attempts, "an integer >= 1")
+    args = (_check_n(n), _check_seed(seed), _check_scale(scale), int(attempts))
+    if isinstance(scenario, (str, Path)):
+        path = Path(scenario)
+        stamp = path.stat().st_mtime_ns if path.suffix == ".toml" and path.is_file() else 0  # a file edited: drawn anew
+        return _cached_draws(str(scenario), stamp, *args)
+    return _draw_valid(scenario, *args)
+
+
+@functools.lru_cache(maxsize=2)
+def _cached_draws(key: str, stamp: int, n: int, seed: int, scale: float, attempts: int) -> Draws:
+    d = _draw_valid(key, n, seed, scale, attempts)
+    for a in d:
+        a.flags.writeable = False
+    return d
+
+
+def _draw_valid(scenario, n: int, seed: int, scale: float, attempts: int) -> Draws:
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario(scenario)
+    dq = draw_perturbations(sc, n, seed, scale)
+    sigma = scale * float(sc.joint_sigma_deg)
+    tries = np.ones(n, dtype=int)
+    bad = np.zeros(n, dtype=bool)
+    for i in range(n):
+        if invalid_reason(sc, sc.q0 + np.radians(dq[i])) is None:
+            continue
+        for a in range(1, attempts):
+            tries[i] += 1
+            d = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i, a))).normal(0.0, 1.0, dq.shape[1])
+            if invalid_reason(sc, sc.q0 + np.radians(d * sigma)) is None:
+                dq[i] = d * sigma
+                break
+        else:
+            bad[i] = True
+    return Draws(dq, tries, bad)
+
+
 def _spawned_normals(seed: int, n: int, dim: int) -> np.ndarray:
     """``np.random.default_rng(child).normal(0.0, 1.0, dim)`` for each child of
     ``np.random.SeedSequence(seed).spawn(n)``, as an ``(n, dim)`` array. The children's PCG64
@@ -79,13 +203,14 @@ def _spawned_normals(seed: int, n: int, dim: int) -> np.ndarray:
     mult = (2549297995355413924 << 64) + 4865540595714422341
     mask = (1 << 128) - 1
     hi_s, lo_s, hi_i, lo_i = (words[:, c].tolist() for c in range(4))
-    state = {"bit_generator": "PCG64", "state": {"state": 0, "inc": 0}, "has_uint32": 0, "uinteger": 0}
+    words_state = {"state": 0, "inc": 0}
+    state: Any = {"bit_generator": "PCG64", "state": words_state, "has_uint32": 0, "uinteger": 0}
     for i in range(n):  # pcg64_set_seed: state 0, inc = 2·initseq + 1, step, += initstate, step
         inc = ((((hi_i[i] << 64) | lo_i[i]) << 1) | 1) & mask
         st = (inc * 1) & mask  # 0 · mult + inc
         st = (st + ((hi_s[i] << 64) | lo_s[i])) & mask
         st = (st * mult + inc) & mask
-        state["state"]["state"], state["state"]["inc"] = st, inc
+        words_state["state"], words_state["inc"] = st, inc
         bg.state = state
         out[i] = gen.normal(0.0, 1.0, dim)
     for i in {0, n - 1}:

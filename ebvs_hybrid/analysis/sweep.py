@@ -9,7 +9,9 @@ Run ``i`` of a sweep with seed ``S`` starts from ::
 drawn from ``np.random.default_rng(np.random.SeedSequence(S).spawn(n)[i])``. A child of
 ``SeedSequence.spawn`` is identified by ``(S, i)`` alone, so run ``i``'s draw does not depend
 on ``n``, on the executor nor on the process that runs it: the first 20 runs of a 1000-run
-sweep are the 20 runs of a 20-run sweep with the same seed.
+sweep are the 20 runs of a 20-run sweep with the same seed. A draw the scenario would reject
+is redrawn (:func:`~ebvs_hybrid.analysis.perturbation.draw_valid_perturbations`: at most 20
+draws, attempt ``a`` from ``SeedSequence(S, spawn_key=(i, a))``, so still from ``(S, i)`` alone).
 
 The rows
 --------
@@ -17,7 +19,8 @@ One row per (run, strategy), with exactly the columns of :data:`COLUMNS`:
 
 ``run, strategy, converged, outcome, n_events, off_intervals, images_processed, t_converge,
 final_error_px, min_border_margin_px, min_inter_event_time, dq1_deg … dq7_deg, dq_norm_deg,
-robustness_visible, robustness_converges, robustness_off_bounded, robustness_in_front``
+robustness_visible, robustness_converges, robustness_off_bounded, robustness_in_front,
+invalid_reason``
 
 The ``robustness_<name>`` columns are the STL robustness of the built-in specs
 (:mod:`ebvs_hybrid.analysis.specs`) on the run's arc; the batch path replays each valid run on the
@@ -30,7 +33,8 @@ written before these columns existed reads back with them NaN.
 A drawn start that the scenario rejects (a joint outside its limits, the target behind the
 camera or not wholly in the image: :meth:`Scenario.replace` raises
 :class:`~ebvs_hybrid.errors.ModelError`) is still a row, for every strategy, with outcome
-``"invalid_start"`` (:data:`INVALID_START`), ``converged = False``, the counts
+``"invalid_start"`` (:data:`INVALID_START`), ``invalid_reason`` saying why (e.g. ``joint 2 at
+97.3° beyond [-91, 91]°``; empty in valid rows), ``converged = False``, the counts
 (``n_events``, ``off_intervals``, ``images_processed``) empty (None / null) and the float
 metrics NaN; its perturbation columns are filled in. Nothing was simulated for it, so the
 report leaves such rows out of the success rates and counts them separately. Any other error
@@ -75,7 +79,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.analysis.perturbation import draw_perturbations, draw_valid_perturbations, invalid_reason
 from ebvs_hybrid.analysis.specs import ROBUSTNESS_COLUMNS
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
@@ -103,7 +107,7 @@ N_JOINTS = 7
 DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
 INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
 BOOL_COLUMNS = ["converged"]
-STR_COLUMNS = ["strategy", "outcome"]
+STR_COLUMNS = ["strategy", "outcome", "invalid_reason"]
 FLOAT_COLUMNS = [
     "t_converge",
     "final_error_px",
@@ -128,8 +132,9 @@ COLUMNS = [
     *DQ_COLUMNS,
     "dq_norm_deg",
     *ROBUSTNESS_COLUMNS,
+    "invalid_reason",  # why the scenario rejected the start (invalid_start rows), else empty
 ]
-OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
+OPTIONAL_COLUMNS = {*ROBUSTNESS_COLUMNS, "invalid_reason"}  # NaN when a file has not got them
 SUFFIXES = (".csv", ".parquet")
 
 
@@ -175,8 +180,9 @@ def run_one(
     row = {"run": int(run), "strategy": str(Strategy(strategy).value)}
     try:
         sc_run = sc.replace(q0=q0)
-    except ModelError:
+    except ModelError as exc:
         row.update(
+            invalid_reason=invalid_reason(sc, q0) or str(exc),
             converged=False,
             outcome=INVALID_START,
             n_events=None,
@@ -195,6 +201,7 @@ def run_one(
         m = res.metrics
         converged = bool(m["converged"])
         row.update(
+            invalid_reason="",
             converged=converged,
             outcome=str(getattr(m["outcome"], "value", m["outcome"])),
             n_events=int(m["n_events"]),
@@ -249,6 +256,7 @@ def run_batch_rows(
         row = {"run": int(run), "strategy": strategy}
         if not b.valid[i]:
             row.update(
+                invalid_reason=invalid_reason(sc, q0s[i]) or "rejected by the scenario",
                 converged=False,
                 outcome=INVALID_START,
                 n_events=None,
@@ -270,6 +278,7 @@ def run_batch_rows(
                 row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
             converged = bool(m["converged"][i])
             row.update(
+                invalid_reason="",
                 converged=converged,
                 outcome=str(m["outcome"][i]),
                 n_events=int(m["n_events"][i]),
@@ -497,8 +506,8 @@ def sweep(
     out = _check_out(out_path)
     if sc.q0.shape[0] != N_JOINTS:
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
-    dq = draw_perturbations(sc, n, seed, scale)
-    q0s = sc.q0[None, :] + np.radians(dq)
+    draws = draw_valid_perturbations(key, n, seed, scale)  # invalid starts redrawn, run i from (seed, i) alone
+    q0s = sc.q0[None, :] + np.radians(draws.dq)
     _check_backend(sc, strategies, engine, backend)
     tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
     done = _resume_rows(out, sc, q0s, strategies) if resume else []

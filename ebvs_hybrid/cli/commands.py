@@ -99,7 +99,7 @@ def cmd_sweep(a):
     """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.analysis.sweep`)."""
     import time
 
-    from ebvs_hybrid.analysis.perturbation import _check_scale
+    from ebvs_hybrid.analysis.perturbation import _check_scale, draw_valid_perturbations
     from ebvs_hybrid.analysis.sweep import (
         DaskExecutor,
         LocalExecutor,
@@ -152,13 +152,16 @@ def cmd_sweep(a):
         executor.close()
     dt = time.perf_counter() - t0
     invalid = len({r["run"] for r in rows if r["outcome"] == "invalid_start"})
+    runs = len({r["run"] for r in rows})  # runs 0 … runs-1; their draws are the sweep's, kept
+    redrawn = draw_valid_perturbations(key, runs, seed, scale).redraws
     parts = []
     for st in strategies:
         valid = [r for r in rows if r["strategy"] == st and r["outcome"] != "invalid_start"]
         k = sum(1 for r in valid if r["converged"])
         parts.append(f"{st} {k}/{len(valid)}" + (f" ({k / len(valid):.1%})" if valid else ""))
     print(
-        f"{sc.name}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s); "
+        f"{sc.name}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s) "
+        f"({redrawn} invalid draw(s) redrawn); "
         f"success {', '.join(parts)}; wrote {a.out} in {dt:.1f} s"
     )
     return 0

@@ -116,8 +116,9 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
     body = [
         f"<p>{runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
         f"scenario's σ, seed {seed}; <code>ebvs_hybrid.analysis.sweep</code>) × every strategy on the "
-        "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
-        "the image) are counted apart and left out of the rates. Rows in "
+        "sampled engine. A draw the scenario rejects (a joint beyond its limits, a feature outside "
+        "the image, a point behind the camera) is redrawn, at most 20 draws per start; a start still "
+        "invalid is counted apart and left out of the rates. Rows in "
         + ", ".join(f"<code>sweep_{escape(n)}.csv</code>" for n in rows_by_scenario)
         + ".</p>"
     ]

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
@@ -97,9 +97,9 @@ def robustness_rows(
     controller's ``fx, fy`` are ``(1 + δ)`` times the true ones) × start × strategy.
 
     Start 0 is the scenario's own ``q0``; starts ``1 … runs-1`` are perturbed as in a sweep
-    (:func:`ebvs_hybrid.analysis.sweep.draw_perturbations` with ``seed`` and ``scale``); the noise of
-    start ``i`` is drawn with ``noise_seed = i``. A perturbed start the scenario rejects is
-    left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
+    (:func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
+    an invalid draw redrawn); the noise of start ``i`` is drawn with ``noise_seed = i``. A
+    perturbed start still invalid after the redraws is left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
     """
     import ebvs_hybrid
     from ebvs_hybrid.analysis.sweep import parse_strategies
@@ -109,13 +109,10 @@ def robustness_rows(
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise ModelError("runs", runs, "an integer >= 1")
     strategies = parse_strategies([x.value for x in Strategy] if strategies is None else strategies)
-    dq = np.vstack([np.zeros((1, sc.q0.size)), draw_perturbations(sc, runs, seed, scale)[1:]])
-    starts = []
-    for i, d in enumerate(dq):
-        try:
-            starts.append((i, sc.replace(q0=sc.q0 + np.radians(d))))
-        except ModelError:
-            continue
+    draws = draw_valid_perturbations(sc, runs, seed, scale)
+    starts = [(0, sc)] + [
+        (i, sc.replace(q0=sc.q0 + np.radians(draws.dq[i]))) for i in range(1, runs) if not draws.invalid[i]
+    ]
     rows = []
     for sigma in noise_levels:
         for delta in focal_errors:

@@ -31,7 +31,7 @@ from ebvs_hybrid.analysis.sweep import INVALID_START, read_results
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
 from ebvs_hybrid.report import study_sections as sections
-from ebvs_hybrid.report.html import escape
+from ebvs_hybrid.report.html import escape, text_table
 from ebvs_hybrid.report.stats import Z95, wilson_interval
 
 __all__ = ["wilson_interval", "build_report", "write_report", "Z95"]
@@ -50,10 +50,26 @@ def _overview(title, source, rows, strategies, runs, invalid_runs) -> list[str]:
         "<p>"
         + (f"Source: <code>{escape(source)}</code>. " if source else "")
         + f"{len(runs)} perturbed starts × {len(strategies)} strategies ({', '.join(map(escape, strategies))}), "
-        f"{len(rows)} rows. {len(invalid_runs)} start(s) were rejected by the scenario "
-        f"(<code>{INVALID_START}</code>: a joint outside its limits or the target not wholly in the image); "
-        "they appear in the outcome table but not in any rate, histogram or difference below.</p>",
+        f"{len(rows)} rows. {len(invalid_runs)} start(s) were rejected by the scenario after the sweep's "
+        f"redraws (<code>{INVALID_START}</code>: a joint outside its limits, a point behind the camera or a "
+        "feature outside the image); they appear in the outcome table but not in any rate, histogram or "
+        "difference below.</p>",
+        *_invalid_reasons(rows, invalid_runs),
     ]
+
+
+def _invalid_reasons(rows, invalid_runs, shown: int = 20) -> list[str]:
+    """The rejected starts with the reason the sweep gave (``invalid_reason``), the first ``shown``."""
+    if not invalid_runs:
+        return []
+    why = {}
+    for r in rows:
+        reason = r.get("invalid_reason")
+        if r["outcome"] == INVALID_START and r["run"] not in why:
+            why[r["run"]] = reason if isinstance(reason, str) and reason else "not recorded (an older sweep file)"
+    more = f" (the first {shown} of {len(why)})" if len(why) > shown else ""
+    table = text_table(["run", "why the start was rejected"], [[k, why[k]] for k in sorted(why)[:shown]], cls="invalid")
+    return [f"<details><summary>Rejected starts{more}</summary>{table}</details>"]
 
 
 def build_report(
