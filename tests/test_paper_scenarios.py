@@ -101,3 +101,46 @@ def test_5_2_blind_path_deviations_the_readme_quotes(paper52, path, virtual, rea
     d = ebvs_hybrid.simulate(paper52.replace(prediction_path=path), strategy="predict", engine="continuous").diagnostics
     assert d["predicted_path_deviation_mm"] == pytest.approx(virtual, abs=0.05)
     assert d["max_chord_deviation_mm"] == pytest.approx(real, abs=0.05)
+
+
+NUMBERS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "seven": 7, "eight": 8}
+
+
+def _stated(text: str) -> dict:
+    """The counts a text states: ``n events`` / ``n OFF interval(s)`` (digits or words) and
+    the highest event label ``E<k>`` (E1…E6 implies 6 events)."""
+    import re
+
+    def count(pattern):
+        found = {NUMBERS.get(w.lower()) if not w.isdigit() else int(w) for w in re.findall(pattern, text)}
+        found.discard(None)
+        assert len(found) <= 1, (pattern, text)
+        return found.pop() if found else None
+
+    labels = [int(k) for k in re.findall(r"\bE(\d+)\b", text)]
+    return {
+        "events": count(r"\b(\w+) events?\b"),
+        "labels": max(labels) if labels else None,
+        "off": count(r"\b(\w+) OFF intervals?\b"),
+    }
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_texts_state_the_runs_counts(paper_runs, engine):
+    """Issue 13.4: the scenario descriptions and the report's deviations box say how many
+    events and OFF intervals the seed's strategy gives; those numbers are the runs' own."""
+    from ebvs_hybrid.report.paper_page import DEVIATIONS
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    box_51, box_52 = DEVIATIONS.split("in §5.2", 1)
+    box_51 = box_51.split("in §5.1", 1)[1]
+    checked = 0
+    for name, strategy, box in (("paper-5.1", "hold", box_51), ("paper-5.2", "predict", box_52)):
+        m = paper_runs[(name, strategy, engine)].metrics
+        for text in (load_scenario(name).description, box):
+            said = _stated(text)
+            for key, value in (("events", m["n_events"]), ("labels", m["n_events"]), ("off", m["off_intervals"])):
+                if said[key] is not None:
+                    assert said[key] == value, (name, key, text)
+                    checked += 1
+    assert checked >= 6  # each text states something, or the test checks nothing
