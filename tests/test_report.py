@@ -22,7 +22,12 @@ EXPERIMENTS = ("paper-5.1", "paper-5.2")
 STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
 # A tiny report: the sections beyond the paper with the fewest runs that still show them.
 TINY = dict(
-    sweep_runs=2, sweep_scenarios=("paper-5.2",), robustness_runs=1, noise_levels=(0.0, 2.0), focal_errors=(0.0, 0.1)
+    sweep_runs=2,
+    sweep_scenarios=("paper-5.2",),
+    robustness_runs=1,
+    noise_levels=(0.0, 2.0),
+    focal_errors=(0.0, 0.1),
+    falsify_budget=10,
 )
 
 
@@ -111,7 +116,7 @@ def test_every_embedded_image_decodes_and_the_text_has_no_missing_values(report)
 
 def test_cli_reproduce(tmp_path, capsys, monkeypatch):
     # The command's plumbing only: the sections beyond the paper are tested on the fixture.
-    tiny = functools.partial(reproduce, sweep_runs=0, robustness_runs=0, moving_target=None)
+    tiny = functools.partial(reproduce, sweep_runs=0, robustness_runs=0, moving_target=None, falsify_budget=0)
     monkeypatch.setattr(report_module, "reproduce", tiny)
     out = tmp_path / "rep"
     assert cli.main(["reproduce", "--out", str(out), "--engine", "sampled"]) == 0
@@ -241,3 +246,23 @@ def test_robustness_rows_apply_the_uncertainty():
     assert all(tuple(r) == ROBUSTNESS_COLUMNS for r in rows)
     # The noise changes the run (a different path, so a different end).
     assert rows[0]["final_error_px"] != rows[1]["final_error_px"]
+
+
+def test_falsification_section_states_its_budget_and_its_starts_reproduce(report):
+    """Issue 15.4: the least robust start per strategy, the budget on the page, and each
+    start written as a scenario whose run gives the robustness the page states."""
+    from ebvs_hybrid.analysis.specs import check, resolve_specs
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    out, _, html = report
+    sec = _section(html, "falsification")
+    assert "Budget: 10 runs per strategy" in sec and "CMA-ES" in sec
+    rows = _rows(re.search(r'<table class="results falsification">(.*?)</table>', sec, re.S).group(1))
+    assert sorted(rows) == sorted(f"strategy-{s}" for s in STRATEGIES)
+    for s in ("hold", "ibvs"):
+        stated = float(re.search(r"ρ = (-?[\d.e+-]+)", rows[f"strategy-{s}"][1]).group(1))
+        sc = load_scenario(str(out / f"falsified_paper-5.1_{s}.toml"))
+        r = ebvs_hybrid.simulate(sc, strategy=s, engine="sampled")
+        rho = check(r, sc, resolve_specs(sc, ["visible"], "spec"))[0]["robustness"]
+        assert rho == pytest.approx(stated, rel=1e-3, abs=1e-3)  # the page shows 4 digits
+        assert (rho < 0) == ("violated" in rows[f"strategy-{s}"][1])

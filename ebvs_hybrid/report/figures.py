@@ -164,7 +164,13 @@ def trajectory_3d(results_by_strategy, scenario) -> Figure:
     ax.set_zlabel("z [m]")
     ax.set_title(f"{scenario.name}: end-effector 3D trajectory (base frame)", fontsize=12)
     handles, labels = ax.get_legend_handles_labels()
-    _legend_right(ax, handles=[*handles, Patch(color=OFF_COLOR, alpha=0.35)], labels=[*labels, "OFF (blind) pieces"])
+    # A figure legend: constrained layout makes room for it (an axes legend outside a 3D axes is clipped).
+    fig.legend(
+        [*handles, Patch(color=OFF_COLOR, alpha=0.35)],
+        [*labels, "OFF (blind) pieces"],
+        loc="outside right upper",
+        fontsize=10,
+    )
     return fig
 
 
@@ -295,6 +301,9 @@ def _components(ax, t, values, names, drawstyle):
 
 
 def _decision_handles(result):
+    """Legend entries for the shading: ON, and OFF when the run has an OFF span."""
+    if not off_spans(result.t, result.mode):
+        return [Patch(color=ON_COLOR, alpha=0.25)], ["ON (IBVS on images)"]
     return (
         [Patch(color=ON_COLOR, alpha=0.25), Patch(color=OFF_COLOR, alpha=0.3)],
         ["ON (IBVS on images)", f"OFF ({_off_name(result)})"],
@@ -370,8 +379,13 @@ def fig9(result) -> Figure:
     handles, labels = ax.get_legend_handles_labels()
     extra_h, extra_l = _decision_handles(result)
     ax.legend(handles + extra_h, labels + extra_l, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=10)
+    # Left-aligned (a centred title over an axes narrowed by the legend runs off the figure),
+    # above the two rows of event labels.
     ax.set_title(
-        f"Fig. 9 — {_title(result)}: zoom on the linear velocity, the event detector's decisions", fontsize=12, pad=36
+        f"Fig. 9 — {_title(result)}: zoom on the linear velocity, the event detector's decisions",
+        fontsize=12,
+        pad=50,
+        loc="left",
     )
     return fig
 

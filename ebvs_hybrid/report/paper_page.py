@@ -13,7 +13,7 @@ True
 
 from __future__ import annotations
 
-from ebvs_hybrid.report.html import escape, figure_html, num
+from ebvs_hybrid.report.html import escape, figure_html, html_table, num
 from ebvs_hybrid.report.paper_figures import Experiment, Shot
 from ebvs_hybrid.report.paper_tables import (
     comparison_table,
@@ -31,6 +31,7 @@ __all__ = [
     "sweep_section",
     "robustness_section",
     "moving_section",
+    "falsification_section",
     "page",
 ]
 
@@ -60,7 +61,7 @@ DATA_LOAD_NOTE = (
 )
 
 CSS = """
-body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+body{font-family:sans-serif;max-width:1320px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em}
 table.results{border-collapse:collapse;font-size:.85em;margin:1em 0}
 table.results th,table.results td{border:1px solid #bbb;padding:.3em .5em;vertical-align:top;text-align:left}
@@ -182,6 +183,57 @@ def moving_section(sc, results, engine: str, shots: list[Shot]) -> str:
     )
 
 
+FALSIFY_HEAD = (
+    "strategy",
+    "least robustness found",
+    "start: q0 + Δq, Δq [deg]",
+    "run from it (sampled)",
+    "events",
+    "min border margin [px]",
+    "scenario file",
+)
+
+
+def falsification_section(rows, scenario: str, spec: str, budget: int, seed: int) -> str:
+    """The least robust start per strategy (rows of
+    :func:`~ebvs_hybrid.report.reproduce.falsified_rows`), with the search's budget."""
+    body = []
+    for row in rows:
+        f = row["falsification"]
+        if f is None:
+            cells = (escape(row["strategy"]), f"no valid start among the {budget} runs", "—", "—", "—", "—", "—")
+            body.append((f"strategy-{row['strategy']}", cells))
+            continue
+        verdict = "satisfied" if f.robustness >= 0 else "<b>violated</b>"
+        cells = (
+            escape(row["strategy"]),
+            f"ρ = {f.robustness:.4g} ({verdict})",
+            "[" + ", ".join(f"{x:+.2f}" for x in row["dq_deg"]) + "]",
+            escape(row["outcome"]),
+            str(row["n_events"]),
+            num(row["min_border_margin_px"], "{:.1f}"),
+            f"<code>{escape(row['file'])}</code>",
+        )
+        body.append((f"strategy-{row['strategy']}", cells))
+    f0 = next((r["falsification"] for r in rows if r["falsification"] is not None), None)
+    formula = f"<code>{escape(f0.spec.formula)}</code>" if f0 is not None else ""
+    intro = (
+        f"<p>For each strategy, the start of <code>{escape(scenario)}</code> that is least robust for the "
+        f"spec <code>{escape(spec)}</code> ({formula}; ρ in px, ρ &lt; 0: a feature left the image), "
+        f"searched by CMA-ES (<code>ebvs_hybrid.analysis.falsify</code>, seed {seed}) in the box of ±3 σ per "
+        f"joint around the scenario's start, on the sampled engine's batch path. <b>Budget: {budget} runs per "
+        "strategy</b>, kept small so that the report stays quick: a larger budget (<code>ebvs falsify … "
+        "--budget 300</code>) can find a less robust start, and a positive ρ here is no proof that none "
+        "violates the spec. Each worst start is written as a scenario file that reproduces its robustness "
+        "(<code>ebvs check FILE --strategy S --engine sampled</code>).</p>"
+    )
+    return (
+        f'<section id="falsification">\n<h2>Falsification: the least robust start per strategy</h2>\n{intro}\n'
+        + html_table(FALSIFY_HEAD, body, "results falsification")
+        + "\n</section>"
+    )
+
+
 def page(engine: str, strategies, sections) -> str:
     """The whole page around the sections."""
     import ebvs_hybrid
@@ -196,7 +248,7 @@ def page(engine: str, strategies, sections) -> str:
         f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
         f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
         f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
-        f"focal-length error, and a moving target.</p>\n"
+        f"focal-length error, a moving target and the least robust start per strategy.</p>\n"
         f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
         + "\n".join(sections)
         + "\n</body></html>\n"

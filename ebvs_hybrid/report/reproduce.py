@@ -184,12 +184,16 @@ def _run_sweeps(out: Path, runs: int, seed: int, scenarios, strategies, workers:
     return rows
 
 
-def _check(engine, out_dir, sweep_runs, robustness_runs) -> tuple[str, Path]:
+def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tuple[str, Path]:
     try:
         engine = Engine(engine).value
     except ValueError:
         raise ModelError("engine", engine, "one of " + ", ".join(e.value for e in Engine)) from None
-    for key, val in (("sweep_runs", sweep_runs), ("robustness_runs", robustness_runs)):
+    for key, val in (
+        ("sweep_runs", sweep_runs),
+        ("robustness_runs", robustness_runs),
+        ("falsify_budget", falsify_budget),
+    ):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0:
             raise ModelError(key, val, "an integer >= 0")
     out = Path(out_dir)
@@ -235,6 +239,56 @@ def _moving(out: Path, name: str, engine: str, strategies, bar) -> str:
     return paper_page.moving_section(sc, results, engine, shots)
 
 
+def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int) -> list[dict]:
+    """Per strategy, the least robust start for ``spec`` that CMA-ES finds in ``budget`` runs
+    (:func:`ebvs_hybrid.analysis.falsify.falsify`, sampled engine, the default box of ±3 σ per
+    joint, seed ``seed``), with the run from that start (outcome, events) and its scenario;
+    ``falsification`` None when no start the search tried was valid."""
+    import ebvs_hybrid
+    from ebvs_hybrid.analysis.falsify import falsify, worst_scenario
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    q0 = load_scenario(scenario).q0
+    rows = []
+    for s in strategies:
+        try:
+            f = falsify(scenario, s, spec, budget=budget, seed=seed, engine="sampled")
+        except ModelError as exc:
+            if exc.field != "budget":
+                raise
+            rows.append({"strategy": s, "falsification": None, "file": None})  # every start tried was invalid
+            continue
+        worst = worst_scenario(f)
+        r = ebvs_hybrid.simulate(worst, strategy=s, engine="sampled")
+        rows.append(
+            {
+                "strategy": s,
+                "falsification": f,
+                "scenario": worst,
+                "dq_deg": np.degrees(f.q0 - q0),
+                "outcome": r.metrics["outcome"],
+                "n_events": int(r.metrics["n_events"]),
+                "min_border_margin_px": r.metrics["min_border_margin_px"],
+                "file": f"falsified_{scenario}_{s}.toml",
+            }
+        )
+    return rows
+
+
+def _falsification(out: Path, scenario: str, strategies, spec: str, budget: int, seed: int, bar) -> str:
+    from ebvs_hybrid.scenario.definition import scenario_to_toml
+
+    rows = []
+    for s in strategies:
+        bar.set_description(f"reproduce falsify {scenario} {s}")
+        rows += falsified_rows(scenario, [s], spec, budget, seed)
+        bar.update(budget)
+    for row in rows:
+        if row["file"] is not None:
+            write_atomic(out / row["file"], scenario_to_toml(row["scenario"]))
+    return paper_page.falsification_section(rows, scenario, spec, budget, seed)
+
+
 def reproduce(
     out_dir,
     engine="continuous",
@@ -247,6 +301,9 @@ def reproduce(
     noise_levels=(0.0, 0.5, 1.0, 2.0),
     focal_errors=(-0.1, 0.0, 0.1),
     moving_target: str | None = "moving-target",
+    falsify_budget: int = 40,
+    falsify_scenario: str = "paper-5.1",
+    falsify_spec: str = "visible",
     workers: int = 1,
     progress: bool = False,
 ) -> Path:
@@ -262,14 +319,16 @@ def reproduce(
     ``workers`` processes; 0 runs or no scenarios: no sweep); the robustness grid
     ``noise_levels`` (px) × ``focal_errors`` (relative) with ``robustness_runs`` starts of
     ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
-    ``engine`` (None: none). ``progress``: a tqdm bar on stderr naming the section. Returns
-    the path of the report.
+    ``engine`` (None: none); the least robust start for ``falsify_spec`` of
+    ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
+    each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: a tqdm bar on
+    stderr naming the section. Returns the path of the report.
     """
     from tqdm import tqdm
 
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
-    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs)
+    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     do_sweep = bool(sweep_runs and sweep_scenarios)
@@ -277,6 +336,7 @@ def reproduce(
     total = len(strategies) * (len(EXPERIMENTS) + (moving_target is not None))
     total += do_sweep * sweep_runs * len(strategies) * len(sweep_scenarios)
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
+    total += falsify_budget * len(strategies)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
         sections, _ = _paper_sections(out, engine, strategies, bar)
         if do_sweep:
@@ -287,6 +347,9 @@ def reproduce(
             sections.append(_robustness(out, *args, bar))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
+        if falsify_budget:
+            args = (falsify_scenario, strategies, falsify_spec, falsify_budget, sweep_seed)
+            sections.append(_falsification(out, *args, bar))
     report = out / "report.html"
     write_atomic(report, paper_page.page(engine, strategies, sections).encode("utf-8"))
     return report
