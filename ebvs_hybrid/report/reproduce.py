@@ -348,8 +348,9 @@ def reproduce(
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
-            args = (falsify_scenario, strategies, falsify_spec, falsify_budget, sweep_seed)
-            sections.append(_falsification(out, *args, bar))
+            sections.append(
+                _falsification(out, falsify_scenario, strategies, falsify_spec, falsify_budget, sweep_seed, bar)
+            )
     report = out / "report.html"
     write_atomic(report, paper_page.page(engine, strategies, sections).encode("utf-8"))
     return report
