@@ -124,3 +124,33 @@ def test_wilson_matches_scipy(kn):
     lo, hi = wilson_interval(k, n)
     assert lo == pytest.approx(ci.low, abs=1e-9) and hi == pytest.approx(ci.high, abs=1e-9)
     assert 0 <= lo <= k / n <= hi <= 1
+
+
+def _section(text, sec_id):
+    return text.split(f'id="{sec_id}"', 1)[1]
+
+
+def test_specs_section_without_robustness_says_how_to_get_it():
+    text = build_report([_row(i, "hold", "converged") for i in range(3)])
+    sec = _section(text, "specs")
+    assert "run without <code>--specs</code>" in sec and "<table" not in sec and "<img" not in sec
+
+
+def test_specs_section_shows_the_robustness_over_the_sweep():
+    """Issue 15.4: per spec and strategy the share satisfied, the median and least ρ and the
+    least robust run, and a figure of ρ per strategy."""
+    rows = []
+    for i in range(6):
+        for s, rho in (("hold", 10.0 - 5 * i), ("predict", 3.0 + i)):
+            r = _row(i, s, "converged")
+            r.update({c: rho for c in COLUMNS if c.startswith("robustness_")})
+            rows.append(r)
+    rows.append(_row(6, "hold", "invalid_start"))  # an invalid start is left out
+    sec = _section(build_report(rows), "specs")
+    assert len(images(sec)) == 1
+    table = re.search(r'<table class="specs">(.*?)</table>', sec, re.S).group(1)
+    cells = [re.findall(r"<td>(.*?)</td>", tr) for tr in re.findall(r"<tr>(.*?)</tr>", table)]
+    by = {(c[0], c[1]): c[2:] for c in cells if c}
+    # hold: ρ = 10, 5, 0, -5, -10, -15: 3 of 6 satisfied (ρ ≥ 0), median -2.5, least -15 at run 5
+    assert by[("visible", "hold")] == ["6", "50.0%", "-2.5", "-15", "5"]
+    assert by[("in_front", "predict")] == ["6", "100.0%", "5.5", "3", "0"]

@@ -128,18 +128,22 @@ def scatter(rows, by: dict, strategies, components) -> list[str]:
         ("failed", lambda r: r["outcome"] != INVALID_START and not r["converged"], dict(c="#d62728", marker="o")),
         ("invalid start", lambda r: r["outcome"] == INVALID_START, dict(c="0.6", marker="x")),
     )
+    legend: dict = {}
     for k, s in enumerate(strategies):
         ax = axs[0, k]
+        counts = []
         for label, sel, st in kinds:
             pts = [(r[cx], r[cy]) for r in by[s] if sel(r)]
             if pts:
                 a = np.array(pts, dtype=float)
-                ax.scatter(a[:, 0], a[:, 1], s=16, label=f"{label} ({len(pts)})", alpha=0.8, **st)
-        ax.set_title(s, fontsize=FONT)
+                legend[label] = ax.scatter(a[:, 0], a[:, 1], s=18, alpha=0.8, **st)
+                counts.append(f"{len(pts)} {label}")
+        ax.set_title(f"{s}\n{', '.join(counts)}", fontsize=FONT - 1)
         ax.set_xlabel(cx, fontsize=FONT)
         if k == 0:
             ax.set_ylabel(cy, fontsize=FONT)
-        ax.legend(fontsize=FONT - 3, loc="lower center", bbox_to_anchor=(0.5, 1.08), ncols=1, frameon=False)
+    if legend:  # one legend for every panel, above them
+        fig.legend(list(legend.values()), list(legend), loc="outside upper center", ncols=len(legend), fontsize=FONT)
     return [
         f"<p>Two components of the perturbation, <code>{cx}</code> and <code>{cy}</code>, coloured by success.</p>",
         img_html(fig, "perturbation scatter coloured by success"),
@@ -260,7 +264,7 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
     ]
     fig, axs = figure(10.0, 3.6, ncols=2)
     label = "minimum margin to the image border [px]"
-    hist_panel(axs[0, 0], margins, strategies, "min_border_margin_px", label, clip_below=-50.0)
+    hist_panel(axs[0, 0], margins, strategies, "min_border_margin_px", label, clip_below=-50.0, legend=False)
     ax = axs[0, 1]
     present = [s for s in strategies if margins[s].size]
     if present:
@@ -270,6 +274,9 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
         ax.set_yscale("symlog", linthresh=50.0)
     ax.set_ylabel("px", fontsize=FONT)
     ax.set_title("min_border_margin_px (≤ 0: a feature left the image)", fontsize=FONT)
+    handles, labels = axs[0, 0].get_legend_handles_labels()
+    if handles:  # one legend for both panels, right of them (the histogram's data fill its axes)
+        fig.legend(handles, labels, loc="outside right upper", fontsize=FONT - 1)
     parts.append(img_html(fig, "distribution of the minimum border margin"))
     parts.append(
         text_table(["strategy", "n", "mean", "median", "min", "max"], [[s] + summary(margins[s]) for s in strategies])
@@ -285,22 +292,81 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
     return parts
 
 
+SPEC_UNITS = {"visible": "px", "converges": "px", "off_bounded": "s", "in_front": "m"}
+
+
+def _robustness(valid: dict, strategies, name: str) -> dict:
+    """Per strategy, the finite ``robustness_<name>`` values and their runs."""
+    col = f"robustness_{name}"
+    out = {}
+    for st in strategies:
+        pairs = [(float(r[col]), r["run"]) for r in valid[st] if r.get(col) is not None and np.isfinite(r[col])]
+        out[st] = pairs
+    return out
+
+
+def _specs_figure(data: dict, strategies) -> str:
+    """One panel per spec: each strategy's ρ over the runs as a box (colour of the strategy)
+    with the runs as dots, the line ρ = 0 (below it: violated)."""
+    names = [n for n in data if any(data[n][s] for s in strategies)]
+    fig, axs = figure(3.0 * len(names) + 0.5, 3.6, ncols=len(names))
+    rng = np.random.default_rng(0)  # the dots' horizontal jitter only
+    for ax, name in zip(axs[0], names):
+        present = [s for s in strategies if data[name][s]]
+        values = [np.array([p[0] for p in data[name][s]]) for s in present]
+        hi = max(float(v.max()) for v in values)
+        lo = min(float(v.min()) for v in values)
+        # A few deep violations would flatten the rest: values below the floor sit on it, counted.
+        floor = -max(2.0 * abs(hi), 1e-9) if lo < -20 * max(abs(hi), 1e-9) else -math.inf
+        shown = [np.maximum(v, floor) for v in values]
+        box = ax.boxplot(shown, tick_labels=present, patch_artist=True, showfliers=False, widths=0.6)
+        for k, (patch, s) in enumerate(zip(box["boxes"], present)):
+            c = colour(s, strategies.index(s))
+            patch.set(facecolor=c, alpha=0.35)
+            x = k + 1 + rng.uniform(-0.18, 0.18, values[k].size)
+            deep = values[k] < floor
+            ax.scatter(x[~deep], shown[k][~deep], s=10, color=c, zorder=3)
+            if deep.any():
+                ax.scatter(x[deep], shown[k][deep], s=30, color=c, marker="v", zorder=3)
+                ax.annotate(
+                    f"{int(deep.sum())} below,\nmin {float(values[k].min()):.3g}",
+                    (k + 1, floor),
+                    xytext=(0, 6),
+                    textcoords="offset points",
+                    ha="center",
+                    va="bottom",
+                    fontsize=FONT - 3,
+                )
+        ax.axhline(0.0, color="k", lw=0.9, ls="--")
+        ax.set_title(f"{name} [{SPEC_UNITS.get(name, '')}]", fontsize=FONT)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=FONT - 2)
+    axs[0, 0].set_ylabel("robustness ρ (< 0: violated)", fontsize=FONT)
+    return img_html(fig, "robustness of each spec per strategy")
+
+
 def specs(valid: dict, strategies) -> list[str]:
     """Section 4: the built-in specs' robustness over the sweep (``robustness_<name>``)."""
     from ebvs_hybrid.analysis.specs import BUILTIN_NAMES
 
-    parts = [
-        '<h2 id="specs">4. Specifications</h2>',
+    parts = ['<h2 id="specs">4. Specifications</h2>']
+    data = {name: _robustness(valid, strategies, name) for name in BUILTIN_NAMES}
+    if not any(data[n][s] for n in data for s in strategies):
+        return parts + [
+            "<p>This sweep has no robustness values: it was run without <code>--specs</code> "
+            "(<code>ebvs sweep … --specs</code> monitors every valid run's arc with rtamt and fills the "
+            "<code>robustness_&lt;spec&gt;</code> columns).</p>"
+        ]
+    parts.append(
         "<p>Per run, the STL robustness ρ of each built-in spec on the run's arc (rtamt; "
         "<code>ebvs check</code> gives the formulas): ρ ≥ 0 satisfied, ρ &lt; 0 violated, |ρ| how far from the "
         "boundary (px for visible and converges, s for off_bounded, m for in_front). The least robust run is the "
-        "one to replay, or to start <code>ebvs falsify</code> from.</p>",
-    ]
+        "one to replay, or to start <code>ebvs falsify</code> from.</p>"
+    )
+    parts.append(_specs_figure(data, strategies))
     srows = []
     for name in BUILTIN_NAMES:
-        col = f"robustness_{name}"
         for st in strategies:
-            pairs = [(float(r[col]), r["run"]) for r in valid[st] if r.get(col) is not None and np.isfinite(r[col])]
+            pairs = data[name][st]
             if not pairs:
                 srows.append([name, st, 0, "–", "–", "–", "–"])
                 continue
