@@ -110,7 +110,7 @@ def test_every_embedded_image_decodes_and_the_text_has_no_missing_values(report)
         img = mpimg.imread(io.BytesIO(base64.b64decode(b)), format="png")
         assert img.shape[1] >= 1200 and img.shape[0] > 100
     text = re.sub(r"<[^>]+>", " ", re.sub(r'src="data:[^"]*"', "", html))
-    for bad in (r"\bnan\b", r"\bNone\b", r"\(none\)", r"\b1 events\b", r"\b1 intervals\b"):
+    for bad in (r"\bnan\b", r"\bNone\b", r"\(none\)", r"\b1 events\b", r"\b1 intervals\b", r"\w\(s\)"):
         assert not re.search(bad, text), bad
 
 
@@ -227,7 +227,7 @@ def test_moving_target_section(report):
     }.items():
         assert rows[f"strategy-{s}"][1] == outcome
     assert float(rows["strategy-predict"][7]) > 40 and float(rows["strategy-odometry"][7]) > 40
-    assert "bounces 1 time(s)" in sec and 'id="moving-target_motion"' in sec
+    assert "bounces once off the wall" in sec and 'id="moving-target_motion"' in sec
 
 
 def test_reproduce_rejects_bad_sizes(tmp_path):

@@ -139,7 +139,7 @@ def robustness_section(rows, scenario: str, file: str, runs: int, noise_levels, 
         "frame, on the features the controller extracts; the event generator watches the true image) × "
         "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
         "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
-        f"prediction), {runs} start(s) each (the scenario's own start, then perturbed starts "
+        f"prediction), {runs} {'start' if runs == 1 else 'starts'} each (the scenario's own start, then perturbed starts "
         "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
         f"features within the tolerance. Rows in <code>{escape(file)}</code>.</p>",
         robustness_tables(
@@ -153,14 +153,19 @@ def robustness_section(rows, scenario: str, file: str, runs: int, noise_levels, 
     )
 
 
+def _bounces(n: int) -> str:
+    times = {1: "once", 2: "twice"}.get(int(n), f"{int(n)} times")
+    return "does not bounce off the wall" if int(n) == 0 else f"bounces {times} off the wall"
+
+
 def _plate(sc) -> str:
     summ = sc.target_motion.summary() if sc.target_motion is not None else None
     if summ is None:
         return "<p>No target motion in this scenario.</p>"
     return (
         f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
-        f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
-        f"time(s) off the wall, stops at t = {num(summ['stop_time_s'], '{:.3f}')} s, "
+        f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), {_bounces(summ['bounces'])}, "
+        f"stops at t = {num(summ['stop_time_s'], '{:.3f}')} s, "
         f"{100 * summ['displacement_m']:.1f} cm from where it was "
         f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>"
     )

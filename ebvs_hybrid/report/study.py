@@ -50,7 +50,7 @@ def _overview(title, source, rows, strategies, runs, invalid_runs) -> list[str]:
         "<p>"
         + (f"Source: <code>{escape(source)}</code>. " if source else "")
         + f"{len(runs)} perturbed starts × {len(strategies)} strategies ({', '.join(map(escape, strategies))}), "
-        f"{len(rows)} rows. {len(invalid_runs)} start(s) were rejected by the scenario after the sweep's "
+        f"{len(rows)} rows. {len(invalid_runs)} {'start was' if len(invalid_runs) == 1 else 'starts were'} rejected by the scenario after the sweep's "
         f"redraws (<code>{INVALID_START}</code>: a joint outside its limits, a point behind the camera or a "
         "feature outside the image); they appear in the outcome table but not in any rate, histogram or "
         "difference below.</p>",

@@ -69,7 +69,9 @@ def hist_panel(ax, data_by_strategy: dict, strategies, title, xlabel, integer=Fa
         n_clip = sum(int((a < clip_below).sum()) for a in arrays)
         if n_clip:
             arrays = [np.maximum(a, clip_below) for a in arrays]
-            title = f"{title} ({n_clip} value(s) < {clip_below:g} shown at {clip_below:g})"
+            title = (
+                f"{title} ({n_clip} {'value' if n_clip == 1 else 'values'} < {clip_below:g} shown at {clip_below:g})"
+            )
     allv = np.concatenate([a for a in arrays if a.size] or [np.zeros(0)])
     if allv.size == 0:
         ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
