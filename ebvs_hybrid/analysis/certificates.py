@@ -23,10 +23,11 @@ spelled out with each function and in the README (*Certificates*).
    events caused by different features; shown next to the observed
    ``min_same_guard_interval_s`` and ``min_inter_event_time``.
 3. **Lyapunov function in ON.** ``V = ‖s - s*‖²`` (px²). Along an ON flow
-   ``V̇ = 2 eᵀ L v`` (``v`` the executed twist, :func:`executed_twist`) and, with ``v = -k L̂⁺ e``, ``V̇ = -2k eᵀ sym(L L̂⁺) e ≤ -2k λ_min V``:
-   ``lyapunov_min_eig`` is the smallest eigenvalue of ``sym(L L̂⁺) = (L L̂⁺ + (L L̂⁺)ᵀ)/2``
-   along the run's ON samples (``L`` the true interaction matrix, ``L̂⁺`` the controller's
-   own, with its model errors). With four points ``L L̂⁺`` is 8×8 of rank 6, so
+   ``V̇ = 2 eᵀ L v`` (``v`` the executed twist, :func:`executed_twist`) and, with the commanded
+   ``v_c = -k L̂⁺ e`` executed as ``v = E v_c`` (``E`` = :func:`arm_map`, the identity for a true
+   hand-eye), ``V̇ = -2k eᵀ sym(L E L̂⁺) e ≤ -2k λ_min V``: ``lyapunov_min_eig`` is the smallest
+   eigenvalue of ``sym(M) = (M + Mᵀ)/2``, ``M = L E L̂⁺``, along the run's ON samples (``L``
+   the true interaction matrix, ``L̂⁺`` the controller's own, with its model errors). With four points ``M`` is 8×8 of rank 6, so
    ``λ_min ≤ 0`` (= 0 when ``L̂ = L``: a projector): the eigenvalue alone never proves
    decrease, hence ``lyapunov_on_decreasing``, checked on the run: ``V̇ ≤ 0`` at every ON
    sample and ``V`` not increasing between consecutive samples of one ON
