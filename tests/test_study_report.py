@@ -1,9 +1,11 @@
 """ebvs_hybrid.report.study: the sweep HTML report and the Wilson interval."""
 
 import base64
+import io
 import math
 import re
 
+import matplotlib.image as mpimg
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -46,6 +48,11 @@ def test_report_has_the_sections_and_embedded_images(sweep_file, tmp_path):
     imgs = images(text)
     assert len(imgs) >= 7
     assert all(base64.b64decode(b)[:8] == PNG for b in imgs)
+    for b in imgs:  # decodable, at least 1200 px wide (readable in a 1250 px page)
+        assert mpimg.imread(io.BytesIO(base64.b64decode(b)), format="png").shape[1] >= 1200
+    plain = re.sub(r"<[^>]+>", " ", re.sub(r'src="data:[^"]*"', "", text))
+    for bad in (r"\bnan\b", r"\bNone\b", r"\(none\)", r"\w\(s\)"):
+        assert not re.search(bad, plain), bad
     assert "http://" not in text and "https://" not in text  # self-contained
     assert [p.name for p in tmp_path.iterdir()] == ["report.html"]
 
