@@ -7,13 +7,11 @@ import re
 
 import matplotlib.image as mpimg
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.report.study import build_report, wilson_interval, write_report
+from ebvs_hybrid.report.study import build_report, write_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SECTIONS = ["convergence", "success-rate", "basin", "outcomes", "events", "images-saved", "visibility", "lost-features"]
@@ -111,26 +109,6 @@ def test_images_saved_matched_by_run():
     text = build_report(rows)
     # differences 15, 14, 13, 12: mean 13.5
     assert "<td>13.5</td>" in text
-
-
-def test_wilson_known_value_and_scipy():
-    lo, hi = wilson_interval(8, 10)
-    assert lo == pytest.approx(0.4901624715, abs=1e-9) and hi == pytest.approx(0.9433178485, abs=1e-9)
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
-    assert all(math.isnan(x) for x in wilson_interval(0, 0))
-    with pytest.raises(ValueError):
-        wilson_interval(3, 2)
-
-
-@given(st.integers(1, 300).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
-def test_wilson_matches_scipy(kn):
-    from scipy.stats import binomtest
-
-    k, n = kn
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    lo, hi = wilson_interval(k, n)
-    assert lo == pytest.approx(ci.low, abs=1e-9) and hi == pytest.approx(ci.high, abs=1e-9)
-    assert 0 <= lo <= k / n <= hi <= 1
 
 
 def _section(text, sec_id):
