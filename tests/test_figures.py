@@ -125,7 +125,10 @@ def test_base_frame_hold_is_constant_in_fig9(runs):
     r = rs["hold"]
     fig = figures.fig9(r)
     (ax,) = fig.axes
-    assert ax.get_title(loc="left").startswith("Fig. 9") and len(_gid(ax.patches, "off-span")) == r.metrics["off_intervals"]
+    assert (
+        ax.get_title(loc="left").startswith("Fig. 9")
+        and len(_gid(ax.patches, "off-span")) == r.metrics["off_intervals"]
+    )
     v = r.flange_twist()[:, :3]
     for t0, t1, _ in figures.off_spans(r.t, r.mode):
         k = np.flatnonzero((r.t > t0) & (r.t < t1) & (r.mode != "ON"))
