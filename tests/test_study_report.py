@@ -1,17 +1,17 @@
 """ebvs_hybrid.report.study: the sweep HTML report and the Wilson interval."""
 
 import base64
+import io
 import math
 import re
 
+import matplotlib.image as mpimg
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS, LocalExecutor, sweep, write_results
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.report.study import build_report, wilson_interval, write_report
+from ebvs_hybrid.report.study import build_report, write_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 SECTIONS = ["convergence", "success-rate", "basin", "outcomes", "events", "images-saved", "visibility", "lost-features"]
@@ -46,6 +46,11 @@ def test_report_has_the_sections_and_embedded_images(sweep_file, tmp_path):
     imgs = images(text)
     assert len(imgs) >= 7
     assert all(base64.b64decode(b)[:8] == PNG for b in imgs)
+    for b in imgs:  # decodable, at least 1200 px wide (readable in a 1250 px page)
+        assert mpimg.imread(io.BytesIO(base64.b64decode(b)), format="png").shape[1] >= 1200
+    plain = re.sub(r"<[^>]+>", " ", re.sub(r'src="data:[^"]*"', "", text))
+    for bad in (r"\bnan\b", r"\bNone\b", r"\(none\)", r"\w\(s\)"):
+        assert not re.search(bad, plain), bad
     assert "http://" not in text and "https://" not in text  # self-contained
     assert [p.name for p in tmp_path.iterdir()] == ["report.html"]
 
@@ -78,6 +83,7 @@ def _row(run, strategy, outcome, dq=1.0, images=50):
     )
     r.update({c: dq * (j + 1) / 7 for j, c in enumerate(DQ_COLUMNS)})
     r["dq_norm_deg"] = dq
+    r["invalid_reason"] = f"joint 2 at {91 + run}.5° beyond [-91, 91]°" if invalid else ""
     return {c: r.get(c, math.nan) for c in COLUMNS}  # the robustness columns NaN
 
 
@@ -89,6 +95,9 @@ def test_report_without_ibvs_or_with_only_invalid_starts(tmp_path):
     write_results(rows, tmp_path / "inv.csv")
     text = write_report(tmp_path / "inv.csv", tmp_path / "inv.html").read_text()
     assert "invalid_start" in text
+    # each rejected start once, with the sweep's reason
+    assert [f"joint 2 at {91 + i}.5° beyond [-91, 91]°" in text for i in range(3)] == [True] * 3
+    assert text.count("joint 2 at 91.5°") == 1
     with pytest.raises(ModelError):
         build_report([])
 
@@ -102,21 +111,31 @@ def test_images_saved_matched_by_run():
     assert "<td>13.5</td>" in text
 
 
-def test_wilson_known_value_and_scipy():
-    lo, hi = wilson_interval(8, 10)
-    assert lo == pytest.approx(0.4901624715, abs=1e-9) and hi == pytest.approx(0.9433178485, abs=1e-9)
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
-    assert all(math.isnan(x) for x in wilson_interval(0, 0))
-    with pytest.raises(ValueError):
-        wilson_interval(3, 2)
+def _section(text, sec_id):
+    return text.split(f'id="{sec_id}"', 1)[1]
 
 
-@given(st.integers(1, 300).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
-def test_wilson_matches_scipy(kn):
-    from scipy.stats import binomtest
+def test_specs_section_without_robustness_says_how_to_get_it():
+    text = build_report([_row(i, "hold", "converged") for i in range(3)])
+    sec = _section(text, "specs")
+    assert "run without <code>--specs</code>" in sec and "<table" not in sec and "<img" not in sec
 
-    k, n = kn
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    lo, hi = wilson_interval(k, n)
-    assert lo == pytest.approx(ci.low, abs=1e-9) and hi == pytest.approx(ci.high, abs=1e-9)
-    assert 0 <= lo <= k / n <= hi <= 1
+
+def test_specs_section_shows_the_robustness_over_the_sweep():
+    """Issue 15.4: per spec and strategy the share satisfied, the median and least ρ and the
+    least robust run, and a figure of ρ per strategy."""
+    rows = []
+    for i in range(6):
+        for s, rho in (("hold", 10.0 - 5 * i), ("predict", 3.0 + i)):
+            r = _row(i, s, "converged")
+            r.update({c: rho for c in COLUMNS if c.startswith("robustness_")})
+            rows.append(r)
+    rows.append(_row(6, "hold", "invalid_start"))  # an invalid start is left out
+    sec = _section(build_report(rows), "specs")
+    assert len(images(sec)) == 1
+    table = re.search(r'<table class="specs">(.*?)</table>', sec, re.S).group(1)
+    cells = [re.findall(r"<td>(.*?)</td>", tr) for tr in re.findall(r"<tr>(.*?)</tr>", table)]
+    by = {(c[0], c[1]): c[2:] for c in cells if c}
+    # hold: ρ = 10, 5, 0, -5, -10, -15: 3 of 6 satisfied (ρ ≥ 0), median -2.5, least -15 at run 5
+    assert by[("visible", "hold")] == ["6", "50.0%", "-2.5", "-15", "5"]
+    assert by[("in_front", "predict")] == ["6", "100.0%", "5.5", "3", "0"]

@@ -9,7 +9,9 @@ Run ``i`` of a sweep with seed ``S`` starts from ::
 drawn from ``np.random.default_rng(np.random.SeedSequence(S).spawn(n)[i])``. A child of
 ``SeedSequence.spawn`` is identified by ``(S, i)`` alone, so run ``i``'s draw does not depend
 on ``n``, on the executor nor on the process that runs it: the first 20 runs of a 1000-run
-sweep are the 20 runs of a 20-run sweep with the same seed.
+sweep are the 20 runs of a 20-run sweep with the same seed. A draw the scenario would reject
+is redrawn (:func:`~ebvs_hybrid.analysis.perturbation.draw_valid_perturbations`: at most 20
+draws, attempt ``a`` from ``SeedSequence(S, spawn_key=(i, a))``, so still from ``(S, i)`` alone).
 
 The rows
 --------
@@ -17,7 +19,8 @@ One row per (run, strategy), with exactly the columns of :data:`COLUMNS`:
 
 ``run, strategy, converged, outcome, n_events, off_intervals, images_processed, t_converge,
 final_error_px, min_border_margin_px, min_inter_event_time, dq1_deg … dq7_deg, dq_norm_deg,
-robustness_visible, robustness_converges, robustness_off_bounded, robustness_in_front``
+robustness_visible, robustness_converges, robustness_off_bounded, robustness_in_front,
+invalid_reason``
 
 The ``robustness_<name>`` columns are the STL robustness of the built-in specs
 (:mod:`ebvs_hybrid.analysis.specs`) on the run's arc; the batch path replays each valid run on the
@@ -30,7 +33,8 @@ written before these columns existed reads back with them NaN.
 A drawn start that the scenario rejects (a joint outside its limits, the target behind the
 camera or not wholly in the image: :meth:`Scenario.replace` raises
 :class:`~ebvs_hybrid.errors.ModelError`) is still a row, for every strategy, with outcome
-``"invalid_start"`` (:data:`INVALID_START`), ``converged = False``, the counts
+``"invalid_start"`` (:data:`INVALID_START`), ``invalid_reason`` saying why (e.g. ``joint 2 at
+97.3° beyond [-91, 91]°``; empty in valid rows), ``converged = False``, the counts
 (``n_events``, ``off_intervals``, ``images_processed``) empty (None / null) and the float
 metrics NaN; its perturbation columns are filled in. Nothing was simulated for it, so the
 report leaves such rows out of the success rates and counts them separately. Any other error
@@ -76,7 +80,7 @@ import numpy as np
 
 from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
 from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path, resume_rows
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.analysis.perturbation import draw_perturbations, draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
     atomic_write,
@@ -237,8 +241,8 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     from ebvs_hybrid.engines.work import check_work
 
     check_work(sc, engine)
-    dq = draw_perturbations(sc, n, seed, scale)
-    q0s = sc.q0[None, :] + np.radians(dq)
+    draws = draw_valid_perturbations(key, n, seed, scale)  # invalid starts redrawn, run i from (seed, i) alone
+    q0s = sc.q0[None, :] + np.radians(draws.dq)
     _check_backend(sc, strategies, engine, backend)
     tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
     fp = fingerprint(

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ebvs_hybrid.analysis.perturbation import invalid_reason
 from ebvs_hybrid.analysis.specs import ROBUSTNESS_COLUMNS
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
@@ -43,7 +44,7 @@ N_JOINTS = 7
 DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
 INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]
 BOOL_COLUMNS = ["converged"]
-STR_COLUMNS = ["strategy", "outcome"]
+STR_COLUMNS = ["strategy", "outcome", "invalid_reason"]
 FLOAT_COLUMNS = [
     "t_converge",
     "final_error_px",
@@ -52,6 +53,7 @@ FLOAT_COLUMNS = [
     *DQ_COLUMNS,
     "dq_norm_deg",
     *ROBUSTNESS_COLUMNS,
+    "invalid_reason",  # why the scenario rejected the start (invalid_start rows), else empty
 ]
 COLUMNS = [
     "run",
@@ -69,7 +71,7 @@ COLUMNS = [
     "dq_norm_deg",
     *ROBUSTNESS_COLUMNS,
 ]
-OPTIONAL_COLUMNS = set(ROBUSTNESS_COLUMNS)  # NaN when a file has not got them
+OPTIONAL_COLUMNS = {*ROBUSTNESS_COLUMNS, "invalid_reason"}  # NaN when a file has not got them
 
 
 @functools.lru_cache(maxsize=16)
@@ -108,9 +110,10 @@ def _nan(x) -> float:
     return float("nan") if x is None else float(x)
 
 
-def _invalid_fields() -> dict:
-    """The cells of an ``invalid_start`` row: nothing was simulated."""
+def _invalid_fields(reason: str) -> dict:
+    """The cells of an ``invalid_start`` row: nothing was simulated; ``reason`` says why."""
     row = dict(
+        invalid_reason=reason,
         converged=False,
         outcome=INVALID_START,
         n_events=None,
@@ -150,8 +153,8 @@ def run_one(
     row = {"run": int(run), "strategy": str(Strategy(strategy).value)}
     try:
         sc_run = sc.replace(q0=q0)
-    except ModelError:
-        row.update(_invalid_fields())
+    except ModelError as exc:
+        row.update(_invalid_fields(invalid_reason(sc, q0) or str(exc)))
         return _finish(row, dq)
     res = simulate(sc_run, strategy=strategy, engine=engine, backend=backend)
     # specs: monitor the built-in specifications (the robustness_<name> columns; NaN otherwise)
@@ -159,6 +162,7 @@ def run_one(
     m = res.metrics
     converged = bool(m["converged"])
     row.update(
+        invalid_reason="",
         converged=converged,
         outcome=str(getattr(m["outcome"], "value", m["outcome"])),
         n_events=int(m["n_events"]),
@@ -176,6 +180,7 @@ def _batch_fields(m: dict, i: int) -> dict:
     """Row ``i``'s cells from :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`'s metrics."""
     converged = bool(m["converged"][i])
     return dict(
+        invalid_reason="",
         converged=converged,
         outcome=str(m["outcome"][i]),
         n_events=int(m["n_events"][i]),
@@ -210,7 +215,7 @@ def run_batch_rows(
     for i, run in enumerate(runs):
         row = {"run": int(run), "strategy": strategy}
         if not b.valid[i]:
-            row.update(_invalid_fields())
+            row.update(_invalid_fields(invalid_reason(sc, q0s[i]) or "rejected by the scenario"))
         else:
             if specs:  # the batch keeps no arc: replay the run for the specs (tens of times a batch run's cost)
                 sc_run = sc.replace(q0=q0s[i])

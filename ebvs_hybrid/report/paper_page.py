@@ -13,7 +13,7 @@ True
 
 from __future__ import annotations
 
-from ebvs_hybrid.report.html import escape, figure_html, num
+from ebvs_hybrid.report.html import escape, figure_html, html_table, num
 from ebvs_hybrid.report.paper_figures import Experiment, Shot
 from ebvs_hybrid.report.paper_tables import (
     comparison_table,
@@ -31,6 +31,7 @@ __all__ = [
     "sweep_section",
     "robustness_section",
     "moving_section",
+    "falsification_section",
     "page",
 ]
 
@@ -60,7 +61,7 @@ DATA_LOAD_NOTE = (
 )
 
 CSS = """
-body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+body{font-family:sans-serif;max-width:1320px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em}
 table.results{border-collapse:collapse;font-size:.85em;margin:1em 0}
 table.results th,table.results td{border:1px solid #bbb;padding:.3em .5em;vertical-align:top;text-align:left}
@@ -116,8 +117,9 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
     body = [
         f"<p>{runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
         f"scenario's σ, seed {seed}; <code>ebvs_hybrid.analysis.sweep</code>) × every strategy on the "
-        "sampled engine. Starts the scenario rejects (a joint beyond its limits, a feature outside "
-        "the image) are counted apart and left out of the rates. Rows in "
+        "sampled engine. A draw the scenario rejects (a joint beyond its limits, a feature outside "
+        "the image, a point behind the camera) is redrawn, at most 20 draws per start; a start still "
+        "invalid is counted apart and left out of the rates. Rows in "
         + ", ".join(f"<code>sweep_{escape(n)}.csv</code>" for n in rows_by_scenario)
         + ".</p>"
     ]
@@ -137,7 +139,7 @@ def robustness_section(rows, scenario: str, file: str, runs: int, noise_levels, 
         "frame, on the features the controller extracts; the event generator watches the true image) × "
         "focal-length error δ ∈ {" + ", ".join(f"{100 * x:+.0f} %" for x in focal_errors) + "} (the "
         "controller's f<sub>x</sub>, f<sub>y</sub> are (1 + δ) times the true ones, in L̂, VVS and the "
-        f"prediction), {runs} start(s) each (the scenario's own start, then perturbed starts "
+        f"prediction), {runs} {'start' if runs == 1 else 'starts'} each (the scenario's own start, then perturbed starts "
         "at half the scenario's σ; noise seed = start index). Converged means the <em>true</em> "
         f"features within the tolerance. Rows in <code>{escape(file)}</code>.</p>",
         robustness_tables(
@@ -151,14 +153,19 @@ def robustness_section(rows, scenario: str, file: str, runs: int, noise_levels, 
     )
 
 
+def _bounces(n: int) -> str:
+    times = {1: "once", 2: "twice"}.get(int(n), f"{int(n)} times")
+    return "does not bounce off the wall" if int(n) == 0 else f"bounces {times} off the wall"
+
+
 def _plate(sc) -> str:
     summ = sc.target_motion.summary() if sc.target_motion is not None else None
     if summ is None:
         return "<p>No target motion in this scenario.</p>"
     return (
         f"<p>The plate is pushed at t = {summ['push_time_s']:g} s at {summ['push_speed_mps']:g} m/s "
-        f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), bounces {summ['bounces']} "
-        f"time(s) off the wall, stops at t = {num(summ['stop_time_s'], '{:.3f}')} s, "
+        f"(pymunk, Coulomb friction μ = {sc.target_motion.spec.friction:g}), {_bounces(summ['bounces'])}, "
+        f"stops at t = {num(summ['stop_time_s'], '{:.3f}')} s, "
         f"{100 * summ['displacement_m']:.1f} cm from where it was "
         f"(≈ {sc.camera.fx * summ['displacement_m'] / sc.Z_star:.0f} px at the desired depth).</p>"
     )
@@ -181,6 +188,57 @@ def moving_section(sc, results, engine: str, shots: list[Shot]) -> str:
     )
 
 
+FALSIFY_HEAD = (
+    "strategy",
+    "least robustness found",
+    "start: q0 + Δq, Δq [deg]",
+    "run from it (sampled)",
+    "events",
+    "min border margin [px]",
+    "scenario file",
+)
+
+
+def falsification_section(rows, scenario: str, spec: str, budget: int, seed: int) -> str:
+    """The least robust start per strategy (rows of
+    :func:`~ebvs_hybrid.report.reproduce.falsified_rows`), with the search's budget."""
+    body = []
+    for row in rows:
+        f = row["falsification"]
+        if f is None:
+            cells = (escape(row["strategy"]), f"no valid start among the {budget} runs", "—", "—", "—", "—", "—")
+            body.append((f"strategy-{row['strategy']}", cells))
+            continue
+        verdict = "satisfied" if f.robustness >= 0 else "<b>violated</b>"
+        cells = (
+            escape(row["strategy"]),
+            f"ρ = {f.robustness:.4g} ({verdict})",
+            "[" + ", ".join(f"{x:+.2f}" for x in row["dq_deg"]) + "]",
+            escape(row["outcome"]),
+            str(row["n_events"]),
+            num(row["min_border_margin_px"], "{:.1f}"),
+            f"<code>{escape(row['file'])}</code>",
+        )
+        body.append((f"strategy-{row['strategy']}", cells))
+    f0 = next((r["falsification"] for r in rows if r["falsification"] is not None), None)
+    formula = f"<code>{escape(f0.spec.formula)}</code>" if f0 is not None else ""
+    intro = (
+        f"<p>For each strategy, the start of <code>{escape(scenario)}</code> that is least robust for the "
+        f"spec <code>{escape(spec)}</code> ({formula}; ρ in px, ρ &lt; 0: a feature left the image), "
+        f"searched by CMA-ES (<code>ebvs_hybrid.analysis.falsify</code>, seed {seed}) in the box of ±3 σ per "
+        f"joint around the scenario's start, on the sampled engine's batch path. <b>Budget: {budget} runs per "
+        "strategy</b>, kept small so that the report stays quick: a larger budget (<code>ebvs falsify … "
+        "--budget 300</code>) can find a less robust start, and a positive ρ here is no proof that none "
+        "violates the spec. Each worst start is written as a scenario file that reproduces its robustness "
+        "(<code>ebvs check FILE --strategy S --engine sampled</code>).</p>"
+    )
+    return (
+        f'<section id="falsification">\n<h2>Falsification: the least robust start per strategy</h2>\n{intro}\n'
+        + html_table(FALSIFY_HEAD, body, "results falsification")
+        + "\n</section>"
+    )
+
+
 def page(engine: str, strategies, sections) -> str:
     """The whole page around the sections."""
     import ebvs_hybrid
@@ -195,7 +253,7 @@ def page(engine: str, strategies, sections) -> str:
         f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
         f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
         f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
-        f"focal-length error, and a moving target.</p>\n"
+        f"focal-length error, a moving target and the least robust start per strategy.</p>\n"
         f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
         + "\n".join(sections)
         + "\n</body></html>\n"
