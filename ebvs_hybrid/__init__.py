@@ -12,6 +12,7 @@ from ebvs_hybrid.engines.sampled.batch import simulate_batch
 from ebvs_hybrid.errors import EbvsError, ModelError, VVSError
 from ebvs_hybrid.hybrid.automaton import Mode, Outcome, Strategy
 from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_names
+from ebvs_hybrid.version import __version__
 
 __all__ = [
     "simulate",
@@ -26,5 +27,5 @@ __all__ = [
     "ModelError",
     "VVSError",
     "simulate_batch",
+    "__version__",
 ]
-__version__ = "0.1.0"

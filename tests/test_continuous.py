@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ebvs_hybrid
-from ebvs_hybrid.engines.continuous.driver import segment_events
+from ebvs_hybrid.engines.continuous.ivp import segment_events
 from ebvs_hybrid.hybrid.regions import Regions
 
 

@@ -78,8 +78,8 @@ def meta_path(out_path) -> Path:
 
 def fingerprint(sc, *, engine: str, backend: str, seed: int, n: int, scale: float, strategies, specs: bool) -> dict:
     """What defines a sweep's rows (see the module docstring), as a JSON-able dict."""
-    from ebvs_hybrid import __version__
     from ebvs_hybrid.scenario.definition import scenario_to_toml
+    from ebvs_hybrid.version import __version__
 
     digest = hashlib.sha256(scenario_to_toml(sc).encode("utf-8", "surrogatepass")).hexdigest()[:16]
     return {

@@ -56,7 +56,7 @@ def _check_seed(seed):
     return int(seed)
 
 
-def _check_scale(scale):
+def check_scale(scale):
     try:
         x = float(scale)
     except (TypeError, ValueError):
@@ -76,7 +76,7 @@ def draw_perturbations(scenario, n: int, seed: int, scale: float = 1.0) -> np.nd
     sc = load_scenario(scenario)
     n = _check_n(n)
     seed = _check_seed(seed)
-    scale = _check_scale(scale)
+    scale = check_scale(scale)
     sigma = scale * float(sc.joint_sigma_deg)
     dim = sc.q0.shape[0]
     return _spawned_normals(seed, n, dim) * sigma
@@ -140,7 +140,7 @@ def draw_valid_perturbations(scenario, n: int, seed: int, scale: float = 1.0, at
     them without drawing again."""
     if isinstance(attempts, bool) or not isinstance(attempts, (int, np.integer)) or attempts < 1:
         raise ModelError("attempts", attempts, "an integer >= 1")
-    args = (_check_n(n), _check_seed(seed), _check_scale(scale), int(attempts))
+    args = (_check_n(n), _check_seed(seed), check_scale(scale), int(attempts))
     if isinstance(scenario, (str, Path)):
         path = Path(scenario)
         stamp = path.stat().st_mtime_ns if path.suffix == ".toml" and path.is_file() else 0  # a file edited: drawn anew

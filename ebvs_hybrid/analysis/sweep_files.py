@@ -86,7 +86,9 @@ def _csv_cell(col, v) -> str:
 
 def cell(row: dict, col: str):
     """``row[col]``; NaN for an optional column the row has not got (rows made elsewhere)."""
-    return row.get(col, math.nan) if col in OPTIONAL_COLUMNS else row[col]
+    if col in OPTIONAL_COLUMNS:
+        return row.get(col, "" if col == "invalid_reason" else math.nan)
+    return row[col]
 
 
 def csv_line_cells(row: dict) -> list[str]:
@@ -111,6 +113,8 @@ def _known_outcome(text: str) -> str:
 
 
 def _parse_cell(col, text: str):
+    if col == "invalid_reason":  # free text (why a start was rejected), empty in valid rows
+        return text
     if col == "strategy":
         return _known_strategy(text)
     if col == "outcome":
@@ -186,6 +190,8 @@ def _parquet_rows(p: Path, shown: str) -> list[dict]:
 
 def _typed(col: str, v):
     """One Parquet cell as the type its column holds (a string where a number belongs is refused)."""
+    if col == "invalid_reason":  # free text; a file written before the column has none
+        return "" if v is None else str(v)
     if col in FLOAT_COLUMNS:
         if v is None:
             return math.nan
@@ -252,7 +258,7 @@ def parse_csv_rows(lines: Lines) -> list[dict]:
                 continue
             if any(len(x) > MAX_FIELD for x in rec):
                 raise ValueError("field too long")
-            rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else math.nan for c in COLUMNS})
+            rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else cell({}, c) for c in COLUMNS})
         return rows
     except ModelError as exc:
         if exc.field == "results":

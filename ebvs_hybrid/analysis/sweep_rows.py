@@ -53,7 +53,6 @@ FLOAT_COLUMNS = [
     *DQ_COLUMNS,
     "dq_norm_deg",
     *ROBUSTNESS_COLUMNS,
-    "invalid_reason",  # why the scenario rejected the start (invalid_start rows), else empty
 ]
 COLUMNS = [
     "run",
@@ -70,6 +69,7 @@ COLUMNS = [
     *DQ_COLUMNS,
     "dq_norm_deg",
     *ROBUSTNESS_COLUMNS,
+    "invalid_reason",  # why the scenario rejected the start (invalid_start rows), else empty
 ]
 OPTIONAL_COLUMNS = {*ROBUSTNESS_COLUMNS, "invalid_reason"}  # NaN when a file has not got them
 

@@ -107,7 +107,7 @@ def cmd_sweep(a):
     """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.analysis.sweep`)."""
     import time
 
-    from ebvs_hybrid.analysis.perturbation import _check_scale, draw_valid_perturbations
+    from ebvs_hybrid.analysis.perturbation import check_scale, draw_valid_perturbations
     from ebvs_hybrid.analysis.sweep import (
         DaskExecutor,
         LocalExecutor,
@@ -124,7 +124,7 @@ def cmd_sweep(a):
     strategies = parse_strategies(a.strategies)
     check_sweep_size(n, len(strategies), "--n")
     try:
-        scale = _check_scale(a.scale)
+        scale = check_scale(a.scale)
     except ModelError:
         raise ModelError("--scale", a.scale, "a finite number >= 0") from None
     try:

@@ -57,7 +57,7 @@ _DIRECT_SETUP = "t_bound" in inspect.signature(_ivp_common.select_initial_step).
 class Segment:
     """One flow segment: the samples ``t`` (K+1,) and ``y`` (K+1, n) (the start, every step
     end, the event point), ``fired`` (the tag of the terminal event, as
-    :func:`~ebvs_hybrid.engines.continuous.driver.segment_events` names them), ``status`` (0: the
+    :func:`~ebvs_hybrid.engines.continuous.ivp.segment_events` names them), ``status`` (0: the
     segment's end, 1: an event, -1: the step failed), ``hit`` (the scan's first crossing) and
     :meth:`samples` (what is recorded at samples ``k0 .. k1-1``)."""
 
