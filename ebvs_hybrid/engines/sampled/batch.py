@@ -19,10 +19,12 @@ Example
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.frame_loop import FrameLoop
@@ -30,6 +32,7 @@ from ebvs_hybrid.engines.sampled.records import MetricsRecord
 from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
+from ebvs_hybrid.scenario.definition import Scenario
 from ebvs_hybrid.servo.latency import Latency
 
 __all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START"]
@@ -120,9 +123,18 @@ def valid_starts(sc, q0s, uv0, Pc0):
 
 
 # ------------------------------------------------------------------------- the engine
-def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, backend="auto") -> BatchResult:
+def simulate_batch(
+    scenario: Scenario | str | os.PathLike,
+    n: int | None = None,
+    seed: int = 0,
+    q0: ArrayLike | None = None,
+    strategy: str | None = None,
+    scale: float = 1.0,
+    backend: str = "auto",
+) -> BatchResult:
     """Run ``n`` perturbed starts of ``scenario`` (drawn as the sweep does:
-    :func:`ebvs_hybrid.analysis.perturbation.draw_perturbations` with ``seed`` and ``scale``), or the starts
+    :func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
+    a rejected draw redrawn, run i from ``(seed, i)`` alone), or the starts
     ``q0`` (an ``(N, 7)`` array, radians), with ``strategy`` (default the scenario's) on the
     sampled engine's ``backend`` (``"auto"``, ``"compiled"``, ``"vm"``, ``"reference"``), all
     at once. Returns a :class:`BatchResult`."""
@@ -135,11 +147,11 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
     if q0 is None:
         if n is None:
             raise ModelError("n", n, "a number of runs (or q0, an (N, 7) array of starts)")
-        from ebvs_hybrid.analysis.perturbation import draw_perturbations
+        from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 
         if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
             check_batch(int(n), "n")  # before the draws: n = 10**9 is one line, not a MemoryError
-        q0s = sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed, scale))
+        q0s = sc.q0[None, :] + np.radians(draw_valid_perturbations(sc, n, seed, scale).dq)
     else:
         if is_complex(q0):
             raise ModelError("q0", "complex numbers", f"an (N, {sc.q0.shape[0]}) array of real starts")
