@@ -180,3 +180,48 @@ def test_at_most_twice_the_workers_tasks_are_in_flight():
             with lock:
                 state["now"] -= 1
     assert sorted(got) == list(range(50)) and state["most"] <= 4
+
+
+def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tmp_path):
+    pytest.importorskip("distributed")
+    from ebvs_hybrid.analysis.sweep import sweep
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [os.path.join(os.path.dirname(sys.executable), "dask")]
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    scheduler = subprocess.Popen(
+        [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet
+    )
+    worker = subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--no-dashboard"], **quiet)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                ex = DaskExecutor(address, timeout=2.0)
+                break
+            except ModelError:
+                assert time.monotonic() < deadline, "the scheduler did not start"
+                time.sleep(0.3)
+
+        class KillTheScheduler:
+            def imap_unordered(self, fn, tasks):
+                for k, row in enumerate(ex.imap_unordered(fn, tasks)):
+                    yield row
+                    if k == 0:
+                        scheduler.kill()
+
+        out = tmp_path / "lost.csv"
+        t0 = time.monotonic()
+        with pytest.raises(ModelError, match="lost mid-sweep"):
+            sweep("paper-5.1", 40, 1, "hold,ibvs", out, KillTheScheduler(), progress=False, engine="continuous")
+        assert time.monotonic() - t0 < 60
+        ex.close()
+        assert len(read_results(journal_path(out))) >= 1 and not out.exists() and not lock_path(out).exists()
+    finally:
+        for p in (scheduler, worker):
+            p.kill()
+            p.wait()

@@ -258,6 +258,8 @@ class DaskExecutor:
         return ModelError("scheduler", where, "a scheduler that stays reachable (lost mid-sweep; --resume continues)")
 
     def _wait(self, pending):
+        from concurrent.futures import CancelledError
+
         from distributed import wait
 
         try:
@@ -267,7 +269,7 @@ class DaskExecutor:
                 raise self._lost() from None
             probe_scheduler(str(self.client.scheduler.address), self.timeout)
             return set(), set(pending)
-        except OSError:
+        except (OSError, CancelledError):  # the client cancels every future when it loses the scheduler
             raise self._lost() from None
         return set(done), set(rest)
 

@@ -160,6 +160,11 @@ def cmd_sweep(a):
             backend=a.backend,
             specs=a.specs,
         )
+    except ModelError as exc:  # the library's field names are this command's flags
+        flag = {"resume": "--resume", "out": "--out", "n": "--n", "scheduler": "--scheduler"}.get(exc.field)
+        if flag is None:
+            raise
+        raise ModelError(flag, exc.value, exc.allowed) from None
     finally:
         executor.close()
     dt = time.perf_counter() - t0
