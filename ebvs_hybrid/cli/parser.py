@@ -133,7 +133,11 @@ def _add_sweep(sub) -> None:
         "--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)"
     )
     s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
-    s.add_argument("--workers", default=None, help="local worker processes (default: all cores; 1: in-process)")
+    s.add_argument(
+        "--workers",
+        default=None,
+        help="local worker processes (default and at most: the cores, as memory allows; 1: in-process)",
+    )
     s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
     s.add_argument(
         "--specs",
@@ -143,7 +147,8 @@ def _add_sweep(sub) -> None:
     s.add_argument(
         "--resume",
         action="store_true",
-        help="continue a killed sweep: keep the rows already in --out (or its .partial.csv), run the rest",
+        help="continue a killed sweep: keep the rows in its journal <out>.partial.csv (or a finished --out), "
+        "run the rest; refused if they are another sweep's",
     )
     s.set_defaults(func=commands.cmd_sweep)
 
