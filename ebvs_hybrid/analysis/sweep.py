@@ -83,7 +83,6 @@ from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finis
 from ebvs_hybrid.analysis.perturbation import draw_perturbations, draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
-    atomic_write,
     check_out,
     need_parquet,
     read_results,
@@ -123,11 +122,6 @@ __all__ = [
     "sweep",
     "write_results",
 ]
-
-# the names other layers imported before the split
-_atomic = atomic_write
-_check_out = check_out
-_scenario_key = scenario_key
 
 
 # --------------------------------------------------------------------------- tasks
