@@ -28,6 +28,7 @@ def test_the_figure_draws_every_converging_configuration_and_the_ladder():
     assert len(ax.lines) == 1 and list(ax.lines[0].get_xdata()) == [13.0, 59.0]
     notes = [t.get_text() for t in ax.texts]
     assert "hold <b> (50 % converged)" in notes and "ibvs" in notes
+    assert "threshold σ=0.5 = periodic m=4" in notes  # one label for the configurations at one point
 
 
 def test_the_page_has_the_verdicts_and_escapes(tmp_path):

@@ -49,7 +49,7 @@ def _image_gaps(r):
 
 
 @pytest.mark.parametrize("engine", ["sampled", "continuous"])
-@pytest.mark.parametrize("sigma, rho", [(0.9, 2.0), (0.6, 1.5)])
+@pytest.mark.parametrize("sigma, rho", [(0.9, 2.0), (0.6, 1.5), (0.5, 1.25)])
 def test_the_self_triggered_bound_holds_along_the_recorded_arc(paper51, engine, sigma, rho):
     sc = paper51.replace(sigma=sigma, trigger_safety=rho)
     r = ebvs_hybrid.simulate(sc, "self-triggered", engine=engine)

@@ -67,7 +67,7 @@ COLUMNS = (
 )
 PERIODS = (2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 48, 64)  # the periodic ladder after m = 1 (ibvs)
 PAPER = ("hold", "predict", "odometry")
-DELAYS = (0.0, 0.04, 0.08, 0.12, 0.2, 0.3, 0.4)  # s: the delay sweep on the scenario's own start
+DELAYS = (0.0, 0.04, 0.08, 0.12, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # s: the delay sweep on the scenario's own start
 
 
 @dataclass(frozen=True)

@@ -82,7 +82,7 @@ def add_trigger_arguments(p):
         "--sigma", default=None, metavar="S", help="threshold, self-triggered: |s - s_k| >= S |s - s*| (default 0.5)"
     )
     g.add_argument(
-        "--trigger-safety", default=None, metavar="RHO", help="self-triggered: safety factor on the speed bound (2)"
+        "--trigger-safety", default=None, metavar="RHO", help="self-triggered: safety factor on the speed bound (1.25)"
     )
     g = p.add_argument_group("delay and processing time (ebvs_hybrid/servo/latency.py)")
     g.add_argument(

@@ -177,7 +177,7 @@ def _add_compare(sub) -> None:
     s.add_argument("--self-sigmas", default="0.5,0.9", help="self-triggered rule's sigmas (default 0.5,0.9)")
     s.add_argument(
         "--delays",
-        default="0,0.04,0.08,0.12,0.2,0.3,0.4",
+        default="0,0.04,0.08,0.12,0.2,0.3,0.4,0.6,0.8,1.0",
         help="delay sweep (s) for the max_delay_s column, on the scenario's own start (empty: none)",
     )
     s.add_argument("--quiet", action="store_true", help="no progress lines (shown on stderr when it is a terminal)")

@@ -49,6 +49,7 @@ def pareto_figure(rows: list[dict], title: str):
     pts = [(r["images_processed"], r["t_converge_s"]) for r in ladder if math.isfinite(r["t_converge_s"])]
     if pts:
         ax.plot(*zip(*pts), color="tab:gray", lw=1, zorder=1, label="periodic IBVS, m = 1, 2, 3, ...")
+    notes: dict[tuple[float, float], list[str]] = {}  # configurations at the same point share one label
     for r in rows:
         x, y = r["images_processed"], r["t_converge_s"]
         if not (math.isfinite(x) and math.isfinite(y)):
@@ -66,13 +67,15 @@ def pareto_figure(rows: list[dict], title: str):
             linewidths=1.5,
         )
         note = r["label"] if full else f"{r['label']} ({100 * r['success_rate']:.0f} % converged)"
-        ax.annotate(note, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+        notes.setdefault((round(x, 6), round(y, 6)), []).append(note)
+    for (x, y), labels in notes.items():
+        ax.annotate(" = ".join(labels), (x, y), textcoords="offset points", xytext=(6, -3), fontsize=8)
     ax.set_xlabel("images processed (mean over the runs)")
     ax.set_ylabel("time to converge [s] (mean over the converged runs)")
     ax.set_title(f"{title}: images against time to converge (filled: every run converged)", fontsize=10)
     ax.grid(alpha=0.3)
     if pts:
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="lower right", fontsize=8)
     return fig
 
 

@@ -86,7 +86,7 @@ class Scenario:
     hold_frame: HoldFrame = HoldFrame.CAMERA  # what OFF_HOLD keeps: the camera twist or the flange's base-frame twist
     image_every: int = 4  # periodic: IBVS on every m-th frame
     sigma: float = 0.5  # threshold, self-triggered: σ of |s - s_k| >= σ |s - s*|
-    trigger_safety: float = 2.0  # self-triggered: safety factor ρ on the feature speed bound
+    trigger_safety: float = 1.25  # self-triggered: safety factor ρ on the feature speed bound
     prediction_path: PredictionPath = (
         PredictionPath.SEED
     )  # the blind path: eq. (7)-(8) as written, or the camera on a line

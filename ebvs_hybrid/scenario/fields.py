@@ -218,7 +218,7 @@ FIELDS: tuple[FieldSpec, ...] = (
         "trigger_safety",
         "control.trigger_safety",
         float,
-        2.0,
+        1.25,
         "",
         "self-triggered: ρ, the bound on the feature speed is ρ‖L̂(s_k) v_k‖",
         1.0,
