@@ -68,13 +68,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ebvs_hybrid.analysis.metrics import on_spans
+from ebvs_hybrid.engines.continuous.image_clock import image_clock
 from ebvs_hybrid.engines.continuous.models import select_model
 from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
 from ebvs_hybrid.errors import ModelError, VVSError
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
 from ebvs_hybrid.hybrid.results import SimulationResult
-from ebvs_hybrid.servo.latency import CommandQueue, Latency
 
 __all__ = ["run_continuous", "segment_events", "INTEGRATORS"]
 
@@ -232,18 +232,12 @@ def run_continuous(
     step-end events alone, as solve_ivp sees them: for comparisons and cost figures);
     ``backend`` and ``integrator``: the module docstring."""
     aut = Automaton(scenario, strategy)
-    if Latency.of(scenario).active and aut.plugin.sampler(aut) is None:
-        raise ModelError(
-            "timing.delay_s",
-            f"{scenario.delay_s} (processing {scenario.processing_s} s, {scenario.processing_px_s} s/px)",
-            "no delay or processing time on the continuous engine but for periodic, threshold and "
-            "self-triggered (their held commands; a delayed continuous ON flow is a delay differential "
-            "equation): the sampled engine models it for every strategy",
-        )
+    clock = image_clock(aut)  # a trigger rule's image instants (and delayed commands), or None
     model = select_model(backend, aut)
     arc = _Arc(
         aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify)
     )
+    arc.clock = clock
     return arc.run(np.array(scenario.q0 if q0 is None else q0, dtype=float))
 
 
@@ -255,6 +249,7 @@ class _Arc:
         self.sc = aut.scenario
         self.rec = _Record()
         self.logged, self.jump_times = [], []
+        self.clock = None  # a trigger rule's ImageClock (image_clock)
 
     def record(self, t, q, d):
         self.rec.add_block(np.array([t]), d.j, q[None, :], *model_samples(self.model, [t], [q]), d.mode)
@@ -265,21 +260,14 @@ class _Arc:
         d = aut.initial_state(model.observe(t, q))
         model.set_state(d)
         self.record(t, q, d)
-        self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
-        self.latency = Latency.of(sc)
-        self.queue = CommandQueue() if self.latency.active else None  # the commands not acting yet
-        if self.queue is not None:
-            d = d.replace(v_last=np.zeros(6))  # at rest until the first command acts
-        if self.sampler is not None and np.all(np.isfinite(q)):
-            d = self.sample(d, t, q, recorded=True)
+        if self.clock is not None:  # the first image of a trigger rule
+            d = self.clock.start(self, d, t, q)
         outcome = None
         while outcome is None:
             # A locked detector (first frame, dwell) decides when the lock ends: stop there.
             t_end = min(sc.t_max, d.locked_until) if aut.locked(d, t) else sc.t_max
-            if self.sampler is not None:  # the next image instant is a timed stop too
-                t_end = min(t_end, self.sampler.next_check * sc.frame_period)
-            if self.queue is not None:  # and so is the next command's activation
-                t_end = min(t_end, self.queue.next_change(t / sc.frame_period) * sc.frame_period)
+            if self.clock is not None:  # the next image instant or command activation is a timed stop too
+                t_end = self.clock.next_stop(t, t_end)
             if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
                 outcome = Outcome.NON_FINITE
                 break
@@ -350,8 +338,8 @@ class _Arc:
             if t >= sc.t_max:
                 v = self.rec.last_v()
                 return d, t, Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
-            if self.sampler is not None:  # an image instant or an activation (the regions are locked)
-                return self.timed_stop(d, t, q), t, None
+            if self.clock is not None:  # an image instant or an activation (the regions are locked)
+                return self.clock.stop(self, d, t, q), t, None
             tag = None  # a lock is over: the detector decides on the present membership
         else:
             tag = fired[0]
@@ -372,45 +360,6 @@ class _Arc:
         if tag is not None and is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window):
             return d, t, Outcome.ZENO
         return d, t, None
-
-    def timed_stop(self, d, t: float, q):
-        """A trigger rule's timed stop: a delayed command starts acting, and/or an image instant."""
-        T = self.sc.frame_period
-        if self.queue is not None:
-            v = self.queue.acting(t / T)
-            if not np.array_equal(v, d.v_last):
-                d = d.replace(v_last=v)
-                self.model.set_state(d)
-                self.record(t, q, d)
-        k = int(round(t / T))
-        if k * T == t and self.sampler.due(k):
-            d = self.sample(d, t, q)
-        return d
-
-    def sample(self, d, t: float, q, recorded: bool = False):
-        """A trigger rule's check at the frame instant ``t`` (:mod:`ebvs_hybrid.hybrid.triggers`):
-        an image gives one ON sample (IBVS on it, eq. 1) and the flow goes on holding its
-        command; ``recorded``: the ON sample at ``t`` is in the record already (the start)."""
-        aut, sm, model = self.aut, self.sampler, self.model
-        k = int(round(t / self.sc.frame_period))
-        obs = model.observe(t, q)
-        s, Z = aut.measured_view(obs)
-        if not sm.decide(k, s):
-            sm.skipped(k)
-            return d
-        d = d.replace(mode=Mode.ON, t_entry=t)
-        model.set_state(d)
-        v = aut.on_twist(obs)
-        if not recorded:
-            self.record(t, q, d)
-        d = aut.plugin.enter(aut, aut.record_image(d, obs, v), t, False)
-        if self.queue is not None:  # the command acts later: the flow holds the one acting now
-            self.queue.push(k + self.latency.image_frames(s), v)
-            d = d.replace(v_last=self.queue.acting(t / self.sc.frame_period))
-        model.set_state(d)
-        self.record(t, q, d)
-        sm.imaged(aut, k, s, Z, v)
-        return d
 
     def inside_the_tolerance(self, d, t: float) -> float:
         """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A
