@@ -68,7 +68,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ebvs_hybrid.analysis.metrics import on_spans
-from ebvs_hybrid.engines.continuous.image_clock import image_clock
+from ebvs_hybrid.engines.continuous.image_clock import ImageClock, image_clock
 from ebvs_hybrid.engines.continuous.models import select_model
 from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
@@ -249,7 +249,7 @@ class _Arc:
         self.sc = aut.scenario
         self.rec = _Record()
         self.logged, self.jump_times = [], []
-        self.clock = None  # a trigger rule's ImageClock (image_clock)
+        self.clock: ImageClock | None = None  # a trigger rule's image instants (image_clock)
 
     def record(self, t, q, d):
         self.rec.add_block(np.array([t]), d.j, q[None, :], *model_samples(self.model, [t], [q]), d.mode)

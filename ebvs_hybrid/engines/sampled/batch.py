@@ -146,7 +146,7 @@ def simulate_batch(scenario, n=None, seed=0, q0=None, strategy=None, scale=1.0, 
     if aut.plugin.sampler(aut) is not None or Latency.of(sc).active:  # an image clock or a delay: run by run
         from ebvs_hybrid.engines.sampled.batch_runs import metrics_by_run
 
-        metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, cls.name)
+        metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, getattr(cls, "name", backend))
         return BatchResult(sc.name, strategy.value, q0s, metrics, valid, crossings)
     K = int(np.ceil(sc.t_max / sc.frame_period)) + 1
     record = MetricsRecord(len(q0s), K, sc.s_star.shape[1])
