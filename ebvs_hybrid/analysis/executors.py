@@ -22,6 +22,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
 
+from ebvs_hybrid.engines.work import available_bytes
 from ebvs_hybrid.errors import ModelError
 
 __all__ = ["DaskExecutor", "LocalExecutor", "die_with_parent", "max_workers", "probe_scheduler"]
@@ -38,21 +39,10 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def _available_bytes() -> int | None:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def max_workers() -> int:
     """The most local worker processes worth starting: one per core this process may run
     on, and no more than the available memory holds at :data:`WORKER_BYTES` each."""
-    avail = _available_bytes()
+    avail = available_bytes()
     by_memory = _cores() if avail is None else max(1, avail // WORKER_BYTES)
     return max(1, min(_cores(), by_memory))
 
@@ -130,7 +120,7 @@ class LocalExecutor:
 
 
 def worker_limits() -> str:
-    avail = _available_bytes()
+    avail = available_bytes()
     mem = "" if avail is None else f", {avail / 2**30:.1f} GiB available at {WORKER_BYTES / 2**30:.1f} GiB a worker"
     return f"{_cores()} core(s){mem}"
 
