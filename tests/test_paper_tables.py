@@ -8,6 +8,7 @@ import ebvs_hybrid
 from ebvs_hybrid.analysis.metrics import off_spans
 from ebvs_hybrid.report.paper_tables import (
     COMPARISON_HEAD,
+    SHOWN_SPANS,
     comparison_table,
     off_list,
     rate_cell,
@@ -40,6 +41,17 @@ def test_results_table_states_each_runs_events_and_off_spans(runs):
         _cells(t, "strategy-ibvs")[3] == "E1: t=0.120 s, feature 4, band, out<br>E2: t=0.280 s, feature 3, square, in"
     )
     assert off_list(rs["ibvs"]) == "0"
+
+
+def test_a_long_off_list_shows_its_first_spans_and_the_total(runs):
+    sc, _ = runs
+    r = ebvs_hybrid.simulate(sc, strategy="self-triggered", engine="sampled")
+    spans = off_spans(r.t, r.mode)
+    assert len(spans) > SHOWN_SPANS
+    lines = off_list(r).split("<br>")
+    assert lines[0] == str(len(spans)) and len(lines) == SHOWN_SPANS + 2
+    total = sum(b - a for a, b, _ in spans)
+    assert lines[-1] == f"… and {len(spans) - SHOWN_SPANS} more ({total:.2f} s OFF in all)"
 
 
 def test_comparison_table_has_every_column(runs):

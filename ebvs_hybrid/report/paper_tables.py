@@ -47,12 +47,18 @@ def _event_list(result) -> str:
 
 
 def off_list(result) -> str:
-    """The number of OFF spans, then each ``[start, end] s mode`` on its own line."""
+    """The number of OFF spans, then each ``[start, end] s mode`` on its own line (the first
+    :data:`SHOWN_SPANS` of them: a trigger rule's spans between images would fill a page)."""
     spans = off_spans(result.t, result.mode)
     if not spans:
         return "0"
-    items = "<br>".join(f"[{a:.3f}, {b:.3f}] s {escape(m)}" for a, b, m in spans)
-    return f"{len(spans)}<br>{items}"
+    items = "<br>".join(f"[{a:.3f}, {b:.3f}] s {escape(m)}" for a, b, m in spans[:SHOWN_SPANS])
+    more = len(spans) - SHOWN_SPANS
+    rest = f"<br>… and {more} more ({sum(b - a for a, b, _ in spans):.2f} s OFF in all)" if more > 0 else ""
+    return f"{len(spans)}<br>{items}{rest}"
+
+
+SHOWN_SPANS = 4
 
 
 def results_table(results) -> str:
