@@ -86,11 +86,16 @@ def single_runs(repeat: int) -> dict:
 
 def batch_runs(n: int, repeat: int) -> dict:
     import ebvs_hybrid
+    from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 
     out = {}
     for name in PAPER:
+        sc = ebvs_hybrid.load_scenario(name)
+        # The starts are drawn (and the rejected ones redrawn) once, outside the engine's timing.
+        t_draw, draws = best(lambda: draw_valid_perturbations(sc, n, 0, 1.0), 1)
+        q0s = sc.q0[None, :] + np.radians(draws.dq)
         for st in STRATEGIES:
-            t, b = best(lambda: ebvs_hybrid.simulate_batch(name, n=n, seed=0, strategy=st), repeat)
+            t, b = best(lambda: ebvs_hybrid.simulate_batch(sc, q0=q0s, strategy=st), repeat)
             frames = int(b.metrics["frames"][b.valid].sum())
             out[f"{name}/{st}"] = {
                 "n": n,
@@ -98,6 +103,7 @@ def batch_runs(n: int, repeat: int) -> dict:
                 "run_frames": frames,
                 "s": t,
                 "s_per_run_frame": t / max(frames, 1),
+                "draw_s": t_draw,
             }
     return out
 
