@@ -78,19 +78,20 @@ def test_the_moving_target_runs_on_the_reference_backend():
 
 
 def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
-    """paper-5.1's 200 sweep draws (seed 1): the batches on every backend give the reference
+    """paper-5.1's 200 raw sweep draws (seed 1, before any redraw): the batches on every backend give the reference
     batch's outcomes, event, crossing and mode counts, crossing logs and float metrics to
     1e-9 (ibvs, predict). Hold runs fly open loop while blind, through the damped zone of a
     singularity for some, and multiply a rounding difference by up to 1e5: their floats
     agree to 1e-7, and all but 2% of them to 1e-9. Single runs are those of the batch
     (test_batch holds the batch to the single runs bit for bit)."""
     sc = load_scenario("paper-5.1")
-    dq = draw_perturbations(sc, 200, 1)
+    dq = draw_perturbations(sc, 200, 1)  # the raw draws, rejected starts included (invalid rows)
+    q0s = sc.q0[None, :] + np.radians(dq)
     for strategy in ("ibvs", "hold", "predict"):
-        ref = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend="reference")
+        ref = simulate_batch(sc, q0=q0s, strategy=strategy, backend="reference")
         assert ref.valid.sum() > 100
         for backend in FAST:
-            b = simulate_batch(sc, n=200, seed=1, strategy=strategy, backend=backend)
+            b = simulate_batch(sc, q0=q0s, strategy=strategy, backend=backend)
             assert np.array_equal(b.valid, ref.valid)
             loose = 0
             for i in np.flatnonzero(ref.valid):

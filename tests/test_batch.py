@@ -12,6 +12,7 @@ from helpers import assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
+from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
@@ -133,7 +134,7 @@ def test_batch_zeno_windows_are_the_single_runs(jumps, window):
 def test_batch_draws_as_the_sweep_and_checks_its_arguments():
     b = simulate_batch("paper-5.2", n=5, seed=2, strategy="hold")
     sc = load_scenario("paper-5.2")
-    np.testing.assert_array_equal(b.q0, sc.q0[None] + np.radians(draw_perturbations(sc, 5, 2)))
+    np.testing.assert_array_equal(b.q0, sc.q0[None] + np.radians(draw_valid_perturbations(sc, 5, 2).dq))
     assert b.metrics["converged"].dtype == bool and b.metrics["frames"].dtype.kind == "i"
     with pytest.raises(ModelError):
         simulate_batch("paper-5.2")
