@@ -9,13 +9,17 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
-# Stamp files so that the install runs again only when pyproject.toml changes.
+# Stamp files so that the install runs again only when pyproject.toml changes. setuptools
+# warns on every editable install that a folder named like the package could shadow it
+# (ours cannot: `models/` ships as ebvs_hybrid.models); its UserWarnings are silenced here so
+# that a new user sees the project's output, not the build's.
+QUIET_BUILD := PYTHONWARNINGS=ignore::UserWarning
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install -q -e .
+	$(QUIET_BUILD) $(BIN)/pip install -q -e .
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install -q -e '.[test]'
+	$(QUIET_BUILD) $(BIN)/pip install -q -e '.[test]'
 	touch $@ $(VENV)/.installed
 
 demo: $(VENV)/.installed
