@@ -10,9 +10,9 @@ $(BIN)/python:
 	$(BIN)/pip install -q --upgrade pip
 
 # Stamp files so that the install runs again only when pyproject.toml changes. setuptools
-# warns on every editable install that a folder named like the package could shadow it
-# (ours cannot: `models/` ships as ebvs_hybrid.models); its UserWarnings are silenced here so
-# that a new user sees the project's output, not the build's.
+# warns on every editable install that folders of the working directory named like the
+# package may take precedence in imports (here that folder is the package itself); its
+# UserWarnings are silenced so that a new user sees the project's output, not the build's.
 QUIET_BUILD := PYTHONWARNINGS=ignore::UserWarning
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(QUIET_BUILD) $(BIN)/pip install -q -e .
