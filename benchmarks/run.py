@@ -262,6 +262,77 @@ def _poll_tree_rss(proc) -> float | None:
     return peak / 2**20
 
 
+def _report_rows(n_rows: int, n_strategies: int, seed: int = 0) -> list[dict]:
+    """``n_rows`` sweep rows over ``n_strategies`` toy strategies (registered here, each a plain
+    hold), the metrics drawn at random: the report only reads them."""
+    from ebvs_hybrid.analysis.sweep import COLUMNS, DQ_COLUMNS
+    from ebvs_hybrid.hybrid.modes import Mode
+    from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
+
+    names = [f"toy{i}" for i in range(n_strategies)]
+    for i, name in enumerate(names):
+        if name not in REGISTRY:
+            register(StrategyPlugin(name, Mode.OFF_HOLD, f"toy {i}", f"C{i % 10}"))
+    rng = np.random.default_rng(seed)
+    rows = []
+    for run in range(max(1, n_rows // n_strategies)):
+        dq = rng.normal(0.0, 5.0, len(DQ_COLUMNS))
+        for name in names:
+            ok = bool(rng.random() < 0.7)
+            row = {c: float(rng.normal(1.0, 2.0)) for c in COLUMNS if c.startswith("robustness_")}
+            row.update(zip(DQ_COLUMNS, map(float, dq)))
+            row.update(
+                run=run,
+                strategy=name,
+                converged=ok,
+                outcome="converged" if ok else "feature_left_image",
+                n_events=int(rng.integers(0, 6)),
+                off_intervals=int(rng.integers(0, 3)),
+                images_processed=int(rng.integers(50, 300)),
+                t_converge=float(rng.uniform(1, 5)) if ok else float("nan"),
+                final_error_px=float(rng.uniform(0, 2)),
+                min_border_margin_px=float(rng.normal(20, 30)),
+                min_inter_event_time=float(rng.uniform(0.01, 1)),
+                dq_norm_deg=float(np.linalg.norm(dq)),
+                invalid_reason="",
+            )
+            rows.append(row)
+    return rows
+
+
+def report_scaling(n_rows: int, n_strategies: int, repeat: int) -> dict:
+    """``ebvs report``'s ``build_report`` on a sweep file (written with ``write_results``, read
+    back) of R rows and S toy strategies, at (R, S), (4R, S) and (R, 4S): the seconds and the
+    ratios to (R, S) (a linear report gives about 4, a quadratic one 16)."""
+    from ebvs_hybrid.analysis.sweep import read_results, write_results
+    from ebvs_hybrid.report.study import build_report
+
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        warm = os.path.join(d, "warm.csv")
+        write_results(_report_rows(40, 2), warm)
+        build_report(read_results(warm))  # imports, fonts, caches
+        for key, (r, s) in {
+            "R,S": (n_rows, n_strategies),
+            "4R,S": (4 * n_rows, n_strategies),
+            "R,4S": (n_rows, 4 * n_strategies),
+        }.items():
+            path = os.path.join(d, f"{r}-{s}.csv")
+            write_results(_report_rows(r, s), path)
+            rows = read_results(path)
+            t, _ = best(lambda: build_report(rows), repeat)
+            out[key] = {"rows": len(rows), "strategies": s, "s": t}
+    for v in out.values():
+        v["ratio"] = v["s"] / out["R,S"]["s"]
+    return out
+
+
+def print_report_scaling(rs: dict) -> None:
+    print(f"\n{'report (build_report)':28s} {'rows':>6s} {'strats':>6s} {'s':>7s} {'ratio':>6s}")
+    for k, v in rs.items():
+        print(f"{k:28s} {v['rows']:6d} {v['strategies']:6d} {v['s']:7.2f} {v['ratio']:6.2f}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--smoke", action="store_true", help="tiny sizes (CI): the script works, the figures mean nothing")
@@ -270,11 +341,20 @@ def main(argv=None) -> int:
     p.add_argument("--n-sweep", type=int, default=10_000)
     p.add_argument("--n-continuous-sweep", type=int, default=1000)
     p.add_argument("--n-continuous-sweep-before", type=int, default=40)
+    p.add_argument("--report-rows", type=int, default=400)
+    p.add_argument("--report-strategies", type=int, default=10)
+    p.add_argument("--only-report", action="store_true", help="only the report's scaling (seconds)")
     a = p.parse_args(argv)
     if a.smoke:
         a.n_batch, a.n_sweep, a.n_continuous_sweep, a.n_continuous_sweep_before = 20, 8, 8, 2
     rep = 1 if a.smoke else 3
     steps = 30 if a.smoke else 400
+    if a.smoke:
+        a.report_rows, a.report_strategies = 40, 2
+    rs = report_scaling(a.report_rows, a.report_strategies, 1 if a.smoke else 2)
+    if a.only_report:
+        print_report_scaling(rs)
+        return 0
 
     mv0 = mvtb_step(steps, rep)
     single = single_runs(rep)
@@ -310,6 +390,7 @@ def main(argv=None) -> int:
         "continuous_wall": cont,
         "sweep": sw,
         "continuous_sweep": csw,
+        "report_scaling": rs,
     }
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out, "w") as fh:
@@ -351,6 +432,7 @@ def main(argv=None) -> int:
         f"{ca['cpu_s']:.1f} s CPU; reference backend: {cb['s']:.1f} s for {cb['n']} runs, {cb['projected_s_for_n']:.0f} s "
         f"projected to {ca['n']}"
     )
+    print_report_scaling(rs)
     print(f"\nwritten {a.out}")
     return 0
 

@@ -71,6 +71,11 @@ class ModelError(EbvsError):
         self.allowed = allowed
         super().__init__(one_line(f"{_field(field)}: got {_short(value)}; allowed: {allowed}"))
 
+    def __reduce__(self):
+        # Rebuilt from its three parts (the default would call ModelError(message)): a worker
+        # process's error reaches the sweep's process as the same one line.
+        return (type(self), (self.field, self.value, self.allowed))
+
 
 class VVSError(EbvsError):
     """Virtual visual servoing did not converge."""

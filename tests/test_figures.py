@@ -206,3 +206,48 @@ def test_velocities_ignore_the_trailing_nan(runs):
 def test_every_strategy_has_its_own_colour_line_style_and_marker_pair():
     styles = [figures.strategy_style(s) for s in ebvs_hybrid.Strategy]
     assert len({s.colour for s in styles}) == len(styles) and len({s.marker for s in styles}) == len(styles)
+
+
+TEX = r"a$\frac{b$_c^d\e"  # unbalanced mathtext if parsed: matplotlib raises at draw time
+
+
+def _texts(fig):
+    from matplotlib.text import Text
+
+    return [t.get_text() for t in fig.findobj(Text)]
+
+
+def test_plain_text_never_starts_mathtext():
+    from matplotlib.cbook import is_math_text
+
+    for text in (TEX, "$x$", r"\$$", "$$$", "a_b^c\\d", ""):
+        out = figures.plain(text)
+        assert not is_math_text(out)
+        assert out.replace(r"\$", "$") == text  # what matplotlib then prints, literally
+
+
+def test_a_scenario_named_with_tex_specials_is_drawn_literally(tmp_path):
+    import tomllib
+
+    from ebvs_hybrid.report.html import png_bytes
+    from ebvs_hybrid.scenario.definition import scenario_to_toml
+
+    data = tomllib.loads(scenario_to_toml(ebvs_hybrid.load_scenario("paper-5.1")))
+    data["name"] = TEX
+    import tomli_w
+
+    path = tmp_path / "tex.toml"
+    path.write_text(tomli_w.dumps(data))
+    sc = ebvs_hybrid.load_scenario(path)
+    assert sc.name == TEX
+    r = ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled")
+    for fig in (
+        figures.trajectory_3d({"hold": r}, sc),
+        figures.image_trajectories(r, sc),
+        figures.velocities(r),
+        figures.fig9(r),
+        figures.hybrid_time_domain(r),
+        figures.border_margins({"hold": r}, sc),
+    ):
+        assert png_bytes(fig, dpi=30)[:4] == b"\x89PNG"  # drawn: no mathtext parse error
+        assert any(TEX in t.replace(r"\$", "$") for t in _texts(fig))

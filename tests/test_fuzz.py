@@ -369,7 +369,7 @@ def _capped(mp: pytest.MonkeyPatch):
     def simulate(scenario, strategy=None, engine="continuous", q0=None, **kw):
         return real_simulate(_short(load_scenario(scenario)), strategy=strategy, engine=engine, q0=q0, **kw)
 
-    def cached(key):
+    def cached(key, expect=None):  # the shortened scenario: the fingerprint check is not what is fuzzed
         return _short(real_cached(key))
 
     def sweep(scenario, n, seed, strategies, out_path, executor=None, **kw):

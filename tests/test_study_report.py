@@ -139,3 +139,29 @@ def test_specs_section_shows_the_robustness_over_the_sweep():
     # hold: ρ = 10, 5, 0, -5, -10, -15: 3 of 6 satisfied (ρ ≥ 0), median -2.5, least -15 at run 5
     assert by[("visible", "hold")] == ["6", "50.0%", "-2.5", "-15", "5"]
     assert by[("in_front", "predict")] == ["6", "100.0%", "5.5", "3", "0"]
+
+
+TEX = r"s$\frac{t$_u^v"  # a registered strategy name that mathtext could not parse
+
+
+@pytest.fixture
+def tex_strategy():
+    from ebvs_hybrid.hybrid.modes import Mode, Strategy
+    from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
+
+    register(StrategyPlugin(TEX, Mode.OFF_HOLD, TEX, "tab:olive"))
+    yield TEX
+    REGISTRY.pop(TEX)
+    Strategy._members.pop(TEX)
+    delattr(Strategy, TEX.upper())
+
+
+def test_a_strategy_named_with_tex_specials_reaches_every_figure_literally(tex_strategy, tmp_path):
+    rows = []
+    for i in range(6):
+        rows += [_row(i, "ibvs", "converged", dq=i + 1.0), _row(i, TEX, "feature_left_image", dq=i + 1.0)]
+    for r in rows:  # robustness values: the specs figure draws the strategy too
+        r["robustness_visible"] = 1.0 - r["run"]
+    write_results(rows, tmp_path / "tex.csv")
+    text = write_report(tmp_path / "tex.csv", tmp_path / "tex.html").read_text()  # drawn: no parse error
+    assert len(images(text)) >= 8 and "s$\\frac{t$_u^v" in text

@@ -206,3 +206,65 @@ def test_dask_worker_killed_mid_sweep_loses_nothing(tmp_path):
     assert ex.killed is not None and ex.killed[2], "no worker was busy when one was killed"
     assert same(rows, local) and same(read_results(tmp_path / "dask.parquet"), local)
     assert list(rows[0]) == COLUMNS
+
+
+def _scenario_file(tmp_path):
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+
+    path = tmp_path / "edited.toml"
+    path.write_text(scenario_to_toml(load_scenario(SCENARIO)))
+    return path
+
+
+def _edit(path):
+    text = path.read_text()
+    assert "tolerance_px = 0.5\n" in text
+    path.write_text(text.replace("tolerance_px = 0.5\n", "tolerance_px = 0.75\n", 1))
+
+
+class WatchPool(Watch):
+    """Watch on a real pool of spawned workers (each loads the scenario itself)."""
+
+    def __init__(self, after, workers: int = 2):
+        self.inner, self.after = LocalExecutor(workers), after
+
+
+def test_a_worker_refuses_a_scenario_edited_during_the_sweep(tmp_path):
+    """Each task carries the scenario's fingerprint: a worker process that (re)loads the file
+    after it was edited refuses it with one ModelError, the sweep stops, the journal keeps
+    the rows made from the planned scenario and no output is written."""
+    path = _scenario_file(tmp_path)
+    out = tmp_path / "s.csv"
+
+    def after(k):
+        if k == 1:
+            _edit(path)
+
+    with pytest.raises(ModelError, match="changed during the sweep") as err:
+        sweep(path, 3, 1, STRATEGIES, out, WatchPool(after), progress=False)
+    assert "\n" not in str(err.value) and str(path) in str(err.value)
+    kept = read_results(journal_path(out))
+    assert 1 <= len(kept) < 6 and not out.exists()
+    reference = sweep(SCENARIO, 3, 1, STRATEGIES, tmp_path / "ref.csv", LocalExecutor(1), progress=False)
+    by_key = {(r["run"], r["strategy"]): r for r in reference}
+    assert same(kept, [by_key[k] for k in keys(kept)])  # the kept rows are the planned scenario's
+
+
+def test_cli_sweep_stops_with_one_line_when_the_scenario_is_edited(tmp_path, monkeypatch, capsys):
+    path = _scenario_file(tmp_path)
+    out = tmp_path / "cli.csv"
+    real, ran = sweep_mod._run_task, []
+
+    def run_then_edit(task):
+        row = real(task)
+        ran.append(task)
+        if len(ran) == 1:
+            _edit(path)
+        return row
+
+    monkeypatch.setattr(sweep_mod, "_run_task", run_then_edit)
+    rc = cli.main(["sweep", str(path), "--n", "3", "--strategies", "hold,ibvs", "--workers", "1", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("ebvs: error: scenario")
+    assert "changed during the sweep" in err[0] and "--resume" in err[0]
+    assert len(read_results(journal_path(out))) == 1 and not out.exists()

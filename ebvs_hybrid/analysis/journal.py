@@ -27,7 +27,6 @@ from __future__ import annotations
 import csv
 import errno
 import fcntl
-import hashlib
 import io
 import json
 import os
@@ -36,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results, write_results
-from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS
+from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS, scenario_fingerprint
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
 
@@ -78,12 +77,10 @@ def meta_path(out_path) -> Path:
 
 def fingerprint(sc, *, engine: str, backend: str, seed: int, n: int, scale: float, strategies, specs: bool) -> dict:
     """What defines a sweep's rows (see the module docstring), as a JSON-able dict."""
-    from ebvs_hybrid.scenario.definition import scenario_to_toml
     from ebvs_hybrid.version import __version__
 
-    digest = hashlib.sha256(scenario_to_toml(sc).encode("utf-8", "surrogatepass")).hexdigest()[:16]
     return {
-        "scenario": f"{sc.name} sha256:{digest}",
+        "scenario": scenario_fingerprint(sc),
         "engine": str(engine),
         "backend": str(backend),
         "seed": int(seed),

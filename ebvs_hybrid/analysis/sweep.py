@@ -143,18 +143,18 @@ def _run_batch_task(task: tuple) -> list[dict]:
 
 
 def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend, specs)`` into batch
-    tasks ``(key, runs, q0s, strategy, engine, backend, specs)`` of at most :data:`BATCH_CHUNK` (sampled) or
-    :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
+    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend, specs, expect)`` into batch
+    tasks ``(key, runs, q0s, strategy, engine, backend, specs, expect)`` of at most :data:`BATCH_CHUNK`
+    (sampled) or :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
     by_strategy: dict = {}
-    for key, run, q0, strategy, engine, backend, specs in todo:
-        by_strategy.setdefault((key, strategy, engine, backend, specs), []).append((run, q0))
+    for key, run, q0, strategy, *rest in todo:
+        by_strategy.setdefault((key, strategy, *rest), []).append((run, q0))
     out = []
-    for (key, strategy, engine, backend, specs), items in by_strategy.items():
+    for (key, strategy, engine, *rest), items in by_strategy.items():
         size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
         for a in range(0, len(items), size):
             chunk = items[a : a + size]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, backend, specs))
+            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, *rest))
     return out
 
 
@@ -238,10 +238,14 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     draws = draw_valid_perturbations(key, n, seed, scale)  # invalid starts redrawn, run i from (seed, i) alone
     q0s = sc.q0[None, :] + np.radians(draws.dq)
     _check_backend(sc, strategies, engine, backend)
-    tasks = [(key, i, q0s[i].tolist(), s, engine, backend, bool(specs)) for i in range(len(q0s)) for s in strategies]
     fp = fingerprint(
         sc, engine=engine, backend=backend, seed=seed, n=n, scale=scale, strategies=strategies, specs=bool(specs)
     )
+    # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
+    expect = fp["scenario"]
+    tasks = [
+        (key, i, q0s[i].tolist(), s, engine, backend, bool(specs), expect) for i in range(len(q0s)) for s in strategies
+    ]
     return sc, strategies, out, q0s, tasks, fp
 
 

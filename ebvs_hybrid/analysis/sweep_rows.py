@@ -11,6 +11,7 @@ row with outcome :data:`INVALID_START`, its counts empty (None) and its float me
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -36,6 +37,7 @@ __all__ = [
     "cached_scenario",
     "run_batch_rows",
     "run_one",
+    "scenario_fingerprint",
     "scenario_key",
 ]
 
@@ -81,16 +83,51 @@ def _load(key: str, stamp):
     return load_scenario(key)
 
 
-def cached_scenario(key: str):
-    """The scenario a key names, loaded once per process (workers reload it from the key)
-    and again when its file changes (size or modification time): an edited file is never
-    simulated from a stale copy."""
+@functools.lru_cache(maxsize=16)
+def _loaded_fingerprint(key: str, stamp) -> str:
+    return scenario_fingerprint(_load(key, stamp))
+
+
+def _stamp(key: str):
     try:
         st = os.stat(key)
-        stamp = (st.st_mtime_ns, st.st_size, st.st_ino)
+        return (st.st_mtime_ns, st.st_size, st.st_ino)
     except (OSError, ValueError):  # a built-in name
-        stamp = None
-    return _load(key, stamp)
+        return None
+
+
+def cached_scenario(key: str, expect: str | None = None):
+    """The scenario a key names, loaded once per process (workers reload it from the key)
+    and again when its file changes (size or modification time): an edited file is never
+    simulated from a stale copy. ``expect``: the :func:`scenario_fingerprint` the sweep
+    planned with; a scenario that differs (its file edited since) is refused with one
+    :class:`ModelError`, so that no row of another scenario is made."""
+    stamp = _stamp(key)
+    sc = _load(key, stamp)
+    if expect is not None and _loaded_fingerprint(key, stamp) != expect:
+        raise ModelError(
+            "scenario",
+            key,
+            f"the scenario the sweep planned ({expect}); the file changed during the sweep (now "
+            f"{_loaded_fingerprint(key, stamp)}): the rows so far are kept in the journal; restore the file "
+            "and run again with --resume, or delete the journal",
+        )
+    return sc
+
+
+def scenario_fingerprint(sc) -> str:
+    """``"<name> sha256:<16 hex digits>"``: the scenario's name and the SHA-256 of its exact
+    TOML export (:func:`~ebvs_hybrid.scenario.definition.scenario_to_toml`), so an edited
+    file differs.
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> scenario_fingerprint(load_scenario("paper-5.1")).split()[0]
+    'paper-5.1'
+    """
+    from ebvs_hybrid.scenario.definition import scenario_to_toml
+
+    digest = hashlib.sha256(scenario_to_toml(sc).encode("utf-8", "surrogatepass")).hexdigest()[:16]
+    return f"{sc.name} sha256:{digest}"
 
 
 def scenario_key(scenario) -> str:
@@ -137,17 +174,25 @@ def _finish(row: dict, dq: np.ndarray) -> dict:
 
 
 def run_one(
-    scenario, run: int, q0, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
+    scenario,
+    run: int,
+    q0,
+    strategy: str,
+    engine: str = "sampled",
+    backend: str = "auto",
+    specs: bool = False,
+    expect: str | None = None,
 ) -> dict:
     """Simulate one perturbed start and return its row (:data:`COLUMNS`).
 
     ``scenario`` is a built-in name or a TOML path (loaded once per process and cached);
     ``q0`` the start in radians. A start the scenario rejects gives an ``invalid_start`` row.
+    ``expect``: the scenario's fingerprint as the sweep planned it (:func:`cached_scenario`).
     """
     from ebvs_hybrid.analysis.specs import robustness_columns
     from ebvs_hybrid.engines.api import simulate
 
-    sc = cached_scenario(str(scenario))
+    sc = cached_scenario(str(scenario), expect)
     q0 = np.asarray(q0, dtype=float)
     dq = np.degrees(q0 - sc.q0)
     row = {"run": int(run), "strategy": str(Strategy(strategy).value)}
@@ -194,7 +239,14 @@ def _batch_fields(m: dict, i: int) -> dict:
 
 
 def run_batch_rows(
-    scenario, runs, q0s, strategy: str, engine: str = "sampled", backend: str = "auto", specs: bool = False
+    scenario,
+    runs,
+    q0s,
+    strategy: str,
+    engine: str = "sampled",
+    backend: str = "auto",
+    specs: bool = False,
+    expect: str | None = None,
 ) -> list[dict]:
     """The rows :func:`run_one` gives for ``runs`` (their starts ``q0s``, radians): on the
     sampled engine computed together by :func:`ebvs_hybrid.simulate_batch` (the same
@@ -202,12 +254,12 @@ def run_batch_rows(
     in this process (the scenario, the compiled kernel and the goal pose are built once per
     process: a run's set-up is its own model and automaton)."""
     if engine == Engine.CONTINUOUS.value:
-        return [run_one(scenario, run, q0, strategy, engine, backend, specs) for run, q0 in zip(runs, q0s)]
+        return [run_one(scenario, run, q0, strategy, engine, backend, specs, expect) for run, q0 in zip(runs, q0s)]
     from ebvs_hybrid.analysis.specs import robustness_columns
     from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.engines.sampled.batch import simulate_batch
 
-    sc = cached_scenario(str(scenario))
+    sc = cached_scenario(str(scenario), expect)
     q0s = np.asarray(q0s, dtype=float).reshape(len(runs), -1)
     b = simulate_batch(sc, q0=q0s, strategy=strategy, backend=backend)
     strategy = str(Strategy(strategy).value)

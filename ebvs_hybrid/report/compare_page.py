@@ -27,7 +27,7 @@ import io
 import math
 
 from ebvs_hybrid.analysis.compare import COLUMNS, verdicts
-from ebvs_hybrid.report.figures import strategy_style
+from ebvs_hybrid.report.figures import plain, strategy_style
 
 __all__ = ["pareto_figure", "build_page", "write_page"]
 
@@ -69,10 +69,10 @@ def pareto_figure(rows: list[dict], title: str):
         note = r["label"] if full else f"{r['label']} ({100 * r['success_rate']:.0f} % converged)"
         notes.setdefault((round(x, 6), round(y, 6)), []).append(note)
     for (x, y), labels in notes.items():
-        ax.annotate(" = ".join(labels), (x, y), textcoords="offset points", xytext=(6, -3), fontsize=8)
+        ax.annotate(plain(" = ".join(labels)), (x, y), textcoords="offset points", xytext=(6, -3), fontsize=8)
     ax.set_xlabel("images processed (mean over the runs)")
     ax.set_ylabel("time to converge [s] (mean over the converged runs)")
-    ax.set_title(f"{title}: images against time to converge (filled: every run converged)", fontsize=10)
+    ax.set_title(f"{plain(title)}: images against time to converge (filled: every run converged)", fontsize=10)
     ax.grid(alpha=0.3)
     if pts:
         ax.legend(loc="lower right", fontsize=8)

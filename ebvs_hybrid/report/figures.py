@@ -56,6 +56,7 @@ __all__ = [
     "border_margins",
     "event_sample",
     "strategy_style",
+    "plain",
     "Style",
     "FEATURE_COLORS",
 ]
@@ -63,6 +64,18 @@ __all__ = [
 FEATURE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 ON_COLOR, OFF_COLOR = "tab:green", "tab:red"
 WIDE = 12.5  # in: 1250 px at the reports' 100 dpi
+
+
+def plain(text) -> str:
+    r"""Text from a file (a scenario's name, a strategy's name or label) as matplotlib shows it
+    literally: every ``$`` escaped as ``\$``, so that no pair of them starts mathtext (where
+    ``\frac``, ``^`` or ``_`` would be parsed, and a malformed one raise at draw time).
+    Outside mathtext matplotlib prints ``\``, ``^`` and ``_`` as they are.
+
+    >>> plain("cost $x_1$")
+    'cost \\$x_1\\$'
+    """
+    return str(text).replace("$", r"\$")
 
 
 class Style(NamedTuple):
@@ -87,7 +100,7 @@ def _plural(n: int, word: str) -> str:
 
 
 def _title(result) -> str:
-    return f"{result.scenario} — {result.strategy} ({result.engine} engine)"
+    return plain(f"{result.scenario} — {result.strategy} ({result.engine} engine)")
 
 
 def _results(results_by_strategy) -> Mapping:
@@ -140,7 +153,7 @@ def trajectory_3d(results_by_strategy, scenario) -> Figure:
             marker=st.marker,
             markevery=(rank % every, every),
             ms=5,
-            label=f"{st.label}: {r.outcome}",
+            label=plain(f"{st.label}: {r.outcome}"),
             zorder=10 - rank,
         )
         ax.scatter(*p[0], color=line.get_color(), marker="o", s=40, depthshade=False, gid="start")
@@ -162,7 +175,7 @@ def trajectory_3d(results_by_strategy, scenario) -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"{scenario.name}: end-effector 3D trajectory (base frame)", fontsize=12)
+    ax.set_title(f"{plain(scenario.name)}: end-effector 3D trajectory (base frame)", fontsize=12)
     handles, labels = ax.get_legend_handles_labels()
     # A figure legend: constrained layout makes room for it (an axes legend outside a 3D axes is clipped).
     fig.legend(
@@ -306,7 +319,7 @@ def _decision_handles(result):
         return [Patch(color=ON_COLOR, alpha=0.25)], ["ON (IBVS on images)"]
     return (
         [Patch(color=ON_COLOR, alpha=0.25), Patch(color=OFF_COLOR, alpha=0.3)],
-        ["ON (IBVS on images)", f"OFF ({_off_name(result)})"],
+        ["ON (IBVS on images)", f"OFF ({plain(_off_name(result))})"],
     )
 
 
@@ -454,13 +467,13 @@ def border_margins(results_by_strategy, scenario) -> Figure:
             lw=2.0 - 0.25 * rank,
             zorder=10 - rank,
             gid="margin",
-            label=f"{st.label}: min {np.nanmin(m):.1f} px",
+            label=f"{plain(st.label)}: min {np.nanmin(m):.1f} px",
         )
     ax.axhline(scenario.regions.band, color=ON_COLOR, ls="--", lw=1, label=f"band edge ({scenario.regions.band:g} px)")
     ax.axhline(0.0, color="k", lw=1, label="image border")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min distance to border [px]")
-    ax.set_title(f"{scenario.name}: visibility margin of the features", fontsize=12)
+    ax.set_title(f"{plain(scenario.name)}: visibility margin of the features", fontsize=12)
     ax.grid(alpha=0.3)
     _legend_right(ax)
     return fig

@@ -121,7 +121,9 @@ def motion_figure(results, sc) -> Figure:
     ax1.axvline(m.t_push, color="tab:red", ls="--", lw=0.8, label="push")
     ax1.set_ylabel("plate displacement [cm]")
     _legend_right(ax1)
-    ax1.set_title(f"{sc.name}: the plate (bounces dotted) and the controller's prediction error", fontsize=12)
+    ax1.set_title(
+        f"{figures.plain(sc.name)}: the plate (bounces dotted) and the controller's prediction error", fontsize=12
+    )
     for s, r in results.items():
         cf = getattr(r, "controller_features", None)
         if cf is None:
@@ -134,7 +136,7 @@ def motion_figure(results, sc) -> Figure:
         err = np.where(pred & np.isfinite(d), d, np.nan)
         keep = r.t <= t_show
         st = figures.strategy_style(s)
-        ax2.plot(r.t[keep], err[keep], color=st.colour, linestyle=st.linestyle, label=s)
+        ax2.plot(r.t[keep], err[keep], color=st.colour, linestyle=st.linestyle, label=figures.plain(s))
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("‖s_ctrl − s‖∞ [px]")
     if ax2.get_legend_handles_labels()[0]:

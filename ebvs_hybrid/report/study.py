@@ -85,9 +85,11 @@ def build_report(
     be told)."""
     if not rows:
         raise ModelError("results", source or "rows", "a sweep file with at least one row")
-    strategies = list(dict.fromkeys(r["strategy"] for r in rows))
+    by: dict[str, list[dict]] = {}  # one pass over the rows (a filter per strategy would be R x S)
+    for r in rows:
+        by.setdefault(r["strategy"], []).append(r)
+    strategies = list(by)
     runs = sorted({r["run"] for r in rows})
-    by = {s: [r for r in rows if r["strategy"] == s] for s in strategies}
     valid = {s: [r for r in by[s] if r["outcome"] != INVALID_START] for s in strategies}
     invalid_runs = sorted({r["run"] for r in rows if r["outcome"] == INVALID_START})
     parts = _overview(title, source, rows, strategies, runs, invalid_runs)

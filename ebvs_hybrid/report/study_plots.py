@@ -17,10 +17,10 @@ import math
 
 import numpy as np
 
-from ebvs_hybrid.report.figures import strategy_style
+from ebvs_hybrid.report.figures import plain, strategy_style
 from ebvs_hybrid.report.stats import wilson_interval
 
-__all__ = ["colour", "style", "figure", "legend_right", "hist_panel", "basin_panel"]
+__all__ = ["colour", "style", "figure", "legend_columns", "legend_right", "hist_panel", "basin_panel", "LEGEND_ROWS"]
 
 FONT = 11  # the sweep page's base font size [pt]
 
@@ -36,22 +36,41 @@ def style(s, k: int) -> dict:
     return dict(color=st.colour or f"C{k % 10}", linestyle=st.linestyle, marker=st.marker)
 
 
-def figure(w: float = 7.0, h: float = 3.6, ncols: int = 1, nrows: int = 1, **kw):
+LEGEND_ROWS = 14  # entries per legend column: more strategies add columns (and width), not height
+
+
+def legend_columns(n: int) -> int:
+    """The columns of a legend of ``n`` entries (at most :data:`LEGEND_ROWS` per column)."""
+    return max(1, -(-n // LEGEND_ROWS))
+
+
+def figure(w: float = 7.0, h: float = 3.6, ncols: int = 1, nrows: int = 1, legend: int = 0, **kw):
     """A constrained-layout figure at least 12.5 in wide (the proportions kept roughly) and
-    its axes as a 2D array."""
+    its axes as a 2D array; ``legend``: the entries of its widest legend (each column past
+    the first widens the figure, so that the axes keep their size)."""
     from matplotlib.figure import Figure
 
     scale = max(1.0, 12.5 / w)
-    fig = Figure(figsize=(w * scale, h * scale**0.6), layout="constrained")
+    extra = 1.8 * (legend_columns(legend) - 1)
+    fig = Figure(figsize=(w * scale + extra, h * scale**0.6), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
 
 def legend_right(ax, **kw):
-    """The legend outside the axes, to their right (never over the data); none when nothing is labelled."""
-    if not ax.get_legend_handles_labels()[0]:
+    """The legend outside the axes, to their right (never over the data), in columns of
+    :data:`LEGEND_ROWS`; none when nothing is labelled."""
+    handles = ax.get_legend_handles_labels()[0]
+    if not handles:
         return None
-    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=FONT - 1, **kw)
+    return ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
+        fontsize=FONT - 1,
+        ncols=legend_columns(len(handles)),
+        **kw,
+    )
 
 
 def _bins(lo: float, hi: float, integer: bool):
@@ -87,10 +106,10 @@ def hist_panel(ax, data_by_strategy: dict, strategies, title, xlabel, integer=Fa
                     linewidth=2.4 - 0.5 * (k % 3),
                     linestyle=st["linestyle"],
                     color=st["color"],
-                    label=f"{s} (n={a.size})",
+                    label=f"{plain(s)} (n={a.size})",
                 )
         if legend:
-            ax.legend(fontsize=FONT - 2)
+            ax.legend(fontsize=FONT - 2, ncols=legend_columns(len(arrays)))
     ax.set_title(title, fontsize=FONT)
     ax.set_xlabel(xlabel, fontsize=FONT)
     ax.set_ylabel("runs", fontsize=FONT)
@@ -118,7 +137,7 @@ def basin_panel(ax, edges: np.ndarray, by_strategy: dict, strategies) -> list[tu
                 err[:, b] = (p[b] - lo, hi - p[b])
         xs = np.arange(nb) + (k - (len(strategies) - 1) / 2) * width
         st = style(s, k)
-        ax.errorbar(xs, p, yerr=err, capsize=3, markersize=7, linewidth=1.6, label=s, **st)
+        ax.errorbar(xs, p, yerr=err, capsize=3, markersize=7, linewidth=1.6, label=plain(s), **st)
     for b in range(1, nb):
         ax.axvline(b - 0.5, color="0.85", linewidth=0.8, zorder=0)
     ax.set_xticks(range(nb), [f"{edges[b]:.1f}–{edges[b + 1]:.1f}" for b in range(nb)], fontsize=FONT - 1)

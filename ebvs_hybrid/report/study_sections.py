@@ -19,9 +19,10 @@ from collections import Counter
 import numpy as np
 
 from ebvs_hybrid.analysis.sweep import DQ_COLUMNS, INVALID_START
+from ebvs_hybrid.report.figures import plain
 from ebvs_hybrid.report.html import fmt, img_html, text_table
 from ebvs_hybrid.report.stats import wilson_interval
-from ebvs_hybrid.report.study_plots import FONT, basin_panel, colour, figure, hist_panel, legend_right
+from ebvs_hybrid.report.study_plots import FONT, basin_panel, colour, figure, hist_panel, legend_columns, legend_right
 
 __all__ = [
     "finite",
@@ -81,7 +82,7 @@ def success_rate(valid: dict, strategies) -> list[str]:
             p = kk / n
             ax.bar(k, p, color=colour(s, k), alpha=0.75)
             ax.errorbar(k, p, yerr=[[p - lo], [hi - p]], color="k", capsize=6)
-    ax.set_xticks(range(len(strategies)), strategies, fontsize=FONT)
+    ax.set_xticks(range(len(strategies)), [plain(s) for s in strategies], fontsize=FONT)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate", fontsize=FONT)
     ax.set_title("Success rate per strategy, 95 % Wilson interval", fontsize=FONT)
@@ -93,7 +94,7 @@ def basin(valid: dict, strategies, bins: int) -> list[str]:
     """Success rate against the size of the perturbation, in bins of equal count."""
     parts = ['<h3 id="basin">Basin of attraction</h3>']
     norms = finite(r["dq_norm_deg"] for s in strategies for r in valid[s])
-    fig, axs = figure(7.0, 3.4)
+    fig, axs = figure(7.0, 3.4, legend=len(strategies))
     ax = axs[0, 0]
     brows = []
     if norms.size:
@@ -119,18 +120,39 @@ def basin(valid: dict, strategies, bins: int) -> list[str]:
     return parts
 
 
+SCATTER_COLUMNS = 6  # panels per row of the scatter: more strategies wrap onto further rows
+
+
+def _limits(values: np.ndarray) -> tuple[float, float]:
+    """Common axis limits of every panel (the data's range, padded by 5 %)."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return (-1.0, 1.0)
+    lo, hi = float(v.min()), float(v.max())
+    pad = 0.05 * (hi - lo) if hi > lo else 1.0
+    return (lo - pad, hi + pad)
+
+
 def scatter(rows, by: dict, strategies, components) -> list[str]:
-    """Two perturbation components, one panel per strategy, coloured by success."""
+    """Two perturbation components, one panel per strategy (rows of :data:`SCATTER_COLUMNS`),
+    coloured by success. The panels get the same limits, set once: shared axes would make
+    every autoscale visit all S panels (S² work)."""
     cx, cy = components or pick_components(rows)
-    fig, axs = figure(3.2 * len(strategies) + 0.4, 3.6, ncols=len(strategies), sharex=True, sharey=True)
+    ncols = max(1, min(len(strategies), SCATTER_COLUMNS))
+    nrows = -(-len(strategies) // ncols)
+    fig, axs = figure(3.2 * ncols + 0.4, 3.6 * nrows, ncols=ncols, nrows=nrows)
+    xlim = _limits(np.array([r[cx] for r in rows], dtype=float))
+    ylim = _limits(np.array([r[cy] for r in rows], dtype=float))
     kinds = (
         ("converged", lambda r: r["outcome"] != INVALID_START and r["converged"], dict(c="#2ca02c", marker="o")),
         ("failed", lambda r: r["outcome"] != INVALID_START and not r["converged"], dict(c="#d62728", marker="o")),
         ("invalid start", lambda r: r["outcome"] == INVALID_START, dict(c="0.6", marker="x")),
     )
     legend: dict = {}
+    for ax in axs.flat[len(strategies) :]:
+        ax.set_visible(False)
     for k, s in enumerate(strategies):
-        ax = axs[0, k]
+        ax = axs.flat[k]
         counts = []
         for label, sel, st in kinds:
             pts = [(r[cx], r[cy]) for r in by[s] if sel(r)]
@@ -138,9 +160,10 @@ def scatter(rows, by: dict, strategies, components) -> list[str]:
                 a = np.array(pts, dtype=float)
                 legend[label] = ax.scatter(a[:, 0], a[:, 1], s=18, alpha=0.8, **st)
                 counts.append(f"{len(pts)} {label}")
-        ax.set_title(f"{s}\n{', '.join(counts)}", fontsize=FONT - 1)
+        ax.set(xlim=xlim, ylim=ylim, autoscale_on=False)
+        ax.set_title(f"{plain(s)}\n{', '.join(counts)}", fontsize=FONT - 1)
         ax.set_xlabel(cx, fontsize=FONT)
-        if k == 0:
+        if k % ncols == 0:
             ax.set_ylabel(cy, fontsize=FONT)
     if legend:  # one legend for every panel, above them
         fig.legend(list(legend.values()), list(legend), loc="outside upper center", ncols=len(legend), fontsize=FONT)
@@ -168,12 +191,12 @@ def outcomes(rows, by: dict, strategies, invalid_runs) -> list[str]:
             cls="outcomes",
         ),
     ]
-    fig, axs = figure(7.0, 3.4)
+    fig, axs = figure(7.0, 3.4, legend=len(strategies))
     ax = axs[0, 0]
     width = 0.8 / max(1, len(strategies))
     for k, s in enumerate(strategies):
         x = np.arange(len(names)) + (k - (len(strategies) - 1) / 2) * width
-        ax.bar(x, [counts[s].get(o, 0) for o in names], width, color=colour(s, k), label=s)
+        ax.bar(x, [counts[s].get(o, 0) for o in names], width, color=colour(s, k), label=plain(s))
     ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=FONT - 1)
     ax.set_ylabel("runs", fontsize=FONT)
     legend_right(ax)
@@ -192,7 +215,7 @@ EVENT_COLUMNS = (
 def events(valid: dict, strategies) -> list[str]:
     """Histograms of the event counts, OFF spans and minimum inter-event times."""
     data = {c: {s: finite(r[c] for r in valid[s]) for s in strategies} for c, _, _ in EVENT_COLUMNS}
-    fig, axs = figure(12.0, 3.6, ncols=3)
+    fig, axs = figure(12.0, 3.6, ncols=3, legend=len(strategies))
     for j, (c, label, integer) in enumerate(EVENT_COLUMNS):
         hist_panel(axs[0, j], data[c], strategies, c, label, integer, legend=False)
     legend_right(axs[0, -1])
@@ -247,7 +270,7 @@ def images_saved(valid: dict, strategies) -> list[str]:
         text_table(["strategy", "runs", "n", "mean saved", "median saved", "median saved / ibvs images"], irows)
     )
     if others:
-        fig, axs = figure(6.0, 3.2)
+        fig, axs = figure(6.0, 3.2, legend=len(others))
         hist_panel(axs[0, 0], diffs, others, "images saved vs ibvs (both converged)", "images", True, legend=False)
         legend_right(axs[0, 0])
         parts.append(img_html(fig, "images saved against ibvs"))
@@ -262,13 +285,13 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
         "<p>Per run, <code>min_border_margin_px</code>: the smallest distance of any feature to the image "
         "border over the run (≤ 0: a feature reached or left the border).</p>",
     ]
-    fig, axs = figure(10.0, 3.6, ncols=2)
+    fig, axs = figure(10.0, 3.6, ncols=2, legend=len(strategies))
     label = "minimum margin to the image border [px]"
     hist_panel(axs[0, 0], margins, strategies, "min_border_margin_px", label, clip_below=-50.0, legend=False)
     ax = axs[0, 1]
     present = [s for s in strategies if margins[s].size]
     if present:
-        ax.boxplot([margins[s] for s in present], tick_labels=present)
+        ax.boxplot([margins[s] for s in present], tick_labels=[plain(s) for s in present])
     ax.axhline(0, color="k", linewidth=0.8, linestyle=":")
     if present and min(float(margins[s].min()) for s in present) < -50:
         ax.set_yscale("symlog", linthresh=50.0)
@@ -276,7 +299,7 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
     ax.set_title("min_border_margin_px (≤ 0: a feature left the image)", fontsize=FONT)
     handles, labels = axs[0, 0].get_legend_handles_labels()
     if handles:  # one legend for both panels, right of them (the histogram's data fill its axes)
-        fig.legend(handles, labels, loc="outside right upper", fontsize=FONT - 1)
+        fig.legend(handles, labels, loc="outside right upper", fontsize=FONT - 1, ncols=legend_columns(len(handles)))
     parts.append(img_html(fig, "distribution of the minimum border margin"))
     parts.append(
         text_table(["strategy", "n", "mean", "median", "min", "max"], [[s] + summary(margins[s]) for s in strategies])
@@ -311,6 +334,7 @@ def _specs_figure(data: dict, strategies) -> str:
     names = [n for n in data if any(data[n][s] for s in strategies)]
     fig, axs = figure(3.0 * len(names) + 0.5, 3.6, ncols=len(names))
     rng = np.random.default_rng(0)  # the dots' horizontal jitter only
+    rank = {s: k for k, s in enumerate(strategies)}
     for ax, name in zip(axs[0], names):
         present = [s for s in strategies if data[name][s]]
         values = [np.array([p[0] for p in data[name][s]]) for s in present]
@@ -319,15 +343,19 @@ def _specs_figure(data: dict, strategies) -> str:
         # A few deep violations would flatten the rest: values below the floor sit on it, counted.
         floor = -max(2.0 * abs(hi), 1e-9) if lo < -20 * max(abs(hi), 1e-9) else -math.inf
         shown = [np.maximum(v, floor) for v in values]
-        box = ax.boxplot(shown, tick_labels=present, patch_artist=True, showfliers=False, widths=0.6)
+        box = ax.boxplot(
+            shown, tick_labels=[plain(s) for s in present], patch_artist=True, showfliers=False, widths=0.6
+        )
+        xs, ys, cs, deep_all = [], [], [], []
         for k, (patch, s) in enumerate(zip(box["boxes"], present)):
-            c = colour(s, strategies.index(s))
+            c = colour(s, rank[s])
             patch.set(facecolor=c, alpha=0.35)
-            x = k + 1 + rng.uniform(-0.18, 0.18, values[k].size)
+            xs.append(k + 1 + rng.uniform(-0.18, 0.18, values[k].size))
+            ys.append(shown[k])
+            cs += [c] * values[k].size
             deep = values[k] < floor
-            ax.scatter(x[~deep], shown[k][~deep], s=10, color=c, zorder=3)
+            deep_all.append(deep)
             if deep.any():
-                ax.scatter(x[deep], shown[k][deep], s=30, color=c, marker="v", zorder=3)
                 ax.annotate(
                     f"{int(deep.sum())} below,\nmin {float(values[k].min()):.3g}",
                     (k + 1, floor),
@@ -337,6 +365,11 @@ def _specs_figure(data: dict, strategies) -> str:
                     va="bottom",
                     fontsize=FONT - 3,
                 )
+        # One scatter per panel and marker (not per strategy: each call autoscales the axes).
+        x, y, d, col = np.concatenate(xs), np.concatenate(ys), np.concatenate(deep_all), np.array(cs, dtype=object)
+        ax.scatter(x[~d], y[~d], s=10, c=list(col[~d]), zorder=3)
+        if d.any():
+            ax.scatter(x[d], y[d], s=30, c=list(col[d]), marker="v", zorder=3)
         ax.axhline(0.0, color="k", lw=0.9, ls="--")
         ax.set_title(f"{name} [{SPEC_UNITS.get(name, '')}]", fontsize=FONT)
         ax.tick_params(axis="x", labelrotation=30, labelsize=FONT - 2)
