@@ -6,6 +6,7 @@ listener accepts and never answers, or answers garbage, is one error within the 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -149,6 +150,9 @@ def test_library_misuse_of_the_executors_is_an_ebvs_error():
             DaskExecutor(bad)
     with pytest.raises(ModelError, match="retries"):
         DaskExecutor("tcp://127.0.0.1:1", retries=-1)
+    for bad in [0, -1.0, "10", True, 1e9]:
+        with pytest.raises(ModelError, match="probe_after"):
+            DaskExecutor("tcp://127.0.0.1:1", probe_after=bad)
     with pytest.raises(ModelError, match="workers"):
         LocalExecutor(max_workers() + 1)
 
@@ -182,10 +186,9 @@ def test_at_most_twice_the_workers_tasks_are_in_flight():
     assert sorted(got) == list(range(50)) and state["most"] <= 4
 
 
-def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tmp_path):
-    pytest.importorskip("distributed")
-    from ebvs_hybrid.analysis.sweep import sweep
-
+@contextlib.contextmanager
+def _dask_cluster(**executor_kw):
+    """A real ``dask scheduler`` and one ``dask worker`` in subprocesses, and a DaskExecutor on them."""
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -201,27 +204,67 @@ def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tm
         deadline = time.monotonic() + 60
         while True:
             try:
-                ex = DaskExecutor(address, timeout=2.0)
+                ex = DaskExecutor(address, timeout=2.0, **executor_kw)
                 break
             except ModelError:
                 assert time.monotonic() < deadline, "the scheduler did not start"
                 time.sleep(0.3)
+        yield ex, scheduler
+    finally:
+        for p in (scheduler, worker):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p.pid, signal.SIGCONT)
+            p.kill()
+            p.wait()
 
-        class KillTheScheduler:
-            def imap_unordered(self, fn, tasks):
-                for k, row in enumerate(ex.imap_unordered(fn, tasks)):
-                    yield row
-                    if k == 0:
-                        scheduler.kill()
 
+def _sweep_then(ex, action):
+    """An executor that runs ``action()`` once the first row has arrived."""
+
+    class Then:
+        def imap_unordered(self, fn, tasks):
+            for k, row in enumerate(ex.imap_unordered(fn, tasks)):
+                yield row
+                if k == 0:
+                    action()
+
+    return Then()
+
+
+def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tmp_path):
+    pytest.importorskip("distributed")
+    from ebvs_hybrid.analysis.sweep import sweep
+
+    with _dask_cluster() as (ex, scheduler):
         out = tmp_path / "lost.csv"
         t0 = time.monotonic()
         with pytest.raises(ModelError, match="lost mid-sweep"):
-            sweep("paper-5.1", 40, 1, "hold,ibvs", out, KillTheScheduler(), progress=False, engine="continuous")
+            sweep(
+                "paper-5.1",
+                40,
+                1,
+                "hold,ibvs",
+                out,
+                _sweep_then(ex, scheduler.kill),
+                progress=False,
+                engine="continuous",
+            )
         assert time.monotonic() - t0 < 60
         ex.close()
         assert len(read_results(journal_path(out))) >= 1 and not out.exists() and not lock_path(out).exists()
-    finally:
-        for p in (scheduler, worker):
-            p.kill()
-            p.wait()
+
+
+def test_a_scheduler_that_stays_connected_but_falls_silent_is_caught_by_the_probe(tmp_path):
+    """SIGSTOP: the scheduler's sockets stay open, nothing answers; the probe after
+    ``probe_after`` seconds without a finished task reports it within its timeout."""
+    pytest.importorskip("distributed")
+    from ebvs_hybrid.analysis.sweep import sweep
+
+    with _dask_cluster(probe_after=1.0) as (ex, scheduler):
+        out = tmp_path / "silent.csv"
+        stop = _sweep_then(ex, lambda: os.kill(scheduler.pid, signal.SIGSTOP))
+        t0 = time.monotonic()
+        with pytest.raises(ModelError, match="lost mid-sweep") as err:
+            sweep("paper-5.1", 40, 1, "hold,ibvs", out, stop, progress=False, engine="continuous")
+        assert time.monotonic() - t0 < 30 and "\n" not in str(err.value)
+        assert len(read_results(journal_path(out))) >= 1 and not out.exists()

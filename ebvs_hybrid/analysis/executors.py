@@ -29,7 +29,7 @@ __all__ = ["DaskExecutor", "LocalExecutor", "die_with_parent", "max_workers", "p
 
 WORKER_BYTES = 300 * 2**20  # what a worker process holds once it has simulated (measured ~200 MB)
 SCHEDULER_TIMEOUT = 10.0  # seconds: connecting, the handshake, a liveness probe
-POLL = 30.0  # seconds without a finished task before the scheduler is probed
+POLL = 10.0  # seconds without a finished task before the scheduler is probed (the default of probe_after)
 
 
 def _cores() -> int:
@@ -194,17 +194,22 @@ class DaskExecutor:
     ``timeout`` seconds, or a scheduler lost mid-sweep raises :class:`ModelError` (the rows
     already finished are in the sweep's journal). Tasks are submitted with ``pure=False``
     (each is run, never deduplicated) and ``retries`` (a task that fails, e.g. on a worker
-    that died, runs again up to that many times) and gathered as they complete.
+    that died, runs again up to that many times) and gathered as they complete. When no task
+    has finished for ``probe_after`` seconds (default :data:`POLL`, 10 s) the scheduler is
+    asked who it is: one that stays connected but does not answer within ``timeout`` is
+    reported lost, at most ``probe_after + timeout`` seconds (20 s by default) after it fell
+    silent.
     """
 
-    def __init__(self, address, timeout: float = SCHEDULER_TIMEOUT, retries: int = 3):
+    def __init__(self, address, timeout: float = SCHEDULER_TIMEOUT, retries: int = 3, probe_after: float = POLL):
         from distributed import Client
 
         if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
             raise ModelError("retries", retries, "an integer >= 0")
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout <= 3600:
-            raise ModelError("timeout", timeout, "a number of seconds in (0, 3600]")
-        self.retries, self.timeout, self._own = retries, float(timeout), True
+        for name, value in (("timeout", timeout), ("probe_after", probe_after)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 3600:
+                raise ModelError(name, value, "a number of seconds in (0, 3600]")
+        self.retries, self.timeout, self.probe_after, self._own = retries, float(timeout), float(probe_after), True
         if isinstance(address, Client):
             self.client, self._own = address, False
             return
@@ -228,7 +233,7 @@ class DaskExecutor:
 
     def imap_unordered(self, fn: Callable, tasks: Iterable) -> Iterator:
         """``fn(task)`` for every task, yielded as they complete; a scheduler silent for
-        :data:`POLL` seconds is probed, and one that is gone raises :class:`ModelError`."""
+        ``probe_after`` seconds is probed, and one that is gone raises :class:`ModelError`."""
         futures = [self.client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
         pending = set(futures)
         try:
@@ -243,9 +248,9 @@ class DaskExecutor:
                 with contextlib.suppress(Exception):
                     self.client.cancel(left)
 
-    def _lost(self) -> ModelError:
+    def _lost(self, why: str = "lost mid-sweep") -> ModelError:
         where = str(self.client.scheduler.address)
-        return ModelError("scheduler", where, "a scheduler that stays reachable (lost mid-sweep; --resume continues)")
+        return ModelError("scheduler", where, f"a scheduler that stays reachable ({why}; --resume continues)")
 
     def _wait(self, pending):
         from concurrent.futures import CancelledError
@@ -253,11 +258,14 @@ class DaskExecutor:
         from distributed import wait
 
         try:
-            done, rest = wait(list(pending), timeout=POLL, return_when="FIRST_COMPLETED")
-        except TimeoutError:  # nothing finished for POLL seconds: is the scheduler still there?
+            done, rest = wait(list(pending), timeout=self.probe_after, return_when="FIRST_COMPLETED")
+        except TimeoutError:  # nothing finished for probe_after seconds: is the scheduler still there?
             if self.client.status != "running":
                 raise self._lost() from None
-            probe_scheduler(str(self.client.scheduler.address), self.timeout)
+            try:
+                probe_scheduler(str(self.client.scheduler.address), self.timeout)
+            except ModelError:  # connected, but it does not answer (stopped, hung, overloaded)
+                raise self._lost(f"lost mid-sweep: no answer to a probe within {self.timeout:g} s") from None
             return set(), set(pending)
         except (OSError, CancelledError):  # the client cancels every future when it loses the scheduler
             raise self._lost() from None
