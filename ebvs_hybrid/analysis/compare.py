@@ -15,9 +15,14 @@ and reports per configuration (:data:`COLUMNS`): the mean number of images proce
 success rate (converged) with its 95 % Wilson interval, the mean time to converge of the
 runs that converged, the median final error, the smallest border margin over all runs, the
 data load of a frame camera (the model of :mod:`ebvs_hybrid.analysis.dataload`; the threshold
-rule reads every frame's features, so it needs every frame), and the largest delay
-(``timing.delay_s``, :mod:`ebvs_hybrid.servo.latency`) up to which the run from the scenario's
-own start still converges (:func:`max_delay`).
+rule reads every frame's features, so it needs every frame), and ``max_delay_s``
+(:func:`max_delays`): the largest delay of a list (``timing.delay_s``,
+:mod:`ebvs_hybrid.servo.latency`) such that at it and at every listed delay below it at least
+:data:`QUORUM` (95 %) of the valid starts still converge.
+
+Every run goes through one of the sweep's executors (:mod:`ebvs_hybrid.analysis.executors`,
+local processes or Dask), the per-start tasks of :mod:`ebvs_hybrid.analysis.compare_tasks`
+as the unit of work; the rows do not depend on the executor or its number of workers.
 
 :func:`verdicts` says, for each event-based configuration, whether it beats periodic IBVS at
 the same budget: against the periodic configuration that processes the most images without
@@ -45,7 +50,19 @@ import numpy as np
 
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["Config", "COLUMNS", "compare", "verdicts", "csv_text", "write_csv", "PERIODS"]
+__all__ = [
+    "Config",
+    "COLUMNS",
+    "DELAYS",
+    "PERIODS",
+    "QUORUM",
+    "compare",
+    "csv_text",
+    "max_delays",
+    "starts",
+    "verdicts",
+    "write_csv",
+]
 
 COLUMNS = (
     "strategy",
@@ -67,7 +84,8 @@ COLUMNS = (
 )
 PERIODS = (2, 3, 4, 5, 6, 8, 10, 12, 16, 20, 24, 32, 48, 64)  # the periodic ladder after m = 1 (ibvs)
 PAPER = ("hold", "predict", "odometry")
-DELAYS = (0.0, 0.04, 0.08, 0.12, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # s: the delay sweep on the scenario's own start
+DELAYS = (0.0, 0.04, 0.08, 0.12, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # s: the delay sweep of max_delay_s
+QUORUM = 0.95  # the share of the starts that must converge at a delay for max_delay_s
 
 
 @dataclass(frozen=True)
@@ -122,9 +140,10 @@ def frame_camera_bytes(cfg: Config, frames, images, crossings, frame_bytes: floa
     return images * frame_bytes + crossings * event_bytes
 
 
-def summarise(cfg: Config, batch, sc) -> dict:
-    """One row of :data:`COLUMNS` from a :class:`~ebvs_hybrid.engines.sampled.batch.BatchResult`."""
-    m, ok = batch.metrics, batch.valid
+def summarise(cfg: Config, metrics: dict, valid: np.ndarray, sc) -> dict:
+    """One row of :data:`COLUMNS` (but ``max_delay_s``) from a batch's columns (``metrics``,
+    ``valid``: those of a :class:`~ebvs_hybrid.engines.sampled.batch.BatchResult`)."""
+    m, ok = metrics, valid
     conv = m["converged"][ok]
     n, k = int(ok.sum()), int(conv.sum())
     lo, hi = wilson(k, n)
@@ -151,22 +170,45 @@ def summarise(cfg: Config, batch, sc) -> dict:
         }
 
 
-def _starts(sc, n: int, seed: int) -> np.ndarray:
+def starts(sc, n: int, seed: int) -> np.ndarray:
+    """The ``(n, 7)`` starts of a comparison: ``q0 + radians(dq_i)``, ``dq_i`` the sweep's draws
+    (:func:`~ebvs_hybrid.analysis.perturbation.draw_perturbations`, not redrawn: a start the
+    scenario rejects is left out of every row)."""
     from ebvs_hybrid.analysis.perturbation import draw_perturbations
 
     return sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed))
 
 
-def max_delay(cfg: Config, sc, delays) -> float:
-    """The largest of ``delays`` (ascending) up to which the run from the scenario's own start
-    converges at every listed delay (``timing.delay_s``, sampled engine; NaN: not even at the first)."""
-    from ebvs_hybrid.engines.sampled.driver import run_sampled
+def _passes(metrics: dict, valid: np.ndarray, quorum: float) -> bool:
+    n = int(valid.sum())
+    return n > 0 and int(metrics["converged"][valid].sum()) >= quorum * n
 
-    best = math.nan
-    for d in sorted(delays):
-        if run_sampled(cfg.scenario(sc).replace(delay_s=d), cfg.strategy).outcome != "converged":
+
+def max_delays(cfgs, sc, q0s, base, delays, executor, quorum: float = QUORUM, progress=None) -> list[float]:
+    """Per configuration, the largest of ``delays`` such that at it and at every listed delay
+    below it at least ``quorum`` of the configuration's valid starts converge
+    (``timing.delay_s``, sampled engine; NaN: not even at the first). ``base``: each
+    configuration's ``(metrics, valid)`` at the scenario's own delay, reused there. The levels
+    run in ascending order, each level's runs of every configuration still passing at once on
+    ``executor``; a configuration stops at its first failing level. ``progress(label)`` is
+    called before each level that runs."""
+    from ebvs_hybrid.analysis.compare_tasks import run_jobs
+
+    best = [math.nan] * len(cfgs)
+    alive = [i for i in range(len(cfgs)) if base[i][1].any()]
+    for d in sorted(float(x) for x in delays):
+        if d == sc.delay_s:
+            results = [base[i] for i in alive]
+        else:
+            if progress is not None:
+                progress(f"delay {d:g} s: {len(alive)} configuration(s) x {len(q0s)} start(s)")
+            jobs = [(cfgs[i].scenario(sc).replace(delay_s=d), cfgs[i].strategy, q0s[base[i][1]]) for i in alive]
+            results = run_jobs(executor, jobs)
+        alive = [i for i, (m, v) in zip(alive, results) if _passes(m, v, quorum)]
+        for i in alive:
+            best[i] = d
+        if not alive:
             break
-        best = float(d)
     return best
 
 
@@ -179,36 +221,50 @@ def compare(
     paper=PAPER,
     progress=None,
     delays=DELAYS,
+    executor=None,
+    quorum: float = QUORUM,
 ) -> list[dict]:
     """The rows of the comparison (module docstring), event-based first, then ``ibvs`` and the
-    periodic ladder. ``progress(label)``, when given, is called before each configuration;
-    ``delays``: the delay sweep of the ``max_delay_s`` column (empty: NaN)."""
-    from ebvs_hybrid.engines.sampled.batch import simulate_batch
+    periodic ladder. ``progress(label)``, when given, is called before each configuration
+    and each delay level; ``delays``: the delay sweep of the ``max_delay_s`` column (empty:
+    NaN), ``quorum`` its share of converged starts. Every run goes through ``executor``
+    (default ``LocalExecutor(1)``, in-process; :mod:`~ebvs_hybrid.analysis.compare_tasks`):
+    the rows are the same for any executor."""
+    from ebvs_hybrid.analysis.compare_tasks import run_jobs
+    from ebvs_hybrid.analysis.executors import LocalExecutor
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(scenario)
     for s in tuple(sigmas) + tuple(self_sigmas):
         if not (isinstance(s, (int, float)) and 0 <= s < 1):
             raise ModelError("--sigmas", s, "numbers in [0, 1)")
-    q0s = _starts(sc, n, seed)
-    events = [Config(p) for p in paper]
-    events += [Config("threshold", sigma=float(s)) for s in sigmas]
-    events += [Config("self-triggered", sigma=float(s)) for s in self_sigmas]
+    if isinstance(quorum, bool) or not isinstance(quorum, (int, float)) or not 0 < quorum <= 1:
+        raise ModelError("quorum", quorum, "a share in (0, 1]")
+    ex = LocalExecutor(1) if executor is None else executor
+    q0s = starts(sc, n, seed)
+    cfgs = [Config(p) for p in paper]
+    cfgs += [Config("threshold", sigma=float(s)) for s in sigmas]
+    cfgs += [Config("self-triggered", sigma=float(s)) for s in self_sigmas]
+    cfgs.append(Config("ibvs"))
+    say = progress if progress is not None else (lambda label: None)
 
-    def row(cfg):
-        if progress is not None:
-            progress(cfg.label)
-        out = summarise(cfg, simulate_batch(cfg.scenario(sc), q0=q0s, strategy=cfg.strategy), sc)
-        return {**out, "max_delay_s": max_delay(cfg, sc, delays) if len(delays) else math.nan}
+    def run(group):
+        for c in group:
+            say(c.label)
+        return run_jobs(ex, [(c.scenario(sc), c.strategy, q0s) for c in group])
 
-    rows = [row(c) for c in events]
-    rows.append(row(Config("ibvs")))
+    base = run(cfgs)
+    rows = [summarise(c, m, v, sc) for c, (m, v) in zip(cfgs, base)]
     floor = min((r["images_processed"] for r in rows[:-1] if math.isfinite(r["images_processed"])), default=0.0)
     for m in PERIODS:
-        rows.append(row(Config("periodic", image_every=m)))
+        cfgs.append(Config("periodic", image_every=m))
+        base += run(cfgs[-1:])
+        metrics, valid = base[-1]
+        rows.append(summarise(cfgs[-1], metrics, valid, sc))
         if not rows[-1]["images_processed"] > floor:  # the ladder is below every event-based strategy
             break
-    return rows
+    limits = max_delays(cfgs, sc, q0s, base, delays, ex, quorum, say)
+    return [{**r, "max_delay_s": lim} for r, lim in zip(rows, limits)]
 
 
 def verdicts(rows: list[dict]) -> list[dict]:

@@ -109,8 +109,6 @@ def cmd_sweep(a):
 
     from ebvs_hybrid.analysis.perturbation import check_scale, draw_valid_perturbations
     from ebvs_hybrid.analysis.sweep import (
-        DaskExecutor,
-        LocalExecutor,
         check_out,
         check_sweep_size,
         parse_strategies,
@@ -133,18 +131,7 @@ def cmd_sweep(a):
         raise ModelError("--out", a.out, exc.allowed) from None
     sc = load_scenario(a.scenario)
     key = scenario_key(a.scenario)
-    if a.scheduler is not None and a.workers is not None:
-        raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
-    if a.scheduler is not None:
-        import logging
-
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its reconnection chatter: the error says it
-        try:
-            executor = DaskExecutor(a.scheduler)
-        except ModelError as exc:
-            raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
-    else:
-        executor = LocalExecutor(None if a.workers is None else _workers_arg(a.workers))
+    executor = _executor(a)
     t0 = time.perf_counter()
     try:
         rows = sweep(
@@ -182,6 +169,23 @@ def cmd_sweep(a):
         f"success {', '.join(parts)}; wrote {printable(a.out)} in {dt:.1f} s"
     )
     return 0
+
+
+def _executor(a):
+    """The executor of ``--workers`` / ``--scheduler`` (``ebvs sweep``, ``ebvs compare``)."""
+    from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
+
+    if a.scheduler is not None and a.workers is not None:
+        raise ModelError("--workers", a.workers, "nothing when --scheduler is given (the cluster has its workers)")
+    if a.scheduler is None:
+        return LocalExecutor(None if a.workers is None else _workers_arg(a.workers))
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its reconnection chatter: the error says it
+    try:
+        return DaskExecutor(a.scheduler)
+    except ModelError as exc:
+        raise ModelError("--scheduler", a.scheduler, exc.allowed) from None
 
 
 def _workers_arg(text) -> int:
@@ -269,15 +273,24 @@ def cmd_compare(a):
     delays = _delays(a.delays)
     sc = load_scenario(a.scenario)
     show = progress(a)
-    rows = compare(
-        sc,
-        n,
-        seed,
-        sigmas,
-        self_sigmas,
-        progress=(lambda label: print(label, file=sys.stderr)) if show else None,
-        delays=delays,
-    )
+    executor = _executor(a)
+    try:
+        rows = compare(
+            sc,
+            n,
+            seed,
+            sigmas,
+            self_sigmas,
+            progress=(lambda label: print(label, file=sys.stderr)) if show else None,
+            delays=delays,
+            executor=executor,
+        )
+    except ModelError as exc:  # a scheduler lost mid-run is this command's flag
+        if exc.field != "scheduler":
+            raise
+        raise ModelError("--scheduler", exc.value, exc.allowed) from None
+    finally:
+        executor.close()
     write_csv(rows, out / "compare.csv")
     command = (
         f"ebvs compare {a.scenario} --n {n} --seed {seed} --sigmas {a.sigmas} --self-sigmas {a.self_sigmas} "

@@ -142,12 +142,7 @@ def _add_sweep(sub) -> None:
         "--engine", default="sampled", choices=[x.value for x in Engine], help="default: sampled (the frame loop)"
     )
     s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
-    s.add_argument(
-        "--workers",
-        default=None,
-        help="local worker processes (default and at most: the cores, as memory allows; 1: in-process)",
-    )
-    s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
+    add_executor_arguments(s)
     s.add_argument(
         "--specs",
         action="store_true",
@@ -160,6 +155,16 @@ def _add_sweep(sub) -> None:
         "run the rest; refused if they are another sweep's",
     )
     s.set_defaults(func=commands.cmd_sweep)
+
+
+def add_executor_arguments(s) -> None:
+    """``--workers`` and ``--scheduler``: where the runs go (``ebvs sweep``, ``ebvs compare``)."""
+    s.add_argument(
+        "--workers",
+        default=None,
+        help="local worker processes (default and at most: the cores, as memory allows; 1: in-process)",
+    )
+    s.add_argument("--scheduler", default=None, help="a dask.distributed scheduler address, e.g. tcp://host:8786")
 
 
 def _add_report(sub) -> None:
@@ -183,7 +188,9 @@ def _add_compare(sub) -> None:
     s.add_argument(
         "--delays",
         default="0,0.04,0.08,0.12,0.2,0.3,0.4,0.6,0.8,1.0",
-        help="delay sweep (s) for the max_delay_s column, on the scenario's own start (empty: none)",
+        help="delay sweep (s) for the max_delay_s column: the largest delay up to which at least 95 %% of the "
+        "starts converge at every listed delay (empty: none)",
     )
+    add_executor_arguments(s)
     s.add_argument("--quiet", action="store_true", help="no progress lines (shown on stderr when it is a terminal)")
     s.set_defaults(func=commands.cmd_compare)

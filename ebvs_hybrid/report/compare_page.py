@@ -23,13 +23,21 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import math
 
 from ebvs_hybrid.analysis.compare import COLUMNS, verdicts
 from ebvs_hybrid.report.figures import strategy_style
 
-__all__ = ["pareto_figure", "build_page", "write_page"]
+__all__ = [
+    "VERDICT_NOTE",
+    "COLUMNS_NOTE",
+    "pareto_figure",
+    "pareto_png",
+    "verdict_table",
+    "configurations_table",
+    "build_page",
+    "write_page",
+]
 
 _CSS = (
     "body{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em}"
@@ -79,10 +87,15 @@ def pareto_figure(rows: list[dict], title: str):
     return fig
 
 
-def _img(fig, alt: str) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=96)
-    data = base64.b64encode(buf.getvalue()).decode("ascii")
+def pareto_png(rows: list[dict], title: str) -> bytes:
+    """:func:`pareto_figure` as PNG bytes (96 dpi)."""
+    from ebvs_hybrid.report.html import png_bytes
+
+    return png_bytes(pareto_figure(rows, title), 96)
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
@@ -92,7 +105,8 @@ def _fmt(x) -> str:
     return html.escape(str(x))
 
 
-def _verdict_table(rows: list[dict]) -> str:
+def verdict_table(rows: list[dict], cls: str = "") -> str:
+    """The verdicts (:func:`~ebvs_hybrid.analysis.compare.verdicts`) as an HTML table."""
     head = (
         "<tr><th>event-based strategy</th><th>images</th><th>success</th><th>t_converge [s]</th>"
         "<th>periodic at that budget</th><th>images</th><th>success</th><th>t_converge [s]</th><th>verdict</th></tr>"
@@ -109,31 +123,51 @@ def _verdict_table(rows: list[dict]) -> str:
         body.append(
             f"<tr><td>{html.escape(v['label'])}</td>{tds}<td class='{v['verdict']}'>{html.escape(v['verdict'])}</td></tr>"
         )
-    return f"<table>{head}{''.join(body)}</table>"
+    return f"<table{_cls(cls)}>{head}{''.join(body)}</table>"
+
+
+def _cls(cls: str) -> str:
+    return f' class="{html.escape(cls)}"' if cls else ""
+
+
+def configurations_table(rows: list[dict], cls: str = "") -> str:
+    """Every row, every column of :data:`~ebvs_hybrid.analysis.compare.COLUMNS`, as an HTML table."""
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in COLUMNS)
+    table = "".join("<tr>" + "".join(f"<td>{_fmt(r[c])}</td>" for c in COLUMNS) + "</tr>" for r in rows)
+    return f"<table{_cls(cls)}><tr>{head}</tr>{table}</table>"
+
+
+VERDICT_NOTE = (
+    "Each event-based strategy is set against the periodic IBVS configuration that processes the most "
+    "images without processing more (Antunes and Hespanha: a trigger is judged against periodic control "
+    "at the same average rate). <i>beats</i>: at least the success rate and at most the time to converge; "
+    "<i>loses</i>: the periodic one is at least as good on both; <i>ties</i>: equal on both."
+)
+COLUMNS_NOTE = (
+    "success_lo, success_hi: 95 % Wilson interval; t_converge_s: mean over the runs that converged; "
+    "final_error_px: median; min_border_margin_px: the smallest over all runs; frame_camera_mb: mean bytes "
+    "a frame camera sends (every frame for ibvs and threshold, which checks each frame); max_delay_s: the "
+    "largest listed delay up to which at least 95 % of the valid starts converge at every listed delay "
+    "(– : not computed, or not even the first)."
+)
 
 
 def build_page(rows: list[dict], scenario: str, n: int, seed: int, command: str = "") -> str:
     """The HTML text of the page."""
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in COLUMNS)
-    table = "".join("<tr>" + "".join(f"<td>{_fmt(r[c])}</td>" for c in COLUMNS) + "</tr>" for r in rows)
     parts = [
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">',
         f"<title>ebvs compare: {html.escape(scenario)}</title><style>{_CSS}</style></head><body>",
         f"<h1>Trigger rules at the same image budget: {html.escape(scenario)}</h1>",
         f"<p>{n} perturbed starts (seed {seed}), sampled engine. "
         + (f"Command: <code>{html.escape(command)}</code>. " if command else "")
-        + "Each event-based strategy is set against the periodic IBVS configuration that processes the most "
-        "images without processing more (Antunes and Hespanha: a trigger is judged against periodic control "
-        "at the same average rate). <i>beats</i>: at least the success rate and at most the time to converge; "
-        "<i>loses</i>: the periodic one is at least as good on both; <i>ties</i>: equal on both.</p>",
-        _img(pareto_figure(rows, scenario), "Pareto: images processed against time to converge"),
+        + VERDICT_NOTE
+        + "</p>",
+        _img(pareto_png(rows, scenario), "Pareto: images processed against time to converge"),
         "<h2>Verdicts</h2>",
-        _verdict_table(rows),
+        verdict_table(rows),
         "<h2>Every configuration</h2>",
-        "<p>success_lo, success_hi: 95 % Wilson interval; t_converge_s: mean over the runs that converged; "
-        "final_error_px: median; min_border_margin_px: the smallest over all runs; frame_camera_mb: mean bytes "
-        "a frame camera sends (every frame for ibvs and threshold, which checks each frame).</p>",
-        f"<table><tr>{head}</tr>{table}</table>",
+        f"<p>{COLUMNS_NOTE}</p>",
+        configurations_table(rows),
         "</body></html>\n",
     ]
     return "\n".join(parts)

@@ -29,6 +29,7 @@ __all__ = [
     "experiment_section",
     "comparison_section",
     "sweep_section",
+    "trigger_section",
     "robustness_section",
     "moving_section",
     "falsification_section",
@@ -68,6 +69,7 @@ table.results th,table.results td{border:1px solid #bbb;padding:.3em .5em;vertic
 table.results th{background:#eee}
 figure{display:inline-block;margin:.5em;vertical-align:top}figure img{max-width:100%;border:1px solid #ddd}
 figcaption{font-size:.85em;color:#555}.note{background:#f7f7f0;border-left:4px solid #cc9;padding:.5em 1em}
+.beats{background:#dfd}.loses{background:#fdd}.mixed,.ties{background:#ffd}
 """
 
 
@@ -129,6 +131,34 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
             sweep_table(rows, strategies, invalid),
         ]
     return '<section id="sweep">\n<h2>A small sweep: all strategies</h2>\n' + "\n".join(body) + "\n</section>"
+
+
+def trigger_section(compared: dict, n: int, seed: int) -> str:
+    """The trigger rules against periodic IBVS at the same image budget (``ebvs compare``'s
+    rows, :mod:`ebvs_hybrid.analysis.compare`); ``compared``: scenario name → (section, rows,
+    the Pareto figure as a :class:`~ebvs_hybrid.report.paper_figures.Shot`, the rows' CSV file)."""
+    from ebvs_hybrid.report.compare_page import COLUMNS_NOTE, VERDICT_NOTE, configurations_table, verdict_table
+
+    files = ", ".join(f"<code>{escape(file)}</code>" for _, _, _, file in compared.values())
+    body = [
+        f"<p><b>{n} perturbed {'start' if n == 1 else 'starts'} per scenario, seed {seed}</b> (the sweep's "
+        "joint perturbation, a rejected start left out), sampled engine: the paper's region rules, the "
+        "literature's trigger rules (threshold, self-triggered) at a few σ, <code>ibvs</code> and periodic IBVS "
+        "at m = 2, 3, ... until it processes fewer images than every event-based strategy. "
+        f"{VERDICT_NOTE} The same rows as <code>ebvs compare SCENARIO --n {n} --seed {seed} --delays ''</code> "
+        f"(no delay sweep here: <code>ebvs compare</code> runs it, with more starts). Rows in {files}.</p>"
+    ]
+    for name, (section, rows, shot, _) in compared.items():
+        body += [
+            f'<h3 id="triggers-{escape(name)}">{escape(section)} (<code>{escape(name)}</code>)</h3>',
+            figure_html(shot.png, shot.file, shot.caption),
+            verdict_table(rows, "results verdicts"),
+            f"<p>{COLUMNS_NOTE}</p>",
+            configurations_table(rows, "results configurations"),
+        ]
+    return (
+        '<section id="triggers">\n<h2>Trigger rules at the same image budget</h2>\n' + "\n".join(body) + "\n</section>"
+    )
 
 
 def robustness_section(rows, scenario: str, file: str, runs: int, noise_levels, focal_errors, strategies) -> str:
@@ -252,7 +282,8 @@ def page(engine: str, strategies, sections) -> str:
         f"<p>Both paper experiments, each run with every strategy: {names}. Engine: "
         f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
         f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
-        f"strategies side by side with their data load, a small sweep, robustness to pixel noise and "
+        f"strategies side by side with their data load, the trigger rules against periodic IBVS at the same "
+        f"image budget, a small sweep, robustness to pixel noise and "
         f"focal-length error, a moving target and the least robust start per strategy.</p>\n"
         f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
         + "\n".join(sections)

@@ -6,12 +6,16 @@ strategy of :class:`~ebvs_hybrid.hybrid.automaton.Strategy` on one engine, saves
 ``data:image/png;base64`` URIs (no external assets) and a results table per experiment.
 Every file is written atomically (temporary file in the same directory, then ``os.replace``).
 
-Beyond the paper, the report has four more sections:
+Beyond the paper, the report has more sections:
 
 - ``comparison``: all strategies side by side on both paper scenarios (outcome, events, OFF
   intervals, images processed, time to converge, final error, smallest border margin,
   prediction error, and the data load of a frame camera against an event camera,
   :mod:`ebvs_hybrid.analysis.dataload`);
+- ``triggers``: ``ebvs compare``'s rows (:mod:`ebvs_hybrid.analysis.compare`) for
+  ``compare_runs`` perturbed starts of both paper scenarios: every strategy against periodic
+  IBVS at the same image budget, the Pareto figure and the verdicts of
+  :mod:`ebvs_hybrid.report.compare_page`; rows in ``compare_<scenario>.csv``;
 - ``sweep``: a small Monte Carlo sweep (:func:`ebvs_hybrid.analysis.sweep.sweep`, ``sweep_runs``
   perturbed starts × all strategies, sampled engine) per paper scenario, summarised per
   strategy; the rows are written to ``sweep_<scenario>.csv``;
@@ -21,7 +25,7 @@ Beyond the paper, the report has four more sections:
 - ``moving-target``: the scenario whose plate is pushed during OFF_PREDICT
   (:mod:`ebvs_hybrid.model.moving_target`), every strategy with its prediction error.
 
-The sizes (``sweep_runs``, ``robustness_runs``, ``noise_levels``, ``focal_errors``) are
+The sizes (``sweep_runs``, ``compare_runs``, ``robustness_runs``, ``noise_levels``, ``focal_errors``) are
 parameters so that tests can run a tiny report.
 
 Example
@@ -184,7 +188,7 @@ def _run_sweeps(out: Path, runs: int, seed: int, scenarios, strategies, workers:
     return rows
 
 
-def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tuple[str, Path]:
+def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs=0) -> tuple[str, Path]:
     try:
         engine = Engine(engine).value
     except ValueError:
@@ -193,6 +197,7 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tupl
         ("sweep_runs", sweep_runs),
         ("robustness_runs", robustness_runs),
         ("falsify_budget", falsify_budget),
+        ("compare_runs", compare_runs),
     ):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0:
             raise ModelError(key, val, "an integer >= 0")
@@ -216,6 +221,28 @@ def _paper_sections(out: Path, engine: str, strategies, bar) -> tuple[list[str],
         paper[exp.scenario] = (exp.section, sc, results)
     sections.append(paper_page.comparison_section(paper, engine))
     return sections, paper
+
+
+def _triggers(out: Path, runs: int, seed: int, workers: int, bar) -> str:
+    """``ebvs compare``'s rows (:func:`~ebvs_hybrid.analysis.compare.compare`, no delay sweep)
+    for both paper scenarios; per scenario the rows in ``compare_<name>.csv`` and the Pareto
+    figure in ``compare_<name>.png``."""
+    from ebvs_hybrid.analysis.compare import compare, write_csv
+    from ebvs_hybrid.analysis.executors import LocalExecutor
+    from ebvs_hybrid.report.compare_page import pareto_png
+
+    compared = {}
+    with LocalExecutor(workers) as ex:
+        for exp in EXPERIMENTS:
+            bar.set_description(f"reproduce triggers {exp.scenario}")
+            rows = compare(exp.scenario, runs, seed, delays=(), executor=ex)
+            file = f"compare_{exp.scenario}.csv"
+            write_csv(rows, out / file)
+            caption = f"{exp.section}: images processed against time to converge ({runs} starts, seed {seed})"
+            shot = Shot(f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario))
+            _write_shots(out, [shot])
+            compared[exp.scenario] = (exp.section, rows, shot, file)
+    return paper_page.trigger_section(compared, runs, seed)
 
 
 def _robustness(out: Path, scenario, runs, noise_levels, focal_errors, strategies, seed, bar) -> str:
@@ -304,6 +331,8 @@ def reproduce(
     falsify_budget: int = 40,
     falsify_scenario: str = "paper-5.1",
     falsify_spec: str = "visible",
+    compare_runs: int = 4,
+    compare_seed: int = 0,
     workers: int = 1,
     progress: bool = False,
 ) -> Path:
@@ -314,7 +343,9 @@ def reproduce(
     and, per strategy, the features in the image (Fig. 7 / 11), the end-effector velocity
     beside the camera twist (Fig. 8), the zoom with the detector's decisions (Fig. 9) and, for
     the seed's strategy, the hybrid time domain. Then the sections beyond the paper (module
-    docstring): the side-by-side comparison with the data load; a sweep of ``sweep_runs``
+    docstring): the side-by-side comparison with the data load; ``ebvs compare``'s rows for
+    ``compare_runs`` perturbed starts of both paper scenarios (seed ``compare_seed``, sampled
+    engine, no delay sweep; 0: none); a sweep of ``sweep_runs``
     perturbed starts of each of ``sweep_scenarios`` (seed ``sweep_seed``, sampled engine,
     ``workers`` processes; 0 runs or no scenarios: no sweep); the robustness grid
     ``noise_levels`` (px) × ``focal_errors`` (relative) with ``robustness_runs`` starts of
@@ -328,7 +359,7 @@ def reproduce(
 
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
-    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget)
+    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     do_sweep = bool(sweep_runs and sweep_scenarios)
@@ -339,6 +370,8 @@ def reproduce(
     total += falsify_budget * len(strategies)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
         sections, _ = _paper_sections(out, engine, strategies, bar)
+        if compare_runs:
+            sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
             rows = _run_sweeps(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar)
             sections.append(paper_page.sweep_section(rows, sweep_runs, sweep_seed, strategies, INVALID_START))

@@ -35,7 +35,7 @@ from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
 from ebvs_hybrid.scenario.definition import Scenario
 from ebvs_hybrid.servo.latency import Latency
 
-__all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START"]
+__all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START", "runs_start_by_start"]
 
 INVALID_START = "invalid_start"
 METRIC_NAMES = (
@@ -166,7 +166,7 @@ def simulate_batch(
             raise ModelError("q0", q0s.shape, f"an (N, {sc.q0.shape[0]}) array of starts")
     cls = select_backend(backend, sc, strategy)
     aut = Automaton(sc, strategy)
-    if aut.plugin.sampler(aut) is not None or Latency.of(sc).active:  # an image clock or a delay: run by run
+    if runs_start_by_start(sc, strategy, aut):  # an image clock or a delay: run by run
         from ebvs_hybrid.engines.sampled.batch_runs import metrics_by_run
 
         metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, getattr(cls, "name", backend))
@@ -176,6 +176,22 @@ def simulate_batch(
     FrameLoop(aut, cls, q0s, record, admit=lambda q, uv, Pc: valid_starts(sc, q, uv, Pc)).run()
     valid = record.frames > 0
     return BatchResult(sc.name, strategy.value, q0s, batch_metrics(record, valid, sc), valid, record.crossings)
+
+
+def runs_start_by_start(sc: Scenario, strategy, aut: Automaton | None = None) -> bool:
+    """Whether :func:`simulate_batch` runs ``strategy`` on ``sc`` start by start (a trigger
+    rule's image clock, or a delay or processing time: the array driver handles neither)
+    rather than all starts in one frame loop. A caller splitting a batch into tasks makes one
+    task per start then (the same metrics, start by start), else one task for all starts.
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> sc = load_scenario("paper-5.1")
+    >>> runs_start_by_start(sc, "hold"), runs_start_by_start(sc, "periodic"), runs_start_by_start(sc.replace(delay_s=0.1), "hold")
+    (False, True, True)
+    """
+    if aut is None:
+        aut = Automaton(sc, Strategy(getattr(strategy, "value", strategy)))
+    return aut.plugin.sampler(aut) is not None or Latency.of(sc).active
 
 
 def empty_metrics(N):
