@@ -238,3 +238,30 @@ def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch)
                 buf[:, 0] = a[:, c]
             k.ev()
         assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(fast.outs, slow.outs))
+
+
+@pytest.mark.parametrize("backend", ["vm", "compiled"])
+def test_batches_in_two_threads_at_once_equal_the_batches_one_after_the_other(backend):
+    # A kernel's bound buffers are its thread's (a dask worker runs tasks in several threads).
+    import threading
+
+    sc = load_scenario("paper-5.1")
+    q0s = sc.q0[None, :] + np.radians(draw_perturbations(sc, 2, 1))
+    pair = ("hold", "ibvs")
+    alone = {s: simulate_batch(sc, q0=q0s, strategy=s, backend=backend).metrics["t_final"] for s in pair}
+    got: dict = {}
+    start = threading.Barrier(2)
+
+    def run(s):
+        start.wait()
+        for _ in range(3):
+            got.setdefault(s, []).append(simulate_batch(sc, q0=q0s, strategy=s, backend=backend).metrics["t_final"])
+
+    threads = [threading.Thread(target=run, args=(s,)) for s in pair]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for s in pair:
+        for t_final in got[s]:
+            np.testing.assert_array_equal(t_final, alone[s])

@@ -39,14 +39,24 @@ def test_a_row_is_the_mean_of_its_runs(rows):
     assert row["frame_camera_mb"] == pytest.approx(np.mean([r.frames for r in runs]) * 640 * 480 / 1e6)
 
 
-def test_the_delay_column_is_the_largest_delay_that_still_converges(rows):
+def test_the_delay_column_is_the_largest_delay_at_which_95_percent_of_the_starts_converge(rows):
+    from ebvs_hybrid.analysis.compare import starts
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario("paper-5.1").replace(image_every=4)
-    row = next(r for r in rows if r["label"] == "periodic m=4")
-    ok = [ebvs_hybrid.simulate(sc.replace(delay_s=d), "periodic", engine="sampled").converged for d in (0.0, 0.3)]
-    assert ok[0]  # no delay: it converges
-    assert row["max_delay_s"] == (0.3 if ok[1] else 0.0)
+    for label, strategy in (("periodic m=4", "periodic"), ("hold", "hold")):
+        row = next(r for r in rows if r["label"] == label)
+        ok = {}
+        for d in (0.0, 0.3):  # every valid start, run alone with the delay
+            runs = []
+            for q in starts(sc, 3, 2):
+                try:
+                    runs.append(ebvs_hybrid.simulate(sc.replace(q0=q, delay_s=d), strategy, engine="sampled").converged)
+                except ebvs_hybrid.ModelError:
+                    continue
+            ok[d] = sum(runs) >= 0.95 * len(runs)
+        expected = 0.3 if ok[0.0] and ok[0.3] else 0.0 if ok[0.0] else math.nan
+        assert row["max_delay_s"] == expected or (math.isnan(expected) and math.isnan(row["max_delay_s"]))
 
 
 def test_the_periodic_ladder_brackets_every_event_based_strategy(rows):
@@ -90,11 +100,23 @@ def test_wilson_is_the_textbook_interval():
     assert Config("periodic", image_every=3).label == "periodic m=3" and Config("hold").family == "paper"
 
 
-def test_the_cli_writes_the_csv_and_the_page(tmp_path, capsys):
+SMALL = dict(n=2, seed=1, sigmas=(0.5,), self_sigmas=(), delays=(0.1,))
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    """The small comparison run in this process (``LocalExecutor(1)``), as CSV text."""
+    from ebvs_hybrid.analysis.executors import LocalExecutor
+
+    return csv_text(compare("paper-5.1", executor=LocalExecutor(1), **SMALL))
+
+
+def test_the_cli_writes_the_csv_and_the_page_the_same_with_two_workers(tmp_path, capsys, in_process):
     out = tmp_path / "cmp"
     args = ["compare", "paper-5.1", "--n", "2", "--seed", "1", "--out", str(out), "--sigmas", "0.5"]
-    assert main(args + ["--self-sigmas", "", "--delays", "0.1"]) == 0
+    assert main(args + ["--self-sigmas", "", "--delays", "0.1", "--workers", "2"]) == 0
     text = (out / "compare.csv").read_text()
+    assert text == in_process  # two worker processes: the same file as in-process, bit for bit
     table = list(csv.DictReader(text.splitlines()))
     assert tuple(table[0]) == COLUMNS and {"strategy", "image_every", "sigma", "t_converge_s"} <= set(COLUMNS)
     assert {r["strategy"] for r in table} >= {"hold", "predict", "odometry", "threshold", "ibvs", "periodic"}
@@ -102,6 +124,43 @@ def test_the_cli_writes_the_csv_and_the_page(tmp_path, capsys):
     assert "<img" in page and "Verdicts" in page and "threshold σ=0.5" in page
     assert "wrote" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.html"]  # no temporary left
+
+
+def test_a_dask_cluster_gives_the_same_rows(in_process):
+    distributed = pytest.importorskip("distributed")
+    from ebvs_hybrid.analysis.executors import DaskExecutor
+
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        dashboard_address=None,  # in-process: no port opened
+    )
+    try:
+        with DaskExecutor(cluster) as ex:
+            assert csv_text(compare("paper-5.1", executor=ex, **SMALL)) == in_process
+    finally:
+        cluster.close()
+
+
+def test_the_trigger_rules_run_start_by_start_the_region_rules_in_one_task():
+    from ebvs_hybrid.analysis.compare_tasks import split
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario("paper-5.1")
+    q0s = np.stack([sc.q0] * 3)
+    sizes = {s: [len(t[3]) for t in split(0, sc, s, q0s)] for s in ("hold", "ibvs", "periodic", "self-triggered")}
+    assert sizes == {"hold": [3], "ibvs": [3], "periodic": [1, 1, 1], "self-triggered": [1, 1, 1]}
+    assert [len(t[3]) for t in split(0, sc.replace(delay_s=0.1), "hold", q0s)] == [1, 1, 1]  # a delay: per start
+
+
+def test_workers_and_scheduler_flags_are_checked(tmp_path, capsys):
+    base = ["compare", "paper-5.1", "--n", "2", "--out", str(tmp_path / "x")]
+    assert main(base + ["--workers", "0"]) == 2
+    assert main(base + ["--workers", "1", "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    assert main(base + ["--scheduler", "not an address"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(e.startswith("ebvs: error: --") for e in err) and not (tmp_path / "x").exists()
 
 
 def test_bad_flags_are_one_line_and_write_nothing(tmp_path, capsys):

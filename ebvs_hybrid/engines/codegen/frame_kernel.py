@@ -57,6 +57,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import threading
 import weakref
 from enum import IntEnum
 from typing import Any
@@ -409,30 +410,35 @@ class CasadiKernel:
         self.ins, self.outs = list(ins), list(outs)
 
 
+# A kernel holds its bound buffers (bind), so it is one thread's: two threads running batches
+# at once (a dask worker with several threads) each get their own, keyed by the thread's id.
 @functools.lru_cache(maxsize=32)
-def _kernel_for(spec: KernelSpec) -> CasadiKernel:
+def _kernel_for(spec: KernelSpec, thread: int) -> CasadiKernel:
     return CasadiKernel(spec)
 
 
-_BY_SCENARIO: dict = {}  # id(scenario) -> (weak reference, kernel): a run's set-up without the spec's hash
+_BY_SCENARIO: dict = {}  # (id(scenario), thread) -> (weak reference, kernel): a run's set-up without the spec's hash
 
 
 def scenario_kernel(sc) -> CasadiKernel | None:
-    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc)``, remembered for the scenario object."""
-    hit = _BY_SCENARIO.get(id(sc))
+    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc)``, remembered for the scenario object
+    (and this thread)."""
+    key = (id(sc), threading.get_ident())
+    hit = _BY_SCENARIO.get(key)
     if hit is not None and hit[0]() is sc:
         return hit[1]
     kern = casadi_kernel(KernelSpec.from_scenario(sc))
     if len(_BY_SCENARIO) >= 64:
         _BY_SCENARIO.clear()
-    _BY_SCENARIO[id(sc)] = (weakref.ref(sc), kern)
+    _BY_SCENARIO[key] = (weakref.ref(sc), kern)
     return kern
 
 
 def casadi_kernel(spec: KernelSpec) -> CasadiKernel | None:
-    """The compiled kernel of ``spec`` (cached), or None when CasADi is not installed."""
+    """The compiled kernel of ``spec`` (cached per thread: a kernel's buffers are its
+    caller's), or None when CasADi is not installed."""
     try:
         import casadi  # noqa: F401
     except ImportError:
         return None
-    return _kernel_for(spec)
+    return _kernel_for(spec, threading.get_ident())
