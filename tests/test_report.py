@@ -28,6 +28,7 @@ TINY = dict(
     noise_levels=(0.0, 2.0),
     focal_errors=(0.0, 0.1),
     falsify_budget=10,
+    compare_runs=2,
 )
 
 
@@ -94,6 +95,7 @@ def test_pngs_exist_and_are_valid(report):
             if ebvs_hybrid.simulate(n, strategy=s, engine="sampled").metrics["off_intervals"]
         ]
         + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
+        + [f"compare_{n}.png" for n in EXPERIMENTS]
     )
     for f in expected:
         data = (out / f).read_bytes()
@@ -120,9 +122,32 @@ def test_every_embedded_image_decodes_and_the_text_has_no_missing_values(report)
         assert not re.search(bad, text), bad
 
 
+def test_trigger_section_states_n_and_seed_and_its_rows_are_compares(report):
+    from ebvs_hybrid.analysis.compare import compare, csv_text, verdicts
+
+    out, _, html = report
+    sec = _section(html, "triggers")
+    assert "2 perturbed starts per scenario, seed 0" in sec
+    for name in EXPERIMENTS:
+        rows = compare(name, 2, 0, delays=())  # ebvs compare's rows for the same N and seed
+        assert (out / f"compare_{name}.csv").read_text() == csv_text(rows)
+        part = sec.split(f'id="triggers-{name}"')[1].split('id="triggers-')[0]
+        assert f'id="compare_{name}"' in part  # the Pareto figure
+        table = re.search(r'<table class="results configurations">(.*?)</table>', part, re.S).group(1)
+        cells = [re.findall(r"<td>([^<]*)</td>", tr) for tr in re.findall(r"<tr>(<td>.*?)</tr>", table)]
+        assert [c[3] for c in cells] == [r["label"] for r in rows]  # the columns of COLUMNS
+        assert [float(c[6]) for c in cells] == pytest.approx(
+            [r["images_processed"] for r in rows], rel=5e-3
+        )  # 3 digits shown
+        verdict = re.search(r'<table class="results verdicts">(.*?)</table>', part, re.S).group(1)
+        assert [v["verdict"] for v in verdicts(rows)] == re.findall(r"class='(\w+)'>", verdict)
+
+
 def test_cli_reproduce(tmp_path, capsys, monkeypatch):
     # The command's plumbing only: the sections beyond the paper are tested on the fixture.
-    tiny = functools.partial(reproduce, sweep_runs=0, robustness_runs=0, moving_target=None, falsify_budget=0)
+    tiny = functools.partial(
+        reproduce, sweep_runs=0, robustness_runs=0, moving_target=None, falsify_budget=0, compare_runs=0
+    )
     monkeypatch.setattr(report_module, "reproduce", tiny)
     out = tmp_path / "rep"
     assert cli.main(["reproduce", "--out", str(out), "--engine", "sampled"]) == 0

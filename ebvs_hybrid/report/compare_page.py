@@ -87,11 +87,11 @@ def pareto_figure(rows: list[dict], title: str):
     return fig
 
 
-def pareto_png(rows: list[dict], title: str) -> bytes:
-    """:func:`pareto_figure` as PNG bytes (96 dpi)."""
+def pareto_png(rows: list[dict], title: str, dpi: int = 96) -> bytes:
+    """:func:`pareto_figure` as PNG bytes."""
     from ebvs_hybrid.report.html import png_bytes
 
-    return png_bytes(pareto_figure(rows, title), 96)
+    return png_bytes(pareto_figure(rows, title), dpi)
 
 
 def _img(png: bytes, alt: str) -> str:

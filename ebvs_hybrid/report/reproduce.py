@@ -239,7 +239,7 @@ def _triggers(out: Path, runs: int, seed: int, workers: int, bar) -> str:
             file = f"compare_{exp.scenario}.csv"
             write_csv(rows, out / file)
             caption = f"{exp.section}: images processed against time to converge ({runs} starts, seed {seed})"
-            shot = Shot(f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario))
+            shot = Shot(f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario, dpi=150))  # 1350 px wide, as the others
             _write_shots(out, [shot])
             compared[exp.scenario] = (exp.section, rows, shot, file)
     return paper_page.trigger_section(compared, runs, seed)
