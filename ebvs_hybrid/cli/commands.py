@@ -76,13 +76,18 @@ def cmd_demo(a):
         for strategy in Strategy
     ]
     rows = []
+    continuous: dict = {}  # the report's paper runs (continuous engine): taken, not run again
     with tqdm(
         runs, desc="demo: the paper scenarios", unit="run", disable=not progress(a), file=sys.stderr, leave=False
     ) as bar:
         for name, engine, strategy in bar:
-            rows.append(simulate(name, strategy=strategy, engine=engine).metrics)
+            r = simulate(name, strategy=strategy, engine=engine)
+            rows.append(r.metrics)
+            if engine == "continuous":
+                continuous.setdefault(name, {})[strategy] = r
     print(format_table(rows), flush=True)
-    print(f"report: {_reproduce_whole(Path('out/reproduce'), dict(progress=progress(a)))}")
+    kw = dict(engine="continuous", progress=progress(a), paper_results=continuous)
+    print(f"report: {_reproduce_whole(Path('out/reproduce'), kw)}")
     return 0
 
 

@@ -161,14 +161,16 @@ def _write_shots(out: Path, shots) -> None:
         write_atomic(out / shot.file, shot.png)
 
 
-def _run_all(sc, strategies, engine: str, bar) -> dict:
-    """Every strategy on one scenario, the bar advanced per run."""
+def _run_all(sc, strategies, engine: str, bar, given=None) -> dict:
+    """Every strategy on one scenario, the bar advanced per run; a run in ``given``
+    (strategy → result, from the same scenario and engine) is taken, not run again."""
     import ebvs_hybrid
 
     bar.set_description(f"reproduce {sc.name}")
     results = {}
     for s in strategies:
-        results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
+        r = None if given is None else given.get(s)
+        results[s] = r if r is not None else ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
         bar.update()
     return results
 
@@ -207,14 +209,15 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare
     return engine, out
 
 
-def _paper_sections(out: Path, engine: str, strategies, bar) -> tuple[list[str], dict]:
-    """The paper experiments and the side-by-side comparison; their PNGs written."""
+def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tuple[list[str], dict]:
+    """The paper experiments and the side-by-side comparison; their PNGs written. ``given``:
+    scenario name → strategy → result already run on ``engine`` (taken, not run again)."""
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sections, paper = [], {}
     for exp in EXPERIMENTS:
         sc = load_scenario(exp.scenario)
-        results = _run_all(sc, strategies, engine, bar)
+        results = _run_all(sc, strategies, engine, bar, (given or {}).get(exp.scenario))
         shots: dict[str, Shot] = experiment_figures(exp, sc, results)
         _write_shots(out, shots.values())
         sections.append(paper_page.experiment_section(exp, sc, results, engine, shots))
@@ -239,7 +242,9 @@ def _triggers(out: Path, runs: int, seed: int, workers: int, bar) -> str:
             file = f"compare_{exp.scenario}.csv"
             write_csv(rows, out / file)
             caption = f"{exp.section}: images processed against time to converge ({runs} starts, seed {seed})"
-            shot = Shot(f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario, dpi=150))  # 1350 px wide, as the others
+            shot = Shot(
+                f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario, dpi=150)
+            )  # 1350 px wide, as the others
             _write_shots(out, [shot])
             compared[exp.scenario] = (exp.section, rows, shot, file)
     return paper_page.trigger_section(compared, runs, seed)
@@ -335,6 +340,7 @@ def reproduce(
     compare_seed: int = 0,
     workers: int = 1,
     progress: bool = False,
+    paper_results: dict | None = None,
 ) -> Path:
     """Run ``paper-5.1`` and ``paper-5.2`` × every strategy on ``engine``, save every figure as
     PNG in ``out_dir`` and write ``out_dir/report.html`` (self-contained).
@@ -353,7 +359,9 @@ def reproduce(
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
     each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: a tqdm bar on
-    stderr naming the section. Returns the path of the report.
+    stderr naming the section. ``paper_results``: scenario name → strategy → the result of
+    ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
+    used instead of running it again. Returns the path of the report.
     """
     from tqdm import tqdm
 
@@ -369,7 +377,7 @@ def reproduce(
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
     total += falsify_budget * len(strategies)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
-        sections, _ = _paper_sections(out, engine, strategies, bar)
+        sections, _ = _paper_sections(out, engine, strategies, bar, paper_results)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
