@@ -143,6 +143,29 @@ def test_trigger_section_states_n_and_seed_and_its_rows_are_compares(report):
         assert [v["verdict"] for v in verdicts(rows)] == re.findall(r"class='(\w+)'>", verdict)
 
 
+def test_runs_at_hand_are_taken_not_run_again():
+    # ebvs demo hands the report its continuous runs; a strategy not given is run.
+    from tqdm import tqdm
+
+    sc = ebvs_hybrid.load_scenario("paper-5.2")
+    given = ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled")
+    with tqdm(disable=True) as bar:
+        got = report_module._run_all(sc, ["hold", "ibvs"], "sampled", bar, {"hold": given})
+    alone = ebvs_hybrid.simulate(sc, "ibvs", engine="sampled")
+    assert got["hold"] is given and (got["ibvs"].t_final, got["ibvs"].images_processed) == (
+        alone.t_final,
+        alone.images_processed,
+    )
+
+
+def test_the_robustness_grid_takes_the_scenarios_own_run_when_given():
+    own = {"hold": ebvs_hybrid.simulate("paper-5.2", strategy="hold", engine="sampled")}
+    args = ("paper-5.2", (0.0, 1.0), (0.0,), 1, ["hold"])
+    with_own, alone = robustness_rows(*args, given=own), robustness_rows(*args)
+    assert str(with_own) == str(alone)  # the same rows, NaN included
+    assert with_own[0]["t_converge"] == own["hold"].t_final and with_own[0]["pixel_noise_px"] == 0.0
+
+
 def test_cli_reproduce(tmp_path, capsys, monkeypatch):
     # The command's plumbing only: the sections beyond the paper are tested on the fixture.
     tiny = functools.partial(

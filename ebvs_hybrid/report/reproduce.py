@@ -96,6 +96,7 @@ def robustness_rows(
     engine: str = "sampled",
     seed: int = 0,
     scale: float = 0.5,
+    given: dict | None = None,
 ) -> list[dict]:
     """Runs of ``scenario`` under every pixel noise σ (px) × focal-length error δ (the
     controller's ``fx, fy`` are ``(1 + δ)`` times the true ones) × start × strategy.
@@ -104,6 +105,8 @@ def robustness_rows(
     (:func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
     an invalid draw redrawn); the noise of start ``i`` is drawn with ``noise_seed = i``. A
     perturbed start still invalid after the redraws is left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
+    ``given``: strategy → the result of ``simulate(scenario, strategy, engine=engine)``, taken
+    for the run that is exactly the scenario (start 0 under the scenario's own uncertainty).
     """
     import ebvs_hybrid
     from ebvs_hybrid.analysis.sweep import parse_strategies
@@ -125,8 +128,9 @@ def robustness_rows(
                     sc_i.uncertainty, pixel_noise_px=float(sigma), focal_error=float(delta), noise_seed=i
                 )
                 sc_run = sc_i.replace(uncertainty=unc)
+                own = given if i == 0 and unc == sc.uncertainty else None  # the scenario's own run
                 for s in strategies:
-                    r = ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
+                    r = own[s] if own and s in own else ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
                     m = r.metrics
                     rows.append(
                         {
@@ -250,11 +254,13 @@ def _triggers(out: Path, runs: int, seed: int, workers: int, bar) -> str:
     return paper_page.trigger_section(compared, runs, seed)
 
 
-def _robustness(out: Path, scenario, runs, noise_levels, focal_errors, strategies, seed, bar) -> str:
+def _robustness(out: Path, scenario, runs, noise_levels, focal_errors, strategies, seed, bar, given=None) -> str:
     from ebvs_hybrid.scenario.definition import load_scenario
 
     bar.set_description(f"reproduce robustness {scenario}")
-    rows = robustness_rows(scenario, noise_levels, focal_errors, runs, strategies, engine="sampled", seed=seed)
+    rows = robustness_rows(
+        scenario, noise_levels, focal_errors, runs, strategies, engine="sampled", seed=seed, given=given
+    )
     bar.update(len(rows))
     file = f"robustness_{load_scenario(scenario).name}.csv"
     write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
@@ -377,7 +383,7 @@ def reproduce(
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
     total += falsify_budget * len(strategies)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
-        sections, _ = _paper_sections(out, engine, strategies, bar, paper_results)
+        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
@@ -385,7 +391,8 @@ def reproduce(
             sections.append(paper_page.sweep_section(rows, sweep_runs, sweep_seed, strategies, INVALID_START))
         if do_robust:
             args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, strategies, sweep_seed)
-            sections.append(_robustness(out, *args, bar))
+            own = paper.get(robustness_scenario) if engine == Engine.SAMPLED.value else None  # run once
+            sections.append(_robustness(out, *args, bar, None if own is None else own[2]))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
