@@ -6,12 +6,16 @@ strategy of :class:`~ebvs_hybrid.hybrid.automaton.Strategy` on one engine, saves
 ``data:image/png;base64`` URIs (no external assets) and a results table per experiment.
 Every file is written atomically (temporary file in the same directory, then ``os.replace``).
 
-Beyond the paper, the report has four more sections:
+Beyond the paper, the report has more sections:
 
 - ``comparison``: all strategies side by side on both paper scenarios (outcome, events, OFF
   intervals, images processed, time to converge, final error, smallest border margin,
   prediction error, and the data load of a frame camera against an event camera,
   :mod:`ebvs_hybrid.analysis.dataload`);
+- ``triggers``: ``ebvs compare``'s rows (:mod:`ebvs_hybrid.analysis.compare`) for
+  ``compare_runs`` perturbed starts of both paper scenarios: every strategy against periodic
+  IBVS at the same image budget, the Pareto figure and the verdicts of
+  :mod:`ebvs_hybrid.report.compare_page`; rows in ``compare_<scenario>.csv``;
 - ``sweep``: a small Monte Carlo sweep (:func:`ebvs_hybrid.analysis.sweep.sweep`, ``sweep_runs``
   perturbed starts × all strategies, sampled engine) per paper scenario, summarised per
   strategy; the rows are written to ``sweep_<scenario>.csv``;
@@ -21,7 +25,7 @@ Beyond the paper, the report has four more sections:
 - ``moving-target``: the scenario whose plate is pushed during OFF_PREDICT
   (:mod:`ebvs_hybrid.model.moving_target`), every strategy with its prediction error.
 
-The sizes (``sweep_runs``, ``robustness_runs``, ``noise_levels``, ``focal_errors``) are
+The sizes (``sweep_runs``, ``compare_runs``, ``robustness_runs``, ``noise_levels``, ``focal_errors``) are
 parameters so that tests can run a tiny report.
 
 Example
@@ -92,6 +96,7 @@ def robustness_rows(
     engine: str = "sampled",
     seed: int = 0,
     scale: float = 0.5,
+    given: dict | None = None,
 ) -> list[dict]:
     """Runs of ``scenario`` under every pixel noise σ (px) × focal-length error δ (the
     controller's ``fx, fy`` are ``(1 + δ)`` times the true ones) × start × strategy.
@@ -100,6 +105,8 @@ def robustness_rows(
     (:func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
     an invalid draw redrawn); the noise of start ``i`` is drawn with ``noise_seed = i``. A
     perturbed start still invalid after the redraws is left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
+    ``given``: strategy → the result of ``simulate(scenario, strategy, engine=engine)``, taken
+    for the run that is exactly the scenario (start 0 under the scenario's own uncertainty).
     """
     import ebvs_hybrid
     from ebvs_hybrid.analysis.sweep import parse_strategies
@@ -121,8 +128,9 @@ def robustness_rows(
                     sc_i.uncertainty, pixel_noise_px=float(sigma), focal_error=float(delta), noise_seed=i
                 )
                 sc_run = sc_i.replace(uncertainty=unc)
+                own = given if i == 0 and unc == sc.uncertainty else None  # the scenario's own run
                 for s in strategies:
-                    r = ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
+                    r = own[s] if own and s in own else ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
                     m = r.metrics
                     rows.append(
                         {
@@ -157,14 +165,16 @@ def _write_shots(out: Path, shots) -> None:
         write_atomic(out / shot.file, shot.png)
 
 
-def _run_all(sc, strategies, engine: str, bar) -> dict:
-    """Every strategy on one scenario, the bar advanced per run."""
+def _run_all(sc, strategies, engine: str, bar, given=None) -> dict:
+    """Every strategy on one scenario, the bar advanced per run; a run in ``given``
+    (strategy → result, from the same scenario and engine) is taken, not run again."""
     import ebvs_hybrid
 
     bar.set_description(f"reproduce {sc.name}")
     results = {}
     for s in strategies:
-        results[s] = ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
+        r = None if given is None else given.get(s)
+        results[s] = r if r is not None else ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
         bar.update()
     return results
 
@@ -184,7 +194,7 @@ def _run_sweeps(out: Path, runs: int, seed: int, scenarios, strategies, workers:
     return rows
 
 
-def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tuple[str, Path]:
+def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs=0) -> tuple[str, Path]:
     try:
         engine = Engine(engine).value
     except ValueError:
@@ -193,6 +203,7 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tupl
         ("sweep_runs", sweep_runs),
         ("robustness_runs", robustness_runs),
         ("falsify_budget", falsify_budget),
+        ("compare_runs", compare_runs),
     ):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0:
             raise ModelError(key, val, "an integer >= 0")
@@ -202,14 +213,15 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget) -> tupl
     return engine, out
 
 
-def _paper_sections(out: Path, engine: str, strategies, bar) -> tuple[list[str], dict]:
-    """The paper experiments and the side-by-side comparison; their PNGs written."""
+def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tuple[list[str], dict]:
+    """The paper experiments and the side-by-side comparison; their PNGs written. ``given``:
+    scenario name → strategy → result already run on ``engine`` (taken, not run again)."""
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sections, paper = [], {}
     for exp in EXPERIMENTS:
         sc = load_scenario(exp.scenario)
-        results = _run_all(sc, strategies, engine, bar)
+        results = _run_all(sc, strategies, engine, bar, (given or {}).get(exp.scenario))
         shots: dict[str, Shot] = experiment_figures(exp, sc, results)
         _write_shots(out, shots.values())
         sections.append(paper_page.experiment_section(exp, sc, results, engine, shots))
@@ -218,11 +230,37 @@ def _paper_sections(out: Path, engine: str, strategies, bar) -> tuple[list[str],
     return sections, paper
 
 
-def _robustness(out: Path, scenario, runs, noise_levels, focal_errors, strategies, seed, bar) -> str:
+def _triggers(out: Path, runs: int, seed: int, workers: int, bar) -> str:
+    """``ebvs compare``'s rows (:func:`~ebvs_hybrid.analysis.compare.compare`, no delay sweep)
+    for both paper scenarios; per scenario the rows in ``compare_<name>.csv`` and the Pareto
+    figure in ``compare_<name>.png``."""
+    from ebvs_hybrid.analysis.compare import compare, write_csv
+    from ebvs_hybrid.analysis.executors import LocalExecutor
+    from ebvs_hybrid.report.compare_page import pareto_png
+
+    compared = {}
+    with LocalExecutor(workers) as ex:
+        for exp in EXPERIMENTS:
+            bar.set_description(f"reproduce triggers {exp.scenario}")
+            rows = compare(exp.scenario, runs, seed, delays=(), executor=ex)
+            file = f"compare_{exp.scenario}.csv"
+            write_csv(rows, out / file)
+            caption = f"{exp.section}: images processed against time to converge ({runs} starts, seed {seed})"
+            shot = Shot(
+                f"compare_{exp.scenario}.png", caption, pareto_png(rows, exp.scenario, dpi=150)
+            )  # 1350 px wide, as the others
+            _write_shots(out, [shot])
+            compared[exp.scenario] = (exp.section, rows, shot, file)
+    return paper_page.trigger_section(compared, runs, seed)
+
+
+def _robustness(out: Path, scenario, runs, noise_levels, focal_errors, strategies, seed, bar, given=None) -> str:
     from ebvs_hybrid.scenario.definition import load_scenario
 
     bar.set_description(f"reproduce robustness {scenario}")
-    rows = robustness_rows(scenario, noise_levels, focal_errors, runs, strategies, engine="sampled", seed=seed)
+    rows = robustness_rows(
+        scenario, noise_levels, focal_errors, runs, strategies, engine="sampled", seed=seed, given=given
+    )
     bar.update(len(rows))
     file = f"robustness_{load_scenario(scenario).name}.csv"
     write_atomic(out / file, _rows_csv(rows, ROBUSTNESS_COLUMNS))
@@ -304,8 +342,11 @@ def reproduce(
     falsify_budget: int = 40,
     falsify_scenario: str = "paper-5.1",
     falsify_spec: str = "visible",
+    compare_runs: int = 4,
+    compare_seed: int = 0,
     workers: int = 1,
     progress: bool = False,
+    paper_results: dict | None = None,
 ) -> Path:
     """Run ``paper-5.1`` and ``paper-5.2`` × every strategy on ``engine``, save every figure as
     PNG in ``out_dir`` and write ``out_dir/report.html`` (self-contained).
@@ -314,7 +355,9 @@ def reproduce(
     and, per strategy, the features in the image (Fig. 7 / 11), the end-effector velocity
     beside the camera twist (Fig. 8), the zoom with the detector's decisions (Fig. 9) and, for
     the seed's strategy, the hybrid time domain. Then the sections beyond the paper (module
-    docstring): the side-by-side comparison with the data load; a sweep of ``sweep_runs``
+    docstring): the side-by-side comparison with the data load; ``ebvs compare``'s rows for
+    ``compare_runs`` perturbed starts of both paper scenarios (seed ``compare_seed``, sampled
+    engine, no delay sweep; 0: none); a sweep of ``sweep_runs``
     perturbed starts of each of ``sweep_scenarios`` (seed ``sweep_seed``, sampled engine,
     ``workers`` processes; 0 runs or no scenarios: no sweep); the robustness grid
     ``noise_levels`` (px) × ``focal_errors`` (relative) with ``robustness_runs`` starts of
@@ -322,13 +365,15 @@ def reproduce(
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
     each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: a tqdm bar on
-    stderr naming the section. Returns the path of the report.
+    stderr naming the section. ``paper_results``: scenario name → strategy → the result of
+    ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
+    used instead of running it again. Returns the path of the report.
     """
     from tqdm import tqdm
 
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
-    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget)
+    engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     do_sweep = bool(sweep_runs and sweep_scenarios)
@@ -338,13 +383,16 @@ def reproduce(
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
     total += falsify_budget * len(strategies)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
-        sections, _ = _paper_sections(out, engine, strategies, bar)
+        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
+        if compare_runs:
+            sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
             rows = _run_sweeps(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar)
             sections.append(paper_page.sweep_section(rows, sweep_runs, sweep_seed, strategies, INVALID_START))
         if do_robust:
             args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, strategies, sweep_seed)
-            sections.append(_robustness(out, *args, bar))
+            own = paper.get(robustness_scenario) if engine == Engine.SAMPLED.value else None  # run once
+            sections.append(_robustness(out, *args, bar, None if own is None else own[2]))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
