@@ -20,7 +20,17 @@ import numpy as np
 from ebvs_hybrid.report.figures import plain, strategy_style
 from ebvs_hybrid.report.stats import wilson_interval
 
-__all__ = ["colour", "style", "figure", "legend_columns", "legend_right", "hist_panel", "basin_panel", "LEGEND_ROWS"]
+__all__ = [
+    "colour",
+    "style",
+    "figure",
+    "grid_figure",
+    "legend_columns",
+    "legend_right",
+    "hist_panel",
+    "basin_panel",
+    "LEGEND_ROWS",
+]
 
 FONT = 11  # the sweep page's base font size [pt]
 
@@ -55,6 +65,46 @@ def figure(w: float = 7.0, h: float = 3.6, ncols: int = 1, nrows: int = 1, legen
     fig = Figure(figsize=(w * scale + extra, h * scale**0.6), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
+
+
+def grid_figure(ncols: int, nrows: int, panel_h: float = 2.8):
+    """A figure of ``nrows × ncols`` panels laid out by fixed margins in inches (no layout
+    engine: constrained layout costs several times the drawing on a grid of hundreds of
+    panels), at least 12.5 in wide, room above for a figure legend and for each panel's
+    two-line title and x label; its axes as a 2D array.
+
+    >>> fig, axes = grid_figure(6, 2)
+    >>> axes.shape, bool(fig.get_figwidth() >= 12.5)
+    ((2, 6), True)
+    """
+    from matplotlib.figure import Figure
+
+    legend, title, xlabel, left, right, gap_x = 0.5, 0.5, 0.6, 0.8, 0.2, 0.5  # inches
+    w = max(12.5, 3.2 * ncols + 0.4)
+    h = legend + title + nrows * panel_h + (nrows - 1) * (title + xlabel) + xlabel
+    panel_w = (w - left - right - (ncols - 1) * gap_x) / ncols
+    fig = Figure(figsize=(w, h))
+    axes = fig.subplots(
+        nrows,
+        ncols,
+        squeeze=False,
+        gridspec_kw=dict(
+            left=left / w,
+            right=1 - right / w,
+            top=1 - (legend + title) / h,
+            bottom=xlabel / h,
+            wspace=gap_x / panel_w,
+            hspace=(title + xlabel) / panel_h,
+        ),
+    )
+    return fig, axes
+
+
+def upright(ax, n: int, most: int = 8) -> None:
+    """Strategy names on the x axis read vertically when there are more than ``most`` (they
+    would overlap side by side)."""
+    if n > most:
+        ax.tick_params(axis="x", labelrotation=90)
 
 
 def legend_right(ax, **kw):

@@ -22,7 +22,17 @@ from ebvs_hybrid.analysis.sweep import DQ_COLUMNS, INVALID_START
 from ebvs_hybrid.report.figures import plain
 from ebvs_hybrid.report.html import fmt, img_html, text_table
 from ebvs_hybrid.report.stats import wilson_interval
-from ebvs_hybrid.report.study_plots import FONT, basin_panel, colour, figure, hist_panel, legend_columns, legend_right
+from ebvs_hybrid.report.study_plots import (
+    FONT,
+    basin_panel,
+    colour,
+    figure,
+    grid_figure,
+    hist_panel,
+    legend_columns,
+    legend_right,
+    upright,
+)
 
 __all__ = [
     "finite",
@@ -83,6 +93,7 @@ def success_rate(valid: dict, strategies) -> list[str]:
             ax.bar(k, p, color=colour(s, k), alpha=0.75)
             ax.errorbar(k, p, yerr=[[p - lo], [hi - p]], color="k", capsize=6)
     ax.set_xticks(range(len(strategies)), [plain(s) for s in strategies], fontsize=FONT)
+    upright(ax, len(strategies))
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate", fontsize=FONT)
     ax.set_title("Success rate per strategy, 95 % Wilson interval", fontsize=FONT)
@@ -136,11 +147,12 @@ def _limits(values: np.ndarray) -> tuple[float, float]:
 def scatter(rows, by: dict, strategies, components) -> list[str]:
     """Two perturbation components, one panel per strategy (rows of :data:`SCATTER_COLUMNS`),
     coloured by success. The panels get the same limits, set once: shared axes would make
-    every autoscale visit all S panels (S² work)."""
+    every autoscale visit all S panels (S² work); fixed margins, no layout engine
+    (:func:`~ebvs_hybrid.report.study_plots.grid_figure`)."""
     cx, cy = components or pick_components(rows)
     ncols = max(1, min(len(strategies), SCATTER_COLUMNS))
     nrows = -(-len(strategies) // ncols)
-    fig, axs = figure(3.2 * ncols + 0.4, 3.6 * nrows, ncols=ncols, nrows=nrows)
+    fig, axs = grid_figure(ncols, nrows)
     xlim = _limits(np.array([r[cx] for r in rows], dtype=float))
     ylim = _limits(np.array([r[cy] for r in rows], dtype=float))
     kinds = (
@@ -166,7 +178,7 @@ def scatter(rows, by: dict, strategies, components) -> list[str]:
         if k % ncols == 0:
             ax.set_ylabel(cy, fontsize=FONT)
     if legend:  # one legend for every panel, above them
-        fig.legend(list(legend.values()), list(legend), loc="outside upper center", ncols=len(legend), fontsize=FONT)
+        fig.legend(list(legend.values()), list(legend), loc="upper center", ncols=len(legend), fontsize=FONT)
     return [
         f"<p>Two components of the perturbation, <code>{cx}</code> and <code>{cy}</code>, coloured by success.</p>",
         img_html(fig, "perturbation scatter coloured by success"),
@@ -292,6 +304,7 @@ def visibility(valid: dict, by: dict, strategies) -> list[str]:
     present = [s for s in strategies if margins[s].size]
     if present:
         ax.boxplot([margins[s] for s in present], tick_labels=[plain(s) for s in present])
+        upright(ax, len(present))
     ax.axhline(0, color="k", linewidth=0.8, linestyle=":")
     if present and min(float(margins[s].min()) for s in present) < -50:
         ax.set_yscale("symlog", linthresh=50.0)
