@@ -28,7 +28,7 @@ Example
 [1, 2]
 >>> (metrics, valid), = run_jobs(LocalExecutor(1), [(sc, "periodic", q0s)])
 >>> metrics["images_processed"].tolist(), valid.tolist()
-[[13, 13], [True, True]]
+([13, 13], [True, True])
 """
 
 from __future__ import annotations
