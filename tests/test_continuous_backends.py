@@ -287,3 +287,28 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
         fh.write("".join(lines[1:30]) + lines[30][:17])
     sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous", resume=True)
     assert c.read_bytes() == a.read_bytes()
+
+
+def test_runs_in_two_threads_at_once_equal_the_runs_one_after_the_other():
+    # A kernel's bound buffers are its thread's (a dask worker runs tasks in several threads):
+    # shared, the two runs rebound each other's buffers (ibvs failed in brentq, hold's t_final moved).
+    import threading
+
+    sc = ebvs_hybrid.load_scenario("paper-5.1")
+    pair = ("hold", "ibvs")
+    alone = {s: ebvs_hybrid.simulate(sc, strategy=s, engine="continuous", backend="compiled") for s in pair}
+    got: dict = {}
+    start = threading.Barrier(2)
+
+    def run(s):
+        start.wait()
+        got[s] = [ebvs_hybrid.simulate(sc, strategy=s, engine="continuous", backend="compiled") for _ in range(1)]
+
+    threads = [threading.Thread(target=run, args=(s,)) for s in pair]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for s in pair:
+        (r,) = got[s]
+        assert (r.t_final, r.metrics["n_events"]) == (alone[s].t_final, alone[s].metrics["n_events"])

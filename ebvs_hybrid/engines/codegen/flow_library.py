@@ -7,13 +7,14 @@ the spec and of every source the traced code depends on, or traced and compiled 
 system C compiler (``-O2 -ffp-contract=off``: IEEE operations one by one) into that library;
 without a compiler (or with ``EBVS_JIT=0``) the traced functions themselves (CasADi's
 virtual machine: the same numbers, slower). :class:`ContinuousKernel` binds numpy buffers to
-each function's zero-copy evaluator; :func:`continuous_kernel` keeps one per spec and process.
+each function's zero-copy evaluator; :func:`continuous_kernel` keeps one per spec, process and thread.
 """
 
 from __future__ import annotations
 
 import functools
 import sys
+import threading
 
 import numpy as np
 
@@ -198,11 +199,13 @@ def library(spec: ContinuousSpec):
         return trace(spec)
 
 
+# A kernel holds its bound buffers, so it is one thread's: two threads integrating at once (a
+# dask worker with several threads) each get their own, keyed by the thread's id.
 @functools.lru_cache(maxsize=16)
-def _kernel_for(spec: ContinuousSpec) -> ContinuousKernel:
+def _kernel_for(spec: ContinuousSpec, thread: int) -> ContinuousKernel:
     return ContinuousKernel(spec)
 
 
 def continuous_kernel(spec: ContinuousSpec) -> ContinuousKernel:
-    """The kernel of ``spec`` (one per process and spec)."""
-    return _kernel_for(spec)
+    """The kernel of ``spec`` (one per process, thread and spec)."""
+    return _kernel_for(spec, threading.get_ident())
