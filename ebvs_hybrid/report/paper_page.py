@@ -118,8 +118,9 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
     """The small sweep: per scenario, its rows summarised per strategy."""
     body = [
         f"<p>{runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
-        f"scenario's σ, seed {seed}; <code>ebvs_hybrid.analysis.sweep</code>) × every strategy on the "
-        "sampled engine. A draw the scenario rejects (a joint beyond its limits, a feature outside "
+        f"scenario's σ, seed {seed}; <code>ebvs_hybrid.analysis.sweep</code>) × "
+        + ", ".join(escape(s) for s in strategies)
+        + " on the sampled engine (the trigger rules are compared in their own section above). A draw the scenario rejects (a joint beyond its limits, a feature outside "
         "the image, a point behind the camera) is redrawn, at most 20 draws per start; a start still "
         "invalid is counted apart and left out of the rates. Rows in "
         + ", ".join(f"<code>sweep_{escape(n)}.csv</code>" for n in rows_by_scenario)
@@ -130,7 +131,7 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
             f'<h3 id="sweep-{escape(name)}"><code>{escape(name)}</code></h3>',
             sweep_table(rows, strategies, invalid),
         ]
-    return '<section id="sweep">\n<h2>A small sweep: all strategies</h2>\n' + "\n".join(body) + "\n</section>"
+    return '<section id="sweep">\n<h2>A small sweep</h2>\n' + "\n".join(body) + "\n</section>"
 
 
 def trigger_section(compared: dict, n: int, seed: int) -> str:

@@ -327,6 +327,16 @@ def _falsification(out: Path, scenario: str, strategies, spec: str, budget: int,
     return paper_page.falsification_section(rows, scenario, spec, budget, seed)
 
 
+def _array_path_strategies(strategies) -> list[str]:
+    """The strategies :func:`~ebvs_hybrid.simulate_batch` runs in one frame loop on the paper
+    scenarios (not start by start: :func:`~ebvs_hybrid.engines.sampled.batch.runs_start_by_start`)."""
+    from ebvs_hybrid.engines.sampled.batch import runs_start_by_start
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario(EXPERIMENTS[0].scenario)
+    return [s for s in strategies if not runs_start_by_start(sc, s)]
+
+
 def reproduce(
     out_dir,
     engine="continuous",
@@ -376,28 +386,32 @@ def reproduce(
     engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
+    # The sweep, robustness and falsification sections study the strategies the array path
+    # runs (the paper's rules and ibvs); the trigger rules, run start by start on the
+    # reference backend, have their own section (compare_runs) and would triple the time.
+    studied = _array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)
     total = len(strategies) * (len(EXPERIMENTS) + (moving_target is not None))
-    total += do_sweep * sweep_runs * len(strategies) * len(sweep_scenarios)
-    total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(strategies)
-    total += falsify_budget * len(strategies)
+    total += do_sweep * sweep_runs * len(studied) * len(sweep_scenarios)
+    total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
+    total += falsify_budget * len(studied)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
         sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
-            rows = _run_sweeps(out, sweep_runs, sweep_seed, sweep_scenarios, strategies, workers, bar)
-            sections.append(paper_page.sweep_section(rows, sweep_runs, sweep_seed, strategies, INVALID_START))
+            rows = _run_sweeps(out, sweep_runs, sweep_seed, sweep_scenarios, studied, workers, bar)
+            sections.append(paper_page.sweep_section(rows, sweep_runs, sweep_seed, studied, INVALID_START))
         if do_robust:
-            args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, strategies, sweep_seed)
+            args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, studied, sweep_seed)
             own = paper.get(robustness_scenario) if engine == Engine.SAMPLED.value else None  # run once
             sections.append(_robustness(out, *args, bar, None if own is None else own[2]))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
             sections.append(
-                _falsification(out, falsify_scenario, strategies, falsify_spec, falsify_budget, sweep_seed, bar)
+                _falsification(out, falsify_scenario, studied, falsify_spec, falsify_budget, sweep_seed, bar)
             )
     report = out / "report.html"
     write_atomic(report, paper_page.page(engine, strategies, sections).encode("utf-8"))
