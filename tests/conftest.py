@@ -33,3 +33,23 @@ def paper_runs():
         for st in ("ibvs", "hold", "predict")
         for en in ("continuous", "sampled")
     }
+
+
+@pytest.fixture(scope="session")
+def every_op_compiled(tmp_path_factory):
+    """``(function, external, ColumnLoop)`` of tests/helpers.every_op_function, compiled
+    into a fresh cache (skips when there is no C compiler)."""
+    from helpers import every_op_function
+
+    from ebvs_hybrid.jit.runtime import compile_function
+
+    mp = pytest.MonkeyPatch()
+    mp.setenv("EBVS_KERNEL_CACHE", str(tmp_path_factory.mktemp("kernels")))
+    try:
+        f = every_op_function()
+        ext, loop = compile_function(f)
+    finally:
+        mp.undo()
+    if ext is None or loop is None:
+        pytest.skip("no C compiler")
+    return f, ext, loop

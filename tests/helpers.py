@@ -37,3 +37,42 @@ def assert_columns_match_scalar(kern, ins, outs, M):
 # which camera-frame hold screws the flange (its base-frame velocity changes ~100 % inside
 # one OFF span) and a 1.4 ms visit hides inside one step. Tests of those effects pin it.
 FIRST_51_Q0_DEG = (13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273)
+
+
+# ------------------------------------------------- a small function for the jit tests
+def every_op_function():
+    """A small function using every instruction the lane loop translates."""
+    import casadi as ca
+
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
+    a, b, c = x[0], x[1], x[2]
+    out1 = ca.vertcat(
+        a + b, a - c, a * b, a / c, ca.sqrt(ca.fabs(a)), ca.sin(b), ca.cos(c), -a, a * a, 2 * a, 1 / b,
+        ca.fmin(a, b), ca.fmax(b, c), a < b, a <= c, a == b, a != c,
+        ca.logic_and(a, b), ca.logic_or(b, y[0]), ca.logic_not(c), ca.if_else(a < b, c, 0.0),
+        a + ca.inf, b * -ca.inf, c + np.nan, a + 0.1,
+    )  # fmt: skip
+    out2 = ca.vertcat(y[0] * y[1] - a, ca.if_else(y[1] > 0, ca.sqrt(y[1]), y[0]))
+    return ca.Function("every_op", [x, y], [out1, out2])
+
+
+def special_inputs(rng, nnz, m):
+    ins = []
+    for z in nnz:
+        a = rng.normal(0.0, 2.0, (z, m))
+        u = rng.random((z, m))
+        a[u < 0.05] = np.nan
+        a[(u >= 0.05) & (u < 0.1)] = -0.0
+        a[(u >= 0.1) & (u < 0.13)] = 0.0
+        a[(u >= 0.13) & (u < 0.16)] = np.inf
+        a[(u >= 0.16) & (u < 0.19)] = -np.inf
+        a[:, :3] = a[:, 3:6]  # some ties (fmin/fmax on equal operands, ==)
+        ins.append(a)
+    return ins
+
+
+def same_bits(a, b):
+    """Equal as IEEE doubles, the sign of zero included (NaN payloads aside)."""
+    return np.array_equal(a, b, equal_nan=True) and np.array_equal(
+        np.signbit(a) & ~np.isnan(a), np.signbit(b) & ~np.isnan(b)
+    )

@@ -1,17 +1,16 @@
 """The fast paths under the engines (issue 4): the compiled VVS step, the vectorised
-prediction parameters and the compiled column loop give the reference numbers (VVS: the
-same fixed point as the pinv loop, to rounding) and, vectorised, the same bits as one at a
-time (which is what keeps the batch engine equal to the single runs)."""
+prediction parameters and the batch helpers give the reference numbers (VVS: the same fixed
+point as the pinv loop, to rounding) and, vectorised, the same bits as one at a time (which is
+what keeps the batch engine equal to the single runs). The compiled column and lane loops are
+tested in test_runtime.py and test_c_source.py."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import assert_columns_match_scalar
 from scipy.spatial.transform import Rotation
 
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.engines.sampled import path_params
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.automaton import Automaton
@@ -132,39 +131,6 @@ def test_prediction_params_vectorised_are_the_single_path_bits_and_scipys_values
     assert PP[12, 0] == 0.0 and PP[9:12, 0].tolist() == [1.0, 0.0, 0.0]
 
 
-def test_column_loop_is_the_single_call():
-    sc = load_scenario("paper-5.2")
-    kern = kernels.casadi_kernel(kernels.KernelSpec.from_scenario(sc))
-    if kern.columns is None:
-        pytest.skip("no C compiler")
-    rng = np.random.default_rng(3)
-    M = 150
-    Q = sc.q0[:, None] + rng.normal(0, 0.1, (7, M))
-    Q[:, 4] = np.nan
-    sel = (rng.random((len(kernels.SELECTORS), M)) < 0.4).astype(float)
-    pp = np.zeros((19, M))
-    pp[:9] = np.eye(3).ravel()[:, None]
-    pp[9] = 1.0
-    pp[12] = rng.uniform(0, 1, M)
-    pp[15] = 0.5
-    ins = [
-        Q,
-        (rng.random((8, M)) < 0.3).astype(float),
-        sel,
-        rng.normal(0, 0.1, (6, M)),
-        pp,
-        rng.uniform(0, 1, (1, M)),
-        np.full((1, M), 2.0),
-    ]
-    outs = [np.full((z, M), -7.0) for z in kern.columns.nnz_out]
-    cols = np.array([5, 0, 149, 77])
-    kern.columns(ins, outs, cols)
-    untouched = np.setdiff1d(np.arange(M), cols)
-    assert all(np.all(o[:, untouched] == -7.0) for o in outs)
-    kern.columns(ins, outs)
-    assert_columns_match_scalar(kern, ins, outs, M)
-
-
 # ------------------------------------------------------------------- batch helpers
 def test_masked_row_sums_are_numpys_sums():
     from ebvs_hybrid.engines.sampled.batch import masked_row_sums
@@ -205,34 +171,3 @@ def test_the_element_by_element_hold_reset_is_the_same_for_one_run_and_many():
         np.testing.assert_allclose(
             many[:, i], sm.flange_twist(sc.robot.fkine(Q[:, i]) @ sc.eMc, sc.eMc, V[:, i]), rtol=0, atol=1e-14
         )
-
-
-def test_lane_loop_is_the_scalar_loop_bit_for_bit():
-    """The lane loop (the instruction list on vectors of columns) against the scalar column
-    loop, on random inputs with NaN, ±0 and ±inf and on a paper run's columns."""
-    sc = load_scenario("paper-5.1")
-    kern = kernels.casadi_kernel(kernels.KernelSpec.from_scenario(sc))
-    loop = kern.columns
-    if loop is None or not loop.lanes:
-        pytest.skip("no lane loop on this platform")
-    rng = np.random.default_rng(9)
-    M = 301
-    ins = []
-    for z in loop.nnz_in:
-        a = rng.normal(0.0, 2.0, (z, M))
-        u = rng.random((z, M))
-        a[u < 0.02], a[(u > 0.02) & (u < 0.04)], a[(u > 0.04) & (u < 0.05)] = np.nan, -0.0, -np.inf
-        ins.append(a)
-    ins[0][:, 150:] = sc.q0[:, None] + rng.normal(0, 0.2, (7, M - 150))  # realistic joints too
-    ins[4][:9, 200:] = np.eye(3).ravel()[:, None]
-    outs = {}
-    for which, fn in (("lanes", loop._fn), ("scalar", loop.scalar_fn)):
-        saved, loop._fn = loop._fn, fn
-        try:
-            outs[which] = [np.empty((z, M)) for z in loop.nnz_out]
-            loop(ins, outs[which])
-        finally:
-            loop._fn = saved
-    for a, b in zip(outs["lanes"], outs["scalar"]):
-        assert np.array_equal(a, b, equal_nan=True)
-        assert np.array_equal(np.signbit(a) & ~np.isnan(a), np.signbit(b) & ~np.isnan(b))

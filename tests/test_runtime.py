@@ -1,0 +1,90 @@
+"""CasADi functions compiled to C and run on many columns (jit/runtime.py): compile_function,
+ColumnLoop and NumpyVM give CasADi's own evaluation bit for bit; bad arrays are refused."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from helpers import assert_columns_match_scalar, every_op_function, same_bits, special_inputs
+
+from ebvs_hybrid import load_scenario
+from ebvs_hybrid.engines.codegen import frame_kernel as kernels
+from ebvs_hybrid.jit.runtime import NumpyVM, compile_function
+
+
+def test_without_jit_there_is_no_compiled_function(monkeypatch):
+    monkeypatch.setenv("EBVS_JIT", "0")
+    assert compile_function(every_op_function()) == (None, None)
+
+
+def test_the_numpy_vm_is_casadis_evaluation_bit_for_bit():
+    f = every_op_function()
+    vm = NumpyVM(f)
+    rng = np.random.default_rng(5)
+    m = 40
+    ins = special_inputs(rng, [f.nnz_in(i) for i in range(f.n_in())], m)
+    outs = [o.copy() for o in vm(ins, m)]
+    for c in range(m):
+        for o, r in zip(outs, f(*(a[:, c] for a in ins))):
+            assert same_bits(o[:, c], np.array(r).ravel()), c
+    x = ca.SX.sym("x")
+    with pytest.raises(NotImplementedError, match="OP_TAN"):
+        NumpyVM(ca.Function("t", [x], [ca.tan(x)]))
+
+
+def test_a_column_subset_writes_only_those_columns_and_bad_arrays_are_refused(every_op_compiled):
+    _, _, loop = every_op_compiled
+    rng = np.random.default_rng(2)
+    m = 37
+    ins = special_inputs(rng, loop.nnz_in, m)
+    full = [np.empty((z, m)) for z in loop.nnz_out]
+    loop(ins, full)
+    part = [np.full((z, m), -7.0) for z in loop.nnz_out]
+    cols = np.array([36, 0, 17, 5])
+    loop(ins, [part[0], None], cols)  # None: that output is not written
+    rest = np.setdiff1d(np.arange(m), cols)
+    assert np.all(part[0][:, rest] == -7.0) and np.all(part[1] == -7.0)
+    assert same_bits(part[0][:, cols], full[0][:, cols])
+    loop(ins, full, np.array([], dtype=np.int64))  # nothing to do
+    with pytest.raises(IndexError):
+        loop(ins, full, [m])
+    with pytest.raises(ValueError, match="unit column stride"):
+        loop([ins[0][:, ::2], ins[1][:, ::2]], full)
+    with pytest.raises(ValueError, match="unit column stride"):
+        loop([ins[0].astype(np.float32), ins[1]], full)
+    with pytest.raises(ValueError, match="different widths"):
+        loop(ins, [o[:, :-1] for o in full])
+
+
+def test_column_loop_is_the_single_call():
+    sc = load_scenario("paper-5.2")
+    kern = kernels.casadi_kernel(kernels.KernelSpec.from_scenario(sc))
+    if kern.columns is None:
+        pytest.skip("no C compiler")
+    rng = np.random.default_rng(3)
+    M = 150
+    Q = sc.q0[:, None] + rng.normal(0, 0.1, (7, M))
+    Q[:, 4] = np.nan
+    sel = (rng.random((len(kernels.SELECTORS), M)) < 0.4).astype(float)
+    pp = np.zeros((19, M))
+    pp[:9] = np.eye(3).ravel()[:, None]
+    pp[9] = 1.0
+    pp[12] = rng.uniform(0, 1, M)
+    pp[15] = 0.5
+    ins = [
+        Q,
+        (rng.random((8, M)) < 0.3).astype(float),
+        sel,
+        rng.normal(0, 0.1, (6, M)),
+        pp,
+        rng.uniform(0, 1, (1, M)),
+        np.full((1, M), 2.0),
+    ]
+    outs = [np.full((z, M), -7.0) for z in kern.columns.nnz_out]
+    cols = np.array([5, 0, 149, 77])
+    kern.columns(ins, outs, cols)
+    untouched = np.setdiff1d(np.arange(M), cols)
+    assert all(np.all(o[:, untouched] == -7.0) for o in outs)
+    kern.columns(ins, outs)
+    assert_columns_match_scalar(kern, ins, outs, M)
