@@ -1,5 +1,6 @@
-"""The strategy plug-ins: the registry, the built-ins, and a toy strategy registered from
-outside the package that the CLI, a sweep and the report then accept (docs/extending.md)."""
+"""The strategy plug-ins: a toy strategy registered from outside the package that the
+engines, the CLI, a sweep and the report then accept (docs/extending.md); the registry itself
+is tested in test_registry.py."""
 
 import json
 from dataclasses import dataclass
@@ -10,7 +11,7 @@ import pytest
 import ebvs_hybrid
 from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
-from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, plugin, plugins, register
+from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
 
 
 @dataclass(frozen=True)
@@ -34,14 +35,6 @@ def creep():
     REGISTRY.pop("creep")
     Strategy._members.pop("creep")
     delattr(Strategy, "CREEP")
-
-
-def test_builtins_are_registered_in_order():
-    assert [p.name for p in plugins()][:5] == ["ibvs", "hold", "predict", "odometry", "predict-fov"]
-    assert plugin("hold").off_mode is Mode.OFF_HOLD and plugin(Strategy.IBVS).off_mode is None
-    assert Strategy("predict") is Strategy.PREDICT and "odometry" in Strategy
-    with pytest.raises(ValueError):
-        Strategy("nonsense")
 
 
 def test_a_registered_strategy_runs_and_holds_half_the_command(creep, paper51):
