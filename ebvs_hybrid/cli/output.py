@@ -20,18 +20,23 @@ def _json_default(o):
 
 
 def _finite(x):
-    """JSON has no NaN: non-finite floats become null."""
+    """JSON has no NaN: non-finite floats become null (numpy scalars and arrays, tuples too)."""
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    elif isinstance(x, np.generic):
+        x = x.item()
     if isinstance(x, float) and not np.isfinite(x):
         return None
     if isinstance(x, dict):
         return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, list):
+    if isinstance(x, (list, tuple)):
         return [_finite(v) for v in x]
     return x
 
 
 def dumps(obj) -> str:
-    return json.dumps(_finite(obj), default=_json_default)
+    """``obj`` as strict JSON (``allow_nan=False``: a NaN left anywhere is an error, not output)."""
+    return json.dumps(_finite(obj), default=_json_default, allow_nan=False)
 
 
 def trajectory_csv(r) -> str:
