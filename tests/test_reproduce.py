@@ -20,6 +20,8 @@ from ebvs_hybrid.report.reproduce import ROBUSTNESS_COLUMNS, reproduce, robustne
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")
 STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
+# The sweep, robustness and falsification sections study the strategies of the array path
+STUDIED = ("ibvs", "hold", "predict", "odometry", "predict-fov")
 # A tiny report: the sections beyond the paper with the fewest runs that still show them.
 TINY = dict(
     sweep_runs=2,
@@ -233,14 +235,23 @@ def test_comparison_section_lists_every_strategy_with_its_data_load(report):
         assert ibvs[8] == "—" and rows["strategy-hold"][8] == "—" and float(rows["strategy-predict"][8]) > 0
 
 
+def test_the_studied_strategies_are_those_of_the_array_path():
+    from ebvs_hybrid.engines.sampled.batch import runs_start_by_start
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    sc = load_scenario("paper-5.1")
+    assert tuple(s for s in STRATEGIES if not runs_start_by_start(sc, s)) == STUDIED
+    assert report_module.array_path_strategies(STRATEGIES) == list(STUDIED)
+
+
 def test_sweep_section_and_file(report):
     out, _, html = report
     sec = _section(html, "sweep")
     (table,) = _tables(sec, "sweep")
-    assert set(_rows(table)) == {f"strategy-{s}" for s in STRATEGIES}
+    assert set(_rows(table)) == {f"strategy-{s}" for s in STUDIED}
     assert "converged (valid starts)" in table and "invalid starts" in table
     rows = read_results(out / "sweep_paper-5.2.csv")
-    assert len(rows) == TINY["sweep_runs"] * len(STRATEGIES)
+    assert len(rows) == TINY["sweep_runs"] * len(STUDIED)
     assert not (out / "sweep_paper-5.1.csv").exists()
 
 
@@ -249,15 +260,15 @@ def test_robustness_section_and_file(report):
     sec = _section(html, "robustness")
     (summary,) = _tables(sec, "robustness-summary")
     (detail,) = _tables(sec, "robustness")
-    assert set(_rows(summary)) == {f"strategy-{s}" for s in STRATEGIES}
+    assert set(_rows(summary)) == {f"strategy-{s}" for s in STUDIED}
     conditions = _rows(detail)
     assert len(conditions) == len(TINY["noise_levels"]) * len(TINY["focal_errors"])
     assert conditions["condition-2-0.1"][:2] == ["2", "+10 %"]
-    assert all(len(c) == 2 + len(STRATEGIES) and re.match(r"^\d+/\d+", c[2]) for c in conditions.values())
+    assert all(len(c) == 2 + len(STUDIED) and re.match(r"^\d+/\d+", c[2]) for c in conditions.values())
     with open(out / "robustness_paper-5.2.csv", newline="") as fh:
         lines = list(csv.DictReader(fh))
     assert tuple(lines[0]) == ROBUSTNESS_COLUMNS
-    assert len(lines) == len(conditions) * len(STRATEGIES)
+    assert len(lines) == len(conditions) * len(STUDIED)
     assert {(float(r["pixel_noise_px"]), float(r["focal_error"])) for r in lines} == {
         (0, 0),
         (0, 0.1),
@@ -312,7 +323,7 @@ def test_falsification_section_states_its_budget_and_its_starts_reproduce(report
     sec = _section(html, "falsification")
     assert "Budget: 10 runs per strategy" in sec and "CMA-ES" in sec
     rows = _rows(re.search(r'<table class="results falsification">(.*?)</table>', sec, re.S).group(1))
-    assert sorted(rows) == sorted(f"strategy-{s}" for s in STRATEGIES)
+    assert sorted(rows) == sorted(f"strategy-{s}" for s in STUDIED)
     for s in ("hold", "ibvs"):
         stated = float(re.search(r"ρ = (-?[\d.e+-]+)", rows[f"strategy-{s}"][1]).group(1))
         sc = load_scenario(str(out / f"falsified_paper-5.1_{s}.toml"))

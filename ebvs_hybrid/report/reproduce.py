@@ -327,7 +327,7 @@ def _falsification(out: Path, scenario: str, strategies, spec: str, budget: int,
     return paper_page.falsification_section(rows, scenario, spec, budget, seed)
 
 
-def _array_path_strategies(strategies) -> list[str]:
+def array_path_strategies(strategies) -> list[str]:
     """The strategies :func:`~ebvs_hybrid.simulate_batch` runs in one frame loop on the paper
     scenarios (not start by start: :func:`~ebvs_hybrid.engines.sampled.batch.runs_start_by_start`)."""
     from ebvs_hybrid.engines.sampled.batch import runs_start_by_start
@@ -389,7 +389,7 @@ def reproduce(
     # The sweep, robustness and falsification sections study the strategies the array path
     # runs (the paper's rules and ibvs); the trigger rules, run start by start on the
     # reference backend, have their own section (compare_runs) and would triple the time.
-    studied = _array_path_strategies(strategies)
+    studied = array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)
     total = len(strategies) * (len(EXPERIMENTS) + (moving_target is not None))
