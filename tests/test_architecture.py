@@ -76,11 +76,15 @@ def test_imports_point_down_the_layers():
     assert not up, "\n".join(up)
 
 
-def test_no_import_circle_among_module_level_imports():
+@pytest.mark.parametrize("top_level_only", [True, False], ids=["module-level", "with-call-time"])
+def test_no_import_circle(top_level_only):
+    """No circle among the module-level imports, nor once the imports made inside functions
+    are counted too (a call-time import hides a circle from Python, not from a reader); a
+    package's ``__init__`` re-exporting its modules is not an edge back."""
     graph = {m: set() for m in MODULES}
     for mod, path in MODULES.items():
-        for targets, _, _ in _imports(path, top_level_only=True):
-            graph[mod].update(t for t in targets if t in graph and t != mod)
+        for targets, _, _ in _imports(path, top_level_only=top_level_only):
+            graph[mod].update(t for t in targets if t in graph and t != mod and not mod.startswith(t + "."))
     state: dict[str, int] = {}
 
     def visit(m, stack):

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike
 
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.frame_loop import FrameLoop
+from ebvs_hybrid.engines.sampled.metric_table import INVALID_START, METRIC_NAMES, empty_metrics
 from ebvs_hybrid.engines.sampled.records import MetricsRecord
 from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES
 from ebvs_hybrid.errors import ModelError
@@ -37,25 +38,6 @@ from ebvs_hybrid.servo.latency import Latency
 
 __all__ = ["simulate_batch", "BatchResult", "METRIC_NAMES", "INVALID_START", "runs_start_by_start"]
 
-INVALID_START = "invalid_start"
-METRIC_NAMES = (
-    "converged",
-    "outcome",
-    "final_error_px",
-    "t_final",
-    "n_events",
-    "n_crossings",
-    "mode_switches",
-    "off_intervals",
-    "time_in_mode_ON",
-    "time_in_mode_OFF_HOLD",
-    "time_in_mode_OFF_PREDICT",
-    "frames",
-    "images_processed",
-    "min_border_margin_px",
-    "min_inter_event_time",
-)
-_INT_METRICS = ("n_events", "n_crossings", "mode_switches", "off_intervals", "frames", "images_processed")
 _OUTCOME_NAMES = np.array([INVALID_START] + [o.value for o in Outcome], dtype=object)
 
 
@@ -192,20 +174,6 @@ def runs_start_by_start(sc: Scenario, strategy, aut: Automaton | None = None) ->
     if aut is None:
         aut = Automaton(sc, Strategy(getattr(strategy, "value", strategy)))
     return aut.plugin.sampler(aut) is not None or Latency.of(sc).active
-
-
-def empty_metrics(N):
-    m = {}
-    for k in METRIC_NAMES:
-        if k == "converged":
-            m[k] = np.zeros(N, bool)
-        elif k == "outcome":
-            m[k] = np.full(N, INVALID_START, dtype=object)
-        elif k in _INT_METRICS:
-            m[k] = np.full(N, -1, dtype=np.int64)
-        else:
-            m[k] = np.full(N, np.nan)
-    return m
 
 
 def batch_metrics(record: MetricsRecord, valid, sc) -> dict:

@@ -29,9 +29,9 @@ __all__ = ["metrics_by_run"]
 def metrics_by_run(sc, strategy, q0s: np.ndarray, backend) -> tuple[dict, np.ndarray, list]:
     """``(metrics, valid, crossings)`` of the starts ``q0s`` ``(N, n)``, each run by
     :func:`~ebvs_hybrid.engines.sampled.driver.run_sampled` (the columns of
-    :data:`~ebvs_hybrid.engines.sampled.batch.METRIC_NAMES`)."""
-    from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, empty_metrics
+    :data:`~ebvs_hybrid.engines.sampled.metric_table.METRIC_NAMES`)."""
     from ebvs_hybrid.engines.sampled.driver import run_sampled
+    from ebvs_hybrid.engines.sampled.metric_table import METRIC_NAMES, empty_metrics
 
     N = len(q0s)
     metrics = empty_metrics(N)
