@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.compare import COLUMNS, Config, compare, csv_text, verdicts, wilson
+from ebvs_hybrid.analysis.compare import COLUMNS, Config, compare, csv_text, verdicts
+from ebvs_hybrid.analysis.intervals import wilson_interval
 from ebvs_hybrid.cli.main import main
 
 
@@ -93,7 +94,7 @@ def test_verdicts_take_the_periodic_row_at_or_under_the_budget():
 
 
 def test_wilson_is_the_textbook_interval():
-    lo, hi = wilson(8, 10)  # Wilson (1927): centre (p + z²/2n)/(1 + z²/n), z = 1.96
+    lo, hi = wilson_interval(8, 10)  # Wilson (1927): centre (p + z²/2n)/(1 + z²/n), z = 1.96
     z = 1.959963984540054
     c, h = (0.8 + z * z / 20) / (1 + z * z / 10), z * math.sqrt(0.016 + z * z / 400) / (1 + z * z / 10)
     assert (lo, hi) == pytest.approx((c - h, c + h), abs=1e-12)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebvs_hybrid.analysis.intervals import wilson_interval
 from ebvs_hybrid.errors import ModelError
 
 __all__ = [
@@ -118,16 +119,6 @@ class Config:
         return sc.replace(**changes) if changes else sc
 
 
-def wilson(k: int, n: int) -> tuple[float, float]:
-    """The 95 % Wilson score interval of ``k`` successes in ``n`` runs (scipy's)."""
-    if n == 0:
-        return math.nan, math.nan
-    from scipy.stats import binomtest
-
-    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
 def frame_camera_bytes(cfg: Config, frames, images, crossings, frame_bytes: float, event_bytes: float = 8.0):
     """What the strategy needs from a frame camera (the model of :mod:`~ebvs_hybrid.analysis.dataload`):
     every frame for ``ibvs`` and ``threshold`` (which checks each frame's features); the
@@ -146,7 +137,7 @@ def summarise(cfg: Config, metrics: dict, valid: np.ndarray, sc) -> dict:
     m, ok = metrics, valid
     conv = m["converged"][ok]
     n, k = int(ok.sum()), int(conv.sum())
-    lo, hi = wilson(k, n)
+    lo, hi = wilson_interval(k, n)
     frames, images, cross = (m[key][ok].astype(float) for key in ("frames", "images_processed", "n_crossings"))
     W, H = sc.camera.width, sc.camera.height
     load = frame_camera_bytes(cfg, frames, images, cross, float(W * H))
