@@ -205,36 +205,26 @@ def run_one(
     # specs: monitor the built-in specifications (the robustness_<name> columns; NaN otherwise)
     row.update(robustness_columns(res, sc_run) if specs else dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
     m = res.metrics
-    converged = bool(m["converged"])
-    row.update(
-        invalid_reason="",
-        converged=converged,
-        outcome=str(getattr(m["outcome"], "value", m["outcome"])),
-        n_events=int(m["n_events"]),
-        off_intervals=int(m["off_intervals"]),
-        images_processed=int(m["images_processed"]),
-        t_converge=float(m["t_final"]) if converged else math.nan,
-        final_error_px=_nan(m["final_error_px"]),
-        min_border_margin_px=_nan(m["min_border_margin_px"]),
-        min_inter_event_time=_nan(m["min_inter_event_time"]),
-    )
+    row.update(_metric_fields(lambda k: m[k]))
     return _finish(row, dq)
 
 
-def _batch_fields(m: dict, i: int) -> dict:
-    """Row ``i``'s cells from :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`'s metrics."""
-    converged = bool(m["converged"][i])
+def _metric_fields(metric) -> dict:
+    """The cells of a simulated row from ``metric(name)``: a single run's ``result.metrics[name]``
+    or run ``i``'s ``simulate_batch(...).metrics[name][i]`` (the same values, bit for bit)."""
+    converged = bool(metric("converged"))
+    outcome = metric("outcome")
     return dict(
         invalid_reason="",
         converged=converged,
-        outcome=str(m["outcome"][i]),
-        n_events=int(m["n_events"][i]),
-        off_intervals=int(m["off_intervals"][i]),
-        images_processed=int(m["images_processed"][i]),
-        t_converge=float(m["t_final"][i]) if converged else math.nan,
-        final_error_px=float(m["final_error_px"][i]),
-        min_border_margin_px=float(m["min_border_margin_px"][i]),
-        min_inter_event_time=float(m["min_inter_event_time"][i]),
+        outcome=str(getattr(outcome, "value", outcome)),
+        n_events=int(metric("n_events")),
+        off_intervals=int(metric("off_intervals")),
+        images_processed=int(metric("images_processed")),
+        t_converge=float(metric("t_final")) if converged else math.nan,
+        final_error_px=_nan(metric("final_error_px")),
+        min_border_margin_px=_nan(metric("min_border_margin_px")),
+        min_inter_event_time=_nan(metric("min_inter_event_time")),
     )
 
 
@@ -275,6 +265,6 @@ def run_batch_rows(
                 row.update(robustness_columns(res, sc_run))
             else:
                 row.update(dict.fromkeys(ROBUSTNESS_COLUMNS, math.nan))
-            row.update(_batch_fields(b.metrics, i))
+            row.update(_metric_fields(lambda k, i=i: b.metrics[k][i]))
         rows.append(_finish(row, np.degrees(q0s[i] - sc.q0)))
     return rows
