@@ -21,6 +21,7 @@ from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.scenario.definition import Scenario
+from ebvs_hybrid.servo.path_params import IDENTITY_PATH
 
 FAST = ("compiled", "vm")
 CASES = [(n, s) for n in ("paper-5.1", "paper-5.2", "zeno-edge") for s in ("ibvs", "hold", "predict")]
@@ -52,11 +53,21 @@ def assert_same_run(a, b, tol=RTOL):
             assert v == w, k
 
 
-@pytest.mark.parametrize("name,strategy", CASES + [("paper-5.1-camera-hold", "hold")])
+VARIANTS = {
+    "paper-5.1-camera-hold": ("paper-5.1", {"hold_frame": "camera"}),
+    "paper-5.1-camera-line": ("paper-5.1", {"prediction_path": "camera-line"}),
+    "paper-5.2-camera-line": ("paper-5.2", {"prediction_path": "camera-line"}),
+}
+
+
+@pytest.mark.parametrize(
+    "name,strategy",
+    CASES
+    + [("paper-5.1-camera-hold", "hold"), ("paper-5.1-camera-line", "predict"), ("paper-5.2-camera-line", "predict")],
+)
 def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
-    sc = (
-        load_scenario("paper-5.1").replace(hold_frame="camera") if name.endswith("camera-hold") else load_scenario(name)
-    )
+    base, changes = VARIANTS.get(name, (name, {}))
+    sc = load_scenario(base).replace(**changes)
     ref = run_sampled(sc, strategy, backend="reference")
     for backend in FAST:
         r = run_sampled(sc, strategy, backend=backend)
@@ -138,7 +149,6 @@ def test_backend_names_and_refusals():
     for strategy, changes, why in (
         ("odometry", {}, "strategy odometry"),
         ("predict-fov", {}, "strategy predict-fov"),
-        ("predict", {"prediction_path": "camera-line"}, "prediction.path = camera-line"),
         ("hold", {"smooth_mu": 2.0}, "smoothing"),
         ("hold", {"adaptive_gain": (0.2, 0.05, 0.01)}, "adaptive gain"),
     ):
@@ -219,7 +229,7 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
     kern.bind(bufs_in, bufs_out)
     q, mem, sel, vh, pp, alpha, zr = bufs_in
     guards, flags = bufs_out[6], bufs_out[7]
-    pp[:, 0] = np.eye(3).ravel().tolist() + [1.0] + [0.0] * 9
+    pp[:, 0] = IDENTITY_PATH
     zr[0] = 10.0
     checked = 0
     for k in range(1, ref.frames - 2):

@@ -19,6 +19,7 @@ from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.jit.runtime import NumpyVM
+from ebvs_hybrid.servo.path_params import N_PATH
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge")
 STRATEGIES = ("ibvs", "hold", "predict")
@@ -207,7 +208,7 @@ def random_inputs(rng, kern, sc, M):
     Q[:, 5] = np.nan
     sel = (rng.random((len(kernels.SELECTORS), M)) < 0.5).astype(float)
     sel[0] *= 1 - sel[1]
-    pp = np.zeros((19, M))
+    pp = np.zeros((N_PATH, M))
     pp[:9] = np.eye(3).ravel()[:, None]
     pp[9:12] = rng.normal(0, 1, (3, M))
     pp[9:12] /= np.linalg.norm(pp[9:12], axis=0)

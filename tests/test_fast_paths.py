@@ -11,11 +11,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.engines.sampled import path_params
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.servo import vvs
+from ebvs_hybrid.servo import path_params, vvs
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 

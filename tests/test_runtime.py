@@ -11,6 +11,7 @@ from helpers import assert_columns_match_scalar, every_op_function, same_bits, s
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.jit.runtime import NumpyVM, compile_function
+from ebvs_hybrid.servo.path_params import N_PATH
 
 
 def test_without_jit_there_is_no_compiled_function(monkeypatch):
@@ -67,7 +68,7 @@ def test_column_loop_is_the_single_call():
     Q = sc.q0[:, None] + rng.normal(0, 0.1, (7, M))
     Q[:, 4] = np.nan
     sel = (rng.random((len(kernels.SELECTORS), M)) < 0.4).astype(float)
-    pp = np.zeros((19, M))
+    pp = np.zeros((N_PATH, M))
     pp[:9] = np.eye(3).ravel()[:, None]
     pp[9] = 1.0
     pp[12] = rng.uniform(0, 1, M)

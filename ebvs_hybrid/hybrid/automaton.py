@@ -228,7 +228,9 @@ class Automaton:
         if d.v_hold is None:
             assert d.v_last is not None  # OFF_HOLD is entered from ON, which sets it
             return d.v_last
-        return sm.camera_twist(self.scenario.robot.fkine(obs.q) @ self.eMc_model, self.eMc_model, d.v_hold)
+        cRw = self.plant.cMw(obs.q, self.eMc_model)[:3, :3].tolist()
+        c_pe = sm.inv(self.eMc_model)[:3, 3].tolist()
+        return np.array(sm.held_twist(cRw, c_pe, np.asarray(d.v_hold, dtype=float).tolist()), dtype=float)
 
     def twist(self, d: DiscreteState, t: float, obs: Observation) -> np.ndarray:
         """The flow's commanded camera twist ``v_c`` (camera frame) in mode ``d.mode``."""

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebvs_hybrid.jit.ops import NUMPY
+
 __all__ = [
     "MODE_CODES",
     "ON",
@@ -42,6 +44,7 @@ __all__ = [
     "DEAD_ZONE_PX",
     "dead_zone",
     "update_membership",
+    "schmitt",
     "lock_threshold",
     "locked",
     "target_modes",
@@ -73,7 +76,18 @@ def update_membership(member, guards, hysteresis_px: float, dead_zone_px: float 
     eps = dead_zone(hysteresis_px, dead_zone_px)
     if dead_zone_px <= 0:  # the continuous engine's: in above +h/2, out at -h/2
         return np.where(member, guards > -eps, guards > eps)
-    return np.where(member, guards >= -eps, guards > eps)
+    return schmitt(NUMPY, member, guards, eps)
+
+
+def schmitt(ops, member, guard, eps):
+    """The membership rule with a dead zone ``ε`` (the one definition of every engine's
+    frames): in when the guard exceeds ``+ε``, out when it falls below ``-ε``, unchanged
+    between (scalars, arrays or CasADi expressions).
+
+    >>> [bool(schmitt(NUMPY, m, 0.0, 1e-9)) for m in (True, False)]
+    [True, False]
+    """
+    return ops.where(member, guard >= -eps, guard > eps)
 
 
 def lock_threshold(locked_until):

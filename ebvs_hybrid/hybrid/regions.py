@@ -27,10 +27,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import NUMPY
 
-__all__ = ["Regions", "REGION_NAMES", "Crossing", "crossings", "any_on", "detect_on", "is_event"]
+__all__ = ["Regions", "REGION_NAMES", "Crossing", "crossings", "any_on", "detect_on", "is_event", "guard_values"]
 
 REGION_NAMES = ("band", "square")
+
+
+def guard_values(ops, size, band, half_square, u, v, u_star, v_star):
+    """The guards of one feature at pixel ``(u, v)``, the one definition of every engine:
+    ``(g_band, g_square, d_border, |u - u*|, |v - v*|)`` with ``d_border = min(u, W - u, v,
+    H - v)`` (the border margin), ``g_band = band - d_border``, ``g_square = square/2 -
+    max(|u - u*|, |v - v*|)`` (``size = (W, H)``; scalars, arrays or CasADi expressions).
+
+    >>> [float(x) for x in guard_values(NUMPY, (640, 480), 60.0, 30.0, 10.0, 240.0, 320.0, 240.0)]
+    [50.0, -280.0, 10.0, 310.0, 0.0]
+    """
+    W, H = size
+    d = ops.fmin(ops.fmin(u, W - u), ops.fmin(v, H - v))
+    du, dv = ops.fabs(u - u_star), ops.fabs(v - v_star)
+    return band - d, half_square - ops.fmax(du, dv), d, du, dv
 
 
 @dataclass(frozen=True)
@@ -70,21 +86,24 @@ class Regions:
     def n(self) -> int:
         return self.s_star.shape[1]
 
+    def _values(self, uv):
+        uv = np.asarray(uv, dtype=float)
+        size = (self.width, self.height)
+        return guard_values(NUMPY, size, self.band, self.square / 2, uv[0], uv[1], self.s_star[0], self.s_star[1])
+
     def band_guard(self, uv: np.ndarray) -> np.ndarray:
         """``g_band`` (N,): positive in the band (and beyond the image border)."""
-        d = np.minimum(np.minimum(uv[0], self.width - uv[0]), np.minimum(uv[1], self.height - uv[1]))
-        return self.band - d
+        return self._values(uv)[0]
 
     def square_guard(self, uv: np.ndarray) -> np.ndarray:
         """``g_square`` (N,): positive inside each feature's own square."""
-        d = np.maximum(np.abs(uv[0] - self.s_star[0]), np.abs(uv[1] - self.s_star[1]))
-        return self.square / 2 - d
+        return self._values(uv)[1]
 
     def guards(self, uv: np.ndarray) -> np.ndarray:
         """All guards, ``(N, 2)``, columns ``[band, square]`` (for ``m`` images ``(2, m, N)``:
-        ``(m, N, 2)``)."""
-        uv = np.asarray(uv, dtype=float)
-        return np.stack([self.band_guard(uv), self.square_guard(uv)], axis=-1)
+        ``(m, N, 2)``) (:func:`guard_values`)."""
+        g = self._values(uv)
+        return np.stack([g[0], g[1]], axis=-1)
 
     def membership(self, uv: np.ndarray) -> np.ndarray:
         """``(N, 2)`` booleans: feature i is in region k (``(m, N, 2)`` for ``m`` images)."""

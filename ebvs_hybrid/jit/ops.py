@@ -1,14 +1,76 @@
-"""Scalar backends for code written once and evaluated two ways: CasADi SX expressions with constant folding of Python floats, and the small algebra on scalars the kernels share (products, sums, a Cholesky solve, a Gram matrix).
+"""The operations interface the scheme's maths is written against, and its two backends.
+
+The one definition of each piece of the model (docs/design.md, *One model*: the camera chain,
+projection, interaction matrix, law, rates, path, held twist, guards, membership) is written
+once over *scalars* and this interface; it is evaluated two ways:
+
+- :data:`NUMPY` (:class:`NumpyOps`): each scalar a float or a numpy array (element by element,
+  NaN-propagating ``min``/``max``); its linear algebra the reference's (``np.linalg.pinv``, the
+  damped least squares of :func:`~ebvs_hybrid.model.robot.dls_inverse`). This is the reference
+  backend of both engines.
+- :class:`CasadiOps`: each scalar a CasADi ``SX`` expression, traced once per scenario and
+  compiled (the kernels of ``engines/codegen``); its linear algebra certified normal equations
+  (a Cholesky solve with one step of iterative refinement, and the pivots that say when it is
+  exactly the reference's; an uncertified evaluation is redone with :data:`NUMPY`).
+
+A matrix is a list of rows for :class:`CasadiOps` and a 2-D array for :class:`NumpyOps`; the
+helpers below (products and sums that fold Python-float constants, a Cholesky solve, a Gram
+matrix) are the scalar algebra the CasADi side uses.
 
 >>> mul(2.0, 3.0), add(0.0, 1.5)
-(6.0, 1.5)"""
+(6.0, 1.5)
+>>> NUMPY.matvec([[1.0, 2.0]], [3.0, 4.0]).tolist()
+[11.0]"""
 
 from __future__ import annotations
 
+import numpy as np
+
 
 # ------------------------------------------------------------------------ scalar backends
+class NumpyOps:
+    """Scalars are floats or numpy arrays (element by element); matrices are 2-D arrays.
+    The reference backend of both engines."""
+
+    sqrt, sin, cos, fabs, expm1 = np.sqrt, np.sin, np.cos, np.fabs, np.expm1
+    fmin, fmax = np.minimum, np.maximum  # NaN-propagating: a non-finite pixel stays visible
+    where = staticmethod(np.where)
+    and_, or_ = np.logical_and, np.logical_or
+    finite = np.isfinite
+
+    @staticmethod
+    def ne(a, b):
+        return a != b
+
+    @staticmethod
+    def matvec(A, x):
+        return np.asarray(A, dtype=float) @ np.asarray(x, dtype=float)
+
+    @staticmethod
+    def mean(A, B):
+        """``½ (A + B)`` entry by entry."""
+        return 0.5 * (np.asarray(A, dtype=float) + np.asarray(B, dtype=float))
+
+    @staticmethod
+    def scale(k, x):
+        return k * np.asarray(x, dtype=float)
+
+    @staticmethod
+    def lstsq(A, b):
+        """``(A⁺ b, True)``: the least-squares solution by the Moore-Penrose pseudo-inverse."""
+        return np.linalg.pinv(np.asarray(A, dtype=float)) @ np.asarray(b, dtype=float), True
+
+    @staticmethod
+    def right_inverse(cols, v, damped, refine: bool = True):
+        """``(damped(J) v, True)`` for the Jacobian ``J`` whose columns are ``cols``: ``damped``
+        is the model's right inverse (the robot's damped least squares,
+        :func:`~ebvs_hybrid.model.robot.dls_inverse`)."""
+        J = np.asarray(cols, dtype=float).T
+        return damped(J) @ np.asarray(v, dtype=float), True
+
+
 class CasadiOps:
-    """Scalars are CasADi SX expressions (booleans as 0/1)."""
+    """Scalars are CasADi SX expressions (booleans as 0/1); matrices are lists of rows."""
 
     def __init__(self):
         import casadi as ca
@@ -19,6 +81,7 @@ class CasadiOps:
         self.fmin, self.fmax = ca.fmin, ca.fmax
         self.where = ca.if_else
         self.and_, self.or_ = ca.logic_and, ca.logic_or
+        self.expm1 = ca.expm1
 
     def ne(self, a, b):
         return a != b
@@ -26,9 +89,52 @@ class CasadiOps:
     def finite(self, x):
         return self.ca.fabs(x) < self.ca.inf
 
+    @staticmethod
+    def matvec(A, x):
+        return [dot(row, x) for row in A]
+
+    @staticmethod
+    def mean(A, B):
+        return [[mul(0.5, add(a, b)) for a, b in zip(ra, rb)] for ra, rb in zip(A, B)]
+
+    @staticmethod
+    def scale(k, x):
+        return [mul(k, xi) for xi in x]
+
+    def lstsq(self, A, b):
+        """``(x, certified)``: the normal equations ``AᵀA x = Aᵀ b`` by Cholesky with one step
+        of iterative refinement (the least-squares error down to that of the pseudo-inverse);
+        certified iff ``AᵀA`` is positive definite (every pivot > 0)."""
+        n = len(A[0])
+        G = gram(A, A)
+        x, piv = chol_solve(self, G, [dot([r[a] for r in A], b) for a in range(n)])
+        res = [sub(b[i], dot(A[i], x)) for i in range(len(b))]
+        dx, _ = chol_solve(self, G, [dot([r[a] for r in A], res) for a in range(n)])
+        return [add(x[a], dx[a]) for a in range(n)], all_of(self, [p > 0 for p in piv])
+
+    def right_inverse(self, cols, v, damped, refine: bool = True, sigma: float = 0.02):
+        """``(Jᵀ (J Jᵀ)⁻¹ v, certified)`` for the Jacobian with columns ``cols``: ``damped`` (the
+        model's damped least squares) exactly when ``σ_min(J) ≥ sigma`` (no damping), which the
+        positive pivots of ``J Jᵀ - sigma² I`` certify; an uncertified value is redone with
+        ``damped`` by the caller. ``refine``: one step of iterative refinement."""
+        n = len(cols)
+        JJ = gram(cols, cols)
+        s2 = sigma * sigma
+        m = len(v)
+        shifted = [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(m)] for a in range(m)]
+        _, jpiv = chol_solve(self, shifted, [0.0] * m)
+        y, _ = chol_solve(self, JJ, v)
+        qd = [dot(cols[i], y) for i in range(n)]
+        if refine:
+            res = [sub(v[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(m)]
+            dy, _ = chol_solve(self, JJ, res)
+            qd = [add(qd[i], dot(cols[i], dy)) for i in range(n)]
+        return qd, all_of(self, [p > 0 for p in jpiv])
+
 
 # ------------------------------------------------------- constant folding of Python floats
 def is_const(x) -> bool:
+    """A model constant folded at trace time: a Python (or numpy) float or int, not a bool."""
     return isinstance(x, (float, int)) and not isinstance(x, bool)
 
 
@@ -131,3 +237,6 @@ def gram(rows_a, rows_b):
             G[i][j] = dot([r[i] for r in rows_a], [r[j] for r in rows_b])
             G[j][i] = G[i][j]
     return G
+
+
+NUMPY = NumpyOps()

@@ -18,8 +18,40 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import mul
 
-__all__ = ["PinholeCamera"]
+__all__ = ["PinholeCamera", "project", "interaction_rows"]
+
+
+def project(xi, X, Y, Z):
+    """The perspective projection ``pr_ξ`` (seed eq. 2), the one definition of every engine:
+    ``u = fx X/Z + cx``, ``v = fy Y/Z + cy`` for ``ξ = (fx, fy, cx, cy)`` and camera-frame
+    coordinates (scalars, arrays or CasADi expressions, element by element).
+
+    >>> project((550.0, 550.0, 320.0, 240.0), 0.1, 0.0, 1.0)
+    (375.0, 240.0)
+    """
+    fx, fy, cx, cy = xi[:4]
+    return fx * X / Z + cx, fy * Y / Z + cy
+
+
+def interaction_rows(xi, u, v, Z):
+    """The two rows ``(L_u, L_v)`` (6 entries each) of the pixel interaction matrix of a point
+    at pixel ``(u, v)`` and depth ``Z`` (seed §2, ``L_s``; Chaumette & Hutchinson 2006 eq. 11),
+    the one definition of every engine; ``(x, y)`` the normalized coordinates::
+
+        L_u = fx [-1/Z, 0, x/Z, xy, -(1+x²), y]
+        L_v = fy [0, -1/Z, y/Z, 1+y², -xy, -x]
+
+    >>> [round(float(a), 3) for a in interaction_rows((550.0, 550.0, 320.0, 240.0), 320.0, 240.0, 0.5)[0]]
+    [-1100.0, 0.0, 0.0, 0.0, -550.0, 0.0]
+    """
+    fx, fy, cx, cy = xi[:4]
+    x, y = (u - cx) / fx, (v - cy) / fy
+    iz = 1.0 / Z
+    Lu = [mul(fx, -iz), 0.0, mul(fx, x * iz), mul(fx, x * y), mul(fx, -(1.0 + x * x)), mul(fx, y)]
+    Lv = [0.0, mul(fy, -iz), mul(fy, y * iz), mul(fy, 1.0 + y * y), mul(fy, -(x * y)), mul(fy, -x)]
+    return Lu, Lv
 
 
 @dataclass(frozen=True)
@@ -50,6 +82,11 @@ class PinholeCamera:
                 raise ModelError(f"camera.{field}", val, f"a principal point inside 0..{size} px")
 
     @property
+    def xi(self) -> tuple:
+        """The intrinsics ``ξ = (fx, fy, cx, cy)`` as Python floats."""
+        return (float(self.fx), float(self.fy), float(self.cx), float(self.cy))
+
+    @property
     def K(self) -> np.ndarray:
         """The 3×3 intrinsic matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
@@ -60,8 +97,7 @@ class PinholeCamera:
         ``P_c`` is ``(3, N)`` in the camera frame; returns ``(2, N)`` pixels.
         """
         P_c = np.asarray(P_c, dtype=float)
-        Z = P_c[2]
-        return np.vstack([self.fx * P_c[0] / Z + self.cx, self.fy * P_c[1] / Z + self.cy])
+        return np.vstack(project(self.xi, P_c[0], P_c[1], P_c[2]))
 
     def normalized(self, uv: np.ndarray) -> np.ndarray:
         """Pixels to normalized image coordinates ``x = (u - cx)/fx``, ``y = (v - cy)/fy``."""
@@ -85,25 +121,13 @@ class PinholeCamera:
 
         with ``(x, y)`` the normalized coordinates of the point.
         """
-        x, y = self.normalized(uv)
-        Z = np.broadcast_to(np.asarray(Z, dtype=float), x.shape)
-        n = x.size
+        uv = np.asarray(uv, dtype=float)
+        Z = np.broadcast_to(np.asarray(Z, dtype=float), uv.shape[1:])
+        n = uv.shape[1]
+        Lu, Lv = interaction_rows(self.xi, uv[0], uv[1], Z)
         L = np.empty((n, 2, 6))
-        iz = 1.0 / Z
-        L[:, 0, 0] = -iz
-        L[:, 0, 1] = 0.0
-        L[:, 0, 2] = x * iz
-        L[:, 0, 3] = x * y
-        L[:, 0, 4] = -(1.0 + x * x)
-        L[:, 0, 5] = y
-        L[:, 1, 0] = 0.0
-        L[:, 1, 1] = -iz
-        L[:, 1, 2] = y * iz
-        L[:, 1, 3] = 1.0 + y * y
-        L[:, 1, 4] = -x * y
-        L[:, 1, 5] = -x
-        L[:, 0, :] *= self.fx
-        L[:, 1, :] *= self.fy
+        for c in range(6):
+            L[:, 0, c], L[:, 1, c] = Lu[c], Lv[c]
         return L.reshape(2 * n, 6)
 
     def border_margin(self, uv: np.ndarray) -> np.ndarray:

@@ -17,7 +17,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ebvs_hybrid.jit.ops import add, dot, mul, sub
+
 __all__ = [
+    "held_twist",
     "se3",
     "transl",
     "rpy2tr",
@@ -182,8 +185,29 @@ def flange_twists(wRc: np.ndarray, eMc: np.ndarray, V: np.ndarray) -> np.ndarray
 
 def camera_twist(wMc: np.ndarray, eMc: np.ndarray, v_e) -> np.ndarray:
     """Inverse of :func:`flange_twist`: the camera twist (camera frame) of the motion whose
-    flange twist in the base frame is ``v_e``, at the camera pose ``wMc``."""
-    return twist_transform(inv(_flange_frame(wMc, eMc))) @ np.asarray(v_e, dtype=float)
+    flange twist in the base frame is ``v_e``, at the camera pose ``wMc`` (:func:`held_twist`)."""
+    cRw = np.asarray(wMc, dtype=float)[:3, :3].T.tolist()
+    c_pe = inv(np.asarray(eMc, dtype=float))[:3, 3].tolist()
+    return np.array(held_twist(cRw, c_pe, np.asarray(v_e, dtype=float).tolist()), dtype=float)
+
+
+def held_twist(cRw, c_pe, v_e):
+    """The camera twist (camera frame) of a flange twist ``v_e = [v; ω]`` held in the base
+    frame (OFF_HOLD with ``hold_frame = "base"``), the one definition of every engine:
+    ``[cRw v + ᶜp_e × (cRw ω); cRw ω]``, ``ᶜp_e`` the flange origin in the camera frame
+    (``cRw`` rows and ``ᶜp_e`` of scalars, arrays or CasADi expressions).
+
+    >>> [x + 0.0 for x in held_twist([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0.0, 0.0, -0.1], [0, 0, 0, 0, 1.0, 0])]
+    [0.1, 0.0, 0.0, 0.0, 1.0, 0.0]
+    """
+    w = [dot(cRw[r], v_e[3:6]) for r in range(3)]
+    v = [dot(cRw[r], v_e[0:3]) for r in range(3)]
+    cross = [
+        sub(mul(c_pe[1], w[2]), mul(c_pe[2], w[1])),
+        sub(mul(c_pe[2], w[0]), mul(c_pe[0], w[2])),
+        sub(mul(c_pe[0], w[1]), mul(c_pe[1], w[0])),
+    ]
+    return [add(v[r], cross[r]) for r in range(3)] + w
 
 
 def chord_distance(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:

@@ -18,14 +18,78 @@ Example
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import NUMPY, add, mul, sub
 from ebvs_hybrid.model import geometry as sm
 
-__all__ = ["DHRobot", "dls_inverse"]
+__all__ = ["DHRobot", "dls_inverse", "link_table", "camera_chain", "rates", "FOLD"]
+
+FOLD = 1e-15  # |cos α|, |sin α| below this (or this close to ±1) are exact in the link table
+
+
+def link_table(dh) -> tuple:
+    """Per link ``(a, d, cos α, sin α, offset)`` as Python floats, ``cos``/``sin`` within
+    :data:`FOLD` of 0 or ±1 made exact (``cos(±π/2) = 6e-17`` is 0: the PA-10's ``α = ±90°``
+    links then cost a permutation in a compiled kernel).
+
+    >>> link_table([[0.0, 0.317, -math.pi / 2, 0.0]])
+    ((0.0, 0.317, 0.0, -1.0, 0.0),)
+    """
+
+    def fold(x):
+        return 0.0 if abs(x) < FOLD else (1.0 if abs(x - 1) < FOLD else (-1.0 if abs(x + 1) < FOLD else x))
+
+    return tuple(
+        (a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in np.asarray(dh, dtype=float).tolist()
+    )
+
+
+def camera_chain(ops, links, cMe, q):
+    """The camera-frame kinematics in one backward pass (the one definition of every engine):
+    ``cT_n = cMe = inv(eMc)``, ``cT_{i-1} = cT_i inv(A_i(q_i))`` with the standard DH link
+    ``A_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i)``, ``θ_i = q_i + offset_i``, down to ``cT_0 = cMw``.
+
+    ``links`` is :func:`link_table`, ``cMe`` ``(R rows, p)``, ``q`` the joints (scalars of
+    ``ops``). Returns ``(R, p, cols)``: ``cMw = [R, p]`` (lists) and the camera Jacobian's
+    columns ``[o_i × z_i; z_i]`` (joint ``i``'s axis ``z_i`` and origin ``o_i`` in the camera
+    frame), so that ``v_c = cJ(q) q̇`` is the camera twist ``[v; ω]`` in the camera frame.
+
+    >>> from ebvs_hybrid.model.model_files import pa10
+    >>> r = pa10()
+    >>> R, p, cols = camera_chain(NUMPY, link_table(r.dh), ([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0, 0, 0]), [0.0] * 7)
+    >>> round(float(p[2]), 3)  # the base 1.317 m below the flange of the stretched arm
+    -1.317
+    """
+    R = [list(r) for r in cMe[0]]
+    p = list(cMe[1])
+    cols = [None] * len(links)
+    for i in reversed(range(len(links))):
+        a, d, ca, sa, off = links[i]
+        th = q[i] if off == 0.0 else q[i] + off
+        c, s = ops.cos(th), ops.sin(th)
+        c0, c1, c2 = ([R[r][k] for r in range(3)] for k in range(3))
+        c1p = [sub(mul(ca, c1[r]), mul(sa, c2[r])) for r in range(3)]  # · Rx(-α)
+        c2p = [add(mul(sa, c1[r]), mul(ca, c2[r])) for r in range(3)]
+        p = [sub(sub(p[r], mul(a, c0[r])), mul(d, c2p[r])) for r in range(3)]  # · Tx(-a) Tz(-d)
+        n0 = [sub(mul(c, c0[r]), mul(s, c1p[r])) for r in range(3)]  # · Rz(-θ)
+        n1 = [add(mul(s, c0[r]), mul(c, c1p[r])) for r in range(3)]
+        R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
+        z, o = c2p, p
+        cols[i] = [o[1] * z[2] - o[2] * z[1], o[2] * z[0] - o[0] * z[2], o[0] * z[1] - o[1] * z[0], z[0], z[1], z[2]]
+    return R, p, cols
+
+
+def rates(ops, cols, v_c, refine: bool = True):
+    """The robot's resolved-rate controller ``q̇ = cJ(q)⁺ v_c`` (the one definition):
+    :func:`dls_inverse` on the Jacobian with columns ``cols`` (:func:`camera_chain`), no
+    null-space motion. Returns ``(q̇, certified)`` (``ops.right_inverse``: a compiled kernel's
+    undamped solve is certified where it is exactly this)."""
+    return ops.right_inverse(cols, v_c, dls_inverse, refine)
 
 
 def dls_inverse(J: np.ndarray, sigma_min: float = 0.02, damping_max: float = 0.05) -> np.ndarray:
@@ -147,16 +211,34 @@ class DHRobot:
         J0 = self.jacob0(q)
         return np.vstack([R.T @ J0[:3], R.T @ J0[3:]])
 
+    @property
+    def links(self) -> tuple:
+        """:func:`link_table` of the DH table."""
+        hit = self._cache.get("links")
+        if hit is None:
+            hit = self._cache["links"] = link_table(self.dh)
+        return hit
+
+    def camera_chain(self, q, eMc: np.ndarray):
+        """:func:`camera_chain` for a camera at ``eMc``: ``(cMw, cJ)`` as arrays."""
+        q = self._check_q(q)
+        cMe = sm.inv(np.asarray(eMc, dtype=float))
+        R, p, cols = camera_chain(NUMPY, self.links, (cMe[:3, :3].tolist(), cMe[:3, 3].tolist()), q.tolist())
+        cMw = np.eye(4)
+        cMw[:3, :3], cMw[:3, 3] = np.array(R, dtype=float), np.array(p, dtype=float)
+        return cMw, np.array(cols, dtype=float).T
+
     def jacobc(self, q, eMc: np.ndarray) -> np.ndarray:
         """Camera-frame Jacobian ``cJ = cVe · eJe`` for a camera mounted at ``eMc``: the
-        camera twist in the camera frame is ``v_c = cJ(q) q̇``."""
-        return sm.twist_transform(sm.inv(eMc)) @ self.jacobe(q)
+        camera twist in the camera frame is ``v_c = cJ(q) q̇`` (:func:`camera_chain`)."""
+        return self.camera_chain(q, eMc)[1]
 
     def joint_rates(self, q, v_c, eMc: np.ndarray) -> np.ndarray:
         """The robot's own resolved-rate controller: ``q̇ = cJ(q)⁺ v_c`` by damped least
-        squares (:func:`dls_inverse`); the redundant DOF is left to the minimum-norm
+        squares (:func:`rates`); the redundant DOF is left to the minimum-norm
         solution (no null-space motion)."""
-        return dls_inverse(self.jacobc(q, eMc)) @ np.asarray(v_c, dtype=float)
+        J = self.jacobc(q, eMc)
+        return rates(NUMPY, J.T, np.asarray(v_c, dtype=float))[0]
 
     def limit_margin(self, q) -> float:
         """Smallest distance (radians) of any joint to its limits; negative outside."""

@@ -27,9 +27,37 @@ from enum import Enum
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model.camera import PinholeCamera
 
-__all__ = ["Interaction", "IBVSLaw", "AdaptiveGain"]
+__all__ = ["Interaction", "IBVSLaw", "AdaptiveGain", "ibvs_twist", "interaction_hat"]
+
+
+def ibvs_twist(ops, interaction, L, e, k, L_star, L_star_pinv):
+    """The IBVS law ``v_c = -k L̂⁺ e`` (seed eq. 1; eq. 6 on predicted features), the one
+    definition of every engine: ``L̂`` is ``L`` (``current``: the interaction matrix of the
+    features the law uses), ``L*`` (``desired``: its pseudo-inverse ``L_star_pinv``
+    precomputed; ``L`` is not read) or ``½ (L + L*)`` (``mean``). ``L̂⁺ e`` is ``ops.lstsq``.
+    Returns ``(v_c, certified)``.
+
+    >>> import numpy as np
+    >>> v, ok = ibvs_twist(NUMPY, "current", np.eye(6), np.ones(6), 2.0, None, None)
+    >>> v.tolist(), ok
+    ([-2.0, -2.0, -2.0, -2.0, -2.0, -2.0], True)
+    """
+    if str(getattr(interaction, "value", interaction)) == "desired":
+        return ops.scale(-k, ops.matvec(L_star_pinv, e)), True
+    x, ok = ops.lstsq(interaction_hat(ops, interaction, L, L_star), e)
+    return ops.scale(-k, x), ok
+
+
+def interaction_hat(ops, interaction, L, L_star):
+    """``L̂`` for the :class:`Interaction` choice (Chaumette & Hutchinson 2006, §IV): ``L``
+    (``current``), ``L*`` (``desired``) or ``½ (L + L*)`` (``mean``)."""
+    interaction = str(getattr(interaction, "value", interaction))
+    if interaction == "desired":
+        return L_star
+    return L if interaction == "current" else ops.mean(L, L_star)
 
 
 class HoldFrame(str, Enum):
@@ -135,14 +163,14 @@ class IBVSLaw:
         """``L̂⁺`` (6, 2N) for the configured :class:`Interaction`."""
         if self.interaction is Interaction.DESIRED:
             return self._L_star_pinv
-        L = self.camera.interaction_matrix(s, Z)
-        if self.interaction is Interaction.MEAN:
-            L = 0.5 * (L + self._L_star)
-        return np.linalg.pinv(L)
+        return np.linalg.pinv(
+            interaction_hat(NUMPY, self.interaction, self.camera.interaction_matrix(s, Z), self._L_star)
+        )
 
     def twist(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """The camera twist ``v_c`` (6,) in the camera frame for features ``s`` (2, N) at
-        depths ``Z`` (N,)."""
+        depths ``Z`` (N,) (:func:`ibvs_twist`)."""
         e = self.error(s)
         k = self.gain if self.adaptive is None else self.adaptive(float(np.max(np.abs(e))))
-        return -k * (self.L_hat_pinv(s, Z) @ e)
+        L = None if self.interaction is Interaction.DESIRED else self.camera.interaction_matrix(s, Z)
+        return ibvs_twist(NUMPY, self.interaction, L, e, k, self._L_star, self._L_star_pinv)[0]

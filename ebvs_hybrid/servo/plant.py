@@ -69,12 +69,17 @@ class Plant:
         """``wMo`` at time ``t``."""
         return self.wMo if self.motion is None else self.motion.wMo(t)
 
+    def cMw(self, q, eMc: np.ndarray | None = None) -> np.ndarray:
+        """The base in the camera frame, ``inv(wMe(q) eMc)`` (the camera chain of
+        :func:`~ebvs_hybrid.model.robot.camera_chain`; ``eMc`` default the true one)."""
+        return self.robot.camera_chain(q, self.eMc if eMc is None else eMc)[0]
+
     def wMc(self, q) -> np.ndarray:
         """Camera pose in the world, ``wMe(q) eMc``."""
-        return self.robot.fkine(q) @ self.eMc
+        return sm.inv(self.cMw(q))
 
     def observe(self, q, t: float = 0.0) -> Observation:
-        cMo = sm.inv(self.wMc(q)) @ self.target_pose(t)
+        cMo = self.cMw(q) @ self.target_pose(t)
         P_c = sm.transform_points(cMo, self.P_o)
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = self.camera.project(P_c)

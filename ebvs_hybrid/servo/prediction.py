@@ -34,11 +34,12 @@ from __future__ import annotations
 from enum import Enum
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
+from ebvs_hybrid.servo import path_params
 
 __all__ = ["FeaturePredictor", "PredictionPath"]
 
@@ -71,31 +72,36 @@ class FeaturePredictor:
         self.cMo_end = np.asarray(cMo_end, dtype=float)
         self.beta = float(beta)
         self.path = PredictionPath(path)
-        self._slerp_obj = None
+        self._pp: np.ndarray | None = None
+        self._pp_list: list | None = None
 
     @property
-    def _slerp(self):
-        """scipy's Slerp of the path's rotation, built on first use (the fast engines take
-        the path's parameters instead and never need it)."""
-        if self._slerp_obj is None:
-            self._slerp_obj = Slerp(
-                [0.0, 1.0], Rotation.from_matrix(np.stack([self.cMo_start[:3, :3], self.cMo_end[:3, :3]]))
-            )
-        return self._slerp_obj
+    def params(self) -> np.ndarray:
+        """The path's 25 parameters (:func:`~ebvs_hybrid.servo.path_params.predictor_params`), on first use."""
+        if self._pp is None:
+            pp = path_params.predictor_params(self)
+            pp.setflags(write=False)
+            self._pp = pp
+        return self._pp
+
+    def _params_list(self) -> list:
+        if self._pp_list is None:
+            self._pp_list = self.params.tolist()
+        return self._pp_list
+
+    def _path(self, tau):
+        pp = self._params_list()
+        return path_params.path_pose(NUMPY, pp, self.alpha(tau), self.path is PredictionPath.CAMERA_LINE)
 
     def alpha(self, tau: float) -> float:
         """Path parameter ``α = 1 - exp(-τ/β)`` (seed eq. 9), 0 at entry, → 1."""
         return -np.expm1(-max(float(tau), 0.0) / self.beta)
 
     def pose(self, tau: float) -> np.ndarray:
-        """Predicted ``cMo`` at time ``τ`` after entry (seed eq. 7–8, start pose at α = 0)."""
-        a = self.alpha(tau)
-        R = self._slerp(a).as_matrix()
-        if self.path is PredictionPath.CAMERA_LINE:
-            p_s, p_e = self.centre(self.cMo_start), self.centre(self.cMo_end)
-            return sm.se3(R, -R @ (p_s + a * (p_e - p_s)))
-        t = self.cMo_start[:3, 3] + a * (self.cMo_end[:3, 3] - self.cMo_start[:3, 3])
-        return sm.se3(R, t)
+        """Predicted ``cMo`` at time ``τ`` after entry (seed eq. 7–8, start pose at α = 0;
+        :func:`~ebvs_hybrid.servo.path_params.path_pose`)."""
+        R, t = self._path(tau)
+        return sm.se3(np.array(R, dtype=float), np.array(t, dtype=float))
 
     def chord_deviation_mm(self, samples: int = 201) -> float:
         """The largest distance (mm) of the predicted camera centre from the straight chord
@@ -111,8 +117,10 @@ class FeaturePredictor:
         return -cMo[:3, :3].T @ cMo[:3, 3]
 
     def points(self, tau: float) -> np.ndarray:
-        """Predicted camera-frame points ``(3, N)``."""
-        return sm.transform_points(self.pose(tau), self.P_o)
+        """Predicted camera-frame points ``(3, N)`` (:func:`~ebvs_hybrid.servo.path_params.path_points`)."""
+        pp = self._params_list()
+        cl = self.path is PredictionPath.CAMERA_LINE
+        return np.array(path_params.path_points(NUMPY, pp, self.alpha(tau), self.P_o.tolist(), cl), dtype=float)
 
     def features(self, tau: float) -> np.ndarray:
         """Predicted image features ``s(τ)`` ``(2, N)`` (seed eq. 10)."""

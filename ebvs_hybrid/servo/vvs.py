@@ -97,6 +97,9 @@ def estimate_pose(
     p_d = np.asarray(uv, dtype=float)
     if not np.isfinite(p_d).all():
         raise VVSError("vvs.features: got non-finite pixels; allowed: finite image points")
+    if p_d.ndim == 2 and p_d.shape[1] > 1 and float(np.ptp(p_d, axis=1).max()) < 1e-6:
+        # Coincident image points: a target infinitely far away fits them (residual → 0); no pose.
+        raise VVSError("vvs.features: got coincident image points; allowed: a non-degenerate view of the target")
     try:
         if cMo0 is None:
             with np.errstate(divide="ignore", invalid="ignore"):

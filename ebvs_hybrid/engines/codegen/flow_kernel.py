@@ -54,7 +54,10 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
-from ebvs_hybrid.jit.ops import add, all_of, chol_solve, dot, gram, mul, sub
+from ebvs_hybrid.hybrid import regions
+from ebvs_hybrid.jit.ops import add, all_of, dot, mul
+from ebvs_hybrid.model import camera, geometry, robot
+from ebvs_hybrid.servo import control, path_params
 
 __all__ = [
     "ContinuousSpec",
@@ -74,7 +77,6 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 N_EXTRAS = 6  # [convergence, FAULTS...]
-_FOLD = 1e-15
 # The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth.
 MODE_LAYOUT = {
     "hold": 0,
@@ -133,13 +135,7 @@ class ContinuousSpec:
         def rows(x):
             return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
 
-        def fold(x):
-            return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
-
-        links = tuple(
-            (a, d, fold(math.cos(al)), fold(math.sin(al)), off)
-            for a, d, al, off in np.asarray(sc.robot.dh, float).tolist()
-        )
+        links = robot.link_table(sc.robot.dh)
         cMe, cam = sm.inv(sc.eMc), sc.camera
         return cls(
             links=links,
@@ -170,28 +166,10 @@ class ContinuousSpec:
 
 
 # ------------------------------------------------------------------------ the pieces
-def _kinematics(ops, spec, q):
-    """``(R, p, cols)``: ``cMw = [R, p]`` by one backward pass ``cT_{i} = cT_{i+1} inv(A_i)``
-    from ``cT_n = inv(eMc)``, and the camera Jacobian's columns ``[o_i × z_i; z_i]``."""
-    R = [list(r) for r in spec.cMe[0]]
-    p = list(spec.cMe[1])
-    cols = [None] * spec.n
-    for i in reversed(range(spec.n)):
-        a, d, ca, sa, off = spec.links[i]
-        th = q[i] if off == 0.0 else q[i] + off
-        c, s = ops.cos(th), ops.sin(th)
-        c0, c1, c2 = ([R[r][k] for r in range(3)] for k in range(3))
-        c1p = [sub(mul(ca, c1[r]), mul(sa, c2[r])) for r in range(3)]  # · Rx(-α)
-        c2p = [add(mul(sa, c1[r]), mul(ca, c2[r])) for r in range(3)]
-        p = [sub(sub(p[r], mul(a, c0[r])), mul(d, c2p[r])) for r in range(3)]  # · Tx(-a) Tz(-d)
-        n0 = [sub(mul(c, c0[r]), mul(s, c1p[r])) for r in range(3)]  # · Rz(-θ)
-        n1 = [add(mul(s, c0[r]), mul(c, c1p[r])) for r in range(3)]
-        R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
-        z, o = c2p, p
-        cols[i] = [o[1] * z[2] - o[2] * z[1], o[2] * z[0] - o[0] * z[2], o[0] * z[1] - o[1] * z[0], z[0], z[1], z[2]]
-    return R, p, cols
-
-
+# The maths is the one definition of every engine (docs/design.md, *One model*), looked up
+# through its module at trace time: robot.camera_chain, camera.project and
+# camera.interaction_rows, control.ibvs_twist, robot.rates, path_params.path_points,
+# geometry.held_twist, regions.guard_values.
 def _transform(R, t, P):
     """``R P_j + t`` for the constant points ``P`` (3 rows): lists X, Y, Z."""
     cols = [[P[0][j], P[1][j], P[2][j]] for j in range(len(P[0]))]
@@ -199,87 +177,25 @@ def _transform(R, t, P):
 
 
 def _project(spec, X, Y, Z):
-    fx, fy, cx, cy = spec.cam[:4]
-    return [fx * X[j] / Z[j] + cx for j in range(len(X))], [fy * Y[j] / Z[j] + cy for j in range(len(X))]
+    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+    return [p[0] for p in uv], [p[1] for p in uv]
 
 
 def _interaction(spec, u, v, Z):
-    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels (camera.interaction_matrix)."""
-    fx, fy, cx, cy = spec.cam[:4]
+    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels."""
     rows = []
     for j in range(len(u)):
-        x, y = (u[j] - cx) / fx, (v[j] - cy) / fy
-        iz = 1.0 / Z[j]
-        rows.append([mul(fx, -iz), 0.0, mul(fx, x * iz), mul(fx, x * y), mul(fx, -(1.0 + x * x)), mul(fx, y)])
-        rows.append([0.0, mul(fy, -iz), mul(fy, y * iz), mul(fy, 1.0 + y * y), mul(fy, -(x * y)), mul(fy, -x)])
+        rows.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
     return rows
 
 
 def _law(ops, spec, u, v, Z):
-    """``(v_c, pivots)`` of ``-k L̂⁺ (s - s*)``: normal equations by Cholesky and one step of
-    iterative refinement (``dx = (L̂ᵀL̂)⁻¹ L̂ᵀ (e - L̂ x)``)."""
+    """``(v_c, certified)`` of ``-k L̂⁺ (s - s*)``."""
     e = []
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
-    k = -spec.gain
-    if spec.interaction == "desired":
-        return [mul(k, dot(spec.L_star_pinv[a], e)) for a in range(6)], []
-    rows = _interaction(spec, u, v, Z)
-    if spec.interaction == "mean":
-        rows = [[mul(0.5, add(r[c], spec.L_star[i][c])) for c in range(6)] for i, r in enumerate(rows)]
-    G = gram(rows, rows)
-    x, piv = chol_solve(ops, G, [dot([r[a] for r in rows], e) for a in range(6)])
-    res = [sub(e[i], dot(rows[i], x)) for i in range(len(e))]
-    dx, _ = chol_solve(ops, G, [dot([r[a] for r in rows], res) for a in range(6)])
-    return [mul(k, add(x[a], dx[a])) for a in range(6)], piv
-
-
-def _predicted(ops, spec, pp, alpha):
-    """Camera-frame points of the straight path at ``α`` (pp: ``R_s`` row-major, unit axis,
-    angle, ``t_s``, ``t_e - t_s``, ``ᵒp_s``, ``ᵒp_e - ᵒp_s``): ``R(α) = R_s (I + sin θ K +
-    2 sin²(θ/2) K²)``, ``θ = α·angle``."""
-    Rs = [pp[0:3], pp[3:6], pp[6:9]]
-    k0, k1, k2 = pp[9], pp[10], pp[11]
-    th = alpha * pp[12]
-    sn, hs = ops.sin(th), ops.sin(0.5 * th)
-    vc = 2.0 * (hs * hs)
-    K = [[0.0, -k2, k1], [k2, 0.0, -k0], [-k1, k0, 0.0]]
-    KK = [[dot(K[r], [K[0][c], K[1][c], K[2][c]]) for c in range(3)] for r in range(3)]
-    Rr = [[add(add(1.0 if r == c else 0.0, mul(sn, K[r][c])), mul(vc, KK[r][c])) for c in range(3)] for r in range(3)]
-    Rp = [[dot(Rs[r], [Rr[0][c], Rr[1][c], Rr[2][c]]) for c in range(3)] for r in range(3)]
-    if spec.path == "camera-line":
-        centre = [pp[19 + r] + alpha * pp[22 + r] for r in range(3)]
-        tp = [-dot(Rp[r], centre) for r in range(3)]
-    else:
-        tp = [pp[13 + r] + alpha * pp[16 + r] for r in range(3)]
-    return _transform(Rp, tp, spec.P_o)
-
-
-def _held(spec, R, vh):
-    """The camera twist of the flange twist ``vh = [v_e; ω]`` held in the base frame:
-    ``[cRw v_e + ᶜp_e × (cRw ω); cRw ω]`` (``ᶜp_e`` the flange origin in the camera frame)."""
-    w = [dot(R[r], vh[3:6]) for r in range(3)]
-    ve = [dot(R[r], vh[0:3]) for r in range(3)]
-    pe = spec.cMe[1]
-    cross = [
-        sub(mul(pe[1], w[2]), mul(pe[2], w[1])),
-        sub(mul(pe[2], w[0]), mul(pe[0], w[2])),
-        sub(mul(pe[0], w[1]), mul(pe[1], w[0])),
-    ]
-    return [add(ve[r], cross[r]) for r in range(3)] + w
-
-
-def _rates(ops, cols, vel):
-    """``(q̇, cert_j)``: ``Jᵀ (J Jᵀ)⁻¹ v`` with one refinement step, and ``σ_min(J) > 0.02``."""
-    n = len(cols)
-    JJ = gram(cols, cols)
-    s2 = SIGMA_DLS * SIGMA_DLS
-    _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
-    y, _ = chol_solve(ops, JJ, vel)
-    qd = [dot(cols[i], y) for i in range(n)]
-    res = [sub(vel[a], dot([cols[i][a] for i in range(n)], qd)) for a in range(6)]
-    dy, _ = chol_solve(ops, JJ, res)
-    return [add(qd[i], dot(cols[i], dy)) for i in range(n)], all_of(ops, [x > 0 for x in jpiv])
+    L = None if spec.interaction == "desired" else _interaction(spec, u, v, Z)
+    return control.ibvs_twist(ops, spec.interaction, L, e, spec.gain, spec.L_star, spec.L_star_pinv)
 
 
 def _fmin_all(ops, xs):
@@ -295,23 +211,23 @@ def flow_math(ops, spec, t, q, m) -> dict:
     the way (kinematics, true image)."""
     L = MODE_LAYOUT
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
-    R, p, cols = _kinematics(ops, spec, q)
+    R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, p, spec.P_w)
     u, v = _project(spec, X, Y, Z)
     tau = ops.fmax(t - m[L["t0"]], 0.0)
-    alpha = -ops.ca.expm1(-(tau / m[L["beta"]]))
-    Xp, Yp, Zp = _predicted(ops, spec, m[L["pp"]], alpha)
+    alpha = -ops.expm1(-(tau / m[L["beta"]]))
+    Xp, Yp, Zp = path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
     up, vp = _project(spec, Xp, Yp, Zp)
     N = len(u)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
     Zs = [ops.where(pred, Zp[j], Z[j]) for j in range(N)]
-    v_law, lpiv = _law(ops, spec, us, vs, Zs)
-    cert_l = ops.or_(hold, all_of(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
+    v_law, law_ok = _law(ops, spec, us, vs, Zs)
+    cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     vh = m[L["vh"]]
-    held = _held(spec, R, vh)
+    held = geometry.held_twist(R, spec.cMe[1], vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
-    qd, cert_j = _rates(ops, cols, vel)
+    qd, cert_j = robot.rates(ops, cols, vel, refine=True)
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
@@ -336,14 +252,14 @@ def flow_math(ops, spec, t, q, m) -> dict:
 def _image_values(ops, spec, u, v):
     """``(guards, ‖s - s*‖∞, border margin)``: the region guards (feature-major ``[band,
     square]``) and the two scalars of the true image."""
-    W, H = spec.cam[4], spec.cam[5]
     guards, border, errs = [], [], []
     for j in range(len(u)):
-        dmin = ops.fmin(ops.fmin(u[j], W - u[j]), ops.fmin(v[j], H - v[j]))
+        gb, gs, dmin, du, dv = regions.guard_values(
+            ops, spec.cam[4:6], spec.band, spec.half_square, u[j], v[j], spec.s_star[0][j], spec.s_star[1][j]
+        )
         border.append(dmin)
-        du, dv = ops.fabs(u[j] - spec.s_star[0][j]), ops.fabs(v[j] - spec.s_star[1][j])
         errs += [du, dv]
-        guards += [spec.band - dmin, spec.half_square - ops.fmax(du, dv)]
+        guards += [gb, gs]
     return guards, _fmax_all(ops, errs), _fmin_all(ops, border)
 
 
@@ -382,7 +298,7 @@ def dense_math(ops, spec, din) -> list:
     p = [x, x * x]
     p += [p[1] * x, p[1] * x * x]
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
-    R, pw, _ = _kinematics(ops, spec, q)
+    R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, pw, spec.P_w)
     u, v = _project(spec, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)

@@ -143,6 +143,7 @@ def _library_key(spec: ContinuousSpec) -> str:
 
     from ebvs_hybrid.engines.codegen import scan_kernel
     from ebvs_hybrid.engines.continuous import guard_scan
+    from ebvs_hybrid.hybrid.pieces import piece_modules
     from ebvs_hybrid.jit import c_source, ops, runtime
 
     h = hashlib.sha256(repr(spec).encode())
@@ -154,6 +155,7 @@ def _library_key(spec: ContinuousSpec) -> str:
         runtime,
         guard_scan,
         scan_kernel,
+        *piece_modules(),
     ):
         h.update(inspect.getsource(mod).encode())
     h.update(f"{getattr(ca, '__version__', '')} {scipy.__version__} {' '.join(_FLAGS)}".encode())

@@ -44,7 +44,7 @@ cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the mod
 
 Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
-command), ``pp`` (19, the path parameters of :mod:`~ebvs_hybrid.engines.sampled.path_params`),
+command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
 ``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
 v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
@@ -64,8 +64,11 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, chol_solve, dot, gram, is_const, mul, sub
+from ebvs_hybrid.hybrid import jumps, regions
+from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, dot, is_const
 from ebvs_hybrid.jit.runtime import compile_function
+from ebvs_hybrid.model import camera, geometry, robot
+from ebvs_hybrid.servo import control, path_params
 
 __all__ = [
     "KernelSpec",
@@ -82,7 +85,6 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
-_FOLD = 1e-15  # |cos α|, |sin α| below this are exact zeros of the link table
 INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
@@ -126,6 +128,7 @@ class KernelSpec:
     L_star: tuple  # 2N x 6 (rows u1, v1, ...)
     L_star_pinv: tuple  # 6 x 2N
     z_min: float
+    path: str = "seed"  # "seed" | "camera-line"
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -140,12 +143,7 @@ class KernelSpec:
         def rows(x):
             return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
 
-        def fold(x):
-            x = float(x)
-            return 0.0 if abs(x) < _FOLD else (1.0 if abs(x - 1) < _FOLD else (-1.0 if abs(x + 1) < _FOLD else x))
-
-        dh = np.asarray(sc.robot.dh, dtype=float).tolist()
-        links = tuple((a, d, fold(math.cos(al)), fold(math.sin(al)), off) for a, d, al, off in dh)
+        links = robot.link_table(sc.robot.dh)
         cMe = sm.inv(sc.eMc)
         cam = sc.camera
         if law is None:
@@ -169,6 +167,7 @@ class KernelSpec:
             L_star=rows(L_star),
             L_star_pinv=rows(L_star_pinv),
             z_min=float(Z_MIN),
+            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
         )
 
     @property
@@ -181,41 +180,16 @@ class KernelSpec:
 
 
 # ---------------------------------------------------------------------------- the frame
-def _interaction(spec, u, v, Z):
-    """Rows ``[Lu_1, Lv_1, Lu_2, …]`` of the pixel interaction matrix (camera.interaction_matrix)."""
-    fx, fy, cx, cy = spec.cam[:4]
-    rows = []
-    for j in range(len(u)):
-        x = (u[j] - cx) / fx
-        y = (v[j] - cy) / fy
-        # (x/Z, not x·(1/Z): CasADi rewrites c·(1/Z) as c/Z, and both backends must agree bit for bit)
-        xy = x * y
-        rows.append([-(fx / Z[j]), 0.0, mul(fx, x / Z[j]), mul(fx, xy), mul(fx, -(1.0 + x * x)), mul(fx, y)])
-        rows.append([0.0, -(fy / Z[j]), mul(fy, y / Z[j]), mul(fy, 1.0 + y * y), mul(fy, -xy), mul(fy, -x)])
-    if spec.interaction == "mean":
-        rows = [[mul(0.5, add(r[c], spec.L_star[i][c])) for c in range(6)] for i, r in enumerate(rows)]
-    return rows
-
-
+# The maths is the one definition of every engine (docs/design.md, *One model*; the pieces of
+# ebvs_hybrid.hybrid.pieces), looked up through its module at trace time.
 def _law(ops, spec, u, v, Z):
-    """``(v_c, pivots)`` of ``-k L̂⁺ (s - s*)``."""
-    N = len(u)
-    e = []
-    for j in range(N):
-        e.append(u[j] - spec.s_star[0][j])
-        e.append(v[j] - spec.s_star[1][j])
-    k = -spec.gain
-    if spec.interaction == "desired":
-        return [mul(k, dot(spec.L_star_pinv[a], e)) for a in range(6)], []
-    rows = _interaction(spec, u, v, Z)
-    A = gram(rows, rows)
-    b = [dot([r[a] for r in rows], e) for a in range(6)]
-    x, piv = chol_solve(ops, A, b)
-    # one step of iterative refinement: the least-squares error of the normal equations,
-    # κ(L̂)² ε, down to that of the reference's SVD pseudo-inverse (the same factor, by CSE)
-    res = [sub(e[i], dot(rows[i], x)) for i in range(2 * N)]
-    dx, _ = chol_solve(ops, A, [dot([r[a] for r in rows], res) for a in range(6)])
-    return [mul(k, add(x[a], dx[a])) for a in range(6)], piv
+    """``(v_c, certified)`` of ``-k L̂⁺ (s - s*)`` (:func:`~ebvs_hybrid.servo.control.ibvs_twist`)."""
+    e, L = [], []
+    for j in range(len(u)):
+        e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
+        if spec.interaction != "desired":
+            L.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
+    return control.ibvs_twist(ops, spec.interaction, L or None, e, spec.gain, spec.L_star, spec.L_star_pinv)
 
 
 def _transform(R, t, P, N):
@@ -225,33 +199,8 @@ def _transform(R, t, P, N):
 
 
 def _project(spec, X, Y, Z):
-    fx, fy, cx, cy = spec.cam[:4]
-    return [fx * X[j] / Z[j] + cx for j in range(len(X))], [fy * Y[j] / Z[j] + cy for j in range(len(X))]
-
-
-def _backward_pass(ops, spec, q):
-    """``(R, p, axes)``: ``cMw = [R, p]`` and each joint's axis and origin in the camera frame."""
-    R = [list(r) for r in spec.cMe[0]]
-    p = list(spec.cMe[1])
-    axes = [None] * spec.n
-    for i in reversed(range(spec.n)):
-        a, d, ca, sa, off = spec.links[i]
-        th = q[i] if off == 0.0 else q[i] + off
-        c, s = ops.cos(th), ops.sin(th)
-        c0 = [R[r][0] for r in range(3)]
-        c1 = [R[r][1] for r in range(3)]
-        c2 = [R[r][2] for r in range(3)]
-        # · Rx(-α)
-        c1p = [sub(mul(ca, c1[r]), mul(sa, c2[r])) for r in range(3)]
-        c2p = [add(mul(sa, c1[r]), mul(ca, c2[r])) for r in range(3)]
-        # · Tx(-a) Tz(-d)
-        p = [sub(sub(p[r], mul(a, c0[r])), mul(d, c2p[r])) for r in range(3)]
-        # · Rz(-θ)
-        n0 = [sub(mul(c, c0[r]), mul(s, c1p[r])) for r in range(3)]
-        n1 = [add(mul(s, c0[r]), mul(c, c1p[r])) for r in range(3)]
-        R = [[n0[r], n1[r], c2p[r]] for r in range(3)]
-        axes[i] = (c2p, p)
-    return R, p, axes
+    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+    return [p[0] for p in uv], [p[1] for p in uv]
 
 
 def _fmin_all(ops, xs):
@@ -263,16 +212,17 @@ def _fmin_all(ops, xs):
 
 def _image_values(ops, spec, q, mem, u, v, Zc):
     """Guards (feature-major), the membership hint, the fault margins and ``‖s - s*‖∞``."""
-    N, W, H, eps = spec.npts, spec.cam[4], spec.cam[5], spec.dead_zone
+    N, eps = spec.npts, spec.dead_zone
     guards, border, changed, new_mem, errs = [], [], [], [], []
     for j in range(N):
-        dmin = ops.fmin(ops.fmin(u[j], W - u[j]), ops.fmin(v[j], H - v[j]))
+        gb, gs, dmin, du, dv = regions.guard_values(
+            ops, spec.cam[4:6], spec.band, spec.half_square, u[j], v[j], spec.s_star[0][j], spec.s_star[1][j]
+        )
         border.append(dmin)
-        du, dv = ops.fabs(u[j] - spec.s_star[0][j]), ops.fabs(v[j] - spec.s_star[1][j])
         errs += [du, dv]
-        for g, m in ((spec.band - dmin, mem[2 * j]), (spec.half_square - ops.fmax(du, dv), mem[2 * j + 1])):
+        for g, m in ((gb, mem[2 * j]), (gs, mem[2 * j + 1])):
             guards.append(g)
-            nm = ops.where(m, g >= -eps, g > eps)  # jumps.update_membership
+            nm = jumps.schmitt(ops, m, g, eps)
             new_mem.append(nm)
             changed.append(ops.ne(nm, m))
     lo, hi = spec.qlim
@@ -287,53 +237,11 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def _predicted(ops, spec, pp, alpha):
-    """Camera-frame points on the straight path at ``α``: ``cMo(α) = [R_s Rodrigues(α·angle,
-    axis), t_s + α (t_e - t_s)]``."""
-    Rs = [pp[0:3], pp[3:6], pp[6:9]]
-    k0, k1, k2 = pp[9], pp[10], pp[11]
-    th = alpha * pp[12]
-    sn = ops.sin(th)
-    hs = ops.sin(0.5 * th)
-    vc = 2.0 * (hs * hs)  # 1 - cos θ without cancellation
-    K = [[0.0, -k2, k1], [k2, 0.0, -k0], [-k1, k0, 0.0]]
-    KK = [[dot(K[r], [K[0][c], K[1][c], K[2][c]]) for c in range(3)] for r in range(3)]
-    Rr = [[add(add(1.0 if r == c else 0.0, mul(sn, K[r][c])), mul(vc, KK[r][c])) for c in range(3)] for r in range(3)]
-    Rp = [[dot(Rs[r], [Rr[0][c], Rr[1][c], Rr[2][c]]) for c in range(3)] for r in range(3)]
-    tp = [pp[13 + r] + alpha * pp[16 + r] for r in range(3)]
-    return _transform(Rp, tp, spec.P_o, spec.npts)
-
-
-def _held(spec, R, vh):
-    """The camera twist at this frame of a flange twist ``vh = [v_e; ω]`` held in the base
-    frame: ``[cRw v_e − (cRw ω) × ᶜp_e; cRw ω]``."""
-    w = [dot(R[r], vh[3:6]) for r in range(3)]
-    ve = [dot(R[r], vh[0:3]) for r in range(3)]
-    pe = spec.cMe[1]
-    cross = [sub(mul(w[(r + 1) % 3], pe[(r + 2) % 3]), mul(w[(r + 2) % 3], pe[(r + 1) % 3])) for r in range(3)]
-    return [sub(ve[r], cross[r]) for r in range(3)] + w
-
-
-def _rates(ops, spec, q, axes, vel):
-    """``(qn, cert_j, J)``: ``q + T Jᵀ (J Jᵀ)⁻¹ v``, the certificate ``σ_min ≥ 0.02`` and ``cJ``."""
-    n = spec.n
-    cols = []
-    for i in range(n):
-        z, o = axes[i]
-        cols.append([o[1] * z[2] - o[2] * z[1], o[2] * z[0] - o[0] * z[2], o[0] * z[1] - o[1] * z[0], z[0], z[1], z[2]])
-    JJ = gram(cols, cols)
-    s2 = SIGMA_DLS * SIGMA_DLS
-    _, jpiv = chol_solve(ops, [[JJ[a][b] - s2 if a == b else JJ[a][b] for b in range(6)] for a in range(6)], [0.0] * 6)
-    y, _ = chol_solve(ops, JJ, vel)
-    qn = [q[i] + spec.T * dot(cols[i], y) for i in range(n)]
-    return qn, all_of(ops, [x > 0 for x in jpiv]), [cols[i][a] for a in range(6) for i in range(n)]
-
-
 def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
     hold, pred, hold_base, has_off = sel
-    R, p, axes = _backward_pass(ops, spec, q)  # R, p: cMw
+    R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)  # R, p: cMw
     X, Y, Zc = _transform(R, p, spec.P_w, N)
     u, v = _project(spec, X, Y, Zc)
     fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
@@ -343,16 +251,18 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
     for z in Zc[1:]:
         zsum = zsum + z
     margins.append(z_retreat - zsum / float(N))
-    Xp, Yp, Zp = _predicted(ops, spec, pp, alpha)
+    Xp, Yp, Zp = path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
     up, vp = _project(spec, Xp, Yp, Zp)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
     Zs = [ops.where(pred, Zp[j], Zc[j]) for j in range(N)]
-    v_law, lpiv = _law(ops, spec, us, vs, Zs)
-    cert_l = ops.or_(hold, all_of(ops, [x > 0 for x in lpiv])) if lpiv else 1.0
-    held = _held(spec, R, vh)
+    v_law, law_ok = _law(ops, spec, us, vs, Zs)
+    cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
+    held = geometry.held_twist(R, spec.cMe[1], vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
-    qn, cert_j, J = _rates(ops, spec, q, axes, vel)
+    qd, cert_j = robot.rates(ops, cols, vel, refine=False)
+    qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
+    J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0
     wants_switch = ops.and_(has_off, ops.ne(mode_on, any_on))
     quiet = [fin_qp, fin_uv, changed == 0.0, wants_switch == 0.0, cert_j, cert_l, spec.tolerance - err <= 0.0]
@@ -385,7 +295,7 @@ class CasadiKernel:
 
         ops = CasadiOps()
         n, N = spec.n, spec.npts
-        sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": 19, "alpha": 1, "zr": 1}
+        sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": path_params.N_PATH, "alpha": 1, "zr": 1}
         syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
         el = lambda x: [x[i] for i in range(x.numel())]
         q, mem, sel, vh, pp, al, zr = syms

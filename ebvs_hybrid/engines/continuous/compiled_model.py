@@ -4,7 +4,7 @@
 The discrete state of a segment is written once into the kernel's mode vector
 (:meth:`CompiledModel.set_state`): the selectors, the held twist (``v_last``, or the
 base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
-predictor (:func:`path_params`), ``β`` and ``t_0``. What the kernel cannot certify is redone
+predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``. What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
 - ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
@@ -18,7 +18,6 @@ by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
 from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
@@ -28,23 +27,9 @@ from ebvs_hybrid.engines.continuous.models import ReferenceModel, settled_outcom
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Mode, Outcome
 from ebvs_hybrid.servo.plant import Observation
 
-__all__ = ["CompiledModel", "path_params"]
+__all__ = ["CompiledModel"]
 
 _CERT_J, _CERT_L, _FIN = 0, 1, 2
-
-
-def path_params(predictor) -> np.ndarray:
-    """The 25 path parameters of a :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`:
-    ``R_s`` (row-major, as scipy's Slerp holds it), the unit axis and angle of
-    ``ω = rotvec(R_sᵀ R_e)``, ``t_s``, ``t_e - t_s``, the camera centres ``ᵒp_s`` and
-    ``ᵒp_e - ᵒp_s`` (``ᵒp = -Rᵀ t``): ``R(α) = R_s exp(α ω)`` as ``Slerp`` computes it."""
-    s, e = predictor.cMo_start, predictor.cMo_end
-    rots = Rotation.from_matrix(np.stack([s[:3, :3], e[:3, :3]]))
-    w = (rots[0].inv() * rots[1]).as_rotvec()
-    ang = float(np.linalg.norm(w))
-    axis = w / ang if ang > 0 else np.array([1.0, 0.0, 0.0])
-    ps, pe = predictor.centre(s), predictor.centre(e)
-    return np.concatenate([rots[0].as_matrix().ravel(), axis, [ang], s[:3, 3], e[:3, 3] - s[:3, 3], ps, pe - ps])
 
 
 class CompiledModel:
@@ -89,7 +74,7 @@ class CompiledModel:
             pred = d.predictor
             hit = self._pp.get(id(pred))
             if hit is None or hit[0] is not pred:
-                hit = self._pp[id(pred)] = (pred, path_params(pred))
+                hit = self._pp[id(pred)] = (pred, pred.params)
             m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
         self._key = None
 

@@ -31,7 +31,6 @@ from ebvs_hybrid.hybrid.strategies.hold import HOLD
 from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
 from ebvs_hybrid.hybrid.strategies.predict import PREDICT
 from ebvs_hybrid.servo.latency import Latency
-from ebvs_hybrid.servo.prediction import PredictionPath
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
@@ -67,6 +66,7 @@ MODELLED_FIELDS = frozenset(
         "min_dwell",
         "hysteresis_px",
         "hold_frame",
+        "prediction_path",
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
         "joint_sigma_deg",
         "max_step",
@@ -84,7 +84,6 @@ CHECKED_FIELDS = frozenset(
         "smooth_mu",
         "adaptive_gain",
         "target_motion_spec",
-        "prediction_path",
         "delay_s",
         "processing_s",
         "processing_px_s",
@@ -114,7 +113,6 @@ def _why_not(scenario, strategy) -> str | None:
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
         (Latency.of(scenario).active, "a command delay or processing time (timing)"),
         (scenario.adaptive_gain is not None, "an adaptive gain"),
-        (scenario.prediction_path is not PredictionPath.SEED, f"prediction.path = {scenario.prediction_path.value}"),
     )
     return next((why for bad, why in checks if bad), None)
 

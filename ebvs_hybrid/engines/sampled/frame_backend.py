@@ -58,7 +58,7 @@ class FrameBackend:
        hold, pred, hold_base, has_off);
     4. the held command ``vh`` ``(6, A)`` of OFF_HOLD (the last ON camera twist, or with
        ``hold_frame = "base"`` the flange twist in the base frame fixed at the switch);
-    5. the prediction: the straight path's parameters ``pp`` ``(19, A)`` and ``α``
+    5. the prediction: the straight path's parameters ``pp`` ``(25, A)`` and ``α``
        ``alpha`` ``(1, A)`` of OFF_PREDICT (the reference backend reads the run's predictor
        object and start time instead), the odometry estimate, the smoothing offset;
     6. the retreat depth ``zr`` ``(1, A)``.

@@ -24,13 +24,13 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
-from ebvs_hybrid.engines.sampled.path_params import IDENTITY_PATH, path_alpha, prediction_params, predictor_params
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.control import HoldFrame
-from ebvs_hybrid.servo.prediction import FeaturePredictor, PredictionPath
+from ebvs_hybrid.servo.path_params import IDENTITY_PATH, N_PATH, path_alpha, prediction_params, predictor_params
+from ebvs_hybrid.servo.prediction import FeaturePredictor
 from ebvs_hybrid.servo.vvs import estimate_poses
 
 __all__ = ["RunStates", "apply_jumps", "OUTCOME_CODES"]
@@ -77,7 +77,7 @@ class RunStates:
             "mem": 2 * npts,
             "sel": len(SELECTORS),
             "vh": 6,
-            "pp": 19,
+            "pp": N_PATH,
             "alpha": 1,
             "zr": 1,
             "last_uv": 2 * npts,
@@ -221,8 +221,8 @@ class RunStates:
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
         self.objects = True
-        seed_path = type(d.predictor) is FeaturePredictor and d.predictor.path is PredictionPath.SEED
-        if d.predictor is not self.predictor[c] and seed_path:
+        straight = type(d.predictor) is FeaturePredictor  # either path: the kernel has both (pp of 25)
+        if d.predictor is not self.predictor[c] and straight:
             self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
         if self.current[c] is not None:
             self.current[c] = d

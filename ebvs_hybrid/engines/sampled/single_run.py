@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.engines.sampled.path_params import path_alpha_one
 from ebvs_hybrid.engines.sampled.runs import RunStates
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Mode, Outcome, is_zeno
 from ebvs_hybrid.servo.latency import CommandQueue, Latency
+from ebvs_hybrid.servo.path_params import path_alpha_one
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["SingleRun"]

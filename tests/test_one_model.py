@@ -1,0 +1,137 @@
+"""The maths is written once: perturb each piece's one definition and every backend of both
+engines changes, and changes alike.
+
+For each piece of :data:`ebvs_hybrid.hybrid.pieces.PIECES` the test replaces the function in its
+module by a perturbed one (a small, smooth change of its output), drops every cache of a
+traced kernel, and runs the same short run on the sampled engine (reference and compiled
+backends) and on the continuous engine (reference and compiled). Each backend's run must
+differ from the unperturbed one, and the backends of an engine must still agree with each
+other (outcome, event sequence, final error). A backend with its own copy of a piece would
+keep the old numbers and fail. The kernels are traced afresh and run by CasADi's virtual
+machine (``EBVS_JIT=0``: the same instructions the C compiler would get, no compile).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ebvs_hybrid
+from ebvs_hybrid.hybrid import automaton, pieces
+from ebvs_hybrid.jit.ops import mul
+from ebvs_hybrid.servo import control
+
+
+def _scale(x, c):
+    """``c x`` for a scalar, an array, or nested lists of them (CasADi's rows)."""
+    if isinstance(x, (list, tuple)):
+        return [_scale(y, c) for y in x]
+    return mul(c, x) if not isinstance(x, np.ndarray) else c * x
+
+
+def _perturbed(name, f):
+    """A perturbed version of the piece ``name`` (its signature and output types kept)."""
+    if name == "camera chain":
+        return lambda ops, links, cMe, q: f(ops, links, cMe, [q[0] + 2e-3, *list(q)[1:]])
+    if name == "projection":
+        return lambda xi, X, Y, Z: (lambda uv: (uv[0] + 0.75, uv[1]))(f(xi, X, Y, Z))
+    if name == "interaction matrix":
+        return lambda xi, u, v, Z: _scale(f(xi, u, v, Z), 1.25)
+    if name == "L̂ choice":
+        return lambda ops, interaction, L, L_star: _scale(f(ops, interaction, L, L_star), 1.25)
+    if name == "control law":
+
+        def law(*a):
+            v, ok = f(*a)
+            return (_scale(v, 0.8) if not isinstance(v, np.ndarray) else 0.8 * v), ok
+
+        return law
+    if name == "joint rates":
+
+        def rates(*a, **k):
+            qd, ok = f(*a, **k)
+            return (_scale(qd, 0.9) if not isinstance(qd, np.ndarray) else 0.9 * qd), ok
+
+        return rates
+    if name == "prediction path":
+        return lambda ops, pp, alpha, cl: (lambda Rt: (Rt[0], [Rt[1][0] + 0.01 * alpha, *Rt[1][1:]]))(
+            f(ops, pp, alpha, cl)
+        )
+    if name == "held twist":
+        return lambda cRw, c_pe, v_e: _scale(f(cRw, c_pe, v_e), 0.85)
+    if name == "guards":
+        return lambda ops, size, band, half, u, v, us, vs: (lambda g: (g[0] + 6.0, *g[1:]))(
+            f(ops, size, band, half, u, v, us, vs)
+        )
+    if name == "membership":
+        return lambda ops, member, guard, eps: f(ops, member, guard, eps + 4.0)
+    raise AssertionError(f"no perturbation for piece {name!r}")
+
+
+# The run that exercises each piece (its strategy uses it) and the engines it acts on: the
+# membership's dead zone is the sampled engine's (the continuous engine locates roots).
+RUNS = {
+    "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
+    "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
+    "membership": ("paper-5.1", "hold", ("sampled",)),
+}
+DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
+
+
+def _fresh_kernels():
+    from ebvs_hybrid.engines.codegen import flow_library, frame_kernel
+
+    frame_kernel._kernel_for.cache_clear()
+    frame_kernel._BY_SCENARIO.clear()
+    flow_library._kernel_for.cache_clear()
+    control._L_STAR.clear()
+    automaton._GOAL_POSES.clear()
+
+
+def _summary(r):
+    return r.outcome, [(c.feature, c.region, c.direction, c.event) for c in r.crossings]
+
+
+def _runs(name, strategy, engines):
+    sc = ebvs_hybrid.load_scenario(name).replace(t_max=2.0)
+    return {
+        (e, b): ebvs_hybrid.simulate(sc, strategy=strategy, engine=e, backend=b)
+        for e in engines
+        for b in ("reference", "compiled")
+    }
+
+
+def _fingerprint(r):
+    return np.concatenate([np.ravel(r.q[-1]), np.ravel(r.features[-1]), [r.t_final]])
+
+
+@pytest.mark.parametrize("piece", pieces.PIECES, ids=[p.name for p in pieces.PIECES])
+def test_every_backend_changes_alike(piece, monkeypatch, tmp_path):
+    monkeypatch.setenv("EBVS_JIT", "0")
+    monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path))
+    scenario, strategy, engines = RUNS.get(piece.name, DEFAULT_RUN)
+    _fresh_kernels()
+    base = _runs(scenario, strategy, engines)
+    module = __import__(piece.module, fromlist=[piece.function])
+    monkeypatch.setattr(module, piece.function, _perturbed(piece.name, piece.resolve()))
+    _fresh_kernels()
+    try:
+        new = _runs(scenario, strategy, engines)
+    finally:
+        monkeypatch.undo()
+        _fresh_kernels()
+    for key, r in new.items():
+        assert not np.allclose(_fingerprint(r), _fingerprint(base[key]), rtol=0, atol=1e-9), (
+            f"{key} did not change when {piece.function} did: it has its own copy"
+        )
+    for e in engines:
+        ref, comp = new[(e, "reference")], new[(e, "compiled")]
+        assert _summary(ref) == _summary(comp), (e, _summary(ref), _summary(comp))
+        assert np.allclose(_fingerprint(ref), _fingerprint(comp), rtol=0, atol=1e-6), e
+
+
+def test_the_table_names_every_piece_once():
+    names = [p.name for p in pieces.PIECES]
+    assert len(names) == len(set(names))
+    for p in pieces.PIECES:
+        assert callable(p.resolve()), p
