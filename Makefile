@@ -9,16 +9,17 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
-# Stamp files so that the install runs again only when pyproject.toml changes. setuptools
-# warns on every editable install that folders of the working directory named like the
-# package may take precedence in imports (here that folder is the package itself); its
-# UserWarnings are silenced so that a new user sees the project's output, not the build's.
+# Stamp files so that the install runs again only when pyproject.toml or setup.py (the
+# package list) changes. setuptools warns on every editable install that folders of the
+# working directory named like the package may take precedence in imports (here that folder
+# is the package itself); its UserWarnings are silenced so that a new user sees the
+# project's output, not the build's.
 QUIET_BUILD := PYTHONWARNINGS=ignore::UserWarning
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
+$(VENV)/.installed: pyproject.toml setup.py | $(BIN)/python
 	$(QUIET_BUILD) $(BIN)/pip install -q -e .
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+$(VENV)/.installed-test: pyproject.toml setup.py | $(BIN)/python
 	$(QUIET_BUILD) $(BIN)/pip install -q -e '.[test]'
 	touch $@ $(VENV)/.installed
 
