@@ -105,6 +105,12 @@ def batch_runs(n: int, repeat: int) -> dict:
                 "s_per_run_frame": t / max(frames, 1),
                 "draw_s": t_draw,
             }
+        # The scenario's own batch with its starts drawn inside (simulate_batch(n=...)) against
+        # q0=the same starts: what drawing the valid starts adds, as a ratio of the two.
+        st = getattr(sc.strategy, "value", sc.strategy)
+        t_n, b_n = best(lambda: ebvs_hybrid.simulate_batch(sc, n=n, seed=0, strategy=st), repeat)
+        t_q, _ = best(lambda: ebvs_hybrid.simulate_batch(sc, q0=b_n.q0, strategy=st), repeat)
+        out[f"{name}/{st}"].update(drawn_s=t_n, drawn_over_given=t_n / t_q)
     return out
 
 
@@ -407,10 +413,14 @@ def main(argv=None) -> int:
         print(
             f"{k:28s} {v['iterations']:6d} {v['s_per_call'] * us:9.1f} {v['reference_s_per_call'] * us:12.1f} {v['max_pose_difference']:10.1e}"
         )
-    print(f"\n{f'batch (N={a.n_batch})':28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s}")
+    print(
+        f"\n{f'batch (N={a.n_batch})':28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s} "
+        f"{'n= / q0=':>8s}"
+    )
     for k, v in batch.items():
+        drawn = f"{v['drawn_over_given']:8.2f}" if "drawn_over_given" in v else ""
         print(
-            f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f}"
+            f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f} {drawn}"
         )
     print(
         f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s}"

@@ -83,6 +83,17 @@ def test_link_poses_match_rtb(rtb_robot):
         assert np.allclose(T[i], ref[i].A, atol=1e-12)
 
 
+def test_flange_poses_are_fkine_column_by_column():
+    """The stacked forward kinematics (the batch's start check) against fkine: to rounding;
+    the link transforms of many columns are those of each column, bit for bit."""
+    Q = np.random.default_rng(4).uniform(R.qlim[0], R.qlim[1], size=(50, 7)).T
+    T = R.flange_poses(Q)
+    assert T.shape == (50, 4, 4)
+    assert max(np.abs(T[j] - R.fkine(Q[:, j])).max() for j in range(50)) < 1e-14
+    A = R.link_transforms(Q)
+    assert all(np.array_equal(A[:, j], R.link_transforms(Q[:, j])) for j in range(50))
+
+
 @SETTINGS
 @given(joint_vectors())
 def test_jacob0_finite_differences(q):

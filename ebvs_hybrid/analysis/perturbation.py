@@ -13,7 +13,9 @@ features near the border, so about a third of their N(0, (2°)²) draws leave th
 start, attempt ``a ≥ 1`` of run ``i`` from ``SeedSequence(seed, spawn_key=(i, a))``, at most
 ``attempts`` draws in all (the first is :func:`draw_perturbations`' row ``i``), so run ``i``
 still depends only on ``(seed, i)``. The starts are then drawn from the normal conditioned on
-being valid (a truncated normal), which is what a study of the valid starts wants.
+being valid (a truncated normal), which is what a study of the valid starts wants. The draws
+and the checks are made for all runs at once, attempt by attempt: the starts run-by-run
+drawing would give, at a small part of a batch's cost.
 
 Example
 -------
@@ -157,45 +159,101 @@ def _cached_draws(key: str, stamp: int, n: int, seed: int, scale: float, attempt
 
 
 def _draw_valid(scenario, n: int, seed: int, scale: float, attempts: int) -> Draws:
+    """The redraws of :func:`draw_valid_perturbations`, attempt by attempt over all the runs
+    still invalid (attempt ``a`` of run ``i`` from ``SeedSequence(seed, spawn_key=(i, a))``,
+    as run by run: the same starts)."""
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(scenario)
     dq = draw_perturbations(sc, n, seed, scale)
     sigma = scale * float(sc.joint_sigma_deg)
     tries = np.ones(n, dtype=int)
+    todo = np.flatnonzero(~_accepted(sc, sc.q0 + np.radians(dq)))
+    for a in range(1, attempts):
+        if not todo.size:
+            break
+        tries[todo] += 1
+        d = _normals(seed, np.stack([todo, np.full_like(todo, a)], axis=1), dq.shape[1]) * sigma
+        ok = _accepted(sc, sc.q0 + np.radians(d))
+        dq[todo[ok]] = d[ok]
+        todo = todo[~ok]
     bad = np.zeros(n, dtype=bool)
-    for i in range(n):
-        if invalid_reason(sc, sc.q0 + np.radians(dq[i])) is None:
-            continue
-        for a in range(1, attempts):
-            tries[i] += 1
-            d = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i, a))).normal(0.0, 1.0, dq.shape[1])
-            if invalid_reason(sc, sc.q0 + np.radians(d * sigma)) is None:
-                dq[i] = d * sigma
-                break
-        else:
-            bad[i] = True
+    bad[todo] = True
     return Draws(dq, tries, bad)
+
+
+#: Rows of :func:`_accepted` computed at once (its stacked poses: ~1 kB a row).
+_CHUNK = 8192
+
+
+def _accepted(sc, qs: np.ndarray) -> np.ndarray:
+    """``invalid_reason(sc, q) is None`` for each row ``q`` of ``qs`` ``(m, dof)`` (radians),
+    all rows at once: the same checks with the same inequalities, on stacked poses
+    (:meth:`~ebvs_hybrid.model.robot.DHRobot.flange_poses`). Those round differently from
+    :func:`invalid_reason`'s, so a row whose nearest point's depth is within 1e-6 m of
+    0.01 m, or whose feature nearest the border is within 1e-6 px of it (or not finite), is
+    decided by :func:`invalid_reason` itself: the answer is its answer, bit for bit.
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> sc = load_scenario("paper-5.1")
+    >>> _accepted(sc, sc.q0 + np.radians([[0, 0, 0, 0, 0, 0, 0], [0, 95, 0, 0, 0, 0, 0]])).tolist()
+    [True, False]
+    """
+    qs = np.asarray(qs, dtype=float)
+    lo, hi = sc.robot.qlim
+    ok = np.all(np.isfinite(qs), axis=1) & ~np.any(qs <= lo, axis=1) & ~np.any(qs >= hi, axis=1)
+    P_w = sm.transform_points(sc.wMo, sc.P_o)  # the target's points in the base frame
+    for start in range(0, len(qs), _CHUNK):
+        rows = start + np.flatnonzero(ok[start : start + _CHUNK])
+        if not rows.size:
+            continue
+        wMc = sc.robot.flange_poses(qs[rows].T) @ sc.eMc
+        cRw = wMc[:, :3, :3].transpose(0, 2, 1)
+        P_c = cRw @ (P_w[None] - wMc[:, :3, 3:4])  # (rows, 3, points)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zmin = P_c[:, 2].min(axis=1)
+            uv = sc.camera.project(P_c.transpose(1, 0, 2).reshape(3, -1))
+            margin = sc.camera.border_margin(uv).reshape(len(rows), -1).min(axis=1)
+            in_front = zmin > 0.01
+            close = ~np.isfinite(zmin) | (np.abs(zmin - 0.01) < 1e-6)
+            close |= in_front & (~np.isfinite(margin) | (np.abs(margin) < 1e-6))
+        ok[rows] = in_front & (margin > 0)
+        for i in rows[close]:
+            ok[i] = invalid_reason(sc, qs[i]) is None
+    return ok
 
 
 def _spawned_normals(seed: int, n: int, dim: int) -> np.ndarray:
     """``np.random.default_rng(child).normal(0.0, 1.0, dim)`` for each child of
-    ``np.random.SeedSequence(seed).spawn(n)``, as an ``(n, dim)`` array. The children's PCG64
-    states come from SeedSequence's hash, computed for all children at once on uint32 arrays
-    (numpy's algorithm, whose streams numpy keeps stable); each row is then drawn by one
-    generator set to that state. The first and last rows are checked against numpy's own
-    objects; on any difference every row is drawn the slow way."""
+    ``np.random.SeedSequence(seed).spawn(n)``, as an ``(n, dim)`` array (child ``i`` is
+    ``SeedSequence(seed, spawn_key=(i,))``: :func:`_normals` with the keys ``(i,)``)."""
+    return _normals(seed, np.arange(n)[:, None], dim)
+
+
+def _normals(seed: int, keys: np.ndarray, dim: int) -> np.ndarray:
+    """``np.random.default_rng(np.random.SeedSequence(seed, spawn_key=k)).normal(0.0, 1.0,
+    dim)`` for each row ``k`` of the spawn keys ``keys`` ``(m, L)`` (integers below 2³²), as
+    an ``(m, dim)`` array. The PCG64 states come from SeedSequence's hash, computed for all
+    rows at once on uint32 arrays (numpy's algorithm, whose streams numpy keeps stable); each
+    row is then drawn by one generator set to that state. The first and last rows are checked
+    against numpy's own objects; on any difference every row is drawn the slow way."""
+    keys = np.asarray(keys)
+    n = len(keys)
     out = np.empty((n, dim))
     if n == 0:
         return out
 
+    def numpy_row(i):
+        key = tuple(int(k) for k in keys[i])
+        return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key)).normal(0.0, 1.0, dim)
+
     def slow():
-        for i, child in enumerate(np.random.SeedSequence(seed).spawn(n)):
-            out[i] = np.random.default_rng(child).normal(0.0, 1.0, dim)
+        for i in range(n):
+            out[i] = numpy_row(i)
         return out
 
     try:
-        words = _child_state_words(seed, n)
+        words = _child_state_words(seed, keys)
     except Exception:
         return slow()
     bg = np.random.PCG64(0)
@@ -214,15 +272,16 @@ def _spawned_normals(seed: int, n: int, dim: int) -> np.ndarray:
         bg.state = state
         out[i] = gen.normal(0.0, 1.0, dim)
     for i in {0, n - 1}:
-        child = np.random.SeedSequence(seed, spawn_key=(i,))
-        if not np.array_equal(np.random.default_rng(child).normal(0.0, 1.0, dim), out[i]):
+        if not np.array_equal(numpy_row(i), out[i]):
             return slow()
     return out
 
 
-def _child_state_words(seed: int, n: int) -> np.ndarray:
-    """``SeedSequence(seed).spawn(n)[i].generate_state(4, np.uint64)`` for all i, ``(n, 4)``
-    (numpy's SeedSequence: pool of 4 words, hashmix / mix, then the output hash)."""
+def _child_state_words(seed: int, keys) -> np.ndarray:
+    """``SeedSequence(seed, spawn_key=k).generate_state(4, np.uint64)`` for each row ``k`` of
+    the spawn keys ``keys`` ``(m, L)`` (integers below 2³²; an integer ``n`` is the keys
+    ``(i,)`` of ``SeedSequence(seed).spawn(n)``), ``(m, 4)`` (numpy's SeedSequence: pool of
+    4 words, hashmix / mix, then the output hash)."""
     M32 = 0xFFFFFFFF
     INIT_A, MULT_A, INIT_B, MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
     MIX_L, MIX_R = 0xCA01F9DD, 0x4973F715
@@ -236,11 +295,12 @@ def _child_state_words(seed: int, n: int) -> np.ndarray:
         if not seed:
             break
     run += [0] * max(0, 4 - len(run))
-    idx = np.arange(n, dtype=np.uint64)
-    if n - 1 > M32:
-        raise ValueError("more than 2**32 children")
+    keys = np.arange(keys)[:, None] if isinstance(keys, (int, np.integer)) else np.asarray(keys)
+    if keys.ndim != 2 or keys.shape[1] < 1 or (keys.size and (keys.min() < 0 or keys.max() > M32)):
+        raise ValueError("spawn keys not an (m, L) array of integers below 2**32")
+    n = len(keys)
     u32 = np.uint32
-    entropy = [np.full(n, w, dtype=u32) for w in run] + [idx.astype(u32)]
+    entropy = [np.full(n, w, dtype=u32) for w in run] + [keys[:, c].astype(u32) for c in range(keys.shape[1])]
     hc = [INIT_A]
 
     def hashmix(value):

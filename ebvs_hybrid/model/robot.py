@@ -82,30 +82,54 @@ class DHRobot:
             raise ModelError("q", q.shape, f"a joint vector of shape ({self.n},)")
         return q
 
+    def link_transforms(self, Q) -> np.ndarray:
+        """``(n, ..., 4, 4)``: each link's ``A_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i)``,
+        ``θ_i = q_i + offset_i``, at the joints ``Q`` ``(n, ...)`` (one joint vector or columns
+        of them), element by element (the same bits for one column and for many)."""
+        Q = np.asarray(Q, dtype=float)
+        col = (slice(None),) + (None,) * (Q.ndim - 1)  # a per-link constant against Q's columns
+        a, d, off = self.dh[col + (0,)], self.dh[col + (1,)], self.dh[col + (3,)]
+        ca, sa = self._cache["ca"][col], self._cache["sa"][col]
+        th = Q + off
+        ct, st = np.cos(th), np.sin(th)
+        A = np.zeros(th.shape + (4, 4))
+        A[..., 0, 0] = ct
+        A[..., 0, 1] = -st * ca
+        A[..., 0, 2] = st * sa
+        A[..., 0, 3] = a * ct
+        A[..., 1, 0] = st
+        A[..., 1, 1] = ct * ca
+        A[..., 1, 2] = -ct * sa
+        A[..., 1, 3] = a * st
+        A[..., 2, 1] = sa
+        A[..., 2, 2] = ca
+        A[..., 2, 3] = d
+        A[..., 3, 3] = 1.0
+        return A
+
     def link_poses(self, q) -> np.ndarray:
         """``(n+1, 4, 4)``: ``wT_0 = I`` and the pose of every link frame ``wT_i``."""
-        q = self._check_q(q)
-        a, d, _, off = self.dh.T
-        th = q + off
-        ct, st = np.cos(th), np.sin(th)
-        ca, sa = self._cache["ca"], self._cache["sa"]
-        A = np.zeros((self.n, 4, 4))
-        A[:, 0, 0] = ct
-        A[:, 0, 1] = -st * ca
-        A[:, 0, 2] = st * sa
-        A[:, 0, 3] = a * ct
-        A[:, 1, 0] = st
-        A[:, 1, 1] = ct * ca
-        A[:, 1, 2] = -ct * sa
-        A[:, 1, 3] = a * st
-        A[:, 2, 1] = sa
-        A[:, 2, 2] = ca
-        A[:, 2, 3] = d
-        A[:, 3, 3] = 1.0
+        A = self.link_transforms(self._check_q(q))
         T = np.empty((self.n + 1, 4, 4))
         T[0] = np.eye(4)
         for i in range(self.n):
             T[i + 1] = T[i] @ A[i]
+        return T
+
+    def flange_poses(self, Q) -> np.ndarray:
+        """``(m, 4, 4)``: :meth:`fkine` at each column of the joints ``Q`` ``(n, m)``, the
+        link transforms multiplied as stacks (equal to ``fkine`` to rounding, not bit for bit).
+
+        >>> from ebvs_hybrid.model.model_files import pa10
+        >>> r = pa10()
+        >>> Q = np.array([np.zeros(7), np.full(7, 0.3)]).T
+        >>> bool(np.allclose(r.flange_poses(Q), [r.fkine(q) for q in Q.T], rtol=0, atol=1e-14))
+        True
+        """
+        A = self.link_transforms(Q)
+        T = A[0]
+        for i in range(1, self.n):
+            T = T @ A[i]
         return T
 
     def rotations(self, Q) -> np.ndarray:
