@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
+from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
 STRATEGIES = ("ibvs", "hold", "predict")
 

@@ -26,8 +26,8 @@ from multiprocessing import Pool
 import numpy as np
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
 from ebvs_hybrid.errors import EbvsError
+from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
 SCENARIOS = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")

@@ -86,7 +86,7 @@ def single_runs(repeat: int) -> dict:
 
 def batch_runs(n: int, repeat: int) -> dict:
     import ebvs_hybrid
-    from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
+    from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
     out = {}
     for name in PAPER:

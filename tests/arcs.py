@@ -18,6 +18,8 @@ whether either happens depends on the last bits.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _INT_METRICS = ("n_events", "n_crossings", "mode_switches", "off_intervals", "frames", "images_processed")
@@ -92,7 +94,11 @@ def assert_same_arc(a, b, aut, tol: float = 1e-9, t_tol: float = 1e-6, px_tol: f
         assert ma[k] == mb[k], (k, ma[k], mb[k])
     for k in ("final_error_px", "min_border_margin_px", "min_inter_event_time", "t_final"):
         x, y = ma[k], mb[k]
-        assert (x is None and y is None) or abs(x - y) <= max(tol, px_tol if k.endswith("_px") else tol), (k, x, y)
+        assert (math.isnan(x) and math.isnan(y)) or abs(x - y) <= max(tol, px_tol if k.endswith("_px") else tol), (
+            k,
+            x,
+            y,
+        )
     for m, x in ma["time_in_mode"].items():
         assert abs(x - mb["time_in_mode"][m]) <= tol, (m, x, mb["time_in_mode"][m])
     ka, kb = _kept(a), _kept(b)

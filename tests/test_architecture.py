@@ -16,16 +16,6 @@ LAYERS = ["errors", "files", "jit", "model", "servo", "hybrid", "scenario", "eng
 RANK = {"errors": 0, "files": 0, "version": 0, "jit": 1, "model": 1, "servo": 2, "hybrid": 3, "scenario": 4}
 RANK |= {"engines": 5, "analysis": 6, "report": 7, "cli": 8, "__init__": 9}
 
-# Imports made at call time from a higher layer, each for a reason (docs/design.md):
-ALLOWED_UP = {
-    # a scenario's [[spec]] tables are validated with the specification parser (rtamt)
-    ("scenario.definition", "analysis.specs"),
-    # simulate_batch(n=...) draws the sweep's perturbed starts
-    ("engines.sampled.batch", "analysis.perturbation"),
-    # a result's `metrics` and `diagnostics` are computed on first use
-    ("hybrid.results", "analysis.metrics"),
-}
-
 
 def _modules():
     for f in sorted(PKG.rglob("*.py")):
@@ -58,8 +48,8 @@ def _imports(path: Path, top_level_only: bool = False):
             yield (subs or [target or "__init__"]), names, node.lineno
         elif isinstance(node, ast.Import):
             for a in node.names:
-                if a.name.startswith("ebvs_hybrid."):
-                    yield [a.name.removeprefix("ebvs_hybrid.")], [], node.lineno
+                if a.name == "ebvs_hybrid" or a.name.startswith("ebvs_hybrid."):
+                    yield [a.name.removeprefix("ebvs_hybrid").lstrip(".") or "__init__"], [], node.lineno
 
 
 def test_every_module_belongs_to_a_layer():
@@ -67,11 +57,13 @@ def test_every_module_belongs_to_a_layer():
 
 
 def test_imports_point_down_the_layers():
+    """Every import, at module level or inside a function, points down (or within a layer):
+    no exception (a call-time import up the layers hides a dependency, not removes it)."""
     up = []
     for mod, path in MODULES.items():
         for targets, _, line in _imports(path):
             for t in targets:
-                if RANK[_layer(t)] > RANK[_layer(mod)] and (mod, t) not in ALLOWED_UP:
+                if RANK[_layer(t)] > RANK[_layer(mod)]:
                     up.append(f"{path.relative_to(PKG.parent)}:{line} imports {t}")
     assert not up, "\n".join(up)
 

@@ -6,9 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ebvs_hybrid.analysis.metrics import off_spans
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import Automaton, Mode, Strategy, is_zeno
+from ebvs_hybrid.hybrid.metrics import off_spans
 
 
 @pytest.fixture(scope="module")

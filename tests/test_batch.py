@@ -12,13 +12,13 @@ from helpers import assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep import COLUMNS, draw_perturbations, run_batch_rows, run_one
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.jit.runtime import NumpyVM
+from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge")
 STRATEGIES = ("ibvs", "hold", "predict")

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from ebvs_hybrid.analysis.metrics import METRIC_KEYS
 from ebvs_hybrid.cli.main import main
+from ebvs_hybrid.hybrid.metrics import METRIC_KEYS
 
 
 def run(capsys, *argv):

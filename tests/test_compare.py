@@ -19,8 +19,8 @@ def rows():
 
 
 def test_a_row_is_the_mean_of_its_runs(rows):
-    from ebvs_hybrid.analysis.perturbation import draw_perturbations
     from ebvs_hybrid.scenario.definition import load_scenario
+    from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
     sc = load_scenario("paper-5.1")
     q0s = sc.q0[None, :] + np.radians(draw_perturbations(sc, 3, 2))
@@ -38,6 +38,28 @@ def test_a_row_is_the_mean_of_its_runs(rows):
     assert row["t_converge_s"] == pytest.approx(np.mean(conv))
     # self-triggered and periodic need only the processed frames, threshold reads every frame
     assert row["frame_camera_mb"] == pytest.approx(np.mean([r.frames for r in runs]) * 640 * 480 / 1e6)
+
+
+@pytest.mark.parametrize("label", ["hold", "threshold σ=0.5", "self-triggered σ=0.9", "ibvs", "periodic m=2"])
+def test_the_frame_camera_load_is_dataloads(rows, label):
+    """compare's frame_camera_mb is the mean of analysis.dataload's frame_camera_bytes of the
+    runs it summarises (one byte count of the frame camera, for every kind of strategy)."""
+    from ebvs_hybrid.analysis.compare import starts
+    from ebvs_hybrid.analysis.dataload import data_load
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    row = next(r for r in rows if r["label"] == label)
+    cfg = Config(row["strategy"], row["image_every"] or None, row["sigma"] or None)
+    sc = cfg.scenario(load_scenario("paper-5.1"))
+    loads = []
+    for q in starts(sc, 3, 2):
+        try:
+            s = sc.replace(q0=q)
+        except ebvs_hybrid.ModelError:
+            continue
+        loads.append(data_load(ebvs_hybrid.simulate(s, cfg.strategy, engine="sampled"), s)["frame_camera_bytes"])
+    assert row["runs"] == len(loads) > 0
+    assert row["frame_camera_mb"] == pytest.approx(np.mean(loads) / 1e6, rel=1e-12)
 
 
 def test_the_delay_column_is_the_largest_delay_at_which_95_percent_of_the_starts_converge(rows):

@@ -13,9 +13,9 @@ import pytest
 from oracle import assert_same_crossings, check_arc, segments
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.perturbation import draw_perturbations
 from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.hybrid.automaton import Automaton
+from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
 DT_OFF, DT_ON = 2.5e-4, 1e-3
 

@@ -8,10 +8,11 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid.analysis.falsify import PENALTY, batch_robustness, falsify, random_search
-from ebvs_hybrid.analysis.specs import builtin_specs, check
+from ebvs_hybrid.analysis.specs import check
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.scenario.definition import load_scenario
+from ebvs_hybrid.scenario.spec_grammar import builtin_specs
 
 BUDGET, SEED = 60, 1
 

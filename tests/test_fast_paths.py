@@ -145,7 +145,7 @@ def test_masked_row_sums_are_numpys_sums():
 
 
 def test_spawned_normals_are_the_seed_sequence_children():
-    from ebvs_hybrid.analysis.perturbation import _child_state_words, _spawned_normals
+    from ebvs_hybrid.scenario.perturbation import _child_state_words, _spawned_normals
 
     for seed in (0, 7, 2**33 + 5, 2**64 + 11):
         kids = np.random.SeedSequence(seed).spawn(60)

@@ -176,7 +176,7 @@ def test_squares_take_their_features_colour(runs):
 
 
 def test_on_spans_complement_off_spans():
-    from ebvs_hybrid.analysis.metrics import off_spans, on_spans
+    from ebvs_hybrid.hybrid.metrics import off_spans, on_spans
 
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
     mode = np.array(["ON", "OFF_HOLD", "OFF_HOLD", "ON", "ON"])

@@ -5,8 +5,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ebvs_hybrid.analysis.specs import Spec
 from ebvs_hybrid.report.paper_page import falsification_section, page
+from ebvs_hybrid.scenario.spec_grammar import Spec
 
 
 def _row(strategy, rho):

@@ -50,7 +50,7 @@ def test_5_1_hold_3d_path_changes_direction_three_times(paper51, paper_runs):
     turns three times: between the three blind pieces and into the final approach."""
     import numpy as np
 
-    from ebvs_hybrid.analysis.metrics import off_spans
+    from ebvs_hybrid.hybrid.metrics import off_spans
     from ebvs_hybrid.model.geometry import chord_distance
 
     r = paper_runs[("paper-5.1", "hold", "continuous")]

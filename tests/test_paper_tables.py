@@ -5,7 +5,7 @@ import re
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.metrics import off_spans
+from ebvs_hybrid.hybrid.metrics import off_spans
 from ebvs_hybrid.report.paper_tables import (
     COMPARISON_HEAD,
     SHOWN_SPANS,

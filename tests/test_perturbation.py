@@ -1,4 +1,4 @@
-"""ebvs_hybrid.analysis.perturbation: the draws, the reasons a start is invalid, the redraws."""
+"""ebvs_hybrid.scenario.perturbation: the draws, the reasons a start is invalid, the redraws."""
 
 import re
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.analysis.perturbation import ATTEMPTS, draw_perturbations, draw_valid_perturbations, invalid_reason
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.scenario.perturbation import ATTEMPTS, draw_perturbations, draw_valid_perturbations, invalid_reason
 
 REASONS = {
     "joint": r"joint \d at -?[\d.]+° beyond \[-\d+, \d+\]°",

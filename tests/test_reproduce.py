@@ -316,8 +316,9 @@ def test_robustness_rows_apply_the_uncertainty():
 def test_falsification_section_states_its_budget_and_its_starts_reproduce(report):
     """Issue 15.4: the least robust start per strategy, the budget on the page, and each
     start written as a scenario whose run gives the robustness the page states."""
-    from ebvs_hybrid.analysis.specs import check, resolve_specs
+    from ebvs_hybrid.analysis.specs import check
     from ebvs_hybrid.scenario.definition import load_scenario
+    from ebvs_hybrid.scenario.spec_grammar import resolve_specs
 
     out, _, html = report
     sec = _section(html, "falsification")

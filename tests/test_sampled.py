@@ -46,7 +46,7 @@ def test_sampled_approaches_continuous_as_the_frame_period_shrinks(name, strateg
 
 
 def _random_starts(name, n, seed):
-    from ebvs_hybrid.analysis.perturbation import draw_perturbations
+    from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
     sc = ebvs_hybrid.load_scenario(name)
     out = []

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 import ebvs_hybrid
-from ebvs_hybrid.analysis.metrics import off_spans
-from ebvs_hybrid.analysis.specs import OFF_BOUND_S, Spec, builtin_specs, check, dense_times, resolve_specs, signals
+from ebvs_hybrid.analysis.specs import check, dense_times, signals
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Z_MIN
+from ebvs_hybrid.hybrid.metrics import off_spans
 from ebvs_hybrid.scenario.definition import Scenario, load_scenario, scenario_to_toml
+from ebvs_hybrid.scenario.spec_grammar import OFF_BOUND_S, Spec, builtin_specs, resolve_specs
 from ebvs_hybrid.servo.plant import Plant
 
 
@@ -155,23 +156,23 @@ def test_sweep_rows_carry_the_builtin_robustness(sc):
 
 
 def test_a_parsed_monitor_is_reused_with_the_fresh_monitors_result(sc, runs):
-    """specs._parsed keeps one parsed rtamt monitor per formula and period, and _evaluate
+    """spec_grammar._parsed keeps one parsed rtamt monitor per formula and period, and evaluate_formula
     hands it the signals the formula names: on every run of both engines that gives what a
     monitor parsed for that run, given every signal, gives."""
     from ebvs_hybrid.analysis import specs
-    from ebvs_hybrid.analysis.specs import builtin_specs, dense_times
+    from ebvs_hybrid.scenario import spec_grammar
 
     for r in runs.values():
         period = specs._period(r)
         t, sig = signals(r, sc)
         t = t if period is not None else dense_times(t)
         for s in builtin_specs(sc):
-            fresh = specs._monitor(s.formula, period)
+            fresh = spec_grammar._monitor(s.formula, period)
             if period is None:
-                out = fresh.evaluate(*[[n, np.column_stack([t, sig[n]]).tolist()] for n in specs.SIGNALS])
+                out = fresh.evaluate(*[[n, np.column_stack([t, sig[n]]).tolist()] for n in spec_grammar.SIGNALS])
             else:
-                out = fresh.evaluate({"time": t.tolist(), **{n: sig[n].tolist() for n in specs.SIGNALS}})
-            assert specs._evaluate(s.formula, t, sig, period) == float(out[0][1])
+                out = fresh.evaluate({"time": t.tolist(), **{n: sig[n].tolist() for n in spec_grammar.SIGNALS}})
+            assert spec_grammar.evaluate_formula(s.formula, t, sig, period) == float(out[0][1])
 
 
 def test_the_geometric_signals_are_the_per_sample_functions(sc, runs):

@@ -9,7 +9,6 @@ import pytest
 from helpers import rows_equal as same
 
 from ebvs_hybrid import load_scenario
-from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep import (
     COLUMNS,
     INVALID_START,
@@ -22,6 +21,7 @@ from ebvs_hybrid.analysis.sweep import (
     write_results,
 )
 from ebvs_hybrid.cli import main as cli
+from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
 SCENARIO = "paper-5.1"
 STRATEGIES = ["ibvs", "hold", "predict"]

@@ -41,8 +41,8 @@ import math
 
 import numpy as np
 
-from ebvs_hybrid.analysis.metrics import off_spans
 from ebvs_hybrid.hybrid.automaton import Automaton, Mode
+from ebvs_hybrid.hybrid.metrics import off_spans
 
 __all__ = ["certificates", "pixel_steps", "pixel_rates", "lyapunov", "executed_twist", "arm_map"]
 

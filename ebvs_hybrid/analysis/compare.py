@@ -2,7 +2,7 @@
 
 A triggering rule must be judged against periodic control at the same average rate, not
 against full-rate control alone (Antunes and Hespanha, arXiv 2310.17033). For ``n`` perturbed
-starts of one scenario (:func:`~ebvs_hybrid.analysis.perturbation.draw_perturbations`, on the
+starts of one scenario (:func:`~ebvs_hybrid.scenario.perturbation.draw_perturbations`, on the
 batch path :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`, sampled engine) this runs
 
 - the paper's region rules ``hold``, ``predict`` and ``odometry`` (seed §3-4),
@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ebvs_hybrid.analysis.dataload import frame_camera_bytes
 from ebvs_hybrid.analysis.intervals import wilson_interval
 from ebvs_hybrid.errors import ModelError
 
@@ -119,18 +120,6 @@ class Config:
         return sc.replace(**changes) if changes else sc
 
 
-def frame_camera_bytes(cfg: Config, frames, images, crossings, frame_bytes: float, event_bytes: float = 8.0):
-    """What the strategy needs from a frame camera (the model of :mod:`~ebvs_hybrid.analysis.dataload`):
-    every frame for ``ibvs`` and ``threshold`` (which checks each frame's features); the
-    processed frames for ``periodic`` and ``self-triggered`` (nothing is watched in between);
-    the processed frames plus one message per region crossing for the paper's rules."""
-    if cfg.strategy in ("ibvs", "threshold"):
-        return frames * frame_bytes
-    if cfg.strategy in ("periodic", "self-triggered"):
-        return images * frame_bytes
-    return images * frame_bytes + crossings * event_bytes
-
-
 def summarise(cfg: Config, metrics: dict, valid: np.ndarray, sc) -> dict:
     """One row of :data:`COLUMNS` (but ``max_delay_s``) from a batch's columns (``metrics``,
     ``valid``: those of a :class:`~ebvs_hybrid.engines.sampled.batch.BatchResult`)."""
@@ -140,7 +129,7 @@ def summarise(cfg: Config, metrics: dict, valid: np.ndarray, sc) -> dict:
     lo, hi = wilson_interval(k, n)
     frames, images, cross = (m[key][ok].astype(float) for key in ("frames", "images_processed", "n_crossings"))
     W, H = sc.camera.width, sc.camera.height
-    load = frame_camera_bytes(cfg, frames, images, cross, float(W * H))
+    load = frame_camera_bytes(cfg.strategy, frames, images, cross, float(W * H))
     with np.errstate(invalid="ignore"):
         return {
             "strategy": cfg.strategy,
@@ -163,9 +152,9 @@ def summarise(cfg: Config, metrics: dict, valid: np.ndarray, sc) -> dict:
 
 def starts(sc, n: int, seed: int) -> np.ndarray:
     """The ``(n, 7)`` starts of a comparison: ``q0 + radians(dq_i)``, ``dq_i`` the sweep's draws
-    (:func:`~ebvs_hybrid.analysis.perturbation.draw_perturbations`, not redrawn: a start the
+    (:func:`~ebvs_hybrid.scenario.perturbation.draw_perturbations`, not redrawn: a start the
     scenario rejects is left out of every row)."""
-    from ebvs_hybrid.analysis.perturbation import draw_perturbations
+    from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
     return sc.q0[None, :] + np.radians(draw_perturbations(sc, n, seed))
 

@@ -9,10 +9,16 @@ The model and its assumptions
 **Frame camera** (grayscale, ``W × H`` pixels, ``bytes_per_pixel`` each, 1 by default; no
 compression, no protocol overhead): one frame is ``W·H·bytes_per_pixel`` bytes.
 
+What a strategy needs from it (:func:`frame_need`, :func:`frame_camera_bytes`, the one rule;
+``ebvs compare`` applies it too):
+
 - Classical IBVS (``ibvs``) needs every frame: ``frames`` (``metrics["frames"]``, one per
-  period ``T`` from ``t = 0`` to the end of the run) frames.
-- Event-based servoing (``hold``, ``predict``, ``odometry``, ``predict-fov``) needs only the
-  frames the controller processed (``metrics["images_processed"]``: the frames taken in ON)
+  period ``T`` from ``t = 0`` to the end of the run) frames; so does the ``threshold`` rule,
+  which checks every frame's features to decide whether to take it.
+- ``periodic`` and ``self-triggered`` need only the frames the controller processed
+  (``metrics["images_processed"]``): nothing is watched in between.
+- Event-based servoing (``hold``, ``predict``, ``odometry``, ``predict-fov``, and a registered
+  plug-in) needs the frames the controller processed (the frames taken in ON)
   **plus** the region-crossing messages of the event generator that decides when to take
   them: one message of ``event_bytes`` per crossing (``metrics["n_crossings"]``; every
   crossing, not only those that flip the detector, since the generator reports each).
@@ -52,11 +58,13 @@ Example
 
 from __future__ import annotations
 
+from enum import Enum
+
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["data_load", "image_path_lengths", "DATA_LOAD_KEYS"]
+__all__ = ["data_load", "image_path_lengths", "frame_need", "frame_camera_bytes", "FrameNeed", "DATA_LOAD_KEYS"]
 
 DATA_LOAD_KEYS = (
     "strategy",
@@ -72,6 +80,49 @@ DATA_LOAD_KEYS = (
     "event_camera_bytes",
     "path_length_px",
 )
+
+
+class FrameNeed(str, Enum):
+    """What a strategy needs from a frame camera (the module docstring)."""
+
+    EVERY_FRAME = "every_frame"
+    PROCESSED = "processed"
+    PROCESSED_AND_CROSSINGS = "processed_and_crossings"
+
+
+_NEEDS = {
+    "ibvs": FrameNeed.EVERY_FRAME,
+    "threshold": FrameNeed.EVERY_FRAME,  # checks every frame's features
+    "periodic": FrameNeed.PROCESSED,
+    "self-triggered": FrameNeed.PROCESSED,
+}
+
+
+def frame_need(strategy) -> FrameNeed:
+    """What ``strategy`` needs from a frame camera; the paper's region rules and any other
+    registered strategy: the processed frames and the region-crossing messages.
+
+    >>> frame_need("ibvs").value, frame_need("periodic").value, frame_need("hold").value
+    ('every_frame', 'processed', 'processed_and_crossings')
+    """
+    return _NEEDS.get(str(getattr(strategy, "value", strategy)), FrameNeed.PROCESSED_AND_CROSSINGS)
+
+
+def frame_camera_bytes(strategy, frames, images, crossings, frame_bytes, event_bytes=8.0):
+    """The bytes ``strategy`` needs from a frame camera over a run of ``frames`` frames,
+    ``images`` processed and ``crossings`` region crossings (numbers, or arrays over runs):
+    ``frames·frame_bytes``, ``images·frame_bytes`` or ``images·frame_bytes +
+    crossings·event_bytes`` as :func:`frame_need` says.
+
+    >>> frame_camera_bytes("hold", 51, 20, 2, 307200)
+    6144016.0
+    """
+    need = frame_need(strategy)
+    if need is FrameNeed.EVERY_FRAME:
+        return frames * frame_bytes
+    if need is FrameNeed.PROCESSED:
+        return images * frame_bytes
+    return images * frame_bytes + crossings * event_bytes
 
 
 def image_path_lengths(features: np.ndarray) -> np.ndarray:
@@ -112,8 +163,8 @@ def data_load(
     - ``frame_camera_all_frames_bytes``: every frame (``frames × frame_bytes``);
     - ``frame_camera_processed_bytes``: the processed frames only;
     - ``region_event_bytes``: the region-crossing messages (``n_crossings × event_bytes``);
-    - ``frame_camera_bytes``: what this run's strategy needs from a frame camera: every frame
-      for ``ibvs``, the processed frames plus the region-crossing messages otherwise;
+    - ``frame_camera_bytes``: what this run's strategy needs from a frame camera
+      (:func:`frame_camera_bytes`);
     - ``dvs_events`` and ``event_camera_bytes``: what an event camera sends over the run;
     - ``path_length_px``: the features' image path lengths ``L_i``.
     """
@@ -132,7 +183,7 @@ def data_load(
     processed = images * frame
     region = crossings * eb
     strategy = str(getattr(result.strategy, "value", result.strategy))
-    needed = all_frames if strategy == "ibvs" else processed + region
+    needed = frame_camera_bytes(strategy, frames, images, crossings, frame, eb)
     L = image_path_lengths(result.features)
     duration = float(result.t[-1] - result.t[0]) if len(result.t) else 0.0
     events = 2.0 * D * levels * float(L.sum()) + bg * W * H * duration

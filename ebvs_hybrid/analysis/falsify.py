@@ -42,8 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.analysis.specs import Spec, builtin_specs, check, resolve_specs
+from ebvs_hybrid.analysis.specs import check
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.scenario.spec_grammar import Spec, builtin_specs, resolve_specs
 
 __all__ = [
     "falsify",

@@ -10,7 +10,7 @@ drawn from ``np.random.default_rng(np.random.SeedSequence(S).spawn(n)[i])``. A c
 ``SeedSequence.spawn`` is identified by ``(S, i)`` alone, so run ``i``'s draw does not depend
 on ``n``, on the executor nor on the process that runs it: the first 20 runs of a 1000-run
 sweep are the 20 runs of a 20-run sweep with the same seed. A draw the scenario would reject
-is redrawn (:func:`~ebvs_hybrid.analysis.perturbation.draw_valid_perturbations`: at most 20
+is redrawn (:func:`~ebvs_hybrid.scenario.perturbation.draw_valid_perturbations`: at most 20
 draws, attempt ``a`` from ``SeedSequence(S, spawn_key=(i, a))``, so still from ``(S, i)`` alone).
 
 The rows
@@ -80,7 +80,6 @@ import numpy as np
 
 from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
 from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path, resume_rows
-from ebvs_hybrid.analysis.perturbation import draw_perturbations, draw_valid_perturbations
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
     check_out,
@@ -101,6 +100,7 @@ from ebvs_hybrid.analysis.sweep_rows import cached_scenario as _cached_scenario
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Strategy
+from ebvs_hybrid.scenario.perturbation import draw_perturbations, draw_valid_perturbations
 
 __all__ = [
     "COLUMNS",

@@ -18,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.perturbation import invalid_reason
-from ebvs_hybrid.analysis.specs import ROBUSTNESS_COLUMNS
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Strategy
+from ebvs_hybrid.hybrid.metrics import INVALID_START
+from ebvs_hybrid.scenario.perturbation import invalid_reason
+from ebvs_hybrid.scenario.spec_grammar import ROBUSTNESS_COLUMNS
 
 __all__ = [
     "BOOL_COLUMNS",
@@ -41,7 +42,6 @@ __all__ = [
     "scenario_key",
 ]
 
-INVALID_START = "invalid_start"
 N_JOINTS = 7
 DQ_COLUMNS = [f"dq{i + 1}_deg" for i in range(N_JOINTS)]
 INT_COLUMNS = ["run", "n_events", "off_intervals", "images_processed"]

@@ -112,7 +112,6 @@ def cmd_sweep(a):
     """``ebvs sweep``: Monte Carlo over perturbed starts (see :mod:`ebvs_hybrid.analysis.sweep`)."""
     import time
 
-    from ebvs_hybrid.analysis.perturbation import check_scale, draw_valid_perturbations
     from ebvs_hybrid.analysis.sweep import (
         check_out,
         check_sweep_size,
@@ -121,6 +120,7 @@ def cmd_sweep(a):
         sweep,
     )
     from ebvs_hybrid.scenario.definition import load_scenario
+    from ebvs_hybrid.scenario.perturbation import check_scale, draw_valid_perturbations
 
     n = int_arg("--n", a.n, 1)
     seed = int_arg("--seed", a.seed, 0)

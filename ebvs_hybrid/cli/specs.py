@@ -20,10 +20,11 @@ __all__ = ["add_commands"]
 
 
 def cmd_check(a):
-    from ebvs_hybrid.analysis.specs import check, resolve_specs
+    from ebvs_hybrid.analysis.specs import check
     from ebvs_hybrid.cli.output import dumps
     from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.scenario.definition import load_scenario
+    from ebvs_hybrid.scenario.spec_grammar import resolve_specs
 
     sc = load_scenario(a.scenario)
     specs = resolve_specs(sc, a.spec, "--spec")
@@ -47,11 +48,11 @@ def _int(flag, text, lo):
 
 def cmd_falsify(a):
     from ebvs_hybrid.analysis.falsify import falsify, worst_scenario
-    from ebvs_hybrid.analysis.specs import resolve_specs
     from ebvs_hybrid.cli.args import parse_number
     from ebvs_hybrid.cli.output import dumps
     from ebvs_hybrid.files import write_atomic
     from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+    from ebvs_hybrid.scenario.spec_grammar import resolve_specs
 
     budget = _int("--budget", a.budget, 1)
     seed = _int("--seed", a.seed, 0)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ebvs_hybrid.hybrid.metrics import chord_deviations_mm, compute_metrics
 from ebvs_hybrid.hybrid.regions import Crossing
 from ebvs_hybrid.hybrid.strategies import predicting_modes
 
@@ -97,8 +98,6 @@ class SimulationResult:
         out["prediction_error_px"] = err
         wMc = self.extra.get("camera_pose")
         if wMc is not None and len(self.t):
-            from ebvs_hybrid.analysis.metrics import chord_deviations_mm
-
             finite = np.all(np.isfinite(self.q), axis=1)
             centres = np.array([wMc(q)[:3, 3] if ok else np.full(3, np.nan) for q, ok in zip(self.q, finite)])
             dev = chord_deviations_mm(self.t, self.mode, centres)
@@ -125,8 +124,6 @@ class SimulationResult:
 
     @property
     def metrics(self) -> dict:
-        from ebvs_hybrid.analysis.metrics import compute_metrics
-
         if "metrics" not in self.extra:
             self.extra["metrics"] = compute_metrics(self)
         return self.extra["metrics"]

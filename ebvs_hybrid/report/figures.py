@@ -44,7 +44,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory
 
-from ebvs_hybrid.analysis.metrics import border_margin, off_spans, on_spans
+from ebvs_hybrid.hybrid.metrics import border_margin, off_spans, on_spans
 from ebvs_hybrid.hybrid.strategies import plugin
 
 __all__ = [
@@ -329,7 +329,7 @@ def velocities(result) -> Figure:
     (camera frame): linear velocity on top, angular below; a zero-order hold per frame on the
     sampled engine, the flow's samples joined on the continuous one; ON spans shaded green,
     OFF spans red (one ``"off-span"`` patch per interval of
-    :func:`ebvs_hybrid.analysis.metrics.off_spans` in each panel); the events as vertical lines
+    :func:`ebvs_hybrid.hybrid.metrics.off_spans` in each panel); the events as vertical lines
     labelled E1…En on the top panels.
 
     Returns a figure with four axes: end-effector linear, camera linear, end-effector

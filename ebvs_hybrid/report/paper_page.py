@@ -22,6 +22,7 @@ from ebvs_hybrid.report.paper_tables import (
     robustness_tables,
     sweep_table,
 )
+from ebvs_hybrid.version import __version__
 
 __all__ = [
     "DEVIATIONS",
@@ -272,7 +273,6 @@ def falsification_section(rows, scenario: str, spec: str, budget: int, seed: int
 
 def page(engine: str, strategies, sections) -> str:
     """The whole page around the sections."""
-    import ebvs_hybrid
     from ebvs_hybrid.hybrid.strategies import plugin
 
     names = ", ".join(f"<b>{escape(s)}</b> ({escape(plugin(s).help or plugin(s).label)})" for s in strategies)
@@ -281,7 +281,7 @@ def page(engine: str, strategies, sections) -> str:
         f"<title>EBVS reproduction of the seed's §5 ({engine} engine)</title><style>{CSS}</style></head><body>\n"
         f"<h1>Event-based visual servoing with features' prediction: reproduction of §5 (Fig. 6–11)</h1>\n"
         f"<p>Both paper experiments, each run with every strategy: {names}. Engine: "
-        f"<code>{engine}</code>, ebvs_hybrid {ebvs_hybrid.__version__}. Events are the crossings that "
+        f"<code>{engine}</code>, ebvs_hybrid {__version__}. Events are the crossings that "
         f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
         f"strategies side by side with their data load, the trigger rules against periodic IBVS at the same "
         f"image budget, a small sweep, robustness to pixel noise and "

@@ -18,7 +18,7 @@ from collections import Counter
 import numpy as np
 
 from ebvs_hybrid.analysis.dataload import data_load
-from ebvs_hybrid.analysis.metrics import off_spans
+from ebvs_hybrid.hybrid.metrics import off_spans
 from ebvs_hybrid.report.html import escape, html_table, num
 from ebvs_hybrid.report.stats import median, prediction_error, wilson_interval
 

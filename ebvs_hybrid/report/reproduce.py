@@ -46,7 +46,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
@@ -54,6 +53,7 @@ from ebvs_hybrid.hybrid.automaton import Strategy
 from ebvs_hybrid.report import paper_page
 from ebvs_hybrid.report.paper_figures import Experiment, Shot, experiment_figures, moving_figures
 from ebvs_hybrid.report.stats import prediction_error
+from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
 __all__ = ["reproduce", "EXPERIMENTS", "robustness_rows", "ROBUSTNESS_COLUMNS"]
 
@@ -102,14 +102,14 @@ def robustness_rows(
     controller's ``fx, fy`` are ``(1 + δ)`` times the true ones) × start × strategy.
 
     Start 0 is the scenario's own ``q0``; starts ``1 … runs-1`` are perturbed as in a sweep
-    (:func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
+    (:func:`ebvs_hybrid.scenario.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
     an invalid draw redrawn); the noise of start ``i`` is drawn with ``noise_seed = i``. A
     perturbed start still invalid after the redraws is left out. Returns rows with the keys :data:`ROBUSTNESS_COLUMNS`.
     ``given``: strategy → the result of ``simulate(scenario, strategy, engine=engine)``, taken
     for the run that is exactly the scenario (start 0 under the scenario's own uncertainty).
     """
-    import ebvs_hybrid
     from ebvs_hybrid.analysis.sweep import parse_strategies
+    from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario(scenario)
@@ -130,7 +130,7 @@ def robustness_rows(
                 sc_run = sc_i.replace(uncertainty=unc)
                 own = given if i == 0 and unc == sc.uncertainty else None  # the scenario's own run
                 for s in strategies:
-                    r = own[s] if own and s in own else ebvs_hybrid.simulate(sc_run, strategy=s, engine=engine)
+                    r = own[s] if own and s in own else simulate(sc_run, strategy=s, engine=engine)
                     m = r.metrics
                     rows.append(
                         {
@@ -168,13 +168,13 @@ def _write_shots(out: Path, shots) -> None:
 def _run_all(sc, strategies, engine: str, bar, given=None) -> dict:
     """Every strategy on one scenario, the bar advanced per run; a run in ``given``
     (strategy → result, from the same scenario and engine) is taken, not run again."""
-    import ebvs_hybrid
+    from ebvs_hybrid.engines.api import simulate
 
     bar.set_description(f"reproduce {sc.name}")
     results = {}
     for s in strategies:
         r = None if given is None else given.get(s)
-        results[s] = r if r is not None else ebvs_hybrid.simulate(sc, strategy=s, engine=engine)
+        results[s] = r if r is not None else simulate(sc, strategy=s, engine=engine)
         bar.update()
     return results
 
@@ -282,8 +282,8 @@ def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int)
     (:func:`ebvs_hybrid.analysis.falsify.falsify`, sampled engine, the default box of ±3 σ per
     joint, seed ``seed``), with the run from that start (outcome, events) and its scenario;
     ``falsification`` None when no start the search tried was valid."""
-    import ebvs_hybrid
     from ebvs_hybrid.analysis.falsify import falsify, worst_scenario
+    from ebvs_hybrid.engines.api import simulate
     from ebvs_hybrid.scenario.definition import load_scenario
 
     q0 = load_scenario(scenario).q0
@@ -297,7 +297,7 @@ def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int)
             rows.append({"strategy": s, "falsification": None, "file": None})  # every start tried was invalid
             continue
         worst = worst_scenario(f)
-        r = ebvs_hybrid.simulate(worst, strategy=s, engine="sampled")
+        r = simulate(worst, strategy=s, engine="sampled")
         rows.append(
             {
                 "strategy": s,

@@ -392,7 +392,7 @@ def _specs_figure(data: dict, strategies) -> str:
 
 def specs(valid: dict, strategies) -> list[str]:
     """Section 4: the built-in specs' robustness over the sweep (``robustness_<name>``)."""
-    from ebvs_hybrid.analysis.specs import BUILTIN_NAMES
+    from ebvs_hybrid.scenario.spec_grammar import BUILTIN_NAMES
 
     parts = ['<h2 id="specs">4. Specifications</h2>']
     data = {name: _robustness(valid, strategies, name) for name in BUILTIN_NAMES}

@@ -41,6 +41,7 @@ from ebvs_hybrid.model.model_files import (
 )
 from ebvs_hybrid.model.robot import DHRobot
 from ebvs_hybrid.scenario.fields import FIELD, FIELDS, SECTIONS
+from ebvs_hybrid.scenario.spec_grammar import check_scenario_specs
 from ebvs_hybrid.servo.control import AdaptiveGain, HoldFrame, Interaction
 from ebvs_hybrid.servo.prediction import PredictionPath
 from ebvs_hybrid.servo.uncertainty import Uncertainty
@@ -92,7 +93,7 @@ class Scenario:
     prediction_path: PredictionPath = (
         PredictionPath.SEED
     )  # the blind path: eq. (7)-(8) as written, or the camera on a line
-    specs: tuple = ()  # ((name, formula), ...): the [[spec]] tables, STL over the signals of ebvs_hybrid.analysis.specs
+    specs: tuple = ()  # ((name, formula), ...): the [[spec]] tables, STL over the signals of ebvs_hybrid.scenario.spec_grammar
     # Derived in __post_init__:
     wMo: np.ndarray = field(init=False, repr=False, compare=False)
     P_o: np.ndarray = field(init=False, repr=False, compare=False)
@@ -129,8 +130,6 @@ class Scenario:
 
             motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
         self._set("target_motion", motion)
-        from ebvs_hybrid.analysis.specs import check_scenario_specs
-
         self._set("specs", check_scenario_specs(self.specs, self.frame_period))
         self._check_start_view(eMc)
 

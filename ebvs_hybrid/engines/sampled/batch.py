@@ -28,11 +28,11 @@ from numpy.typing import ArrayLike
 
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.frame_loop import FrameLoop
-from ebvs_hybrid.engines.sampled.metric_table import INVALID_START, METRIC_NAMES, empty_metrics
 from ebvs_hybrid.engines.sampled.records import MetricsRecord
 from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Outcome, Strategy
+from ebvs_hybrid.hybrid.automaton import MODES, Automaton, Mode, Outcome, Strategy
+from ebvs_hybrid.hybrid.metrics import INVALID_START, METRIC_NAMES, empty_metrics, mode_time_key
 from ebvs_hybrid.scenario.definition import Scenario
 from ebvs_hybrid.servo.latency import Latency
 
@@ -46,10 +46,11 @@ class BatchResult:
     """N runs of one scenario and strategy.
 
     ``metrics`` maps each name of :data:`METRIC_NAMES` to an array of length N with the
-    single run's ``result.metrics`` value (``time_in_mode`` split per mode). For a start the
-    scenario rejects (outcome ``"invalid_start"``) the counts are -1 and the floats NaN;
-    ``min_inter_event_time`` is NaN for a run with fewer than two events (None in the
-    single-run metrics). ``valid`` marks the simulated runs; ``crossings[i]`` is run i's
+    single run's ``result.metrics`` value (:func:`~ebvs_hybrid.hybrid.metrics.metric_row`:
+    ``time_in_mode`` split into one column per mode, every mode). For a start the scenario
+    rejects (outcome ``"invalid_start"``) the counts are -1 and the floats NaN;
+    ``min_inter_event_time`` is NaN for a run with fewer than two events, as in the single-run
+    metrics. ``valid`` marks the simulated runs; ``crossings[i]`` is run i's
     crossing log (``events(i)``: the seed's events, as ``result.events``).
     """
 
@@ -115,7 +116,7 @@ def simulate_batch(
     backend: str = "auto",
 ) -> BatchResult:
     """Run ``n`` perturbed starts of ``scenario`` (drawn as the sweep does:
-    :func:`ebvs_hybrid.analysis.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
+    :func:`ebvs_hybrid.scenario.perturbation.draw_valid_perturbations` with ``seed`` and ``scale``:
     a rejected draw redrawn, run i from ``(seed, i)`` alone), or the starts
     ``q0`` (an ``(N, 7)`` array, radians), with ``strategy`` (default the scenario's) on the
     sampled engine's ``backend`` (``"auto"``, ``"compiled"``, ``"vm"``, ``"reference"``), all
@@ -129,7 +130,7 @@ def simulate_batch(
     if q0 is None:
         if n is None:
             raise ModelError("n", n, "a number of runs (or q0, an (N, 7) array of starts)")
-        from ebvs_hybrid.analysis.perturbation import draw_valid_perturbations
+        from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
         if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
             check_batch(int(n), "n")  # before the draws: n = 10**9 is one line, not a MemoryError
@@ -221,9 +222,9 @@ def _mode_metrics(metrics, mode_rec, frames, runs, T):
         off_ = (codes != 0) & inside
         metrics["off_intervals"][rr] = off_[:, 0].astype(np.int64) + np.sum(off_[:, 1:] & ~off_[:, :-1], axis=1)
         head = codes[:, :-1]
-        for c, m in enumerate(MODES[:3]):
-            sel = (head == c) & pair
-            metrics["time_in_mode_" + m.value][rr] = masked_row_sums(dt_all, sel) if sel.any() else 0.0
+        for m in Mode:  # every mode (hybrid.metrics), each by its code in the records
+            sel = (head == MODES.index(m)) & pair
+            metrics[mode_time_key(m)][rr] = masked_row_sums(dt_all, sel) if sel.any() else 0.0
 
 
 def masked_row_sums(x, mask):

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.hybrid.metrics import empty_metrics, metric_row
 
 __all__ = ["metrics_by_run"]
 
@@ -29,9 +30,8 @@ __all__ = ["metrics_by_run"]
 def metrics_by_run(sc, strategy, q0s: np.ndarray, backend) -> tuple[dict, np.ndarray, list]:
     """``(metrics, valid, crossings)`` of the starts ``q0s`` ``(N, n)``, each run by
     :func:`~ebvs_hybrid.engines.sampled.driver.run_sampled` (the columns of
-    :data:`~ebvs_hybrid.engines.sampled.metric_table.METRIC_NAMES`)."""
+    :data:`~ebvs_hybrid.hybrid.metrics.METRIC_NAMES`, :func:`~ebvs_hybrid.hybrid.metrics.metric_row`)."""
     from ebvs_hybrid.engines.sampled.driver import run_sampled
-    from ebvs_hybrid.engines.sampled.metric_table import METRIC_NAMES, empty_metrics
 
     N = len(q0s)
     metrics = empty_metrics(N)
@@ -43,14 +43,8 @@ def metrics_by_run(sc, strategy, q0s: np.ndarray, backend) -> tuple[dict, np.nda
         except ModelError:
             continue
         r = run_sampled(sc_i, strategy, backend=backend)
-        m = r.metrics
         valid[i] = True
         crossings[i] = list(r.crossings)
-        for key in METRIC_NAMES:
-            if key.startswith("time_in_mode_"):
-                metrics[key][i] = m["time_in_mode"][key[len("time_in_mode_") :]]
-            elif key == "min_inter_event_time":
-                metrics[key][i] = np.nan if m[key] is None else m[key]
-            else:
-                metrics[key][i] = m[key]
+        for key, value in metric_row(r.metrics).items():
+            metrics[key][i] = value
     return metrics, valid, crossings

@@ -2,7 +2,7 @@
 (:class:`RunRecord`, then a :class:`~ebvs_hybrid.hybrid.results.SimulationResult`), or for a batch
 what the metrics need (:class:`MetricsRecord`: the mode of every sample, the border margin,
 the last image, the crossing logs as arrays, :class:`CrossingLogs`), the metrics then
-computed as :func:`~ebvs_hybrid.analysis.metrics.compute_metrics` computes them.
+computed as :func:`~ebvs_hybrid.hybrid.metrics.compute_metrics` computes them.
 """
 
 from __future__ import annotations
