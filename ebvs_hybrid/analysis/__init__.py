@@ -1,2 +1,2 @@
-"""Analyses over runs: metrics, the linearised ON loop, data load, Monte Carlo sweeps and
-their perturbations, STL specifications, certificates and falsification."""
+"""Analyses over runs: the linearised ON loop, data load, Monte Carlo sweeps, STL monitoring
+of a run, certificates, falsification and the trigger-rule comparison."""

@@ -178,7 +178,10 @@ def runs_start_by_start(sc: Scenario, strategy, aut: Automaton | None = None) ->
 
 
 def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
-    """The metrics of every valid run from the record, as ``compute_metrics`` gives them."""
+    """The metrics of every valid run from the record, as ``compute_metrics`` gives them: the
+    columns of :data:`~ebvs_hybrid.hybrid.metrics.METRIC_NAMES` (from ``empty_metrics``),
+    computed over all runs at once (``tests/test_metrics.py`` holds them equal to the single
+    runs' ``metric_row``)."""
     T = sc.frame_period
     metrics = empty_metrics(len(valid))
     runs = np.flatnonzero(valid)
