@@ -57,11 +57,15 @@ def arc_gaps(a, b, aut, ka=None, kb=None) -> dict:
     carried to ``t_a`` by its own flow, ``q_b + Δt Plant.joint_rates(q_b, v_b)`` (``v_b`` the
     recorded command; the error is O(Δt²) ~ 1e-14), and its features and twist are those
     of the automaton there, in the discrete state of the sample's segment (replayed from
-    ``b``'s jumps by :func:`oracle.segments`)."""
+    ``b``'s jumps by :func:`oracle.segments`; for a trigger rule the recorded twist)."""
     from oracle import segments
 
     plant = aut.plant
-    states = {seg.d.j: seg.d for seg in segments(aut, b)}
+    # A trigger rule's arc (its sampler switches without advancing j, which the replay keys on)
+    # is ON only at frame instants, the same in both arcs, and between them holds a constant
+    # camera twist: the recorded twist is the twist at the carried time.
+    held = aut.plugin.sampler(aut) is not None
+    states = {} if held else {seg.d.j: seg.d for seg in segments(aut, b)}
     ka = np.arange(len(a.t)) if ka is None else ka
     kb = np.arange(len(b.t)) if kb is None else kb
     gaps = {"t": float(np.max(np.abs(a.t[ka] - b.t[kb]), initial=0.0)), "q": 0.0, "features": 0.0, "twist": 0.0}
@@ -71,7 +75,7 @@ def arc_gaps(a, b, aut, ka=None, kb=None) -> dict:
         if dt != 0.0 and np.all(np.isfinite(v)):
             q = q + dt * plant.joint_rates(q, v)
             obs = plant.observe(q, float(a.t[k]))
-            uv, v = obs.uv, aut.twist(states[int(b.j[m])], float(a.t[k]), obs)
+            uv, v = obs.uv, v if held else aut.twist(states[int(b.j[m])], float(a.t[k]), obs)
         for name, x, y in (("q", a.q[k], q), ("features", a.features[k], uv), ("twist", a.twist[k], v)):
             d = np.abs(np.asarray(x, dtype=float) - np.asarray(y, dtype=float))
             d = np.where(np.isnan(x) & np.isnan(y), 0.0, d)

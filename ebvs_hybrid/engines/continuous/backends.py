@@ -18,8 +18,8 @@ import numpy as np
 
 from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
+from ebvs_hybrid.engines.coverage import strategy_not_covered
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.hybrid.strategies import plugin
 
 __all__ = ["BACKENDS", "select_model", "why_not"]
 
@@ -55,32 +55,26 @@ _HANDLED = {
     "hold_frame",
     "prediction_path",
     "specs",  # read from the finished arc, never by the dynamics
-    "image_every",  # image_every, sigma, trigger_safety: read only by the trigger strategies (not covered)
+    # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
+    # delayed activations of its held commands (refused for any other strategy, on every model)
+    "image_every",
     "sigma",
     "trigger_safety",
-    "roi_margin_px",  # read only with processing_px_s > 0 (the timing fields are not covered)
+    "delay_s",
+    "processing_s",
+    "processing_px_s",
+    "roi_margin_px",
 }
 
 
-def _builtins() -> dict:
-    from ebvs_hybrid.hybrid.strategies.hold import HOLD
-    from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
-    from ebvs_hybrid.hybrid.strategies.predict import PREDICT
-
-    return {"ibvs": IBVS, "hold": HOLD, "predict": PREDICT}
-
-
 def why_not(scenario, strategy) -> str | None:
-    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: the
-    built-in ``ibvs``, ``hold`` and ``predict`` plug-ins (by name, the very objects), and
-    every other scenario field at its default (the nominal controller model, a static target,
-    a constant gain, no smoothing)."""
-    from ebvs_hybrid.hybrid.modes import Strategy
-
-    name = Strategy(strategy).value
-    plug = _builtins().get(name)
-    if plug is None or plugin(name) is not plug:
-        return f"strategy {name!r} is not one of the built-in ibvs, hold, predict"
+    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: a
+    plug-in whose flows the kernel lacks (:func:`~ebvs_hybrid.engines.coverage.strategy_not_covered`),
+    or a scenario field the kernel does not model away from its default (the nominal
+    controller model, a static target, a constant gain, no smoothing)."""
+    why = strategy_not_covered(strategy)
+    if why is not None:
+        return why
     if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
         return "robot and start of different sizes"
     for f in dataclasses.fields(scenario):

@@ -24,13 +24,10 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
+from ebvs_hybrid.engines.coverage import strategy_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
-from ebvs_hybrid.hybrid.strategies.hold import HOLD
-from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
-from ebvs_hybrid.hybrid.strategies.predict import PREDICT
-from ebvs_hybrid.servo.latency import Latency
 from ebvs_hybrid.servo.prediction import PredictionPath
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
@@ -38,7 +35,6 @@ __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 _O = {name: i for i, name in enumerate(OUTPUTS)}
 _MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
 _PARTIAL = {_O[k] for k in ("s_ctrl", "z_ctrl", "Pc", "J")}  # written only where needed unless full
-_BUILTIN = {p.name: p for p in (IBVS, HOLD, PREDICT)}  # covered by name, and only as the built-in plug-ins
 
 
 # Scenario fields the kernel and the driver model, and those _why_not checks.
@@ -72,10 +68,15 @@ MODELLED_FIELDS = frozenset(
         "max_step",
         "guard_resolution_px",
         "specs",
-        # read only by the trigger strategies, which no kernel covers (strategy check above)
+        # the drivers', for every backend: the trigger rules' image clock (the sampler) and
+        # the command delay (the single-run driver's queue of commands, servo/latency.py)
         "image_every",
         "sigma",
         "trigger_safety",
+        "delay_s",
+        "processing_s",
+        "processing_px_s",
+        "roi_margin_px",
     }
 )
 CHECKED_FIELDS = frozenset(
@@ -85,25 +86,21 @@ CHECKED_FIELDS = frozenset(
         "adaptive_gain",
         "target_motion_spec",
         "prediction_path",
-        "delay_s",
-        "processing_s",
-        "processing_px_s",
-        "roi_margin_px",
     }
 )
 
 
 def _why_not(scenario, strategy) -> str | None:
-    """What the kernel does not model in this run (None: it covers it)."""
-    from ebvs_hybrid.hybrid import strategies
-
+    """What the kernel does not model in this run (None: it covers it): a strategy whose
+    flows it lacks (:func:`~ebvs_hybrid.engines.coverage.strategy_not_covered`), or a
+    scenario option."""
     try:
         import casadi  # noqa: F401
     except ImportError:
         return "CasADi is not installed"
-    name = str(getattr(strategy, "value", strategy))
-    if name not in _BUILTIN or strategies.REGISTRY.get(name) is not _BUILTIN[name]:
-        return f"strategy {name} (the kernel has the built-in ibvs, hold and predict)"
+    why = strategy_not_covered(strategy)
+    if why is not None:
+        return why
     checks = (
         (
             np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
@@ -112,7 +109,6 @@ def _why_not(scenario, strategy) -> str | None:
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
         (scenario.target_motion_spec is not None, "a moving target"),
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
-        (Latency.of(scenario).active, "a command delay or processing time (timing)"),
         (scenario.adaptive_gain is not None, "an adaptive gain"),
         (scenario.prediction_path is not PredictionPath.SEED, f"prediction.path = {scenario.prediction_path.value}"),
     )

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES, RunStates, apply_jumps
+from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES, RunStates, apply_jumps, vector_resets_cover
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome
 from ebvs_hybrid.servo.plant import Observation
@@ -49,6 +49,8 @@ class FrameLoop:
         self.aut, self.record = aut, record
         self.states = RunStates(aut, np.asarray(q0s, dtype=float))
         self.backend = backend_cls(aut, self.states, full=False)  # the metrics need no controller features
+        # the resets over arrays where they are the plug-in's (else Automaton.enter, run by run)
+        self.vector_resets = self.backend.vector_resets and vector_resets_cover(aut.plugin)
         self.T = sc.frame_period
         self.k_max = int(np.ceil(sc.t_max / self.T))
         self.off_code = None if aut.off_mode is None else jumps.MODE_CODES.index(aut.off_mode.value)
@@ -117,7 +119,7 @@ class FrameLoop:
         due = (new != old).any(axis=0) | (free & (jumps.target_modes(new, self.off_code) != st.mode))
         cols = np.flatnonzero(due & (code == 0))
         if cols.size:
-            moved = apply_jumps(st, cols, t, new, code, self.record.crossings, self.zeno, k, self.backend.vector_resets)
+            moved = apply_jumps(st, cols, t, new, code, self.record.crossings, self.zeno, k, self.vector_resets)
             if moved.size:
                 out = self.backend.evaluate(t, moved)
         return out

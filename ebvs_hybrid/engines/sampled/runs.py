@@ -11,10 +11,12 @@ column from and to a ``DiscreteState``.
 
 :func:`apply_jumps` is the jump of many runs at one frame: the rules of
 :mod:`ebvs_hybrid.hybrid.jumps` (crossings, counters, events, the detector and its lock, Zeno),
-then the resets of the runs that switched: :meth:`Automaton.enter` run by run, or, with
-``vector_resets``, its form over arrays for what the compiled backends cover (OFF_HOLD;
-OFF_PREDICT on the seed's straight path: the VVS of all entering runs at once,
-:func:`~ebvs_hybrid.servo.vvs.estimate_poses`, bit for bit ``estimate_pose``; ON without smoothing).
+then the resets of the runs that switched: :meth:`Automaton.enter` run by run (the plug-in's own
+reset, on every backend: :meth:`RunStates.store` writes what it leaves into the kernel's
+inputs), or, with ``vector_resets``, its form over arrays for the resets of the built-in
+``hold`` and ``predict`` (:func:`vector_resets_cover`: OFF_HOLD; OFF_PREDICT on the seed's
+straight path, the VVS of all entering runs at once, :func:`~ebvs_hybrid.servo.vvs.estimate_poses`,
+bit for bit ``estimate_pose``; ON without smoothing).
 """
 
 from __future__ import annotations
@@ -24,7 +26,13 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
-from ebvs_hybrid.engines.sampled.path_params import IDENTITY_PATH, path_alpha, prediction_params, predictor_params
+from ebvs_hybrid.engines.sampled.path_params import (
+    IDENTITY_PATH,
+    path_alpha,
+    path_alpha_one,
+    prediction_params,
+    predictor_params,
+)
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
@@ -33,7 +41,7 @@ from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.servo.prediction import FeaturePredictor, PredictionPath
 from ebvs_hybrid.servo.vvs import estimate_poses
 
-__all__ = ["RunStates", "apply_jumps", "OUTCOME_CODES"]
+__all__ = ["RunStates", "apply_jumps", "vector_resets_cover", "OUTCOME_CODES"]
 
 OUTCOME_CODES = {o: i + 1 for i, o in enumerate(Outcome)}  # 0: the run goes on
 _SEL = {name: i for i, name in enumerate(SELECTORS)}
@@ -228,13 +236,17 @@ class RunStates:
             self.current[c] = d
         self.predictor[c], self.wMo_est[c], self.v_offset[c] = d.predictor, d.wMo_est, d.v_offset
         self.v_hold[c] = d.v_hold
+        if d.v_last is not None:  # a reset may change the held command (a plug-in's own enter)
+            self.v_last[:, c] = d.v_last
         self.has_pred[c] = d.predictor is not None
         hold = d.mode is Mode.OFF_HOLD
         self.sel[_SEL["hold"], c], self.sel[_SEL["pred"], c] = hold, d.mode is Mode.OFF_PREDICT
-        self.sel[_SEL["hold_base"], c] = hold and self._hold_base
+        # Automaton.held_twist: the base-frame flange twist v_hold where the reset set one
+        # (hold with hold_frame "base"), else the camera twist v_last (a trigger rule's hold)
+        base = hold and d.v_hold is not None
+        self.sel[_SEL["hold_base"], c] = base
         if hold:
-            held = self.v_hold[c] if self.v_hold[c] is not None and self._hold_base else d.v_last
-            self.vh[:, c] = held
+            self.vh[:, c] = d.v_hold if base else d.v_last
 
     @property
     def _hold_base(self) -> bool:
@@ -294,6 +306,29 @@ def apply_jumps(states: RunStates, cols, t: float, new_mem, code, crossings, zen
     return moved
 
 
+def vector_resets_cover(plugin) -> bool:
+    """Whether :func:`_enter_vectorised` is the array form of ``plugin``'s resets: none (always
+    ON), ``Hold.enter`` (the built-in ``hold``'s) or ``Predict.enter`` on the straight path of
+    ``Automaton.straight_predictor`` (``predict``'s). Any other reset (a trigger rule's hold, a
+    user plug-in's) is ``Automaton.enter`` run by run, on every backend.
+
+    >>> from ebvs_hybrid.hybrid.strategies import plugin
+    >>> [vector_resets_cover(plugin(s)) for s in ("ibvs", "hold", "predict", "predict-fov", "periodic")]
+    [True, True, True, False, False]
+    """
+    from ebvs_hybrid.hybrid.strategies.hold import Hold
+    from ebvs_hybrid.hybrid.strategies.predict import Predict
+
+    cls = type(plugin)
+    if plugin.off_mode is None:
+        return True
+    if plugin.off_mode is Mode.OFF_HOLD:
+        return cls.enter is Hold.enter
+    if plugin.off_mode is Mode.OFF_PREDICT:
+        return cls.enter is Predict.enter and getattr(cls, "predictor", None) is Predict.predictor
+    return False
+
+
 def _renumber(plan_cols, ok):
     """Positions among the kept columns ``ok`` of the (kept) plan columns."""
     return (np.cumsum(ok) - 1)[plan_cols]
@@ -314,6 +349,8 @@ def _enter_by_run(states, cols, sw, plan, t, new):
             failed[i] = True
             continue
         states.store(c, d.replace(locked_until=t + aut.scenario.dwell))
+        if d.mode is Mode.OFF_PREDICT:  # the path's α at t, for a compiled backend's evaluation now
+            states.alpha[0, c] = path_alpha_one(t - d.pred_t0, aut.scenario.beta_s)
     return failed
 
 

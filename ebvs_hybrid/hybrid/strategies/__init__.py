@@ -15,7 +15,7 @@ Example
 
 from __future__ import annotations
 
-from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.hybrid.strategies.base import Flow, StrategyPlugin
 from ebvs_hybrid.hybrid.strategies.hold import HOLD
 from ebvs_hybrid.hybrid.strategies.ibvs import IBVS
 from ebvs_hybrid.hybrid.strategies.odometry import ODOMETRY
@@ -33,4 +33,4 @@ register(PERIODIC)
 register(THRESHOLD)
 register(SELF_TRIGGERED)
 
-__all__ = ["REGISTRY", "register", "plugin", "plugins", "predicting_modes", "StrategyPlugin"]
+__all__ = ["REGISTRY", "register", "plugin", "plugins", "predicting_modes", "StrategyPlugin", "Flow"]

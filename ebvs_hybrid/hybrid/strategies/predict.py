@@ -2,7 +2,9 @@
 
 At entry: ``cMo_s = VVS(p_s)`` on the last real features (eq. 2-5), the path to
 ``cMo_e = VVS(s*)`` (eq. 7-8) with ``α(τ) = 1 - exp(-τ/β)`` (eq. 9), ``τ`` from the time of
-the last image; the law runs on ``s(τ) = pr(cMo(α(τ)) oP)`` (eq. 10).
+the last image; the law runs on ``s(τ) = pr(cMo(α(τ)) oP)`` (eq. 10): the flow
+``Flow.STRAIGHT_PATH``, which the compiled kernels have (a subclass with its own
+``predictor``, such as ``predict-fov``, flows on its own view).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.hybrid.strategies.base import Flow, StrategyPlugin
 from ebvs_hybrid.servo.vvs import estimate_pose
 
 
@@ -40,4 +42,5 @@ PREDICT = Predict(
     predicts=True,
     help="IBVS on features predicted along a straight path (VVS)",
     marker="^",
+    off_flow=Flow.STRAIGHT_PATH,  # its view is the predictor of Automaton.straight_predictor
 )

@@ -1,0 +1,44 @@
+"""Which strategies the compiled backends run: those whose flows the kernels have.
+
+A strategy plug-in declares the flows of its modes (:meth:`StrategyPlugin.flows
+<ebvs_hybrid.hybrid.strategies.base.StrategyPlugin.flows>`, a set of
+:class:`~ebvs_hybrid.hybrid.strategies.base.Flow`); the kernels of both engines (the sampled
+engine's frame kernel, the continuous engine's flow kernel) compute :data:`KERNEL_FLOWS`: ON's
+law on the measured image, ``OFF_HOLD``'s held twist (the camera twist ``v_last``, or the
+base-frame flange twist ``v_hold``) and ``OFF_PREDICT``'s law on a straight-path predictor.
+Everything else a plug-in does is the drivers', for every backend: its reset
+(``Automaton.enter``, whose result the drivers write into the kernel's inputs), its image clock
+(a trigger rule's sampler) and its detector lock. So a plug-in is covered by what it is
+written against, never by its name: ``periodic``, ``threshold`` and ``self-triggered`` (ON and
+the held camera twist) and a user's plug-in with ``OFF_HOLD`` and a reset of its own are, as
+``ibvs``, ``hold`` and ``predict``; ``odometry`` and ``predict-fov`` (their own views) are not.
+
+Example
+-------
+>>> strategy_not_covered("threshold") is None
+True
+>>> strategy_not_covered("odometry")
+'strategy odometry flows on own-view in OFF_ODOMETRY (the kernels have ibvs, held-twist, straight-path)'
+"""
+
+from __future__ import annotations
+
+from ebvs_hybrid.hybrid.strategies import plugin
+from ebvs_hybrid.hybrid.strategies.base import Flow
+
+__all__ = ["KERNEL_FLOWS", "strategy_not_covered"]
+
+KERNEL_FLOWS = frozenset({Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH})  # what both kernels compute
+
+
+def strategy_not_covered(strategy) -> str | None:
+    """None when the kernels have every flow of ``strategy``'s plug-in, else why not."""
+    p = plugin(strategy)
+    missing = p.flows() - KERNEL_FLOWS
+    if not missing:
+        return None
+    mode = "ON" if p.off_mode is None else p.off_mode.value
+    have = ", ".join(f.value for f in Flow if f in KERNEL_FLOWS)
+    return (
+        f"strategy {p.name} flows on {', '.join(sorted(f.value for f in missing))} in {mode} (the kernels have {have})"
+    )
