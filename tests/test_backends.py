@@ -153,9 +153,10 @@ def test_backend_names_and_refusals():
     assert r.outcome == "converged"
 
 
-def test_a_user_plugin_under_a_built_in_mode_is_not_compiled():
-    """Coverage is by the built-in plug-in objects, not by their OFF mode (a plug-in with
-    OFF_HOLD may reset otherwise: tests/test_strategies.py runs one)."""
+def test_a_user_plugin_is_covered_by_its_flows_not_its_name():
+    """Coverage is by the flows a plug-in declares (engines/compiled_coverage.py): another
+    ``Hold`` under another name is compiled, and is ``hold`` (a plug-in with its own reset:
+    tests/test_compiled_coverage.py)."""
     from ebvs_hybrid.hybrid.modes import Strategy
     from ebvs_hybrid.hybrid.strategies import REGISTRY, register
     from ebvs_hybrid.hybrid.strategies.hold import HOLD, Hold
@@ -163,9 +164,10 @@ def test_a_user_plugin_under_a_built_in_mode_is_not_compiled():
     register(Hold("hold-again", HOLD.off_mode, "hold again", "k"))
     try:
         sc = load_scenario("paper-5.2")
-        assert not CompiledBackend.covers(sc, "hold-again") and CompiledBackend.covers(sc, "hold")
+        assert CompiledBackend.covers(sc, "hold-again") and CompiledBackend.covers(sc, "hold")
         a, b = run_sampled(sc, "hold-again"), run_sampled(sc, "hold", backend="reference")
         assert a.frames == b.frames and crossing_list(a) == crossing_list(b)
+        assert np.array_equal(a.q, run_sampled(sc, "hold").q)
     finally:
         REGISTRY.pop("hold-again")
         Strategy._members.pop("hold-again")

@@ -167,14 +167,14 @@ def half_hold():
     delattr(Strategy, "HALF_HOLD")
 
 
-def test_a_plugin_with_a_builtin_flow_is_not_compiled(half_hold, paper51):
-    """Coverage is by the built-in plug-ins themselves, never by their OFF mode."""
+def test_a_plugin_with_a_builtin_flow_is_compiled(half_hold, paper51):
+    """Coverage is by the flows a plug-in declares, not by its name: the held twist with a
+    reset of its own (the driver applies it and writes the state into the kernel)."""
     sc = paper51.replace(hold_frame="camera")
-    assert "half-hold" in why_not(sc, "half-hold")
-    with pytest.raises(ModelError, match=r"^backend: "):
-        run_continuous(sc, "half-hold", backend="compiled")
-    r = ebvs_hybrid.simulate(sc, strategy="half-hold")
-    assert r.outcome == "converged" and r.metrics["time_in_mode"]["OFF_HOLD"] > 0
+    assert why_not(sc, "half-hold") is None
+    ref = run_continuous(sc, "half-hold", backend="reference")
+    assert ref.outcome == "converged" and ref.metrics["time_in_mode"]["OFF_HOLD"] > 0
+    assert_same_arc(ref, run_continuous(sc, "half-hold", backend="compiled"), Automaton(sc, "half-hold"))
 
 
 @pytest.mark.parametrize(

@@ -96,10 +96,13 @@ def test_both_engines_agree_with_a_delay_on_the_held_commands(paper52, delay):
         ebvs_hybrid.simulate(sc, "ibvs", engine="continuous")
 
 
-def test_delayed_runs_use_the_reference_backend_and_the_batch_goes_run_by_run(paper51):
+def test_delayed_runs_run_on_every_backend_and_the_batch_goes_run_by_run(paper51):
+    """The delay is the single-run driver's (its queue of commands), for every backend."""
     sc = paper51.replace(delay_s=0.08)
-    with pytest.raises(ModelError, match="backend"):
-        ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="compiled")
+    ref = ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="reference")
+    fast = ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="compiled")
+    assert (fast.outcome, fast.frames, fast.images_processed) == (ref.outcome, ref.frames, ref.images_processed)
+    np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-9)
     b = ebvs_hybrid.simulate_batch(sc, n=2, seed=3, strategy="hold")
     for i in np.flatnonzero(b.valid):
         r = ebvs_hybrid.simulate(sc.replace(q0=b.q0[i]), "hold", engine="sampled")

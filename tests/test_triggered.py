@@ -9,7 +9,6 @@ import pytest
 
 import ebvs_hybrid
 from ebvs_hybrid.cli.main import main
-from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.triggers import error_norm
 
 
@@ -22,12 +21,13 @@ def _same_run(a, b):
 
 @pytest.mark.parametrize("strategy, change", [("periodic", dict(image_every=1)), ("threshold", dict(sigma=0.0))])
 def test_the_limits_are_ibvs_on_the_sampled_engine(paper51, strategy, change):
-    ibvs = ebvs_hybrid.simulate(paper51, "ibvs", engine="sampled", backend="reference")
-    r = ebvs_hybrid.simulate(paper51.replace(**change), strategy, engine="sampled")
-    _same_run(r, ibvs)  # bit for bit on the same backend
-    compiled = ebvs_hybrid.simulate(paper51, "ibvs", engine="sampled")
-    np.testing.assert_allclose(r.q, compiled.q, rtol=0, atol=1e-9)
-    assert np.all(r.mode == "ON") and r.images_processed == r.frames
+    for backend in ("reference", "compiled"):
+        ibvs = ebvs_hybrid.simulate(paper51, "ibvs", engine="sampled", backend=backend)
+        r = ebvs_hybrid.simulate(paper51.replace(**change), strategy, engine="sampled", backend=backend)
+        _same_run(r, ibvs)  # bit for bit on the same backend
+        assert np.all(r.mode == "ON") and r.images_processed == r.frames
+    reference = ebvs_hybrid.simulate(paper51, "ibvs", engine="sampled", backend="reference")
+    np.testing.assert_allclose(r.q, reference.q, rtol=0, atol=1e-9)
 
 
 def test_periodic_processes_every_mth_frame_and_holds_the_command(paper52):
@@ -92,12 +92,16 @@ def test_both_engines_agree_on_outcome_events_and_images(paper52, strategy, chan
     np.testing.assert_allclose(t_on / sc.frame_period, np.round(t_on / sc.frame_period), atol=1e-9)
 
 
-def test_they_run_on_the_reference_backends_only(paper51):
-    r = ebvs_hybrid.simulate(paper51, "threshold", engine="sampled", backend="auto")
-    assert r.outcome == "converged"
-    for engine in ("sampled", "continuous"):
-        with pytest.raises(ModelError, match="backend"):
-            ebvs_hybrid.simulate(paper51, "periodic", engine=engine, backend="compiled")
+def test_auto_runs_them_on_the_compiled_backends(paper51):
+    """Their flows are ON and the held camera twist, which the kernels have; the drivers own
+    the image clock for every backend (the equality: tests/test_compiled_coverage.py)."""
+    from ebvs_hybrid.engines.continuous.backends import select_model
+    from ebvs_hybrid.engines.sampled.backends import select_backend
+    from ebvs_hybrid.hybrid.automaton import Automaton
+
+    for strategy in ("periodic", "threshold", "self-triggered"):
+        assert select_backend("auto", paper51, strategy).name == "compiled"
+        assert select_model("auto", Automaton(paper51, strategy)).name == "compiled"
 
 
 def test_the_cli_reads_the_trigger_flags(capsys):

@@ -387,8 +387,8 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     # The sweep, robustness and falsification sections study the strategies the array path
-    # runs (the paper's rules and ibvs); the trigger rules, run start by start on the
-    # reference backend, have their own section (compare_runs) and would triple the time.
+    # runs (the paper's rules and ibvs); the trigger rules, run start by start, have their
+    # own section (compare_runs) and would triple the time.
     studied = array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)

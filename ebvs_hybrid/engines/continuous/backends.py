@@ -16,9 +16,9 @@ import dataclasses
 
 import numpy as np
 
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
 from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
-from ebvs_hybrid.engines.coverage import strategy_not_covered
 from ebvs_hybrid.errors import ModelError
 
 __all__ = ["BACKENDS", "select_model", "why_not"]
@@ -69,7 +69,7 @@ _HANDLED = {
 
 def why_not(scenario, strategy) -> str | None:
     """None when the compiled model covers ``scenario`` with ``strategy``, else why not: a
-    plug-in whose flows the kernel lacks (:func:`~ebvs_hybrid.engines.coverage.strategy_not_covered`),
+    plug-in whose flows the kernel lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`),
     or a scenario field the kernel does not model away from its default (the nominal
     controller model, a static target, a constant gain, no smoothing)."""
     why = strategy_not_covered(strategy)

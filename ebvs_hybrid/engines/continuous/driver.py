@@ -41,9 +41,11 @@ The solve_ivp pitfalls and how each is handled:
 **Backends and integrators.** The numbers come from a *model*
 (:mod:`ebvs_hybrid.engines.continuous.models`): ``backend="reference"`` the automaton's
 numpy functions (every scenario and strategy), ``"compiled"`` one call of a compiled
-kernel per evaluation (:mod:`ebvs_hybrid.engines.codegen.flow_kernel`; the built-in
-``ibvs``, ``hold``, ``predict`` on nominal scenarios), ``"auto"`` (the default) the compiled
-one where it covers the run. The segments are integrated by ``solve_ivp`` (the
+kernel per evaluation (:mod:`ebvs_hybrid.engines.codegen.flow_kernel`; every strategy whose
+flows the kernel has, :mod:`~ebvs_hybrid.engines.compiled_coverage`, on nominal scenarios),
+``"auto"`` (the default) the compiled one where it covers the run. A trigger rule's image
+instants and delayed commands are the driver's (:mod:`~ebvs_hybrid.engines.continuous.image_clock`),
+on either model. The segments are integrated by ``solve_ivp`` (the
 integrator of record: ``integrator="solve_ivp"``, and the default with the reference
 backend or a method other than RK45) or by the engine's own RK45 loop
 (:mod:`ebvs_hybrid.engines.continuous.rk45`: scipy's tableau, step control and event

@@ -8,6 +8,8 @@ is one ``ON`` sample (IBVS on it, eq. 1) followed by the hold of its command. Wi
 processing time (:mod:`ebvs_hybrid.servo.latency`) the image's command joins a queue and the
 held command changes at its activation, one more timed stop. For any other strategy a delay
 would make the continuous ON flow a delay differential equation: :func:`image_clock` refuses it.
+The clock reads and writes the run only through its model (``observe``, ``set_state``) and the
+automaton, so it is the same on the reference and the compiled model.
 
 Example
 -------

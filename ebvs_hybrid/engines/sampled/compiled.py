@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
-from ebvs_hybrid.engines.coverage import strategy_not_covered
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
@@ -92,7 +92,7 @@ CHECKED_FIELDS = frozenset(
 
 def _why_not(scenario, strategy) -> str | None:
     """What the kernel does not model in this run (None: it covers it): a strategy whose
-    flows it lacks (:func:`~ebvs_hybrid.engines.coverage.strategy_not_covered`), or a
+    flows it lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), or a
     scenario option."""
     try:
         import casadi  # noqa: F401

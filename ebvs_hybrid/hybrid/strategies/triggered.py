@@ -11,9 +11,9 @@ image instants are the sampler's and do not advance the jump counter ``j`` (they
 one per frame, so they cannot accumulate).
 
 Parameters come from the scenario: ``control.image_every`` (``periodic``), ``control.sigma``
-and ``control.trigger_safety`` (``threshold``, ``self-triggered``). Both engines run them on
-their reference backend (the compiled backends cover the built-in ``ibvs``, ``hold`` and
-``predict`` only, and ``backend="auto"`` picks the reference one).
+and ``control.trigger_safety`` (``threshold``, ``self-triggered``). Their flows are ON and the
+held camera twist (``Flow.HELD_TWIST``), which the kernels have: both engines run them on
+every backend (the drivers own the image clock), ``backend="auto"`` on the compiled one.
 
 Example
 -------
