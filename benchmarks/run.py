@@ -26,6 +26,7 @@ import numpy as np
 
 PAPER = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")
+TRIGGERS = ("periodic", "threshold", "self-triggered")
 
 
 def best(fn, repeat):
@@ -172,6 +173,28 @@ def continuous_runs(repeat: int) -> dict:
                 "same_outcome": r.outcome == ref.outcome,
                 "samples": int(len(r.t)),
             }
+    return out
+
+
+def trigger_runs(repeat: int) -> dict:
+    """One whole run of each trigger rule on both engines, and of a 40 ms command delay on the
+    sampled engine: ``backend="compiled"`` (the default) against ``"reference"``, warm."""
+    import ebvs_hybrid
+    from ebvs_hybrid.engines.continuous.driver import run_continuous
+    from ebvs_hybrid.engines.sampled.driver import run_sampled
+
+    cases = [(n, st, e, {}) for n in PAPER for st in TRIGGERS for e in ("sampled", "continuous")]
+    cases += [("paper-5.2", st, "sampled", {"delay_s": 0.04}) for st in ("hold", "predict", "periodic")]
+    out = {}
+    for name, st, engine, change in cases:
+        sc = ebvs_hybrid.load_scenario(name).replace(**change)
+        run = run_sampled if engine == "sampled" else run_continuous
+        run(sc, st, backend="compiled")  # load / build the kernel
+        t, r = best(lambda: run(sc, st, backend="compiled"), repeat)
+        t_ref, ref = best(lambda: run(sc, st, backend="reference"), max(1, repeat // 2))
+        key = f"{name}/{st}/{engine}" + ("/delay-40ms" if change else "")
+        out[key] = {"s": t, "reference_s": t_ref, "speedup": t_ref / t, "images": int(r.images_processed)}
+        out[key]["same_outcome_and_images"] = (r.outcome, r.images_processed) == (ref.outcome, ref.images_processed)
     return out
 
 
@@ -361,6 +384,7 @@ def main(argv=None) -> int:
     vv = vvs_calls(rep)
     batch = batch_runs(a.n_batch, rep)
     cont = continuous_runs(1 if a.smoke else 3)
+    trig = trigger_runs(1 if a.smoke else 3)
     sw = sweep_run(a.n_sweep)
     csw = continuous_sweeps(a.n_continuous_sweep, a.n_continuous_sweep_before)
     mv1 = mvtb_step(steps, rep)
@@ -388,6 +412,7 @@ def main(argv=None) -> int:
         "vvs_per_call": vv,
         "batch_per_run_frame": batch,
         "continuous_wall": cont,
+        "trigger_runs": trig,
         "sweep": sw,
         "continuous_sweep": csw,
         "report_scaling": rs,
@@ -420,6 +445,9 @@ def main(argv=None) -> int:
             f"{k:28s} {v['s'] * 1e3:7.1f} {v['in_mvtb_steps']:10.0f} {v['reference_s'] * 1e3:8.0f} "
             f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f}"
         )
+    print(f"\n{'trigger rules and delay, one run':44s} {'ms':>7s} {'ref ms':>8s} {'x ref':>6s} {'images':>6s}")
+    for k, v in trig.items():
+        print(f"{k:44s} {v['s'] * 1e3:7.1f} {v['reference_s'] * 1e3:8.1f} {v['speedup']:6.1f} {v['images']:6d}")
     tree = "n/a" if sw["peak_rss_tree_mib"] is None else f"{sw['peak_rss_tree_mib']:.0f} MiB"
     print(
         f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "

@@ -23,4 +23,5 @@ def test_benchmark_smoke(tmp_path):
     assert set(res["single_run_per_frame"]) >= {"paper-5.1/ibvs", "paper-5.2/predict", "steady/hold"}
     assert all(v["speedup_vs_mvtb_step"] > 0 for v in res["batch_per_run_frame"].values())
     assert res["sweep"]["rows"] == 8 * 3
+    assert all(v["same_outcome_and_images"] for v in res["trigger_runs"].values())
     assert "MVTB IBVS.step" in proc.stdout
