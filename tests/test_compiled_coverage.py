@@ -28,6 +28,7 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, Flow, StrategyPlugin, plugins, register
+from ebvs_hybrid.hybrid.strategies.predict import Predict
 
 PAPER = ("paper-5.1", "paper-5.2")
 TRIGGERS = ("periodic", "threshold", "self-triggered")
@@ -164,6 +165,38 @@ def test_a_user_plugin_on_the_held_twist_is_compiled_on_both_engines(creep, pape
             assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in one.crossings]
     aut = Automaton(paper51, "creep")
     assert_same_arc(run_continuous(paper51, "creep", backend="reference"), run_continuous(paper51, "creep"), aut)
+
+
+@dataclass(frozen=True)
+class _PredictLogged(Predict):
+    """``predict`` with a reset of its own (it counts its entries): the straight path still."""
+
+    def enter(self, aut, d, t, resumed):
+        aut.plans.append(t)
+        return super().enter(aut, d, t, resumed)
+
+
+def test_a_straight_path_plugin_with_its_own_reset_in_a_batch(paper52):
+    """Its resets run by Automaton.enter in the array driver (not predict's array form), and
+    the compiled backend reads the path they leave: the batch is the single runs."""
+    p = register(_PredictLogged("predict-logged", Mode.OFF_PREDICT, "p", "k", off_flow=Flow.STRAIGHT_PATH))
+    try:
+        assert strategy_not_covered(p.name) is None
+        q0s = np.array([s.q0 for s in _starts("paper-5.2", 3, seed=2)])
+        for backend in ("reference", "compiled"):
+            b = simulate_batch(paper52, q0=q0s, strategy=p.name, backend=backend)
+            for i, q0 in enumerate(q0s):
+                one = run_sampled(paper52.replace(q0=q0), "predict", backend="reference")
+                assert (b.metrics["outcome"][i], b.metrics["frames"][i]) == (one.outcome, one.frames)
+                assert b.metrics["time_in_mode_OFF_PREDICT"][i] == pytest.approx(
+                    one.metrics["time_in_mode"]["OFF_PREDICT"]
+                )
+                assert b.metrics["final_error_px"][i] == pytest.approx(one.metrics["final_error_px"], abs=TOL)
+                assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in one.crossings]
+    finally:
+        REGISTRY.pop(p.name)
+        Strategy._members.pop(p.name)
+        delattr(Strategy, "PREDICT_LOGGED")
 
 
 # --------------------------------------------------------------- continuous engine
