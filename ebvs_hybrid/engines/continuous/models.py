@@ -17,9 +17,10 @@ Two models: :class:`ReferenceModel` (the automaton's numpy functions; every scen
 strategy) and :class:`CompiledModel` (one call of the compiled kernel of
 :mod:`~ebvs_hybrid.engines.codegen.flow_kernel` per evaluation, and the fused RK45 step;
 it covers every strategy plug-in whose flows the kernel has, on nominal scenarios,
-:func:`~ebvs_hybrid.engines.continuous.backends.why_not`). An evaluation the kernel cannot certify (near a singularity,
-``σ_min(cJ) ≤ 0.02``: damped least squares; a singular ``L̂ᵀL̂``; a non-finite value) is
-redone by the reference functions, so both models are the same model.
+:func:`~ebvs_hybrid.engines.continuous.backends.why_not`). An evaluation the kernel cannot
+certify (near a singularity, ``σ_min(cJ) ≤ 0.02``: damped least squares; a singular
+``L̂ᵀL̂``; a non-finite value) is redone by the reference functions, so both models are the
+same model.
 """
 
 from __future__ import annotations
