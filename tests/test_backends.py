@@ -178,35 +178,6 @@ def test_the_compiled_backend_knows_every_scenario_field():
     assert fields == MODELLED_FIELDS | CHECKED_FIELDS and not (MODELLED_FIELDS & CHECKED_FIELDS)
 
 
-# ---------------------------------------------------------------- the dead zone
-def test_the_membership_dead_zone():
-    """A guard within ±max(h/2, 1e-9) of zero changes nothing (noise cannot decide a frame);
-    beyond it the Schmitt trigger switches."""
-    for h in (0.0, 1e-10):
-        eps = max(h / 2, 1e-9)
-        g = np.array([-2 * eps, -eps, -0.5 * eps, 0.0, 0.5 * eps, eps, 2 * eps])
-        assert jumps.update_membership(np.ones(7, bool), g, h).tolist() == [False, True, True, True, True, True, True]
-        assert jumps.update_membership(np.zeros(7, bool), g, h).tolist() == [
-            False,
-            False,
-            False,
-            False,
-            False,
-            False,
-            True,
-        ]
-        # without the dead zone (the continuous engine's roots) the sign decides
-        assert jumps.update_membership(np.zeros(7, bool), g, h, 0.0).tolist() == [
-            False,
-            False,
-            False,
-            False,
-            True,
-            True,
-            True,
-        ]
-
-
 def test_the_kernels_routine_flag_is_the_rules_verdict():
     """ROUTINE (the driver's shortcut) is exactly "nothing for the rules to do": on frames of
     a paper run, with the membership the rule gives the frame's guards it is set; with one

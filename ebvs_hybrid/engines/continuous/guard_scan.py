@@ -56,7 +56,7 @@ mild violations of (1). (3) For a moving target, the target's own image velocity
 ``∂s/∂t`` over a step is at most its one-sided values at the step's ends (the plate of
 :mod:`ebvs_hybrid.model.moving_target` moves piecewise linearly and only slows down, except at
 the push and at a wall contact, where the later end sees the larger speed).
-``tests/test_continuous.py`` checks the ranges against the dense output's own velocity.
+``tests/test_guard_scan.py`` checks the ranges against the dense output's own velocity.
 
 Not scanned: the depth, joint-limit, singularity and camera-retreat faults (checked at
 step ends by solve_ivp's events, as before). A step whose bisection needs more than
