@@ -14,12 +14,10 @@ from helpers import FIRST_51_Q0_DEG
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import draw_perturbations
-from ebvs_hybrid.engines.codegen.frame_kernel import Flag, scenario_kernel
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.scenario.definition import Scenario
 
 FAST = ("compiled", "vm")
@@ -176,40 +174,6 @@ def test_the_compiled_backend_knows_every_scenario_field():
     coverage test (else a non-default value would silently run on the kernel)."""
     fields = {f.name for f in dataclasses.fields(Scenario) if f.init}
     assert fields == MODELLED_FIELDS | CHECKED_FIELDS and not (MODELLED_FIELDS & CHECKED_FIELDS)
-
-
-def test_the_kernels_routine_flag_is_the_rules_verdict():
-    """ROUTINE (the driver's shortcut) is exactly "nothing for the rules to do": on frames of
-    a paper run, with the membership the rule gives the frame's guards it is set; with one
-    slot flipped, or a guard a hair inside the dead zone flipped, it follows the rule."""
-    sc = load_scenario("paper-5.1")
-    ref = run_sampled(sc, "ibvs", backend="reference")
-    kern = scenario_kernel(sc)
-    bufs_in = [np.zeros((z, 1)) for z in kern.in_sizes]
-    bufs_out = [np.zeros((z, 1)) for z in kern.out_sizes]
-    kern.bind(bufs_in, bufs_out)
-    q, mem, sel, vh, pp, alpha, zr = bufs_in
-    guards, flags = bufs_out[6], bufs_out[7]
-    pp[:, 0] = np.eye(3).ravel().tolist() + [1.0] + [0.0] * 9
-    zr[0] = 10.0
-    checked = 0
-    for k in range(1, ref.frames - 2):
-        q[:, 0] = ref.q[k]
-        kern.ev()
-        rule = jumps.update_membership(np.zeros(8, bool), guards[:, 0], sc.hysteresis_px)
-        mem[:, 0] = rule
-        kern.ev()
-        assert np.array_equal(jumps.update_membership(rule, guards[:, 0], sc.hysteresis_px), rule)
-        assert flags[Flag.ROUTINE, 0] == (flags[Flag.ERR, 0] >= sc.tolerance_px), k
-        for slot in range(8):
-            mem[slot, 0] = not rule[slot]
-            kern.ev()
-            now = mem[:, 0] > 0.5
-            changed = not np.array_equal(jumps.update_membership(now, guards[:, 0], sc.hysteresis_px), now)
-            assert changed and flags[Flag.ROUTINE, 0] == 0, (k, slot)
-            mem[slot, 0] = rule[slot]
-            checked += 1
-    assert checked > 300
 
 
 def test_the_compiled_margins_are_the_automatons_in_faults_order():

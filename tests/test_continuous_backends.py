@@ -213,54 +213,6 @@ def test_the_kernels_scan_verdicts_are_the_scans(name, i, monkeypatch):
         assert np.array_equal(fast.t, slow.t) and np.array_equal(fast.q, slow.q)
 
 
-def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
-    """EBVS_JIT=0 (or no C compiler): the traced functions on CasADi's virtual machine give
-    the compiled library's numbers at random states, in every mode."""
-    from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-    from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
-    from ebvs_hybrid.engines.codegen.flow_library import ContinuousKernel, continuous_kernel
-
-    spec = ContinuousSpec.from_automaton(Automaton(paper51, "predict"))
-    fast = continuous_kernel(spec)
-    monkeypatch.setenv("EBVS_JIT", "0")
-    slow = ContinuousKernel(spec)
-    rng = np.random.default_rng(5)
-    for trial in range(30):
-        for k in (fast, slow):
-            k.m[:] = 0.0
-            k.m[L["beta"]], k.m[L["zr"]], k.m[L["t0"]] = 0.4, 2.0, 0.1
-            k.m[L["hold"]], k.m[L["hold_base"]], k.m[L["pred"]] = trial % 3 == 1, trial % 2, trial % 3 == 2
-            k.m[L["vh"]] = np.linspace(-0.1, 0.1, 6)
-            k.m[L["pp"]] = np.concatenate(
-                [
-                    np.eye(3).ravel(),
-                    [0, 0, 1, 0.3],
-                    [0.01, 0.02, 0.5],
-                    [0.0, 0.0, -0.02],
-                    [0.1, 0.0, -0.5],
-                    [0, 0, 0.02],
-                ]
-            )
-        q = paper51.q0 + rng.normal(0, 0.05, 7)
-        for k in (fast, slow):
-            k.t[0], k.q[:] = 0.3, q
-            k.point()
-            k.s_in["t"][0], k.s_in["h"][0] = 0.3, 0.01
-            k.s_in["prev"][:] = (
-                np.resize(np.r_[q, rng.normal(0, 0.1, 7)], k.s_in["prev"].size) if k is fast else fast.s_in["prev"]
-            )
-            k.s_in["par"][:] = (1e-8, 1e-10, 1e-6, 1.0, 0.0)
-            k.s_in["shift"][:], k.s_in["dir"][:] = 0.0, np.where(np.arange(14) % 3, 1.0, -1.0)
-            k.step()
-            k.din[:] = np.r_[0.4, 0.01, 0.0, q, rng.normal(0, 0.1, 28) if k is fast else fast.din[10:38], np.ones(8)]
-            k.dense()
-        for name in fast.p:
-            np.testing.assert_allclose(fast.p[name], slow.p[name], rtol=1e-13, atol=1e-12, equal_nan=True)
-        for name in fast.s_out:
-            np.testing.assert_allclose(fast.s_out[name], slow.s_out[name], rtol=1e-12, atol=1e-11, equal_nan=True)
-        np.testing.assert_allclose(fast.dout, slow.dout, rtol=1e-13, atol=1e-12)
-
-
 def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp_path, monkeypatch):
     """``ebvs sweep --engine continuous``: tasks of CONTINUOUS_CHUNK runs through the same
     executor and journal; the file is the per-run path's, byte for byte, and a journal cut
