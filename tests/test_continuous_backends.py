@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from arcs import assert_same_arc
+from helpers import random_starts
 
 import ebvs_hybrid
 from ebvs_hybrid import ModelError
-from ebvs_hybrid.analysis.sweep import draw_perturbations
 from ebvs_hybrid.engines.continuous.backends import why_not
 from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.hybrid.automaton import Automaton
@@ -68,19 +68,6 @@ def test_every_shipped_scenario_and_strategy(name, strategy):
         assert len(str(exc.value).splitlines()) == 1
 
 
-def _random_starts(name: str, n: int):
-    sc = ebvs_hybrid.load_scenario(name)
-    out = []
-    for dq in draw_perturbations(sc, 4 * n, 11, 1.0):
-        try:
-            out.append(sc.replace(q0=sc.q0 + np.radians(dq)))
-        except ModelError:
-            continue
-        if len(out) == n:
-            return out
-    raise AssertionError("too few valid starts")
-
-
 STARTS = [(name, i) for name in ("paper-5.1", "paper-5.2") for i in range(10)]
 _STARTS: dict = {}
 
@@ -89,7 +76,7 @@ _STARTS: dict = {}
 def test_random_starts(name, i):
     """20 perturbed starts (the sweep's draws, seed 11), each with ibvs, hold and predict."""
     if name not in _STARTS:
-        _STARTS[name] = _random_starts(name, 10)
+        _STARTS[name] = random_starts(name, 10)
     sc = _STARTS[name][i]
     for st in ("ibvs", "hold", "predict"):
         ref, fast, ivp = _runs(sc, st)
@@ -195,22 +182,6 @@ def test_bad_backend_and_integrator(paper51):
         run_continuous(paper51, "hold", integrator="euler")
     with pytest.raises(ModelError, match=r"^integrator: "):
         run_continuous(paper51, "hold", integrator="rk45", method="DOP853")
-
-
-@pytest.mark.parametrize("name, i", [("paper-5.1", k) for k in range(3)] + [("paper-5.2", k) for k in range(3)])
-def test_the_kernels_scan_verdicts_are_the_scans(name, i, monkeypatch):
-    """The fused step's verdicts on each step (settled; bracketed, with its crossing margins:
-    ``scan_kernel``) give the very arc of ``GuardScan._scan_step`` deciding every step."""
-    from ebvs_hybrid.engines.continuous import rk45 as continuous_rk
-
-    sc = ebvs_hybrid.load_scenario(name) if i == 0 else _random_starts(name, 3)[i]
-    for st in ("ibvs", "hold", "predict"):
-        fast = run_continuous(sc, st)
-        monkeypatch.setattr(continuous_rk, "KERNEL_VERDICTS", False)
-        slow = run_continuous(sc, st)
-        monkeypatch.setattr(continuous_rk, "KERNEL_VERDICTS", True)
-        assert fast.crossings == slow.crossings and fast.outcome == slow.outcome
-        assert np.array_equal(fast.t, slow.t) and np.array_equal(fast.q, slow.q)
 
 
 def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp_path, monkeypatch):
