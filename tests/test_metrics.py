@@ -18,7 +18,9 @@ from ebvs_hybrid.hybrid.regions import Crossing
 from ebvs_hybrid.hybrid.results import SimulationResult
 
 # The arc, one sample a row: t, j, mode. Jumps at 0.2 (ON → OFF_HOLD), 0.5 (→ ON),
-# 0.8 (a crossing without an event, ON stays ON), 0.9 (→ OFF_PREDICT), ending at 1.0.
+# 0.8 (a crossing without an event, ON stays ON), each with the samples before and after
+# at one time (the continuous engine's record), and at 0.95 (→ OFF_PREDICT) with one
+# sample a frame (the sampled engine's: the mode of a sample holds until the next one).
 ARC = [
     (0.0, 0, "ON"),
     (0.1, 0, "ON"),
@@ -29,14 +31,14 @@ ARC = [
     (0.8, 2, "ON"),
     (0.8, 3, "ON"),
     (0.9, 3, "ON"),
-    (0.9, 4, "OFF_PREDICT"),
+    (0.95, 4, "OFF_PREDICT"),
     (1.0, 4, "OFF_PREDICT"),
 ]
 CROSSINGS = [
     Crossing(0.2, 1, 1, "square", "out", True),
     Crossing(0.5, 2, 2, "band", "in", True),
     Crossing(0.8, 3, 3, "square", "in", False),
-    Crossing(0.9, 4, 2, "band", "out", True),
+    Crossing(0.95, 4, 2, "band", "out", True),
 ]
 
 
@@ -76,15 +78,15 @@ def test_the_metrics_of_a_hand_built_arc(paper51):
     m = r.metrics
     assert (m["scenario"], m["strategy"], m["engine"]) == ("paper-5.1", "predict", "sampled")
     assert (m["converged"], m["outcome"], m["t_final"]) == (False, "timeout", 1.0)
-    # ON: [0, 0.2] and [0.5, 0.9]; OFF_HOLD: [0.2, 0.5]; OFF_PREDICT: [0.9, 1.0]
+    # ON: [0, 0.2] and [0.5, 0.95]; OFF_HOLD: [0.2, 0.5]; OFF_PREDICT: [0.95, 1.0]
     tim = m["time_in_mode"]
     assert set(tim) == {mode.value for mode in Mode}  # every mode, the unvisited ones at 0
-    assert tim["ON"] == pytest.approx(0.6) and tim["OFF_HOLD"] == pytest.approx(0.3)
-    assert tim["OFF_PREDICT"] == pytest.approx(0.1) and tim["OFF_ODOMETRY"] == 0.0
+    assert tim["ON"] == pytest.approx(0.65) and tim["OFF_HOLD"] == pytest.approx(0.3)
+    assert tim["OFF_PREDICT"] == pytest.approx(0.05) and tim["OFF_ODOMETRY"] == 0.0
     assert sum(tim.values()) == pytest.approx(r.t_final)
     assert (m["n_events"], m["n_crossings"], m["mode_switches"], m["off_intervals"]) == (3, 4, 3, 2)
     assert m["events"] == [c.as_dict() for c in CROSSINGS if c.event]
-    assert m["min_inter_event_time"] == pytest.approx(0.3)  # 0.2 → 0.5 and 0.5 → 0.9
+    assert m["min_inter_event_time"] == pytest.approx(0.3)  # 0.2 → 0.5 and 0.5 → 0.95
     assert m["final_error_px"] == 10.0  # the last sample is (10, -10) px off s*
     assert m["min_border_margin_px"] == 3.0
     assert (m["frames"], m["images_processed"]) == (26, 7)
