@@ -61,7 +61,8 @@ def test_project_matches_opencv(P, cam):
 @SETTINGS
 @given(points_in_front())
 def test_project_matches_mvtb(P):
-    mvtb = pytest.importorskip("machinevisiontoolbox")
+    import machinevisiontoolbox as mvtb
+
     rho = 1e-5
     c = mvtb.CentralCamera(f=CAM.fx * rho, rho=rho, pp=(CAM.cx, CAM.cy), imagesize=(CAM.width, CAM.height))
     assert np.allclose(c.K, CAM.K)
@@ -113,7 +114,8 @@ def test_interaction_matrix_known_value_and_row_order():
 @SETTINGS
 @given(points_in_front())
 def test_interaction_matrix_matches_mvtb(P):
-    mvtb = pytest.importorskip("machinevisiontoolbox")
+    import machinevisiontoolbox as mvtb
+
     rho = 1e-5
     c = mvtb.CentralCamera(f=CAM.fx * rho, rho=rho, pp=(CAM.cx, CAM.cy), imagesize=(CAM.width, CAM.height))
     uv = CAM.project(P)
@@ -121,7 +123,8 @@ def test_interaction_matrix_matches_mvtb(P):
 
 
 def test_interaction_matrix_matches_mvtb_anisotropic():
-    mvtb = pytest.importorskip("machinevisiontoolbox")
+    import machinevisiontoolbox as mvtb
+
     f = 5e-3
     c = mvtb.CentralCamera(
         f=f, rho=(f / CAM_ANISO.fx, f / CAM_ANISO.fy), pp=(CAM_ANISO.cx, CAM_ANISO.cy), imagesize=(640, 480)

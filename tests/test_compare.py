@@ -128,7 +128,8 @@ def test_the_cli_writes_the_csv_and_the_page_the_same_with_two_workers(tmp_path,
 
 
 def test_a_dask_cluster_gives_the_same_rows(in_process):
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     from ebvs_hybrid.analysis.executors import DaskExecutor
 
     cluster = distributed.LocalCluster(

@@ -118,7 +118,6 @@ class Listener:
 
 @pytest.mark.parametrize("reply", [b"", b"\xff" * 64 + b"garbage"])
 def test_a_listener_that_is_no_scheduler_is_one_error_within_the_deadline(reply):
-    pytest.importorskip("distributed")
     listener = Listener(reply)
     try:
         t0 = time.monotonic()
@@ -130,7 +129,6 @@ def test_a_listener_that_is_no_scheduler_is_one_error_within_the_deadline(reply)
 
 
 def test_cli_scheduler_garbage_peer_and_other_schemes_are_one_line(capsys, tmp_path, monkeypatch):
-    pytest.importorskip("distributed")
     monkeypatch.chdir(tmp_path)
     listener = Listener(b"\x00\x01" * 40)
     try:
@@ -144,7 +142,6 @@ def test_cli_scheduler_garbage_peer_and_other_schemes_are_one_line(capsys, tmp_p
 
 
 def test_library_misuse_of_the_executors_is_an_ebvs_error():
-    pytest.importorskip("distributed")
     for bad in [42, None, 1.5]:
         with pytest.raises(ModelError, match="scheduler"):
             DaskExecutor(bad)
@@ -232,7 +229,6 @@ def _sweep_then(ex, action):
 
 
 def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tmp_path):
-    pytest.importorskip("distributed")
     from ebvs_hybrid.analysis.sweep import sweep
 
     with _dask_cluster() as (ex, scheduler):
@@ -257,7 +253,6 @@ def test_a_scheduler_lost_mid_sweep_is_one_error_and_the_rows_so_far_are_kept(tm
 def test_a_scheduler_that_stays_connected_but_falls_silent_is_caught_by_the_probe(tmp_path):
     """SIGSTOP: the scheduler's sockets stay open, nothing answers; the probe after
     ``probe_after`` seconds without a finished task reports it within its timeout."""
-    pytest.importorskip("distributed")
     from ebvs_hybrid.analysis.sweep import sweep
 
     with _dask_cluster(probe_after=1.0) as (ex, scheduler):

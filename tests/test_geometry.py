@@ -274,7 +274,8 @@ def test_rpy2tr_is_zyx(roll, pitch, yaw):
 
     R = sm.rpy2tr(roll, pitch, yaw)[:3, :3]
     assert np.allclose(R, rz(yaw) @ ry(pitch) @ rx(roll), atol=1e-12)
-    smb = pytest.importorskip("spatialmath.base")
+    import spatialmath.base as smb
+
     assert np.allclose(R, smb.rpy2r(roll, pitch, yaw, order="zyx"), atol=1e-12)
 
 

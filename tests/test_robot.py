@@ -29,7 +29,8 @@ qdot_st = st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7).map(np.array)
 
 @pytest.fixture(scope="module")
 def rtb_robot():
-    rtb = pytest.importorskip("roboticstoolbox")
+    import roboticstoolbox as rtb
+
     links = [
         rtb.RevoluteDH(a=a, d=d, alpha=alpha, offset=off, qlim=R.qlim[:, i])
         for i, (a, d, alpha, off) in enumerate(R.dh)

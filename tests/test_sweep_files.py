@@ -48,7 +48,7 @@ def test_a_bad_csv_is_one_error_naming_its_line(tmp_path, rows, cell, where, wha
 
 
 def test_parquet_with_string_columns_is_one_line(tmp_path, rows):
-    pa = pytest.importorskip("pyarrow")
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     p = tmp_path / "s.parquet"

@@ -183,7 +183,8 @@ class KillOneWorker:
 
 
 def test_dask_worker_killed_mid_sweep_loses_nothing(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     from ebvs_hybrid.analysis.sweep import DaskExecutor
 
     n, seed = 4, 5
