@@ -1,5 +1,7 @@
 """The continuous engine: solve_ivp event location and each of its pitfalls."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -185,7 +187,7 @@ def test_margin_pieces_are_the_margins(paper51, hysteresis):
         uv = np.vstack([rng.uniform(-20, 660, 4), rng.uniform(-20, 500, 4)])
         member = rng.random((4, 2)) < 0.5
         x = uv.T.ravel()
-        ref = scan.margins(member, gs._UV(uv))
+        ref = scan.margins(member, SimpleNamespace(uv=uv))  # the part of an observation the margins read
         for j, (rows, sg, c, is_min) in enumerate(
             gs.margin_pieces(aut.regions, member, scan.half_h, paper51.tolerance_px)
         ):

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, Regions, any_on, crossings, detect_on, is_event
+from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, Regions, any_on, detect_on
 
 SETTINGS = settings(max_examples=50, deadline=None)
 
@@ -124,46 +124,14 @@ def test_detect_on(member, first):
 
 
 @SETTINGS
-@given(memberships, memberships)
-def test_is_event_iff_any_on_flips(before, after):
-    assert is_event(before, after) == (bool(before.any()) != bool(after.any()))
-
-
-def test_is_event_examples():
-    off = np.zeros((N, 2), bool)
-    one = off.copy()
-    one[2, 1] = True
-    two = one.copy()
-    two[0, 0] = True
-    assert is_event(off, one) and is_event(two, off)
-    assert not is_event(one, two)  # still ON: a crossing but not an event
-    assert not is_event(off, off)
-
-
-@SETTINGS
-@given(memberships, memberships)
-def test_crossings_lists_exactly_the_changes(before, after):
-    cr = crossings(before, after)
-    expected = {(i, k) for i in range(N) for k in range(2) if before[i, k] != after[i, k]}
-    assert {(i, k) for i, k, _ in cr} == expected
-    assert len(cr) == len(expected)
-    assert [(i, k) for i, k, _ in cr] == sorted(expected)  # feature, then region
-    for i, k, direction in cr:
-        assert isinstance(i, int) and isinstance(k, int)
-        assert direction == ("in" if after[i, k] else "out")
-        assert direction == ("out" if before[i, k] else "in")
-    assert crossings(before, before) == []
-
-
-@SETTINGS
 @given(st.one_of(feature_sets(), near_star()), st.one_of(feature_sets(), near_star()))
-def test_crossings_between_real_samples(uv0, uv1):
+def test_a_membership_change_is_a_guard_sign_change(uv0, uv1):
     before, after = REG.membership(uv0), REG.membership(uv1)
     g0, g1 = REG.guards(uv0), REG.guards(uv1)
-    for i, k, direction in crossings(before, after):
-        if direction == "in":
+    for i, k in np.argwhere(before != after):
+        if after[i, k]:  # in
             assert g0[i, k] <= 0 < g1[i, k]
-        else:
+        else:  # out
             assert g1[i, k] <= 0 < g0[i, k]
 
 

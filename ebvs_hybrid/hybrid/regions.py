@@ -28,7 +28,7 @@ import numpy as np
 
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["Regions", "REGION_NAMES", "Crossing", "crossings", "any_on", "detect_on", "is_event"]
+__all__ = ["Regions", "REGION_NAMES", "Crossing", "any_on", "detect_on"]
 
 REGION_NAMES = ("band", "square")
 
@@ -127,15 +127,3 @@ def detect_on(member: np.ndarray, first_iteration: bool) -> bool:
     """The event detector (seed §3): ON while any feature is in ON, OFF when all are in OFF,
     and ON at the first iteration wherever the features are."""
     return first_iteration or any_on(member)
-
-
-def is_event(before: np.ndarray, after: np.ndarray) -> bool:
-    """A change of membership is an *event* when it flips "some feature is in ON"."""
-    return any_on(before) != any_on(after)
-
-
-def crossings(before: np.ndarray, after: np.ndarray) -> list[tuple[int, int, str]]:
-    """The crossings between two membership samples, in a fixed priority order (feature,
-    then region): ``(feature_index, region_index, direction)`` with 0-based indices."""
-    changed = np.argwhere(before != after)
-    return [(int(i), int(k), "in" if after[i, k] else "out") for i, k in changed]

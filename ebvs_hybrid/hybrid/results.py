@@ -20,7 +20,7 @@ import numpy as np
 from ebvs_hybrid.hybrid.regions import Crossing
 from ebvs_hybrid.hybrid.strategies import predicting_modes
 
-__all__ = ["SimulationResult", "Recorder"]
+__all__ = ["SimulationResult"]
 
 
 @dataclass
@@ -130,38 +130,3 @@ class SimulationResult:
         if "metrics" not in self.extra:
             self.extra["metrics"] = compute_metrics(self)
         return self.extra["metrics"]
-
-
-class Recorder:
-    """Collects samples of the arc as an engine produces them."""
-
-    def __init__(self):
-        self.t, self.j, self.q, self.uv, self.v, self.mode, self.s_ctrl = [], [], [], [], [], [], []
-
-    def add(self, t, j, q, uv, v, mode, s_ctrl=None):
-        self.t.append(float(t))
-        self.j.append(int(j))
-        self.q.append(np.array(q, dtype=float))
-        self.uv.append(np.array(uv, dtype=float))
-        self.v.append(np.array(v, dtype=float))
-        self.mode.append(mode.value if hasattr(mode, "value") else str(mode))
-        self.s_ctrl.append(np.full(np.shape(uv), np.nan) if s_ctrl is None else np.array(s_ctrl, dtype=float))
-
-    def arrays(self):
-        return (
-            np.array(self.t),
-            np.array(self.j, dtype=int),
-            np.array(self.q),
-            np.array(self.uv),
-            np.array(self.v),
-            np.array(self.mode),
-        )
-
-    def controller_features(self) -> np.ndarray:
-        """(K, 2, N) the features the law used at each sample."""
-        return np.array(self.s_ctrl)
-
-    def columns(self) -> dict:
-        """The recorded arc as the array fields of :class:`SimulationResult`."""
-        t, j, q, uv, v, mode = self.arrays()
-        return dict(t=t, j=j, q=q, features=uv, twist=v, mode=mode, controller_features=self.controller_features())

@@ -237,10 +237,6 @@ class Scenario:
     def step_bound(self) -> float:
         return self.max_step if self.max_step is not None else self.frame_period / 2
 
-    @property
-    def cMo_star(self) -> np.ndarray:
-        return sm.transl(*(self.camera.backproject(self.s_star, self.Z_star).mean(axis=1)))
-
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed, validated again; a name that is not a field one
         can set (a typo, a derived field such as ``wMo``) is a :class:`ModelError`."""

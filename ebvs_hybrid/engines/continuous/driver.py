@@ -77,7 +77,6 @@ __all__ = ["run_continuous", "INTEGRATORS"]
 
 INTEGRATORS = ("auto", "solve_ivp", "rk45")
 
-_CONVERGED = "converged"
 # What numpy raises on a non-finite state deep inside the flow or a guard.
 _NUMERICAL = (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError)
 

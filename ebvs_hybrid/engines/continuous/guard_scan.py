@@ -456,10 +456,3 @@ class GuardScan:
             return None
         t = float(best[0])
         return Hit(t, np.asarray(interp(t), dtype=float), best[1])
-
-
-@dataclass(frozen=True)
-class _UV:
-    """The part of an observation the margins read."""
-
-    uv: np.ndarray

@@ -11,12 +11,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ebvs_hybrid.hybrid.automaton import MODES, Outcome
+from ebvs_hybrid.hybrid.automaton import MODES
 from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing
 
-__all__ = ["CrossingLogs", "RunRecord", "MetricsRecord", "OUTCOMES"]
+__all__ = ["CrossingLogs", "RunRecord", "MetricsRecord"]
 
-OUTCOMES = [None] + list(Outcome)  # outcome codes (0: not ended)
 
 GROW_FROM = 256  # frames the records hold before they first grow
 
