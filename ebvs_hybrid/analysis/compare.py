@@ -1,4 +1,4 @@
-"""``ebvs compare``: every strategy against periodic IBVS at the same image budget.
+"""``ebvs compare``: the event-based strategies against periodic IBVS at the same image budget.
 
 A triggering rule must be judged against periodic control at the same average rate, not
 against full-rate control alone (Antunes and Hespanha, arXiv 2310.17033). For ``n`` perturbed
@@ -8,10 +8,12 @@ batch path :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch`, sampled en
 - the paper's region rules ``hold``, ``predict`` and ``odometry`` (seed §3-4),
 - the literature's rules: ``threshold`` at a few ``σ`` and ``self-triggered`` at a few ``σ``
   (:mod:`ebvs_hybrid.hybrid.triggers`),
-- ``ibvs`` (every frame) and ``periodic`` at ``m = 2, 3, 4, 6, 8, ...`` until its mean image count
-  is below every event-based strategy's, so that the periodic ladder brackets them all,
+- ``ibvs`` (every frame) and ``periodic`` at ``m = 2, 3, 4, 5, 6, 8, ...`` (:data:`PERIODS`) until
+  its mean image count is below every event-based strategy's, so that the periodic ladder
+  brackets them all,
 
-and reports per configuration (:data:`COLUMNS`): the mean number of images processed, the
+that is every built-in strategy but ``predict-fov`` (``paper=`` chooses the region rules), and
+reports per configuration (:data:`COLUMNS`): the mean number of images processed, the
 success rate (converged) with its 95 % Wilson interval, the mean time to converge of the
 runs that converged, the median final error, the smallest border margin over all runs, the
 data load of a frame camera (the model of :mod:`ebvs_hybrid.analysis.dataload`; the threshold

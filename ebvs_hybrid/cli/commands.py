@@ -265,8 +265,9 @@ def _delays(text: str) -> tuple[float, ...]:
 
 
 def cmd_compare(a):
-    """``ebvs compare``: every strategy against periodic IBVS at the same image budget
-    (:mod:`ebvs_hybrid.analysis.compare`; the page: :mod:`ebvs_hybrid.report.compare_page`)."""
+    """``ebvs compare``: the region rules ``hold``, ``predict``, ``odometry`` and the trigger rules
+    ``threshold``, ``self-triggered`` against periodic IBVS (``ibvs``, ``periodic``) at the same
+    image budget (:mod:`ebvs_hybrid.analysis.compare`; the page: :mod:`ebvs_hybrid.report.compare_page`)."""
     from ebvs_hybrid.analysis.compare import compare, verdicts, write_csv
     from ebvs_hybrid.report.compare_page import write_page
     from ebvs_hybrid.scenario.definition import load_scenario

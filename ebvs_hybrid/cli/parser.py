@@ -177,7 +177,8 @@ def _add_report(sub) -> None:
 
 def _add_compare(sub) -> None:
     s = sub.add_parser(
-        "compare", help="every strategy against periodic IBVS at the same image budget (compare.csv, compare.html)"
+        "compare",
+        help="the region and trigger rules against periodic IBVS at the same image budget (compare.csv, compare.html)",
     )
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--n", required=True, help="number of perturbed starts (>= 1)")

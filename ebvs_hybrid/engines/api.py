@@ -33,7 +33,9 @@ def simulate(
     backend: str = "auto",
 ) -> SimulationResult:
     """Run one scenario (a :class:`Scenario`, a built-in name or a TOML path) with a strategy
-    (any registered plug-in: the built-in ``ibvs``, ``hold``, ``predict``, ``odometry``, ``predict-fov``; default the scenario's own) on an engine
+    (any plug-in of :data:`ebvs_hybrid.hybrid.strategies.REGISTRY`: the eight built-in ``ibvs``,
+    ``hold``, ``predict``, ``odometry``, ``predict-fov``, ``periodic``, ``threshold`` and
+    ``self-triggered``, or one registered by the user; default the scenario's own) on an engine
     (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that
     covers the run: the sampled engine's ``compiled``, ``vm``, ``reference``; the continuous
     engine's ``compiled``, ``reference``."""

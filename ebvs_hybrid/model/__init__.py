@@ -1,3 +1,3 @@
 """The model layer: rigid-body geometry, the DH robot, the camera and the model files.
 
-Nothing here knows of modes, laws or engines (docs/design.md, "Layers")."""
+Nothing here knows of modes, laws or engines (docs/design.md, "The house")."""

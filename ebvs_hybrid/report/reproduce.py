@@ -13,15 +13,16 @@ Beyond the paper, the report has more sections:
   prediction error, and the data load of a frame camera against an event camera,
   :mod:`ebvs_hybrid.analysis.dataload`);
 - ``triggers``: ``ebvs compare``'s rows (:mod:`ebvs_hybrid.analysis.compare`) for
-  ``compare_runs`` perturbed starts of both paper scenarios: every strategy against periodic
-  IBVS at the same image budget, the Pareto figure and the verdicts of
+  ``compare_runs`` perturbed starts of both paper scenarios: the region and trigger rules
+  against periodic IBVS at the same image budget, the Pareto figure and the verdicts of
   :mod:`ebvs_hybrid.report.compare_page`; rows in ``compare_<scenario>.csv``;
 - ``sweep``: a small Monte Carlo sweep (:func:`ebvs_hybrid.analysis.sweep.sweep`, ``sweep_runs``
-  perturbed starts × all strategies, sampled engine) per paper scenario, summarised per
-  strategy; the rows are written to ``sweep_<scenario>.csv``;
+  perturbed starts × the strategies the batch runs in one frame loop, :func:`array_path_strategies`
+  (the trigger rules have the ``triggers`` section), sampled engine) per paper scenario,
+  summarised per strategy; the rows are written to ``sweep_<scenario>.csv``;
 - ``robustness``: pixel noise × focal-length error (:mod:`ebvs_hybrid.servo.uncertainty`) on
   ``paper-5.2`` (:func:`robustness_rows`, sampled engine): success rate and final error per
-  strategy and condition; rows in ``robustness_<scenario>.csv``;
+  strategy of the sweep and condition; rows in ``robustness_<scenario>.csv``;
 - ``moving-target``: the scenario whose plate is pushed during OFF_PREDICT
   (:mod:`ebvs_hybrid.model.moving_target`), every strategy with its prediction error.
 

@@ -1,2 +1,2 @@
 """The continuous engine: the hybrid arc integrated with the guards located exactly
-(docs/engines.md, "The continuous engine")."""
+(docs/engines.md, "`continuous`: the hybrid arc of record")."""

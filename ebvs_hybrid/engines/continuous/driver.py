@@ -1,9 +1,12 @@
-"""The continuous engine: a hybrid arc over ``(t, j)`` integrated by ``solve_ivp``.
+"""The continuous engine: a hybrid arc over ``(t, j)``, one flow segment after another.
 
-Flows are integrated by :func:`scipy.integrate.solve_ivp`; the region guards, the
-convergence test and the fault margins are its terminal ``events``; each located crossing
-ends the segment, the automaton's jump is applied, and integration restarts from the jump
-state.
+Each flow segment is integrated by the engine's own RK45 loop
+(:mod:`ebvs_hybrid.engines.continuous.rk45`, the default wherever the compiled backend covers
+the run) or by :func:`scipy.integrate.solve_ivp` (the integrator of record: the default on the
+reference backend, and ``integrator="solve_ivp"``); see *Backends and integrators* below. The
+region guards, the convergence test and the fault margins are the segment's terminal events
+(solve_ivp's ``events``, located the same way by the own loop); each located crossing ends
+the segment, the automaton's jump is applied, and integration restarts from the jump state.
 
 **The guarantee.** Every visit of a feature into or out of a region that goes deeper than
 ``hybrid.guard_resolution_px`` (default 1e-6 px) is reported, however short, with respect
@@ -11,7 +14,7 @@ to the integrator's dense output (the same holds for the convergence test and th
 feature-left-image fault); the step bound ``hybrid.max_step_s`` changes the cost, not the
 crossings. How, and what the rate bound assumes: :mod:`ebvs_hybrid.engines.continuous.guard_scan`.
 
-The solve_ivp pitfalls and how each is handled:
+The pitfalls of solve_ivp's event handling (the own RK45 loop handles events as it does), and how each is handled:
 
 - *Events are only checked at step ends*, so a guard that goes in and out within one step
   is missed by the events alone. After every segment the certified scan

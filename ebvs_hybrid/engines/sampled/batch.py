@@ -46,8 +46,9 @@ class BatchResult:
     """N runs of one scenario and strategy.
 
     ``metrics`` maps each name of :data:`METRIC_NAMES` to an array of length N with the
-    single run's ``result.metrics`` value (``time_in_mode`` split per mode). For a start the
-    scenario rejects (outcome ``"invalid_start"``) the counts are -1 and the floats NaN;
+    single run's ``result.metrics`` value, ``time_in_mode`` split into one column
+    ``time_in_mode_<MODE>`` for every mode of :class:`~ebvs_hybrid.hybrid.modes.Mode`. For a
+    start the scenario rejects (outcome ``"invalid_start"``) the counts are -1 and the floats NaN;
     ``min_inter_event_time`` is NaN for a run with fewer than two events (None in the
     single-run metrics). ``valid`` marks the simulated runs; ``crossings[i]`` is run i's
     crossing log (``events(i)``: the seed's events, as ``result.events``).

@@ -10,7 +10,10 @@ import numpy as np
 class FrameOutputs:
     """A backend's values of one frame, arrays with one column per active run (the driver
     reads them; :meth:`FrameBackend.evaluate` fills them, in place for the columns it is
-    asked to redo). See :class:`FrameBackend` for what each holds."""
+    asked to redo). See :class:`FrameBackend` for what each holds. The slots here are the
+    values every backend stores alike; ``finite`` is each backend's own: a slot of
+    :class:`ReferenceOutputs` (what :meth:`allocate` returns), a property reading the
+    kernel's flags in :class:`~ebvs_hybrid.engines.sampled.compiled.KernelOutputs`."""
 
     __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
     uv: np.ndarray
@@ -26,7 +29,7 @@ class FrameOutputs:
 
     @classmethod
     def allocate(cls, A: int, n: int, npts: int) -> FrameOutputs:
-        """Outputs of ``A`` runs (NaN until evaluated)."""
+        """Outputs of ``A`` runs (NaN until evaluated), as :class:`ReferenceOutputs`."""
         o = ReferenceOutputs()
         o.finite = np.ones(A, bool)
         o.uv, o.guards, o.s_ctrl, o.meas = (np.full((2 * npts, A), np.nan) for _ in range(4))
@@ -40,6 +43,8 @@ class FrameOutputs:
 
 
 class ReferenceOutputs(FrameOutputs):
+    """:class:`FrameOutputs` with ``finite`` stored (the reference backend writes it per run)."""
+
     __slots__ = ("finite",)
     finite: np.ndarray
 
@@ -65,8 +70,10 @@ class FrameBackend:
 
     :meth:`evaluate` returns a :class:`FrameOutputs`, for each run:
 
-    1. ``finite``: the joints and the camera-frame points are finite (else the run ends as
-       ``non_finite_state`` and nothing else is read);
+    1. ``finite`` ``(A,)`` booleans: the joints and the camera-frame points are finite (else
+       the run ends as ``non_finite_state`` and nothing else is read); not a slot of
+       :class:`FrameOutputs` but of its subclass for each backend (stored, or read from the
+       compiled kernel's flags);
     2. ``uv`` ``(2N, A)`` the true image (``u1..uN, v1..vN``) and ``Pc`` ``(3N, A)`` the
        camera-frame points;
     3. ``guards`` ``(2N, A)`` the region guards of ``uv`` (:meth:`Regions.guards
