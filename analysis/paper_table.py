@@ -1,8 +1,8 @@
-"""The README's table of the paper scenarios: every engine and frame rate, as the code runs it.
+"""The table of the paper scenarios in docs/results.md: every engine and frame rate, as the code runs it.
 
     .venv/bin/python analysis/paper_table.py
 
-prints the Markdown table; ``tests/test_paper_scenarios.py`` checks that the README holds
+prints the Markdown table; ``tests/test_paper_scenarios.py`` checks that docs/results.md holds
 exactly this text.
 """
 

@@ -12,7 +12,7 @@ in proportion to ``T``: the ``gap/T`` column stays bounded.
 
     .venv/bin/python analysis/t_to_zero.py --n 40 --json t_to_zero.json
 
-prints a Markdown table (the README's) and, with ``--json``, writes the rows.
+prints a Markdown table (the one in docs/engines.md) and, with ``--json``, writes the rows.
 """
 
 from __future__ import annotations

@@ -175,7 +175,7 @@ def test_scenario_round_trip_and_push_during_off_predict():
     assert r.mode[k] == "OFF_PREDICT"
 
 
-# The documented outcomes (models/scenarios/moving-target.toml, README "Beyond the paper").
+# The documented outcomes (models/scenarios/moving-target.toml, docs/results.md "A moving target: what happens").
 OUTCOMES = {"ibvs": "converged", "hold": "converged", "predict": "local_minimum", "odometry": "local_minimum"}
 
 

@@ -81,7 +81,7 @@ def test_classical_ibvs_processes_more_images_than_predict(paper_runs, name, eng
     assert ibvs["mode_switches"] == 0 and ibvs["n_events"] >= 1  # events counted, never acted on
 
 
-def test_the_readme_table_is_what_the_code_prints(paper_runs):
+def test_the_results_table_is_what_the_code_prints(paper_runs):
     import importlib.util
     from pathlib import Path
 
@@ -89,13 +89,13 @@ def test_the_readme_table_is_what_the_code_prints(paper_runs):
     spec = importlib.util.spec_from_file_location("paper_table", root / "analysis" / "paper_table.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    readme = (root / "README.md").read_text()
-    block = readme.split("<!-- paper-table: analysis/paper_table.py -->\n")[1].split("\n<!-- /paper-table -->")[0]
+    results = (root / "docs" / "results.md").read_text()
+    block = results.split("<!-- paper-table: analysis/paper_table.py -->\n")[1].split("\n<!-- /paper-table -->")[0]
     assert block == mod.paper_table(paper_runs)
 
 
 @pytest.mark.parametrize("path, virtual, real", [("seed", 8.1, 13.3), ("camera-line", 0.0, 11.5)])
-def test_5_2_blind_path_deviations_the_readme_quotes(paper52, path, virtual, real):
+def test_5_2_blind_path_deviations_as_docs_model_states_them(paper52, path, virtual, real):
     import ebvs_hybrid
 
     d = ebvs_hybrid.simulate(paper52.replace(prediction_path=path), strategy="predict", engine="continuous").diagnostics

@@ -2,7 +2,7 @@
 function in ON (``ebvs simulate ... --json --certificates``).
 
 Each figure is computed on the recorded run; what it guarantees and what it does not is
-spelled out with each function and in the README (*Certificates*).
+spelled out with each function and in docs/analysis.md (*Certificates*).
 
 1. **Visibility between frames.** ``max_pixel_step_px = max_k max_i ‖s_i(t_{k+1}) -
    s_i(t_k)‖∞`` over consecutive frames (the sampled engine's frames; on the continuous arc
