@@ -1,7 +1,8 @@
-"""The documentation names only what exists: every ``*.py`` path and every dotted
-``ebvs_hybrid.x.y`` name in README.md, docs/*.md and the package's docstrings is a file of the
-repository or an importable module with that attribute; the README stays a short user's guide;
-``simulate`` names every registered strategy."""
+"""The documentation names only what exists: every ``*.py`` path (and ``dir/*.md``,
+``dir/*.toml``), every dotted ``ebvs_hybrid.x.y`` name and every cited section in README.md,
+docs/*.md and the package's docstrings is a file of the repository, an importable module with
+that attribute, a heading of that page; the README stays a short user's guide and says the
+CLI's JSON keys; ``simulate`` names every registered strategy."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 # Files the documentation tells a reader to create (docs/extending.md's worked example).
 TO_BE_WRITTEN = {"ebvs_hybrid/hybrid/strategies/creep.py"}
 
-PATH = re.compile(r"(?<![\w./-])((?:[\w-]+/)*[\w-]+\.py)\b")
+PATH = re.compile(r"(?<![\w./-])((?:[\w.-]+/)*[\w-]+\.py|(?:[\w.-]+/)+[\w.-]+\.(?:md|toml))\b")
 DOTTED = re.compile(r"\bebvs_hybrid(?:\.\w+)+")
 
 
@@ -59,8 +60,8 @@ def resolves(dotted: str) -> bool:
 
 
 def test_the_path_and_name_extractors_find_what_they_should():
-    text = "see `ebvs_hybrid/hybrid/regions.py`, hybrid/jumps.py, :mod:`~ebvs_hybrid.hybrid.jumps` and r.csv"
-    assert PATH.findall(text) == ["ebvs_hybrid/hybrid/regions.py", "hybrid/jumps.py"]
+    text = "see `ebvs_hybrid/hybrid/regions.py`, hybrid/jumps.py, :mod:`~ebvs_hybrid.hybrid.jumps`, docs/x.md, my.toml, r.csv"
+    assert PATH.findall(text) == ["ebvs_hybrid/hybrid/regions.py", "hybrid/jumps.py", "docs/x.md"]
     assert DOTTED.findall(text) == ["ebvs_hybrid.hybrid.jumps"]
     assert not path_exists("ebvs_hybrid/strategies/creep.py") and not resolves("ebvs_hybrid.hybrid.regions.is_event")
     assert path_exists("hybrid/regions.py") and resolves("ebvs_hybrid.hybrid.strategies.REGISTRY")
