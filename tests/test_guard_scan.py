@@ -11,6 +11,7 @@ nothing with the scan but the function sampled.
 from __future__ import annotations
 
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -83,7 +84,7 @@ def test_margin_pieces_are_the_margins(paper51, hysteresis):
         uv = np.vstack([rng.uniform(-20, 660, 4), rng.uniform(-20, 500, 4)])
         member = rng.random((4, 2)) < 0.5
         x = uv.T.ravel()
-        ref = scan.margins(member, gs._UV(uv))
+        ref = scan.margins(member, SimpleNamespace(uv=uv))  # the part of an observation the margins read
         for j, (rows, sg, c, is_min) in enumerate(
             gs.margin_pieces(aut.regions, member, scan.half_h, paper51.tolerance_px)
         ):
