@@ -243,3 +243,19 @@ def test_limit_margin_sign_and_value():
     q[1] = R.qlim[0, 1] - 0.05  # beyond the lower limit
     assert R.limit_margin(q) == pytest.approx(-0.05)
     assert R.limit_margin(R.qlim[0]) == pytest.approx(0.0)
+
+
+def test_the_camera_chain_is_the_forward_product():
+    """The one camera chain (a backward pass) against DHRobot's forward product of DH links:
+    ``cMw = inv(fkine(q) eMc)`` and ``cJ = cVe eJe`` on random joints."""
+    from ebvs_hybrid.model import geometry as sm
+    from ebvs_hybrid.model.model_files import pa10
+
+    r = pa10()
+    eMc = sm.transl(0.01, -0.02, 0.06) @ sm.rpy2tr(0.1, -0.2, 0.3)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        q = rng.uniform(r.qlim[0], r.qlim[1])
+        cMw, cJ = r.camera_chain(q, eMc)
+        np.testing.assert_allclose(cMw, sm.inv(r.fkine(q) @ eMc), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cJ, sm.twist_transform(sm.inv(eMc)) @ r.jacobe(q), rtol=0, atol=1e-12)

@@ -24,6 +24,8 @@ matrix) are the scalar algebra the CasADi side uses.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -32,7 +34,21 @@ class NumpyOps:
     """Scalars are floats or numpy arrays (element by element); matrices are 2-D arrays.
     The reference backend of both engines."""
 
-    sqrt, sin, cos, fabs, expm1 = np.sqrt, np.sin, np.cos, np.fabs, np.expm1
+    fabs, expm1 = np.fabs, np.expm1
+
+    # A Python float stays one (the C library's function, which numpy's agrees with on this
+    # platform: tests/test_c_source.py), so the scalar helpers keep their fast path.
+    @staticmethod
+    def sqrt(x):
+        return math.sqrt(x) if type(x) is float and x >= 0.0 else np.sqrt(x)
+
+    @staticmethod
+    def sin(x):
+        return math.sin(x) if type(x) is float else np.sin(x)
+
+    @staticmethod
+    def cos(x):
+        return math.cos(x) if type(x) is float else np.cos(x)
     fmin, fmax = np.minimum, np.maximum  # NaN-propagating: a non-finite pixel stays visible
     where = staticmethod(np.where)
     and_, or_ = np.logical_and, np.logical_or
@@ -138,7 +154,11 @@ def is_const(x) -> bool:
     return isinstance(x, (float, int)) and not isinstance(x, bool)
 
 
+# Each helper first takes two Python floats (the reference's scalars) without the general
+# tests: the same result, a fifth of the time (the camera chain makes ~200 such calls).
 def mul(a, b):
+    if type(a) is float and type(b) is float:
+        return a * b
     if is_const(a) and is_const(b):
         return float(a) * float(b)
     if is_const(b):
@@ -154,6 +174,8 @@ def mul(a, b):
 
 
 def add(a, b):
+    if type(a) is float and type(b) is float:
+        return b if a == 0.0 else (a if b == 0.0 else a + b)
     if is_const(a) and a == 0.0:
         return b
     if is_const(b) and b == 0.0:
@@ -162,6 +184,8 @@ def add(a, b):
 
 
 def sub(a, b):
+    if type(a) is float and type(b) is float:
+        return a if b == 0.0 else (-b if a == 0.0 else a - b)
     if is_const(b) and b == 0.0:
         return a
     if is_const(a) and a == 0.0:
