@@ -34,19 +34,28 @@ def snapshot() -> dict:
     return out
 
 
-def _same(u, v) -> bool:
-    if isinstance(u, float) and isinstance(v, float):
-        return (math.isnan(u) and math.isnan(v)) or math.isclose(u, v, rel_tol=1e-9, abs_tol=1e-12)
+def _same(u, v, rel: float = 1e-9) -> bool:
+    """Equal to ``rel`` relative (floats inside lists and dicts too); a missing float is NaN
+    or None alike (the metrics once wrote None for a missing inter-event time)."""
+    missing = lambda x: x is None or (isinstance(x, float) and math.isnan(x))
+    if missing(u) and missing(v):
+        return True
+    if isinstance(u, (int, float)) and isinstance(v, (int, float)) and not isinstance(u, bool):
+        return math.isclose(u, v, rel_tol=rel, abs_tol=1e-12)
+    if isinstance(u, dict) and isinstance(v, dict):
+        return u.keys() == v.keys() and all(_same(u[k], v[k], rel) for k in u)
+    if isinstance(u, list) and isinstance(v, list):
+        return len(u) == len(v) and all(_same(a, b, rel) for a, b in zip(u, v))
     return u == v
 
 
-def compare(a: dict, b: dict) -> list[str]:
+def compare(a: dict, b: dict, rel: float = 1e-9) -> list[str]:
     diffs = [f"{k}: only in one file" for k in sorted(set(a) ^ set(b))]
     for k in sorted(set(a) & set(b)):
         diffs += [
             f"{k} {m}: {a[k].get(m)!r} -> {b[k].get(m)!r}"
             for m in sorted(set(a[k]) | set(b[k]))
-            if not _same(a[k].get(m), b[k].get(m))
+            if not _same(a[k].get(m), b[k].get(m), rel)
         ]
     return diffs
 
@@ -55,9 +64,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", nargs="?", help="the JSON file to write")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"))
+    p.add_argument("--rel", type=float, default=1e-9, help="relative tolerance of --compare (default 1e-9)")
     a = p.parse_args(argv)
     if a.compare:
-        diffs = compare(*(json.loads(Path(f).read_text()) for f in a.compare))
+        diffs = compare(*(json.loads(Path(f).read_text()) for f in a.compare), rel=a.rel)
         print("\n".join(diffs) or "no differences")
         return 1 if diffs else 0
     snap = snapshot()

@@ -134,7 +134,25 @@ def test_model_variants(paper51, variant):
         kw = dict(method="DOP853", rtol=1e-10, atol=1e-12)
     for st in ("hold", "predict"):
         ref = run_continuous(sc, st, backend="reference", **kw)
-        assert_same_arc(ref, run_continuous(sc, st, **kw), Automaton(sc, st))
+        fast = run_continuous(sc, st, **kw)
+        if variant == "no-dwell" and ref.outcome == "zeno":
+            assert_same_until_chattering(ref, fast)
+        else:
+            assert_same_arc(ref, fast, Automaton(sc, st))
+
+
+def assert_same_until_chattering(a, b):
+    """Two Zeno arcs: the same outcome and the same crossings up to the first zero-length visit
+    (two crossings within 1e-12 s). A sliding mode's continuation from there is decided by
+    rounding (which feature the held command pushes over the band edge first), not by the
+    model, so two backends that differ by 1e-16 may chatter differently after it."""
+    assert a.outcome == b.outcome == "zeno"
+    ta = [c.t for c in a.crossings]
+    k = next((i for i in range(1, len(ta)) if ta[i] - ta[i - 1] < 1e-12), len(ta))
+    assert k >= 2, "the arc chatters from its first crossing"
+    key = lambda r: [(c.feature, c.region, c.direction, c.event) for c in r.crossings[: k + 1]]
+    assert key(a) == key(b)
+    np.testing.assert_allclose(ta[: k + 1], [c.t for c in b.crossings[: k + 1]], rtol=0, atol=1e-9)
 
 
 @dataclass(frozen=True)

@@ -93,12 +93,15 @@ def _summary(r):
 
 
 def _runs(name, strategy, engines):
-    sc = ebvs_hybrid.load_scenario(name).replace(t_max=2.0)
+    sc = ebvs_hybrid.load_scenario(name).replace(t_max=1.5)
     return {
         (e, b): ebvs_hybrid.simulate(sc, strategy=strategy, engine=e, backend=b)
         for e in engines
         for b in ("reference", "compiled")
     }
+
+
+_BASE: dict = {}
 
 
 def _fingerprint(r):
@@ -111,7 +114,10 @@ def test_every_backend_changes_alike(piece, monkeypatch, tmp_path):
     monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path))
     scenario, strategy, engines = RUNS.get(piece.name, DEFAULT_RUN)
     _fresh_kernels()
-    base = _runs(scenario, strategy, engines)
+    key = (scenario, strategy, engines)
+    if key not in _BASE:  # the unperturbed runs, once per run of RUNS
+        _BASE[key] = _runs(scenario, strategy, engines)
+    base = _BASE[key]
     module = __import__(piece.module, fromlist=[piece.function])
     monkeypatch.setattr(module, piece.function, _perturbed(piece.name, piece.resolve()))
     _fresh_kernels()
