@@ -9,13 +9,13 @@ may use any of them by name:
 ==================  =======  ============================================================
 name                unit     value at a sample
 ==================  =======  ============================================================
-``margin_1..4``     px       feature i's distance to the image border, ``min(u, W-u, v, H-v)``
-``margin``          px       the smallest of ``margin_1..4``
+``margin_1..N``     px       feature i's distance to the image border, ``min(u, W-u, v, H-v)``
+``margin``          px       the smallest of ``margin_1..N``
 ``error``           px       ``‖s - s*‖∞`` on the true image
 ``mode``            -        0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3 OFF_ODOMETRY
 ``off``             -        1 in an OFF mode, 0 in ON
 ``off_time``        s        ``t - t_s`` in an OFF span that began at ``t_s`` (0 in ON)
-``depth``           m        the smallest depth of the four points in the camera frame
+``depth``           m        the smallest depth of the target's points in the camera frame
 ``sigma_min``       -        the smallest singular value of the camera Jacobian ``cJ(q)``
 ``joint_margin``    rad      the smallest distance of a joint to its limits
 ``t``               s        the time itself
@@ -27,7 +27,7 @@ out, as :func:`~ebvs_hybrid.hybrid.metrics.border_margin` leaves them out of
 
 The built-in specifications (:func:`builtin_specs`, ``T_max`` and ``tol`` from the scenario)::
 
-    visible      always (margin_1 >= 0 and margin_2 >= 0 and margin_3 >= 0 and margin_4 >= 0)
+    visible      always (margin_1 >= 0 and margin_2 >= 0 and ... and margin_N >= 0)
     converges    eventually[0, T_max] (error <= tol)
     off_bounded  always (off_time <= 1.0)            every OFF span ends within 1 s
     in_front     always (depth >= Z_MIN)             Z_MIN = 0.01 m (automaton.Z_MIN)
@@ -79,12 +79,12 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Mode
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.scenario.spec_grammar import (
-    ALLOWED,
-    SIGNALS,
     Spec,
+    allowed,
     builtin_specs,
     evaluate_formula,
     rtamt_message,
+    scenario_signals,
     scenario_specs,
 )
 
@@ -95,7 +95,7 @@ MODE_CODE = {Mode.ON.value: 0, Mode.OFF_HOLD.value: 1, Mode.OFF_PREDICT.value: 2
 
 # ------------------------------------------------------------------------ signals
 def signals(result, sc) -> tuple[np.ndarray, dict]:
-    """``(t, {name: (K,) array})``: the signals of :data:`SIGNALS` at the run's finite
+    """``(t, {name: (K,) array})``: the signals (:func:`scenario_signals`) at the run's finite
     samples (see the module docstring)."""
     from ebvs_hybrid.servo.plant import Plant
 
@@ -126,7 +126,7 @@ def signals(result, sc) -> tuple[np.ndarray, dict]:
         joint_margin=joints,
         t=t,
     )
-    keep = np.all(np.isfinite(np.vstack([sig[n] for n in SIGNALS])), axis=0)
+    keep = np.all(np.isfinite(np.vstack([sig[n] for n in scenario_signals(sc)])), axis=0)
     return t[keep], {n: v[keep] for n, v in sig.items()}
 
 
@@ -200,7 +200,7 @@ def robustness(spec: Spec, result, sc, sig=None) -> float:
     try:
         return evaluate_formula(spec.formula, t, values, period)
     except Exception as exc:
-        raise ModelError("--spec", spec.formula, f"{ALLOWED} (rtamt: {rtamt_message(exc)})") from None
+        raise ModelError("--spec", spec.formula, f"{allowed(tuple(values))} (rtamt: {rtamt_message(exc)})") from None
 
 
 def check(result, sc, specs=None) -> list[dict]:

@@ -154,7 +154,7 @@ class Automaton:
         self.law = IBVSLaw(
             self.camera_model,
             scenario.s_star,
-            np.full(4, scenario.Z_star),
+            np.full(scenario.s_star.shape[1], scenario.Z_star),
             scenario.gain,
             scenario.interaction,
             adaptive=scenario.gain_schedule,

@@ -61,7 +61,19 @@ __all__ = [
     "FEATURE_COLORS",
 ]
 
-FEATURE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+# Feature i's colour (the seed's four first; matplotlib's tab10 order after them, cycled beyond ten).
+FEATURE_COLORS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+)
 ON_COLOR, OFF_COLOR = "tab:green", "tab:red"
 WIDE = 12.5  # in: 1250 px at the reports' 100 dpi
 
@@ -221,7 +233,7 @@ def _regions(ax, reg):
 
 
 def image_trajectories(result, scenario) -> Figure:
-    """Seed Fig. 7 (§5.1) and Fig. 11 (§5.2): the four features' paths in the image (origin
+    """Seed Fig. 7 (§5.1) and Fig. 11 (§5.2): the N features' paths in the image (origin
     top-left, v pointing down), the ON border band shaded green, each feature's inner ON
     square centred on ``s*`` in the feature's colour, the desired features (crosses), the
     start (circles) and the events labelled E1…En at the position of the crossing feature at

@@ -42,6 +42,7 @@ from ebvs_hybrid.model.model_files import (
 from ebvs_hybrid.model.robot import DHRobot
 from ebvs_hybrid.scenario.fields import FIELD, FIELDS, SECTIONS
 from ebvs_hybrid.scenario.spec_grammar import check_scenario_specs
+from ebvs_hybrid.scenario.target_points import FEATURES_ALLOWED, FEATURES_FIELD, check_features, features_from_list
 from ebvs_hybrid.servo.control import AdaptiveGain, HoldFrame, Interaction
 from ebvs_hybrid.servo.prediction import PredictionPath
 from ebvs_hybrid.servo.uncertainty import Uncertainty
@@ -130,7 +131,7 @@ class Scenario:
 
             motion = build_motion(self.target_motion_spec, self.wMo, self.t_max)
         self._set("target_motion", motion)
-        self._set("specs", check_scenario_specs(self.specs, self.frame_period))
+        self._set("specs", check_scenario_specs(self.specs, self.frame_period, s.shape[1]))
         self._check_start_view(eMc)
 
     def _set(self, key: str, value) -> None:
@@ -146,12 +147,7 @@ class Scenario:
             self._set(key, _joints(_FIELD[key], getattr(self, key), self.robot))
 
     def _check_features(self) -> np.ndarray:
-        s = _array("target.desired_features_px", self.s_star, "8 numbers u1, v1, ..., u4, v4 (four points)")
-        if s.ndim != 2 or s.shape[0] != 2 or s.shape[1] != 4 or not np.all(np.isfinite(s)):
-            raise ModelError(
-                "target.desired_features_px", s.tolist(), "8 finite numbers u1, v1, ..., u4, v4 (four points)"
-            )
-        _check_quadrilateral(s)
+        s = check_features(_array(FEATURES_FIELD, self.s_star, FEATURES_ALLOWED))
         self._set("s_star", s)
         return s
 
@@ -269,7 +265,7 @@ class Scenario:
         mount.done()
         eMc = sm.transl(*t) @ sm.rpy2tr(*rpy)
         tgt = f.sub("target")
-        s_flat = tgt.vector("desired_features_px", 8, lo=-1e5, hi=1e5)
+        s_star = features_from_list(tgt.raw("desired_features_px"))
         Z_star = tgt.number("desired_depth_m", gt=0)
         q_star = np.radians(tgt.vector("desired_q_deg", n, lo=-720, hi=720))
         motion = tgt.raw("motion", None)
@@ -307,7 +303,7 @@ class Scenario:
             robot=robot,
             camera=camera,
             eMc=eMc,
-            s_star=s_flat.reshape(4, 2).T,
+            s_star=s_star,
             Z_star=Z_star,
             q_star=q_star,
             q0=q0,
@@ -409,27 +405,6 @@ def _real(field: str, value, ok, allowed: str) -> float:
     if not (np.isfinite(x) and ok(x)):
         raise ModelError(field, value, allowed)
     return x
-
-
-MIN_FEATURE_SEPARATION_PX = 1.0
-
-
-def _check_quadrilateral(s: np.ndarray):
-    """Four distinct desired points, no three on a line (each point at least
-    :data:`MIN_FEATURE_SEPARATION_PX` from the line through any two others): otherwise the
-    target is degenerate and neither the pose (VVS) nor the interaction matrix is defined."""
-    from itertools import combinations
-
-    for tri in combinations(range(4), 3):
-        P = s[:, tri]
-        sides = [np.hypot(*(P[:, a] - P[:, b])) for a, b in ((0, 1), (1, 2), (0, 2))]
-        area2 = abs((P[0, 1] - P[0, 0]) * (P[1, 2] - P[1, 0]) - (P[0, 2] - P[0, 0]) * (P[1, 1] - P[1, 0]))
-        if min(sides) < MIN_FEATURE_SEPARATION_PX or area2 / max(sides) < MIN_FEATURE_SEPARATION_PX:
-            raise ModelError(
-                "target.desired_features_px",
-                s.T.reshape(-1).tolist(),
-                f"four distinct points, no three on a line (features {', '.join(str(i + 1) for i in tri)} are)",
-            )
 
 
 def scenario_names() -> list[str]:

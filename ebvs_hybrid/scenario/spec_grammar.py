@@ -2,14 +2,14 @@
 the built-in specifications and a scenario's ``[[spec]]`` tables, checked when the scenario is
 made (:func:`check_scenario_specs`), and rtamt's evaluation of a formula on signal arrays.
 
-The signals (:data:`SIGNALS`; their values on a run: :mod:`ebvs_hybrid.analysis.specs`):
-``margin_1..4``, ``margin`` (px), ``error`` (px), ``mode`` (0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3
+The signals (:func:`signal_names`; their values on a run: :mod:`ebvs_hybrid.analysis.specs`):
+``margin_1..N`` (one per target point; :data:`SIGNALS` for the seed's four), ``margin`` (px), ``error`` (px), ``mode`` (0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3
 OFF_ODOMETRY), ``off``, ``off_time`` (s), ``depth`` (m), ``sigma_min``, ``joint_margin`` (rad)
 and ``t`` (s).
 
 The built-in specifications (:func:`builtin_specs`, ``T_max`` and ``tol`` from the scenario)::
 
-    visible      always (margin_1 >= 0 and margin_2 >= 0 and margin_3 >= 0 and margin_4 >= 0)
+    visible      always (margin_1 >= 0 and margin_2 >= 0 and ... and margin_N >= 0)
     converges    eventually[0, T_max] (error <= tol)
     off_bounded  always (off_time <= 1.0)            every OFF span ends within 1 s
     in_front     always (depth >= Z_MIN)             Z_MIN = 0.01 m (automaton.Z_MIN)
@@ -40,6 +40,10 @@ from ebvs_hybrid.hybrid.automaton import Z_MIN
 
 __all__ = [
     "SIGNALS",
+    "signal_names",
+    "scenario_signals",
+    "n_points",
+    "allowed",
     "Spec",
     "builtin_specs",
     "scenario_specs",
@@ -55,24 +59,45 @@ __all__ = [
 ]
 
 OFF_BOUND_S = 1.0  # s: off_bounded's bound on an OFF span
-N_FEATURES = 4
-SIGNALS = (
-    *(f"margin_{i + 1}" for i in range(N_FEATURES)),
-    "margin",
-    "error",
-    "mode",
-    "off",
-    "off_time",
-    "depth",
-    "sigma_min",
-    "joint_margin",
-    "t",
-)
+N_FEATURES = 4  # the seed's target (a scenario's own: scenario_signals)
+_COMMON = ("margin", "error", "mode", "off", "off_time", "depth", "sigma_min", "joint_margin", "t")
+
+
+@functools.cache
+def signal_names(n_points: int = N_FEATURES) -> tuple:
+    """The signals of a run on a target of ``n_points`` points: ``margin_1..N``, then the
+    rest (the module docstring).
+
+    >>> signal_names(5)[:6]
+    ('margin_1', 'margin_2', 'margin_3', 'margin_4', 'margin_5', 'margin')
+    """
+    return (*(f"margin_{i + 1}" for i in range(n_points)), *_COMMON)
+
+
+def n_points(sc) -> int:
+    """The number of target points of scenario ``sc`` (the seed's four for an object
+    without ``s_star``)."""
+    s = getattr(sc, "s_star", None)
+    return N_FEATURES if s is None else int(np.shape(s)[1])
+
+
+def scenario_signals(sc) -> tuple:
+    """:func:`signal_names` of scenario ``sc``'s target."""
+    return signal_names(n_points(sc))
+
+
+SIGNALS = signal_names(N_FEATURES)
 BUILTIN_NAMES = ("visible", "converges", "off_bounded", "in_front")
 ROBUSTNESS_COLUMNS = tuple(f"robustness_{n}" for n in BUILTIN_NAMES)
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
-#: what a formula may be (the message of a bad one)
-ALLOWED = "an STL formula (rtamt syntax) over the signals " + ", ".join(SIGNALS)
+
+
+def allowed(names: tuple = SIGNALS) -> str:
+    """What a formula may be (the message of a bad one), over the signals ``names``."""
+    return "an STL formula (rtamt syntax) over the signals " + ", ".join(names)
+
+
+ALLOWED = allowed(SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -86,7 +111,7 @@ class Spec:
 def builtin_specs(sc) -> tuple[Spec, ...]:
     """``visible``, ``converges``, ``off_bounded``, ``in_front`` for scenario ``sc`` (the
     formulas of the module docstring, with ``sc.t_max`` and ``sc.tolerance_px``)."""
-    visible = " and ".join(f"margin_{i + 1} >= 0" for i in range(N_FEATURES))
+    visible = " and ".join(f"margin_{i + 1} >= 0" for i in range(n_points(sc)))
     return (
         Spec("visible", f"always ({visible})"),
         Spec("converges", f"eventually[0,{_num(sc.t_max)}] (error <= {_num(sc.tolerance_px)})"),
@@ -113,26 +138,26 @@ def resolve_specs(sc, wanted=None, field: str = "--spec") -> list[Spec]:
     known = {s.name: s for s in scenario_specs(sc)}
     if not wanted:
         return list(known.values())
-    out = []
+    out, names = [], scenario_signals(sc)
     for text in wanted:
         if text in known:
             out.append(known[text])
-        elif _NAME.match(str(text)) and str(text) not in SIGNALS:
-            raise ModelError(field, text, "a spec name (" + ", ".join(known) + ") or " + ALLOWED)
+        elif _NAME.match(str(text)) and str(text) not in names:
+            raise ModelError(field, text, "a spec name (" + ", ".join(known) + ") or " + allowed(names))
         else:
-            out.append(Spec(str(text), validate_formula(text, field, sc.frame_period)))
+            out.append(Spec(str(text), validate_formula(text, field, sc.frame_period, names)))
     return out
 
 
 # ------------------------------------------------------------------------- rtamt
-def _monitor(formula: str, period: float | None):
-    """A parsed rtamt monitor: dense time (``period`` None) or discrete time with sampling
-    period ``period`` s. rtamt's own messages on an undeclared name go to the root logger;
+def _monitor(formula: str, period: float | None, names: tuple = SIGNALS):
+    """A parsed rtamt monitor over the signals ``names``: dense time (``period`` None) or
+    discrete time with sampling period ``period`` s. rtamt's own messages on an undeclared name go to the root logger;
     they are silenced (every signal is declared, an unknown name is an error)."""
     import rtamt
 
     spec = rtamt.StlDenseTimeSpecification() if period is None else rtamt.StlDiscreteTimeSpecification()
-    for name in SIGNALS:
+    for name in names:
         spec.declare_var(name, "float")
     if period is not None:
         spec.set_sampling_period(period, "s", 0.1)
@@ -147,25 +172,27 @@ def _monitor(formula: str, period: float | None):
 
 
 @functools.lru_cache(maxsize=64)
-def _parsed(formula: str, period: float | None):
+def _parsed(formula: str, period: float | None, names: tuple = SIGNALS):
     """:func:`_monitor`, parsed once per formula and period: rtamt's offline evaluation of a
     parsed specification keeps no state from one trace to the next (``tests/test_specs.py``
     checks a reused monitor against fresh ones), and parsing costs more than evaluating."""
-    return _monitor(formula, period)
+    return _monitor(formula, period, names)
 
 
 @functools.lru_cache(maxsize=256)
-def _used(formula: str) -> tuple:
-    """The signals ``formula`` names (the only ones handed to rtamt: it evaluates every
-    signal it is given, and the others cannot change the robustness)."""
-    return tuple(n for n in SIGNALS if re.search(rf"(?<![A-Za-z0-9_]){n}(?![A-Za-z0-9_])", formula)) or SIGNALS[:1]
+def _used(formula: str, names: tuple = SIGNALS) -> tuple:
+    """The signals of ``names`` that ``formula`` names (the only ones handed to rtamt: it
+    evaluates every signal it is given, and the others cannot change the robustness)."""
+    return tuple(n for n in names if re.search(rf"(?<![A-Za-z0-9_]){n}(?![A-Za-z0-9_])", formula)) or names[:1]
 
 
 def evaluate_formula(formula: str, t: np.ndarray, sig: dict, period: float | None) -> float:
     """rtamt's robustness of ``formula`` at ``t[0]`` on the signals ``sig`` (name: array over
-    ``t``): dense time (``period`` None; ``t`` strictly increasing) or discrete time."""
-    spec = _parsed(formula, period)
-    names = _used(formula)
+    ``t``; every one declared): dense time (``period`` None; ``t`` strictly increasing) or
+    discrete time."""
+    declared = tuple(sig)
+    spec = _parsed(formula, period, declared)
+    names = _used(formula, declared)
     if period is None:
         out = spec.evaluate(*[[name, np.column_stack([t, sig[name]]).tolist()] for name in names])
     else:
@@ -180,37 +207,39 @@ def rtamt_message(exc: Exception) -> str:
     return (text.splitlines() or [type(exc).__name__])[0][:160]
 
 
-def validate_formula(formula, field: str, period: float = 0.04) -> str:
-    """``formula`` if rtamt parses it and evaluates it on a short trace in both dense and
-    discrete time (period ``period``), else a one-line :class:`ModelError` naming ``field``."""
+def validate_formula(formula, field: str, period: float = 0.04, names: tuple = SIGNALS) -> str:
+    """``formula`` if rtamt parses it over the signals ``names`` and evaluates it on a short
+    trace in both dense and discrete time (period ``period``), else a one-line
+    :class:`ModelError` naming ``field``."""
     if not isinstance(formula, str) or not formula.strip() or "\x00" in formula:
-        raise ModelError(field, formula, ALLOWED)
-    problem = _formula_problem(formula, float(period))
+        raise ModelError(field, formula, allowed(names))
+    problem = _formula_problem(formula, float(period), tuple(names))
     if problem is not None:
         raise ModelError(field, formula, problem)
     return formula
 
 
 @functools.lru_cache(maxsize=256)
-def _formula_problem(formula: str, period: float) -> str | None:
+def _formula_problem(formula: str, period: float, names: tuple = SIGNALS) -> str | None:
     """What is wrong with ``formula`` (None: nothing), remembered: a scenario validates its
     specs again at every ``replace``."""
     t = np.arange(3) * period
-    sig = {name: np.array([1.0, 0.5, 0.25]) for name in SIGNALS}
+    sig = {name: np.array([1.0, 0.5, 0.25]) for name in names}
     for p in (None, period):
         try:
             value = evaluate_formula(formula, t, sig, p)
         except Exception as exc:
-            return f"{ALLOWED} (rtamt: {rtamt_message(exc)})"
+            return f"{allowed(names)} (rtamt: {rtamt_message(exc)})"
         if not math.isfinite(value):
-            return ALLOWED + " (it has no finite robustness)"
+            return allowed(names) + " (it has no finite robustness)"
     return None
 
 
-def check_scenario_specs(entries, period: float) -> tuple:
+def check_scenario_specs(entries, period: float, points: int = N_FEATURES) -> tuple:
     """A scenario's ``[[spec]]`` list (tables ``{name, formula}`` or ``(name, formula)``
-    pairs) as a tuple of ``(name, formula)`` pairs; a bad entry raises a one-line
-    :class:`ModelError` naming ``spec[i].name`` / ``spec[i].formula``."""
+    pairs) over the signals of a target of ``points`` points, as a tuple of ``(name,
+    formula)`` pairs; a bad entry raises a one-line :class:`ModelError` naming
+    ``spec[i].name`` / ``spec[i].formula``."""
     if entries is None or isinstance(entries, (str, bytes, dict)) or not hasattr(entries, "__iter__"):
         raise ModelError("spec", entries, "a list of tables with a name and a formula ([[spec]])")
     out, seen = [], set(BUILTIN_NAMES)
@@ -232,5 +261,5 @@ def check_scenario_specs(entries, period: float) -> tuple:
                 "a new name (a letter, then letters, digits or _; not " + ", ".join(sorted(seen)) + ")",
             )
         seen.add(name)
-        out.append((name, validate_formula(formula, f"{where}.formula", period)))
+        out.append((name, validate_formula(formula, f"{where}.formula", period, signal_names(points))))
     return tuple(out)

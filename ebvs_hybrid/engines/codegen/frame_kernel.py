@@ -12,7 +12,7 @@ target, the controller's model equal to the truth):
   column ``i`` is ``[o_i × z_i; z_i]`` (= ``robot.jacobc``);
 - pixels, depths, the region guards, the fault margins, ``‖s - s*‖∞``;
 - the law ``v = -k L̂⁺ (s - s*)`` with ``L̂⁺ e = (L̂ᵀL̂)⁻¹ L̂ᵀ e`` by a Cholesky solve and one
-  step of iterative refinement (``L̂`` is 8×6 of full column rank; a non-positive pivot flags
+  step of iterative refinement (``L̂`` is 2N×6 of full column rank; a non-positive pivot flags
   the frame for the exact ``np.linalg.pinv``), on the real features (ON) or on the predicted ones (OFF_PREDICT:
   ``cMo(α) = [R_s exp(α ω), t_s + α (t_e - t_s)]``, the straight-line path of
   :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`), or the held command (OFF_HOLD: the
@@ -45,9 +45,9 @@ cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the mod
 Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
-``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
-v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
-(3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
+``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
+v1..vN``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
+(3N: ``X1..XN, Y1..YN, Z1..ZN``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
 Jacobian row-major).
 """
