@@ -27,7 +27,7 @@ spelled out with each function and in docs/analysis.md (*Certificates*).
    ``v_c = -k L̂⁺ e`` executed as ``v = E v_c`` (``E`` = :func:`arm_map`, the identity for a true
    hand-eye), ``V̇ = -2k eᵀ sym(L E L̂⁺) e ≤ -2k λ_min V``: ``lyapunov_min_eig`` is the smallest
    eigenvalue of ``sym(M) = (M + Mᵀ)/2``, ``M = L E L̂⁺``, along the run's ON samples (``L``
-   the true interaction matrix, ``L̂⁺`` the controller's own, with its model errors). With four points ``M`` is 8×8 of rank 6, so
+   the true interaction matrix, ``L̂⁺`` the controller's own, with its model errors). With N ≥ 4 points ``M`` is 2N×2N of rank 6, so
    ``λ_min ≤ 0`` (= 0 when ``L̂ = L``: a projector): the eigenvalue alone never proves
    decrease, hence ``lyapunov_on_decreasing``, checked on the run: ``V̇ ≤ 0`` at every ON
    sample and ``V`` not increasing between consecutive samples of one ON

@@ -193,7 +193,7 @@ class Scenario:
             raise ModelError(
                 "initial.q_deg",
                 np.degrees(self.q0).round(3).tolist(),
-                "a start with all four features inside the image",
+                f"a start with all {uv0.shape[1]} features inside the image",
             )
 
     # ----------------------------------------------------------------- derived quantities

@@ -3,7 +3,8 @@ the built-in specifications and a scenario's ``[[spec]]`` tables, checked when t
 made (:func:`check_scenario_specs`), and rtamt's evaluation of a formula on signal arrays.
 
 The signals (:func:`signal_names`; their values on a run: :mod:`ebvs_hybrid.analysis.specs`):
-``margin_1..N`` (one per target point; :data:`SIGNALS` for the seed's four), ``margin`` (px), ``error`` (px), ``mode`` (0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3
+``margin_1..N`` (one per target point; :data:`SIGNALS` for the seed's four), ``margin`` (px),
+``error`` (px), ``mode`` (0 ON, 1 OFF_HOLD, 2 OFF_PREDICT, 3
 OFF_ODOMETRY), ``off``, ``off_time`` (s), ``depth`` (m), ``sigma_min``, ``joint_margin`` (rad)
 and ``t`` (s).
 
