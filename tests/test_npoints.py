@@ -94,6 +94,17 @@ def test_continuous_engine_compiled_and_reference_alike(six, strategy):
     assert_same_arc(ref, fast, Automaton(six, strategy))
 
 
+def test_five_points_an_odd_n_on_both_sampled_backends(six):
+    """Five points (six-points without its first): an odd N, its own kernels."""
+    five = six.replace(name="five-points", s_star=six.s_star[:, 1:])
+    assert five.P_o.shape == (3, 5)
+    for strategy, story in STORY.items():
+        a = ebvs_hybrid.simulate(five, strategy=strategy, engine="sampled", backend="compiled")
+        b = ebvs_hybrid.simulate(five, strategy=strategy, engine="sampled", backend="reference")
+        assert a.outcome == b.outcome == "converged" and (a.metrics["n_events"], a.metrics["off_intervals"]) == story
+        assert a.crossings == b.crossings and np.array_equal(a.t, b.t) and np.array_equal(a.mode, b.mode)
+
+
 @pytest.mark.parametrize("interaction", ["desired", "mean"])
 def test_the_other_interaction_matrices_on_both_sampled_backends(six, interaction):
     sc = six.replace(interaction=interaction)
