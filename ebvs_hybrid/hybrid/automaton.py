@@ -59,10 +59,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ebvs_hybrid.hybrid import jumps
+from ebvs_hybrid.hybrid import jumps, termination
 from ebvs_hybrid.hybrid.modes import Mode, Outcome, Strategy
 from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
 from ebvs_hybrid.hybrid.strategies import plugin
+from ebvs_hybrid.hybrid.termination import FAULTS, V_LOCAL_MIN
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.servo.plant import Observation, Plant
@@ -70,27 +71,16 @@ from ebvs_hybrid.servo.prediction import FeaturePredictor
 from ebvs_hybrid.servo.uncertainty import FrameNoise
 from ebvs_hybrid.servo.vvs import estimate_pose
 
-__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "MODES", "is_zeno"]
+__all__ = ["Mode", "Strategy", "Outcome", "DiscreteState", "Automaton", "FAULTS", "V_LOCAL_MIN", "MODES", "is_zeno"]
 
 
 # The modes in the order of their integer codes (ebvs_hybrid.hybrid.jumps.MODE_CODES).
 MODES = (Mode.ON, Mode.OFF_HOLD, Mode.OFF_PREDICT, Mode.OFF_ODOMETRY)
 assert tuple(m.value for m in MODES) == jumps.MODE_CODES
 
-# Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
-# fixed priority order when several fail at once.
-FAULTS = (
-    Outcome.BEHIND_CAMERA,
-    Outcome.LEFT_IMAGE,
-    Outcome.JOINT_LIMIT,
-    Outcome.SINGULARITY,
-    Outcome.CAMERA_RETREAT,
-)
-
 Z_MIN = 0.01  # m: a point closer than this to the camera plane is "behind the camera"
 SIGMA_SINGULAR = 1e-3  # smallest singular value of cJ below which the arm is singular
 RETREAT_FACTOR = 4.0  # mean depth beyond this × max(Z*, Z0) is a camera retreat
-V_LOCAL_MIN = 1e-4  # |v_c| below this at timeout, error above tolerance: local minimum
 
 
 @dataclass(frozen=True)
@@ -170,6 +160,11 @@ class Automaton:
         if self._z_retreat is None:
             self._z_retreat = float(self.retreat_depth(self.plant.observe(self.scenario.q0).Z))
         return self._z_retreat
+
+    def set_start(self, q0) -> None:
+        """The run starts at ``q0`` (not the scenario's start): its retreat depth is that of
+        its own first image, as for each run of the sampled engine."""
+        self._z_retreat = float(self.retreat_depth(self.plant.observe(np.asarray(q0, dtype=float)).Z))
 
     def retreat_depth(self, Z0: np.ndarray):
         """The mean depth beyond which the camera has retreated, from the depths ``Z0`` of
@@ -290,10 +285,56 @@ class Automaton:
         """The detector is locked (first frame, or a dwell after a switch)."""
         return bool(jumps.locked(t, d.locked_until))
 
-    def needs_jump(self, d: DiscreteState, t: float, member: np.ndarray) -> bool:
+    # ------------------------------------------- the hybrid system (f, C, g, D) and its terminal set
+    def flow_map(self, d: DiscreteState, t: float, q: np.ndarray, obs: Observation | None = None) -> np.ndarray:
+        """HyEQ's flow map ``f``: ``q̇ = cJ(q)⁺ v_c``, ``v_c`` the twist of mode ``d.mode``
+        (:meth:`twist`; ``obs``: ``Plant.observe(q, t)`` when the caller has it)."""
+        obs = self.plant.observe(q, t) if obs is None else obs
+        return self.plant.joint_rates(q, self.twist(d, t, obs))
+
+    def in_flow_set(self, d: DiscreteState, t: float, q: np.ndarray, obs: Observation | None = None) -> bool:
+        """HyEQ's flow set ``C``: the state flows on, neither in the jump set (no crossing
+        due, no free detector wanting another mode) nor terminal."""
+        obs = self.plant.observe(q, t) if obs is None else obs
+        member = self.update_membership(d.member, self.regions.guards(obs.uv))
+        return not self.in_jump_set(d, t, member) and self.terminal(q, obs) is None
+
+    def jump_set(self, d: DiscreteState, t: float, guards: np.ndarray, dead_zone_px: float = 0.0):
+        """HyEQ's jump set ``D`` at a guard sample ``guards`` ``(N, 2)``: ``(member, due)``,
+        the membership after the sample (:meth:`update_membership`) and whether a jump is due."""
+        member = self.update_membership(d.member, guards, dead_zone_px)
+        return member, self.in_jump_set(d, t, member)
+
+    def in_jump_set(self, d: DiscreteState, t: float, member: np.ndarray) -> bool:
         """A jump is due at ``t``: some membership changed, or the detector is free and
         wants another mode (the end of a lock)."""
         return bool(np.any(member != d.member)) or (not self.locked(d, t) and self.target_mode(member) is not d.mode)
+
+    def terminal(
+        self,
+        q: np.ndarray,
+        obs: Observation,
+        *,
+        t: float = -np.inf,
+        v: np.ndarray | None = None,
+        vvs_failed: bool = False,
+        zeno: bool = False,
+        J: np.ndarray | None = None,
+    ):
+        """The terminal set: the outcome of the run at ``(t, q)`` (``obs`` its observation;
+        ``v`` the twist, read at ``t ≥ t_max``; the verdicts of a jump taken there), or None,
+        in the one order of :mod:`~ebvs_hybrid.hybrid.termination`."""
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(obs.P_c))):
+            return termination.terminal(finite=False)  # no margin of a non-finite state is read
+        return termination.terminal(
+            self.fault_margins(q, obs, J),
+            self.convergence_margin(obs),
+            vvs_failed=vvs_failed,
+            zeno=zeno,
+            t=t,
+            t_max=self.scenario.t_max,
+            v_norm=np.inf if v is None else float(np.linalg.norm(v)),
+        )
 
     def diagnostics(self) -> dict:
         """What the run's predictors reported: the largest distance (mm) of a predicted
@@ -345,8 +386,9 @@ class Automaton:
             raise ValueError(f"strategy {self.strategy.value} has no mode {mode.value}")
         return self.plugin.enter(self, d, t, resumed)
 
-    def jump(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):
-        """Apply a change of membership (and/or the end of a detector lock) at time ``t``.
+    def jump_map(self, d: DiscreteState, t: float, member: np.ndarray, obs: Observation | None = None):
+        """HyEQ's jump map ``g``: apply a change of membership (and/or the end of a detector
+        lock) at time ``t``; the reset of a switch is :meth:`enter`.
 
         Returns ``(d_new, logged)`` with the crossings in fixed priority order (feature,
         then region), ``j`` advanced by one per crossing, and each crossing's ``event`` flag
@@ -369,3 +411,5 @@ class Automaton:
             return d.replace(member=member.copy(), j=int(plan.j[0])), logged
         d = d.replace(member=member.copy(), j=int(plan.j[0]), locked_until=t + self.scenario.dwell)  # the dwell lock
         return self.enter(d, MODES[plan.mode[0]], t, obs), logged
+
+    jump = jump_map  # the name the tests and plug-ins know

@@ -49,6 +49,7 @@ class NumpyOps:
     @staticmethod
     def cos(x):
         return math.cos(x) if type(x) is float else np.cos(x)
+
     fmin, fmax = np.minimum, np.maximum  # NaN-propagating: a non-finite pixel stays visible
     where = staticmethod(np.where)
     and_, or_ = np.logical_and, np.logical_or

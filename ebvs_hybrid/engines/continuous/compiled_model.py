@@ -23,8 +23,9 @@ from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
 from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
-from ebvs_hybrid.engines.continuous.models import ReferenceModel, settled_outcome
+from ebvs_hybrid.engines.continuous.models import ReferenceModel
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR, Mode, Outcome
+from ebvs_hybrid.hybrid.termination import terminal
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["CompiledModel"]
@@ -178,12 +179,12 @@ class CompiledModel:
             KernelObservation(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy()),
         )
 
-    def done_at(self, t, q) -> Outcome | None:
+    def done_at(self, t, q, vvs_failed: bool = False, zeno: bool = False) -> Outcome | None:
         p = self._eval(t, q)
         if not p["flags"][_FIN] or not np.all(np.isfinite(p["Pc"])):
-            return self.ref.done_at(t, q)
+            return self.ref.done_at(t, q, vvs_failed, zeno)
         ex = self._extras(p)
-        return settled_outcome(ex[1:], ex[0])
+        return terminal(ex[1:], ex[0], vvs_failed=vvs_failed, zeno=zeno)
 
 
 class KernelObservation:

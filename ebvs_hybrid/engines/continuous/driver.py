@@ -35,8 +35,9 @@ The pitfalls of solve_ivp's event handling (the own RK45 loop handles events as 
   applied at the same time, in a fixed priority order (feature, then region).
 - *A terminal event fires on a sign change only*: a segment that starts already past a
   fault or within tolerance (a start that is done, or a fault reached at the instant of a
-  crossing) ends at its start, in the sampled engine's order: faults (in ``FAULTS`` order),
-  then convergence.
+  crossing) ends at its start, in the one order of :mod:`~ebvs_hybrid.hybrid.termination`
+  (as the sampled engine's frames): a non-finite state, the verdicts of the jump taken there
+  (a failed reset, Zeno), the faults in ``FAULTS`` order, then convergence.
 - *Grazing contacts give zero or two crossings*, never one: membership is only ever
   changed by sign changes, so it stays consistent with the guards after a touch.
 - *Accumulating jumps* (Zeno) end the run: ``k`` jumps within ``Δt``.
@@ -74,9 +75,10 @@ from ebvs_hybrid.engines.continuous.image_clock import ImageClock, image_clock
 from ebvs_hybrid.engines.continuous.ivp import WATCHED_EXTRAS, SegmentSpec, integrate_solve_ivp
 from ebvs_hybrid.engines.continuous.rk45 import Segment, integrate_rk45, model_samples
 from ebvs_hybrid.errors import ModelError, VVSError
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Automaton, Mode, Outcome, is_zeno
+from ebvs_hybrid.hybrid.automaton import Automaton, Mode, Outcome, is_zeno
 from ebvs_hybrid.hybrid.results import SimulationResult
 from ebvs_hybrid.hybrid.spans import on_spans
+from ebvs_hybrid.hybrid.termination import EXTRAS, terminal
 
 __all__ = ["run_continuous", "INTEGRATORS"]
 
@@ -122,6 +124,8 @@ def run_continuous(
     step-end events alone, as solve_ivp sees them: for comparisons and cost figures);
     ``backend`` and ``integrator``: the module docstring."""
     aut = Automaton(scenario, strategy)
+    if q0 is not None:  # the run's own start (its retreat depth), as each run of the sampled engine
+        aut.set_start(q0)
     clock = image_clock(aut)  # a trigger rule's image instants (and delayed commands), or None
     model = select_model(backend, aut)
     arc = _Arc(
@@ -154,17 +158,16 @@ class _Arc:
         if self.clock is not None:  # the first image of a trigger rule
             d = self.clock.start(self, d, t, q)
         outcome = None
+        verdicts: dict[str, bool] = {}  # the verdicts of the jump that ended the last segment (after)
         while outcome is None:
             # A locked detector (first frame, dwell) decides when the lock ends: stop there.
             t_end = min(sc.t_max, d.locked_until) if aut.locked(d, t) else sc.t_max
             if self.clock is not None:  # the next image instant or command activation is a timed stop too
                 t_end = self.clock.next_stop(t, t_end)
-            if not np.all(np.isfinite(q)):  # e.g. a start given with NaN joints: solve_ivp refuses it
-                outcome = Outcome.NON_FINITE
-                break
-            # A terminal event fires on a sign change only: a segment that starts already past
-            # a fault or within tolerance ends here, in the sampled engine's order.
-            outcome = model.done_at(t, q)
+            # A terminal event fires on a sign change only: a segment that starts in the terminal
+            # set (a non-finite start, which solve_ivp refuses; a start past a fault or within
+            # tolerance; a jump that failed or was Zeno) ends here, in the one order.
+            outcome = terminal(finite=False) if not np.all(np.isfinite(q)) else model.done_at(t, q, **verdicts)
             if outcome is not None:
                 break
             model.reached = t  # the latest time the flow was evaluated (where a failure is reported)
@@ -186,11 +189,11 @@ class _Arc:
             except _NUMERICAL:
                 # A trial step reached a non-finite state and the flow or a guard failed on it
                 # (an SVD of NaNs): the run ends there, at the last time the flow was evaluated.
-                t, outcome = float(model.reached), Outcome.NON_FINITE
+                t, outcome = float(model.reached), terminal(finite=False)
                 break
             t, q, fired, outcome = self.take(seg, d)
             if outcome is None:
-                d, t, outcome = self.after(d, t, q, fired)
+                d, t, outcome, verdicts = self.after(d, t, q, fired)
         if outcome is Outcome.CONVERGED:
             t = self.inside_the_tolerance(d, t)
         return self.result(outcome, t)
@@ -199,7 +202,8 @@ class _Arc:
         """Record a segment and find where it ends: ``(t, q, fired, outcome)``."""
         scan = self.model.scan
         fired, hit = seg.fired, seg.hit
-        unscanned = fired and fired[0][0] == "extra" and fired[0][1] not in (0, 1 + FAULTS.index(Outcome.LEFT_IMAGE))
+        scanned = (EXTRAS.index(Outcome.CONVERGED), EXTRAS.index(Outcome.LEFT_IMAGE))  # the scan watches these too
+        unscanned = fired and fired[0][0] == "extra" and fired[0][1] not in scanned
         if hit is not None and (not unscanned or hit.t <= seg.t[-1]):
             # The scan's crossing comes first: the segment ends there. A located event's
             # point is never kept: it is the same crossing (or a later one), and its root a
@@ -209,48 +213,44 @@ class _Arc:
             self.rec.add_block(seg.t[1 : 1 + m], d.j, seg.y[1 : 1 + m], *seg.samples(1, 1 + m), d.mode)
             t, q = hit.t, hit.y.copy()
             self.record(t, q, d)
-            if hit.index == scan.conv_index:
-                return t, q, fired, Outcome.CONVERGED
-            if hit.index == scan.border_index:
-                return t, q, fired, Outcome.LEFT_IMAGE
+            if hit.index in (scan.conv_index, scan.border_index):  # a located root of a terminal margin
+                return t, q, fired, Outcome.CONVERGED if hit.index == scan.conv_index else Outcome.LEFT_IMAGE
             return t, q, [("guard", *scan.region_of(hit.index))], None
         K = len(seg.t)
         self.rec.add_block(seg.t[1:], d.j, seg.y[1:], *seg.samples(1, K), d.mode)
         t, q = float(seg.t[-1]), seg.y[-1].copy()
         if seg.status == -1 or not np.all(np.isfinite(q)):
-            return t, q, fired, Outcome.NON_FINITE
+            return t, q, fired, terminal(finite=False)
         return t, q, fired, None
 
     def after(self, d, t, q, fired):
         """The end of a segment without an outcome: the end of a lock, the end of time, a
-        fault or convergence event, or a jump. ``(d, t, outcome)``."""
+        fault or convergence event, or a jump. ``(d, t, outcome, verdicts)``: the verdicts of
+        a jump taken at ``t`` (a failed reset, Zeno), for the terminal test of the next start."""
         aut, sc, model = self.aut, self.sc, self.model
         if not fired:  # reached t_end
             if t >= sc.t_max:
-                v = self.rec.last_v()
-                return d, t, Outcome.LOCAL_MINIMUM if np.linalg.norm(v) < V_LOCAL_MIN else Outcome.TIMEOUT
+                return d, t, terminal(t=t, t_max=sc.t_max, v_norm=np.linalg.norm(self.rec.last_v())), {}
             if self.clock is not None:  # an image instant or an activation (the regions are locked)
-                return self.clock.stop(self, d, t, q), t, None
+                return self.clock.stop(self, d, t, q), t, None, {}
             tag = None  # a lock is over: the detector decides on the present membership
         else:
             tag = fired[0]
-            if tag[0] == "extra":
-                return d, t, Outcome.CONVERGED if tag[1] == 0 else FAULTS[tag[1] - 1]
+            if tag[0] == "extra":  # a located root of a terminal margin
+                return d, t, EXTRAS[tag[1]], {}
             tag = (tag[1], tag[2])
         j_before = d.j
         try:
             d, logged = _apply(aut, d, t, q, model.observe(t, q), tag, twist=lambda: model.command(t, q)[0])
         except VVSError:
-            return d, t, Outcome.VVS_FAILURE
+            return d, t, None, {"vvs_failed": True}
         model.set_state(d)
         self.logged.extend(logged)
-        if tag is None and d.j == j_before:
-            return d, t, None
+        if tag is None and d.j == j_before:  # the end of a lock without a crossing: no jump to count
+            return d, t, None, {}
         self.jump_times.extend([t] * (d.j - j_before))
         self.record(t, q, d)
-        if tag is not None and is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window):
-            return d, t, Outcome.ZENO
-        return d, t, None
+        return d, t, None, {"zeno": is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window)}
 
     def inside_the_tolerance(self, d, t: float) -> float:
         """Converged means ``‖s - s*‖∞ < tolerance`` at the last sample, on both engines. A

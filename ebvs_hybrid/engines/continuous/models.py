@@ -4,11 +4,12 @@ The engine (:mod:`ebvs_hybrid.engines.continuous.driver`) owns the hybrid arc: s
 outcomes. A model evaluates, for the discrete state of the current segment
 (:meth:`set_state`), at any ``(t, q)``:
 
-- ``flow(t, q)``: ``q̇ = Plant.joint_rates(q, Automaton.twist(d, t, Plant.observe(q, t)))``;
+- ``flow(t, q)``: ``q̇ = Automaton.flow_map(d, t, q)`` (``Plant.joint_rates`` of ``Automaton.twist``);
 - ``values(t, q)``: the region guards ``(N, 2)`` and the extras ``[tolerance - ‖s - s*‖∞,
   fault margins in FAULTS order]`` (solve_ivp's event functions read them);
 - ``command(t, q)``: ``Automaton.command`` (the recorded twist and controller features);
 - ``observe(t, q)``: the :class:`~ebvs_hybrid.servo.plant.Observation` the jumps read;
+- ``done_at(t, q)``: ``Automaton.terminal`` at a segment's start (the one termination order);
 - ``end(t, q)``: all of the above for a step end in one dict (the rows of the RK45 loop),
   with the scan's image Jacobian ``A = L(s, Z) cJ(q)``;
 - ``point`` / ``light_point``: the certified scan's points (:mod:`~ebvs_hybrid.engines.continuous.guard_scan`).
@@ -28,10 +29,10 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, ScanPoint
-from ebvs_hybrid.hybrid.automaton import FAULTS, Outcome
+from ebvs_hybrid.hybrid.automaton import Outcome
 from ebvs_hybrid.servo.plant import Observation
 
-__all__ = ["ReferenceModel", "settled_outcome"]
+__all__ = ["ReferenceModel"]
 
 
 class ReferenceModel:
@@ -57,7 +58,7 @@ class ReferenceModel:
         return self._obs
 
     def flow(self, t, y):
-        qd = self.plant.joint_rates(y, self.aut.twist(self.d, t, self.observe(t, y)))
+        qd = self.aut.flow_map(self.d, t, y, self.observe(t, y))
         self.reached = max(self.reached, t)
         return qd
 
@@ -107,18 +108,7 @@ class ReferenceModel:
         """A bisection or root-finding point: the observation only."""
         return ScanPoint(float(t), y, self.plant.observe(y, t))
 
-    def done_at(self, t, q) -> Outcome | None:
-        """The outcome of a state already past a fault (first in FAULTS order) or within
-        tolerance, else None."""
-        obs = self.observe(t, q)
-        if not np.all(np.isfinite(obs.P_c)):
-            return Outcome.NON_FINITE
-        return settled_outcome(self.aut.fault_margins(q, obs), self.aut.convergence_margin(obs))
-
-
-def settled_outcome(margins, conv) -> Outcome | None:
-    if np.any(margins < 0):
-        return FAULTS[int(np.argmax(margins < 0))]
-    if conv > 0:
-        return Outcome.CONVERGED
-    return None
+    def done_at(self, t, q, vvs_failed: bool = False, zeno: bool = False) -> Outcome | None:
+        """The outcome of the state ``(t, q)`` (``Automaton.terminal``: non-finite, the
+        verdicts of the jump taken there, a fault, convergence), else None."""
+        return self.aut.terminal(q, self.observe(t, q), vvs_failed=vvs_failed, zeno=zeno)

@@ -10,7 +10,8 @@ All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active ru
    the frames' dead zone); a run whose membership changed, or whose free detector wants another
    mode, jumps (:func:`~ebvs_hybrid.engines.sampled.runs.apply_jumps`: crossings, detector, dwell,
    resets, Zeno); the runs that switched mode are evaluated again (the new mode's twist);
-3. the fault margins (the first negative one in ``FAULTS`` order ends the run);
+3. the fault margins (the first negative one in ``FAULTS`` order ends the run; steps 1-3 and 6
+   decide in the one order of :mod:`~ebvs_hybrid.hybrid.termination`);
 4. ON: the image is processed (``Automaton.record_image``);
 5. the sample is recorded (a run that ended above records its state with a NaN twist);
 6. ``‖s - s*‖∞`` below the tolerance: ``converged``; at ``t_max``: ``local_minimum`` or
@@ -25,17 +26,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.engines.sampled.runs import OUTCOME_CODES, RunStates, apply_jumps, vector_resets_cover
+from ebvs_hybrid.engines.sampled.runs import RunStates, apply_jumps, vector_resets_cover
 from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Outcome
+from ebvs_hybrid.hybrid.modes import Outcome
+from ebvs_hybrid.hybrid.termination import CODES, terminal_codes
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["FrameLoop"]
 
-_NONFIN, _CONV, _LMIN, _TOUT = (
-    OUTCOME_CODES[o] for o in (Outcome.NON_FINITE, Outcome.CONVERGED, Outcome.LOCAL_MINIMUM, Outcome.TIMEOUT)
-)
-_FAULT_CODES = np.array([OUTCOME_CODES[o] for o in FAULTS], np.int8)
+_VVS, _ZENO = CODES[Outcome.VVS_FAILURE], CODES[Outcome.ZENO]
 
 
 class FrameLoop:
@@ -93,10 +92,13 @@ class FrameLoop:
         if out.routine and k > 0:
             code, ended = None, None
         else:
-            code = np.where(out.finite, 0, _NONFIN).astype(np.int8)
+            # Steps 1-3: a non-finite state takes no jump; the jumps' verdicts (VVS, Zeno) and
+            # the faults, in the one order (ebvs_hybrid.hybrid.termination).
+            finite = np.array(out.finite, bool)
+            code = np.where(finite, 0, CODES[Outcome.NON_FINITE]).astype(np.int8)
             if k > 0:
                 out = self._jumps(k, t, out, code)
-            self._faults(out, code)
+            code = terminal_codes(out.margins, finite=finite, vvs_failed=code == _VVS, zeno=code == _ZENO)
             ended = code != 0
         alive = None if ended is None or not ended.any() else ~ended
         st.record_images(t, out.meas, out.v, alive)
@@ -124,31 +126,18 @@ class FrameLoop:
                 out = self.backend.evaluate(t, moved)
         return out
 
-    def _faults(self, out, code):
-        """Step 3: the first negative margin in ``FAULTS`` order ends the run."""
-        with np.errstate(invalid="ignore"):
-            neg = out.margins < 0
-        if not neg.any():
-            return
-        hit = (code == 0) & neg.any(axis=0)
-        code[hit] = _FAULT_CODES[np.argmax(neg[:, hit], axis=0)]
-
     def _stops(self, k, out, code):
-        """Step 6: convergence, and at the last frame the timeouts (None: no run stops)."""
+        """Step 6: convergence, and at the last frame the timeouts (None: no run stops), the
+        second stage of the one order (the runs ended in steps 1-3 keep their outcome)."""
         last = k >= self.k_max
         if code is None:  # a routine frame: no run has converged
             if not last:
                 return None
-            code = np.zeros(self.states.size, np.int8)
+            code, conv = np.zeros(self.states.size, np.int8), np.nan
         else:
-            with np.errstate(invalid="ignore"):
-                conv = self.aut.scenario.tolerance_px - out.err > 0
-            code[(code == 0) & conv] = _CONV
-        if last:
-            left = np.flatnonzero(code == 0)
-            small = np.linalg.norm(out.v[:, left], axis=0) < V_LOCAL_MIN
-            code[left] = np.where(small, _LMIN, _TOUT)
-        return code
+            conv = self.aut.scenario.tolerance_px - out.err
+        v_norm = np.linalg.norm(out.v, axis=0) if last else np.inf
+        return np.where(code == 0, terminal_codes(conv=conv, t=k, t_max=self.k_max, v_norm=v_norm), code)
 
     def _leave(self, k, code, done, out):
         """The runs that ended at frame ``k`` leave the arrays."""

@@ -29,6 +29,7 @@ from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
+from ebvs_hybrid.hybrid.termination import CODES
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.servo.path_params import (
@@ -44,7 +45,7 @@ from ebvs_hybrid.servo.vvs import estimate_poses
 
 __all__ = ["RunStates", "apply_jumps", "vector_resets_cover", "OUTCOME_CODES"]
 
-OUTCOME_CODES = {o: i + 1 for i, o in enumerate(Outcome)}  # 0: the run goes on
+OUTCOME_CODES = CODES  # an outcome's integer code (ebvs_hybrid.hybrid.termination); 0: the run goes on
 _SEL = {name: i for i, name in enumerate(SELECTORS)}
 _ARRAYS = ("mode", "j", "locked_until", "t_entry", "pred_t0", "has_pred", "last_t", "images", "run")
 _COLUMNS = ("last_uv", "last_q", "v_last")

@@ -3,8 +3,8 @@
 The per-frame sequence of :mod:`~ebvs_hybrid.engines.sampled.frame_loop` (non-finite state, jump,
 faults, the image, the sample, convergence and timeout, the step) on one run whose discrete
 state is the automaton's own :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState`: the membership
-by ``Automaton.update_membership``, the jump by ``Automaton.needs_jump`` and
-``Automaton.jump`` (its resets, the strategy plug-ins), the Zeno test by ``is_zeno``. The
+and the jump by ``Automaton.jump_set`` and ``Automaton.jump_map`` (its resets, the strategy
+plug-ins), the Zeno test by ``is_zeno``, the outcome by ``termination.terminal``. The
 numbers of a frame come from the backend, on the one-column arrays of a
 :class:`~ebvs_hybrid.engines.sampled.runs.RunStates` that the driver updates at each jump.
 
@@ -20,7 +20,8 @@ import numpy as np
 from ebvs_hybrid.engines.sampled.runs import RunStates
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
-from ebvs_hybrid.hybrid.automaton import FAULTS, V_LOCAL_MIN, Mode, Outcome, is_zeno
+from ebvs_hybrid.hybrid.automaton import Mode, is_zeno
+from ebvs_hybrid.hybrid.termination import terminal
 from ebvs_hybrid.servo.latency import CommandQueue, Latency
 from ebvs_hybrid.servo.path_params import path_alpha_one
 from ebvs_hybrid.servo.plant import Observation
@@ -62,10 +63,10 @@ class SingleRun:
                 if self.mode == jumps.ON:
                     self.last_on = k
                     rec.images += 1
-                if not out.routine and tol - out.err[0] > 0:
-                    outcome = Outcome.CONVERGED
-                elif k >= k_max:
-                    outcome = Outcome.LOCAL_MINIMUM if np.linalg.norm(out.v[:, 0]) < V_LOCAL_MIN else Outcome.TIMEOUT
+                if not out.routine or k >= k_max:  # a routine frame has not converged
+                    conv = np.nan if out.routine else tol - out.err[0]
+                    v_norm = np.linalg.norm(out.v[:, 0]) if k >= k_max else np.inf
+                    outcome = terminal(conv=conv, t=k, t_max=k_max, v_norm=v_norm)
             if outcome is not None:
                 rec.finish(k, outcome)
                 return rec
@@ -104,33 +105,37 @@ class SingleRun:
         self.mode = int(st.mode[0])
 
     def _decide(self, k, t, out):
-        """Steps 1-3 of the frame: a non-finite state, the jump, the faults (an outcome or None)."""
+        """Steps 1-3 of the frame: a non-finite state (no jump taken), the jump (its VVS and
+        Zeno verdicts), the faults: an outcome in the one order, or None."""
+        finite = bool(out.finite[0])
+        failed = zeno = False
+        if finite and k > 0:
+            out, failed, zeno = self._jump(k, t, out)
+        return terminal(out.margins[:, 0], finite=finite, vvs_failed=failed, zeno=zeno)
+
+    def _jump(self, k, t, out):
+        """Step 2: the jump, if ``(q, d)`` is in the jump set: ``(out, vvs_failed, zeno)``
+        (``out`` evaluated again in a new mode)."""
         aut, st, d = self.aut, self.states, self.d
-        if not out.finite[0]:
-            return Outcome.NON_FINITE
-        if k > 0:
-            member = aut.update_membership(d.member, out.guards[:, 0].reshape(self.npts, 2), jumps.DEAD_ZONE_PX)
-            if aut.needs_jump(d, t, member):
-                d = self._synced(d)
-                obs = aut.plant.observe(st.q[:, 0].copy(), t) if aut.scenario.smooth_mu > 0 else None
-                try:
-                    d2, logged = aut.jump(d, t, member, obs)
-                except VVSError:
-                    return Outcome.VVS_FAILURE
-                self.record.crossings.extend(logged)
-                self.jump_times.extend([t] * (d2.j - d.j))
-                self.d = d2
-                st.store(0, d2)
-                self.mode = int(st.mode[0])
-                if d2.mode is not d.mode:
-                    if self.mode == jumps.PREDICT:
-                        st.alpha[0, 0] = path_alpha_one(t - d2.pred_t0, aut.scenario.beta_s)
-                    out = self.backend.evaluate(t, [0])
-                if is_zeno(self.jump_times, aut.scenario.zeno_jumps, aut.scenario.zeno_window):
-                    return Outcome.ZENO
-        with np.errstate(invalid="ignore"):
-            neg = out.margins[:, 0] < 0
-        return FAULTS[int(np.argmax(neg))] if neg.any() else None
+        member, due = aut.jump_set(d, t, out.guards[:, 0].reshape(self.npts, 2), jumps.DEAD_ZONE_PX)
+        if not due:
+            return out, False, False
+        d = self._synced(d)
+        obs = aut.plant.observe(st.q[:, 0].copy(), t) if aut.scenario.smooth_mu > 0 else None
+        try:
+            d2, logged = aut.jump_map(d, t, member, obs)
+        except VVSError:
+            return out, True, False
+        self.record.crossings.extend(logged)
+        self.jump_times.extend([t] * (d2.j - d.j))
+        self.d = d2
+        st.store(0, d2)
+        self.mode = int(st.mode[0])
+        if d2.mode is not d.mode:
+            if self.mode == jumps.PREDICT:
+                st.alpha[0, 0] = path_alpha_one(t - d2.pred_t0, aut.scenario.beta_s)
+            out = self.backend.evaluate(t, [0])
+        return out, False, is_zeno(self.jump_times, aut.scenario.zeno_jumps, aut.scenario.zeno_window)
 
     def _sample(self, k, t, out):
         """A trigger rule's frame (:mod:`ebvs_hybrid.hybrid.triggers`): ON when the rule processes
