@@ -233,3 +233,29 @@ def test_adaptive_gain_law(paper51):
     sc = paper51.replace(adaptive_gain=(0.3, 0.05, 0.01))
     r = __import__("ebvs_hybrid").simulate(sc, "ibvs", "sampled")
     assert r.outcome == "converged"
+
+
+def test_the_hybrid_systems_data_are_the_automatons_own_rules(paper51):
+    """HyEQ's names (f, C, D, g, the terminal set) over the rules: the flow map is the joint
+    rates of the mode's twist, D the membership update and the detector, g the jump, C
+    neither D nor terminal."""
+    from ebvs_hybrid import Outcome
+
+    aut = Automaton(paper51, "hold")
+    q = paper51.q0
+    obs = aut.plant.observe(q)
+    d = aut.record_image(aut.initial_state(obs), obs, aut.twist(aut.initial_state(obs), 0.0, obs))
+    assert np.array_equal(aut.flow_map(d, 0.0, q), aut.plant.joint_rates(q, aut.twist(d, 0.0, obs)))
+    guards = aut.regions.guards(obs.uv)
+    member, due = aut.jump_set(d, 0.0, guards)
+    assert np.array_equal(member, aut.update_membership(d.member, guards)) and not due
+    assert aut.in_flow_set(d, 0.0, q)
+    out = ~d.member  # every membership disagrees with its guard: in D, not in C
+    assert aut.in_jump_set(d, 0.0, out)
+    d_far = d.replace(member=out)
+    assert aut.jump_set(d_far, 0.0, guards)[1] and not aut.in_flow_set(d_far, 0.0, q)
+    assert aut.jump_map(d, 1.0, np.zeros_like(d.member))[0].mode is Mode.OFF_HOLD
+    q_star = paper51.q_star  # converged: terminal, so not in C
+    assert aut.terminal(q_star, aut.plant.observe(q_star)) is Outcome.CONVERGED
+    assert not aut.in_flow_set(aut.initial_state(aut.plant.observe(q_star)), 0.0, q_star)
+    assert aut.terminal(np.full(7, np.nan), aut.plant.observe(np.full(7, np.nan))) is Outcome.NON_FINITE

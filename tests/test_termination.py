@@ -266,3 +266,25 @@ def test_a_run_given_its_own_start_retreats_from_that_start_on_both_engines(monk
     t = {k: r.t_final for k, r in runs.items()}
     for backend in ("compiled", "reference"):  # the frame that sees it follows the located instant
         assert 0 < t["continuous", backend] <= t["sampled", backend] < t["continuous", backend] + SC.frame_period, t
+
+
+def test_a_lock_end_jump_that_crosses_counts_towards_zeno_on_the_continuous_engine():
+    """The sampled engine counts every crossing of a frame towards Zeno, at a lock's end too;
+    the continuous engine's lock-end jump (a membership that disagrees with the guards when
+    the lock ends) now does as well (it used to skip the test there)."""
+    from ebvs_hybrid.engines.continuous.backends import select_model
+    from ebvs_hybrid.engines.continuous.driver import _Arc
+
+    sc = SC.replace(zeno_jumps=3)
+    aut = Automaton(sc, "hold")
+    model = select_model("reference", aut)
+    arc = _Arc(aut, model, None, {})
+    q, t = sc.q0.copy(), 1.0
+    obs = aut.plant.observe(q, t)
+    d = aut.initial_state(obs)
+    d = aut.record_image(d, obs, aut.twist(d, t, obs)).replace(member=~d.member, locked_until=t, j=4)
+    model.set_state(d)
+    arc.jump_times = [t - 1e-3]
+    d2, t2, outcome, verdicts = arc.after(d, t, q, [])
+    assert outcome is None and d2.j > d.j + 1 and verdicts == {"zeno": True}
+    assert model.done_at(t2, q, **verdicts) is Outcome.ZENO

@@ -43,6 +43,12 @@ integrated.
   ``τ = 0``. → OFF_ODOMETRY: ``ŵMo = wMe(q_s) eMc VVS(p_s)``. → ON: nothing (the next image
   gives the command), or the smoothing offset.
 
+**The shape of a hybrid system** (HyEQ's ``(f, C, g, D)`` plus the terminal set; both
+engines only schedule these): :meth:`Automaton.flow_map` ``f`` (``q̇`` of the mode),
+:meth:`Automaton.in_flow_set` ``C``, :meth:`Automaton.jump_set` / :meth:`Automaton.in_jump_set`
+``D``, :meth:`Automaton.jump_map` ``g`` (its resets :meth:`Automaton.enter`) and
+:meth:`Automaton.terminal` (the one termination order, :mod:`ebvs_hybrid.hybrid.termination`).
+
 Example
 -------
 >>> from ebvs_hybrid.scenario.definition import load_scenario
@@ -50,6 +56,24 @@ Example
 >>> aut = Automaton(sc, Strategy.PREDICT)
 >>> aut.off_mode, aut.plugin.label
 (<Mode.OFF_PREDICT: 'OFF_PREDICT'>, 'EBVS, prediction (seed Fig. 5)')
+
+The hybrid system's data at paper-5.1's start, with ``hold``:
+
+>>> sc = load_scenario("paper-5.1")
+>>> aut = Automaton(sc, "hold")
+>>> obs = aut.plant.observe(sc.q0)
+>>> d = aut.initial_state(obs)
+>>> aut.flow_map(d, 0.0, sc.q0, obs).shape  # f: the joint rates
+(7,)
+>>> member, due = aut.jump_set(d, 0.0, aut.regions.guards(obs.uv))  # D: nothing crossed yet
+>>> due, aut.in_flow_set(d, 0.0, sc.q0), aut.terminal(sc.q0, obs) is None  # C, not terminal
+(False, True, True)
+>>> d = aut.record_image(d, obs, aut.twist(d, 0.0, obs))
+>>> d2, crossings = aut.jump_map(d, 1.0, np.zeros_like(d.member))  # g: every feature out of ON
+>>> d2.mode, len(crossings), d2.j
+(<Mode.OFF_HOLD: 'OFF_HOLD'>, 1, 1)
+>>> aut.terminal(sc.q_star, aut.plant.observe(sc.q_star))
+<Outcome.CONVERGED: 'converged'>
 """
 
 from __future__ import annotations

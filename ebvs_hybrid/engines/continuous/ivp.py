@@ -11,7 +11,8 @@ from scipy.integrate import solve_ivp
 
 from ebvs_hybrid.engines.continuous.rk45 import Segment, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
-from ebvs_hybrid.hybrid.automaton import FAULTS
+from ebvs_hybrid.hybrid.modes import Outcome
+from ebvs_hybrid.hybrid.termination import EXTRAS
 
 
 def _tagged(fn, direction: float, tag: tuple):
@@ -71,7 +72,8 @@ class SegmentSpec:
     certify: bool
 
 
-WATCHED_EXTRAS = ((0, 1.0),) + tuple((1 + m, -1.0) for m in range(len(FAULTS)))
+# The terminal margins' events (termination.EXTRAS): convergence on its rise, a fault on its fall.
+WATCHED_EXTRAS = tuple((i, 1.0 if o is Outcome.CONVERGED else -1.0) for i, o in enumerate(EXTRAS))
 
 
 def integrate_solve_ivp(model, spec: SegmentSpec) -> Segment:
