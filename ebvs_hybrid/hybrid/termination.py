@@ -42,7 +42,7 @@ import numpy as np
 
 from ebvs_hybrid.hybrid.modes import Outcome
 
-__all__ = ["FAULTS", "ORDER", "CODES", "OUTCOMES", "EXTRAS", "V_LOCAL_MIN", "terminal_codes", "terminal"]
+__all__ = ["FAULTS", "ORDER", "AT_STATE", "CODES", "OUTCOMES", "EXTRAS", "V_LOCAL_MIN", "terminal_codes", "terminal"]
 
 # Fault guards: a run ends with the outcome when its margin goes negative. Checked in this
 # fixed priority order when several fail at once.
@@ -67,6 +67,10 @@ ORDER = (
     Outcome.TIMEOUT,
 )
 assert set(ORDER) == set(Outcome)
+
+# The outcomes decided at the state itself (before a frame's image is processed); the others,
+# convergence and the end of time, end the run after its frame.
+AT_STATE = ORDER[: ORDER.index(Outcome.CONVERGED)]
 
 # An outcome's integer code (the sampled engine's arrays); 0: the run goes on.
 CODES = {o: i + 1 for i, o in enumerate(Outcome)}
@@ -100,18 +104,28 @@ def terminal_codes(
     ``t_max`` (any one unit, e.g. frames); ``v_norm``: ``‖v_c‖``, read at the end of time only.
     Scalars or ``(A,)`` arrays, broadcast together; the codes have their shape.
     """
-    # From the lowest priority up: each condition overrides the verdicts below it.
+    margins, conv, t = np.asarray(margins, dtype=float), np.asarray(conv, dtype=float), np.asarray(t)
+    finite, vvs_failed, zeno = np.asarray(finite, bool), np.asarray(vvs_failed, bool), np.asarray(zeno, bool)
+    code = np.zeros(np.broadcast(margins[0], conv, finite, vvs_failed, zeno, t, v_norm).shape, np.int8)
     with np.errstate(invalid="ignore"):
-        neg = np.less(margins, 0.0)  # NaN: no verdict
-        at_end = np.greater_equal(t, t_max)
-        code = np.where(
-            at_end, np.where(np.less(v_norm, V_LOCAL_MIN), _C[Outcome.LOCAL_MINIMUM], _C[Outcome.TIMEOUT]), 0
-        )
-        code = np.where(np.greater(conv, 0.0), _C[Outcome.CONVERGED], code)
-    code = np.where(neg.any(axis=0), _FAULT_CODES[neg.argmax(axis=0)], code)
-    code = np.where(zeno, _C[Outcome.ZENO], code)
-    code = np.where(vvs_failed, _C[Outcome.VVS_FAILURE], code)
-    return np.where(finite, code, _C[Outcome.NON_FINITE]).astype(np.int8)
+        neg = margins < 0.0  # NaN: no verdict
+        converged = conv > 0.0
+        at_end = t >= t_max
+    lost = ~finite
+    if not (at_end.any() or converged.any() or neg.any() or zeno.any() or vvs_failed.any() or lost.any()):
+        return code  # nothing holds (most frames of a batch)
+    # From the lowest priority up: each condition overrides the verdicts below it.
+    if at_end.any():
+        with np.errstate(invalid="ignore"):
+            small = np.less(v_norm, V_LOCAL_MIN)
+        np.copyto(code, np.where(small, _C[Outcome.LOCAL_MINIMUM], _C[Outcome.TIMEOUT]), where=at_end)
+    np.copyto(code, _C[Outcome.CONVERGED], where=converged)
+    for row, c in zip(neg[::-1], _FAULT_CODES[::-1]):
+        np.copyto(code, c, where=row)
+    np.copyto(code, _C[Outcome.ZENO], where=zeno)
+    np.copyto(code, _C[Outcome.VVS_FAILURE], where=vvs_failed)
+    np.copyto(code, _C[Outcome.NON_FINITE], where=lost)
+    return code
 
 
 def terminal(

@@ -10,8 +10,9 @@ All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active ru
    the frames' dead zone); a run whose membership changed, or whose free detector wants another
    mode, jumps (:func:`~ebvs_hybrid.engines.sampled.runs.apply_jumps`: crossings, detector, dwell,
    resets, Zeno); the runs that switched mode are evaluated again (the new mode's twist);
-3. the fault margins (the first negative one in ``FAULTS`` order ends the run; steps 1-3 and 6
-   decide in the one order of :mod:`~ebvs_hybrid.hybrid.termination`);
+3. the fault margins (the first negative one in ``FAULTS`` order ends the run; the verdicts of
+   steps 1-3 and 6 are one call of :func:`~ebvs_hybrid.hybrid.termination.terminal_codes`, the
+   one order);
 4. ON: the image is processed (``Automaton.record_image``);
 5. the sample is recorded (a run that ended above records its state with a NaN twist);
 6. ``‖s - s*‖∞`` below the tolerance: ``converged``; at ``t_max``: ``local_minimum`` or
@@ -29,12 +30,14 @@ import numpy as np
 from ebvs_hybrid.engines.sampled.runs import RunStates, apply_jumps, vector_resets_cover
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.modes import Outcome
-from ebvs_hybrid.hybrid.termination import CODES, terminal_codes
+from ebvs_hybrid.hybrid.termination import AT_STATE, CODES, OUTCOMES, terminal_codes
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["FrameLoop"]
 
 _VVS, _ZENO = CODES[Outcome.VVS_FAILURE], CODES[Outcome.ZENO]
+_AT_STATE = np.zeros(len(OUTCOMES), bool)  # by code: the outcome ends the run at the state itself
+_AT_STATE[[CODES[o] for o in AT_STATE]] = True
 
 
 class FrameLoop:
@@ -50,7 +53,7 @@ class FrameLoop:
         self.backend = backend_cls(aut, self.states, full=False)  # the metrics need no controller features
         # the resets over arrays where they are the plug-in's (else Automaton.enter, run by run)
         self.vector_resets = self.backend.vector_resets and vector_resets_cover(aut.plugin)
-        self.T = sc.frame_period
+        self.T, self.tolerance = sc.frame_period, sc.tolerance_px
         self.k_max = int(np.ceil(sc.t_max / self.T))
         self.off_code = None if aut.off_mode is None else jumps.MODE_CODES.index(aut.off_mode.value)
         self.zeno = jumps.ZenoCounter(self.states.size, sc.zeno_jumps, sc.zeno_window, self.T)
@@ -89,21 +92,33 @@ class FrameLoop:
         t = k * T
         st.set_prediction_alpha(t)
         out = self.backend.evaluate(t)
-        if out.routine and k > 0:
-            code, ended = None, None
+        last = k >= self.k_max
+        if out.routine and k > 0:  # nothing to decide but the clock (no run has converged)
+            code = terminal_codes(t=k, t_max=self.k_max, v_norm=np.linalg.norm(out.v, axis=0)) if last else None
+            ended = None
         else:
-            # Steps 1-3: a non-finite state takes no jump; the jumps' verdicts (VVS, Zeno) and
-            # the faults, in the one order (ebvs_hybrid.hybrid.termination).
+            # Steps 1-3 and 6 in the one order (ebvs_hybrid.hybrid.termination): a non-finite
+            # state takes no jump; the jumps' verdicts (VVS, Zeno), the faults, convergence, the
+            # clock. The runs that end at the state (all but converged and the end of time) record
+            # it with a NaN twist and process no image.
             finite = np.array(out.finite, bool)
             code = np.where(finite, 0, CODES[Outcome.NON_FINITE]).astype(np.int8)
             if k > 0:
                 out = self._jumps(k, t, out, code)
-            code = terminal_codes(out.margins, finite=finite, vvs_failed=code == _VVS, zeno=code == _ZENO)
-            ended = code != 0
+            code = terminal_codes(
+                out.margins,
+                self.tolerance - out.err,
+                finite,
+                code == _VVS,
+                code == _ZENO,
+                k,
+                self.k_max,
+                np.linalg.norm(out.v, axis=0) if last else np.inf,
+            )
+            ended = _AT_STATE[code]
         alive = None if ended is None or not ended.any() else ~ended
         st.record_images(t, out.meas, out.v, alive)
         self.record.sample(k, self.sel, st, out, None if alive is None else ended)
-        code = self._stops(k, out, code)
         if code is None:
             np.copyto(st.q, out.qn)
             return
@@ -125,19 +140,6 @@ class FrameLoop:
             if moved.size:
                 out = self.backend.evaluate(t, moved)
         return out
-
-    def _stops(self, k, out, code):
-        """Step 6: convergence, and at the last frame the timeouts (None: no run stops), the
-        second stage of the one order (the runs ended in steps 1-3 keep their outcome)."""
-        last = k >= self.k_max
-        if code is None:  # a routine frame: no run has converged
-            if not last:
-                return None
-            code, conv = np.zeros(self.states.size, np.int8), np.nan
-        else:
-            conv = self.aut.scenario.tolerance_px - out.err
-        v_norm = np.linalg.norm(out.v, axis=0) if last else np.inf
-        return np.where(code == 0, terminal_codes(conv=conv, t=k, t_max=self.k_max, v_norm=v_norm), code)
 
     def _leave(self, k, code, done, out):
         """The runs that ended at frame ``k`` leave the arrays."""
