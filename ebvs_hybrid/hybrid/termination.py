@@ -104,21 +104,18 @@ def terminal_codes(
     ``t_max`` (any one unit, e.g. frames); ``v_norm``: ``‖v_c‖``, read at the end of time only.
     Scalars or ``(A,)`` arrays, broadcast together; the codes have their shape.
     """
-    margins, conv, t = np.asarray(margins, dtype=float), np.asarray(conv, dtype=float), np.asarray(t)
-    finite, vvs_failed, zeno = np.asarray(finite, bool), np.asarray(vvs_failed, bool), np.asarray(zeno, bool)
-    code = np.zeros(np.broadcast(margins[0], conv, finite, vvs_failed, zeno, t, v_norm).shape, np.int8)
-    with np.errstate(invalid="ignore"):
-        neg = margins < 0.0  # NaN: no verdict
-        converged = conv > 0.0
-        at_end = t >= t_max
-    lost = ~finite
-    if not (at_end.any() or converged.any() or neg.any() or zeno.any() or vvs_failed.any() or lost.any()):
+    # (numpy's comparisons are quiet on NaN: a NaN value holds no condition)
+    neg = np.asarray(margins, dtype=float) < 0.0
+    converged, at_end, lost = np.greater(conv, 0.0), np.greater_equal(t, t_max), np.logical_not(finite)
+    held = neg.any(axis=0) | converged | at_end | lost | zeno | vvs_failed
+    code = np.zeros(np.broadcast(held, v_norm).shape, np.int8)
+    if not held.any():
         return code  # nothing holds (most frames of a batch)
     # From the lowest priority up: each condition overrides the verdicts below it.
     if at_end.any():
-        with np.errstate(invalid="ignore"):
-            small = np.less(v_norm, V_LOCAL_MIN)
-        np.copyto(code, np.where(small, _C[Outcome.LOCAL_MINIMUM], _C[Outcome.TIMEOUT]), where=at_end)
+        np.copyto(
+            code, np.where(np.less(v_norm, V_LOCAL_MIN), _C[Outcome.LOCAL_MINIMUM], _C[Outcome.TIMEOUT]), where=at_end
+        )
     np.copyto(code, _C[Outcome.CONVERGED], where=converged)
     for row, c in zip(neg[::-1], _FAULT_CODES[::-1]):
         np.copyto(code, c, where=row)
