@@ -147,7 +147,6 @@ def test_backend_names_and_refusals():
         ("odometry", {}, "strategy odometry"),
         ("predict-fov", {}, "strategy predict-fov"),
         ("hold", {"smooth_mu": 2.0}, "smoothing"),
-        ("hold", {"adaptive_gain": (0.2, 0.05, 0.01)}, "adaptive gain"),
     ):
         s = sc.replace(**changes)
         assert not CompiledBackend.covers(s, strategy)

@@ -228,3 +228,32 @@ def test_trigger_rules_on_the_continuous_engine(name, strategy):
 def test_trigger_rules_with_a_delay_on_the_continuous_engine(paper52, strategy, timing):
     """The delayed activations of the held commands are the image clock's stops, on every model."""
     _continuous_same(paper52.replace(**timing), strategy)
+
+
+# ------------------------------------------------------------------- scenario options
+# Each option the kernels model, on both paper scenarios and both engines: compiled = reference.
+OPTIONS = {"adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004))}
+
+
+@pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("option", OPTIONS)
+def test_scenario_options_on_the_sampled_engine(option, name, strategy):
+    sc = ebvs_hybrid.load_scenario(name).replace(**OPTIONS[option])
+    assert select_backend("auto", sc, strategy).name == "compiled"
+    ref = run_sampled(sc, strategy, backend="reference")
+    _same_frames(run_sampled(sc, strategy, backend="compiled"), ref)
+
+
+@pytest.mark.parametrize("strategy", ["hold", "predict"])
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("option", OPTIONS)
+def test_scenario_options_on_the_continuous_engine(option, name, strategy):
+    """The arcs agree (events located by root finding: their times to 1e-9, not bit for bit)."""
+    sc = ebvs_hybrid.load_scenario(name).replace(**OPTIONS[option])
+    aut = Automaton(sc, strategy)
+    assert select_model("auto", aut).name == "compiled"
+    ref = run_continuous(sc, strategy, backend="reference")
+    fast = run_continuous(sc, strategy)
+    assert_same_arc(ref, fast, aut)
+    assert fast.images_processed == ref.images_processed

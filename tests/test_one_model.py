@@ -46,6 +46,8 @@ def _perturbed(name, f):
             return (_scale(v, 0.8) if not isinstance(v, np.ndarray) else 0.8 * v), ok
 
         return law
+    if name == "adaptive gain":
+        return lambda ops, k0, k_inf, slope0, x: mul(1.1, f(ops, k0, k_inf, slope0, x))
     if name == "joint rates":
 
         def rates(*a, **k):
@@ -68,9 +70,11 @@ def _perturbed(name, f):
     raise AssertionError(f"no perturbation for piece {name!r}")
 
 
-# The run that exercises each piece (its strategy uses it) and the engines it acts on: the
-# membership's dead zone is the sampled engine's (the continuous engine locates roots).
+# The run that exercises each piece (its strategy and options use it) and the engines it acts
+# on: the membership's dead zone is the sampled engine's (the continuous engine locates roots).
+ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
 RUNS = {
+    "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),
@@ -92,8 +96,8 @@ def _summary(r):
     return r.outcome, [(c.feature, c.region, c.direction, c.event) for c in r.crossings]
 
 
-def _runs(name, strategy, engines):
-    sc = ebvs_hybrid.load_scenario(name).replace(t_max=2.0)
+def _runs(name, strategy, engines, options=None):
+    sc = ebvs_hybrid.load_scenario(name).replace(t_max=2.0, **(options or {}))
     return {
         (e, b): ebvs_hybrid.simulate(sc, strategy=strategy, engine=e, backend=b)
         for e in engines
@@ -109,14 +113,14 @@ def _fingerprint(r):
 def test_every_backend_changes_alike(piece, monkeypatch, tmp_path):
     monkeypatch.setenv("EBVS_JIT", "0")
     monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path))
-    scenario, strategy, engines = RUNS.get(piece.name, DEFAULT_RUN)
+    scenario, strategy, engines, *options = RUNS.get(piece.name, DEFAULT_RUN)
     _fresh_kernels()
-    base = _runs(scenario, strategy, engines)
+    base = _runs(scenario, strategy, engines, *options)
     module = __import__(piece.module, fromlist=[piece.function])
     monkeypatch.setattr(module, piece.function, _perturbed(piece.name, piece.resolve()))
     _fresh_kernels()
     try:
-        new = _runs(scenario, strategy, engines)
+        new = _runs(scenario, strategy, engines, *options)
     finally:
         monkeypatch.undo()
         _fresh_kernels()

@@ -42,6 +42,12 @@ PIECES = (
     Piece("interaction matrix", "L(s, Z), two rows a point", "ebvs_hybrid.model.camera", "interaction_rows"),
     Piece("L̂ choice", "current, desired or mean", "ebvs_hybrid.servo.control", "interaction_hat"),
     Piece("control law", "v_c = -k L̂⁺ (s - s*) (eq. 1, 6)", "ebvs_hybrid.servo.control", "ibvs_twist"),
+    Piece(
+        "adaptive gain",
+        "k(x) = (k0 - k∞) exp(-k'0 x / (k0 - k∞)) + k∞, x = ‖s - s*‖∞",
+        "ebvs_hybrid.servo.control",
+        "adaptive_gain",
+    ),
     Piece("joint rates", "q̇ = cJ⁺ v_c by damped least squares", "ebvs_hybrid.model.robot", "rates"),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(

@@ -94,6 +94,7 @@ _V_UNARY = {
     "OP_SQRT": "ebvs_vsqrt(w[{a}])",
     "OP_SIN": "ebvs_vsin(w[{a}])",
     "OP_COS": "ebvs_vcos(w[{a}])",
+    "OP_EXP": "ebvs_vexp(w[{a}])",
     "OP_FABS": "ebvs_vfabs(w[{a}])",
 }
 _V_PAIR = {
@@ -144,6 +145,7 @@ static inline ebvs_vd ebvs_b2d(ebvs_vl m) {{ return __builtin_convertvector(-m, 
 EBVS_LANES(ebvs_vsqrt, sqrt)
 EBVS_LANES(ebvs_vsin, sin)
 EBVS_LANES(ebvs_vcos, cos)
+EBVS_LANES(ebvs_vexp, exp)
 EBVS_LANES(ebvs_vfabs, fabs)
 static inline ebvs_vd ebvs_vfmin(ebvs_vd x, ebvs_vd y) {{ ebvs_vl m = (x < y) | (y != y); return (ebvs_vd)(((ebvs_vl)x & m) | ((ebvs_vl)y & ~m)); }}
 static inline ebvs_vd ebvs_vfmax(ebvs_vd x, ebvs_vd y) {{ ebvs_vl m = (x > y) | (y != y); return (ebvs_vd)(((ebvs_vl)x & m) | ((ebvs_vl)y & ~m)); }}
@@ -169,7 +171,7 @@ def lanes_source(function) -> str:
     instruction list, one line of C per instruction on GCC vectors of :data:`_VLANES`
     doubles, so the compiler evaluates that many columns with each instruction. Every
     instruction is the same IEEE operation as in CasADi's scalar code (``+ - * /``, sqrt,
-    comparisons and logic as 1.0/0.0, ``c ? x : 0`` as a bit mask), ``sin``/``cos`` are the C
+    comparisons and logic as 1.0/0.0, ``c ? x : 0`` as a bit mask), ``sin``/``cos``/``exp`` are the C
     library's, lane by lane; ``fmin``/``fmax`` follow glibc's (``minsd``/``maxsd``: the second
     operand on a tie, the other one for a NaN), which ``<name>_vcheck()`` compares with the
     C library's at load

@@ -49,6 +49,11 @@ class NumpyOps:
     @staticmethod
     def cos(x):
         return math.cos(x) if type(x) is float else np.cos(x)
+
+    @staticmethod
+    def exp(x):
+        return math.exp(x) if isinstance(x, float) else np.exp(x)  # np.float64 too: the C library's exp
+
     fmin, fmax = np.minimum, np.maximum  # NaN-propagating: a non-finite pixel stays visible
     where = staticmethod(np.where)
     and_, or_ = np.logical_and, np.logical_or
@@ -97,7 +102,7 @@ class CasadiOps:
         self.fmin, self.fmax = ca.fmin, ca.fmax
         self.where = ca.if_else
         self.and_, self.or_ = ca.logic_and, ca.logic_or
-        self.expm1 = ca.expm1
+        self.expm1, self.exp = ca.expm1, ca.exp
 
     def ne(self, a, b):
         return a != b

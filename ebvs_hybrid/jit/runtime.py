@@ -218,6 +218,7 @@ class NumpyVM:
         "OP_SQRT": np.sqrt,
         "OP_SIN": np.sin,
         "OP_COS": np.cos,
+        "OP_EXP": np.exp,
         "OP_FABS": np.abs,
         "OP_ASSIGN": np.positive,
     }

@@ -30,7 +30,16 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model.camera import PinholeCamera
 
-__all__ = ["Interaction", "IBVSLaw", "AdaptiveGain", "ibvs_twist", "interaction_hat"]
+__all__ = [
+    "Interaction",
+    "IBVSLaw",
+    "AdaptiveGain",
+    "adaptive_gain",
+    "error_inf",
+    "law_gain",
+    "ibvs_twist",
+    "interaction_hat",
+]
 
 
 def ibvs_twist(ops, interaction, L, e, k, L_star, L_star_pinv):
@@ -49,6 +58,43 @@ def ibvs_twist(ops, interaction, L, e, k, L_star, L_star_pinv):
         return ops.scale(-k, ops.matvec(L_star_pinv, e)), True
     x, ok = ops.lstsq(interaction_hat(ops, interaction, L, L_star), e)
     return ops.scale(-k, x), ok
+
+
+def adaptive_gain(ops, k0, k_inf, slope0, x):
+    """The adaptive gain (ViSP's ``vpAdaptiveGain``), the one definition of every engine::
+
+        k(x) = (k0 - k∞) exp(-k'0 x / (k0 - k∞)) + k∞,   x = ‖s - s*‖∞ (px)
+
+    >>> adaptive_gain(NUMPY, 4.0, 1.0, 0.1, 0.0)
+    4.0
+    """
+    a = k0 - k_inf
+    return a * ops.exp(-slope0 * x / a) + k_inf
+
+
+def error_inf(ops, e):
+    """``‖e‖∞ = max_i |e_i|`` of a list of scalars (exact: no rounding in ``|·|`` or ``max``).
+
+    >>> float(error_inf(NUMPY, [1.0, -3.0, 2.0]))
+    3.0
+    """
+    acc = ops.fabs(e[0])
+    for x in e[1:]:
+        acc = ops.fmax(acc, ops.fabs(x))
+    return acc
+
+
+def law_gain(ops, gain, adaptive, e):
+    """The law's gain on the error ``e`` it works on: the constant ``gain`` (``adaptive`` None:
+    a Python float, so a kernel's graph is today's), else :func:`adaptive_gain` of ``‖e‖∞``
+    with ``adaptive = (k0, k∞, k'0)``.
+
+    >>> law_gain(NUMPY, 2.5, None, [1.0]), law_gain(NUMPY, 2.5, (4.0, 1.0, 0.1), [0.0, -0.0])
+    (2.5, 4.0)
+    """
+    if adaptive is None:
+        return gain
+    return adaptive_gain(ops, *adaptive, error_inf(ops, e))
 
 
 def interaction_hat(ops, interaction, L, L_star):
@@ -107,8 +153,12 @@ class AdaptiveGain:
             raise ModelError("switching.adaptive_gain.slope_0", self.slope0, "a slope > 0")
 
     def __call__(self, x: float) -> float:
-        a = self.k0 - self.k_inf
-        return float(a * np.exp(-self.slope0 * x / a) + self.k_inf)
+        return float(adaptive_gain(NUMPY, self.k0, self.k_inf, self.slope0, float(x)))
+
+    @property
+    def constants(self) -> tuple:
+        """``(k0, k∞, k'0)`` as Python floats (the compiled kernels' spec)."""
+        return (float(self.k0), float(self.k_inf), float(self.slope0))
 
 
 _L_STAR: dict = {}
@@ -171,6 +221,6 @@ class IBVSLaw:
         """The camera twist ``v_c`` (6,) in the camera frame for features ``s`` (2, N) at
         depths ``Z`` (N,) (:func:`ibvs_twist`)."""
         e = self.error(s)
-        k = self.gain if self.adaptive is None else self.adaptive(float(np.max(np.abs(e))))
+        k = law_gain(NUMPY, self.gain, None if self.adaptive is None else self.adaptive.constants, e)
         L = None if self.interaction is Interaction.DESIRED else self.camera.interaction_matrix(s, Z)
         return ibvs_twist(NUMPY, self.interaction, L, e, k, self._L_star, self._L_star_pinv)[0]

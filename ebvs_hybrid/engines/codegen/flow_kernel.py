@@ -124,6 +124,7 @@ class ContinuousSpec:
     L_star_pinv: tuple
     z_min: float
     path: str  # "seed" | "camera-line"
+    adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -154,6 +155,7 @@ class ContinuousSpec:
             L_star_pinv=rows(law._L_star_pinv),
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+            adaptive=None if law.adaptive is None else law.adaptive.constants,
         )
 
     @property
@@ -195,7 +197,9 @@ def _law(ops, spec, u, v, Z):
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
     L = None if spec.interaction == "desired" else _interaction(spec, u, v, Z)
-    return control.ibvs_twist(ops, spec.interaction, L, e, spec.gain, spec.L_star, spec.L_star_pinv)
+    return control.ibvs_twist(
+        ops, spec.interaction, L, e, control.law_gain(ops, spec.gain, spec.adaptive, e), spec.L_star, spec.L_star_pinv
+    )
 
 
 def _fmin_all(ops, xs):

@@ -129,6 +129,7 @@ class KernelSpec:
     L_star_pinv: tuple  # 6 x 2N
     z_min: float
     path: str = "seed"  # "seed" | "camera-line"
+    adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -168,6 +169,7 @@ class KernelSpec:
             L_star_pinv=rows(L_star_pinv),
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+            adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
         )
 
     @property
@@ -189,7 +191,15 @@ def _law(ops, spec, u, v, Z):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
         if spec.interaction != "desired":
             L.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
-    return control.ibvs_twist(ops, spec.interaction, L or None, e, spec.gain, spec.L_star, spec.L_star_pinv)
+    return control.ibvs_twist(
+        ops,
+        spec.interaction,
+        L or None,
+        e,
+        control.law_gain(ops, spec.gain, spec.adaptive, e),
+        spec.L_star,
+        spec.L_star_pinv,
+    )
 
 
 def _transform(R, t, P, N):

@@ -63,6 +63,7 @@ MODELLED_FIELDS = frozenset(
         "hysteresis_px",
         "hold_frame",
         "prediction_path",
+        "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
         "joint_sigma_deg",
         "max_step",
@@ -83,7 +84,6 @@ CHECKED_FIELDS = frozenset(
     {
         "uncertainty",
         "smooth_mu",
-        "adaptive_gain",
         "target_motion_spec",
     }
 )
@@ -108,7 +108,6 @@ def _why_not(scenario, strategy) -> str | None:
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
         (scenario.target_motion_spec is not None, "a moving target"),
         (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
-        (scenario.adaptive_gain is not None, "an adaptive gain"),
     )
     return next((why for bad, why in checks if bad), None)
 
