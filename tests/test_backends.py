@@ -146,7 +146,6 @@ def test_backend_names_and_refusals():
     for strategy, changes, why in (
         ("odometry", {}, "strategy odometry"),
         ("predict-fov", {}, "strategy predict-fov"),
-        ("hold", {"smooth_mu": 2.0}, "smoothing"),
     ):
         s = sc.replace(**changes)
         assert not CompiledBackend.covers(s, strategy)

@@ -232,7 +232,7 @@ def test_trigger_rules_with_a_delay_on_the_continuous_engine(paper52, strategy, 
 
 # ------------------------------------------------------------------- scenario options
 # Each option the kernels model, on both paper scenarios and both engines: compiled = reference.
-OPTIONS = {"adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004))}
+OPTIONS = {"adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004)), "smoothing": dict(smooth_mu=10.0)}
 
 
 @pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])

@@ -166,7 +166,7 @@ def test_a_plugin_with_a_builtin_flow_is_compiled(half_hold, paper51):
 
 @pytest.mark.parametrize(
     "change",
-    [dict(uncertainty=Uncertainty(pixel_noise_px=0.5)), dict(smooth_mu=10.0)],
+    [dict(uncertainty=Uncertainty(pixel_noise_px=0.5))],
 )
 def test_what_the_kernel_does_not_model_runs_on_the_reference(paper51, change):
     sc = paper51.replace(**change)

@@ -48,6 +48,8 @@ def _perturbed(name, f):
         return law
     if name == "adaptive gain":
         return lambda ops, k0, k_inf, slope0, x: mul(1.1, f(ops, k0, k_inf, slope0, x))
+    if name == "switch smoothing":
+        return lambda ops, mu, tau, v, v_offset: f(ops, 0.5 * mu, tau, v, v_offset)
     if name == "joint rates":
 
         def rates(*a, **k):
@@ -75,6 +77,7 @@ def _perturbed(name, f):
 ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
 RUNS = {
     "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
+    "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),

@@ -63,7 +63,9 @@ from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.modes import Mode, Outcome, Strategy
 from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
 from ebvs_hybrid.hybrid.strategies import plugin
+from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo import control
 from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.servo.plant import Observation, Plant
 from ebvs_hybrid.servo.prediction import FeaturePredictor
@@ -217,7 +219,7 @@ class Automaton:
             return self.held_twist(d, obs), np.full(self.scenario.s_star.shape, np.nan)
         v = self.law.twist(*view)
         if d.mode is Mode.ON and d.v_offset is not None:
-            v = v + np.exp(-self.scenario.smooth_mu * (t - d.t_entry)) * d.v_offset
+            v = control.smoothed_twist(NUMPY, self.scenario.smooth_mu, t - d.t_entry, v, d.v_offset)
         return v, view[0]
 
     def held_twist(self, d: DiscreteState, obs: Observation) -> np.ndarray:

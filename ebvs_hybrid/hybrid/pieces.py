@@ -48,6 +48,12 @@ PIECES = (
         "ebvs_hybrid.servo.control",
         "adaptive_gain",
     ),
+    Piece(
+        "switch smoothing",
+        "v + exp(-μ (t - t_s)) v_offset in ON after an OFF→ON switch",
+        "ebvs_hybrid.servo.control",
+        "smoothed_twist",
+    ),
     Piece("joint rates", "q̇ = cJ⁺ v_c by damped least squares", "ebvs_hybrid.model.robot", "rates"),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(

@@ -97,6 +97,21 @@ def law_gain(ops, gain, adaptive, e):
     return adaptive_gain(ops, *adaptive, error_inf(ops, e))
 
 
+def smoothed_twist(ops, mu, tau, v, v_offset):
+    """The command in ON with switch smoothing (ViSP's ``computeControlLaw(t)``), the one
+    definition of every engine: ``v + exp(-μ τ) v_offset``, ``τ = t - t_s`` the time since the
+    OFF→ON switch and ``v_offset = v_OFF(t_s) - v_ON(t_s)`` its velocity jump (a list of six
+    scalars for the kernels, an array for the reference).
+
+    >>> smoothed_twist(NUMPY, 2.0, 0.0, np.zeros(6), np.ones(6)).tolist()
+    [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    """
+    c = ops.exp(-mu * tau)
+    if isinstance(v, np.ndarray):
+        return v + c * np.asarray(v_offset, dtype=float)
+    return [v[a] + c * v_offset[a] for a in range(len(v))]
+
+
 def interaction_hat(ops, interaction, L, L_star):
     """``L̂`` for the :class:`Interaction` choice (Chaumette & Hutchinson 2006, §IV): ``L``
     (``current``), ``L*`` (``desired``) or ``½ (L + L*)`` (``mean``)."""

@@ -77,7 +77,8 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 N_EXTRAS = 6  # [convergence, FAULTS...]
-# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth.
+# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth,
+# the smoothing's switch time t_s and offset (zero outside ON and without smoothing).
 MODE_LAYOUT = {
     "hold": 0,
     "pred": 1,
@@ -87,8 +88,10 @@ MODE_LAYOUT = {
     "beta": 34,
     "t0": 35,
     "zr": 36,
+    "ts": 37,
+    "vo": slice(38, 44),
 }
-MODE_SIZE = 37
+MODE_SIZE = 44
 POINT_OUTPUTS = (
     "qd",
     "v",
@@ -125,6 +128,7 @@ class ContinuousSpec:
     z_min: float
     path: str  # "seed" | "camera-line"
     adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
+    smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -156,6 +160,7 @@ class ContinuousSpec:
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
             adaptive=None if law.adaptive is None else law.adaptive.constants,
+            smooth_mu=float(sc.smooth_mu),
         )
 
     @property
@@ -231,6 +236,8 @@ def flow_math(ops, spec, t, q, m) -> dict:
     vh = m[L["vh"]]
     held = geometry.held_twist(R, spec.cMe[1], vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
+    if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
+        vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
     qd, cert_j = robot.rates(ops, cols, vel, refine=True)
     s_ctrl = []
     for x in us + vs:

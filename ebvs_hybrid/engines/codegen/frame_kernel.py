@@ -45,7 +45,8 @@ cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the mod
 Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
-``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
+``alpha`` (1), ``zr`` (1, the retreat depth), ``sm`` (8, the switch smoothing's ``[t, t_s,
+v_offset]``, read only when the spec has ``smooth_mu``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
 v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
@@ -85,7 +86,7 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
-INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")
+INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr", "sm")
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
 
@@ -130,6 +131,7 @@ class KernelSpec:
     z_min: float
     path: str = "seed"  # "seed" | "camera-line"
     adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
+    smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none (the input sm unread)
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -170,6 +172,7 @@ class KernelSpec:
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
             adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
+            smooth_mu=float(sc.smooth_mu),
         )
 
     @property
@@ -247,7 +250,7 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> dict:
+def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
     hold, pred, hold_base, has_off = sel
@@ -270,6 +273,8 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     held = geometry.held_twist(R, spec.cMe[1], vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
+    if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
+        vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
     qd, cert_j = robot.rates(ops, cols, vel, refine=False)
     qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
@@ -305,11 +310,20 @@ class CasadiKernel:
 
         ops = CasadiOps()
         n, N = spec.n, spec.npts
-        sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": path_params.N_PATH, "alpha": 1, "zr": 1}
+        sizes = {
+            "q": n,
+            "mem": 2 * N,
+            "sel": len(SELECTORS),
+            "vh": 6,
+            "pp": path_params.N_PATH,
+            "alpha": 1,
+            "zr": 1,
+            "sm": 8,
+        }
         syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
         el = lambda x: [x[i] for i in range(x.numel())]
-        q, mem, sel, vh, pp, al, zr = syms
-        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr)
+        q, mem, sel, vh, pp, al, zr, sm = syms
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, el(sm))
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
         self.function = ca.Function("ebvs_frame", syms, outs, list(INPUTS), list(OUTPUTS), {"cse": True})
         self.spec = spec

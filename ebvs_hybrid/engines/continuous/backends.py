@@ -55,6 +55,7 @@ _HANDLED = {
     "hold_frame",
     "prediction_path",
     "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the flow kernel
+    "smooth_mu",  # the spec's μ, the mode vector's t_s and offset: control.smoothed_twist
     "specs",  # read from the finished arc, never by the dynamics
     # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
     # delayed activations of its held commands (refused for any other strategy, on every model)
@@ -72,7 +73,7 @@ def why_not(scenario, strategy) -> str | None:
     """None when the compiled model covers ``scenario`` with ``strategy``, else why not: a
     plug-in whose flows the kernel lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`),
     or a scenario field the kernel does not model away from its default (the nominal
-    controller model, a static target, no smoothing)."""
+    controller model, a static target)."""
     why = strategy_not_covered(strategy)
     if why is not None:
         return why

@@ -4,7 +4,8 @@
 The discrete state of a segment is written once into the kernel's mode vector
 (:meth:`CompiledModel.set_state`): the selectors, the held twist (``v_last``, or the
 base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
-predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``. What the kernel cannot certify is redone
+predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``,
+and in ON after a smoothed switch its time ``t_s`` and offset. What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
 - ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
@@ -76,6 +77,8 @@ class CompiledModel:
             if hit is None or hit[0] is not pred:
                 hit = self._pp[id(pred)] = (pred, pred.params)
             m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
+        elif d.mode is Mode.ON and d.v_offset is not None:  # after a smoothed switch (Automaton.command)
+            m[L["ts"]], m[L["vo"]] = d.t_entry, d.v_offset
         self._key = None
 
     # ------------------------------------------------------------------ evaluations

@@ -28,6 +28,8 @@ from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
+from ebvs_hybrid.jit.ops import NUMPY
+from ebvs_hybrid.servo import control
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
@@ -63,6 +65,7 @@ MODELLED_FIELDS = frozenset(
         "hysteresis_px",
         "hold_frame",
         "prediction_path",
+        "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
         "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
         "joint_sigma_deg",
@@ -83,7 +86,6 @@ MODELLED_FIELDS = frozenset(
 CHECKED_FIELDS = frozenset(
     {
         "uncertainty",
-        "smooth_mu",
         "target_motion_spec",
     }
 )
@@ -107,7 +109,6 @@ def _why_not(scenario, strategy) -> str | None:
         ),
         (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
         (scenario.target_motion_spec is not None, "a moving target"),
-        (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
     )
     return next((why for bad, why in checks if bad), None)
 
@@ -190,6 +191,8 @@ class CompiledBackend(FrameBackend):
 
     def evaluate(self, t: float, cols=None) -> FrameOutputs:
         out = self.out
+        if self.spec.smooth_mu:
+            self.states.sm[0] = t  # the frame's time (in place: a single run's kernel reads this row)
         if self.single:
             self.ev()
             out.routine = routine = cols is None and self.routine_flag[0] != 0
@@ -232,6 +235,9 @@ class CompiledBackend(FrameBackend):
         z = self.bufs[_O["z_ctrl"]]
         for c in np.flatnonzero(law).tolist():
             out.v[:, c] = aut.law.twist(out.s_ctrl[:, c].reshape(2, npts), z[:, c])
+            if self.spec.smooth_mu:  # the kernel's smoothing term (zero offset outside ON)
+                sm = st.sm[:, c]
+                out.v[:, c] = control.smoothed_twist(NUMPY, self.spec.smooth_mu, t - sm[1], out.v[:, c], sm[2:])
         redo = np.flatnonzero(unc | law)
         if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
             rates, smin = dls_rates(J[:, redo], n, out.v[:, redo])

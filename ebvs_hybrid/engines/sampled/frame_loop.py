@@ -50,7 +50,8 @@ class FrameLoop:
         self.states = RunStates(aut, np.asarray(q0s, dtype=float))
         self.backend = backend_cls(aut, self.states, full=False)  # the metrics need no controller features
         # the resets over arrays where they are the plug-in's (else Automaton.enter, run by run)
-        self.vector_resets = self.backend.vector_resets and vector_resets_cover(aut.plugin)
+        # (and with smoothing: the ON reset's offset is Automaton.enter's, from the state there)
+        self.vector_resets = self.backend.vector_resets and vector_resets_cover(aut.plugin) and not sc.smooth_mu
         self.T = sc.frame_period
         self.k_max = int(np.ceil(sc.t_max / self.T))
         self.off_code = None if aut.off_mode is None else jumps.MODE_CODES.index(aut.off_mode.value)

@@ -3,7 +3,7 @@
 :class:`RunStates` is :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState` for ``A`` runs at once,
 as arrays with one column per active run: the backends' inputs in the compiled kernel's layout
 (:data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`: joints, membership, mode selectors, held
-command, path parameters, α, retreat depth) and the automaton's bookkeeping (mode, jump
+command, path parameters, α, retreat depth, the smoothing's switch time and offset) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
 per-run objects only the reference backend reads (predictors, odometry estimates, the
 smoothing offset). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
@@ -62,6 +62,7 @@ class RunStates:
     pp: np.ndarray
     alpha: np.ndarray
     zr: np.ndarray
+    sm: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -89,6 +90,7 @@ class RunStates:
             "pp": N_PATH,
             "alpha": 1,
             "zr": 1,
+            "sm": 8,
             "last_uv": 2 * npts,
             "last_q": n,
             "v_last": 6,
@@ -248,6 +250,10 @@ class RunStates:
         self.sel[_SEL["hold_base"], c] = base
         if hold:
             self.vh[:, c] = d.v_hold if base else d.v_last
+        if self.aut.scenario.smooth_mu > 0:  # the kernels' smoothing: t_s, and the offset in ON only
+            self.sm[1, c] = d.t_entry
+            on = d.mode is Mode.ON and d.v_offset is not None
+            self.sm[2:, c] = d.v_offset if on else 0.0
 
     @property
     def _hold_base(self) -> bool:
