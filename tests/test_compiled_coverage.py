@@ -29,6 +29,7 @@ from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, Flow, StrategyPlugin, plugins, register
 from ebvs_hybrid.hybrid.strategies.predict import Predict
+from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 PAPER = ("paper-5.1", "paper-5.2")
 TRIGGERS = ("periodic", "threshold", "self-triggered")
@@ -232,7 +233,11 @@ def test_trigger_rules_with_a_delay_on_the_continuous_engine(paper52, strategy, 
 
 # ------------------------------------------------------------------- scenario options
 # Each option the kernels model, on both paper scenarios and both engines: compiled = reference.
-OPTIONS = {"adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004)), "smoothing": dict(smooth_mu=10.0)}
+OPTIONS = {
+    "adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004)),
+    "smoothing": dict(smooth_mu=10.0),
+    "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
+}
 
 
 @pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])

@@ -48,6 +48,8 @@ def _perturbed(name, f):
         return law
     if name == "adaptive gain":
         return lambda ops, k0, k_inf, slope0, x: mul(1.1, f(ops, k0, k_inf, slope0, x))
+    if name == "depth estimate":
+        return lambda ops, Z, scale: f(ops, Z, 1.1 * scale)
     if name == "switch smoothing":
         return lambda ops, mu, tau, v, v_offset: f(ops, 0.5 * mu, tau, v, v_offset)
     if name == "joint rates":

@@ -26,7 +26,7 @@ from __future__ import annotations
 from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.hybrid.strategies.base import Flow
 
-__all__ = ["KERNEL_FLOWS", "strategy_not_covered"]
+__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "uncertainty_not_covered"]
 
 KERNEL_FLOWS = frozenset({Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH})  # what both kernels compute
 
@@ -42,3 +42,21 @@ def strategy_not_covered(strategy) -> str | None:
     return (
         f"strategy {p.name} flows on {', '.join(sorted(f.value for f in missing))} in {mode} (the kernels have {have})"
     )
+
+
+def uncertainty_not_covered(unc) -> str | None:
+    """None when the kernels model the controller's beliefs ``unc``
+    (:class:`~ebvs_hybrid.servo.uncertainty.Uncertainty`): the focal and depth errors are
+    constants of their specs; pixel noise and a hand-eye error are not modelled yet.
+
+    >>> from ebvs_hybrid.servo.uncertainty import Uncertainty
+    >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, depth_error=0.2)) is None
+    True
+    >>> uncertainty_not_covered(Uncertainty(pixel_noise_px=0.5))
+    'pixel noise (uncertainty.pixel_noise_px)'
+    """
+    if unc.pixel_noise_px:
+        return "pixel noise (uncertainty.pixel_noise_px)"
+    if any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg):
+        return "a hand-eye error (uncertainty.emc_*)"
+    return None

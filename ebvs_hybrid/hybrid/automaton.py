@@ -65,7 +65,7 @@ from ebvs_hybrid.hybrid.regions import REGION_NAMES, Crossing, detect_on
 from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.servo import control
+from ebvs_hybrid.servo import control, uncertainty
 from ebvs_hybrid.servo.control import IBVSLaw
 from ebvs_hybrid.servo.plant import Observation, Plant
 from ebvs_hybrid.servo.prediction import FeaturePredictor
@@ -193,11 +193,11 @@ class Automaton:
     def measure(self, obs: Observation) -> np.ndarray:
         """The features the controller extracts from the image at ``obs.t`` (with the
         scenario's pixel noise, one draw per frame)."""
-        return obs.uv + self.noise(obs.t) if self.noise.sigma else obs.uv
+        return uncertainty.measured_features(NUMPY, obs.uv, self.noise(obs.t) if self.noise.sigma else None)
 
     def measured_view(self, obs: Observation):
         """The real image as the controller sees it: measured features and estimated depths."""
-        return self.measure(obs), obs.Z * self.depth_scale
+        return self.measure(obs), uncertainty.depth_estimate(NUMPY, obs.Z, self.depth_scale)
 
     def on_twist(self, obs: Observation) -> np.ndarray:
         """The IBVS command from the real image (eq. 1)."""

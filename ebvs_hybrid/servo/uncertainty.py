@@ -31,7 +31,34 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
 
-__all__ = ["Uncertainty", "FrameNoise"]
+__all__ = ["Uncertainty", "FrameNoise", "depth_estimate", "measured_features"]
+
+
+def depth_estimate(ops, Z, depth_scale):
+    """The controller's depths in ``L̂``: ``Ẑ = Z (1 + δ_Z)`` (``depth_scale = 1 + δ_Z``), the one
+    definition of every engine (an array for the reference, a list of scalars for the
+    kernels, which fold a scale of 1 away).
+
+    >>> depth_estimate(None, [0.5, 1.0], 1.25)
+    [0.625, 1.25]
+    """
+    if isinstance(Z, np.ndarray):
+        return Z * depth_scale
+    return list(Z) if depth_scale == 1.0 else [z * depth_scale for z in Z]
+
+
+def measured_features(ops, s, noise):
+    """The features the controller extracts from the true image ``s``: ``s + n`` with ``n``
+    this frame's pixel noise (:class:`FrameNoise`), ``s`` itself when ``noise`` is None.
+
+    >>> measured_features(None, [1.0, 2.0], [0.5, -0.5])
+    [1.5, 1.5]
+    """
+    if noise is None:
+        return s
+    if isinstance(s, np.ndarray):
+        return s + noise
+    return [a + b for a, b in zip(s, noise)]
 
 
 @dataclass(frozen=True)

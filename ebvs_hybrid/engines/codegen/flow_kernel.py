@@ -57,7 +57,7 @@ from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.hybrid import regions
 from ebvs_hybrid.jit.ops import add, all_of, dot, mul
 from ebvs_hybrid.model import camera, geometry, robot
-from ebvs_hybrid.servo import control, path_params
+from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
     "ContinuousSpec",
@@ -129,6 +129,8 @@ class ContinuousSpec:
     path: str  # "seed" | "camera-line"
     adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
     smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none
+    cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
+    depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -161,7 +163,23 @@ class ContinuousSpec:
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
             adaptive=None if law.adaptive is None else law.adaptive.constants,
             smooth_mu=float(sc.smooth_mu),
+            cam_model=None
+            if aut.camera_model is cam
+            else (
+                float(aut.camera_model.fx),
+                float(aut.camera_model.fy),
+                float(aut.camera_model.cx),
+                float(aut.camera_model.cy),
+                float(aut.camera_model.width),
+                float(aut.camera_model.height),
+            ),
+            depth_scale=float(aut.depth_scale),
         )
+
+    @property
+    def ctl_cam(self) -> tuple:
+        """The intrinsics the controller believes (the law's ``L̂``, the predicted projection)."""
+        return self.cam if self.cam_model is None else self.cam_model
 
     @property
     def n(self) -> int:
@@ -183,16 +201,16 @@ def _transform(R, t, P):
     return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
 
 
-def _project(spec, X, Y, Z):
-    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+def _project(cam, X, Y, Z):
+    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
     return [p[0] for p in uv], [p[1] for p in uv]
 
 
-def _interaction(spec, u, v, Z):
-    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels."""
+def _interaction(cam, u, v, Z):
+    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels for the intrinsics ``cam``."""
     rows = []
     for j in range(len(u)):
-        rows.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
+        rows.extend(camera.interaction_rows(cam, u[j], v[j], Z[j]))
     return rows
 
 
@@ -201,7 +219,7 @@ def _law(ops, spec, u, v, Z):
     e = []
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
-    L = None if spec.interaction == "desired" else _interaction(spec, u, v, Z)
+    L = None if spec.interaction == "desired" else _interaction(spec.ctl_cam, u, v, Z)
     return control.ibvs_twist(
         ops, spec.interaction, L, e, control.law_gain(ops, spec.gain, spec.adaptive, e), spec.L_star, spec.L_star_pinv
     )
@@ -222,15 +240,16 @@ def flow_math(ops, spec, t, q, m) -> dict:
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, p, spec.P_w)
-    u, v = _project(spec, X, Y, Z)
+    u, v = _project(spec.cam, X, Y, Z)
     tau = ops.fmax(t - m[L["t0"]], 0.0)
     alpha = -ops.expm1(-(tau / m[L["beta"]]))
     Xp, Yp, Zp = path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec, Xp, Yp, Zp)
+    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
-    Zs = [ops.where(pred, Zp[j], Z[j]) for j in range(N)]
+    Zm = uncertainty.depth_estimate(ops, Z, spec.depth_scale)  # the controller's depths
+    Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     vh = m[L["vh"]]
@@ -291,7 +310,7 @@ def point_math(ops, spec, t, q, m) -> dict:
         ops.where(f["cert_j"], 1.0, math.nan),
         m[MODE_LAYOUT["zr"]] - zsum / float(len(Z)),
     ]
-    Lrows = _interaction(spec, u, v, Z)
+    Lrows = _interaction(spec.cam, u, v, Z)  # the scan's: the true image
     A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     flags = [f["cert_j"], f["cert_l"], f["fin"]]
@@ -311,7 +330,7 @@ def dense_math(ops, spec, din) -> list:
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, pw, spec.P_w)
-    u, v = _project(spec, X, Y, Z)
+    u, v = _project(spec.cam, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)
     margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
     return margins + [c for j in range(N) for c in (u[j], v[j])]

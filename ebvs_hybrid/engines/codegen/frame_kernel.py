@@ -69,7 +69,7 @@ from ebvs_hybrid.hybrid import jumps, regions
 from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, dot, is_const
 from ebvs_hybrid.jit.runtime import compile_function
 from ebvs_hybrid.model import camera, geometry, robot
-from ebvs_hybrid.servo import control, path_params
+from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
     "KernelSpec",
@@ -132,6 +132,8 @@ class KernelSpec:
     path: str = "seed"  # "seed" | "camera-line"
     adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
     smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none (the input sm unread)
+    cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
+    depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -148,9 +150,10 @@ class KernelSpec:
 
         links = robot.link_table(sc.robot.dh)
         cMe = sm.inv(sc.eMc)
-        cam = sc.camera
+        cam, unc = sc.camera, sc.uncertainty
+        cam_m = unc.camera_model(cam)
         if law is None:
-            law = IBVSLaw(cam, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
+            law = IBVSLaw(cam_m, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
         L_star, L_star_pinv = law.desired_interaction
         return cls(
             links=links,
@@ -173,7 +176,23 @@ class KernelSpec:
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
             adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
             smooth_mu=float(sc.smooth_mu),
+            cam_model=None
+            if cam_m is cam
+            else (
+                float(cam_m.fx),
+                float(cam_m.fy),
+                float(cam_m.cx),
+                float(cam_m.cy),
+                float(cam_m.width),
+                float(cam_m.height),
+            ),
+            depth_scale=1.0 + float(unc.depth_error),
         )
+
+    @property
+    def ctl_cam(self) -> tuple:
+        """The intrinsics the controller believes (the law's ``L̂``, the predicted projection)."""
+        return self.cam if self.cam_model is None else self.cam_model
 
     @property
     def n(self) -> int:
@@ -193,7 +212,7 @@ def _law(ops, spec, u, v, Z):
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
         if spec.interaction != "desired":
-            L.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
+            L.extend(camera.interaction_rows(spec.ctl_cam, u[j], v[j], Z[j]))
     return control.ibvs_twist(
         ops,
         spec.interaction,
@@ -211,8 +230,8 @@ def _transform(R, t, P, N):
     return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
 
 
-def _project(spec, X, Y, Z):
-    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+def _project(cam, X, Y, Z):
+    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
     return [p[0] for p in uv], [p[1] for p in uv]
 
 
@@ -256,7 +275,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
     hold, pred, hold_base, has_off = sel
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)  # R, p: cMw
     X, Y, Zc = _transform(R, p, spec.P_w, N)
-    u, v = _project(spec, X, Y, Zc)
+    u, v = _project(spec.cam, X, Y, Zc)
     fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
     fin_uv = all_of(ops, [ops.finite(x) for x in u + v])
     guards, changed, any_on, margins, err = _image_values(ops, spec, q, mem, u, v, Zc)
@@ -265,10 +284,11 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
         zsum = zsum + z
     margins.append(z_retreat - zsum / float(N))
     Xp, Yp, Zp = path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec, Xp, Yp, Zp)
+    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
-    Zs = [ops.where(pred, Zp[j], Zc[j]) for j in range(N)]
+    Zm = uncertainty.depth_estimate(ops, Zc, spec.depth_scale)  # the controller's depths
+    Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     held = geometry.held_twist(R, spec.cMe[1], vh)

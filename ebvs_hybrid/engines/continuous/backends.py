@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
 from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
 from ebvs_hybrid.errors import ModelError
@@ -55,6 +55,7 @@ _HANDLED = {
     "hold_frame",
     "prediction_path",
     "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the flow kernel
+    "uncertainty",  # the spec's focal and depth errors (uncertainty_not_covered: the rest)
     "smooth_mu",  # the spec's μ, the mode vector's t_s and offset: control.smoothed_twist
     "specs",  # read from the finished arc, never by the dynamics
     # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
@@ -79,6 +80,9 @@ def why_not(scenario, strategy) -> str | None:
         return why
     if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
         return "robot and start of different sizes"
+    why = uncertainty_not_covered(scenario.uncertainty)
+    if why is not None:
+        return why
     for f in dataclasses.fields(scenario):
         if not f.init or f.name in _HANDLED:
             continue

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
-from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
@@ -107,7 +107,7 @@ def _why_not(scenario, strategy) -> str | None:
             np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
             "a robot whose joints are not its DH rows",
         ),
-        (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
+        (uncertainty_not_covered(scenario.uncertainty) is not None, uncertainty_not_covered(scenario.uncertainty)),
         (scenario.target_motion_spec is not None, "a moving target"),
     )
     return next((why for bad, why in checks if bad), None)
