@@ -238,13 +238,14 @@ OPTIONS = {
     "smoothing": dict(smooth_mu=10.0),
     "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
 }
+SAMPLED_OPTIONS = {**OPTIONS, "pixel-noise": dict(uncertainty=Uncertainty(pixel_noise_px=0.5, noise_seed=3))}
 
 
 @pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])
 @pytest.mark.parametrize("name", PAPER)
-@pytest.mark.parametrize("option", OPTIONS)
+@pytest.mark.parametrize("option", SAMPLED_OPTIONS)
 def test_scenario_options_on_the_sampled_engine(option, name, strategy):
-    sc = ebvs_hybrid.load_scenario(name).replace(**OPTIONS[option])
+    sc = ebvs_hybrid.load_scenario(name).replace(**SAMPLED_OPTIONS[option])
     assert select_backend("auto", sc, strategy).name == "compiled"
     ref = run_sampled(sc, strategy, backend="reference")
     _same_frames(run_sampled(sc, strategy, backend="compiled"), ref)

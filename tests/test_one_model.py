@@ -20,6 +20,7 @@ import ebvs_hybrid
 from ebvs_hybrid.hybrid import automaton, pieces
 from ebvs_hybrid.jit.ops import mul
 from ebvs_hybrid.servo import control
+from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 
 def _scale(x, c):
@@ -48,6 +49,17 @@ def _perturbed(name, f):
         return law
     if name == "adaptive gain":
         return lambda ops, k0, k_inf, slope0, x: mul(1.1, f(ops, k0, k_inf, slope0, x))
+    if name == "pixel noise":
+
+        def measured(ops, s, noise):
+            m = f(ops, s, noise)
+            if isinstance(m, np.ndarray):
+                m = m.copy()
+                m.flat[0] += 0.5  # u1
+                return m
+            return [m[0] + 0.5, *m[1:]]
+
+        return measured
     if name == "depth estimate":
         return lambda ops, Z, scale: f(ops, Z, 1.1 * scale)
     if name == "switch smoothing":
@@ -80,6 +92,8 @@ ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
 RUNS = {
     "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
     "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
+    # the frame kernel takes each frame's noise as an input; the continuous kernels refuse it
+    "pixel noise": ("paper-5.2", "predict", ("sampled",), {"uncertainty": Uncertainty(pixel_noise_px=0.5)}),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),

@@ -44,19 +44,21 @@ def strategy_not_covered(strategy) -> str | None:
     )
 
 
-def uncertainty_not_covered(unc) -> str | None:
-    """None when the kernels model the controller's beliefs ``unc``
+def uncertainty_not_covered(unc, engine: str) -> str | None:
+    """None when the kernels of ``engine`` model the controller's beliefs ``unc``
     (:class:`~ebvs_hybrid.servo.uncertainty.Uncertainty`): the focal and depth errors are
-    constants of their specs; pixel noise and a hand-eye error are not modelled yet.
+    constants of their specs; the sampled engine's frame kernel takes each frame's pixel
+    noise as an input (the continuous flow would need it as a function of time); a hand-eye
+    error is not modelled yet.
 
     >>> from ebvs_hybrid.servo.uncertainty import Uncertainty
-    >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, depth_error=0.2)) is None
+    >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, pixel_noise_px=0.5), "sampled") is None
     True
-    >>> uncertainty_not_covered(Uncertainty(pixel_noise_px=0.5))
-    'pixel noise (uncertainty.pixel_noise_px)'
+    >>> uncertainty_not_covered(Uncertainty(pixel_noise_px=0.5), "continuous")
+    'pixel noise (uncertainty.pixel_noise_px) on the continuous engine'
     """
-    if unc.pixel_noise_px:
-        return "pixel noise (uncertainty.pixel_noise_px)"
+    if unc.pixel_noise_px and engine == "continuous":
+        return "pixel noise (uncertainty.pixel_noise_px) on the continuous engine"
     if any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg):
         return "a hand-eye error (uncertainty.emc_*)"
     return None

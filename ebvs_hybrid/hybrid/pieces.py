@@ -54,6 +54,7 @@ PIECES = (
         "ebvs_hybrid.servo.control",
         "smoothed_twist",
     ),
+    Piece("pixel noise", "s = s_true + n, one draw per frame", "ebvs_hybrid.servo.uncertainty", "measured_features"),
     Piece("depth estimate", "Ẑ = Z (1 + δ_Z) in L̂", "ebvs_hybrid.servo.uncertainty", "depth_estimate"),
     Piece("joint rates", "q̇ = cJ⁺ v_c by damped least squares", "ebvs_hybrid.model.robot", "rates"),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),

@@ -46,7 +46,8 @@ Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
 ``alpha`` (1), ``zr`` (1, the retreat depth), ``sm`` (8, the switch smoothing's ``[t, t_s,
-v_offset]``, read only when the spec has ``smooth_mu``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
+v_offset]``, read only when the spec has ``smooth_mu``), ``nz`` (2N, this frame's pixel noise
+``u1..u4, v1..v4``, read only when the spec has ``noise``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
 v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
@@ -86,7 +87,7 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
-INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr", "sm")
+INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr", "sm", "nz")
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
 
@@ -134,6 +135,7 @@ class KernelSpec:
     smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none (the input sm unread)
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
+    noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -187,6 +189,7 @@ class KernelSpec:
                 float(cam_m.height),
             ),
             depth_scale=1.0 + float(unc.depth_error),
+            noise=bool(unc.pixel_noise_px),
         )
 
     @property
@@ -269,7 +272,7 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None) -> dict:
+def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
     hold, pred, hold_base, has_off = sel
@@ -285,8 +288,9 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
     margins.append(z_retreat - zsum / float(N))
     Xp, Yp, Zp = path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
     up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
-    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
-    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
+    um = uncertainty.measured_features(ops, u + v, nz if spec.noise else None)  # the controller's features
+    us = [ops.where(pred, up[j], um[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], um[N + j]) for j in range(N)]
     Zm = uncertainty.depth_estimate(ops, Zc, spec.depth_scale)  # the controller's depths
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
@@ -339,11 +343,12 @@ class CasadiKernel:
             "alpha": 1,
             "zr": 1,
             "sm": 8,
+            "nz": 2 * N,
         }
         syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
         el = lambda x: [x[i] for i in range(x.numel())]
-        q, mem, sel, vh, pp, al, zr, sm = syms
-        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, el(sm))
+        q, mem, sel, vh, pp, al, zr, sm, nz = syms
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, el(sm), el(nz))
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
         self.function = ca.Function("ebvs_frame", syms, outs, list(INPUTS), list(OUTPUTS), {"cse": True})
         self.spec = spec

@@ -80,7 +80,7 @@ def why_not(scenario, strategy) -> str | None:
         return why
     if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
         return "robot and start of different sizes"
-    why = uncertainty_not_covered(scenario.uncertainty)
+    why = uncertainty_not_covered(scenario.uncertainty, "continuous")
     if why is not None:
         return why
     for f in dataclasses.fields(scenario):

@@ -29,7 +29,7 @@ from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
 from ebvs_hybrid.jit.ops import NUMPY
-from ebvs_hybrid.servo import control
+from ebvs_hybrid.servo import control, uncertainty
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
@@ -107,7 +107,10 @@ def _why_not(scenario, strategy) -> str | None:
             np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
             "a robot whose joints are not its DH rows",
         ),
-        (uncertainty_not_covered(scenario.uncertainty) is not None, uncertainty_not_covered(scenario.uncertainty)),
+        (
+            uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
+            uncertainty_not_covered(scenario.uncertainty, "sampled"),
+        ),
         (scenario.target_motion_spec is not None, "a moving target"),
     )
     return next((why for bad, why in checks if bad), None)
@@ -168,7 +171,7 @@ class CompiledBackend(FrameBackend):
     def _views(self):
         b, o = self.bufs, self.out
         o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
-        o.meas = o.uv  # the nominal controller measures the true image
+        o.meas = np.empty_like(o.uv) if self.spec.noise else o.uv  # without noise the true image
         fl = b[_O["flags"]]
         o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
         o.flags, o.routine = fl, False
@@ -193,6 +196,8 @@ class CompiledBackend(FrameBackend):
         out = self.out
         if self.spec.smooth_mu:
             self.states.sm[0] = t  # the frame's time (in place: a single run's kernel reads this row)
+        if self.spec.noise:  # the frame's pixel noise, the same draw for every run (Automaton.measure)
+            self.states.nz[:] = self.aut.noise(t).reshape(-1, 1)
         if self.single:
             self.ev()
             out.routine = routine = cols is None and self.routine_flag[0] != 0
@@ -201,6 +206,8 @@ class CompiledBackend(FrameBackend):
             out.routine = routine = cols is None and bool(self.routine_flag.all())
         if not routine:
             self._finish(t, cols)
+        if self.spec.noise:
+            out.meas[:] = uncertainty.measured_features(NUMPY, out.uv, self.states.nz)
         return out
 
     def _finish(self, t, cols):

@@ -3,7 +3,7 @@
 :class:`RunStates` is :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState` for ``A`` runs at once,
 as arrays with one column per active run: the backends' inputs in the compiled kernel's layout
 (:data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`: joints, membership, mode selectors, held
-command, path parameters, α, retreat depth, the smoothing's switch time and offset) and the automaton's bookkeeping (mode, jump
+command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
 per-run objects only the reference backend reads (predictors, odometry estimates, the
 smoothing offset). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
@@ -63,6 +63,7 @@ class RunStates:
     alpha: np.ndarray
     zr: np.ndarray
     sm: np.ndarray
+    nz: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -91,6 +92,7 @@ class RunStates:
             "alpha": 1,
             "zr": 1,
             "sm": 8,
+            "nz": 2 * npts,
             "last_uv": 2 * npts,
             "last_q": n,
             "v_last": 6,
