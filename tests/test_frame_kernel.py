@@ -45,8 +45,6 @@ class Frame:
             "pp": pp,
             "alpha": [alpha],
             "zr": [zr],
-            "sm": np.zeros(8),
-            "nz": np.zeros(2 * self.N),
         }
         for name, buf in zip(INPUTS, self.ins):
             buf[:, 0] = values[name]
@@ -158,7 +156,7 @@ def test_the_kernels_routine_flag_is_the_rules_verdict():
     bufs_in = [np.zeros((z, 1)) for z in kern.in_sizes]
     bufs_out = [np.zeros((z, 1)) for z in kern.out_sizes]
     kern.bind(bufs_in, bufs_out)
-    q, mem, sel, vh, pp, alpha, zr, _, _ = bufs_in
+    q, mem, sel, vh, pp, alpha, zr = bufs_in
     guards, flags = bufs_out[6], bufs_out[7]
     pp[:, 0] = IDENTITY_PATH
     zr[0] = 10.0

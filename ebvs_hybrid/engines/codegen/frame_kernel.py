@@ -42,7 +42,7 @@ Constants of the model (DH table, camera, target, gains) are folded in as Python
 multiplications by exact 0, 1 and -1 are never emitted, so the PA-10's ``α = ±90°`` links
 cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the model of 6e-17.)
 
-Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
+Inputs (:func:`input_names`): ``q`` (n), ``mem`` (2N, the membership before the frame,
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
 ``alpha`` (1), ``zr`` (1, the retreat depth), ``sm`` (8, the switch smoothing's ``[t, t_s,
@@ -81,13 +81,26 @@ __all__ = [
     "Flag",
     "SELECTORS",
     "INPUTS",
+    "input_names",
     "OUTPUTS",
     "SIGMA_DLS",
 ]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
-INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr", "sm", "nz")
+INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")  # and the options' (input_names)
+
+
+def input_names(smooth: bool, noise: bool) -> tuple:
+    """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing and ``nz`` with
+    pixel noise (absent otherwise: the default kernel copies no unused rows).
+
+    >>> input_names(False, True)[-2:]
+    ('zr', 'nz')
+    """
+    return INPUTS + (("sm",) if smooth else ()) + (("nz",) if noise else ())
+
+
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
 
@@ -191,6 +204,11 @@ class KernelSpec:
             depth_scale=1.0 + float(unc.depth_error),
             noise=bool(unc.pixel_noise_px),
         )
+
+    @property
+    def inputs(self) -> tuple:
+        """The kernel's input names (:func:`input_names`)."""
+        return input_names(bool(self.smooth_mu), self.noise)
 
     @property
     def ctl_cam(self) -> tuple:
@@ -325,7 +343,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
 # ------------------------------------------------------------------- the compiled kernel
 class CasadiKernel:
     """A compiled :func:`frame_math` with its input and output buffers: ``ins`` (one array
-    per :data:`INPUTS`) and ``outs`` (one per :data:`OUTPUTS`), each ``(size, 1)``; write the
+    per name of ``spec.inputs``) and ``outs`` (one per :data:`OUTPUTS`), each ``(size, 1)``; write the
     inputs, call :meth:`ev`, read the outputs. :meth:`bind` points the buffers at other
     ``(size, 1)`` arrays (no copy)."""
 
@@ -345,14 +363,17 @@ class CasadiKernel:
             "sm": 8,
             "nz": 2 * N,
         }
-        syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
+        names = spec.inputs
+        syms = [ca.SX.sym(k, sizes[k]) for k in names]
         el = lambda x: [x[i] for i in range(x.numel())]
-        q, mem, sel, vh, pp, al, zr, sm, nz = syms
-        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, el(sm), el(nz))
+        sym = dict(zip(names, syms))
+        q, mem, sel, vh, pp, al, zr = (sym[k] for k in INPUTS)
+        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz")}
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, opt["sm"], opt["nz"])
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
-        self.function = ca.Function("ebvs_frame", syms, outs, list(INPUTS), list(OUTPUTS), {"cse": True})
+        self.function = ca.Function("ebvs_frame", syms, outs, list(names), list(OUTPUTS), {"cse": True})
         self.spec = spec
-        self.in_sizes = [sizes[k] for k in INPUTS]
+        self.in_sizes = [sizes[k] for k in names]
         self.out_sizes = [self.function.nnz_out(i) for i in range(len(OUTPUTS))]
         self.compiled, self.columns = compile_function(self.function)
         self._buf: Any
@@ -360,7 +381,7 @@ class CasadiKernel:
         self.bind([np.zeros((z, 1)) for z in self.in_sizes], [np.zeros((z, 1)) for z in self.out_sizes])
 
     def bind(self, ins, outs):
-        """Use the C-contiguous arrays ``ins`` and ``outs`` (sizes of :data:`INPUTS` and
+        """Use the C-contiguous arrays ``ins`` and ``outs`` (sizes of ``spec.inputs`` and
         :data:`OUTPUTS`, one column) as the buffers of :meth:`ev`."""
         for i, a in enumerate(ins):
             self._buf.set_arg(i, memoryview(a))

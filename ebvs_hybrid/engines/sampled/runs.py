@@ -2,7 +2,7 @@
 
 :class:`RunStates` is :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState` for ``A`` runs at once,
 as arrays with one column per active run: the backends' inputs in the compiled kernel's layout
-(:data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`: joints, membership, mode selectors, held
+(:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`: joints, membership, mode selectors, held
 command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
 per-run objects only the reference backend reads (predictors, odometry estimates, the
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
+from ebvs_hybrid.engines.codegen.frame_kernel import SELECTORS, input_names
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
@@ -82,6 +82,8 @@ class RunStates:
         sc = aut.scenario
         A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
+        # the kernel's inputs (KernelSpec.inputs: the options' rows only where they are read)
+        self.inputs = input_names(bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px))
         # the float rows in one block (views: one allocation for a single run)
         rows = {
             "q": n,
@@ -91,8 +93,6 @@ class RunStates:
             "pp": N_PATH,
             "alpha": 1,
             "zr": 1,
-            "sm": 8,
-            "nz": 2 * npts,
             "last_uv": 2 * npts,
             "last_q": n,
             "v_last": 6,
@@ -101,10 +101,11 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
+        rows.update({k: z for k, z in (("sm", 8), ("nz", 2 * npts)) if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
         for name, z in rows.items():
-            setattr(self, name, block[r : r + z] if z > 1 or name in INPUTS else block[r])
+            setattr(self, name, block[r : r + z] if z > 1 or name in self.inputs else block[r])
             r += z
         self.q[:] = q0s.T  # a copy: the runs write their joints here
         self.sel[_SEL["has_off"]] = aut.off_mode is not None
@@ -129,8 +130,8 @@ class RunStates:
 
     @property
     def ins(self) -> list:
-        """The backends' array inputs in the order of :data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`."""
-        return [getattr(self, name) for name in INPUTS]
+        """The backends' array inputs in the order of the kernel's (:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`)."""
+        return [getattr(self, name) for name in self.inputs]
 
     def start(self, d0: DiscreteState, member: np.ndarray, z_retreat):
         """Frame 0: every run in the initial state ``d0`` (``Automaton.initial_state``: mode,
@@ -152,7 +153,7 @@ class RunStates:
         if keep.size == 0:  # every run has ended
             self.run, self.size = self.run[:0], 0
             return
-        for name in INPUTS + _COLUMNS:
+        for name in self.inputs + _COLUMNS:
             setattr(self, name, np.take(getattr(self, name), keep, axis=1))
         for name in _ARRAYS:
             setattr(self, name, getattr(self, name)[keep])
