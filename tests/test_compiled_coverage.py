@@ -237,6 +237,9 @@ OPTIONS = {
     "adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004)),
     "smoothing": dict(smooth_mu=10.0),
     "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
+    "hand-eye-error": dict(
+        uncertainty=Uncertainty(emc_translation_error_m=(0.004, -0.002, 0.003), emc_rpy_error_deg=(1.0, -0.5, 0.8))
+    ),
 }
 SAMPLED_OPTIONS = {**OPTIONS, "pixel-noise": dict(uncertainty=Uncertainty(pixel_noise_px=0.5, noise_seed=3))}
 

@@ -47,9 +47,9 @@ def strategy_not_covered(strategy) -> str | None:
 def uncertainty_not_covered(unc, engine: str) -> str | None:
     """None when the kernels of ``engine`` model the controller's beliefs ``unc``
     (:class:`~ebvs_hybrid.servo.uncertainty.Uncertainty`): the focal and depth errors are
-    constants of their specs; the sampled engine's frame kernel takes each frame's pixel
-    noise as an input (the continuous flow would need it as a function of time); a hand-eye
-    error is not modelled yet.
+    constants of their specs and so is the hand-eye estimate (the controller's camera chain
+    for the rates and the held twist); the sampled engine's frame kernel takes each frame's
+    pixel noise as an input (the continuous flow would need it as a function of time).
 
     >>> from ebvs_hybrid.servo.uncertainty import Uncertainty
     >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, pixel_noise_px=0.5), "sampled") is None
@@ -59,6 +59,4 @@ def uncertainty_not_covered(unc, engine: str) -> str | None:
     """
     if unc.pixel_noise_px and engine == "continuous":
         return "pixel noise (uncertainty.pixel_noise_px) on the continuous engine"
-    if any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg):
-        return "a hand-eye error (uncertainty.emc_*)"
     return None

@@ -131,9 +131,11 @@ class ContinuousSpec:
     smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
+    cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
+        from ebvs_hybrid.engines.codegen.frame_kernel import hand_eye_model
         from ebvs_hybrid.hybrid.automaton import Z_MIN
         from ebvs_hybrid.model import geometry as sm
 
@@ -174,6 +176,7 @@ class ContinuousSpec:
                 float(aut.camera_model.height),
             ),
             depth_scale=float(aut.depth_scale),
+            cMe_model=hand_eye_model(sc),
         )
 
     @property
@@ -225,6 +228,25 @@ def _law(ops, spec, u, v, Z):
     )
 
 
+def _controller_chain(ops, spec, q, R, cols):
+    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
+    rate controller's): the true chain's own without a hand-eye error."""
+    if spec.cMe_model is None:
+        return R, spec.cMe[1], cols
+    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
+    return Rm, spec.cMe_model[1], cols_m
+
+
+def _rates(ops, spec, cols, cols_m, vel, refine):
+    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
+    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
+    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
+    if spec.cMe_model is not None:
+        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
+        cert_j = ops.and_(cert_j, cert_true)
+    return qd, cert_j
+
+
 def _fmin_all(ops, xs):
     acc = xs[0]
     for x in xs[1:]:
@@ -253,11 +275,12 @@ def flow_math(ops, spec, t, q, m) -> dict:
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     vh = m[L["vh"]]
-    held = geometry.held_twist(R, spec.cMe[1], vh)
+    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
-    qd, cert_j = robot.rates(ops, cols, vel, refine=True)
+    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, True)
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))

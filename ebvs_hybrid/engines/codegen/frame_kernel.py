@@ -82,6 +82,7 @@ __all__ = [
     "SELECTORS",
     "INPUTS",
     "input_names",
+    "hand_eye_model",
     "OUTPUTS",
     "SIGMA_DLS",
 ]
@@ -148,6 +149,7 @@ class KernelSpec:
     smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none (the input sm unread)
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
+    cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
     noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
 
     @classmethod
@@ -203,6 +205,7 @@ class KernelSpec:
             ),
             depth_scale=1.0 + float(unc.depth_error),
             noise=bool(unc.pixel_noise_px),
+            cMe_model=hand_eye_model(sc),
         )
 
     @property
@@ -224,6 +227,18 @@ class KernelSpec:
         return len(self.P_w[0])
 
 
+def hand_eye_model(sc) -> tuple | None:
+    """``(R rows, p)`` of ``inv(eMc_model)`` when the controller's hand-eye differs from the
+    truth (:meth:`~ebvs_hybrid.servo.uncertainty.Uncertainty.eMc_model`), else None."""
+    from ebvs_hybrid.model import geometry as sm
+
+    unc = sc.uncertainty
+    if not (any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg)):
+        return None
+    cMe = sm.inv(unc.eMc_model(sc.eMc))
+    return (tuple(map(tuple, cMe[:3, :3].tolist())), tuple(cMe[:3, 3].tolist()))
+
+
 # ---------------------------------------------------------------------------- the frame
 # The maths is the one definition of every engine (docs/design.md, *One model*; the pieces of
 # ebvs_hybrid.hybrid.pieces), looked up through its module at trace time.
@@ -243,6 +258,25 @@ def _law(ops, spec, u, v, Z):
         spec.L_star,
         spec.L_star_pinv,
     )
+
+
+def _controller_chain(ops, spec, q, R, cols):
+    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
+    rate controller's): the true chain's own without a hand-eye error."""
+    if spec.cMe_model is None:
+        return R, spec.cMe[1], cols
+    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
+    return Rm, spec.cMe_model[1], cols_m
+
+
+def _rates(ops, spec, cols, cols_m, vel, refine):
+    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
+    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
+    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
+    if spec.cMe_model is not None:
+        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
+        cert_j = ops.and_(cert_j, cert_true)
+    return qd, cert_j
 
 
 def _transform(R, t, P, N):
@@ -313,11 +347,12 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
-    held = geometry.held_twist(R, spec.cMe[1], vh)
+    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
-    qd, cert_j = robot.rates(ops, cols, vel, refine=False)
+    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, False)
     qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0

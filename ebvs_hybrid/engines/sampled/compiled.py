@@ -220,7 +220,6 @@ class CompiledBackend(FrameBackend):
             and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD)
         ):
             return  # the one run's frame is certified
-        n = self.spec.n
         hold = st.mode == jumps.HOLD
         fin_qp, fin_uv = fl[Flag.FIN_QP] != 0, fl[Flag.FIN_UV] != 0
         bad = ~fin_uv | (fl[Flag.CERT_J] == 0) | (~hold & (fl[Flag.CERT_L] == 0))
@@ -247,9 +246,22 @@ class CompiledBackend(FrameBackend):
                 out.v[:, c] = control.smoothed_twist(NUMPY, self.spec.smooth_mu, t - sm[1], out.v[:, c], sm[2:])
         redo = np.flatnonzero(unc | law)
         if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
-            rates, smin = dls_rates(J[:, redo], n, out.v[:, redo])
+            rates, smin = self._redo_rates(J, redo, out.v[:, redo])
             out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * rates
             out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
+
+    def _redo_rates(self, J, redo, v):
+        """``dls_rates`` of the columns ``redo``: on the kernel's (true) ``cJ``, or with a hand-eye
+        error the rates on the controller's ``cJ`` (``Plant.joint_rates``) and σ_min of the true one."""
+        n = self.spec.n
+        if self.spec.cMe_model is None:
+            return dls_rates(J[:, redo], n, v)
+        robot, eMc_m, q = self.aut.scenario.robot, self.aut.eMc_model, self.states.q
+        Jm = np.stack([robot.jacobc(q[:, c], eMc_m).ravel() for c in redo.tolist()], axis=1)
+        rates, _ = dls_rates(Jm, n, v)
+        with np.errstate(invalid="ignore"):
+            smin = np.linalg.svd(np.ascontiguousarray(J[:, redo].T).reshape(-1, 6, n), compute_uv=False)[:, -1]
+        return rates, smin
 
     def _exact_image(self, c, t, fin_qp):
         """A column with a non-finite pixel: the automaton's NaN-propagating functions."""
