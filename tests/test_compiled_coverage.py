@@ -244,6 +244,33 @@ OPTIONS = {
 SAMPLED_OPTIONS = {**OPTIONS, "pixel-noise": dict(uncertainty=Uncertainty(pixel_noise_px=0.5, noise_seed=3))}
 
 
+def _moving(name):
+    """The scenario ``name`` with the moving-target scenario's push (at 0.3 s on the paper ones)."""
+    mt = ebvs_hybrid.load_scenario("moving-target")
+    if name == "moving-target":
+        return mt
+    return ebvs_hybrid.load_scenario(name).replace(target_motion_spec=dict(mt.target_motion_spec, push_time_s=0.3))
+
+
+@pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict", "periodic"])
+@pytest.mark.parametrize("name", ("moving-target",) + PAPER)
+def test_a_moving_target_on_the_sampled_engine(name, strategy):
+    """wMo(t) P_o is an input of each frame (the same for every run): the single run and a batch."""
+    sc = _moving(name)
+    assert select_backend("auto", sc, strategy).name == "compiled"
+    assert continuous_why_not(sc, strategy) is not None  # the flow would need wMo(t) as a function of time
+    ref = run_sampled(sc, strategy, backend="reference")
+    for backend in ("compiled", "vm"):
+        _same_frames(run_sampled(sc, strategy, backend=backend), ref)
+    q0s = np.array([s.q0 for s in _starts(name, 2, seed=3)])
+    a, b = (simulate_batch(sc, q0=q0s, strategy=strategy, backend=k) for k in ("reference", "compiled"))
+    for key, v in a.metrics.items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(b.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
+        else:
+            assert np.array_equal(b.metrics[key], v), key
+
+
 @pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])
 @pytest.mark.parametrize("name", PAPER)
 @pytest.mark.parametrize("option", SAMPLED_OPTIONS)

@@ -47,7 +47,9 @@ feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the h
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
 ``alpha`` (1), ``zr`` (1, the retreat depth), ``sm`` (8, the switch smoothing's ``[t, t_s,
 v_offset]``, read only when the spec has ``smooth_mu``), ``nz`` (2N, this frame's pixel noise
-``u1..u4, v1..v4``, read only when the spec has ``noise``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
+``u1..u4, v1..v4``, read only when the spec has ``noise``), ``pw`` (3N, the moving target's
+world points ``wMo(t) P_o`` at the frame, ``X1..X4, Y1..Y4, Z1..Z4``, when the spec has
+``moving``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..u4,
 v1..v4``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..X4, Y1..Y4, Z1..Z4``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
@@ -92,14 +94,16 @@ DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
 INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")  # and the options' (input_names)
 
 
-def input_names(smooth: bool, noise: bool) -> tuple:
-    """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing and ``nz`` with
-    pixel noise (absent otherwise: the default kernel copies no unused rows).
+def input_names(smooth: bool, noise: bool, moving: bool = False) -> tuple:
+    """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing, ``nz`` with
+    pixel noise and ``pw`` with a moving target (absent otherwise: the default kernel copies
+    no unused rows).
 
     >>> input_names(False, True)[-2:]
     ('zr', 'nz')
     """
-    return INPUTS + (("sm",) if smooth else ()) + (("nz",) if noise else ())
+    opts = (("sm", smooth), ("nz", noise), ("pw", moving))
+    return INPUTS + tuple(name for name, on in opts if on)
 
 
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
@@ -150,6 +154,7 @@ class KernelSpec:
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
     cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
+    moving: bool = False  # a moving target: the world points are the input pw (P_w is wMo(0)'s)
     noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
 
     @classmethod
@@ -206,12 +211,13 @@ class KernelSpec:
             depth_scale=1.0 + float(unc.depth_error),
             noise=bool(unc.pixel_noise_px),
             cMe_model=hand_eye_model(sc),
+            moving=sc.target_motion is not None,
         )
 
     @property
     def inputs(self) -> tuple:
         """The kernel's input names (:func:`input_names`)."""
-        return input_names(bool(self.smooth_mu), self.noise)
+        return input_names(bool(self.smooth_mu), self.noise, self.moving)
 
     @property
     def ctl_cam(self) -> tuple:
@@ -324,12 +330,13 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None) -> dict:
+def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
     hold, pred, hold_base, has_off = sel
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)  # R, p: cMw
-    X, Y, Zc = _transform(R, p, spec.P_w, N)
+    P_w = spec.P_w if pw is None else [pw[:N], pw[N : 2 * N], pw[2 * N :]]  # the moving target's wMo(t) P_o
+    X, Y, Zc = _transform(R, p, P_w, N)
     u, v = _project(spec.cam, X, Y, Zc)
     fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
     fin_uv = all_of(ops, [ops.finite(x) for x in u + v])
@@ -397,14 +404,15 @@ class CasadiKernel:
             "zr": 1,
             "sm": 8,
             "nz": 2 * N,
+            "pw": 3 * N,
         }
         names = spec.inputs
         syms = [ca.SX.sym(k, sizes[k]) for k in names]
         el = lambda x: [x[i] for i in range(x.numel())]
         sym = dict(zip(names, syms))
         q, mem, sel, vh, pp, al, zr = (sym[k] for k in INPUTS)
-        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz")}
-        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, opt["sm"], opt["nz"])
+        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw")}
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, opt["sm"], opt["nz"], opt["pw"])
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
         self.function = ca.Function("ebvs_frame", syms, outs, list(names), list(OUTPUTS), {"cse": True})
         self.spec = spec

@@ -29,6 +29,7 @@ from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
 from ebvs_hybrid.jit.ops import NUMPY
+from ebvs_hybrid.model.geometry import transform_points
 from ebvs_hybrid.servo import control, uncertainty
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
@@ -65,6 +66,7 @@ MODELLED_FIELDS = frozenset(
         "hysteresis_px",
         "hold_frame",
         "prediction_path",
+        "target_motion_spec",  # wMo(t) P_o: the input pw, each frame (the continuous engine refuses it)
         "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
         "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
@@ -86,7 +88,6 @@ MODELLED_FIELDS = frozenset(
 CHECKED_FIELDS = frozenset(
     {
         "uncertainty",
-        "target_motion_spec",
     }
 )
 
@@ -111,7 +112,6 @@ def _why_not(scenario, strategy) -> str | None:
             uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
             uncertainty_not_covered(scenario.uncertainty, "sampled"),
         ),
-        (scenario.target_motion_spec is not None, "a moving target"),
     )
     return next((why for bad, why in checks if bad), None)
 
@@ -198,6 +198,9 @@ class CompiledBackend(FrameBackend):
             self.states.sm[0] = t  # the frame's time (in place: a single run's kernel reads this row)
         if self.spec.noise:  # the frame's pixel noise, the same draw for every run (Automaton.measure)
             self.states.nz[:] = self.aut.noise(t).reshape(-1, 1)
+        if self.spec.moving:  # the target's points at t (Plant.target_pose), the same for every run
+            plant = self.aut.plant
+            self.states.pw[:] = transform_points(plant.target_pose(t), plant.P_o).reshape(-1, 1)
         if self.single:
             self.ev()
             out.routine = routine = cols is None and self.routine_flag[0] != 0

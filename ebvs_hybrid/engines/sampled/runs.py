@@ -3,7 +3,7 @@
 :class:`RunStates` is :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState` for ``A`` runs at once,
 as arrays with one column per active run: the backends' inputs in the compiled kernel's layout
 (:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`: joints, membership, mode selectors, held
-command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise) and the automaton's bookkeeping (mode, jump
+command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise, the moving target's points) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
 per-run objects only the reference backend reads (predictors, odometry estimates, the
 smoothing offset). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
@@ -64,6 +64,7 @@ class RunStates:
     zr: np.ndarray
     sm: np.ndarray
     nz: np.ndarray
+    pw: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -83,7 +84,7 @@ class RunStates:
         A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
         # the kernel's inputs (KernelSpec.inputs: the options' rows only where they are read)
-        self.inputs = input_names(bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px))
+        self.inputs = input_names(bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px), sc.target_motion is not None)
         # the float rows in one block (views: one allocation for a single run)
         rows = {
             "q": n,
@@ -101,7 +102,7 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
-        rows.update({k: z for k, z in (("sm", 8), ("nz", 2 * npts)) if k in self.inputs})
+        rows.update({k: z for k, z in (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts)) if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
         for name, z in rows.items():
