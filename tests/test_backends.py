@@ -14,6 +14,7 @@ from helpers import FIRST_51_Q0_DEG
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
 from ebvs_hybrid.engines.sampled.driver import run_sampled
@@ -76,13 +77,13 @@ def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
     assert ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled").frames == ref.frames  # auto: compiled
 
 
-def test_the_moving_target_runs_on_the_reference_backend():
+def test_the_moving_target_runs_on_every_backend():
+    """wMo(t) P_o is an input of the frame kernel (tests/test_compiled_coverage.py has the rest)."""
     sc = load_scenario("moving-target")
-    refusal = "backend: got 'compiled'; allowed: a backend that covers this run \\(a moving target\\)"
-    with pytest.raises(ModelError, match=refusal):
-        run_sampled(sc, "ibvs", backend="compiled")
+    assert select_backend("auto", sc, "ibvs").name == "compiled"
     a, b = run_sampled(sc, "ibvs"), run_sampled(sc, "ibvs", backend="reference")
-    assert_same_run(a, b, tol=0)
+    assert_same_run(a, b)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-9)
 
 
 def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
