@@ -29,6 +29,7 @@ from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, Flow, StrategyPlugin, plugins, register
 from ebvs_hybrid.hybrid.strategies.predict import Predict
+from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 PAPER = ("paper-5.1", "paper-5.2")
 TRIGGERS = ("periodic", "threshold", "self-triggered")
@@ -228,3 +229,67 @@ def test_trigger_rules_on_the_continuous_engine(name, strategy):
 def test_trigger_rules_with_a_delay_on_the_continuous_engine(paper52, strategy, timing):
     """The delayed activations of the held commands are the image clock's stops, on every model."""
     _continuous_same(paper52.replace(**timing), strategy)
+
+
+# ------------------------------------------------------------------- scenario options
+# Each option the kernels model, on both paper scenarios and both engines: compiled = reference.
+OPTIONS = {
+    "adaptive-gain": dict(adaptive_gain=(0.3, 0.08, 0.004)),
+    "smoothing": dict(smooth_mu=10.0),
+    "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
+    "hand-eye-error": dict(
+        uncertainty=Uncertainty(emc_translation_error_m=(0.004, -0.002, 0.003), emc_rpy_error_deg=(1.0, -0.5, 0.8))
+    ),
+}
+SAMPLED_OPTIONS = {**OPTIONS, "pixel-noise": dict(uncertainty=Uncertainty(pixel_noise_px=0.5, noise_seed=3))}
+
+
+def _moving(name):
+    """The scenario ``name`` with the moving-target scenario's push (at 0.3 s on the paper ones)."""
+    mt = ebvs_hybrid.load_scenario("moving-target")
+    if name == "moving-target":
+        return mt
+    return ebvs_hybrid.load_scenario(name).replace(target_motion_spec=dict(mt.target_motion_spec, push_time_s=0.3))
+
+
+@pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict", "periodic"])
+@pytest.mark.parametrize("name", ("moving-target",) + PAPER)
+def test_a_moving_target_on_the_sampled_engine(name, strategy):
+    """wMo(t) P_o is an input of each frame (the same for every run): the single run and a batch."""
+    sc = _moving(name)
+    assert select_backend("auto", sc, strategy).name == "compiled"
+    assert continuous_why_not(sc, strategy) is not None  # the flow would need wMo(t) as a function of time
+    ref = run_sampled(sc, strategy, backend="reference")
+    for backend in ("compiled", "vm"):
+        _same_frames(run_sampled(sc, strategy, backend=backend), ref)
+    q0s = np.array([s.q0 for s in _starts(name, 2, seed=3)])
+    a, b = (simulate_batch(sc, q0=q0s, strategy=strategy, backend=k) for k in ("reference", "compiled"))
+    for key, v in a.metrics.items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(b.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
+        else:
+            assert np.array_equal(b.metrics[key], v), key
+
+
+@pytest.mark.parametrize("strategy", ["ibvs", "hold", "predict"])
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("option", SAMPLED_OPTIONS)
+def test_scenario_options_on_the_sampled_engine(option, name, strategy):
+    sc = ebvs_hybrid.load_scenario(name).replace(**SAMPLED_OPTIONS[option])
+    assert select_backend("auto", sc, strategy).name == "compiled"
+    ref = run_sampled(sc, strategy, backend="reference")
+    _same_frames(run_sampled(sc, strategy, backend="compiled"), ref)
+
+
+@pytest.mark.parametrize("strategy", ["hold", "predict"])
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("option", OPTIONS)
+def test_scenario_options_on_the_continuous_engine(option, name, strategy):
+    """The arcs agree (events located by root finding: their times to 1e-9, not bit for bit)."""
+    sc = ebvs_hybrid.load_scenario(name).replace(**OPTIONS[option])
+    aut = Automaton(sc, strategy)
+    assert select_model("auto", aut).name == "compiled"
+    ref = run_continuous(sc, strategy, backend="reference")
+    fast = run_continuous(sc, strategy)
+    assert_same_arc(ref, fast, aut)
+    assert fast.images_processed == ref.images_processed

@@ -20,6 +20,7 @@ import ebvs_hybrid
 from ebvs_hybrid.hybrid import automaton, pieces
 from ebvs_hybrid.jit.ops import mul
 from ebvs_hybrid.servo import control
+from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 
 def _scale(x, c):
@@ -46,6 +47,23 @@ def _perturbed(name, f):
             return (_scale(v, 0.8) if not isinstance(v, np.ndarray) else 0.8 * v), ok
 
         return law
+    if name == "adaptive gain":
+        return lambda ops, k0, k_inf, slope0, x: mul(1.1, f(ops, k0, k_inf, slope0, x))
+    if name == "pixel noise":
+
+        def measured(ops, s, noise):
+            m = f(ops, s, noise)
+            if isinstance(m, np.ndarray):
+                m = m.copy()
+                m.flat[0] += 0.5  # u1
+                return m
+            return [m[0] + 0.5, *m[1:]]
+
+        return measured
+    if name == "depth estimate":
+        return lambda ops, Z, scale: f(ops, Z, 1.1 * scale)
+    if name == "switch smoothing":
+        return lambda ops, mu, tau, v, v_offset: f(ops, 0.5 * mu, tau, v, v_offset)
     if name == "joint rates":
 
         def rates(*a, **k):
@@ -68,9 +86,14 @@ def _perturbed(name, f):
     raise AssertionError(f"no perturbation for piece {name!r}")
 
 
-# The run that exercises each piece (its strategy uses it) and the engines it acts on: the
-# membership's dead zone is the sampled engine's (the continuous engine locates roots).
+# The run that exercises each piece (its strategy and options use it) and the engines it acts
+# on: the membership's dead zone is the sampled engine's (the continuous engine locates roots).
+ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
 RUNS = {
+    "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
+    "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
+    # the frame kernel takes each frame's noise as an input; the continuous kernels refuse it
+    "pixel noise": ("paper-5.2", "predict", ("sampled",), {"uncertainty": Uncertainty(pixel_noise_px=0.5)}),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),
@@ -92,8 +115,8 @@ def _summary(r):
     return r.outcome, [(c.feature, c.region, c.direction, c.event) for c in r.crossings]
 
 
-def _runs(name, strategy, engines):
-    sc = ebvs_hybrid.load_scenario(name).replace(t_max=1.5)
+def _runs(name, strategy, engines, options=None):
+    sc = ebvs_hybrid.load_scenario(name).replace(t_max=1.5, **(options or {}))
     return {
         (e, b): ebvs_hybrid.simulate(sc, strategy=strategy, engine=e, backend=b)
         for e in engines
@@ -112,17 +135,17 @@ def _fingerprint(r):
 def test_every_backend_changes_alike(piece, monkeypatch, tmp_path):
     monkeypatch.setenv("EBVS_JIT", "0")
     monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path))
-    scenario, strategy, engines = RUNS.get(piece.name, DEFAULT_RUN)
+    scenario, strategy, engines, *options = RUNS.get(piece.name, DEFAULT_RUN)
     _fresh_kernels()
-    key = (scenario, strategy, engines)
+    key = (scenario, strategy, engines, repr(options))
     if key not in _BASE:  # the unperturbed runs, once per run of RUNS
-        _BASE[key] = _runs(scenario, strategy, engines)
+        _BASE[key] = _runs(scenario, strategy, engines, *options)
     base = _BASE[key]
     module = __import__(piece.module, fromlist=[piece.function])
     monkeypatch.setattr(module, piece.function, _perturbed(piece.name, piece.resolve()))
     _fresh_kernels()
     try:
-        new = _runs(scenario, strategy, engines)
+        new = _runs(scenario, strategy, engines, *options)
     finally:
         monkeypatch.undo()
         _fresh_kernels()

@@ -26,7 +26,7 @@ from __future__ import annotations
 from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.hybrid.strategies.base import Flow
 
-__all__ = ["KERNEL_FLOWS", "strategy_not_covered"]
+__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "uncertainty_not_covered"]
 
 KERNEL_FLOWS = frozenset({Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH})  # what both kernels compute
 
@@ -42,3 +42,21 @@ def strategy_not_covered(strategy) -> str | None:
     return (
         f"strategy {p.name} flows on {', '.join(sorted(f.value for f in missing))} in {mode} (the kernels have {have})"
     )
+
+
+def uncertainty_not_covered(unc, engine: str) -> str | None:
+    """None when the kernels of ``engine`` model the controller's beliefs ``unc``
+    (:class:`~ebvs_hybrid.servo.uncertainty.Uncertainty`): the focal and depth errors are
+    constants of their specs and so is the hand-eye estimate (the controller's camera chain
+    for the rates and the held twist); the sampled engine's frame kernel takes each frame's
+    pixel noise as an input (the continuous flow would need it as a function of time).
+
+    >>> from ebvs_hybrid.servo.uncertainty import Uncertainty
+    >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, pixel_noise_px=0.5), "sampled") is None
+    True
+    >>> uncertainty_not_covered(Uncertainty(pixel_noise_px=0.5), "continuous")
+    'pixel noise (uncertainty.pixel_noise_px) on the continuous engine'
+    """
+    if unc.pixel_noise_px and engine == "continuous":
+        return "pixel noise (uncertainty.pixel_noise_px) on the continuous engine"
+    return None

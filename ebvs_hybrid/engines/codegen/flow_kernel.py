@@ -57,7 +57,7 @@ from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.hybrid import regions
 from ebvs_hybrid.jit.ops import add, all_of, dot, mul
 from ebvs_hybrid.model import camera, geometry, robot
-from ebvs_hybrid.servo import control, path_params
+from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
     "ContinuousSpec",
@@ -77,7 +77,8 @@ __all__ = [
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 N_EXTRAS = 6  # [convergence, FAULTS...]
-# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth.
+# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth,
+# the smoothing's switch time t_s and offset (zero outside ON and without smoothing).
 MODE_LAYOUT = {
     "hold": 0,
     "pred": 1,
@@ -87,8 +88,10 @@ MODE_LAYOUT = {
     "beta": 34,
     "t0": 35,
     "zr": 36,
+    "ts": 37,
+    "vo": slice(38, 44),
 }
-MODE_SIZE = 37
+MODE_SIZE = 44
 POINT_OUTPUTS = (
     "qd",
     "v",
@@ -124,9 +127,15 @@ class ContinuousSpec:
     L_star_pinv: tuple
     z_min: float
     path: str  # "seed" | "camera-line"
+    adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
+    smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none
+    cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
+    depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
+    cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
+        from ebvs_hybrid.engines.codegen.frame_kernel import hand_eye_model
         from ebvs_hybrid.hybrid.automaton import Z_MIN
         from ebvs_hybrid.model import geometry as sm
 
@@ -154,7 +163,26 @@ class ContinuousSpec:
             L_star_pinv=rows(law._L_star_pinv),
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+            adaptive=None if law.adaptive is None else law.adaptive.constants,
+            smooth_mu=float(sc.smooth_mu),
+            cam_model=None
+            if aut.camera_model is cam
+            else (
+                float(aut.camera_model.fx),
+                float(aut.camera_model.fy),
+                float(aut.camera_model.cx),
+                float(aut.camera_model.cy),
+                float(aut.camera_model.width),
+                float(aut.camera_model.height),
+            ),
+            depth_scale=float(aut.depth_scale),
+            cMe_model=hand_eye_model(sc),
         )
+
+    @property
+    def ctl_cam(self) -> tuple:
+        """The intrinsics the controller believes (the law's ``L̂``, the predicted projection)."""
+        return self.cam if self.cam_model is None else self.cam_model
 
     @property
     def n(self) -> int:
@@ -176,16 +204,16 @@ def _transform(R, t, P):
     return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
 
 
-def _project(spec, X, Y, Z):
-    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+def _project(cam, X, Y, Z):
+    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
     return [p[0] for p in uv], [p[1] for p in uv]
 
 
-def _interaction(spec, u, v, Z):
-    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels."""
+def _interaction(cam, u, v, Z):
+    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels for the intrinsics ``cam``."""
     rows = []
     for j in range(len(u)):
-        rows.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
+        rows.extend(camera.interaction_rows(cam, u[j], v[j], Z[j]))
     return rows
 
 
@@ -194,8 +222,29 @@ def _law(ops, spec, u, v, Z):
     e = []
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
-    L = None if spec.interaction == "desired" else _interaction(spec, u, v, Z)
-    return control.ibvs_twist(ops, spec.interaction, L, e, spec.gain, spec.L_star, spec.L_star_pinv)
+    L = None if spec.interaction == "desired" else _interaction(spec.ctl_cam, u, v, Z)
+    return control.ibvs_twist(
+        ops, spec.interaction, L, e, control.law_gain(ops, spec.gain, spec.adaptive, e), spec.L_star, spec.L_star_pinv
+    )
+
+
+def _controller_chain(ops, spec, q, R, cols):
+    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
+    rate controller's): the true chain's own without a hand-eye error."""
+    if spec.cMe_model is None:
+        return R, spec.cMe[1], cols
+    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
+    return Rm, spec.cMe_model[1], cols_m
+
+
+def _rates(ops, spec, cols, cols_m, vel, refine):
+    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
+    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
+    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
+    if spec.cMe_model is not None:
+        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
+        cert_j = ops.and_(cert_j, cert_true)
+    return qd, cert_j
 
 
 def _fmin_all(ops, xs):
@@ -213,21 +262,25 @@ def flow_math(ops, spec, t, q, m) -> dict:
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, p, spec.P_w)
-    u, v = _project(spec, X, Y, Z)
+    u, v = _project(spec.cam, X, Y, Z)
     tau = ops.fmax(t - m[L["t0"]], 0.0)
     alpha = -ops.expm1(-(tau / m[L["beta"]]))
     Xp, Yp, Zp = path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec, Xp, Yp, Zp)
+    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
-    Zs = [ops.where(pred, Zp[j], Z[j]) for j in range(N)]
+    Zm = uncertainty.depth_estimate(ops, Z, spec.depth_scale)  # the controller's depths
+    Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     vh = m[L["vh"]]
-    held = geometry.held_twist(R, spec.cMe[1], vh)
+    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
-    qd, cert_j = robot.rates(ops, cols, vel, refine=True)
+    if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
+        vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
+    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, True)
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
@@ -280,7 +333,7 @@ def point_math(ops, spec, t, q, m) -> dict:
         ops.where(f["cert_j"], 1.0, math.nan),
         m[MODE_LAYOUT["zr"]] - zsum / float(len(Z)),
     ]
-    Lrows = _interaction(spec, u, v, Z)
+    Lrows = _interaction(spec.cam, u, v, Z)  # the scan's: the true image
     A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     flags = [f["cert_j"], f["cert_l"], f["fin"]]
@@ -300,7 +353,7 @@ def dense_math(ops, spec, din) -> list:
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = _transform(R, pw, spec.P_w)
-    u, v = _project(spec, X, Y, Z)
+    u, v = _project(spec.cam, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)
     margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
     return margins + [c for j in range(N) for c in (u[j], v[j])]

@@ -42,10 +42,14 @@ Constants of the model (DH table, camera, target, gains) are folded in as Python
 multiplications by exact 0, 1 and -1 are never emitted, so the PA-10's ``α = ±90°`` links
 cost a permutation. (``cos(±π/2) = 6e-17`` is folded to 0: a change of the model of 6e-17.)
 
-Inputs (:data:`INPUTS`): ``q`` (n), ``mem`` (2N, the membership before the frame,
+Inputs (:func:`input_names`): ``q`` (n), ``mem`` (2N, the membership before the frame,
 feature-major ``[band, square]``), ``sel`` (:data:`SELECTORS`), ``vh`` (6, the held
 command), ``pp`` (25, the path parameters of :mod:`~ebvs_hybrid.servo.path_params`),
-``alpha`` (1), ``zr`` (1, the retreat depth). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
+``alpha`` (1), ``zr`` (1, the retreat depth), ``sm`` (8, the switch smoothing's ``[t, t_s,
+v_offset]``, read only when the spec has ``smooth_mu``), ``nz`` (2N, this frame's pixel noise
+``u1..uN, v1..vN``, read only when the spec has ``noise``), ``pw`` (3N, the moving target's
+world points ``wMo(t) P_o`` at the frame, ``X1..XN, Y1..YN, Z1..ZN``, when the spec has
+``moving``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
 v1..vN``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..XN, Y1..YN, Z1..ZN``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
@@ -68,7 +72,7 @@ from ebvs_hybrid.hybrid import jumps, regions
 from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, dot, is_const
 from ebvs_hybrid.jit.runtime import compile_function
 from ebvs_hybrid.model import camera, geometry, robot
-from ebvs_hybrid.servo import control, path_params
+from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
     "KernelSpec",
@@ -79,13 +83,29 @@ __all__ = [
     "Flag",
     "SELECTORS",
     "INPUTS",
+    "input_names",
+    "hand_eye_model",
     "OUTPUTS",
     "SIGMA_DLS",
 ]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
-INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")
+INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")  # and the options' (input_names)
+
+
+def input_names(smooth: bool, noise: bool, moving: bool = False) -> tuple:
+    """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing, ``nz`` with
+    pixel noise and ``pw`` with a moving target (absent otherwise: the default kernel copies
+    no unused rows).
+
+    >>> input_names(False, True)[-2:]
+    ('zr', 'nz')
+    """
+    opts = (("sm", smooth), ("nz", noise), ("pw", moving))
+    return INPUTS + tuple(name for name, on in opts if on)
+
+
 OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
 
@@ -129,6 +149,13 @@ class KernelSpec:
     L_star_pinv: tuple  # 6 x 2N
     z_min: float
     path: str = "seed"  # "seed" | "camera-line"
+    adaptive: tuple | None = None  # (k0, k∞, k'0) of the adaptive gain (1/s), None: the constant gain
+    smooth_mu: float = 0.0  # μ of the switch smoothing (1/s), 0: none (the input sm unread)
+    cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
+    depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
+    cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
+    moving: bool = False  # a moving target: the world points are the input pw (P_w is wMo(0)'s)
+    noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -145,9 +172,10 @@ class KernelSpec:
 
         links = robot.link_table(sc.robot.dh)
         cMe = sm.inv(sc.eMc)
-        cam = sc.camera
+        cam, unc = sc.camera, sc.uncertainty
+        cam_m = unc.camera_model(cam)
         if law is None:
-            law = IBVSLaw(cam, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
+            law = IBVSLaw(cam_m, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
         L_star, L_star_pinv = law.desired_interaction
         return cls(
             links=links,
@@ -168,7 +196,33 @@ class KernelSpec:
             L_star_pinv=rows(L_star_pinv),
             z_min=float(Z_MIN),
             path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+            adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
+            smooth_mu=float(sc.smooth_mu),
+            cam_model=None
+            if cam_m is cam
+            else (
+                float(cam_m.fx),
+                float(cam_m.fy),
+                float(cam_m.cx),
+                float(cam_m.cy),
+                float(cam_m.width),
+                float(cam_m.height),
+            ),
+            depth_scale=1.0 + float(unc.depth_error),
+            noise=bool(unc.pixel_noise_px),
+            cMe_model=hand_eye_model(sc),
+            moving=sc.target_motion is not None,
         )
+
+    @property
+    def inputs(self) -> tuple:
+        """The kernel's input names (:func:`input_names`)."""
+        return input_names(bool(self.smooth_mu), self.noise, self.moving)
+
+    @property
+    def ctl_cam(self) -> tuple:
+        """The intrinsics the controller believes (the law's ``L̂``, the predicted projection)."""
+        return self.cam if self.cam_model is None else self.cam_model
 
     @property
     def n(self) -> int:
@@ -177,6 +231,18 @@ class KernelSpec:
     @property
     def npts(self) -> int:
         return len(self.P_w[0])
+
+
+def hand_eye_model(sc) -> tuple | None:
+    """``(R rows, p)`` of ``inv(eMc_model)`` when the controller's hand-eye differs from the
+    truth (:meth:`~ebvs_hybrid.servo.uncertainty.Uncertainty.eMc_model`), else None."""
+    from ebvs_hybrid.model import geometry as sm
+
+    unc = sc.uncertainty
+    if not (any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg)):
+        return None
+    cMe = sm.inv(unc.eMc_model(sc.eMc))
+    return (tuple(map(tuple, cMe[:3, :3].tolist())), tuple(cMe[:3, 3].tolist()))
 
 
 # ---------------------------------------------------------------------------- the frame
@@ -188,8 +254,35 @@ def _law(ops, spec, u, v, Z):
     for j in range(len(u)):
         e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
         if spec.interaction != "desired":
-            L.extend(camera.interaction_rows(spec.cam, u[j], v[j], Z[j]))
-    return control.ibvs_twist(ops, spec.interaction, L or None, e, spec.gain, spec.L_star, spec.L_star_pinv)
+            L.extend(camera.interaction_rows(spec.ctl_cam, u[j], v[j], Z[j]))
+    return control.ibvs_twist(
+        ops,
+        spec.interaction,
+        L or None,
+        e,
+        control.law_gain(ops, spec.gain, spec.adaptive, e),
+        spec.L_star,
+        spec.L_star_pinv,
+    )
+
+
+def _controller_chain(ops, spec, q, R, cols):
+    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
+    rate controller's): the true chain's own without a hand-eye error."""
+    if spec.cMe_model is None:
+        return R, spec.cMe[1], cols
+    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
+    return Rm, spec.cMe_model[1], cols_m
+
+
+def _rates(ops, spec, cols, cols_m, vel, refine):
+    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
+    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
+    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
+    if spec.cMe_model is not None:
+        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
+        cert_j = ops.and_(cert_j, cert_true)
+    return qd, cert_j
 
 
 def _transform(R, t, P, N):
@@ -198,8 +291,8 @@ def _transform(R, t, P, N):
     return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
 
 
-def _project(spec, X, Y, Z):
-    uv = [camera.project(spec.cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+def _project(cam, X, Y, Z):
+    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
     return [p[0] for p in uv], [p[1] for p in uv]
 
 
@@ -237,13 +330,14 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> dict:
+def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
     hold, pred, hold_base, has_off = sel
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)  # R, p: cMw
-    X, Y, Zc = _transform(R, p, spec.P_w, N)
-    u, v = _project(spec, X, Y, Zc)
+    P_w = spec.P_w if pw is None else [pw[:N], pw[N : 2 * N], pw[2 * N :]]  # the moving target's wMo(t) P_o
+    X, Y, Zc = _transform(R, p, P_w, N)
+    u, v = _project(spec.cam, X, Y, Zc)
     fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
     fin_uv = all_of(ops, [ops.finite(x) for x in u + v])
     guards, changed, any_on, margins, err = _image_values(ops, spec, q, mem, u, v, Zc)
@@ -252,15 +346,20 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
         zsum = zsum + z
     margins.append(z_retreat - zsum / float(N))
     Xp, Yp, Zp = path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec, Xp, Yp, Zp)
-    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
-    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
-    Zs = [ops.where(pred, Zp[j], Zc[j]) for j in range(N)]
+    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
+    um = uncertainty.measured_features(ops, u + v, nz if spec.noise else None)  # the controller's features
+    us = [ops.where(pred, up[j], um[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], um[N + j]) for j in range(N)]
+    Zm = uncertainty.depth_estimate(ops, Zc, spec.depth_scale)  # the controller's depths
+    Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = _law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
-    held = geometry.held_twist(R, spec.cMe[1], vh)
+    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
-    qd, cert_j = robot.rates(ops, cols, vel, refine=False)
+    if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
+        vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
+    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, False)
     qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0
@@ -286,7 +385,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat) -> 
 # ------------------------------------------------------------------- the compiled kernel
 class CasadiKernel:
     """A compiled :func:`frame_math` with its input and output buffers: ``ins`` (one array
-    per :data:`INPUTS`) and ``outs`` (one per :data:`OUTPUTS`), each ``(size, 1)``; write the
+    per name of ``spec.inputs``) and ``outs`` (one per :data:`OUTPUTS`), each ``(size, 1)``; write the
     inputs, call :meth:`ev`, read the outputs. :meth:`bind` points the buffers at other
     ``(size, 1)`` arrays (no copy)."""
 
@@ -295,15 +394,29 @@ class CasadiKernel:
 
         ops = CasadiOps()
         n, N = spec.n, spec.npts
-        sizes = {"q": n, "mem": 2 * N, "sel": len(SELECTORS), "vh": 6, "pp": path_params.N_PATH, "alpha": 1, "zr": 1}
-        syms = [ca.SX.sym(k, sizes[k]) for k in INPUTS]
+        sizes = {
+            "q": n,
+            "mem": 2 * N,
+            "sel": len(SELECTORS),
+            "vh": 6,
+            "pp": path_params.N_PATH,
+            "alpha": 1,
+            "zr": 1,
+            "sm": 8,
+            "nz": 2 * N,
+            "pw": 3 * N,
+        }
+        names = spec.inputs
+        syms = [ca.SX.sym(k, sizes[k]) for k in names]
         el = lambda x: [x[i] for i in range(x.numel())]
-        q, mem, sel, vh, pp, al, zr = syms
-        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr)
+        sym = dict(zip(names, syms))
+        q, mem, sel, vh, pp, al, zr = (sym[k] for k in INPUTS)
+        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw")}
+        out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, opt["sm"], opt["nz"], opt["pw"])
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
-        self.function = ca.Function("ebvs_frame", syms, outs, list(INPUTS), list(OUTPUTS), {"cse": True})
+        self.function = ca.Function("ebvs_frame", syms, outs, list(names), list(OUTPUTS), {"cse": True})
         self.spec = spec
-        self.in_sizes = [sizes[k] for k in INPUTS]
+        self.in_sizes = [sizes[k] for k in names]
         self.out_sizes = [self.function.nnz_out(i) for i in range(len(OUTPUTS))]
         self.compiled, self.columns = compile_function(self.function)
         self._buf: Any
@@ -311,7 +424,7 @@ class CasadiKernel:
         self.bind([np.zeros((z, 1)) for z in self.in_sizes], [np.zeros((z, 1)) for z in self.out_sizes])
 
     def bind(self, ins, outs):
-        """Use the C-contiguous arrays ``ins`` and ``outs`` (sizes of :data:`INPUTS` and
+        """Use the C-contiguous arrays ``ins`` and ``outs`` (sizes of ``spec.inputs`` and
         :data:`OUTPUTS`, one column) as the buffers of :meth:`ev`."""
         for i, a in enumerate(ins):
             self._buf.set_arg(i, memoryview(a))

@@ -24,10 +24,13 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
-from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
+from ebvs_hybrid.jit.ops import NUMPY
+from ebvs_hybrid.model.geometry import transform_points
+from ebvs_hybrid.servo import control, uncertainty
 
 __all__ = ["CompiledBackend", "VMBackend", "dls_rates"]
 
@@ -63,6 +66,9 @@ MODELLED_FIELDS = frozenset(
         "hysteresis_px",
         "hold_frame",
         "prediction_path",
+        "target_motion_spec",  # wMo(t) P_o: the input pw, each frame (the continuous engine refuses it)
+        "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
+        "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
         "joint_sigma_deg",
         "max_step",
@@ -82,9 +88,6 @@ MODELLED_FIELDS = frozenset(
 CHECKED_FIELDS = frozenset(
     {
         "uncertainty",
-        "smooth_mu",
-        "adaptive_gain",
-        "target_motion_spec",
     }
 )
 
@@ -105,10 +108,10 @@ def _why_not(scenario, strategy) -> str | None:
             np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
             "a robot whose joints are not its DH rows",
         ),
-        (not scenario.uncertainty.is_nominal, "a controller model other than the truth (uncertainty)"),
-        (scenario.target_motion_spec is not None, "a moving target"),
-        (scenario.smooth_mu != 0, "switch smoothing (smooth_mu)"),
-        (scenario.adaptive_gain is not None, "an adaptive gain"),
+        (
+            uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
+            uncertainty_not_covered(scenario.uncertainty, "sampled"),
+        ),
     )
     return next((why for bad, why in checks if bad), None)
 
@@ -168,7 +171,7 @@ class CompiledBackend(FrameBackend):
     def _views(self):
         b, o = self.bufs, self.out
         o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
-        o.meas = o.uv  # the nominal controller measures the true image
+        o.meas = np.empty_like(o.uv) if self.spec.noise else o.uv  # without noise the true image
         fl = b[_O["flags"]]
         o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
         o.flags, o.routine = fl, False
@@ -191,6 +194,13 @@ class CompiledBackend(FrameBackend):
 
     def evaluate(self, t: float, cols=None) -> FrameOutputs:
         out = self.out
+        if self.spec.smooth_mu:
+            self.states.sm[0] = t  # the frame's time (in place: a single run's kernel reads this row)
+        if self.spec.noise:  # the frame's pixel noise, the same draw for every run (Automaton.measure)
+            self.states.nz[:] = self.aut.noise(t).reshape(-1, 1)
+        if self.spec.moving:  # the target's points at t (Plant.target_pose), the same for every run
+            plant = self.aut.plant
+            self.states.pw[:] = transform_points(plant.target_pose(t), plant.P_o).reshape(-1, 1)
         if self.single:
             self.ev()
             out.routine = routine = cols is None and self.routine_flag[0] != 0
@@ -199,6 +209,8 @@ class CompiledBackend(FrameBackend):
             out.routine = routine = cols is None and bool(self.routine_flag.all())
         if not routine:
             self._finish(t, cols)
+        if self.spec.noise:
+            out.meas[:] = uncertainty.measured_features(NUMPY, out.uv, self.states.nz)
         return out
 
     def _finish(self, t, cols):
@@ -211,7 +223,6 @@ class CompiledBackend(FrameBackend):
             and (fl[Flag.CERT_L, 0] or st.mode[0] == jumps.HOLD)
         ):
             return  # the one run's frame is certified
-        n = self.spec.n
         hold = st.mode == jumps.HOLD
         fin_qp, fin_uv = fl[Flag.FIN_QP] != 0, fl[Flag.FIN_UV] != 0
         bad = ~fin_uv | (fl[Flag.CERT_J] == 0) | (~hold & (fl[Flag.CERT_L] == 0))
@@ -233,11 +244,27 @@ class CompiledBackend(FrameBackend):
         z = self.bufs[_O["z_ctrl"]]
         for c in np.flatnonzero(law).tolist():
             out.v[:, c] = aut.law.twist(out.s_ctrl[:, c].reshape(2, npts), z[:, c])
+            if self.spec.smooth_mu:  # the kernel's smoothing term (zero offset outside ON)
+                sm = st.sm[:, c]
+                out.v[:, c] = control.smoothed_twist(NUMPY, self.spec.smooth_mu, t - sm[1], out.v[:, c], sm[2:])
         redo = np.flatnonzero(unc | law)
         if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
-            rates, smin = dls_rates(J[:, redo], n, out.v[:, redo])
+            rates, smin = self._redo_rates(J, redo, out.v[:, redo])
             out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * rates
             out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
+
+    def _redo_rates(self, J, redo, v):
+        """``dls_rates`` of the columns ``redo``: on the kernel's (true) ``cJ``, or with a hand-eye
+        error the rates on the controller's ``cJ`` (``Plant.joint_rates``) and σ_min of the true one."""
+        n = self.spec.n
+        if self.spec.cMe_model is None:
+            return dls_rates(J[:, redo], n, v)
+        robot, eMc_m, q = self.aut.scenario.robot, self.aut.eMc_model, self.states.q
+        Jm = np.stack([robot.jacobc(q[:, c], eMc_m).ravel() for c in redo.tolist()], axis=1)
+        rates, _ = dls_rates(Jm, n, v)
+        with np.errstate(invalid="ignore"):
+            smin = np.linalg.svd(np.ascontiguousarray(J[:, redo].T).reshape(-1, 6, n), compute_uv=False)[:, -1]
+        return rates, smin
 
     def _exact_image(self, c, t, fin_qp):
         """A column with a non-finite pixel: the automaton's NaN-propagating functions."""

@@ -2,8 +2,8 @@
 
 :class:`RunStates` is :class:`~ebvs_hybrid.hybrid.automaton.DiscreteState` for ``A`` runs at once,
 as arrays with one column per active run: the backends' inputs in the compiled kernel's layout
-(:data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`: joints, membership, mode selectors, held
-command, path parameters, α, retreat depth) and the automaton's bookkeeping (mode, jump
+(:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`: joints, membership, mode selectors, held
+command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise, the moving target's points) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
 per-run objects only the reference backend reads (predictors, odometry estimates, the
 smoothing offset). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.frame_kernel import INPUTS, SELECTORS
+from ebvs_hybrid.engines.codegen.frame_kernel import SELECTORS, input_names
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
@@ -63,6 +63,9 @@ class RunStates:
     pp: np.ndarray
     alpha: np.ndarray
     zr: np.ndarray
+    sm: np.ndarray
+    nz: np.ndarray
+    pw: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -81,6 +84,8 @@ class RunStates:
         sc = aut.scenario
         A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
+        # the kernel's inputs (KernelSpec.inputs: the options' rows only where they are read)
+        self.inputs = input_names(bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px), sc.target_motion is not None)
         # the float rows in one block (views: one allocation for a single run)
         rows = {
             "q": n,
@@ -98,10 +103,11 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
+        rows.update({k: z for k, z in (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts)) if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
         for name, z in rows.items():
-            setattr(self, name, block[r : r + z] if z > 1 or name in INPUTS else block[r])
+            setattr(self, name, block[r : r + z] if z > 1 or name in self.inputs else block[r])
             r += z
         self.q[:] = q0s.T  # a copy: the runs write their joints here
         self.sel[_SEL["has_off"]] = aut.off_mode is not None
@@ -126,8 +132,8 @@ class RunStates:
 
     @property
     def ins(self) -> list:
-        """The backends' array inputs in the order of :data:`~ebvs_hybrid.engines.codegen.frame_kernel.INPUTS`."""
-        return [getattr(self, name) for name in INPUTS]
+        """The backends' array inputs in the order of the kernel's (:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`)."""
+        return [getattr(self, name) for name in self.inputs]
 
     def start(self, d0: DiscreteState, member: np.ndarray, z_retreat):
         """Frame 0: every run in the initial state ``d0`` (``Automaton.initial_state``: mode,
@@ -149,7 +155,7 @@ class RunStates:
         if keep.size == 0:  # every run has ended
             self.run, self.size = self.run[:0], 0
             return
-        for name in INPUTS + _COLUMNS:
+        for name in self.inputs + _COLUMNS:
             setattr(self, name, np.take(getattr(self, name), keep, axis=1))
         for name in _ARRAYS:
             setattr(self, name, getattr(self, name)[keep])
@@ -249,6 +255,10 @@ class RunStates:
         self.sel[_SEL["hold_base"], c] = base
         if hold:
             self.vh[:, c] = d.v_hold if base else d.v_last
+        if self.aut.scenario.smooth_mu > 0:  # the kernels' smoothing: t_s, and the offset in ON only
+            self.sm[1, c] = d.t_entry
+            on = d.mode is Mode.ON and d.v_offset is not None
+            self.sm[2:, c] = d.v_offset if on else 0.0
 
     @property
     def _hold_base(self) -> bool:
