@@ -39,15 +39,16 @@ def assert_columns_match_scalar(kern, ins, outs, M):
 FIRST_51_Q0_DEG = (13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273)
 
 
-def random_starts(name: str, n: int):
-    """The first ``n`` valid starts of scenario ``name`` among the sweep's draws (seed 11, 1°)."""
+def random_starts(name: str, n: int, scale: float = 1.0):
+    """The first ``n`` valid starts of scenario ``name`` among the sweep's draws (seed 11, the
+    scenario's spread times ``scale``; the draws are prefix-stable, so more of them change nothing)."""
     import ebvs_hybrid
     from ebvs_hybrid import ModelError
     from ebvs_hybrid.analysis.sweep import draw_perturbations
 
     sc = ebvs_hybrid.load_scenario(name)
     out = []
-    for dq in draw_perturbations(sc, 4 * n, 11, 1.0):
+    for dq in draw_perturbations(sc, 8 * n, 11, scale):
         try:
             out.append(sc.replace(q0=sc.q0 + np.radians(dq)))
         except ModelError:

@@ -24,7 +24,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ebvs_hybrid
-from ebvs_hybrid import ModelError, Outcome, load_scenario
+from ebvs_hybrid import Outcome, load_scenario
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.engines.sampled.frame_loop import FrameLoop
@@ -41,7 +41,6 @@ from ebvs_hybrid.hybrid.termination import (
     terminal,
     terminal_codes,
 )
-from ebvs_hybrid.scenario.perturbation import draw_perturbations
 
 NO_FAULT = [1.0] * len(FAULTS)
 
@@ -218,25 +217,12 @@ def test_the_terminal_starts_hold_several_faults_at_once():
 
 
 # --------------------------------------------------------------- the engines on random starts
-def _starts(n: int, scale: float):
-    sc = load_scenario("paper-5.1")
-    out = []
-    for dq in draw_perturbations(sc, 8 * n, 11, scale):
-        try:
-            out.append(sc.replace(q0=sc.q0 + np.radians(dq)))
-        except ModelError:
-            continue
-        if len(out) == n:
-            return out
-    raise AssertionError("too few valid starts")
-
-
 def test_the_engines_end_random_starts_alike():
     """30 random starts of paper-5.1 (hold, three times the scenario's spread): where both
     runs end by a fault or converge, the same outcome; some of each."""
     done = {Outcome.CONVERGED.value, *(f.value for f in FAULTS)}
     pairs = []
-    for sc in _starts(30, 3.0):
+    for sc in random_starts("paper-5.1", 30, scale=3.0):
         c = ebvs_hybrid.simulate(sc, engine="continuous").outcome
         s = ebvs_hybrid.simulate(sc.with_frame_period(0.004), engine="sampled").outcome
         if c in done and s in done:

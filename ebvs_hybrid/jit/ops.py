@@ -218,6 +218,22 @@ def all_of(ops, xs):
     return acc
 
 
+def fmin_all(ops, xs):
+    """The least of ``xs`` by ``ops.fmin``, left to right."""
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = ops.fmin(acc, x)
+    return acc
+
+
+def fmax_all(ops, xs):
+    """The greatest of ``xs`` by ``ops.fmax``, left to right."""
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = ops.fmax(acc, x)
+    return acc
+
+
 def any_of(ops, xs):
     acc = xs[0]
     for x in xs[1:]:

@@ -53,10 +53,11 @@ from typing import Any
 
 import numpy as np
 
+from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.hybrid import regions
-from ebvs_hybrid.jit.ops import add, all_of, dot, mul
-from ebvs_hybrid.model import camera, geometry, robot
+from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
+from ebvs_hybrid.model import geometry, robot
 from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
@@ -198,60 +199,6 @@ class ContinuousSpec:
 # through its module at trace time: robot.camera_chain, camera.project and
 # camera.interaction_rows, control.ibvs_twist, robot.rates, path_params.path_points,
 # geometry.held_twist, regions.guard_values.
-def _transform(R, t, P):
-    """``R P_j + t`` for the constant points ``P`` (3 rows): lists X, Y, Z."""
-    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(len(P[0]))]
-    return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
-
-
-def _project(cam, X, Y, Z):
-    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
-    return [p[0] for p in uv], [p[1] for p in uv]
-
-
-def _interaction(cam, u, v, Z):
-    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels for the intrinsics ``cam``."""
-    rows = []
-    for j in range(len(u)):
-        rows.extend(camera.interaction_rows(cam, u[j], v[j], Z[j]))
-    return rows
-
-
-def _law(ops, spec, u, v, Z):
-    """``(v_c, certified)`` of ``-k L̂⁺ (s - s*)``."""
-    e = []
-    for j in range(len(u)):
-        e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
-    L = None if spec.interaction == "desired" else _interaction(spec.ctl_cam, u, v, Z)
-    return control.ibvs_twist(
-        ops, spec.interaction, L, e, control.law_gain(ops, spec.gain, spec.adaptive, e), spec.L_star, spec.L_star_pinv
-    )
-
-
-def _controller_chain(ops, spec, q, R, cols):
-    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
-    rate controller's): the true chain's own without a hand-eye error."""
-    if spec.cMe_model is None:
-        return R, spec.cMe[1], cols
-    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
-    return Rm, spec.cMe_model[1], cols_m
-
-
-def _rates(ops, spec, cols, cols_m, vel, refine):
-    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
-    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
-    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
-    if spec.cMe_model is not None:
-        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
-        cert_j = ops.and_(cert_j, cert_true)
-    return qd, cert_j
-
-
-def _fmin_all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.fmin(acc, x)
-    return acc
 
 
 # ------------------------------------------------------------------------ flow and point
@@ -261,26 +208,26 @@ def flow_math(ops, spec, t, q, m) -> dict:
     L = MODE_LAYOUT
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = _transform(R, p, spec.P_w)
-    u, v = _project(spec.cam, X, Y, Z)
+    X, Y, Z = kp.transform(R, p, spec.P_w)
+    u, v = kp.project(spec.cam, X, Y, Z)
     tau = ops.fmax(t - m[L["t0"]], 0.0)
     alpha = -ops.expm1(-(tau / m[L["beta"]]))
     Xp, Yp, Zp = path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
+    up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
     Zm = uncertainty.depth_estimate(ops, Z, spec.depth_scale)  # the controller's depths
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
-    v_law, law_ok = _law(ops, spec, us, vs, Zs)
+    v_law, law_ok = kp.law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
     vh = m[L["vh"]]
-    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    Rm, c_pe, cols_m = kp.controller_chain(ops, spec, q, R, cols)
     held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
-    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, True)
+    qd, cert_j = kp.rates(ops, spec, cols, cols_m, vel, True)
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
@@ -313,7 +260,7 @@ def _image_values(ops, spec, u, v):
         border.append(dmin)
         errs += [du, dv]
         guards += [gb, gs]
-    return guards, _fmax_all(ops, errs), _fmin_all(ops, border)
+    return guards, fmax_all(ops, errs), fmin_all(ops, border)
 
 
 def point_math(ops, spec, t, q, m) -> dict:
@@ -327,13 +274,13 @@ def point_math(ops, spec, t, q, m) -> dict:
         zsum = zsum + z
     extras = [
         spec.tolerance - err,
-        _fmin_all(ops, Z) - spec.z_min,
+        fmin_all(ops, Z) - spec.z_min,
         border,
-        _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
+        fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
         ops.where(f["cert_j"], 1.0, math.nan),
         m[MODE_LAYOUT["zr"]] - zsum / float(len(Z)),
     ]
-    Lrows = _interaction(spec.cam, u, v, Z)  # the scan's: the true image
+    Lrows = kp.interaction(spec.cam, u, v, Z)  # the scan's: the true image
     A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     flags = [f["cert_j"], f["cert_l"], f["fin"]]
@@ -352,8 +299,8 @@ def dense_math(ops, spec, din) -> list:
     p += [p[1] * x, p[1] * x * x]
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = _transform(R, pw, spec.P_w)
-    u, v = _project(spec.cam, X, Y, Z)
+    X, Y, Z = kp.transform(R, pw, spec.P_w)
+    u, v = kp.project(spec.cam, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)
     margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
     return margins + [c for j in range(N) for c in (u[j], v[j])]
@@ -442,13 +389,6 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
     parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(n)], "ev": ev, **pt}
     row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
     return {"row": row, "ctl": [err, cert, active, *tests]}
-
-
-def _fmax_all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.fmax(acc, x)
-    return acc
 
 
 # ------------------------------------------------------------------- the functions' signatures

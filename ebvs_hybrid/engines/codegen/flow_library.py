@@ -141,7 +141,7 @@ def _library_key(spec: ContinuousSpec) -> str:
     import casadi as ca
     import scipy
 
-    from ebvs_hybrid.engines.codegen import scan_kernel
+    from ebvs_hybrid.engines.codegen import kernel_parts, scan_kernel
     from ebvs_hybrid.engines.continuous import guard_scan
     from ebvs_hybrid.hybrid.pieces import piece_modules
     from ebvs_hybrid.jit import c_source, ops, runtime
@@ -155,6 +155,7 @@ def _library_key(spec: ContinuousSpec) -> str:
         runtime,
         guard_scan,
         scan_kernel,
+        kernel_parts,
         *piece_modules(),
     ):
         h.update(inspect.getsource(mod).encode())

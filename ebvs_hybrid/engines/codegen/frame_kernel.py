@@ -68,10 +68,11 @@ from typing import Any
 
 import numpy as np
 
+from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.hybrid import jumps, regions
-from ebvs_hybrid.jit.ops import CasadiOps, add, all_of, any_of, dot, is_const
+from ebvs_hybrid.jit.ops import CasadiOps, all_of, any_of, fmin_all, is_const
 from ebvs_hybrid.jit.runtime import compile_function
-from ebvs_hybrid.model import camera, geometry, robot
+from ebvs_hybrid.model import geometry, robot
 from ebvs_hybrid.servo import control, path_params, uncertainty
 
 __all__ = [
@@ -248,59 +249,6 @@ def hand_eye_model(sc) -> tuple | None:
 # ---------------------------------------------------------------------------- the frame
 # The maths is the one definition of every engine (docs/design.md, *One model*; the pieces of
 # ebvs_hybrid.hybrid.pieces), looked up through its module at trace time.
-def _law(ops, spec, u, v, Z):
-    """``(v_c, certified)`` of ``-k L̂⁺ (s - s*)`` (:func:`~ebvs_hybrid.servo.control.ibvs_twist`)."""
-    e, L = [], []
-    for j in range(len(u)):
-        e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
-        if spec.interaction != "desired":
-            L.extend(camera.interaction_rows(spec.ctl_cam, u[j], v[j], Z[j]))
-    return control.ibvs_twist(
-        ops,
-        spec.interaction,
-        L or None,
-        e,
-        control.law_gain(ops, spec.gain, spec.adaptive, e),
-        spec.L_star,
-        spec.L_star_pinv,
-    )
-
-
-def _controller_chain(ops, spec, q, R, cols):
-    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
-    rate controller's): the true chain's own without a hand-eye error."""
-    if spec.cMe_model is None:
-        return R, spec.cMe[1], cols
-    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
-    return Rm, spec.cMe_model[1], cols_m
-
-
-def _rates(ops, spec, cols, cols_m, vel, refine):
-    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
-    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
-    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
-    if spec.cMe_model is not None:
-        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
-        cert_j = ops.and_(cert_j, cert_true)
-    return qd, cert_j
-
-
-def _transform(R, t, P, N):
-    """``R P_j + t`` for the ``N`` columns of the constant points ``P``: lists X, Y, Z."""
-    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(N)]
-    return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
-
-
-def _project(cam, X, Y, Z):
-    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
-    return [p[0] for p in uv], [p[1] for p in uv]
-
-
-def _fmin_all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.fmin(acc, x)
-    return acc
 
 
 def _image_values(ops, spec, q, mem, u, v, Zc):
@@ -320,9 +268,9 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
             changed.append(ops.ne(nm, m))
     lo, hi = spec.qlim
     margins = [
-        _fmin_all(ops, Zc) - spec.z_min,
-        _fmin_all(ops, border),
-        _fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
+        fmin_all(ops, Zc) - spec.z_min,
+        fmin_all(ops, border),
+        fmin_all(ops, [ops.fmin(q[i] - lo[i], hi[i] - q[i]) for i in range(spec.n)]),
     ]
     err = errs[0]
     for x in errs[1:]:
@@ -336,8 +284,8 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
     hold, pred, hold_base, has_off = sel
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)  # R, p: cMw
     P_w = spec.P_w if pw is None else [pw[:N], pw[N : 2 * N], pw[2 * N :]]  # the moving target's wMo(t) P_o
-    X, Y, Zc = _transform(R, p, P_w, N)
-    u, v = _project(spec.cam, X, Y, Zc)
+    X, Y, Zc = kp.transform(R, p, P_w)
+    u, v = kp.project(spec.cam, X, Y, Zc)
     fin_qp = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Zc])
     fin_uv = all_of(ops, [ops.finite(x) for x in u + v])
     guards, changed, any_on, margins, err = _image_values(ops, spec, q, mem, u, v, Zc)
@@ -346,20 +294,20 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
         zsum = zsum + z
     margins.append(z_retreat - zsum / float(N))
     Xp, Yp, Zp = path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
-    up, vp = _project(spec.ctl_cam, Xp, Yp, Zp)
+    up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     um = uncertainty.measured_features(ops, u + v, nz if spec.noise else None)  # the controller's features
     us = [ops.where(pred, up[j], um[j]) for j in range(N)]
     vs = [ops.where(pred, vp[j], um[N + j]) for j in range(N)]
     Zm = uncertainty.depth_estimate(ops, Zc, spec.depth_scale)  # the controller's depths
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
-    v_law, law_ok = _law(ops, spec, us, vs, Zs)
+    v_law, law_ok = kp.law(ops, spec, us, vs, Zs)
     cert_l = 1.0 if law_ok is True else ops.or_(hold, law_ok)
-    Rm, c_pe, cols_m = _controller_chain(ops, spec, q, R, cols)
+    Rm, c_pe, cols_m = kp.controller_chain(ops, spec, q, R, cols)
     held = geometry.held_twist(Rm, c_pe, vh)
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
-    qd, cert_j = _rates(ops, spec, cols, cols_m, vel, False)
+    qd, cert_j = kp.rates(ops, spec, cols, cols_m, vel, False)
     qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0

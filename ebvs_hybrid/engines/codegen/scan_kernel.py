@@ -26,23 +26,9 @@ from __future__ import annotations
 
 import math
 
-from ebvs_hybrid.jit.ops import add, dot, mul
+from ebvs_hybrid.jit.ops import add, dot, fmax_all, fmin_all, mul
 
 __all__ = ["step_tests"]
-
-
-def _fmin_all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.fmin(acc, x)
-    return acc
-
-
-def _fmax_all(ops, xs):
-    acc = xs[0]
-    for x in xs[1:]:
-        acc = ops.fmax(acc, x)
-    return acc
 
 
 def _row_ranges(ops, spec, h, Q, A_a, A_b):
@@ -56,7 +42,7 @@ def _row_ranges(ops, spec, h, Q, A_a, A_b):
     D = len(Q[0])
     Dq = [[mul(mul(h, Q[i][j]), (j + 1) / h) for j in range(D)] for i in range(n)]
     B3, B4 = bernstein_matrix(D - 1).tolist(), bernstein_matrix(D).tolist()
-    qb = [_fmax_all(ops, [ops.fabs(dot(B3[r], Dq[i])) for r in range(D)]) for i in range(n)]
+    qb = [fmax_all(ops, [ops.fabs(dot(B3[r], Dq[i])) for r in range(D)]) for i in range(n)]
     Aa = [[A_a[r * n + i] for i in range(n)] for r in range(R)]
     dA = [[A_b[r * n + i] - A_a[r * n + i] for i in range(n)] for r in range(R)]
     nA = ops.sqrt(dot([x for row in dA for x in row], [x for row in dA for x in row]))
@@ -68,7 +54,7 @@ def _row_ranges(ops, spec, h, Q, A_a, A_b):
         a1 = [dot(dA[r], [Dq[i][j] for i in range(n)]) for j in range(D)]
         poly = [add(a0[j] if j < D else 0.0, a1[j - 1] if j > 0 else 0.0) for j in range(D + 1)]
         b = [dot(B4[c], poly) for c in range(D + 1)]
-        l, u = _fmin_all(ops, b), _fmax_all(ops, b)
+        l, u = fmin_all(ops, b), fmax_all(ops, b)
         widen = (SAFETY - 1) * ops.fmax(ops.fabs(l), ops.fabs(u)) + pad
         lo.append(l - widen)
         hi.append(u + widen)
@@ -97,14 +83,14 @@ def _derivative_range(ops, pieces, is_min, shift, xa, xb, lo, hi, h):
     Rr = [ops.fmax(ops.fabs(lo[r]), ops.fabs(hi[r])) * (0.5 * h) for r, _, _ in pieces]
     mid = [0.5 * (a + b) for a, b in zip(va, vb)]
     if is_min:
-        bound = _fmin_all(ops, [m + R for m, R in zip(mid, Rr)])
+        bound = fmin_all(ops, [m + R for m, R in zip(mid, Rr)])
         active = [m - R <= bound for m, R in zip(mid, Rr)]
     else:
-        bound = _fmax_all(ops, [m - R for m, R in zip(mid, Rr)])
+        bound = fmax_all(ops, [m - R for m, R in zip(mid, Rr)])
         active = [m + R >= bound for m, R in zip(mid, Rr)]
     d_lo = [ops.where(a, lo[r] if s > 0 else -hi[r], math.inf) for a, (r, s, _) in zip(active, pieces)]
     d_hi = [ops.where(a, hi[r] if s > 0 else -lo[r], -math.inf) for a, (r, s, _) in zip(active, pieces)]
-    return _fmin_all(ops, d_lo), _fmax_all(ops, d_hi)
+    return fmin_all(ops, d_lo), fmax_all(ops, d_hi)
 
 
 def _excluded(ops, fa, fb, lo, hi, eps, h):
@@ -127,7 +113,7 @@ def step_tests(ops, spec, h, Q, A_a, A_b, ev_a, ex_a, ev_b, ex_b, uv_a, uv_b, di
     xa = [c for j in range(N) for c in (uv_a[j], uv_a[N + j])]
     xb = [c for j in range(N) for c in (uv_b[j], uv_b[N + j])]
     rows = [ops.fmax(ops.fabs(a), ops.fabs(b)) for a, b in zip(lo, hi)]
-    top = _fmax_all(ops, rows)
+    top = fmax_all(ops, rows)
     M = [ops.fmax(rows[2 * (k // 2)], rows[2 * (k // 2) + 1]) for k in range(R)] + [top, top]
     ma = [-(d * g) for d, g in zip(direction[:R], ev_a[:R])] + [
         ops.where(first, ops.fabs(x), x) for x in (-ex_a[0], ex_a[2])

@@ -1,0 +1,70 @@
+"""What the frame kernel and the flow kernel compute alike, written once for both: the glue
+between a kernel's spec and the pieces of the one model (docs/design.md, *One model*).
+
+The maths is the pieces' (:mod:`ebvs_hybrid.hybrid.pieces`), looked up through their modules
+at trace time; here is only how a kernel feeds them from its spec (``KernelSpec`` or
+``ContinuousSpec``, which share these fields): the points of a pose, their pixels, the law on
+the controller's features, the controller's own chain under a hand-eye error and the rates.
+
+>>> transform([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], [0.0, 0.0, 0.5], ((0.1,), (0.0,), (0.0,)))
+([0.1], [0.0], [0.5])
+"""
+
+from __future__ import annotations
+
+from ebvs_hybrid.jit.ops import add, dot
+from ebvs_hybrid.model import camera, robot
+from ebvs_hybrid.servo import control
+
+__all__ = ["transform", "project", "interaction", "law", "controller_chain", "rates"]
+
+
+def transform(R, t, P):
+    """``R P_j + t`` for the columns of the constant points ``P`` (3 rows): lists X, Y, Z."""
+    cols = [[P[0][j], P[1][j], P[2][j]] for j in range(len(P[0]))]
+    return tuple([add(dot(R[r], Pj), t[r]) for Pj in cols] for r in range(3))
+
+
+def project(cam, X, Y, Z):
+    """The pixels ``u, v`` (lists) of the points (:func:`~ebvs_hybrid.model.camera.project`)."""
+    uv = [camera.project(cam, X[j], Y[j], Z[j]) for j in range(len(X))]
+    return [p[0] for p in uv], [p[1] for p in uv]
+
+
+def interaction(cam, u, v, Z):
+    """Rows ``[Lu_1, Lv_1, ...]`` of ``L(s, Z)`` in pixels for the intrinsics ``cam``
+    (:func:`~ebvs_hybrid.model.camera.interaction_rows`)."""
+    rows = []
+    for j in range(len(u)):
+        rows.extend(camera.interaction_rows(cam, u[j], v[j], Z[j]))
+    return rows
+
+
+def law(ops, spec, u, v, Z):
+    """``(v_c, certified)`` of ``-k L̂⁺ (s - s*)`` on the features ``u, v`` at depths ``Z``, with
+    the controller's intrinsics and gain (:func:`~ebvs_hybrid.servo.control.ibvs_twist`)."""
+    e = []
+    for j in range(len(u)):
+        e += [u[j] - spec.s_star[0][j], v[j] - spec.s_star[1][j]]
+    L = None if spec.interaction == "desired" else interaction(spec.ctl_cam, u, v, Z)
+    k = control.law_gain(ops, spec.gain, spec.adaptive, e)
+    return control.ibvs_twist(ops, spec.interaction, L, e, k, spec.L_star, spec.L_star_pinv)
+
+
+def controller_chain(ops, spec, q, R, cols):
+    """``(cRw, ᶜp_e, cJ columns)`` with the controller's hand-eye (the held twist's and the
+    rate controller's): the true chain's own without a hand-eye error."""
+    if spec.cMe_model is None:
+        return R, spec.cMe[1], cols
+    Rm, _, cols_m = robot.camera_chain(ops, spec.links, spec.cMe_model, q)
+    return Rm, spec.cMe_model[1], cols_m
+
+
+def rates(ops, spec, cols, cols_m, vel, refine):
+    """``(q̇, cert_j)``: the rates of the controller's Jacobian; with a hand-eye error the
+    certificate also covers the true one (σ_min ≥ 0.02 there: the singularity margin > 0)."""
+    qd, cert_j = robot.rates(ops, cols_m, vel, refine=refine)
+    if spec.cMe_model is not None:
+        _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
+        cert_j = ops.and_(cert_j, cert_true)
+    return qd, cert_j
