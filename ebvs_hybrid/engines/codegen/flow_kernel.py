@@ -136,7 +136,6 @@ class ContinuousSpec:
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
-        from ebvs_hybrid.engines.codegen.frame_kernel import hand_eye_model
         from ebvs_hybrid.hybrid.automaton import Z_MIN
         from ebvs_hybrid.model import geometry as sm
 
@@ -177,7 +176,7 @@ class ContinuousSpec:
                 float(aut.camera_model.height),
             ),
             depth_scale=float(aut.depth_scale),
-            cMe_model=hand_eye_model(sc),
+            cMe_model=kp.hand_eye_model(sc),
         )
 
     @property

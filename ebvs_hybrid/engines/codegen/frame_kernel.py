@@ -85,7 +85,6 @@ __all__ = [
     "SELECTORS",
     "INPUTS",
     "input_names",
-    "hand_eye_model",
     "OUTPUTS",
     "SIGMA_DLS",
 ]
@@ -211,7 +210,7 @@ class KernelSpec:
             ),
             depth_scale=1.0 + float(unc.depth_error),
             noise=bool(unc.pixel_noise_px),
-            cMe_model=hand_eye_model(sc),
+            cMe_model=kp.hand_eye_model(sc),
             moving=sc.target_motion is not None,
         )
 
@@ -232,18 +231,6 @@ class KernelSpec:
     @property
     def npts(self) -> int:
         return len(self.P_w[0])
-
-
-def hand_eye_model(sc) -> tuple | None:
-    """``(R rows, p)`` of ``inv(eMc_model)`` when the controller's hand-eye differs from the
-    truth (:meth:`~ebvs_hybrid.servo.uncertainty.Uncertainty.eMc_model`), else None."""
-    from ebvs_hybrid.model import geometry as sm
-
-    unc = sc.uncertainty
-    if not (any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg)):
-        return None
-    cMe = sm.inv(unc.eMc_model(sc.eMc))
-    return (tuple(map(tuple, cMe[:3, :3].tolist())), tuple(cMe[:3, 3].tolist()))
 
 
 # ---------------------------------------------------------------------------- the frame

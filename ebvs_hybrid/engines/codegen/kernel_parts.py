@@ -16,7 +16,19 @@ from ebvs_hybrid.jit.ops import add, dot
 from ebvs_hybrid.model import camera, robot
 from ebvs_hybrid.servo import control
 
-__all__ = ["transform", "project", "interaction", "law", "controller_chain", "rates"]
+__all__ = ["hand_eye_model", "transform", "project", "interaction", "law", "controller_chain", "rates"]
+
+
+def hand_eye_model(sc) -> tuple | None:
+    """``(R rows, p)`` of ``inv(eMc_model)`` when the controller's hand-eye differs from the
+    truth (:meth:`~ebvs_hybrid.servo.uncertainty.Uncertainty.eMc_model`), else None."""
+    from ebvs_hybrid.model import geometry as sm
+
+    unc = sc.uncertainty
+    if not (any(unc.emc_translation_error_m) or any(unc.emc_rpy_error_deg)):
+        return None
+    cMe = sm.inv(unc.eMc_model(sc.eMc))
+    return (tuple(map(tuple, cMe[:3, :3].tolist())), tuple(cMe[:3, 3].tolist()))
 
 
 def transform(R, t, P):
