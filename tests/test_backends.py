@@ -128,8 +128,9 @@ def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_f
     open-loop hold through the damped zone of a singularity multiplies a difference by up to
     30 a frame; with one step of iterative refinement the twists are ~1e-14 apart and every
     backend leaves on the same frame with the same crossings. (The trajectory stays this
-    sensitive: its final error differs by about a pixel.)"""
-    sc = load_scenario("paper-5.1").replace(hold_frame="camera")
+    sensitive: its final error differs by about a pixel.) The ideal arm: under the PA-10's
+    speed limits this start converges."""
+    sc = load_scenario("paper-5.1").replace(hold_frame="camera", limits=False)
     s = sc.replace(q0=np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3]))
     ref = run_sampled(s, "hold", backend="reference")
     assert (ref.outcome, ref.frames) == ("feature_left_image", 33)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ebvs_hybrid.errors import EbvsError, ModelError
+from ebvs_hybrid.model.actuator import Saturation
 from ebvs_hybrid.scenario.fields import FIELD
 
 
@@ -91,6 +92,22 @@ def add_trigger_arguments(p):
     g.add_argument("--processing", default=None, metavar="S", help="processing time per image, added to the delay")
 
 
+def add_actuator_arguments(p):
+    """The arm's actuator flags (:mod:`ebvs_hybrid.model.actuator`)."""
+    g = p.add_argument_group("the arm's actuators (the robot file's qd_max_deg_s)")
+    g.add_argument(
+        "--no-limits",
+        action="store_true",
+        help="the ideal arm: joint rates not saturated at the speed limits (default: the scenario's [actuator])",
+    )
+    g.add_argument(
+        "--saturation",
+        default=None,
+        choices=[x.value for x in Saturation],
+        help="scale the whole joint-rate vector (direction kept) or clip each joint; default: the scenario's",
+    )
+
+
 def _triple(flag: str, text: str | None, lim: float):
     if text is None:
         return None
@@ -121,7 +138,9 @@ def scenario_from_args(a):
         val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
         if val is not None:
             changes[attr] = val
-    for key in ("hold_frame", "prediction_path"):
+    if getattr(a, "no_limits", False):
+        changes["limits"] = False
+    for key in ("hold_frame", "prediction_path", "saturation"):
         if getattr(a, key, None) is not None:
             changes[key] = getattr(a, key)
     unc = {}

@@ -49,13 +49,18 @@ def trajectory_csv(r) -> str:
         + [f"q{i + 1}" for i in range(n)]
         + [f"{c}{i + 1}" for i in range(N) for c in "uv"]
         + ["vx", "vy", "vz", "wx", "wy", "wz"]
+        + [f"qd_cmd{i + 1}" for i in range(n)]
+        + [f"qd{i + 1}" for i in range(n)]
     )
+    commanded, performed = r.joint_rates()  # rad/s: the command and what the joints do (saturated)
     for k in range(len(r.t)):
         w.writerow(
             [repr(float(r.t[k])), int(r.j[k]), r.mode[k]]
             + [repr(float(x)) for x in r.q[k]]
             + [repr(float(x)) for x in r.features[k].T.reshape(-1)]
             + [repr(float(x)) for x in r.twist[k]]
+            + [repr(float(x)) for x in commanded[k]]
+            + [repr(float(x)) for x in performed[k]]
         )
     return buf.getvalue()
 

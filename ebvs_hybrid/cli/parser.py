@@ -9,6 +9,7 @@ from ebvs_hybrid.cli.args import (
     BACKEND_CHOICES,
     BACKEND_HELP,
     Parser,
+    add_actuator_arguments,
     add_trigger_arguments,
     add_uncertainty_arguments,
     strategy_help,
@@ -82,6 +83,7 @@ def _add_simulate(sub) -> None:
     )
     add_uncertainty_arguments(s)
     add_trigger_arguments(s)
+    add_actuator_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument(
         "--diagnostics",

@@ -4,7 +4,7 @@ run's arc, and their table over a batch (docs/design.md, *Outcomes*).
 ``compute_metrics(result)`` returns exactly :data:`METRIC_KEYS`, the keys of ``ebvs simulate
 --json``: ``scenario, strategy, engine, converged, outcome, final_error_px, t_final, n_events,
 events, n_crossings, mode_switches, off_intervals, time_in_mode, frames, images_processed,
-min_border_margin_px, min_inter_event_time``. ``time_in_mode`` has every :class:`Mode`.
+min_border_margin_px, min_inter_event_time, max_joint_rate_ratio, saturated_time_s``. ``time_in_mode`` has every :class:`Mode`.
 
 A batch keeps the same metrics as a table (:data:`METRIC_NAMES`): one array of length N per
 metric, the run's names and event list left out and ``time_in_mode`` one column per mode
@@ -41,6 +41,8 @@ __all__ = [
     "INVALID_START",
     "time_in_mode",
     "border_margin",
+    "command_ratios",
+    "rate_metrics",
     "off_spans",
     "on_spans",
     "chord_deviations_mm",
@@ -69,6 +71,8 @@ METRIC_KINDS = {
     "images_processed": "int",
     "min_border_margin_px": "float",
     "min_inter_event_time": "float",
+    "max_joint_rate_ratio": "float",
+    "saturated_time_s": "float",
 }
 METRIC_KEYS = tuple(METRIC_KINDS)
 
@@ -111,11 +115,40 @@ def chord_deviations_mm(t: np.ndarray, mode: np.ndarray, centres: np.ndarray) ->
     return out
 
 
+def command_ratios(result) -> np.ndarray:
+    """(K,) the rate ratio of the command at each sample (NaN where the state or the twist is
+    not finite, or the result carries no plant)."""
+    plant = result.extra.get("plant")
+    out = np.full(len(result.t), np.nan)
+    if plant is None or plant.robot.qd_max is None:
+        return out
+    for k, (q, v) in enumerate(zip(result.q, result.twist)):
+        if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+            out[k] = plant.rate_ratio(q, v)
+    return out
+
+
 def border_margin(result) -> np.ndarray:
     """(K,) smallest distance of any feature to the image border (px) at each sample."""
     W, H = result.extra["image_size"]
     uv = result.features
     return np.minimum.reduce([uv[:, 0].min(1), (W - uv[:, 0]).min(1), uv[:, 1].min(1), (H - uv[:, 1]).min(1)])
+
+
+def rate_metrics(t: np.ndarray, ratio: np.ndarray) -> tuple[float, float]:
+    """``(max_joint_rate_ratio, saturated_time_s)`` from the command's rate ratio at each
+    sample (:meth:`~ebvs_hybrid.servo.plant.Plant.rate_ratio`, ``maxᵢ |q̇_c,i| / q̇_max,i``):
+    over the samples whose command acted (every sample but the last, each holding until the
+    next), the largest ratio and the time it was above 1 (the command beyond the speed limits,
+    saturated when the actuators have them). NaN, NaN without limits data.
+
+    >>> rate_metrics(np.array([0.0, 0.1, 0.2, 0.3]), np.array([0.5, 1.4, 2.0, 9.0]))
+    (2.0, 0.2)
+    """
+    r, dt = np.asarray(ratio, dtype=float)[:-1], np.diff(t)
+    if r.size == 0 or np.all(np.isnan(r)):
+        return float("nan"), float("nan")
+    return float(np.nanmax(r)), float(np.sum(dt[r > 1.0]))
 
 
 def compute_metrics(r) -> dict:
@@ -148,6 +181,7 @@ def compute_metrics(r) -> dict:
         "min_border_margin_px": float(margin.min()) if margin.size else float("nan"),
         "min_inter_event_time": float(np.min(np.diff(ev_t))) if ev_t.size >= 2 else float("nan"),
     }
+    m["max_joint_rate_ratio"], m["saturated_time_s"] = rate_metrics(r.t, command_ratios(r))
     assert tuple(m) == METRIC_KEYS
     return m
 

@@ -118,6 +118,23 @@ class SimulationResult:
                 out[k] = plant.robot.jacob0(q) @ plant.joint_rates(q, v)
         return out
 
+    def joint_rates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(commanded, performed)``, each (K, n) rad/s: the rate controller's command
+        ``q̇_c = cJ(q)⁺ v_c`` for the commanded twist at each sample, and the rates the joints
+        perform, ``q̇_c`` saturated at the robot's speed limits when the scenario's are on
+        (``Plant.actuated``; the same as the command for the ideal arm). NaN where the
+        state or the command is."""
+        plant = self.extra.get("plant")
+        n = self.q.shape[1] if self.q.ndim == 2 else 0
+        cmd, done = np.full((len(self.t), n), np.nan), np.full((len(self.t), n), np.nan)
+        if plant is None:
+            return cmd, done
+        for k, (q, v) in enumerate(zip(self.q, self.twist)):
+            if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+                cmd[k] = plant.commanded_rates(q, v)
+                done[k] = plant.actuated(cmd[k])
+        return cmd, done
+
     @property
     def converged(self) -> bool:
         return self.outcome == "converged"

@@ -236,12 +236,17 @@ def robot_from_table(f: Fields) -> DHRobot:
     hi = np.radians(f.vector("qlim_upper_deg", n, lo=-720, hi=720))
     if np.any(lo >= hi):
         raise ModelError(f.name("qlim_lower_deg"), np.degrees(lo).tolist(), "each lower limit below its upper limit")
+    # The actuators' limits (optional: a robot without them cannot run a scenario with limits).
+    qd_max = f.vector("qd_max_deg_s", n, default=None, lo=1e-3, hi=1e4)
+    qdd_max = f.vector("qdd_max_deg_s2", n, default=None, lo=1e-3, hi=1e6)
     robot = DHRobot(
         name=f.string("name"),
         dh=np.column_stack([a, d, alpha, offset]),
         qlim=np.vstack([lo, hi]),
         source=f.string("source", ""),
         description=f.string("description", ""),
+        qd_max=None if qd_max is None else np.radians(qd_max),
+        qdd_max=None if qdd_max is None else np.radians(qdd_max),
     )
     f.done()
     return robot
@@ -259,6 +264,11 @@ def robot_to_table(robot: DHRobot) -> dict:
         "offset_deg": exact_degrees(offset),
         "qlim_lower_deg": exact_degrees(robot.qlim[0]),
         "qlim_upper_deg": exact_degrees(robot.qlim[1]),
+        **{
+            key: exact_degrees(x)
+            for key, x in (("qd_max_deg_s", robot.qd_max), ("qdd_max_deg_s2", robot.qdd_max))
+            if x is not None
+        },
     }
 
 

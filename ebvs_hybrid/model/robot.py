@@ -109,7 +109,9 @@ class DHRobot:
     """A serial chain of revolute joints given by a standard DH table.
 
     ``dh`` is ``(n, 4)`` with columns ``a, d, alpha, offset`` (metres, radians); ``qlim`` is
-    ``(2, n)`` radians (row 0 lower, row 1 upper limits).
+    ``(2, n)`` radians (row 0 lower, row 1 upper limits); ``qd_max`` ``(n,)`` the joints'
+    speed limits in rad/s and ``qdd_max`` ``(n,)`` their acceleration limits in rad/s² (None:
+    not known; :mod:`ebvs_hybrid.model.actuator` saturates a command with them).
     """
 
     name: str
@@ -117,6 +119,8 @@ class DHRobot:
     qlim: np.ndarray
     source: str = ""
     description: str = ""
+    qd_max: np.ndarray | None = None
+    qdd_max: np.ndarray | None = None
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
@@ -132,6 +136,14 @@ class DHRobot:
             raise ModelError("robot.qlim", qlim.tolist(), "lower limits below upper limits")
         object.__setattr__(self, "dh", dh)
         object.__setattr__(self, "qlim", qlim)
+        for name in ("qd_max", "qdd_max"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            x = np.asarray(value, dtype=float)
+            if x.shape != (dh.shape[0],) or not np.all(np.isfinite(x)) or np.any(x <= 0):
+                raise ModelError(f"robot.{name}", x.tolist(), f"{dh.shape[0]} finite positive numbers")
+            object.__setattr__(self, name, x)
         # Precomputed per-link constants of Tx(a) Rx(alpha).
         ca, sa = np.cos(dh[:, 2]), np.sin(dh[:, 2])
         self._cache.update(ca=ca, sa=sa)

@@ -14,7 +14,7 @@ Example
 >>> sc = load_scenario("paper-5.2")
 >>> r = {"predict": ebvs_hybrid.simulate(sc, strategy="predict", engine="sampled")}
 >>> sorted(experiment_figures(Experiment("paper-5.2", "§5.2", "t", ("10", "11", "8"), "predict"), sc, r))
-['predict_fig9', 'predict_hybrid_time', 'predict_image', 'predict_velocity', 'trajectory3d', 'visibility']
+['predict_fig9', 'predict_hybrid_time', 'predict_image', 'predict_joint_rates', 'predict_velocity', 'trajectory3d', 'visibility']
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from ebvs_hybrid.hybrid.strategies import predicting_modes
 from ebvs_hybrid.report import figures
 from ebvs_hybrid.report.html import png_bytes
 
-__all__ = ["Experiment", "Shot", "experiment_figures", "moving_figures", "motion_figure"]
+__all__ = ["Experiment", "Shot", "experiment_figures", "moving_figures", "motion_figure", "joint_rates_figure"]
 
 
 class Experiment(NamedTuple):
@@ -91,6 +91,13 @@ def experiment_figures(exp: Experiment, sc, results) -> dict[str, Shot]:
                 f"{name}_{s}_fig9.png",
                 f"{sec}, {s}: zoom on the end-effector's linear velocity with the detector's decisions (seed Fig. 9)",
             )
+        if sc.robot.qd_max is not None:
+            shots[f"{s}_joint_rates"] = _shot(
+                joint_rates_figure(r, sc),
+                f"{name}_{s}_joint_rates.png",
+                f"{sec}, {s}: each joint's commanded and performed rate against its speed limit "
+                f"({'limits on, ' + sc.saturation.value if sc.limits else 'the ideal arm'})",
+            )
         if s == exp.seed_strategy:
             shots[f"{s}_hybrid_time"] = _shot(
                 figures.hybrid_time_domain(r),
@@ -98,6 +105,34 @@ def experiment_figures(exp: Experiment, sc, results) -> dict[str, Shot]:
                 f"{sec}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as HyEQ draws it)",
             )
     return shots
+
+
+def joint_rates_figure(result, sc) -> Figure:
+    """Each joint's rate over the run as a fraction of its speed limit, ``q̇ᵢ / q̇ᵢmax``: the
+    rate controller's command (dashed) and what the joint performs (solid, saturated when the
+    scenario's limits are on), the limits ±1 drawn; the OFF spans shaded."""
+    commanded, performed = result.joint_rates()
+    qd_max = sc.robot.qd_max
+    fig = Figure(figsize=(12.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for i in range(commanded.shape[1]):
+        colour = f"C{i}"
+        ax.plot(result.t, commanded[:, i] / qd_max[i], color=colour, ls="--", lw=0.9)
+        ax.plot(result.t, performed[:, i] / qd_max[i], color=colour, lw=1.4, label=f"q{i + 1}")
+    for y in (-1.0, 1.0):
+        ax.axhline(y, color="k", lw=1.0)
+    off = result.mode != "ON"
+    if off.any():
+        ax.fill_between(result.t, 0, 1, where=off, transform=ax.get_xaxis_transform(), color="0.9", step="post")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("q̇ᵢ / q̇ᵢmax")
+    ax.set_title(
+        f"{figures.plain(sc.name)}, {figures.plain(result.strategy)}: joint rates against their limits "
+        "(dashed: commanded; solid: performed; grey: OFF)",
+        fontsize=12,
+    )
+    _legend_right(ax)
+    return fig
 
 
 def _legend_right(ax):

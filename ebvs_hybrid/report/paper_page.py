@@ -90,7 +90,7 @@ def experiment_section(exp: Experiment, sc, results, engine: str, shots: dict[st
     for s in results:
         mark = " — the seed's strategy for this experiment" if s == exp.seed_strategy else ""
         body.append(f'<h3 id="{name}-{s}">Strategy {escape(s)}{escape(mark)}</h3>')
-        for kind in ("image", "velocity", "fig9", "hybrid_time"):
+        for kind in ("image", "velocity", "fig9", "joint_rates", "hybrid_time"):
             body += _fig(shots, f"{s}_{kind}")
     return (
         f'<section id="{name}">\n<h2>{section} {escape(exp.title)} (<code>{name}</code>)</h2>\n'

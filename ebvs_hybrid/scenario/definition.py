@@ -27,6 +27,7 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.modes import Strategy
 from ebvs_hybrid.hybrid.regions import Regions
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.actuator import Saturation
 from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.model_files import (
     Fields,
@@ -81,6 +82,8 @@ class Scenario:
     processing_px_s: float = 0.0  # s per pixel of the region of interest
     roi_margin_px: float = 20.0  # px around the features' bounding box
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
+    limits: bool = False  # saturate the joint rates at robot.qd_max (model/actuator.py); built-ins: true
+    saturation: Saturation = Saturation.SCALE  # how: the whole vector scaled, or each joint clipped
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
@@ -116,6 +119,8 @@ class Scenario:
         if not isinstance(self.strategy, str) or self.strategy not in Strategy:
             raise ModelError("strategy", self.strategy, "one of " + ", ".join(s.value for s in Strategy))
         self._check_adaptive_gain()
+        if self.limits and self.robot.qd_max is None:
+            raise ModelError("actuator.limits", True, f"false for robot {self.robot.name!r}, which has no qd_max_deg_s")
         if not isinstance(self.uncertainty, Uncertainty):
             raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
         eMc = self._check_mount()

@@ -25,6 +25,7 @@ from enum import Enum
 from typing import Any
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model.actuator import Saturation
 from ebvs_hybrid.servo.control import HoldFrame, Interaction
 from ebvs_hybrid.servo.prediction import PredictionPath
 
@@ -79,6 +80,8 @@ class FieldSpec:
         by name, for the docs)."""
         if issubclass(self.kind, Enum):
             return "one of " + ", ".join(m.value for m in self.kind)
+        if self.kind is bool:
+            return "true or false"
         lo, hi = (
             None if b is None else (b.text if sc is None else f"{b(sc):g}") if isinstance(b, Dep) else f"{b:g}"
             for b in (self.lo, self.hi)
@@ -102,6 +105,10 @@ class FieldSpec:
                 return self.kind(value)
             except ValueError:
                 raise ModelError(self.path, value, self.allowed(sc)) from None
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise ModelError(self.path, value, self.allowed(sc))
+            return value
         if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_number(value):
             raise ModelError(self.path, value, self.allowed(sc))
         if self.kind is int:
@@ -356,6 +363,22 @@ FIELDS: tuple[FieldSpec, ...] = (
         1e4,
     ),
     FieldSpec(
+        "limits",
+        "actuator.limits",
+        bool,
+        False,
+        "",
+        "saturate the joint-rate command at the robot's qd_max (model/actuator.py); the built-in scenarios: true",
+    ),
+    FieldSpec(
+        "saturation",
+        "actuator.saturation",
+        Saturation,
+        Saturation.SCALE,
+        "",
+        "how: scale the whole vector (direction kept) or clip each joint",
+    ),
+    FieldSpec(
         "joint_sigma_deg",
         "perturbation.joint_sigma_deg",
         float,
@@ -375,7 +398,7 @@ def field_table() -> str:
     """The Markdown table of the scalar fields (``docs/scenario.md`` holds it)."""
     lines = ["| TOML field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
     for f in FIELDS:
-        kind = "string" if issubclass(f.kind, Enum) else ("integer" if f.kind is int else "number")
+        kind = "string" if issubclass(f.kind, Enum) else {int: "integer", bool: "boolean"}.get(f.kind, "number")
         default = "derived" if f.default is None else "`" + repr(f.to_toml(f.default)).replace("'", '"') + "`"
         lines.append(f"| `{f.path}` | {kind} | {default} | {f.allowed(None)} | {f.doc} |")
     return "\n".join(lines)

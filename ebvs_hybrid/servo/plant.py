@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.model.actuator import Saturation, rate_ratio, saturate
 from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.robot import DHRobot
 
@@ -56,10 +58,23 @@ class Plant:
     P_o: np.ndarray
     eMc_model: np.ndarray | None = None
     motion: Any = None  # a TargetMotion (model/moving_target.py) or None
+    qd_max: tuple | None = None  # the joints' speed limits (rad/s) when the actuators saturate, else None
+    saturation: Saturation = Saturation.SCALE
 
     @classmethod
     def from_scenario(cls, sc) -> Plant:
-        return cls(sc.robot, sc.camera, sc.eMc, sc.wMo, sc.P_o, sc.uncertainty.eMc_model(sc.eMc), sc.target_motion)
+        qd_max = tuple(sc.robot.qd_max.tolist()) if sc.limits else None
+        return cls(
+            sc.robot,
+            sc.camera,
+            sc.eMc,
+            sc.wMo,
+            sc.P_o,
+            sc.uncertainty.eMc_model(sc.eMc),
+            sc.target_motion,
+            qd_max,
+            sc.saturation,
+        )
 
     @property
     def time_varying(self) -> bool:
@@ -85,7 +100,30 @@ class Plant:
             uv = self.camera.project(P_c)
         return Observation(cMo=cMo, P_c=P_c, uv=uv, q=np.asarray(q, dtype=float), t=float(t))
 
-    def joint_rates(self, q, v_c) -> np.ndarray:
-        """``q̇ = cJ(q)⁺ v_c``: the robot's resolved-rate controller (camera twist in the
-        camera frame), with the hand-eye transform it believes."""
+    def commanded_rates(self, q, v_c) -> np.ndarray:
+        """``q̇_c = cJ(q)⁺ v_c``: the robot's resolved-rate controller (camera twist in the
+        camera frame), with the hand-eye transform it believes, before any saturation."""
         return self.robot.joint_rates(q, v_c, self.eMc if self.eMc_model is None else self.eMc_model)
+
+    def joint_rates(self, q, v_c) -> np.ndarray:
+        """The joint rates the arm performs for the camera twist ``v_c``: :meth:`commanded_rates`,
+        saturated at ``qd_max`` when the actuators have limits (:func:`~ebvs_hybrid.model.actuator.saturate`)."""
+        return self.actuated(self.commanded_rates(q, v_c))
+
+    def actuated(self, qd_c) -> np.ndarray:
+        """The rates the joints perform for the command ``qd_c``: itself for the ideal arm,
+        saturated at ``qd_max`` when the actuators have limits (:func:`~ebvs_hybrid.model.actuator.saturate`)."""
+        if self.qd_max is None:
+            return qd_c
+        return np.array(saturate(NUMPY, list(qd_c), self.qd_max, self.saturation))
+
+    def command_ratio(self, qd_c) -> float:
+        """``maxᵢ |q̇_c,i| / q̇_max,i`` of the command ``qd_c`` (above 1: beyond the robot's speed
+        limits, and saturated when they are on); NaN for a robot without ``qd_max``."""
+        if self.robot.qd_max is None:
+            return float("nan")
+        return float(rate_ratio(NUMPY, list(qd_c), tuple(self.robot.qd_max.tolist())))
+
+    def rate_ratio(self, q, v_c) -> float:
+        """:meth:`command_ratio` of the command for the camera twist ``v_c``."""
+        return self.command_ratio(self.commanded_rates(q, v_c))

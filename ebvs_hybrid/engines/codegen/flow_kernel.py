@@ -133,6 +133,8 @@ class ContinuousSpec:
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
     cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
+    qd_max: tuple | None = None  # the robot's joint speed limits (rad/s), None: none known
+    saturation: str | None = None  # "scale" | "clip" when the limits are on, None: the ideal arm
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -177,6 +179,7 @@ class ContinuousSpec:
             ),
             depth_scale=float(aut.depth_scale),
             cMe_model=kp.hand_eye_model(sc),
+            **kp.actuator_fields(sc),
         )
 
     @property
@@ -226,7 +229,8 @@ def flow_math(ops, spec, t, q, m) -> dict:
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
-    qd, cert_j = kp.rates(ops, spec, cols, cols_m, vel, True)
+    qd_c, cert_j = kp.rates(ops, spec, cols, cols_m, vel, True)
+    qd = kp.actuate(ops, spec, qd_c)[0]
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))

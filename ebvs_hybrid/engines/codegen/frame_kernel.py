@@ -106,7 +106,7 @@ def input_names(smooth: bool, noise: bool, moving: bool = False) -> tuple:
     return INPUTS + tuple(name for name, on in opts if on)
 
 
-OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J")
+OUTPUTS = ("uv", "s_ctrl", "z_ctrl", "Pc", "v", "qn", "guards", "flags", "J", "ratio")
 SELECTORS = ("hold", "pred", "hold_base", "has_off")  # rows of the input ``sel`` (1.0 / 0.0)
 
 
@@ -156,6 +156,8 @@ class KernelSpec:
     cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
     moving: bool = False  # a moving target: the world points are the input pw (P_w is wMo(0)'s)
     noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
+    qd_max: tuple | None = None  # the robot's joint speed limits (rad/s), None: none known
+    saturation: str | None = None  # "scale" | "clip" when the limits are on, None: the ideal arm
 
     @classmethod
     def from_scenario(cls, sc, law=None) -> KernelSpec:
@@ -212,6 +214,7 @@ class KernelSpec:
             noise=bool(unc.pixel_noise_px),
             cMe_model=kp.hand_eye_model(sc),
             moving=sc.target_motion is not None,
+            **kp.actuator_fields(sc),
         )
 
     @property
@@ -294,7 +297,8 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
     vel = [ops.where(hold, ops.where(hold_base, held[a], vh[a]), v_law[a]) for a in range(6)]
     if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
-    qd, cert_j = kp.rates(ops, spec, cols, cols_m, vel, False)
+    qd_c, cert_j = kp.rates(ops, spec, cols, cols_m, vel, False)
+    qd, ratio = kp.actuate(ops, spec, qd_c)
     qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0
@@ -314,6 +318,7 @@ def frame_math(ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=
         "guards": guards,
         "flags": flags,
         "J": J,
+        "ratio": [ratio],
     }
 
 

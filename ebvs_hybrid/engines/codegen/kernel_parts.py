@@ -13,10 +13,20 @@ the controller's features, the controller's own chain under a hand-eye error and
 from __future__ import annotations
 
 from ebvs_hybrid.jit.ops import add, dot
-from ebvs_hybrid.model import camera, robot
+from ebvs_hybrid.model import actuator, camera, robot
 from ebvs_hybrid.servo import control
 
-__all__ = ["hand_eye_model", "transform", "project", "interaction", "law", "controller_chain", "rates"]
+__all__ = [
+    "hand_eye_model",
+    "actuator_fields",
+    "transform",
+    "project",
+    "interaction",
+    "law",
+    "controller_chain",
+    "rates",
+    "actuate",
+]
 
 
 def hand_eye_model(sc) -> tuple | None:
@@ -29,6 +39,14 @@ def hand_eye_model(sc) -> tuple | None:
         return None
     cMe = sm.inv(unc.eMc_model(sc.eMc))
     return (tuple(map(tuple, cMe[:3, :3].tolist())), tuple(cMe[:3, 3].tolist()))
+
+
+def actuator_fields(sc) -> dict:
+    """The spec fields of the arm's actuators: ``qd_max`` the robot's speed limits (rad/s, for
+    the command's rate ratio; None without them) and ``saturation`` the scenario's rule when
+    its limits are on (``"scale"``/``"clip"``), else None (:mod:`~ebvs_hybrid.model.actuator`)."""
+    qd_max = None if sc.robot.qd_max is None else tuple(sc.robot.qd_max.tolist())
+    return {"qd_max": qd_max, "saturation": sc.saturation.value if sc.limits else None}
 
 
 def transform(R, t, P):
@@ -80,3 +98,16 @@ def rates(ops, spec, cols, cols_m, vel, refine):
         _, cert_true = robot.rates(ops, cols, [0.0] * 6, refine=False)  # its pivots only (v = 0 folds away)
         cert_j = ops.and_(cert_j, cert_true)
     return qd, cert_j
+
+
+def actuate(ops, spec, qd):
+    """``(q̇, r)``: the rates the arm performs for the command ``qd`` (saturated at the
+    robot's ``qd_max`` when the scenario's limits are on, :func:`~ebvs_hybrid.model.actuator.saturate`)
+    and the command's rate ratio ``r`` (:func:`~ebvs_hybrid.model.actuator.rate_ratio`; NaN
+    for a robot without limits)."""
+    if spec.qd_max is None:
+        return list(qd), float("nan")
+    ratio = actuator.rate_ratio(ops, qd, spec.qd_max)
+    if spec.saturation is None:
+        return list(qd), ratio
+    return actuator.saturate(ops, qd, spec.qd_max, actuator.Saturation(spec.saturation)), ratio

@@ -57,6 +57,8 @@ _HANDLED = {
     "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the flow kernel
     "uncertainty",  # the spec's focal and depth errors (uncertainty_not_covered: the rest)
     "smooth_mu",  # the spec's μ, the mode vector's t_s and offset: control.smoothed_twist
+    "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
+    "saturation",
     "specs",  # read from the finished arc, never by the dynamics
     # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
     # delayed activations of its held commands (refused for any other strategy, on every model)

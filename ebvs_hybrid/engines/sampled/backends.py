@@ -57,6 +57,7 @@ class ReferenceBackend(FrameBackend):
         out.finite[c] = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(obs.P_c)))
         out.uv[:, c], out.Pc[:, c] = obs.uv.ravel(), obs.P_c.ravel()
         out.v[:, c] = out.s_ctrl[:, c] = out.qn[:, c] = np.nan
+        out.ratio[c] = np.nan
         if not out.finite[c]:
             out.guards[:, c] = out.margins[:, c] = out.err[c] = out.meas[:, c] = np.nan
             return
@@ -68,7 +69,9 @@ class ReferenceBackend(FrameBackend):
             return  # the run ends at this frame: no command (Automaton.command may not be defined)
         v, s_ctrl = aut.command(st.state_of(c), t, obs)
         out.v[:, c], out.s_ctrl[:, c] = v, np.asarray(s_ctrl, dtype=float).ravel()
-        out.qn[:, c] = q + aut.scenario.frame_period * aut.plant.joint_rates(q, v)
+        qd_c = aut.plant.commanded_rates(q, v)
+        out.qn[:, c] = q + aut.scenario.frame_period * aut.plant.actuated(qd_c)
+        out.ratio[c] = aut.plant.command_ratio(qd_c)
 
 
 def _backends() -> dict:

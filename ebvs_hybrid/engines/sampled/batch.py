@@ -204,6 +204,9 @@ def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
     metrics["n_events"][runs] = n_ev[runs]
     metrics["min_inter_event_time"][runs] = min_iet[runs]
     _mode_metrics(metrics, record.mode_rec, record.frames, runs, T)
+    metrics["max_joint_rate_ratio"][runs] = record.ratio_max[runs]
+    has_limits = sc.robot.qd_max is not None
+    metrics["saturated_time_s"][runs] = record.saturated[runs] * T if has_limits else np.nan
     return metrics
 
 

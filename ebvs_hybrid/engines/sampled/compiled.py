@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
+from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
@@ -69,6 +70,8 @@ MODELLED_FIELDS = frozenset(
         "target_motion_spec",  # wMo(t) P_o: the input pw, each frame (the continuous engine refuses it)
         "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
         "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
+        "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
+        "saturation",
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
         "joint_sigma_deg",
         "max_step",
@@ -171,6 +174,7 @@ class CompiledBackend(FrameBackend):
     def _views(self):
         b, o = self.bufs, self.out
         o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
+        o.ratio = b[_O["ratio"]][0]
         o.meas = np.empty_like(o.uv) if self.spec.noise else o.uv  # without noise the true image
         fl = b[_O["flags"]]
         o.margins, o.err = fl[_MARGINS], fl[Flag.ERR]
@@ -250,7 +254,9 @@ class CompiledBackend(FrameBackend):
         redo = np.flatnonzero(unc | law)
         if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
             rates, smin = self._redo_rates(J, redo, out.v[:, redo])
-            out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * rates
+            performed, ratio = kp.actuate(NUMPY, self.spec, list(rates))
+            out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * np.array(performed)
+            out.ratio[redo] = ratio
             out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
 
     def _redo_rates(self, J, redo, v):

@@ -15,7 +15,7 @@ class FrameOutputs:
     :class:`ReferenceOutputs` (what :meth:`allocate` returns), a property reading the
     kernel's flags in :class:`~ebvs_hybrid.engines.sampled.compiled.KernelOutputs`."""
 
-    __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "routine")
+    __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "ratio", "routine")
     uv: np.ndarray
     Pc: np.ndarray
     guards: np.ndarray
@@ -25,6 +25,7 @@ class FrameOutputs:
     s_ctrl: np.ndarray
     qn: np.ndarray
     meas: np.ndarray
+    ratio: np.ndarray
     routine: bool
 
     @classmethod
@@ -35,7 +36,7 @@ class FrameOutputs:
         o.uv, o.guards, o.s_ctrl, o.meas = (np.full((2 * npts, A), np.nan) for _ in range(4))
         o.Pc = np.full((3 * npts, A), np.nan)
         o.margins = np.full((5, A), np.nan)
-        o.err = np.full(A, np.nan)
+        o.err, o.ratio = np.full(A, np.nan), np.full(A, np.nan)
         o.v = np.full((6, A), np.nan)
         o.qn = np.full((n, A), np.nan)
         o.routine = False
@@ -87,8 +88,10 @@ class FrameBackend:
        ``s_ctrl`` ``(2N, A)`` the features it was computed from (NaN in OFF_HOLD), only for
        runs whose margins are all ≥ 0 (a backend built with ``full=False``, for a batch's
        metrics, may leave ``s_ctrl`` and, after the first frame, ``Pc`` unwritten);
-    7. ``qn`` ``(n, A)`` the next joints ``q + T cJ(q)⁺ v`` (``Plant.joint_rates``: damped
-       least squares);
+    7. ``qn`` ``(n, A)`` the next joints ``q + T q̇``, ``q̇`` the rates the arm performs for
+       ``v`` (``Plant.joint_rates``: damped least squares, saturated at the speed limits when
+       the scenario's are on), and ``ratio`` ``(A,)`` the command's rate ratio
+       ``maxᵢ |q̇_c,i| / q̇_max,i`` before saturation (``Plant.rate_ratio``; NaN without limits data);
     8. ``meas`` ``(2N, A)`` the features as the controller measures them (what an ON frame's
        ``Automaton.record_image`` keeps);
     9. ``routine`` (bool): no run needs the driver this frame (every value finite, no

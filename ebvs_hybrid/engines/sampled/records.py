@@ -172,6 +172,11 @@ class MetricsRecord:
         self.frames, self.code = np.full(N0, -1, np.int64), np.zeros(N0, np.int8)
         self.images = np.full(N0, -1, np.int64)
         self.crossings = CrossingLogs(N0)
+        # the command's rate ratio (metrics.rate_metrics): a frame's counts once the run goes on
+        # to the next (the last frame's command never acts), so it waits in `pending`
+        self.pending = np.full(N0, np.nan)
+        self.ratio_max = np.full(N0, np.nan)
+        self.saturated = np.zeros(N0, np.int64)
 
     def sample(self, k, sel, states, out, ended=None):
         if k >= self.mode_rec.shape[1]:
@@ -180,6 +185,11 @@ class MetricsRecord:
             grown[:, : self.mode_rec.shape[1]] = self.mode_rec
             self.mode_rec = grown
         self.mode_rec[sel, k] = states.mode
+        if k > 0:
+            prev = self.pending[sel]
+            self.ratio_max[sel] = np.fmax(self.ratio_max[sel], prev)
+            self.saturated[sel] += prev > 1.0
+        self.pending[sel] = out.ratio
         # the sample's border margin, finite samples only (metrics.border_margin, then the finite
         # ones): the margin of FAULTS' feature_left_image, NaN with any non-finite pixel
         b = out.margins[1]
