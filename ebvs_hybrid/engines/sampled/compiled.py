@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
+from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
 from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
