@@ -6,6 +6,10 @@ Run it before and after a change that should not change behaviour, then compare 
     python analysis/behaviour_snapshot.py before.json      # on the old commit
     python analysis/behaviour_snapshot.py after.json       # on the new one
     python analysis/behaviour_snapshot.py --compare before.json after.json
+
+``--no-limits`` runs the ideal arm (the built-in scenarios with ``limits = false``): what the
+toolkit computed before the PA-10's speed limits; ``--compare`` leaves out the metrics only
+the newer file has (a metric added since is not a change of behaviour).
 """
 
 from __future__ import annotations
@@ -21,14 +25,16 @@ STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
 ENGINES = ("continuous", "sampled")
 
 
-def snapshot() -> dict:
+def snapshot(limits: bool = True) -> dict:
     out = {}
     for name in ebvs_hybrid.scenario_names():
+        sc = ebvs_hybrid.load_scenario(name)
+        sc = sc if limits else sc.replace(limits=False)
         for strategy in STRATEGIES:
             for engine in ENGINES:
                 key = f"{name}/{strategy}/{engine}"
                 try:
-                    out[key] = dict(ebvs_hybrid.simulate(name, strategy=strategy, engine=engine).metrics)
+                    out[key] = dict(ebvs_hybrid.simulate(sc, strategy=strategy, engine=engine).metrics)
                 except ebvs_hybrid.EbvsError as exc:
                     out[key] = {"error": str(exc)}
     return out
@@ -54,7 +60,7 @@ def compare(a: dict, b: dict, rel: float = 1e-9) -> list[str]:
     for k in sorted(set(a) & set(b)):
         diffs += [
             f"{k} {m}: {a[k].get(m)!r} -> {b[k].get(m)!r}"
-            for m in sorted(set(a[k]) | set(b[k]))
+            for m in sorted(set(a[k]) | (set(b[k]) if "error" in a[k] else set()))
             if not _same(a[k].get(m), b[k].get(m), rel)
         ]
     return diffs
@@ -65,12 +71,13 @@ def main(argv=None) -> int:
     p.add_argument("out", nargs="?", help="the JSON file to write")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"))
     p.add_argument("--rel", type=float, default=1e-9, help="relative tolerance of --compare (default 1e-9)")
+    p.add_argument("--no-limits", action="store_true", help="the ideal arm: every scenario with limits = false")
     a = p.parse_args(argv)
     if a.compare:
         diffs = compare(*(json.loads(Path(f).read_text()) for f in a.compare), rel=a.rel)
         print("\n".join(diffs) or "no differences")
         return 1 if diffs else 0
-    snap = snapshot()
+    snap = snapshot(limits=not a.no_limits)
     with open(a.out, "w") as f:
         json.dump(snap, f, indent=1, sort_keys=True, default=str)
     print(f"{len(snap)} runs written to {a.out}")

@@ -71,6 +71,8 @@ def _perturbed(name, f):
             return (_scale(qd, 0.9) if not isinstance(qd, np.ndarray) else 0.9 * qd), ok
 
         return rates
+    if name == "speed limits":
+        return lambda ops, qd, qd_max, mode: _scale(list(f(ops, qd, qd_max, mode)), 0.9)
     if name == "prediction path":
         return lambda ops, pp, alpha, cl: (lambda Rt: (Rt[0], [Rt[1][0] + 0.01 * alpha, *Rt[1][1:]]))(
             f(ops, pp, alpha, cl)

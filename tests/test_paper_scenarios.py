@@ -92,6 +92,10 @@ def test_the_results_table_is_what_the_code_prints(paper_runs):
     results = (root / "docs" / "results.md").read_text()
     block = results.split("<!-- paper-table: analysis/paper_table.py -->\n")[1].split("\n<!-- /paper-table -->")[0]
     assert block == mod.paper_table(paper_runs)
+    block = results.split("<!-- limits-table: analysis/paper_table.py --limits -->\n")[1].split(
+        "\n<!-- /limits-table -->"
+    )[0]
+    assert block == mod.limits_table(paper_runs)
 
 
 @pytest.mark.parametrize("path, virtual, real", [("seed", 8.1, 13.3), ("camera-line", 0.0, 11.5)])

@@ -57,6 +57,12 @@ PIECES = (
     Piece("pixel noise", "s = s_true + n, one draw per frame", "ebvs_hybrid.servo.uncertainty", "measured_features"),
     Piece("depth estimate", "Ẑ = Z (1 + δ_Z) in L̂", "ebvs_hybrid.servo.uncertainty", "depth_estimate"),
     Piece("joint rates", "q̇ = cJ⁺ v_c by damped least squares", "ebvs_hybrid.model.robot", "rates"),
+    Piece(
+        "speed limits",
+        "q̇ / max(1, maxᵢ |q̇ᵢ|/q̇ᵢmax) (scale) or clip(q̇, ±q̇max)",
+        "ebvs_hybrid.model.actuator",
+        "saturate",
+    ),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(
         "held twist",

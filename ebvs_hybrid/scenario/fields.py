@@ -399,6 +399,8 @@ def field_table() -> str:
     lines = ["| TOML field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
     for f in FIELDS:
         kind = "string" if issubclass(f.kind, Enum) else {int: "integer", bool: "boolean"}.get(f.kind, "number")
-        default = "derived" if f.default is None else "`" + repr(f.to_toml(f.default)).replace("'", '"') + "`"
+        value = f.to_toml(f.default)
+        text = ("true" if value else "false") if isinstance(value, bool) else repr(value).replace("'", '"')
+        default = "derived" if f.default is None else f"`{text}`"
         lines.append(f"| `{f.path}` | {kind} | {default} | {f.allowed(None)} | {f.doc} |")
     return "\n".join(lines)

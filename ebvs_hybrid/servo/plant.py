@@ -22,7 +22,8 @@ import numpy as np
 
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.model.actuator import Saturation, rate_ratio, saturate
+from ebvs_hybrid.model import actuator
+from ebvs_hybrid.model.actuator import Saturation
 from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.robot import DHRobot
 
@@ -115,14 +116,14 @@ class Plant:
         saturated at ``qd_max`` when the actuators have limits (:func:`~ebvs_hybrid.model.actuator.saturate`)."""
         if self.qd_max is None:
             return qd_c
-        return np.array(saturate(NUMPY, list(qd_c), self.qd_max, self.saturation))
+        return np.array(actuator.saturate(NUMPY, list(qd_c), self.qd_max, self.saturation))
 
     def command_ratio(self, qd_c) -> float:
         """``maxᵢ |q̇_c,i| / q̇_max,i`` of the command ``qd_c`` (above 1: beyond the robot's speed
         limits, and saturated when they are on); NaN for a robot without ``qd_max``."""
         if self.robot.qd_max is None:
             return float("nan")
-        return float(rate_ratio(NUMPY, list(qd_c), tuple(self.robot.qd_max.tolist())))
+        return float(actuator.rate_ratio(NUMPY, list(qd_c), tuple(self.robot.qd_max.tolist())))
 
     def rate_ratio(self, q, v_c) -> float:
         """:meth:`command_ratio` of the command for the camera twist ``v_c``."""
