@@ -5,7 +5,10 @@ with the ideal arm and with the PA-10's speed limits: success rates, events and 
     .venv/bin/python analysis/limits_sweep.py
 """
 
-import time, numpy as np
+import time
+
+import numpy as np
+
 from ebvs_hybrid import load_scenario, simulate_batch
 
 sc = load_scenario("paper-5.1")

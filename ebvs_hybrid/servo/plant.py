@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.jit.ops import NUMPY
-from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model import actuator
+from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.actuator import Saturation
 from ebvs_hybrid.model.camera import PinholeCamera
 from ebvs_hybrid.model.robot import DHRobot
