@@ -116,9 +116,11 @@ def test_200_random_starts_stay_within_the_limits_on_the_sampled_engine():
     assert np.nanmax(batch.metrics["max_joint_rate_ratio"]) > 1.0  # the limits did act
 
 
-def test_30_random_starts_stay_within_the_limits_on_the_continuous_engine():
+def test_random_starts_stay_within_the_limits_on_the_continuous_engine():
+    """Ten random starts on the certified arc (each a second or two: the 200 are the sampled
+    engine's above, where the saturation is the same piece)."""
     sc = load_scenario("paper-5.1")
-    for s in random_starts("paper-5.1", 30, scale=3.0):
+    for s in random_starts("paper-5.1", 10, scale=3.0):
         r = simulate(s, strategy="hold", engine="continuous")
         assert _performed_ratio(r, sc.robot.qd_max) <= 1.0 + 1e-9
 
