@@ -88,30 +88,40 @@ def test_base_hold_keeps_the_flange_twist_of_the_last_command(paper51):
 @pytest.mark.parametrize("frame", ["base", "camera"])
 def test_held_velocity_frame_on_both_engines(paper51, engine, frame):
     """Oracle: finite differences of the flange positions along the arc. With "base" the
-    flange moves on a straight line at constant velocity in every OFF_HOLD span; with
-    "camera" it does not (the camera screws about its own axes)."""
+    flange moves on a straight line at constant velocity in every OFF_HOLD span (the ideal
+    arm); under the speed limits the scaled joint rates keep the direction, so the line stays
+    straight and only the speed along it changes. With "camera" it does not (the camera
+    screws about its own axes)."""
     from helpers import FIRST_51_Q0_DEG
 
     import ebvs_hybrid
     from ebvs_hybrid.model import geometry as sm
 
-    sc = paper51.replace(hold_frame=frame, q0=np.radians(FIRST_51_Q0_DEG), min_dwell=None)
-    r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)
-    p = np.array([sc.robot.fkine(q)[:3, 3] for q in r.q])
-    spans = [(t0, t1) for t0, t1, m in off_spans(r.t, r.mode) if t1 - t0 > 0.1]
-    assert spans
-    worst_speed, worst_line = 0.0, 0.0
-    for t0, t1 in spans:
-        k = np.flatnonzero((r.t >= t0) & (r.t <= t1) & (r.mode == "OFF_HOLD"))
-        k = k[np.diff(r.t[k], append=np.inf) > 1e-9][:-1]  # one sample per instant, all inside the span
-        vel = np.diff(p[k], axis=0) / np.diff(r.t[k])[:, None]
-        worst_speed = max(worst_speed, float(np.max(np.abs(vel - vel[0]))) / float(np.linalg.norm(vel[0])))
-        worst_line = max(worst_line, sm.chord_distance(p[k], p[k[0]], p[k[-1]]))
+    def worst(sc):
+        r = ebvs_hybrid.simulate(sc, strategy="hold", engine=engine)
+        p = np.array([sc.robot.fkine(q)[:3, 3] for q in r.q])
+        spans = [(t0, t1) for t0, t1, m in off_spans(r.t, r.mode) if t1 - t0 > 0.1]
+        assert spans
+        worst_speed, worst_line = 0.0, 0.0
+        for t0, t1 in spans:
+            k = np.flatnonzero((r.t >= t0) & (r.t <= t1) & (r.mode == "OFF_HOLD"))
+            k = k[np.diff(r.t[k], append=np.inf) > 1e-9][:-1]  # one sample per instant, all inside the span
+            vel = np.diff(p[k], axis=0) / np.diff(r.t[k])[:, None]
+            worst_speed = max(worst_speed, float(np.max(np.abs(vel - vel[0]))) / float(np.linalg.norm(vel[0])))
+            worst_line = max(worst_line, sm.chord_distance(p[k], p[k[0]], p[k[-1]]))
+        return worst_speed, worst_line
+
+    sc = paper51.replace(hold_frame=frame, q0=np.radians(FIRST_51_Q0_DEG), min_dwell=None, limits=False)
+    worst_speed, worst_line = worst(sc)
     if frame == "base":
         # the frame loop holds q̇ for a frame: straight to first order in T
         assert worst_speed < (1e-6 if engine == "continuous" else 0.05) and worst_line < (
             1e-6 if engine == "continuous" else 1e-3
         )
+        if engine == "continuous":  # (the frame loop's limited run from this start drives the
+            # wrist into the damped zone of a singularity, where J J⁺ ≠ I bends any line)
+            _, limited_line = worst(sc.replace(limits=True))
+            assert limited_line < 1e-6
     else:
         assert worst_speed > 0.1 and worst_line > 1e-3
 
