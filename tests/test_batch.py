@@ -101,11 +101,13 @@ def test_batch_on_the_reference_backend_is_its_single_runs():
 
 def test_batch_with_failing_runs_and_options():
     """Faults mid-batch (hold: singularity, joint limit, feature left the image), no dwell
-    with hysteresis, the other interaction matrices and the camera-frame hold."""
-    sc = load_scenario("paper-5.1")
+    with hysteresis, the other interaction matrices and the camera-frame hold; the ideal arm
+    (under the speed limits no feature of these starts leaves the image) and the limited one."""
+    sc = load_scenario("paper-5.1").replace(limits=False)
     q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 60, 0, 5))  # about 24 valid starts
     variants = [
         (sc, "hold"),
+        (sc.replace(limits=True), "hold"),
         (sc.replace(min_dwell=0.0, hysteresis_px=2.0), "hold"),
         (sc.replace(hold_frame="camera"), "hold"),
         (sc.replace(interaction="mean"), "predict"),

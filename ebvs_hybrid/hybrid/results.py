@@ -44,6 +44,9 @@ class SimulationResult:
     s_star: np.ndarray  # (2, N)
     tolerance_px: float
     controller_features: np.ndarray | None = None  # (K, 2, N) what the law used (NaN in OFF_HOLD)
+    rate_ratio: np.ndarray | None = (
+        None  # (K,) the command's max |q̇_c,i|/q̇max,i as the engine computed it; None: from q and twist
+    )
     extra: dict = field(default_factory=dict)
 
     @classmethod

@@ -203,16 +203,16 @@ def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
     metrics["n_crossings"][runs] = n_cross[runs]
     metrics["n_events"][runs] = n_ev[runs]
     metrics["min_inter_event_time"][runs] = min_iet[runs]
-    _mode_metrics(metrics, record.mode_rec, record.frames, runs, T)
+    _mode_metrics(metrics, record.mode_rec, record.frames, runs, T, record.sat_rec)
     metrics["max_joint_rate_ratio"][runs] = record.ratio_max[runs]
-    has_limits = sc.robot.qd_max is not None
-    metrics["saturated_time_s"][runs] = record.saturated[runs] * T if has_limits else np.nan
+    if sc.robot.qd_max is None:
+        metrics["saturated_time_s"][runs] = np.nan
     return metrics
 
 
-def _mode_metrics(metrics, mode_rec, frames, runs, T):
-    """Mode switches, OFF intervals and the time in each mode from the mode codes of each
-    run's samples (as ``compute_metrics`` computes them)."""
+def _mode_metrics(metrics, mode_rec, frames, runs, T, sat_rec):
+    """Mode switches, OFF intervals, the time in each mode and the time the command was beyond
+    a speed limit from the records of each run's samples (as ``compute_metrics`` computes them)."""
     Kmax = int(frames[runs].max()) if runs.size else 1  # the samples any run reached
     mode_rec = mode_rec[:, :Kmax]
     dt_all = np.diff(np.arange(Kmax) * T)
@@ -231,6 +231,8 @@ def _mode_metrics(metrics, mode_rec, frames, runs, T):
         for m in Mode:  # every mode (hybrid.metrics), each by its code in the records
             sel = (head == MODES.index(m)) & pair
             metrics[mode_time_key(m)][rr] = masked_row_sums(dt_all, sel) if sel.any() else 0.0
+        sat = sat_rec[rr, : Kmax - 1] & pair
+        metrics["saturated_time_s"][rr] = masked_row_sums(dt_all, sat) if sat.any() else 0.0
 
 
 def masked_row_sums(x, mask):

@@ -101,13 +101,14 @@ class RunRecord:
         self.Q, self.UV, self.V, self.SC = (np.empty((cap, m)) for m in (n, 2 * npts, 6, 2 * npts))
         self.MEAS = np.empty((cap, 2 * npts)) if aut.noise.sigma else self.UV
         self.J, self.M = np.empty(cap, np.int64), np.empty(cap, np.int8)
+        self.RATIO = np.empty(cap)  # the command's rate ratio (FrameOutputs.ratio), as the batch records it
         self.crossings: list = []
         self.images, self.frames, self.outcome = 0, 0, None
 
     def _grow(self, k: int):
         cap = min(self.K, max(2 * len(self.J), k + 1))
         shared = self.MEAS is self.UV
-        for name in ("Q", "UV", "V", "SC", "J", "M") + (() if shared else ("MEAS",)):
+        for name in ("Q", "UV", "V", "SC", "J", "M", "RATIO") + (() if shared else ("MEAS",)):
             old = getattr(self, name)
             new = np.empty((cap, *old.shape[1:]), old.dtype)
             new[: len(old)] = old
@@ -117,12 +118,12 @@ class RunRecord:
 
     def bind(self, q, out):
         """Record from these one-column arrays: the joints and the backend's outputs."""
-        self.src = (q[:, 0], out.uv[:, 0], out.meas[:, 0], out.v[:, 0], out.s_ctrl[:, 0])
+        self.src = (q[:, 0], out.uv[:, 0], out.meas[:, 0], out.v[:, 0], out.s_ctrl[:, 0], out.ratio)
 
     def sample(self, k, j, mode, ended=False):
         """Frame ``k`` (from the bound arrays); ``ended``: the run stopped before its command
         (NaN twist and controller features, as the reference loop records)."""
-        q, uv, meas, v, s_ctrl = self.src
+        q, uv, meas, v, s_ctrl, ratio = self.src
         if k >= len(self.J):
             self._grow(k)
         self.Q[k] = q
@@ -131,6 +132,7 @@ class RunRecord:
             self.MEAS[k] = meas
         self.V[k] = np.nan if ended else v
         self.SC[k] = np.nan if ended else s_ctrl
+        self.RATIO[k] = np.nan if ended else ratio[0]
         self.J[k], self.M[k] = j, mode
 
     def finish(self, k, outcome):
@@ -158,6 +160,7 @@ class RunRecord:
             twist=self.V[:K].copy(),
             mode=names[self.M[:K]],
             controller_features=self.SC[:K].reshape(K, 2, npts),
+            rate_ratio=self.RATIO[:K].copy(),
         )
 
 
@@ -173,10 +176,10 @@ class MetricsRecord:
         self.images = np.full(N0, -1, np.int64)
         self.crossings = CrossingLogs(N0)
         # the command's rate ratio (metrics.rate_metrics): a frame's counts once the run goes on
-        # to the next (the last frame's command never acts), so it waits in `pending`
+        # to the next (the last frame's command never acts), so its max waits in `pending`
         self.pending = np.full(N0, np.nan)
         self.ratio_max = np.full(N0, np.nan)
-        self.saturated = np.zeros(N0, np.int64)
+        self.sat_rec = np.zeros_like(self.mode_rec, bool)  # each frame's command beyond a limit
 
     def sample(self, k, sel, states, out, ended=None):
         if k >= self.mode_rec.shape[1]:
@@ -184,11 +187,13 @@ class MetricsRecord:
             grown = np.zeros((self.mode_rec.shape[0], cap), np.int8)
             grown[:, : self.mode_rec.shape[1]] = self.mode_rec
             self.mode_rec = grown
+            sat = np.zeros(grown.shape, bool)
+            sat[:, : self.sat_rec.shape[1]] = self.sat_rec
+            self.sat_rec = sat
         self.mode_rec[sel, k] = states.mode
+        self.sat_rec[sel, k] = out.ratio > 1.0
         if k > 0:
-            prev = self.pending[sel]
-            self.ratio_max[sel] = np.fmax(self.ratio_max[sel], prev)
-            self.saturated[sel] += prev > 1.0
+            self.ratio_max[sel] = np.fmax(self.ratio_max[sel], self.pending[sel])
         self.pending[sel] = out.ratio
         # the sample's border margin, finite samples only (metrics.border_margin, then the finite
         # ones): the margin of FAULTS' feature_left_image, NaN with any non-finite pixel
