@@ -12,8 +12,31 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "ebvs_hybrid"
 
 # Bottom to top; a module may import from its own layer and the layers below it.
-LAYERS = ["errors", "files", "jit", "model", "servo", "hybrid", "scenario", "engines", "analysis", "report", "cli"]
-RANK = {"errors": 0, "files": 0, "version": 0, "jit": 1, "model": 1, "servo": 2, "hybrid": 3, "scenario": 4}
+LAYERS = [
+    "errors",
+    "files",
+    "progress",
+    "jit",
+    "model",
+    "servo",
+    "hybrid",
+    "scenario",
+    "engines",
+    "analysis",
+    "report",
+    "cli",
+]
+RANK = {
+    "errors": 0,
+    "files": 0,
+    "version": 0,
+    "progress": 0,
+    "jit": 1,
+    "model": 1,
+    "servo": 2,
+    "hybrid": 3,
+    "scenario": 4,
+}
 RANK |= {"engines": 5, "analysis": 6, "report": 7, "cli": 8, "__init__": 9}
 
 

@@ -48,11 +48,17 @@ def test_the_worst_start_file_reproduces_the_robustness(tmp_path, capsys):
     assert cli.main(argv) == 0
     found = json.loads(capsys.readouterr().out)
     assert {"robustness", "q0_deg", "evaluations"} <= set(found) and found["evaluations"] == 20
-    assert cli.main(["check", str(out), "--engine", "sampled", "--spec", "visible", "--json"]) == 0
+    # The file records the engine it was found on: check and simulate with their default
+    # options run it there (the continuous engine's arc gives another robustness).
+    assert cli.main(["check", str(out), "--spec", "visible", "--json"]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert row["robustness"] == found["robustness"]
+    assert cli.main(["simulate", str(out), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["engine"] == "sampled" and m["min_border_margin_px"] == found["robustness"]
     sc = load_scenario(out)
-    assert sc.strategy == "hold" and np.degrees(sc.q0).tolist() == found["q0_deg"]
+    assert sc.strategy == "hold" and sc.engine == "sampled" and np.degrees(sc.q0).tolist() == found["q0_deg"]
+    assert load_scenario("paper-5.1").engine == "continuous"  # a file without one: the arc of record
 
 
 def test_the_batch_shortcut_is_the_rtamt_robustness():

@@ -28,7 +28,7 @@ robustness is a batch metric exactly (:func:`batch_robustness`: ``visible`` is
 first frame below the tolerance being the last); every other run is simulated on its own
 and checked with rtamt. The worst start is then simulated once more on its own and
 checked, and that robustness is the one reported, so the scenario written with
-:func:`worst_scenario` reproduces it exactly: every start is snapped to
+:func:`worst_scenario` (which records the strategy and the engine) reproduces it exactly: every start is snapped to
 ``radians(degrees(q))`` before it is run, so the degrees in the file read back to the same
 radians bit for bit.
 """
@@ -101,6 +101,7 @@ class _Objective:
         self.n = 0
         self.best = (math.inf, None)
         self.history = []
+        self.bar = None  # the progress bar advanced per run (falsify's ``progress``)
 
     @property
     def dim(self) -> int:
@@ -147,6 +148,8 @@ class _Objective:
             if v < self.best[0]:
                 self.best = (float(v), x.copy())
             self.history.append(self.best[0])
+        if self.bar is not None:
+            self.bar.update(len(pts))
         return vals
 
     def _batch(self, pts) -> np.ndarray:
@@ -224,15 +227,21 @@ def falsify(
     box_sigmas=3.0,
     uncertainty=False,
     method="cma",
+    progress=False,
 ) -> Falsification:
     """The least robust start for ``spec`` (a name or a formula) found with exactly
     ``budget`` runs by ``method``: ``"cma"`` (CMA-ES), ``"de"`` (differential evolution) or
-    ``"random"`` (uniform draws, the baseline); see the module docstring."""
+    ``"random"`` (uniform draws, the baseline); see the module docstring. ``progress``: the
+    runs done on stderr (:func:`ebvs_hybrid.progress.bar`)."""
+    from ebvs_hybrid.progress import bar
+
     if method not in METHODS:
         raise ModelError("method", method, "one of " + ", ".join(METHODS))
     obj = _setup(scenario, strategy, spec, budget, seed, engine, box_sigmas, uncertainty)
-    {"cma": _cma, "de": _de, "random": _random}[method](obj, budget, seed)
-    _fill(obj, budget, seed)
+    with bar(total=budget, desc=f"falsify {obj.spec.name}", show=bool(progress)) as obj.bar:
+        {"cma": _cma, "de": _de, "random": _random}[method](obj, budget, seed)
+        _fill(obj, budget, seed)
+    obj.bar = None
     return _finish(obj, {"cma": "cma-es", "de": "differential_evolution", "random": "random"}[method])
 
 
@@ -300,11 +309,12 @@ def _init(pop: int, dim: int, seed: int) -> np.ndarray:
 
 
 def worst_scenario(f: Falsification):
-    """The scenario of the worst start, as a file would hold it: the strategy set to the
-    falsified one and the description saying where it came from."""
+    """The scenario of the worst start, as a file would hold it: the strategy and the engine
+    set to the falsified ones (so ``simulate`` and ``ebvs check`` run it where it was found,
+    with their default options) and the description saying where it came from."""
     sc = f.scenario
     text = (
         f"Falsified start of {sc.name} for spec {f.spec.name} with {f.strategy} on the {f.engine} engine "
         f"({f.method}, {f.evaluations} runs): robustness {f.robustness!r}."
     )
-    return sc.replace(strategy=f.strategy, description=text)
+    return sc.replace(strategy=f.strategy, engine=f.engine, description=text)

@@ -73,7 +73,6 @@ Work is bounded up front: a sweep whose rows would not fit in half the available
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterable
 
 import numpy as np
@@ -267,13 +266,13 @@ def _collect(executor, todo, journal, have, rows, bar):
 
 def _run_rest(executor, tasks, done, fp, journal, resume, progress, name) -> list[dict]:
     """Run the tasks whose rows are not in ``done``, journalling each row; all the rows."""
-    from tqdm import tqdm
+    from ebvs_hybrid.progress import bar as progress_bar
 
     have = {(r["run"], r["strategy"]) for r in done}
     todo = [t for t in tasks if (t[1], t[3]) not in have]
     rows = list(done)
-    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {name}", unit="run", file=sys.stderr)
-    with Journal(journal, fp, append=resume) as j, tqdm(disable=not progress, **bar_args) as bar:
+    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {name}", unit="run", show=progress)
+    with Journal(journal, fp, append=resume) as j, progress_bar(**bar_args) as bar:
         _collect(executor, todo, j, have, rows, bar)
     return rows
 
@@ -302,8 +301,8 @@ def sweep(
     in the journal (or in a finished file) are checked against this sweep and kept, only the
     missing (run, strategy) pairs run. Without ``resume`` an existing file is replaced.
 
-    ``progress``: ``None`` shows a tqdm bar only when stderr is a terminal; ``True`` /
-    ``False`` force it on / off. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
+    ``progress``: on stderr (:func:`ebvs_hybrid.progress.bar`: a bar on a terminal, else a
+    line every few seconds) unless ``False``. ``backend``: the engine's (:func:`ebvs_hybrid.simulate`);
     the backends give the same rows (to the last bits of the floats). ``specs``: fill the
     ``robustness_<name>`` columns by monitoring every valid run's arc with rtamt (on the
     sampled engine each run is replayed alone, tens of times a batch run's cost); otherwise
@@ -314,8 +313,7 @@ def sweep(
     sc, names, out, q0s, tasks, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
     if executor is None:
         executor = LocalExecutor()
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    progress = progress is not False
     with OutputLock(out):
         journal = journal_path(out)
         if not resume and (journal.exists() or journal.is_symlink()):

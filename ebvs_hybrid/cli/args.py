@@ -5,7 +5,6 @@ Every bad value raises :class:`~ebvs_hybrid.errors.ModelError` naming the flag, 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -158,9 +157,23 @@ BACKEND_HELP = (
 )
 
 
+SCENARIO_ENGINE_HELP = (
+    'default: the scenario\'s engine (continuous, the hybrid arc, unless its file says engine = "sampled", '
+    "as a start written by ebvs falsify on the sampled engine does)"
+)
+
+
+QUIET_HELP = "no progress on stderr (else a bar on a terminal, a line every few seconds elsewhere)"
+
+
+def add_quiet(s) -> None:
+    """``--quiet``: the commands that show progress (:mod:`ebvs_hybrid.progress`)."""
+    s.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+
+
 def progress(a) -> bool:
-    """A progress bar on stderr: when it is a terminal (as sweeps do) and not ``--quiet``."""
-    return not a.quiet and bool(getattr(sys.stderr, "isatty", lambda: False)())
+    """Progress on stderr (:func:`ebvs_hybrid.progress.bar`) unless ``--quiet``."""
+    return not a.quiet
 
 
 def int_arg(field, text, lo, hi=None):

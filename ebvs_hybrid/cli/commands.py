@@ -65,9 +65,8 @@ def cmd_simulate(a):
 
 def cmd_demo(a):
     """Both paper scenarios × every strategy × both engines as a table, then the report."""
-    from tqdm import tqdm
-
     from ebvs_hybrid.engines.api import simulate
+    from ebvs_hybrid.progress import bar
 
     runs = [
         (name, engine, strategy.value)
@@ -77,10 +76,8 @@ def cmd_demo(a):
     ]
     rows = []
     continuous: dict = {}  # the report's paper runs (continuous engine): taken, not run again
-    with tqdm(
-        runs, desc="demo: the paper scenarios", unit="run", disable=not progress(a), file=sys.stderr, leave=False
-    ) as bar:
-        for name, engine, strategy in bar:
+    with bar(runs, desc="demo: the paper scenarios", unit="run", show=progress(a)) as runs_shown:
+        for name, engine, strategy in runs_shown:
             r = simulate(name, strategy=strategy, engine=engine)
             rows.append(r.metrics)
             if engine == "continuous":
@@ -151,6 +148,7 @@ def cmd_sweep(a):
             resume=a.resume,
             backend=a.backend,
             specs=a.specs,
+            progress=progress(a),
         )
     except ModelError as exc:  # the library's field names are this command's flags
         flag = {"resume": "--resume", "out": "--out", "n": "--n", "scheduler": "--scheduler"}.get(exc.field)
@@ -269,6 +267,7 @@ def cmd_compare(a):
     ``threshold``, ``self-triggered`` against periodic IBVS (``ibvs``, ``periodic``) at the same
     image budget (:mod:`ebvs_hybrid.analysis.compare`; the page: :mod:`ebvs_hybrid.report.compare_page`)."""
     from ebvs_hybrid.analysis.compare import compare, verdicts, write_csv
+    from ebvs_hybrid.progress import notes
     from ebvs_hybrid.report.compare_page import write_page
     from ebvs_hybrid.scenario.definition import load_scenario
 
@@ -287,7 +286,7 @@ def cmd_compare(a):
             seed,
             sigmas,
             self_sigmas,
-            progress=(lambda label: print(label, file=sys.stderr)) if show else None,
+            progress=notes(show),
             delays=delays,
             executor=executor,
         )

@@ -8,7 +8,9 @@ from ebvs_hybrid.cli import commands
 from ebvs_hybrid.cli.args import (
     BACKEND_CHOICES,
     BACKEND_HELP,
+    SCENARIO_ENGINE_HELP,
     Parser,
+    add_quiet,
     add_trigger_arguments,
     add_uncertainty_arguments,
     strategy_help,
@@ -54,9 +56,7 @@ def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="run one scenario")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--strategy", default=None, choices=[x.value for x in Strategy], help=strategy_help())
-    s.add_argument(
-        "--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)"
-    )
+    s.add_argument("--engine", default=None, choices=[x.value for x in Engine], help=SCENARIO_ENGINE_HELP)
     s.add_argument("--backend", default="auto", choices=BACKEND_CHOICES, help=BACKEND_HELP)
     s.add_argument(
         "--min-dwell",
@@ -110,7 +110,7 @@ def _add_linear(sub) -> None:
 
 def _add_demo(sub) -> None:
     s = sub.add_parser("demo", help="both paper scenarios, all strategies, both engines")
-    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
+    add_quiet(s)
     s.set_defaults(func=commands.cmd_demo)
 
 
@@ -122,7 +122,7 @@ def _add_reproduce(sub) -> None:
     s.add_argument(
         "--engine", default="continuous", choices=[x.value for x in Engine], help="default: continuous (the hybrid arc)"
     )
-    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
+    add_quiet(s)
     s.set_defaults(func=commands.cmd_reproduce)
 
 
@@ -154,6 +154,7 @@ def _add_sweep(sub) -> None:
         help="continue a killed sweep: keep the rows in its journal <out>.partial.csv (or a finished --out), "
         "run the rest; refused if they are another sweep's",
     )
+    add_quiet(s)
     s.set_defaults(func=commands.cmd_sweep)
 
 
@@ -171,7 +172,7 @@ def _add_report(sub) -> None:
     s = sub.add_parser("report", help="HTML convergence / events / visibility report of a sweep file")
     s.add_argument("results", help="a sweep file (.csv or .parquet)")
     s.add_argument("--out", required=True, help="the HTML file to write")
-    s.add_argument("--quiet", action="store_true", help="no progress bar (shown on stderr when it is a terminal)")
+    add_quiet(s)
     s.set_defaults(func=commands.cmd_report)
 
 
@@ -193,5 +194,5 @@ def _add_compare(sub) -> None:
         "starts converge at every listed delay (empty: none)",
     )
     add_executor_arguments(s)
-    s.add_argument("--quiet", action="store_true", help="no progress lines (shown on stderr when it is a terminal)")
+    add_quiet(s)
     s.set_defaults(func=commands.cmd_compare)

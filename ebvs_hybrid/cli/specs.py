@@ -48,7 +48,7 @@ def _int(flag, text, lo):
 
 def cmd_falsify(a):
     from ebvs_hybrid.analysis.falsify import falsify, worst_scenario
-    from ebvs_hybrid.cli.args import parse_number
+    from ebvs_hybrid.cli.args import parse_number, progress
     from ebvs_hybrid.cli.output import dumps
     from ebvs_hybrid.files import write_atomic
     from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
@@ -72,6 +72,7 @@ def cmd_falsify(a):
         box_sigmas=k,
         uncertainty=a.uncertainty_box,
         method=a.method,
+        progress=progress(a),
     )
     write_atomic(out, scenario_to_toml(worst_scenario(f)))
     d = {**f.as_dict(), "out": str(out)}
@@ -88,14 +89,14 @@ def cmd_falsify(a):
 
 def add_commands(sub, strategy_help: str):
     """Add ``check`` and ``falsify`` to the ``ebvs`` sub-parsers ``sub``."""
+    from ebvs_hybrid.cli.args import SCENARIO_ENGINE_HELP, add_quiet
+
     strategies = [x.value for x in Strategy]
     engines = [x.value for x in Engine]
     s = sub.add_parser("check", help="STL robustness of a run for the built-in and the scenario's specs (rtamt)")
     s.add_argument("scenario", help="a built-in name or a .toml file")
     s.add_argument("--strategy", default=None, choices=strategies, help=strategy_help)
-    s.add_argument(
-        "--engine", default="continuous", choices=engines, help="default: continuous (dense time on the arc)"
-    )
+    s.add_argument("--engine", default=None, choices=engines, help=SCENARIO_ENGINE_HELP)
     s.add_argument(
         "--spec",
         action="append",
@@ -127,4 +128,5 @@ def add_commands(sub, strategy_help: str):
         help="cma: CMA-ES (default); de: differential evolution; random: uniform sampling (the baseline)",
     )
     s.add_argument("--json", action="store_true", help="print {robustness, q0_deg, evaluations, ...}")
+    add_quiet(s)
     s.set_defaults(func=cmd_falsify)

@@ -1,12 +1,7 @@
 """Engines that run the hybrid automaton: ``continuous`` (solve_ivp with the guards as
-events) and ``sampled`` (the frame loop)."""
+events) and ``sampled`` (the frame loop). Their names, :class:`Engine`, are defined with the
+automaton's other names (:mod:`ebvs_hybrid.hybrid.modes`), where the scenario can read them."""
 
-from enum import Enum
-
-
-class Engine(str, Enum):
-    CONTINUOUS = "continuous"
-    SAMPLED = "sampled"
-
+from ebvs_hybrid.hybrid.modes import Engine
 
 __all__ = ["Engine"]

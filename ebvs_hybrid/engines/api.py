@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 def simulate(
     scenario: Scenario | str | os.PathLike,
     strategy: str | None = None,
-    engine: str = "continuous",
+    engine: str | None = None,
     q0: ArrayLike | None = None,
     backend: str = "auto",
 ) -> SimulationResult:
@@ -36,11 +36,13 @@ def simulate(
     (any plug-in of :data:`ebvs_hybrid.hybrid.strategies.REGISTRY`: the eight built-in ``ibvs``,
     ``hold``, ``predict``, ``odometry``, ``predict-fov``, ``periodic``, ``threshold`` and
     ``self-triggered``, or one registered by the user; default the scenario's own) on an engine
-    (``continuous``, ``sampled``) on a ``backend``, ``auto`` (the default) the fastest that
+    (``continuous``, ``sampled``; default the scenario's own, ``continuous`` unless its file
+    says ``engine = "sampled"``, as a start written by ``ebvs falsify`` does) on a ``backend``, ``auto`` (the default) the fastest that
     covers the run: the sampled engine's ``compiled``, ``vm``, ``reference``; the continuous
     engine's ``compiled``, ``reference``."""
     sc = load_scenario(scenario)
     strategy = sc.strategy if strategy is None else strategy
+    engine = sc.engine if engine is None else engine
     try:
         strategy = Strategy(strategy)
     except ValueError:

@@ -1,4 +1,5 @@
-"""The names of the hybrid automaton: its modes, its strategies and how a run ends.
+"""The names of the hybrid automaton: its modes, its strategies, how a run ends, and the
+engines that run it.
 
 - :class:`Mode` is the *flow* the automaton is in: ``ON`` (IBVS on the real image) or an OFF
   flow (the held command, predicted features, features from odometry). The engines and their
@@ -7,6 +8,8 @@
   uses, what its reset does, its label and colour). The set is open: registering a plug-in
   adds a member, and the command line, figures, reports and sweeps follow.
 - :class:`Outcome` is the reason a run ended (docs/design.md, *Outcomes*).
+- :class:`Engine` names the two engines of :mod:`ebvs_hybrid.engines` (the dense-time arc and
+  the frame loop); named here, below the scenario, which records the one it is meant for.
 
 Example
 -------
@@ -20,7 +23,12 @@ from __future__ import annotations
 
 from enum import Enum
 
-__all__ = ["Mode", "Strategy", "Outcome"]
+__all__ = ["Mode", "Strategy", "Outcome", "Engine"]
+
+
+class Engine(str, Enum):
+    CONTINUOUS = "continuous"
+    SAMPLED = "sampled"
 
 
 class Mode(str, Enum):

@@ -42,7 +42,6 @@ import csv
 import dataclasses
 import io
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -375,14 +374,13 @@ def reproduce(
     ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
-    each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: a tqdm bar on
-    stderr naming the section. ``paper_results``: scenario name → strategy → the result of
+    each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: on stderr, naming
+    the section (:func:`ebvs_hybrid.progress.bar`: a bar on a terminal, else a line every few seconds). ``paper_results``: scenario name → strategy → the result of
     ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
     used instead of running it again. Returns the path of the report.
     """
-    from tqdm import tqdm
-
     from ebvs_hybrid.analysis.sweep import INVALID_START
+    from ebvs_hybrid.progress import bar as progress_bar
 
     engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
     out.mkdir(parents=True, exist_ok=True)
@@ -397,7 +395,7 @@ def reproduce(
     total += do_sweep * sweep_runs * len(studied) * len(sweep_scenarios)
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
     total += falsify_budget * len(studied)
-    with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
+    with progress_bar(total=total, desc="reproduce", unit="run", show=progress) as bar:
         sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))

@@ -23,7 +23,6 @@ in the overview and the outcome table but left out of every rate, histogram and 
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -116,17 +115,11 @@ def write_report(results_path, out_path, title: str | None = None, progress: boo
         raise ModelError("out", str(out_path), "a file name ending in .html")
     if out.exists() and out.is_dir():
         raise ModelError("out", str(out_path), "a file (it is a directory)")
-    from tqdm import tqdm
+    from ebvs_hybrid.progress import bar as progress_bar
 
     rows = read_results(results_path)
-    with tqdm(
-        total=1,
-        desc=f"report: {len(rows)} rows, building the figures",
-        disable=not progress,
-        file=sys.stderr,
-        leave=False,
-        bar_format="{desc} [{elapsed}]",
-    ) as bar:
+    desc = f"report: {len(rows)} rows, building the figures"
+    with progress_bar(total=1, desc=desc, unit="step", show=progress, bar_format="{desc} [{elapsed}]") as bar:
         text = build_report(rows, title=title or f"Sweep report: {Path(results_path).name}", source=str(results_path))
         bar.update()
 

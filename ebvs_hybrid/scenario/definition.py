@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.hybrid.modes import Strategy
+from ebvs_hybrid.hybrid.modes import Engine, Strategy
 from ebvs_hybrid.hybrid.regions import Regions
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
@@ -83,6 +83,7 @@ class Scenario:
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
+    engine: str = Engine.CONTINUOUS.value  # the engine it is meant for (simulate's and check's default)
     uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
     smooth_mu: float = 0.0  # 1/s: decay μ of exp(-μ(t - t_s))·(v(t_s⁻) - v_ON(t_s)) after an OFF→ON switch; 0 = off
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
@@ -115,6 +116,9 @@ class Scenario:
         )
         if not isinstance(self.strategy, str) or self.strategy not in Strategy:
             raise ModelError("strategy", self.strategy, "one of " + ", ".join(s.value for s in Strategy))
+        if not isinstance(self.engine, str) or self.engine not in {e.value for e in Engine}:
+            raise ModelError("engine", self.engine, "one of " + ", ".join(e.value for e in Engine))
+        self._set("engine", Engine(self.engine).value)
         self._check_adaptive_gain()
         if not isinstance(self.uncertainty, Uncertainty):
             raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
@@ -254,6 +258,7 @@ class Scenario:
         name = f.string("name")
         description = f.string("description", "")
         strategy = f.string("strategy", "predict", choices=[s.value for s in Strategy])
+        engine = f.string("engine", Engine.CONTINUOUS.value, choices=[e.value for e in Engine])
         robot_spec = f.raw("robot", "pa10")
         robot = load_robot(robot_spec) if isinstance(robot_spec, str) else load_robot(robot_spec, "robot")
         cam_spec = f.raw("camera", "webcam-640x480")
@@ -308,6 +313,7 @@ class Scenario:
             q_star=q_star,
             q0=q0,
             strategy=strategy,
+            engine=engine,
             uncertainty=uncertainty,
             adaptive_gain=adaptive,
             target_motion_spec=motion,
@@ -332,6 +338,10 @@ class Scenario:
             },
             "initial": {"q_deg": exact_degrees(self.q0)},
         }
+        if (
+            self.engine != Engine.CONTINUOUS.value
+        ):  # the default unwritten: the files (and sweep fingerprints) of before stay
+            d["engine"] = self.engine
         for spec in FIELDS:
             value = getattr(self, spec.attr)
             if value is not None:

@@ -52,6 +52,7 @@ _HANDLED = {
     "joint_sigma_deg",
     "description",
     "strategy",
+    "engine",  # which engine runs it: the caller's choice, not the dynamics
     "hold_frame",
     "prediction_path",
     "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the flow kernel

@@ -45,6 +45,7 @@ MODELLED_FIELDS = frozenset(
         "name",
         "description",
         "strategy",
+        "engine",  # which engine runs it: the caller's choice, not the dynamics
         "robot",
         "camera",
         "eMc",
