@@ -278,3 +278,30 @@ def test_a_quoted_dotted_key_is_explained(capsys, tmp_path):
     f.write_text('"control.lambda" = 0.2\n' + scenario_to_toml(load_scenario("paper-5.2")))
     code, _, err = run(capsys, "simulate", str(f))
     assert code == 2 and "'control.lambda'" in err and "lambda under [control]" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_mid_sweep_exits_130_in_one_line_and_keeps_the_journal(tmp_path, workers):
+    """A real Ctrl-C (SIGINT to the command's process group, as a terminal sends it) once the
+    sweep has said it finished a run: status 130, one line after the progress lines, no
+    traceback, no output file, the journal kept for --resume."""
+    import signal
+    import time
+
+    out = tmp_path / "s.csv"
+    argv = ["sweep", "paper-5.2", "--strategies", "predict-fov,hold", "--n", "6", "--engine", "continuous"]
+    argv += ["--workers", workers, "--out", str(out)]
+    code = "import sys; from ebvs_hybrid.cli.main import main; sys.exit(main(sys.argv[1:]))"
+    env = {**os.environ, "EBVS_PROGRESS_INTERVAL": "0.01"}
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, *argv], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    first = p.stderr.readline()  # the first progress line: a run is done, the others are running
+    assert first.startswith("sweep paper-5.2: "), first
+    time.sleep(0.3)
+    os.killpg(p.pid, signal.SIGINT)
+    rest = p.stderr.read()
+    assert p.wait(timeout=120) == 130, rest
+    assert rest.splitlines()[-1] == "ebvs: interrupted" and "Traceback" not in rest
+    assert all(line.startswith("sweep paper-5.2: ") for line in rest.splitlines()[:-1]), rest
+    assert not out.exists() and (tmp_path / "s.csv.partial.csv").exists()

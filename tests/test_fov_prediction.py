@@ -55,3 +55,57 @@ def test_predict_fov_runs_the_paper_scenarios(engine):
     r = ebvs_hybrid.simulate("paper-5.2", strategy="predict-fov", engine=engine)
     assert r.outcome == "converged" and r.metrics["off_intervals"] == 1
     assert "fov_margin_gain_px" in r.diagnostics
+
+
+# A Ctrl-C while IPOPT plans: CasADi catches it and IPOPT stops as failed; the planner's
+# fallback for failed solves must not keep the straight line and run on. The SIGINT is sent
+# by the process to itself 20 ms into each real solve (the solve takes ~0.3 s), so it lands
+# inside IPOPT every time; the status IPOPT ended with is printed to stdout.
+_INTERRUPT_IN_IPOPT = """
+import os, signal, sys, threading
+import casadi
+solve = casadi.Opti.solve
+def interrupted_solve(self):
+    threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+    try:
+        return solve(self)
+    finally:
+        print("ipopt:", self.stats()["return_status"], flush=True)
+casadi.Opti.solve = interrupted_solve
+from ebvs_hybrid.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_in_the_planner_stops_the_command(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    argv = ["simulate", "paper-5.2", "--strategy", "predict-fov", "--engine", "sampled", "--out", str(out)]
+    p = subprocess.run([sys.executable, "-c", _INTERRUPT_IN_IPOPT, *argv], capture_output=True, text=True, timeout=300)
+    assert "ipopt: NonIpopt_Exception_Thrown" in p.stdout  # IPOPT caught the interrupt...
+    assert p.returncode == 130 and p.stderr == "ebvs: interrupted\n"  # ...and the command stopped, in one line
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_failed_solve_without_a_signal_stays_a_failed_solve():
+    """No signal: an infeasible problem is IPOPT's RuntimeError (the planner's fallback), and
+    the signal handlers are the ones of before."""
+    import signal
+
+    import casadi as ca
+
+    from ebvs_hybrid.servo.fov_prediction import solve_interruptible
+
+    opti = ca.Opti()
+    x = opti.variable()
+    opti.subject_to(x >= 1)
+    opti.subject_to(x <= 0)  # infeasible
+    opti.minimize(x**2)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    with pytest.raises(RuntimeError):
+        solve_interruptible(opti)
+    assert opti.stats()["return_status"] == "Infeasible_Problem_Detected"
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before

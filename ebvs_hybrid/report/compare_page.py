@@ -76,15 +76,35 @@ def pareto_figure(rows: list[dict], title: str):
         )
         note = r["label"] if full else f"{r['label']} ({100 * r['success_rate']:.0f} % converged)"
         notes.setdefault((round(x, 6), round(y, 6)), []).append(note)
-    for (x, y), labels in notes.items():
-        ax.annotate(plain(" = ".join(labels)), (x, y), textcoords="offset points", xytext=(6, -3), fontsize=8)
     ax.set_xlabel("images processed (mean over the runs)")
     ax.set_ylabel("time to converge [s] (mean over the converged runs)")
     ax.set_title(f"{plain(title)}: images against time to converge (filled: every run converged)", fontsize=10)
     ax.grid(alpha=0.3)
     if pts:
         ax.legend(loc="lower right", fontsize=8)
+    _place_labels(fig, ax, notes, pts)
     return fig
+
+
+def _place_labels(fig, ax, notes: dict, line: list) -> None:
+    """One label per point (the configurations at it joined by "="), moved apart by
+    adjustText so that none sits on another, on a marker or on the ladder's ``line`` (its
+    segments sampled as points to avoid), each tied to its point by a thin line when moved."""
+    import numpy as np
+    from adjustText import adjust_text
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not notes:
+        return
+    xs, ys = [p[0] for p in notes], [p[1] for p in notes]
+    for (x0, y0), (x1, y1) in zip(line, line[1:]):
+        s = np.linspace(0.0, 1.0, 24)[1:-1]
+        xs += list(x0 + s * (x1 - x0))
+        ys += list(y0 + s * (y1 - y0))
+    texts = [ax.text(x, y, plain(" = ".join(labels)), fontsize=8) for (x, y), labels in notes.items()]
+    FigureCanvasAgg(fig)  # the renderer adjustText measures the labels with
+    fig.draw_without_rendering()  # the constrained layout settled first: the axes as they will be drawn
+    adjust_text(texts, x=xs, y=ys, ax=ax, expand=(1.15, 1.6), arrowprops=dict(arrowstyle="-", color="0.45", lw=0.6))
 
 
 def pareto_png(rows: list[dict], title: str, dpi: int = 96) -> bytes:

@@ -19,6 +19,8 @@ camera displacement ``δ(α) ∈ R⁶`` (a twist in the camera frame, zero at bo
 with the margin ``m_k`` ramping from 0 at the start (where a feature has just left the band)
 to ``margin_px``. When the straight line already keeps the margin, ``δ = 0`` is the
 optimum; when IPOPT finds no feasible path the straight line is kept (``planned = False``).
+A Ctrl-C (or SIGTERM) during the solve, which IPOPT catches and reports as a failed solve, is
+raised again once it returns (:func:`solve_interruptible`): the planner never swallows it.
 
 Example
 -------
@@ -34,12 +36,66 @@ True
 
 from __future__ import annotations
 
+import contextlib
+import io
+import signal
+import sys
+import threading
+
 import numpy as np
 
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
-__all__ = ["FovPredictor"]
+__all__ = ["FovPredictor", "solve_interruptible"]
+
+
+def solve_interruptible(opti):
+    """``opti.solve()``, with the exception a signal handler raised during it (Ctrl-C's
+    KeyboardInterrupt, the CLI's SIGTERM) raised again after it. CasADi's IPOPT interface
+    checks for signals in its callbacks, catches what the handler raises and stops the
+    solve as failed (return status ``NonIpopt_Exception_Thrown``, a CasADi warning
+    ``KeyboardInterruptException``), which a caller keeping a fallback for failed solves would
+    swallow. CasADi's warnings (written to ``sys.stderr``) are held during the solve and
+    passed on unless it was interrupted (the interrupted command says so in its one line).
+    Outside the main thread (no handlers can be set) the solve is left as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        return opti.solve()
+    caught: list[BaseException] = []
+
+    def relay(old):
+        def handler(signum, frame):
+            try:
+                if callable(old):
+                    old(signum, frame)
+                elif old == signal.SIG_DFL:  # SIGTERM's default: terminate, as if unhandled
+                    signal.signal(signum, signal.SIG_DFL)
+                    signal.raise_signal(signum)
+            except BaseException as exc:  # kept, raised again after the solve
+                caught.append(exc)
+                raise
+
+        return handler
+
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    olds = {s: signal.getsignal(s) for s in sigs}
+    for s in sigs:
+        if olds[s] not in (signal.SIG_IGN, None):
+            signal.signal(s, relay(olds[s]))
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said):
+            return opti.solve()
+    except RuntimeError:
+        if caught:
+            raise caught[0] from None
+        raise
+    finally:
+        for s in sigs:
+            if olds[s] is not None:
+                signal.signal(s, olds[s])
+        if not caught and said.getvalue():
+            sys.stderr.write(said.getvalue())
 
 
 def _exp_twist_sym(ca, xi):
@@ -103,7 +159,7 @@ class FovPredictor:
         opti.minimize(cost)
         opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 300})
         try:
-            sol = opti.solve()
+            sol = solve_interruptible(opti)
         except RuntimeError:  # infeasible or not converged: keep the seed's straight line
             return
         self.delta = np.array(sol.value(D)).T
