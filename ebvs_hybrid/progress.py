@@ -100,13 +100,27 @@ class Lines:
         self.said = self.n
 
 
-def bar(iterable=None, total=None, desc="", unit="run", show=True, initial=0, stream=None, interval_s=None, **tqdm_kw):
+def bar(
+    iterable=None,
+    total=None,
+    desc="",
+    unit="run",
+    show=True,
+    initial=0,
+    stream=None,
+    interval_s=None,
+    announce=False,
+    **tqdm_kw,
+):
     """Progress over ``total`` units (or the items of ``iterable``) on ``stream`` (default
     stderr): a tqdm bar on a terminal (``tqdm_kw`` passed on), :class:`Lines` elsewhere,
-    nothing for ``show=False`` (a disabled tqdm: the same methods). Use it as a context
-    manager."""
+    nothing for ``show=False`` (a disabled tqdm: the same methods). ``announce``: on a
+    non-terminal, a line ``desc`` at once (work of one long step, which no interval would
+    show before it ends). Use it as a context manager."""
     stream = sys.stderr if stream is None else stream
     if show and not is_terminal(stream):
+        if announce:
+            print(desc, file=stream, flush=True)
         return Lines(iterable, total, desc, unit, initial, stream, interval_s)
     from tqdm import tqdm
 

@@ -99,3 +99,9 @@ def test_a_command_on_a_pipe_writes_lines_and_none_when_quiet(tmp_path):
     (tmp_path / "s.csv").unlink()
     q = _sweep(tmp_path, "--quiet")
     assert q.returncode == 0 and q.stderr == ""
+
+
+def test_announce_names_one_long_step_at_once():
+    out = io.StringIO()
+    with bar(total=1, desc="report: building the figures", show=True, stream=out, interval_s=3600.0, announce=True):
+        assert out.getvalue() == "report: building the figures\n"

@@ -59,6 +59,9 @@ def test_cli_report(sweep_file, tmp_path, capsys):
     out = tmp_path / "r.html"
     assert cli.main(["report", str(sweep_file), "--out", str(out)]) == 0
     assert out.read_text().startswith("<!DOCTYPE html>")
+    assert capsys.readouterr().err.startswith("report: ")  # no terminal: the step is named on stderr
+    assert cli.main(["report", str(sweep_file), "--out", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
     assert cli.main(["report", str(sweep_file), "--out", str(tmp_path / "r.pdf")]) == 2
     assert cli.main(["report", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()

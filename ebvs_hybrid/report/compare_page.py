@@ -47,6 +47,9 @@ _CSS = (
 )
 
 
+ADJUST_STEPS = 200  # adjustText's iterations placing the labels
+
+
 def pareto_figure(rows: list[dict], title: str):
     """Images processed (mean) against time to converge (mean of the converged runs)."""
     from matplotlib.figure import Figure
@@ -101,10 +104,19 @@ def _place_labels(fig, ax, notes: dict, line: list) -> None:
         s = np.linspace(0.0, 1.0, 24)[1:-1]
         xs += list(x0 + s * (x1 - x0))
         ys += list(y0 + s * (y1 - y0))
+    ax.margins(x=0.12, y=0.1)  # room inside the axes for the labels of the outermost points
     texts = [ax.text(x, y, plain(" = ".join(labels)), fontsize=8) for (x, y), labels in notes.items()]
     FigureCanvasAgg(fig)  # the renderer adjustText measures the labels with
     fig.draw_without_rendering()  # the constrained layout settled first: the axes as they will be drawn
-    adjust_text(texts, x=xs, y=ys, ax=ax, expand=(1.15, 1.6), arrowprops=dict(arrowstyle="-", color="0.45", lw=0.6))
+    adjust_text(
+        texts,
+        x=xs,
+        y=ys,
+        ax=ax,
+        expand=(1.15, 1.6),
+        iter_lim=ADJUST_STEPS,  # a fixed count, not adjustText's default 1 s: the same figure on any machine
+        arrowprops=dict(arrowstyle="-", color="0.45", lw=0.6),
+    )
 
 
 def pareto_png(rows: list[dict], title: str, dpi: int = 96) -> bytes:

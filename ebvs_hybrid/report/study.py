@@ -119,7 +119,9 @@ def write_report(results_path, out_path, title: str | None = None, progress: boo
 
     rows = read_results(results_path)
     desc = f"report: {len(rows)} rows, building the figures"
-    with progress_bar(total=1, desc=desc, unit="step", show=progress, bar_format="{desc} [{elapsed}]") as bar:
+    with progress_bar(
+        total=1, desc=desc, unit="step", show=progress, announce=True, bar_format="{desc} [{elapsed}]"
+    ) as bar:
         text = build_report(rows, title=title or f"Sweep report: {Path(results_path).name}", source=str(results_path))
         bar.update()
 
