@@ -66,7 +66,7 @@ import os, signal, sys, threading
 import casadi
 solve = casadi.Opti.solve
 def interrupted_solve(self):
-    threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+    threading.Timer(0.02, os.kill, (os.getpid(), getattr(signal, os.environ["SIGNAL"]))).start()
     try:
         return solve(self)
     finally:
@@ -77,15 +77,19 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-def test_ctrl_c_in_the_planner_stops_the_command(tmp_path):
+@pytest.mark.parametrize("sig, status, line", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
+def test_ctrl_c_in_the_planner_stops_the_command(tmp_path, sig, status, line):
+    import os
     import subprocess
     import sys
 
     out = tmp_path / "run"
     argv = ["simulate", "paper-5.2", "--strategy", "predict-fov", "--engine", "sampled", "--out", str(out)]
-    p = subprocess.run([sys.executable, "-c", _INTERRUPT_IN_IPOPT, *argv], capture_output=True, text=True, timeout=300)
-    assert "ipopt: NonIpopt_Exception_Thrown" in p.stdout  # IPOPT caught the interrupt...
-    assert p.returncode == 130 and p.stderr == "ebvs: interrupted\n"  # ...and the command stopped, in one line
+    env = {**os.environ, "SIGNAL": sig}
+    cmd = [sys.executable, "-c", _INTERRUPT_IN_IPOPT, *argv]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert "ipopt: NonIpopt_Exception_Thrown" in p.stdout  # IPOPT caught the signal...
+    assert p.returncode == status and p.stderr == f"ebvs: {line}\n"  # ...and the command stopped, in one line
     assert not out.exists() or not any(out.iterdir())
 
 
