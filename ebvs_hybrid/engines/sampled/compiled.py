@@ -46,6 +46,7 @@ MODELLED_FIELDS = frozenset(
         "name",
         "description",
         "strategy",
+        "engine",  # which engine runs it: the caller's choice, not the dynamics
         "robot",
         "camera",
         "eMc",
