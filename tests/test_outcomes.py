@@ -57,12 +57,15 @@ def run(sc, strategy, variant, q0=None):
 
 
 # The outcome starts were found on paper-5.1's first start, camera-frame hold and the default
-# dwell; they are pinned here so that a new paper start does not move them.
+# dwell, with the ideal arm (before the PA-10's speed limits); they are pinned here so that
+# a new paper start or the limits do not move them.
 SC = load_scenario("paper-5.1").replace(
     q0=np.radians([13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273]),
     hold_frame="camera",
     min_dwell=None,
+    limits=False,
 )
+ZENO_Q0_DEG = [12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]  # zeno-edge's start before the limits
 
 
 def _square(half: float) -> np.ndarray:
@@ -102,7 +105,7 @@ def scenario(outcome: str):
     if outcome == "vvs_failure":
         return SC.replace(q0=_turned(170), t_max=2.0), "predict"
     if outcome == "zeno":
-        z = load_scenario("zeno-edge")
+        z = load_scenario("zeno-edge").replace(q0=np.radians(ZENO_Q0_DEG), limits=False)
         return z.replace(min_dwell=0.0, zeno_jumps=2, zeno_window=0.05, t_max=3.0), "hold"
     raise KeyError(outcome)
 
