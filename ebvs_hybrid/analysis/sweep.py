@@ -234,7 +234,7 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     check_sweep_size(n, len(strategies))
     from ebvs_hybrid.engines.work import check_work
 
-    check_work(sc, engine)
+    check_work(sc, engine, batch=True)
     draws = draw_valid_perturbations(key, n, seed, scale)  # invalid starts redrawn, run i from (seed, i) alone
     q0s = sc.q0[None, :] + np.radians(draws.dq)
     _check_backend(sc, strategies, engine, backend)

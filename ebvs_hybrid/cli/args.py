@@ -124,6 +124,10 @@ def scenario_from_args(a):
     for key in ("hold_frame", "prediction_path"):
         if getattr(a, key, None) is not None:
             changes[key] = getattr(a, key)
+    if getattr(a, "sensor", None) is not None:
+        import dataclasses
+
+        changes["sensor"] = dataclasses.replace(sc.sensor, kind=a.sensor)
     unc = {}
     for flag, key, lo, hi in (
         ("--pixel-noise", "pixel_noise_px", 0.0, 50.0),

@@ -36,17 +36,22 @@ def cmd_scenario_export(a):
 
 
 def cmd_simulate(a):
+    from ebvs_hybrid.analysis.event_stream import event_camera_metrics
     from ebvs_hybrid.engines.api import simulate
 
     out = out_dir(a.out)
     sc = scenario_from_args(a)
     r = simulate(sc, strategy=a.strategy, engine=a.engine, backend=a.backend)
     m = r.metrics
-    if out is not None:  # all three files or none
+    if out is not None:  # all the files or none
         with atomic_files(out) as stage:
+            # the event camera's stream as events.aedat4 (dv-processing's writer, LZ4)
+            m = {**m, **event_camera_metrics(r, stage / "events.aedat4" if sc.sensor.is_event_camera else None)}
             write_atomic(stage / "metrics.json", dumps(m) + "\n")
             write_atomic(stage / "trajectory.csv", trajectory_csv(r))
             write_atomic(stage / "crossings.csv", crossings_csv(r))
+    else:
+        m = {**m, **event_camera_metrics(r)}
     extra = {}
     if a.diagnostics:
         extra["diagnostics"] = r.diagnostics

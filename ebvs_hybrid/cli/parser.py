@@ -16,6 +16,7 @@ from ebvs_hybrid.cli.args import (
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
+from ebvs_hybrid.model.sensor import Sensor
 from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.servo.prediction import PredictionPath
 
@@ -80,6 +81,12 @@ def _add_simulate(sub) -> None:
         choices=[x.value for x in PredictionPath],
         help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's",
     )
+    s.add_argument(
+        "--sensor",
+        default=None,
+        choices=[x.value for x in Sensor],
+        help="frame, or event-camera (emulated from the [sensor] table; sampled engine): default the scenario's",
+    )
     add_uncertainty_arguments(s)
     add_trigger_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
@@ -93,7 +100,10 @@ def _add_simulate(sub) -> None:
         action="store_true",
         help="add a 'certificates' object: frame steps vs the band, the hysteresis dwell bound, V = |s - s*|^2 in ON",
     )
-    s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
+    s.add_argument(
+        "--out",
+        help="write metrics.json, trajectory.csv and crossings.csv here (and events.aedat4 with an event camera)",
+    )
     s.set_defaults(func=commands.cmd_simulate)
 
 

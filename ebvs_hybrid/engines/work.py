@@ -42,8 +42,15 @@ def available_bytes() -> int | None:
     return None
 
 
-def check_work(sc, engine: str) -> None:
-    """Refuse a run of ``sc`` on ``engine`` whose frames or solver steps exceed the bounds."""
+def check_work(sc, engine: str, batch: bool = False) -> None:
+    """Refuse a run of ``sc`` on ``engine`` whose frames or solver steps exceed the bounds,
+    and an event camera where it is not emulated (the continuous engine, a batch)."""
+    if sc.sensor.is_event_camera and (batch or str(getattr(engine, "value", engine)) != "sampled"):
+        raise ModelError(
+            "sensor.kind",
+            sc.sensor.kind.value,
+            "frame, or event-camera on single runs of the sampled engine (engine sampled, not a batch)",
+        )
     k = frames(sc)
     if k > MAX_FRAMES:
         raise ModelError(

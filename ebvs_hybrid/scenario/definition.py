@@ -40,6 +40,7 @@ from ebvs_hybrid.model.model_files import (
     robot_to_table,
 )
 from ebvs_hybrid.model.robot import DHRobot
+from ebvs_hybrid.model.sensor import SensorModel
 from ebvs_hybrid.scenario.fields import FIELD, FIELDS, SECTIONS
 from ebvs_hybrid.scenario.spec_grammar import check_scenario_specs
 from ebvs_hybrid.scenario.target_points import FEATURES_ALLOWED, FEATURES_FIELD, check_features, features_from_list
@@ -84,6 +85,7 @@ class Scenario:
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     uncertainty: Uncertainty = Uncertainty()  # noise and calibration errors of the controller
+    sensor: SensorModel = SensorModel()  # the [sensor] table: a frame camera, or an event camera (model/sensor.py)
     smooth_mu: float = 0.0  # 1/s: decay μ of exp(-μ(t - t_s))·(v(t_s⁻) - v_ON(t_s)) after an OFF→ON switch; 0 = off
     adaptive_gain: tuple | None = None  # (λ0, λ∞, λ'0) per iteration: λ(‖e‖∞); None = constant λ
     target_motion_spec: dict | None = None  # [target.motion] table (model/moving_target.py)
@@ -118,12 +120,15 @@ class Scenario:
         self._check_adaptive_gain()
         if not isinstance(self.uncertainty, Uncertainty):
             raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
+        if not isinstance(self.sensor, SensorModel):
+            raise ModelError("sensor", self.sensor, "a SensorModel")
         eMc = self._check_mount()
         self._set("regions", Regions(self.camera.width, self.camera.height, self.band_px, self.square_px, s))
         # The target: s* back-projected at depth Z* from the desired camera pose.
         P_c = self.camera.backproject(s, self.Z_star)
         centroid = P_c.mean(axis=1)
         self._set("P_o", P_c - centroid[:, None])
+        self.sensor.check_scene(self.frame_period, self.P_o)
         self._set("wMo", self.robot.fkine(self.q_star) @ eMc @ sm.transl(*centroid))
         motion = None
         if self.target_motion_spec is not None:
@@ -287,6 +292,7 @@ class Scenario:
             emc_rpy_error_deg=tuple(unc.vector("emc_rpy_error_deg", 3, default=[0.0] * 3)),
         )
         unc.done()
+        sensor = SensorModel.from_fields(f.sub("sensor", required=False))
         sw = subs["switching"]
         adaptive = None
         if sw.has("adaptive_gain"):
@@ -309,6 +315,7 @@ class Scenario:
             q0=q0,
             strategy=strategy,
             uncertainty=uncertainty,
+            sensor=sensor,
             adaptive_gain=adaptive,
             target_motion_spec=motion,
             specs=specs,
@@ -341,6 +348,8 @@ class Scenario:
             d["switching"]["adaptive_gain"] = {"lambda_0": lam0, "lambda_inf": lam_inf, "slope_0": slope}
         if not self.uncertainty.is_nominal or self.uncertainty.noise_seed:
             d["uncertainty"] = self.uncertainty.to_table()
+        if self.sensor != SensorModel():
+            d["sensor"] = self.sensor.to_table()
         if self.target_motion_spec is not None:
             d["target"]["motion"] = self.target_motion_spec
         if self.specs:

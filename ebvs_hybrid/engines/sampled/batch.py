@@ -126,7 +126,7 @@ def simulate_batch(
 
     sc = load_scenario(scenario)
     strategy = Strategy(sc.strategy if strategy is None else getattr(strategy, "value", strategy))
-    check_work(sc, "sampled")
+    check_work(sc, "sampled", batch=True)
     if q0 is None:
         if n is None:
             raise ModelError("n", n, "a number of runs (or q0, an (N, 7) array of starts)")

@@ -103,6 +103,7 @@ class RunRecord:
         self.J, self.M = np.empty(cap, np.int64), np.empty(cap, np.int8)
         self.crossings: list = []
         self.images, self.frames, self.outcome = 0, 0, None
+        self.sensor = None  # the run's event camera (EventSensorLoop), when it has one
 
     def _grow(self, k: int):
         cap = min(self.K, max(2 * len(self.J), k + 1))
@@ -143,7 +144,7 @@ class RunRecord:
         K, aut = self.frames, self.aut
         T, npts = aut.scenario.frame_period, self.UV.shape[1] // 2
         names = np.array([m.value for m in MODES])
-        return SimulationResult.of_run(
+        res = SimulationResult.of_run(
             aut,
             "sampled",
             crossings=self.crossings,
@@ -159,6 +160,9 @@ class RunRecord:
             mode=names[self.M[:K]],
             controller_features=self.SC[:K].reshape(K, 2, npts),
         )
+        if self.sensor is not None:
+            res.extra["event_camera"] = self.sensor
+        return res
 
 
 class MetricsRecord:

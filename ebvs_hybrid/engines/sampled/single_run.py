@@ -22,6 +22,7 @@ from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import Mode, is_zeno
 from ebvs_hybrid.hybrid.termination import terminal
+from ebvs_hybrid.hybrid.wake import wake_jump
 from ebvs_hybrid.servo.latency import CommandQueue, Latency
 from ebvs_hybrid.servo.path_params import path_alpha_one
 from ebvs_hybrid.servo.plant import Observation
@@ -44,17 +45,26 @@ class SingleRun:
         self.sampler = aut.plugin.sampler(aut)  # a trigger rule's image clock, or None
         self.latency = Latency.of(aut.scenario)
         self.queue = CommandQueue() if self.latency.active else None  # the commands not acting yet
+        self.sensor = None  # the event camera between frames (engines/sampled/event_sensor.py), or None
+        self.woken = None  # this frame's wake: the mark that woke an OFF mode (0-based), or None
 
     def run(self):
         """Run to the end; the record holds the outcome."""
         aut, st, rec, T = self.aut, self.states, self.record, self.T
         self._start()
         tol, k_max = aut.scenario.tolerance_px, int(np.ceil(aut.scenario.t_max / T))
+        q_prev = st.q[:, 0].copy()
         for k in range(k_max + 1):
             t = k * T
+            if self.sensor is not None and k > 0 and np.all(np.isfinite(st.q[:, 0])):
+                self.sensor.advance(t - T, q_prev, t, st.q[:, 0])
             if self.mode == jumps.PREDICT:
                 st.alpha[0, 0] = path_alpha_one(t - self.d.pred_t0, aut.scenario.beta_s)
             out = self.backend.evaluate(t)
+            # the event camera's wake (hybrid/wake.py): a frame to decide even if routine
+            self.woken = None if self.sensor is None or k == 0 else self.sensor.wake(self.d, t, st.q[:, 0])
+            if self.woken is not None and out.routine:
+                out = self.backend.evaluate(t, [0])  # the frame's exact values (margins, guards)
             outcome = None if k > 0 and out.routine else self._decide(k, t, out)
             if outcome is None and self.sampler is not None:
                 out = self._sample(k, t, out)
@@ -70,6 +80,7 @@ class SingleRun:
             if outcome is not None:
                 rec.finish(k, outcome)
                 return rec
+            q_prev = st.q[:, 0].copy()
             if self.queue is None:
                 np.copyto(st.q, out.qn)
             else:
@@ -103,6 +114,10 @@ class SingleRun:
         st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts :]))
         st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
         self.mode = int(st.mode[0])
+        if aut.scenario.sensor.is_event_camera:
+            from ebvs_hybrid.engines.sampled.event_sensor import EventSensorLoop
+
+            self.sensor = self.record.sensor = EventSensorLoop(aut, st.q[:, 0].copy())
 
     def _decide(self, k, t, out):
         """Steps 1-3 of the frame: a non-finite state (no jump taken), the jump (its VVS and
@@ -118,12 +133,13 @@ class SingleRun:
         (``out`` evaluated again in a new mode)."""
         aut, st, d = self.aut, self.states, self.d
         member, due = aut.jump_set(d, t, out.guards[:, 0].reshape(self.npts, 2), jumps.DEAD_ZONE_PX)
-        if not due:
+        woken = None if due else self.woken
+        if not due and woken is None:
             return out, False, False
         d = self._synced(d)
         obs = aut.plant.observe(st.q[:, 0].copy(), t) if aut.scenario.smooth_mu > 0 else None
         try:
-            d2, logged = aut.jump_map(d, t, member, obs)
+            d2, logged = aut.jump_map(d, t, member, obs) if due else wake_jump(aut, d, t, woken, obs)
         except VVSError:
             return out, True, False
         self.record.crossings.extend(logged)

@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 from ebvs_hybrid.hybrid.modes import Mode
 from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
-from ebvs_hybrid.model import geometry as sm
-from ebvs_hybrid.servo.vvs import estimate_pose
+from ebvs_hybrid.hybrid.wake import ego_features, target_estimate
 
 
 @dataclass(frozen=True)
@@ -20,14 +19,10 @@ class Odometry(StrategyPlugin):
     def enter(self, aut, d, t, resumed):
         if resumed and d.wMo_est is not None:
             return d.replace(mode=self.off_mode, t_entry=t)
-        start = estimate_pose(aut.camera_model, aut.scenario.P_o, d.last_uv, cMo0=aut.cMo_end())
-        wMo_est = aut.scenario.robot.fkine(d.last_q) @ aut.eMc_model @ start.cMo
-        return d.replace(mode=self.off_mode, wMo_est=wMo_est, t_entry=t)
+        return d.replace(mode=self.off_mode, wMo_est=target_estimate(aut, d.last_uv, d.last_q), t_entry=t)
 
     def view(self, aut, d, t, obs):
-        cMw = sm.inv(aut.scenario.robot.fkine(obs.q) @ aut.eMc_model)
-        P_c = sm.transform_points(cMw @ d.wMo_est, aut.scenario.P_o)
-        return aut.camera_model.project(P_c), P_c[2]
+        return ego_features(aut, d.wMo_est, obs.q)
 
 
 ODOMETRY = Odometry(
