@@ -13,7 +13,8 @@ their offsets cancel, and the fit removes the lag a plain mean of the events wou
 the window times the speed). The fit takes the interval's events, or the latest
 ``n_events`` when the interval has fewer (a slow mark fires few events a frame); the
 selection along the fitted track and the fit are repeated four times (a mean shift). A mark
-with fewer than ``min_new`` events in the interval has not moved: its position is kept.
+with fewer than ``min_new`` events in the interval (or fewer than 12 to fit) has not
+moved: its position is kept.
 
 Example
 -------
@@ -29,6 +30,8 @@ import numpy as np
 
 __all__ = ["MarkTracker"]
 
+MIN_FIT = 12  # events a line fit needs (fewer: the position is kept)
+
 
 class MarkTracker:
     """The marks' positions ``uv`` ``(2, N)`` px, updated from each interval's events."""
@@ -38,8 +41,8 @@ class MarkTracker:
         uv0: np.ndarray,
         radii: np.ndarray,
         margin_px: float = 3.0,
-        n_events: int = 60,
-        min_new: int = 3,
+        n_events: int = 200,
+        min_new: int = 10,
         horizon_s: float = 0.3,
         search_px: float = 10.0,
         t0: float = 0.0,
@@ -78,7 +81,7 @@ class MarkTracker:
         for _ in range(4):
             idx = np.flatnonzero(np.hypot(ex - p[0] - v[0] * et, ey - p[1] - v[1] * et) < reach)
             recent = int(np.count_nonzero(et[idx] >= -dt))
-            if recent < self.min_new:
+            if recent < self.min_new or idx.size < MIN_FIT:
                 break
             if recent < self.n_events:  # the buffer is in time order: the latest n_events
                 idx = idx[-self.n_events :]
