@@ -41,7 +41,7 @@ def test_round_trip():
 def test_bad_settings_are_one_line_errors(tmp_path, capsys, table, field):
     sc = load_scenario("paper-5.2")
     d = sc.to_dict()
-    d["sensor"] = table
+    d["sensor"] = {"kind": "event-camera", **table}
     with pytest.raises(ModelError) as e:
         Scenario.from_dict(d)
     assert e.value.field == field and "\n" not in str(e.value)
@@ -53,6 +53,13 @@ def test_bad_settings_are_one_line_errors(tmp_path, capsys, table, field):
     code = main(["simulate", str(p), "--engine", "sampled"])
     err = capsys.readouterr().err
     assert code == 2 and field in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_frame_camera_renders_nothing():
+    sc = load_scenario("paper-5.2").replace(sensor=SensorModel(render_step_s=0.05, mark_diameter_m=0.5))
+    assert sc.sensor.render_step_s == 0.05  # unchecked against the frame: no render
+    with pytest.raises(ModelError, match="sensor.render_step_s"):
+        sc.replace(sensor=SensorModel(kind="event-camera", render_step_s=0.05))
 
 
 def test_event_camera_only_on_single_sampled_runs(capsys):

@@ -13,6 +13,7 @@ from ebvs_hybrid.cli.args import (
     add_uncertainty_arguments,
     strategy_help,
 )
+from ebvs_hybrid.cli.dataload_cmd import add_dataload
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(sub)
     _add_simulate(sub)
     add_commands(sub, strategy_help())
+    add_dataload(sub)
     _add_linear(sub)
     _add_demo(sub)
     _add_reproduce(sub)

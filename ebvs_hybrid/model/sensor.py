@@ -105,9 +105,12 @@ class SensorModel:
         return int(math.floor(self.edge_log_step / self.contrast_threshold + 1e-9))
 
     def check_scene(self, frame_period: float, P_o: np.ndarray) -> None:
-        """The fields that depend on the scenario: a render step of at most one frame
-        period, a whole number of steps per frame, every mark's disc on the plate (``P_o``
-        the marks in the target frame, its x-y plane the plate's)."""
+        """The fields that depend on the scenario, for an event camera (a frame camera renders
+        nothing): a render step of at most one frame period, a whole number of steps per
+        frame, every mark's disc on the plate (``P_o`` the marks in the target frame, its x-y
+        plane the plate's)."""
+        if not self.is_event_camera:
+            return
         steps = frame_period / self.render_step_s
         if self.render_step_s > frame_period * (1 + 1e-12) or abs(steps - round(steps)) > 1e-6 * steps:
             raise ModelError(
