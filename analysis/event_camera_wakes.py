@@ -63,14 +63,18 @@ def main(argv=None):
     p.add_argument("--strategies", default="hold,predict,odometry")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    rows = [row(name, s, a.n, a.seed) for name in a.scenarios.split(",") for s in a.strategies.split(",")]
     print("| scenario | strategy | runs | runs woken | wakes | story differs | tracker max px (median) |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['scenario']} | {r['strategy']} | {r['runs']} | {r['runs_woken']} | {r['wakes']} | "
-            f"{r['story_differs']} | {r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f}) |"
-        )
+    print("|---|---|---|---|---|---|---|", flush=True)
+    rows = []
+    for name in a.scenarios.split(","):
+        for s in a.strategies.split(","):
+            r = row(name, s, a.n, a.seed)
+            rows.append(r)
+            print(
+                f"| {r['scenario']} | {r['strategy']} | {r['runs']} | {r['runs_woken']} | {r['wakes']} | "
+                f"{r['story_differs']} | {r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f}) |",
+                flush=True,
+            )
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)

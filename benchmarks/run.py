@@ -204,6 +204,33 @@ def trigger_runs(repeat: int) -> dict:
     return out
 
 
+def event_camera_runs(repeat: int) -> dict:
+    """One whole sampled run with the emulated event camera (issue 21): paper-5.2 with ibvs and
+    predict, moving-target with predict (woken by the events), against the same run with the
+    frame camera; the events, the encoded bytes (AEDAT4, LZ4) and their time."""
+    import ebvs_hybrid
+    from ebvs_hybrid.analysis.event_load import with_event_camera
+    from ebvs_hybrid.analysis.event_stream import event_camera_metrics
+
+    out = {}
+    for name, st in (("paper-5.2", "ibvs"), ("paper-5.2", "predict"), ("moving-target", "predict")):
+        sc, ev = ebvs_hybrid.load_scenario(name), with_event_camera(name)
+        ebvs_hybrid.simulate(sc, strategy=st, engine="sampled")  # load the kernel
+        t_frame, _ = best(lambda: ebvs_hybrid.simulate(sc, strategy=st, engine="sampled"), repeat)
+        t, r = best(lambda: ebvs_hybrid.simulate(ev, strategy=st, engine="sampled"), repeat)
+        t_enc, m = best(lambda: event_camera_metrics(r), repeat)
+        out[f"{name}/{st}"] = {
+            "s": t,
+            "frame_camera_s": t_frame,
+            "encode_s": t_enc,
+            "frames": int(r.frames),
+            "events": m["event_camera_events"],
+            "bytes": m["event_camera_bytes"],
+            "outcome": r.outcome,
+        }
+    return out
+
+
 def sweep_run(n: int, engine: str = "sampled", backend: str = "auto", seed: int = 0) -> dict:
     """``ebvs sweep paper-5.1`` of n runs x 3 strategies (default workers) in a subprocess:
     wall time and the peak RSS of the sweep's processes."""
@@ -391,6 +418,7 @@ def main(argv=None) -> int:
     batch = batch_runs(a.n_batch, rep)
     cont = continuous_runs(1 if a.smoke else 3)
     trig = trigger_runs(1 if a.smoke else 3)
+    evc = event_camera_runs(1 if a.smoke else 3)
     sw = sweep_run(a.n_sweep)
     csw = continuous_sweeps(a.n_continuous_sweep, a.n_continuous_sweep_before)
     mv1 = mvtb_step(steps, rep)
@@ -419,6 +447,7 @@ def main(argv=None) -> int:
         "batch_per_run_frame": batch,
         "continuous_wall": cont,
         "trigger_runs": trig,
+        "event_camera_runs": evc,
         "sweep": sw,
         "continuous_sweep": csw,
         "report_scaling": rs,
@@ -458,6 +487,13 @@ def main(argv=None) -> int:
     print(f"\n{'trigger rules and delay, one run':44s} {'ms':>7s} {'ref ms':>8s} {'x ref':>6s} {'images':>6s}")
     for k, v in trig.items():
         print(f"{k:44s} {v['s'] * 1e3:7.1f} {v['reference_s'] * 1e3:8.1f} {v['speedup']:6.1f} {v['images']:6d}")
+    print(
+        f"\n{'event camera, one sampled run':28s} {'s':>6s} {'frame s':>8s} {'encode s':>9s} {'events':>8s} {'bytes':>9s}"
+    )
+    for k, v in evc.items():
+        print(
+            f"{k:28s} {v['s']:6.2f} {v['frame_camera_s']:8.3f} {v['encode_s']:9.3f} {v['events']:8d} {v['bytes']:9d} {v['outcome']}"
+        )
     tree = "n/a" if sw["peak_rss_tree_mib"] is None else f"{sw['peak_rss_tree_mib']:.0f} MiB"
     print(
         f"\nsweep paper-5.1 {sw['n']} runs x {sw['strategies']} strategies (sampled, {sw['rows']} rows): "

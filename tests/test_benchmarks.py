@@ -24,4 +24,6 @@ def test_benchmark_smoke(tmp_path):
     assert all(v["speedup_vs_mvtb_step"] > 0 for v in res["batch_per_run_frame"].values())
     assert res["sweep"]["rows"] == 8 * 3
     assert all(v["same_outcome_and_images"] for v in res["trigger_runs"].values())
+    assert res["event_camera_runs"]["moving-target/predict"]["outcome"] == "converged"
+    assert all(v["events"] > 0 and v["bytes"] > 0 for v in res["event_camera_runs"].values())
     assert "MVTB IBVS.step" in proc.stdout

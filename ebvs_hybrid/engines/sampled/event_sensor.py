@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.modes import Mode
 from ebvs_hybrid.hybrid.wake import ego_features, motion_gap, target_estimate
 from ebvs_hybrid.jit.ops import NUMPY
@@ -102,13 +103,19 @@ class EventSensorLoop:
     def wake(self, d, t: float, q: np.ndarray):
         """The 0-based mark whose tracked position is more than ``wake_px`` from where the
         controller believes it (ego-motion, :mod:`~ebvs_hybrid.hybrid.wake`) in a free OFF
-        mode at ``t``, or None."""
+        mode at ``t``, or None (also when VVS finds no pose in the last image: a hold run's
+        last image may not give one; then nothing is tested)."""
         aut = self.aut
         if d.mode is Mode.ON or aut.locked(d, t) or d.last_uv is None or d.last_q is None:
             return None
         if self._belief[0] != d.last_t:
-            w = d.wMo_est if d.wMo_est is not None else target_estimate(aut, d.last_uv, d.last_q)
+            try:
+                w = d.wMo_est if d.wMo_est is not None else target_estimate(aut, d.last_uv, d.last_q)
+            except VVSError:  # no pose from the last image: no belief to test, no wake
+                w = None
             self._belief = (d.last_t, w)
+        if self._belief[1] is None:
+            return None
         believed = ego_features(aut, self._belief[1], q)[0]
         gap, i = motion_gap(self.tracked, believed)
         if gap > self.model.wake_px:
