@@ -5,7 +5,8 @@ nothing but the arm moved. For each scenario × strategy, ``--n`` seeded random 
 sweeps' perturbation draws, invalid starts redrawn) run on the sampled engine with the frame
 camera and with the event camera; the table gives the runs with a wake, the wakes, and the
 runs whose outcome or region-event sequence (feature, region, direction) differs from the
-frame camera's (the paper stories kept), with the tracker's largest error.
+frame camera's (the paper stories kept), the runs converged with each camera, and the
+tracker's largest error. On ``moving-target`` the wakes are true ones (the plate is pushed).
 
     .venv/bin/python analysis/event_camera_wakes.py --n 50 [--scenarios paper-5.1,paper-5.2]
 """
@@ -32,7 +33,7 @@ def row(name: str, strategy: str, n: int, seed: int) -> dict:
     ev = sc.replace(sensor=SensorModel(kind="event-camera"))
     draws = draw_valid_perturbations(name, n, seed)
     starts = [sc.q0 + np.radians(dq) for dq, bad in zip(draws.dq, draws.invalid) if not bad]
-    woke = wakes = differ = 0
+    woke = wakes = differ = conv_frame = conv_event = 0
     err = []
     for q0 in starts:
         a = ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled", q0=q0)
@@ -41,6 +42,8 @@ def row(name: str, strategy: str, n: int, seed: int) -> dict:
         woke += s["motion_wakes"] > 0
         wakes += s["motion_wakes"]
         differ += story(a) != story(b)
+        conv_frame += a.converged
+        conv_event += b.converged
         if s["tracker_error_px"]["max"] is not None:
             err.append(s["tracker_error_px"]["max"])
     return {
@@ -50,6 +53,8 @@ def row(name: str, strategy: str, n: int, seed: int) -> dict:
         "runs_woken": int(woke),
         "wakes": int(wakes),
         "story_differs": int(differ),
+        "converged_frame": int(conv_frame),
+        "converged_event": int(conv_event),
         "tracker_max_px": float(np.max(err)) if err else None,
         "tracker_max_median_px": float(np.median(err)) if err else None,
     }
@@ -63,8 +68,10 @@ def main(argv=None):
     p.add_argument("--strategies", default="hold,predict,odometry")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    print("| scenario | strategy | runs | runs woken | wakes | story differs | tracker max px (median) |")
-    print("|---|---|---|---|---|---|---|", flush=True)
+    print(
+        "| scenario | strategy | runs | runs woken | wakes | story differs | converged frame / event | tracker max px (median) |"
+    )
+    print("|---|---|---|---|---|---|---|---|", flush=True)
     rows = []
     for name in a.scenarios.split(","):
         for s in a.strategies.split(","):
@@ -72,7 +79,7 @@ def main(argv=None):
             rows.append(r)
             print(
                 f"| {r['scenario']} | {r['strategy']} | {r['runs']} | {r['runs_woken']} | {r['wakes']} | "
-                f"{r['story_differs']} | {r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f}) |",
+                f"{r['story_differs']} | {r['converged_frame']} / {r['converged_event']} | {r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f}) |",
                 flush=True,
             )
     if a.json:

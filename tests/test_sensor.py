@@ -72,3 +72,11 @@ def test_export_keeps_the_sensor():
     sc = load_scenario("paper-5.2").replace(sensor=SensorModel(kind="event-camera"))
     assert "[sensor]" in scenario_to_toml(sc)
     assert "[sensor]" not in scenario_to_toml(load_scenario("paper-5.2"))  # the default stays implicit
+
+
+def test_event_camera_is_refused_by_the_batch():
+    from ebvs_hybrid.engines.sampled.batch import simulate_batch
+
+    sc = load_scenario("paper-5.2").replace(sensor=SensorModel(kind="event-camera"))
+    with pytest.raises(ModelError, match="sensor.kind"):
+        simulate_batch(sc, n=2, strategy="predict")

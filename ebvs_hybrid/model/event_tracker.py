@@ -3,7 +3,10 @@
 Started from the first image's features. At the end ``t`` of each frame interval the recent
 events (at most ``horizon_s`` old) within ``r_i + margin`` px of mark ``i``'s track (``r_i``
 its disc radius; the track extrapolated from the last position with the last velocity,
-the first reach grown by the distance it moved in the interval and ``search_px``) are fitted by a straight line in time,
+the first reach grown by the distance it moved in the interval and ``search_px``; the first
+selection also takes the interval's events within twice that distance of the last position,
+so that a reversed motion, the command's jump at a switch, is not lost; an event is only
+ever taken by the mark whose last position is nearest) are fitted by a straight line in time,
 
     e_x = a_x + b_x (t_e − t),    e_y = a_y + b_y (t_e − t)      (least squares),
 
@@ -70,16 +73,23 @@ class MarkTracker:
         self.buf = buf = buf[:, -keep:][:, buf[2, -keep:] >= t - self.horizon]
         if buf.shape[1]:
             ex, ey, et = buf[0], buf[1], buf[2] - t
+            # each event belongs to the mark it is nearest to (from the last positions)
+            owner = np.argmin(np.hypot(ex[:, None] - self.uv[0][None, :], ey[:, None] - self.uv[1][None, :]), axis=1)
             for i in range(self.uv.shape[1]):
-                self._fit(i, ex, ey, et, float(radii[i]), t - t_a)
+                self._fit(i, ex, ey, et, float(radii[i]), t - t_a, owner == i)
         return self.uv.copy()
 
-    def _fit(self, i, ex, ey, et, r, dt) -> None:
-        p, v = self.uv[:, i] + self.vel[:, i] * dt, self.vel[:, i].copy()
-        reach = r + self.margin + float(np.hypot(*v)) * dt + self.search
+    def _fit(self, i, ex, ey, et, r, dt, own) -> None:
+        p0 = self.uv[:, i]
+        p, v = p0 + self.vel[:, i] * dt, self.vel[:, i].copy()
+        moved = float(np.hypot(*v)) * dt
+        reach = r + self.margin + moved + self.search
         fitted = None
-        for _ in range(4):
-            idx = np.flatnonzero(np.hypot(ex - p[0] - v[0] * et, ey - p[1] - v[1] * et) < reach)
+        for it in range(4):
+            near = np.hypot(ex - p[0] - v[0] * et, ey - p[1] - v[1] * et) < reach
+            if it == 0:  # and the interval's events around the last position (a reversed motion)
+                near |= (et >= -dt) & (np.hypot(ex - p0[0], ey - p0[1]) < r + self.margin + 2 * moved + self.search)
+            idx = np.flatnonzero(near & own)
             recent = int(np.count_nonzero(et[idx] >= -dt))
             if recent < self.min_new or idx.size < MIN_FIT:
                 break
