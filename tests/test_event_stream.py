@@ -105,3 +105,11 @@ def test_start_at_the_goal_sends_nothing():
 def test_frame_camera_has_no_event_keys(capsys):
     code, out, _ = run(capsys, "simulate", "paper-5.2", "--strategy", "ibvs", "--engine", "sampled", "--json")
     assert code == 0 and "event_camera_events" not in json.loads(out)
+
+
+def test_table_output_has_the_event_camera_line(capsys):
+    code, out, _ = run(
+        capsys, "simulate", "moving-target", "--strategy", "odometry", "--engine", "sampled", "--sensor", "event-camera"
+    )
+    assert code == 0
+    assert "converged" in out and "motion wakes" in out.splitlines()[-1]

@@ -63,6 +63,12 @@ def cmd_simulate(a):
         print(dumps({**m, **extra}))
     else:
         print(format_table([m]))
+        if "event_camera_events" in m:
+            e = m["tracker_error_px"]
+            print(
+                f"event camera: {m['event_camera_events']} events, {m['event_camera_bytes']} bytes (AEDAT4, LZ4), "
+                f"tracker error max {e['max']:.2f} px, rms {e['rms']:.2f} px, {m['motion_wakes']} motion wakes"
+            )
         for value in extra.values():
             print(dumps(value))
     return 0
