@@ -11,14 +11,15 @@ features the controller believes *from the arm's own motion* (ego-motion, as Vas
 
 (``ŵMo`` the target pose estimated once at the last image ``p_s`` taken at joints ``q_s``:
 odometry's estimate, :func:`target_estimate`; ``q`` the joint readings). A gap
-``‖s_track − s_ego‖∞ > wake_px`` is an event: the automaton jumps to ON as at a region
-crossing, logged with region ``motion`` (``event = true``; feature: the mark with the
+``‖s_track − s_ego‖∞ > wake_px`` on ``WAKE_FRAMES = 2`` frames in a row is an event: the
+automaton jumps to ON as at a region crossing, logged with region ``motion`` (``event = true``; feature: the mark with the
 largest gap). The dwell lock applies as to every switch.
 
 Why the arm's own motion does not wake it: ``s_ego`` moves with the camera, so on a static
 target (and the controller's true calibration) ``s_ego`` is where the marks are, whatever
 the OFF mode commands (a held twist, a predicted path, odometry); the gap is the tracker's
-error alone, which stays below ``wake_px``. The belief is not the OFF mode's own features
+error alone, which stays below ``wake_px`` (1-2 px; it can pass it for one frame where the
+image motion turns sharply, at a switch on a violent start: hence the two frames). The belief is not the OFF mode's own features
 (the predicted ``s(τ)`` of eq. 10 drifts from the real ones as the arm follows it:
 ``prediction_error_px`` reaches tens of pixels on paper-5.2, and would wake it at once).
 
@@ -43,9 +44,10 @@ from ebvs_hybrid.hybrid.regions import Crossing
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo.vvs import estimate_pose
 
-__all__ = ["WAKE_REGION", "target_estimate", "ego_features", "motion_gap", "wake_jump"]
+__all__ = ["WAKE_REGION", "WAKE_FRAMES", "target_estimate", "ego_features", "motion_gap", "wake_jump"]
 
 WAKE_REGION = "motion"  # the region a wake is logged with
+WAKE_FRAMES = 2  # frames in a row the gap must stay above wake_px (a tracker's one-frame slip does not wake)
 
 
 def target_estimate(aut, uv, q) -> np.ndarray:

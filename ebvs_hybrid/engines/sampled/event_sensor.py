@@ -25,7 +25,7 @@ import numpy as np
 
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.hybrid.wake import ego_features, motion_gap, target_estimate
+from ebvs_hybrid.hybrid.wake import WAKE_FRAMES, ego_features, motion_gap, target_estimate
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.event_camera import EVENT_DTYPE, EventCamera
@@ -55,6 +55,7 @@ class EventSensorLoop:
         self.radius_px: list[float] = [float(np.mean(r[0]))]
         self._belief: tuple = (None, None)  # (last image time, ŵMo)
         self.wakes = 0
+        self.over = 0  # the frames in a row with the gap above wake_px (WAKE_FRAMES wake)
 
     def project(self, times: np.ndarray, Q: np.ndarray):
         """The marks' centres ``(m, 2, N)`` and disc radii ``(m, N)`` px at the joints ``Q``
@@ -103,10 +104,11 @@ class EventSensorLoop:
     def wake(self, d, t: float, q: np.ndarray):
         """The 0-based mark whose tracked position is more than ``wake_px`` from where the
         controller believes it (ego-motion, :mod:`~ebvs_hybrid.hybrid.wake`) in a free OFF
-        mode at ``t``, or None (also when VVS finds no pose in the last image: a hold run's
+        mode at ``t``, the ``WAKE_FRAMES``-th frame in a row, or None (also when VVS finds no pose in the last image: a hold run's
         last image may not give one; then nothing is tested)."""
         aut = self.aut
         if d.mode is Mode.ON or aut.locked(d, t) or d.last_uv is None or d.last_q is None:
+            self.over = 0
             return None
         if self._belief[0] != d.last_t:
             try:
@@ -115,11 +117,14 @@ class EventSensorLoop:
                 w = None
             self._belief = (d.last_t, w)
         if self._belief[1] is None:
+            self.over = 0
             return None
         believed = ego_features(aut, self._belief[1], q)[0]
         gap, i = motion_gap(self.tracked, believed)
-        if gap > self.model.wake_px:
+        self.over = self.over + 1 if gap > self.model.wake_px else 0
+        if self.over >= WAKE_FRAMES:
             self.wakes += 1
+            self.over = 0
             return i
         return None
 
