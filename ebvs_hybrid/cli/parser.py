@@ -16,9 +16,11 @@ from ebvs_hybrid.cli.args import (
     add_uncertainty_arguments,
     strategy_help,
 )
+from ebvs_hybrid.cli.dataload_cmd import add_dataload
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
+from ebvs_hybrid.model.sensor import Sensor
 from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.servo.prediction import PredictionPath
 
@@ -30,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(sub)
     _add_simulate(sub)
     add_commands(sub, strategy_help())
+    add_dataload(sub)
     _add_linear(sub)
     _add_demo(sub)
     _add_reproduce(sub)
@@ -81,6 +84,12 @@ def _add_simulate(sub) -> None:
         choices=[x.value for x in PredictionPath],
         help="the blind path: eq. (7)-(8) as written (seed) or the camera centre on a line; default: the scenario's",
     )
+    s.add_argument(
+        "--sensor",
+        default=None,
+        choices=[x.value for x in Sensor],
+        help="frame, or event-camera (emulated from the [sensor] table; sampled engine): default the scenario's",
+    )
     add_uncertainty_arguments(s)
     add_trigger_arguments(s)
     add_actuator_arguments(s)
@@ -95,7 +104,10 @@ def _add_simulate(sub) -> None:
         action="store_true",
         help="add a 'certificates' object: frame steps vs the band, the hysteresis dwell bound, V = |s - s*|^2 in ON",
     )
-    s.add_argument("--out", help="write metrics.json, trajectory.csv and crossings.csv here")
+    s.add_argument(
+        "--out",
+        help="write metrics.json, trajectory.csv and crossings.csv here (and events.aedat4 with an event camera)",
+    )
     s.set_defaults(func=commands.cmd_simulate)
 
 
