@@ -60,11 +60,12 @@ def _same_frames(a, b):
 # ------------------------------------------------------------------ what is covered
 def test_coverage_follows_the_flows_each_plugin_declares():
     covered = {p.name for p in plugins() if strategy_not_covered(p.name) is None}
-    assert covered == {"ibvs", "hold", "predict", "periodic", "threshold", "self-triggered"}
+    assert covered == {"ibvs", "hold", "predict", "odometry", "periodic", "threshold", "self-triggered"}
     for p in plugins():
         assert (p.name in covered) == (p.flows() <= KERNEL_FLOWS)
     assert ebvs_hybrid.hybrid.strategies.plugin("predict").flows() == {Flow.IBVS, Flow.STRAIGHT_PATH}
-    for name in ("odometry", "predict-fov"):  # their own views: the reference backends only
+    assert ebvs_hybrid.hybrid.strategies.plugin("odometry").flows() == {Flow.IBVS, Flow.ODOMETRY}
+    for name in ("predict-fov",):  # its own view: the reference backends only
         assert "own-view" in strategy_not_covered(name)
         sc = ebvs_hybrid.load_scenario("paper-5.1")
         assert select_backend("auto", sc, name).name == "reference"
@@ -129,6 +130,67 @@ def test_batches_of_trigger_rules(strategy):
         else:
             assert np.array_equal(fast.metrics[key], v), key
     assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+
+
+# ------------------------------------------------------------------------ odometry
+ODOMETRY_OPTIONS = {
+    "default": {},
+    "hand-eye-error": dict(
+        uncertainty=Uncertainty(emc_translation_error_m=(0.004, -0.002, 0.003), emc_rpy_error_deg=(1.0, -0.5, 0.8))
+    ),
+    "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
+}
+
+
+@pytest.mark.parametrize("option", ODOMETRY_OPTIONS)
+@pytest.mark.parametrize("name", PAPER)
+def test_odometry_on_the_sampled_engine(name, option):
+    """The law on servo.odometry's prediction (the estimate its reset leaves, the kernel's input
+    pe): the paper start and random ones, compiled and vm against the reference."""
+    for i, sc in enumerate(_starts(name, 3 if option == "default" else 1)):
+        sc = sc.replace(**ODOMETRY_OPTIONS[option])
+        assert select_backend("auto", sc, "odometry").name == "compiled"
+        ref = run_sampled(sc, "odometry", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_ODOMETRY"] > 0 or i > 0  # the paper start goes blind
+        for backend in ("compiled", "vm"):
+            _same_frames(run_sampled(sc, "odometry", backend=backend), ref)
+
+
+def test_odometry_in_a_batch(paper51):
+    """simulate_batch on the compiled kernel: the reference batch's metrics (OFF_ODOMETRY's time
+    included) and crossings, and those of the single runs."""
+    q0s = np.array([s.q0 for s in _starts("paper-5.1", 4, seed=6)])
+    ref = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="reference")
+    fast = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="compiled")
+    assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
+    for key, v in ref.metrics.items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(fast.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
+        else:
+            assert np.array_equal(fast.metrics[key], v), key
+    assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    assert np.nanmax(fast.metrics["time_in_mode_OFF_ODOMETRY"]) > 0
+    for i, q0 in enumerate(q0s[:2]):
+        one = run_sampled(paper51.replace(q0=q0), "odometry", backend="compiled")
+        assert fast.metrics["outcome"][i] == one.outcome and fast.metrics["frames"][i] == one.frames
+
+
+@pytest.mark.parametrize("option", ODOMETRY_OPTIONS)
+@pytest.mark.parametrize("name", PAPER)
+def test_odometry_on_the_continuous_engine(name, option):
+    starts = _starts(name, 1) if option == "default" else [ebvs_hybrid.load_scenario(name)]
+    for i, sc in enumerate(starts):
+        sc = sc.replace(**ODOMETRY_OPTIONS[option])
+        aut = Automaton(sc, "odometry")
+        assert select_model("auto", aut).name == "compiled"
+        ref = run_continuous(sc, "odometry", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_ODOMETRY"] > 0 or i > 0  # the paper start goes blind
+        for fast in (
+            run_continuous(sc, "odometry"),
+            run_continuous(sc, "odometry", backend="compiled", integrator="solve_ivp"),
+        ):
+            assert_same_arc(ref, fast, aut)  # events located by root finding: their times to 1e-9
+            assert fast.images_processed == ref.images_processed
 
 
 # ---------------------------------------------------------- a user's plug-in (docs/extending.md)

@@ -5,20 +5,22 @@ A strategy plug-in declares the flows of its modes (:meth:`StrategyPlugin.flows
 :class:`~ebvs_hybrid.hybrid.strategies.base.Flow`); the kernels of both engines (the sampled
 engine's frame kernel, the continuous engine's flow kernel) compute :data:`KERNEL_FLOWS`: ON's
 law on the measured image, ``OFF_HOLD``'s held twist (the camera twist ``v_last``, or the
-base-frame flange twist ``v_hold``) and ``OFF_PREDICT``'s law on a straight-path predictor.
+base-frame flange twist ``v_hold``), ``OFF_PREDICT``'s law on a straight-path predictor and
+``OFF_ODOMETRY``'s law on the odometry prediction (:func:`~ebvs_hybrid.servo.odometry.odometry_points`
+of the estimated world points the reset leaves; a kernel traces it only for a strategy with that flow).
 Everything else a plug-in does is the drivers', for every backend: its reset
 (``Automaton.enter``, whose result the drivers write into the kernel's inputs), its image clock
 (a trigger rule's sampler) and its detector lock. So a plug-in is covered by what it is
 written against, never by its name: ``periodic``, ``threshold`` and ``self-triggered`` (ON and
 the held camera twist) and a user's plug-in with ``OFF_HOLD`` and a reset of its own are, as
-``ibvs``, ``hold`` and ``predict``; ``odometry`` and ``predict-fov`` (their own views) are not.
+``ibvs``, ``hold``, ``predict`` and ``odometry``; ``predict-fov`` (its own view) is not.
 
 Example
 -------
 >>> strategy_not_covered("threshold") is None
 True
->>> strategy_not_covered("odometry")
-'strategy odometry flows on own-view in OFF_ODOMETRY (the kernels have ibvs, held-twist, straight-path)'
+>>> strategy_not_covered("predict-fov")
+'strategy predict-fov flows on own-view in OFF_PREDICT (the kernels have ibvs, held-twist, straight-path, odometry)'
 """
 
 from __future__ import annotations
@@ -26,9 +28,9 @@ from __future__ import annotations
 from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.hybrid.strategies.base import Flow
 
-__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "uncertainty_not_covered"]
+__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "uncertainty_not_covered", "odometry_flow"]
 
-KERNEL_FLOWS = frozenset({Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH})  # what both kernels compute
+KERNEL_FLOWS = frozenset({Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH, Flow.ODOMETRY})  # what both kernels compute
 
 
 def strategy_not_covered(strategy) -> str | None:
@@ -42,6 +44,18 @@ def strategy_not_covered(strategy) -> str | None:
     return (
         f"strategy {p.name} flows on {', '.join(sorted(f.value for f in missing))} in {mode} (the kernels have {have})"
     )
+
+
+def odometry_flow(aut) -> bool:
+    """Whether the automaton's plug-in flows on ``Flow.ODOMETRY`` (its kernels then trace the
+    odometry prediction and take the estimated world points as an input).
+
+    >>> from ebvs_hybrid.hybrid.automaton import Automaton
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> odometry_flow(Automaton(load_scenario("paper-5.1"), "odometry"))
+    True
+    """
+    return Flow.ODOMETRY in aut.plugin.flows()
 
 
 def uncertainty_not_covered(unc, engine: str) -> str | None:

@@ -55,10 +55,11 @@ import numpy as np
 
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
+from ebvs_hybrid.engines.compiled_coverage import odometry_flow
 from ebvs_hybrid.hybrid import regions
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
 from ebvs_hybrid.model import geometry, robot
-from ebvs_hybrid.servo import control, path_params, uncertainty
+from ebvs_hybrid.servo import control, odometry, path_params, uncertainty
 
 __all__ = [
     "ContinuousSpec",
@@ -72,6 +73,7 @@ __all__ = [
     "POINT_OUTPUTS",
     "MODE_LAYOUT",
     "MODE_SIZE",
+    "mode_size",
     "N_EXTRAS",
     "SIGMA_DLS",
 ]
@@ -92,7 +94,15 @@ MODE_LAYOUT = {
     "ts": 37,
     "vo": slice(38, 44),
 }
-MODE_SIZE = 44
+MODE_SIZE = 44  # and with the odometry flow the estimated world points ŵMo P_o (3N) after it: mode_size
+
+
+def mode_size(spec) -> int:
+    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, and ``3N`` more (the
+    odometry's estimated world points, ``X1..XN, Y1..YN, Z1..ZN``) with the odometry flow."""
+    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0)
+
+
 POINT_OUTPUTS = (
     "qd",
     "v",
@@ -133,6 +143,7 @@ class ContinuousSpec:
     cam_model: tuple | None = None  # the controller's intrinsics (focal error), None: cam
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
     cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
+    odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -177,6 +188,7 @@ class ContinuousSpec:
             ),
             depth_scale=float(aut.depth_scale),
             cMe_model=kp.hand_eye_model(sc),
+            odometry=odometry_flow(aut),
         )
 
     @property
@@ -201,6 +213,21 @@ class ContinuousSpec:
 
 
 # ------------------------------------------------------------------------ flow and point
+def _predicted_points(ops, spec, t, q, m):
+    """The camera-frame points of the law where ``pred`` is set: the straight path's at ``α =
+    1 - exp(-max(t - t_0, 0)/β)`` (OFF_PREDICT), or with the spec's ``odometry`` those of the
+    estimated world points after :data:`MODE_SIZE` seen from the controller's chain at ``q``."""
+    L = MODE_LAYOUT
+    if spec.odometry:
+        N = spec.npts
+        pe = m[MODE_SIZE : MODE_SIZE + 3 * N]
+        cMe = spec.cMe if spec.cMe_model is None else spec.cMe_model
+        return odometry.odometry_points(ops, spec.links, cMe, q, [pe[:N], pe[N : 2 * N], pe[2 * N :]])
+    tau = ops.fmax(t - m[L["t0"]], 0.0)
+    alpha = -ops.expm1(-(tau / m[L["beta"]]))
+    return path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
+
+
 def flow_math(ops, spec, t, q, m) -> dict:
     """The flow at ``(t, q)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it computed on
     the way (kinematics, true image)."""
@@ -209,9 +236,7 @@ def flow_math(ops, spec, t, q, m) -> dict:
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
     X, Y, Z = kp.transform(R, p, spec.P_w)
     u, v = kp.project(spec.cam, X, Y, Z)
-    tau = ops.fmax(t - m[L["t0"]], 0.0)
-    alpha = -ops.expm1(-(tau / m[L["beta"]]))
-    Xp, Yp, Zp = path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
+    Xp, Yp, Zp = _predicted_points(ops, spec, t, q, m)
     up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
     us = [ops.where(pred, up[j], u[j]) for j in range(N)]

@@ -19,13 +19,13 @@ import threading
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.flow_kernel import (
-    MODE_SIZE,
     N_EXTRAS,
     POINT_OUTPUTS,
     STEP_INPUTS,
     STEP_OUTPUTS,
     ContinuousSpec,
     dense_math,
+    mode_size,
     point_math,
     row_layout,
     step_math,
@@ -53,12 +53,12 @@ class ContinuousKernel:
             "t": 1,
             "h": 1,
             "prev": self.layout["size"],
-            "m": MODE_SIZE,
+            "m": mode_size(spec),
             "par": 5,
             "shift": 2 * N,
             "dir": 2 * N + N_EXTRAS,
         }
-        self.m = np.zeros(MODE_SIZE)
+        self.m = np.zeros(mode_size(spec))
         self.t, self.q = np.zeros(1), np.zeros(n)
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
         self.s_in = {k: (self.m if k == "m" else np.zeros(z)) for k, z in sizes.items()}
@@ -92,7 +92,7 @@ def trace(spec: ContinuousSpec):
     n, N = spec.n, spec.npts
     el = lambda x: [x[i] for i in range(x.numel())]
     vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])
-    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", MODE_SIZE)
+    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", mode_size(spec))
     pt = point_math(ops, spec, t, el(q), el(m))
     point = ca.Function(
         "ebvs_cpoint",
@@ -106,7 +106,7 @@ def trace(spec: ContinuousSpec):
         "t": 1,
         "h": 1,
         "prev": row_layout(n, N)["size"],
-        "m": MODE_SIZE,
+        "m": mode_size(spec),
         "par": 5,
         "shift": 2 * N,
         "dir": 2 * N + N_EXTRAS,

@@ -5,8 +5,9 @@ as arrays with one column per active run: the backends' inputs in the compiled k
 (:func:`~ebvs_hybrid.engines.codegen.frame_kernel.input_names`: joints, membership, mode selectors, held
 command, path parameters, α, retreat depth, the smoothing's switch time and offset, the frame's pixel noise, the moving target's points) and the automaton's bookkeeping (mode, jump
 counter, lock, the last processed image and its command, the prediction's start time), plus
-per-run objects only the reference backend reads (predictors, odometry estimates, the
-smoothing offset). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
+per-run objects the reference backend reads (predictors, odometry estimates, the
+smoothing offset; :meth:`RunStates.store` writes the kernels' forms of the first two, the
+path parameters ``pp`` and the estimated world points ``pe``). :meth:`RunStates.state_of` and :meth:`RunStates.store` convert one
 column from and to a ``DiscreteState``.
 
 :func:`apply_jumps` is the jump of many runs at one frame: the rules of
@@ -26,11 +27,13 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import SELECTORS, input_names
+from ebvs_hybrid.engines.compiled_coverage import odometry_flow
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
 from ebvs_hybrid.hybrid.termination import CODES
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo import odometry
 from ebvs_hybrid.servo.control import HoldFrame
 from ebvs_hybrid.servo.path_params import (
     IDENTITY_PATH,
@@ -47,6 +50,7 @@ __all__ = ["RunStates", "apply_jumps", "vector_resets_cover", "OUTCOME_CODES"]
 
 OUTCOME_CODES = CODES  # an outcome's integer code (ebvs_hybrid.hybrid.termination); 0: the run goes on
 _SEL = {name: i for i, name in enumerate(SELECTORS)}
+_PREDICTED = (Mode.OFF_PREDICT, Mode.OFF_ODOMETRY)  # the kernels' selector pred: the law on predicted features
 _ARRAYS = ("mode", "j", "locked_until", "t_entry", "pred_t0", "has_pred", "last_t", "images", "run")
 _COLUMNS = ("last_uv", "last_q", "v_last")
 _OBJECTS = ("predictor", "wMo_est", "v_offset", "v_hold", "current")
@@ -66,6 +70,7 @@ class RunStates:
     sm: np.ndarray
     nz: np.ndarray
     pw: np.ndarray
+    pe: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -85,7 +90,9 @@ class RunStates:
         A, n, npts = q0s.shape[0], sc.q0.shape[0], sc.s_star.shape[1]
         self.aut = aut
         # the kernel's inputs (KernelSpec.inputs: the options' rows only where they are read)
-        self.inputs = input_names(bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px), sc.target_motion is not None)
+        self.inputs = input_names(
+            bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px), sc.target_motion is not None, odometry_flow(aut)
+        )
         # the float rows in one block (views: one allocation for a single run)
         rows = {
             "q": n,
@@ -103,7 +110,8 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
-        rows.update({k: z for k, z in (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts)) if k in self.inputs})
+        opts = (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts), ("pe", 3 * npts))
+        rows.update({k: z for k, z in opts if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
         for name, z in rows.items():
@@ -242,13 +250,15 @@ class RunStates:
             self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
         if self.current[c] is not None:
             self.current[c] = d
+        if d.wMo_est is not None and d.wMo_est is not self.wMo_est[c] and "pe" in self.inputs:
+            self.pe[:, c] = odometry.world_points(d.wMo_est, self.aut.scenario.P_o).ravel()  # the kernels' form
         self.predictor[c], self.wMo_est[c], self.v_offset[c] = d.predictor, d.wMo_est, d.v_offset
         self.v_hold[c] = d.v_hold
         if d.v_last is not None:  # a reset may change the held command (a plug-in's own enter)
             self.v_last[:, c] = d.v_last
         self.has_pred[c] = d.predictor is not None
         hold = d.mode is Mode.OFF_HOLD
-        self.sel[_SEL["hold"], c], self.sel[_SEL["pred"], c] = hold, d.mode is Mode.OFF_PREDICT
+        self.sel[_SEL["hold"], c], self.sel[_SEL["pred"], c] = hold, d.mode in _PREDICTED
         # Automaton.held_twist: the base-frame flange twist v_hold where the reset set one
         # (hold with hold_frame "base"), else the camera twist v_last (a trigger rule's hold)
         base = hold and d.v_hold is not None
@@ -267,7 +277,7 @@ class RunStates:
     def _selectors(self, cols):
         m = self.mode[cols]
         self.sel[_SEL["hold"], cols] = m == jumps.HOLD
-        self.sel[_SEL["pred"], cols] = m == jumps.PREDICT
+        self.sel[_SEL["pred"], cols] = (m == jumps.PREDICT) | (m == jumps.ODOMETRY)
         self.sel[_SEL["hold_base"], cols] = (m == jumps.HOLD) & self._hold_base
 
 

@@ -29,7 +29,9 @@ registered once (:func:`ebvs_hybrid.hybrid.strategies.register`), with:
    (``Flow.HELD_TWIST``: ``Automaton.held_twist`` of the state its reset left, ``v_last`` or
    the base-frame ``v_hold``), any other on its own view (``Flow.OWN_VIEW``, which only the
    reference backends evaluate). ``predict`` declares ``Flow.STRAIGHT_PATH`` (its view is
-   the straight-path predictor of ``Automaton.straight_predictor``).
+   the straight-path predictor of ``Automaton.straight_predictor``), ``odometry``
+   ``Flow.ODOMETRY`` (its view is :func:`~ebvs_hybrid.servo.odometry.odometry_points` of the
+   estimate ``d.wMo_est`` its reset leaves).
 
 The compiled backends of both engines cover a plug-in whose flows the kernels have, whatever
 its reset, sampler or detector lock: the drivers apply those for every backend (the resets
@@ -62,10 +64,15 @@ class Flow(str, Enum):
     IBVS = "ibvs"  # ON: the law on the measured image (eq. 1); every plug-in's
     HELD_TWIST = "held-twist"  # OFF_HOLD: Automaton.held_twist (v_last, or the base-frame v_hold)
     STRAIGHT_PATH = "straight-path"  # OFF_PREDICT: the law on d.predictor, Automaton.straight_predictor's
+    ODOMETRY = "odometry"  # OFF_ODOMETRY: the law on servo.odometry's prediction from d.wMo_est and the joints
     OWN_VIEW = "own-view"  # the plug-in's own view: the reference backends only
 
 
-_FLOW_MODE = {Flow.HELD_TWIST: Mode.OFF_HOLD, Flow.STRAIGHT_PATH: Mode.OFF_PREDICT}  # the mode a flow is of
+_FLOW_MODE = {
+    Flow.HELD_TWIST: Mode.OFF_HOLD,
+    Flow.STRAIGHT_PATH: Mode.OFF_PREDICT,
+    Flow.ODOMETRY: Mode.OFF_ODOMETRY,
+}  # the mode a flow is of
 
 
 @dataclass(frozen=True)
