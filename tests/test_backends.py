@@ -144,10 +144,7 @@ def test_backend_names_and_refusals():
     sc = load_scenario("paper-5.2")
     with pytest.raises(ModelError, match="backend: got 'gpu'; allowed: one of auto, compiled, vm, reference"):
         run_sampled(sc, "hold", backend="gpu")
-    for strategy, changes, why in (
-        ("odometry", {}, "strategy odometry"),
-        ("predict-fov", {}, "strategy predict-fov"),
-    ):
+    for strategy, changes, why in (("predict-fov", {}, "strategy predict-fov"),):
         s = sc.replace(**changes)
         assert not CompiledBackend.covers(s, strategy)
         with pytest.raises(ModelError, match=f"backend: got 'vm'; allowed: a backend that covers this run \\(.*{why}"):

@@ -31,7 +31,7 @@ from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
 STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
-COVERED = {(s, st) for s in ("paper-5.1", "paper-5.2", "zeno-edge") for st in ("ibvs", "hold", "predict")}
+COVERED = {(s, st) for s in ("paper-5.1", "paper-5.2", "zeno-edge") for st in ("ibvs", "hold", "predict", "odometry")}
 
 
 def _runs(sc, st):
