@@ -144,12 +144,26 @@ def test_backend_names_and_refusals():
     sc = load_scenario("paper-5.2")
     with pytest.raises(ModelError, match="backend: got 'gpu'; allowed: one of auto, compiled, vm, reference"):
         run_sampled(sc, "hold", backend="gpu")
-    for strategy, changes, why in (("predict-fov", {}, "strategy predict-fov"),):
-        s = sc.replace(**changes)
-        assert not CompiledBackend.covers(s, strategy)
-        with pytest.raises(ModelError, match=f"backend: got 'vm'; allowed: a backend that covers this run \\(.*{why}"):
-            run_sampled(s, strategy, backend="vm")
-        assert run_sampled(s, strategy, backend="auto").frames == run_sampled(s, strategy, backend="reference").frames
+    from ebvs_hybrid.hybrid.modes import Mode, Strategy
+    from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
+
+    @dataclasses.dataclass(frozen=True)
+    class Peek(StrategyPlugin):  # OFF_HOLD with a view of its own: the reference backends only
+        def view(self, aut, d, t, obs):
+            return aut.measured_view(obs)
+
+    register(Peek("peek", Mode.OFF_HOLD, "peek", "k"))
+    try:
+        assert not CompiledBackend.covers(sc, "peek")
+        with pytest.raises(
+            ModelError, match="backend: got 'vm'; allowed: a backend that covers this run \\(.*strategy peek"
+        ):
+            run_sampled(sc, "peek", backend="vm")
+        assert run_sampled(sc, "peek", backend="auto").frames == run_sampled(sc, "peek", backend="reference").frames
+    finally:
+        REGISTRY.pop("peek")
+        Strategy._members.pop("peek")
+        delattr(Strategy, "PEEK")
     with pytest.raises(ModelError, match="backend"):  # the continuous engine's backends: auto, reference, compiled
         ebvs_hybrid.simulate(sc, "hold", engine="continuous", backend="vm")
     r = ebvs_hybrid.simulate(sc, "hold", engine="sampled", backend="reference")

@@ -142,7 +142,7 @@ def test_batch_draws_as_the_sweep_and_checks_its_arguments():
     with pytest.raises(ModelError):
         simulate_batch("paper-5.2", q0=np.zeros((3, 5)))
     with pytest.raises(ModelError, match="backend"):
-        simulate_batch("paper-5.2", n=2, strategy="predict-fov", backend="compiled")
+        simulate_batch("paper-5.2", n=2, strategy="predict-fov", backend="gpu")
     assert ebvs_hybrid.simulate_batch is simulate_batch
 
 

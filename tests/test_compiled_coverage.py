@@ -60,16 +60,16 @@ def _same_frames(a, b):
 # ------------------------------------------------------------------ what is covered
 def test_coverage_follows_the_flows_each_plugin_declares():
     covered = {p.name for p in plugins() if strategy_not_covered(p.name) is None}
-    assert covered == {"ibvs", "hold", "predict", "odometry", "periodic", "threshold", "self-triggered"}
+    assert covered == {p.name for p in plugins()}  # every built-in strategy
     for p in plugins():
         assert (p.name in covered) == (p.flows() <= KERNEL_FLOWS)
     assert ebvs_hybrid.hybrid.strategies.plugin("predict").flows() == {Flow.IBVS, Flow.STRAIGHT_PATH}
     assert ebvs_hybrid.hybrid.strategies.plugin("odometry").flows() == {Flow.IBVS, Flow.ODOMETRY}
-    for name in ("predict-fov",):  # its own view: the reference backends only
-        assert "own-view" in strategy_not_covered(name)
-        sc = ebvs_hybrid.load_scenario("paper-5.1")
-        assert select_backend("auto", sc, name).name == "reference"
-        assert select_model("auto", Automaton(sc, name)).name == "reference"
+    assert ebvs_hybrid.hybrid.strategies.plugin("predict-fov").flows() == {Flow.IBVS, Flow.PLANNED_PATH}
+    sc = ebvs_hybrid.load_scenario("paper-5.1")
+    for name in covered:
+        assert select_backend("auto", sc, name).name == "compiled"
+        assert select_model("auto", Automaton(sc, name)).name == "compiled"
 
 
 def test_an_off_flow_of_another_mode_is_a_one_line_error():
@@ -191,6 +191,25 @@ def test_odometry_on_the_continuous_engine(name, option):
         ):
             assert_same_arc(ref, fast, aut)  # events located by root finding: their times to 1e-9
             assert fast.images_processed == ref.images_processed
+
+
+# --------------------------------------------------------------------- predict-fov
+@pytest.mark.parametrize("name", PAPER)
+def test_predict_fov_on_both_engines(name):
+    """The plan is the reset's (IPOPT, on every backend); the prediction along it the kernels'
+    planned path: the paper start (on paper-5.1 the plan bends the path) and a random one."""
+    for i, sc in enumerate(_starts(name, 1, seed=8)):
+        ref = run_sampled(sc, "predict-fov", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_PREDICT"] > 0 or i > 0
+        _same_frames(run_sampled(sc, "predict-fov", backend="compiled"), ref)
+        aut = Automaton(sc, "predict-fov")
+        cref = run_continuous(sc, "predict-fov", backend="reference")
+        fast = run_continuous(sc, "predict-fov")
+        assert_same_arc(cref, fast, aut)
+        assert fast.images_processed == cref.images_processed
+        for a, b in zip(fast.diagnostics["fov_plans"], cref.diagnostics["fov_plans"], strict=True):
+            assert a["planned"] == b["planned"] and a["planned_margin_px"] == pytest.approx(b["planned_margin_px"])
+    assert Automaton(sc, "predict-fov").plugin.off_flow is Flow.PLANNED_PATH
 
 
 # ---------------------------------------------------------- a user's plug-in (docs/extending.md)

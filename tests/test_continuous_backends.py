@@ -31,7 +31,11 @@ from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
 STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
-COVERED = {(s, st) for s in ("paper-5.1", "paper-5.2", "zeno-edge") for st in ("ibvs", "hold", "predict", "odometry")}
+COVERED = {
+    (s, st)
+    for s in ("paper-5.1", "paper-5.2", "zeno-edge")
+    for st in ("ibvs", "hold", "predict", "odometry", "predict-fov")
+}
 
 
 def _runs(sc, st):

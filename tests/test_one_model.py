@@ -75,6 +75,10 @@ def _perturbed(name, f):
         return lambda ops, pp, alpha, cl: (lambda Rt: (Rt[0], [Rt[1][0] + 0.01 * alpha, *Rt[1][1:]]))(
             f(ops, pp, alpha, cl)
         )
+    if name == "planned path":
+        return lambda ops, pp, alpha, delta, cl=False: (lambda Rt: (Rt[0], [Rt[1][0] + 0.01 * alpha, *Rt[1][1:]]))(
+            f(ops, pp, alpha, delta, cl)
+        )
     if name == "odometry prediction":
         return lambda ops, links, cMe, q, wP: (lambda P: ([P[0][0] + 2e-3, *P[0][1:]], P[1], P[2]))(
             f(ops, links, cMe, q, wP)
@@ -101,6 +105,7 @@ RUNS = {
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "odometry prediction": ("paper-5.1", "odometry", ("sampled", "continuous")),
+    "planned path": ("paper-5.1", "predict-fov", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),
 }
 DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))

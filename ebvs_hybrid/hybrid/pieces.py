@@ -59,6 +59,12 @@ PIECES = (
     Piece("joint rates", "q̇ = cJ⁺ v_c by damped least squares", "ebvs_hybrid.model.robot", "rates"),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(
+        "planned path",
+        "exp(δ(α)^) cMo_line(α), δ linear between the planner's waypoints (predict-fov)",
+        "ebvs_hybrid.servo.fov_path",
+        "planned_path_pose",
+    ),
+    Piece(
         "odometry prediction",
         "P̂_c = cMw(q) ŵMo oP with the controller's kinematics (odometry)",
         "ebvs_hybrid.servo.odometry",

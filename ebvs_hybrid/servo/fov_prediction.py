@@ -8,8 +8,9 @@ camera displacement ``δ(α) ∈ R⁶`` (a twist in the camera frame, zero at bo
 
     cMo(α) = exp(δ(α)) · cMo_line(α)
 
-``δ`` is piecewise linear over ``K + 1`` waypoints ``α_k = k/K`` and chosen by CasADi's
-``Opti`` with IPOPT:
+``δ`` is piecewise linear over ``K + 1`` waypoints ``α_k = k/K`` (the path is
+:func:`~ebvs_hybrid.servo.fov_path.planned_path_pose`, the one definition the predictor, the
+compiled kernels and the constraints below evaluate) and chosen by CasADi's ``Opti`` with IPOPT:
 
     minimise   Σ_k ‖W δ_k‖² + w_s Σ_k ‖δ_{k+1} - δ_k‖²
     subject to δ_0 = δ_K = 0,
@@ -36,24 +37,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.jit.ops import NUMPY, CasadiOps
+from ebvs_hybrid.model import camera as camera_model
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo import fov_path
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
 __all__ = ["FovPredictor"]
-
-
-def _exp_twist_sym(ca, xi):
-    """SE(3) exponential of a CasADi 6-vector (Rodrigues; safe at zero rotation)."""
-    v, w = xi[:3], xi[3:]
-    th2 = ca.dot(w, w)
-    th = ca.sqrt(th2 + 1e-16)
-    W = ca.skew(w)
-    A = ca.sin(th) / th
-    B = (1 - ca.cos(th)) / (th2 + 1e-16)
-    C = (th - ca.sin(th)) / (th2 * th + 1e-24)
-    R = ca.DM.eye(3) + A * W + B * (W @ W)
-    V = ca.DM.eye(3) + B * W + C * (W @ W)
-    return R, V @ v
 
 
 class FovPredictor:
@@ -61,7 +51,17 @@ class FovPredictor:
     predicted features and the border band; same interface as
     :class:`~ebvs_hybrid.servo.prediction.FeaturePredictor`."""
 
-    def __init__(self, camera, P_o, cMo_start, cMo_end, beta, regions, margin_px: float = 15.0, waypoints: int = 16):
+    def __init__(
+        self,
+        camera,
+        P_o,
+        cMo_start,
+        cMo_end,
+        beta,
+        regions,
+        margin_px: float = 15.0,
+        waypoints: int = fov_path.WAYPOINTS,
+    ):
         self.line = FeaturePredictor(camera, P_o, cMo_start, cMo_end, beta)
         self.camera, self.P_o, self.beta = camera, np.asarray(P_o, dtype=float), float(beta)
         self.regions, self.margin_px, self.K = regions, float(margin_px), int(waypoints)
@@ -69,7 +69,9 @@ class FovPredictor:
         self.delta = np.zeros((self.K + 1, 6))
         self.planned = False
         self.straight_margin_px = self._path_margin()
-        if np.any(self._waypoint_margins() < self._required()):
+        # the waypoints after the start (α_0 is where a feature has just left the band: margin
+        # 0 asked, about 0 had, a test decided by rounding; the constraints skip it too)
+        if np.any(self._waypoint_margins()[1:] < self._required()[1:]):
             self._plan()
         self.planned_margin_px = self._path_margin()
 
@@ -77,7 +79,8 @@ class FovPredictor:
     def _plan(self):
         import casadi as ca
 
-        cam, K = self.camera, self.K
+        cam, K, ops = self.camera, self.K, CasadiOps()
+        pp, P_o = self.line.params.tolist(), self.P_o.tolist()
         opti = ca.Opti()
         D = opti.variable(6, K + 1)
         opti.subject_to(D[:, 0] == 0)
@@ -92,14 +95,14 @@ class FovPredictor:
             if k in (0, K):
                 continue
             m_k = self._required()[k]
-            R, t = _exp_twist_sym(ca, D[:, k])
-            P_line = sm.transform_points(self.line.pose(self._tau(self.alphas[k])), self.P_o)
-            P = R @ ca.DM(P_line) + ca.repmat(t, 1, P_line.shape[1])
-            u = cam.fx * P[0, :] / P[2, :] + cam.cx
-            v = cam.fy * P[1, :] / P[2, :] + cam.cy
-            opti.subject_to(P[2, :] >= 0.05)
-            for expr in (u, cam.width - u, v, cam.height - v):
-                opti.subject_to(expr >= lo + m_k)
+            delta = [[D[c, i] for c in range(6)] for i in range(K + 1)]
+            # the path's one definition at the waypoint (δ(α_k) = δ_k), projected by camera.project
+            X, Y, Z = fov_path.planned_path_points(ops, pp, self.alpha(self._tau(self.alphas[k])), delta, P_o)
+            for j in range(len(X)):
+                u, v = camera_model.project(cam.xi, X[j], Y[j], Z[j])
+                opti.subject_to(Z[j] >= 0.05)
+                for expr in (u, cam.width - u, v, cam.height - v):
+                    opti.subject_to(expr >= lo + m_k)
         opti.minimize(cost)
         opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 300})
         try:
@@ -134,14 +137,21 @@ class FovPredictor:
     def alpha(self, tau: float) -> float:
         return self.line.alpha(tau)
 
+    @property
+    def params(self) -> np.ndarray:
+        """The straight line's 25 path parameters (the compiled kernels' ``pp``)."""
+        return self.line.params
+
     def pose(self, tau: float) -> np.ndarray:
-        """Predicted ``cMo`` at ``τ``: the straight-line pose bent by ``exp(δ(α))``."""
-        a = self.alpha(tau)
-        d = np.array([np.interp(a, self.alphas, self.delta[:, c]) for c in range(6)])
-        return sm.exp_twist(d) @ self.line.pose(tau)
+        """Predicted ``cMo`` at ``τ``: the straight-line pose bent by ``exp(δ(α))``
+        (:func:`~ebvs_hybrid.servo.fov_path.planned_path_pose`)."""
+        R, t = fov_path.planned_path_pose(NUMPY, self.line.params.tolist(), self.alpha(tau), self.delta.tolist())
+        return sm.se3(np.array(R, dtype=float), np.array(t, dtype=float))
 
     def points(self, tau: float) -> np.ndarray:
-        return sm.transform_points(self.pose(tau), self.P_o)
+        """Predicted camera-frame points ``(3, N)`` (:func:`~ebvs_hybrid.servo.fov_path.planned_path_points`)."""
+        pp, delta = self.line.params.tolist(), self.delta.tolist()
+        return np.array(fov_path.planned_path_points(NUMPY, pp, self.alpha(tau), delta, self.P_o.tolist()), float)
 
     def features(self, tau: float) -> np.ndarray:
         return self.camera.project(self.points(tau))

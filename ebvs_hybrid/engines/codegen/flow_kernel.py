@@ -55,11 +55,11 @@ import numpy as np
 
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
-from ebvs_hybrid.engines.compiled_coverage import odometry_flow
+from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
 from ebvs_hybrid.hybrid import regions
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
 from ebvs_hybrid.model import geometry, robot
-from ebvs_hybrid.servo import control, odometry, path_params, uncertainty
+from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
     "ContinuousSpec",
@@ -94,13 +94,14 @@ MODE_LAYOUT = {
     "ts": 37,
     "vo": slice(38, 44),
 }
-MODE_SIZE = 44  # and with the odometry flow the estimated world points ŵMo P_o (3N) after it: mode_size
+MODE_SIZE = 44  # and after it the inputs of the flow a spec has (mode_size)
 
 
 def mode_size(spec) -> int:
-    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, and ``3N`` more (the
-    odometry's estimated world points, ``X1..XN, Y1..YN, Z1..ZN``) with the odometry flow."""
-    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0)
+    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
+    flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
+    ``6(K + 1)`` (its waypoints ``δ_k`` row by row)."""
+    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0) + (6 * (spec.planned + 1) if spec.planned else 0)
 
 
 POINT_OUTPUTS = (
@@ -144,6 +145,7 @@ class ContinuousSpec:
     depth_scale: float = 1.0  # the controller's depths in L̂ are Z · depth_scale (depth error)
     cMe_model: tuple | None = None  # (R rows, p) of inv(eMc_model), the controller's hand-eye; None: cMe
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
+    planned: int = 0  # K of the planned path (predict-fov): the line bent by m's waypoints; 0: the straight one
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -189,6 +191,7 @@ class ContinuousSpec:
             depth_scale=float(aut.depth_scale),
             cMe_model=kp.hand_eye_model(sc),
             odometry=odometry_flow(aut),
+            planned=planned_waypoints(aut),
         )
 
     @property
@@ -216,7 +219,8 @@ class ContinuousSpec:
 def _predicted_points(ops, spec, t, q, m):
     """The camera-frame points of the law where ``pred`` is set: the straight path's at ``α =
     1 - exp(-max(t - t_0, 0)/β)`` (OFF_PREDICT), or with the spec's ``odometry`` those of the
-    estimated world points after :data:`MODE_SIZE` seen from the controller's chain at ``q``."""
+    estimated world points after :data:`MODE_SIZE` seen from the controller's chain at ``q``,
+    or with ``planned`` the planned path of the waypoints after :data:`MODE_SIZE`."""
     L = MODE_LAYOUT
     if spec.odometry:
         N = spec.npts
@@ -225,6 +229,9 @@ def _predicted_points(ops, spec, t, q, m):
         return odometry.odometry_points(ops, spec.links, cMe, q, [pe[:N], pe[N : 2 * N], pe[2 * N :]])
     tau = ops.fmax(t - m[L["t0"]], 0.0)
     alpha = -ops.expm1(-(tau / m[L["beta"]]))
+    if spec.planned:  # predict-fov's path: the seed's line (FovPredictor.line) bent by δ(α)
+        delta = [m[MODE_SIZE + 6 * k : MODE_SIZE + 6 * k + 6] for k in range(spec.planned + 1)]
+        return fov_path.planned_path_points(ops, m[L["pp"]], alpha, delta, spec.P_o, False)
     return path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
 
 

@@ -51,7 +51,9 @@ v_offset]``, read only when the spec has ``smooth_mu``), ``nz`` (2N, this frame'
 world points ``wMo(t) P_o`` at the frame, ``X1..XN, Y1..YN, Z1..ZN``, when the spec has
 ``moving``), ``pe`` (3N, the odometry's estimated world points ``ŵMo P_o``, when the spec has
 ``odometry``: then ``pred`` selects OFF_ODOMETRY's law on
-:func:`~ebvs_hybrid.servo.odometry.odometry_points` instead of the path's). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
+:func:`~ebvs_hybrid.servo.odometry.odometry_points` instead of the path's), ``pd`` (6(K + 1),
+the planned path's waypoints ``δ_k`` row by row, when the spec has ``planned = K``: the path
+is then :func:`~ebvs_hybrid.servo.fov_path.planned_path_points` of ``pp`` and ``pd``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
 v1..vN``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
 (3N: ``X1..XN, Y1..YN, Z1..ZN``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
@@ -75,7 +77,7 @@ from ebvs_hybrid.hybrid import jumps, regions
 from ebvs_hybrid.jit.ops import CasadiOps, all_of, any_of, fmin_all, is_const
 from ebvs_hybrid.jit.runtime import compile_function
 from ebvs_hybrid.model import geometry, robot
-from ebvs_hybrid.servo import control, odometry, path_params, uncertainty
+from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
     "KernelSpec",
@@ -96,15 +98,15 @@ DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
 INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")  # and the options' (input_names)
 
 
-def input_names(smooth: bool, noise: bool, moving: bool = False, odometry: bool = False) -> tuple:
+def input_names(smooth: bool, noise: bool, moving: bool = False, odometry: bool = False, planned: int = 0) -> tuple:
     """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing, ``nz`` with
-    pixel noise, ``pw`` with a moving target and ``pe`` with the odometry flow (absent
-    otherwise: the default kernel copies no unused rows).
+    pixel noise, ``pw`` with a moving target, ``pe`` with the odometry flow and ``pd`` with the
+    planned path (absent otherwise: the default kernel copies no unused rows).
 
     >>> input_names(False, True)[-2:]
     ('zr', 'nz')
     """
-    opts = (("sm", smooth), ("nz", noise), ("pw", moving), ("pe", odometry))
+    opts = (("sm", smooth), ("nz", noise), ("pw", moving), ("pe", odometry), ("pd", planned))
     return INPUTS + tuple(name for name, on in opts if on)
 
 
@@ -159,10 +161,12 @@ class KernelSpec:
     moving: bool = False  # a moving target: the world points are the input pw (P_w is wMo(0)'s)
     noise: bool = False  # pixel noise: the law's features are u + nz (the input nz unread without)
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from pe, not the path
+    planned: int = 0  # K of the planned path (predict-fov): the path bent by the waypoints pd; 0: the straight one
 
     @classmethod
-    def from_scenario(cls, sc, law=None, odometry: bool = False) -> KernelSpec:
-        """The spec of ``sc`` (``odometry``: the strategy's OFF flow is ``Flow.ODOMETRY``)."""
+    def from_scenario(cls, sc, law=None, odometry: bool = False, planned: int = 0) -> KernelSpec:
+        """The spec of ``sc`` (``odometry``: the strategy's OFF flow is ``Flow.ODOMETRY``;
+        ``planned``: ``Flow.PLANNED_PATH`` with ``K`` segments)."""
         from ebvs_hybrid.hybrid.automaton import Z_MIN
         from ebvs_hybrid.hybrid.jumps import dead_zone
         from ebvs_hybrid.model import geometry as sm
@@ -217,12 +221,13 @@ class KernelSpec:
             cMe_model=kp.hand_eye_model(sc),
             moving=sc.target_motion is not None,
             odometry=bool(odometry),
+            planned=int(planned),
         )
 
     @property
     def inputs(self) -> tuple:
         """The kernel's input names (:func:`input_names`)."""
-        return input_names(bool(self.smooth_mu), self.noise, self.moving, self.odometry)
+        return input_names(bool(self.smooth_mu), self.noise, self.moving, self.odometry, self.planned)
 
     @property
     def ctl_cam(self) -> tuple:
@@ -270,7 +275,7 @@ def _image_values(ops, spec, q, mem, u, v, Zc):
     return guards, any_of(ops, changed), any_of(ops, new_mem), margins, err
 
 
-def _predicted_points(ops, spec, q, pp, alpha, pe):
+def _predicted_points(ops, spec, q, pp, alpha, pe, pd):
     """The camera-frame points the law works on where ``pred`` is set: the straight path's at
     ``α`` (OFF_PREDICT), or with the spec's ``odometry`` those of the estimated world points
     ``pe`` seen from the controller's chain at ``q`` (OFF_ODOMETRY; a strategy has one OFF flow)."""
@@ -278,11 +283,14 @@ def _predicted_points(ops, spec, q, pp, alpha, pe):
         N = spec.npts
         cMe = spec.cMe if spec.cMe_model is None else spec.cMe_model
         return odometry.odometry_points(ops, spec.links, cMe, q, [pe[:N], pe[N : 2 * N], pe[2 * N :]])
+    if spec.planned:  # predict-fov's path: the seed's line (FovPredictor.line) bent by δ(α)
+        delta = [pd[6 * k : 6 * k + 6] for k in range(spec.planned + 1)]
+        return fov_path.planned_path_points(ops, pp, alpha, delta, spec.P_o, False)
     return path_params.path_points(ops, pp, alpha, spec.P_o, spec.path == "camera-line")
 
 
 def frame_math(
-    ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None, pe=None
+    ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None, pe=None, pd=None
 ) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
@@ -298,7 +306,7 @@ def frame_math(
     for z in Zc[1:]:
         zsum = zsum + z
     margins.append(z_retreat - zsum / float(N))
-    Xp, Yp, Zp = _predicted_points(ops, spec, q, pp, alpha, pe)
+    Xp, Yp, Zp = _predicted_points(ops, spec, q, pp, alpha, pe, pd)
     up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     um = uncertainty.measured_features(ops, u + v, nz if spec.noise else None)  # the controller's features
     us = [ops.where(pred, up[j], um[j]) for j in range(N)]
@@ -359,13 +367,14 @@ class CasadiKernel:
             "nz": 2 * N,
             "pw": 3 * N,
             "pe": 3 * N,
+            "pd": 6 * (spec.planned + 1),
         }
         names = spec.inputs
         syms = [ca.SX.sym(k, sizes[k]) for k in names]
         el = lambda x: [x[i] for i in range(x.numel())]
         sym = dict(zip(names, syms))
         q, mem, sel, vh, pp, al, zr = (sym[k] for k in INPUTS)
-        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw", "pe")}
+        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw", "pe", "pd")}
         out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, **opt)
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
         self.function = ca.Function("ebvs_frame", syms, outs, list(names), list(OUTPUTS), {"cse": True})
@@ -397,14 +406,14 @@ def _kernel_for(spec: KernelSpec, thread: int) -> CasadiKernel:
 _BY_SCENARIO: dict = {}  # (id(scenario), thread) -> (weak reference, kernel): a run's set-up without the spec's hash
 
 
-def scenario_kernel(sc, odometry: bool = False) -> CasadiKernel | None:
-    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc, odometry=odometry)``, remembered
-    for the scenario object (and this thread)."""
-    key = (id(sc), threading.get_ident(), bool(odometry))
+def scenario_kernel(sc, odometry: bool = False, planned: int = 0) -> CasadiKernel | None:
+    """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc, odometry=odometry,
+    planned=planned)``, remembered for the scenario object (and this thread)."""
+    key = (id(sc), threading.get_ident(), bool(odometry), int(planned))
     hit = _BY_SCENARIO.get(key)
     if hit is not None and hit[0]() is sc:
         return hit[1]
-    kern = casadi_kernel(KernelSpec.from_scenario(sc, odometry=odometry))
+    kern = casadi_kernel(KernelSpec.from_scenario(sc, odometry=odometry, planned=planned))
     if len(_BY_SCENARIO) >= 64:
         _BY_SCENARIO.clear()
     _BY_SCENARIO[key] = (weakref.ref(sc), kern)

@@ -5,7 +5,7 @@ The discrete state of a segment is written once into the kernel's mode vector
 (:meth:`CompiledModel.set_state`): the selectors, the held twist (``v_last``, or the
 base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
 predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``,
-for OFF_ODOMETRY the estimated world points ``ŵMo P_o`` (:func:`~ebvs_hybrid.servo.odometry.world_points`),
+(and a planned path's waypoints), for OFF_ODOMETRY the estimated world points ``ŵMo P_o`` (:func:`~ebvs_hybrid.servo.odometry.world_points`),
 and in ON after a smoothed switch its time ``t_s`` and offset. What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
@@ -80,6 +80,8 @@ class CompiledModel:
             if hit is None or hit[0] is not pred:
                 hit = self._pp[id(pred)] = (pred, pred.params)
             m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
+            if self.kern.spec.planned:  # a FovPredictor: the waypoints of its plan
+                m[MODE_SIZE:] = pred.delta.ravel()
         elif d.mode is Mode.OFF_ODOMETRY:  # the law on the odometry prediction of the estimate
             m[L["pred"]], m[MODE_SIZE:] = 1.0, odometry.world_points(d.wMo_est, self.sc.P_o).ravel()
         elif d.mode is Mode.ON and d.v_offset is not None:  # after a smoothed switch (Automaton.command)

@@ -24,7 +24,12 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import DLS_DAMPING, OUTPUTS, SIGMA_DLS, Flag, scenario_kernel
-from ebvs_hybrid.engines.compiled_coverage import odometry_flow, strategy_not_covered, uncertainty_not_covered
+from ebvs_hybrid.engines.compiled_coverage import (
+    odometry_flow,
+    planned_waypoints,
+    strategy_not_covered,
+    uncertainty_not_covered,
+)
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
@@ -150,7 +155,7 @@ class CompiledBackend(FrameBackend):
 
     def __init__(self, aut, states, full: bool = True):
         super().__init__(aut, states, full)
-        kern = scenario_kernel(aut.scenario, odometry_flow(aut))
+        kern = scenario_kernel(aut.scenario, odometry_flow(aut), planned_waypoints(aut))
         assert kern is not None  # why_not() admitted the scenario
         self.kern = kern
         self.spec = self.kern.spec
@@ -309,7 +314,7 @@ class VMBackend(CompiledBackend):
 
     def __init__(self, aut, states, full: bool = True):
         FrameBackend.__init__(self, aut, states, full)
-        kern = scenario_kernel(aut.scenario, odometry_flow(aut))
+        kern = scenario_kernel(aut.scenario, odometry_flow(aut), planned_waypoints(aut))
         assert kern is not None  # why_not() admitted the scenario
         self.kern = kern
         self.spec = self.kern.spec

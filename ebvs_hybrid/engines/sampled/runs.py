@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.frame_kernel import SELECTORS, input_names
-from ebvs_hybrid.engines.compiled_coverage import odometry_flow
+from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
 from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import MODES, DiscreteState, Mode, Outcome
@@ -35,6 +35,7 @@ from ebvs_hybrid.hybrid.termination import CODES
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo import odometry
 from ebvs_hybrid.servo.control import HoldFrame
+from ebvs_hybrid.servo.fov_prediction import FovPredictor
 from ebvs_hybrid.servo.path_params import (
     IDENTITY_PATH,
     N_PATH,
@@ -71,6 +72,7 @@ class RunStates:
     nz: np.ndarray
     pw: np.ndarray
     pe: np.ndarray
+    pd: np.ndarray
     last_uv: np.ndarray
     last_q: np.ndarray
     v_last: np.ndarray
@@ -91,7 +93,11 @@ class RunStates:
         self.aut = aut
         # the kernel's inputs (KernelSpec.inputs: the options' rows only where they are read)
         self.inputs = input_names(
-            bool(sc.smooth_mu), bool(sc.uncertainty.pixel_noise_px), sc.target_motion is not None, odometry_flow(aut)
+            bool(sc.smooth_mu),
+            bool(sc.uncertainty.pixel_noise_px),
+            sc.target_motion is not None,
+            odometry_flow(aut),
+            planned_waypoints(aut),
         )
         # the float rows in one block (views: one allocation for a single run)
         rows = {
@@ -110,7 +116,7 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
-        opts = (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts), ("pe", 3 * npts))
+        opts = (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts), ("pe", 3 * npts), ("pd", 6 * planned_waypoints(aut) + 6))
         rows.update({k: z for k, z in opts if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
@@ -245,9 +251,8 @@ class RunStates:
         self.mem[:, c] = d.member.ravel()
         self.j[c], self.locked_until[c], self.t_entry[c], self.pred_t0[c] = d.j, d.locked_until, d.t_entry, d.pred_t0
         self.objects = True
-        straight = type(d.predictor) is FeaturePredictor  # either path: the kernel has both (pp of 25)
-        if d.predictor is not self.predictor[c] and straight:
-            self.pp[:, c] = predictor_params(d.predictor)  # the compiled backends' form of the path
+        if d.predictor is not self.predictor[c]:
+            self._store_path(c, d.predictor)
         if self.current[c] is not None:
             self.current[c] = d
         if d.wMo_est is not None and d.wMo_est is not self.wMo_est[c] and "pe" in self.inputs:
@@ -269,6 +274,15 @@ class RunStates:
             self.sm[1, c] = d.t_entry
             on = d.mode is Mode.ON and d.v_offset is not None
             self.sm[2:, c] = d.v_offset if on else 0.0
+
+    def _store_path(self, c: int, pred):
+        """The compiled backends' form of a new predictor: its (line's) path parameters ``pp``,
+        and a planned path's waypoints ``pd``."""
+        if type(pred) is FeaturePredictor:  # either path: the kernel has both (pp of 25)
+            self.pp[:, c] = predictor_params(pred)
+        elif isinstance(pred, FovPredictor) and "pd" in self.inputs:
+            self.pp[:, c] = predictor_params(pred.line)
+            self.pd[:, c] = pred.delta.ravel()
 
     @property
     def _hold_base(self) -> bool:

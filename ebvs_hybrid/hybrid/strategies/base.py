@@ -31,7 +31,9 @@ registered once (:func:`ebvs_hybrid.hybrid.strategies.register`), with:
    reference backends evaluate). ``predict`` declares ``Flow.STRAIGHT_PATH`` (its view is
    the straight-path predictor of ``Automaton.straight_predictor``), ``odometry``
    ``Flow.ODOMETRY`` (its view is :func:`~ebvs_hybrid.servo.odometry.odometry_points` of the
-   estimate ``d.wMo_est`` its reset leaves).
+   estimate ``d.wMo_est`` its reset leaves), ``predict-fov`` ``Flow.PLANNED_PATH`` (its
+   predictor a :class:`~ebvs_hybrid.servo.fov_prediction.FovPredictor`, the path of
+   :func:`~ebvs_hybrid.servo.fov_path.planned_path_pose`).
 
 The compiled backends of both engines cover a plug-in whose flows the kernels have, whatever
 its reset, sampler or detector lock: the drivers apply those for every backend (the resets
@@ -65,12 +67,14 @@ class Flow(str, Enum):
     HELD_TWIST = "held-twist"  # OFF_HOLD: Automaton.held_twist (v_last, or the base-frame v_hold)
     STRAIGHT_PATH = "straight-path"  # OFF_PREDICT: the law on d.predictor, Automaton.straight_predictor's
     ODOMETRY = "odometry"  # OFF_ODOMETRY: the law on servo.odometry's prediction from d.wMo_est and the joints
+    PLANNED_PATH = "planned-path"  # OFF_PREDICT: the law on d.predictor, a FovPredictor (servo.fov_path's path)
     OWN_VIEW = "own-view"  # the plug-in's own view: the reference backends only
 
 
 _FLOW_MODE = {
     Flow.HELD_TWIST: Mode.OFF_HOLD,
     Flow.STRAIGHT_PATH: Mode.OFF_PREDICT,
+    Flow.PLANNED_PATH: Mode.OFF_PREDICT,
     Flow.ODOMETRY: Mode.OFF_ODOMETRY,
 }  # the mode a flow is of
 
