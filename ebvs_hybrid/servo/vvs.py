@@ -27,6 +27,7 @@ from enum import IntEnum
 import numpy as np
 
 from ebvs_hybrid.errors import VVSError
+from ebvs_hybrid.model import camera as camera_model
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.camera import PinholeCamera
 
@@ -193,28 +194,18 @@ def step_math(ops, n, T, pd, Po, cam, gain):
     image ``pd`` (``u1..uN, v1..vN``), the model points ``Po`` (``X1..XN, Y.., Z..``), the
     intrinsics ``(fx, fy, cx, cy)``. Returns ``(T', flags)`` (:data:`STEP_FLAGS`): a point
     at depth ≤ 1e-6, the Cholesky certificate, ``|v|``, ``Σ e²`` at ``T``, ``T'`` finite."""
-    from ebvs_hybrid.jit.ops import all_of, any_of, chol_solve, gram
+    from ebvs_hybrid.jit.ops import add, all_of, any_of, chol_solve, dot, gram
 
-    fx, fy, cx, cy = cam
     R = [T[0:3], T[3:6], T[6:9]]
     t = T[9:12]
-    X, Y, Z = [], [], []
-    for j in range(n):
-        P = [Po[j], Po[n + j], Po[2 * n + j]]
-        X.append(R[0][0] * P[0] + R[0][1] * P[1] + R[0][2] * P[2] + t[0])
-        Y.append(R[1][0] * P[0] + R[1][1] * P[1] + R[1][2] * P[2] + t[1])
-        Z.append(R[2][0] * P[0] + R[2][1] * P[1] + R[2][2] * P[2] + t[2])
+    cols = [[Po[j], Po[n + j], Po[2 * n + j]] for j in range(n)]
+    X, Y, Z = ([add(dot(R[r], P), t[r]) for P in cols] for r in range(3))
     behind = any_of(ops, [z <= 1e-6 for z in Z])
     rows, e = [], []
-    for j in range(n):
-        u = fx * X[j] / Z[j] + cx
-        v = fy * Y[j] / Z[j] + cy
+    for j in range(n):  # the pieces: the projection (eq. 2) and the interaction matrix (eq. 4)
+        u, v = camera_model.project(cam, X[j], Y[j], Z[j])
         e += [u - pd[j], v - pd[n + j]]
-        x = (u - cx) / fx
-        y = (v - cy) / fy
-        iz = 1.0 / Z[j]
-        rows.append([fx * -iz, 0.0, fx * (x * iz), fx * (x * y), fx * -(1.0 + x * x), fx * y])
-        rows.append([0.0, fy * -iz, fy * (y * iz), fy * (1.0 + y * y), fy * -(x * y), fy * -x])
+        rows.extend(camera_model.interaction_rows(cam, u, v, Z[j]))
     A = gram(rows, rows)
     b = [sum((rows[r][a] * e[r] for r in range(1, 2 * n)), rows[0][a] * e[0]) for a in range(6)]
     xs, piv = chol_solve(ops, A, b)
