@@ -6,8 +6,8 @@ import ebvs_hybrid
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES
 
 
-def test_a_trigger_rule_batch_is_its_single_runs(paper52):
-    sc = paper52.replace(sigma=0.5)
+def test_a_batch_with_a_delay_is_its_single_runs(paper52):
+    sc = paper52.replace(sigma=0.5, delay_s=0.04)
     b = ebvs_hybrid.simulate_batch(sc, n=4, seed=5, strategy="threshold")
     assert set(b.metrics) == set(METRIC_NAMES)
     for i in range(b.n):
@@ -24,5 +24,5 @@ def test_a_trigger_rule_batch_is_its_single_runs(paper52):
 
 def test_an_invalid_start_is_reported_not_raised(paper51):
     bad = np.vstack([paper51.q0, paper51.q0 + 3.0])  # the second is outside the joint limits
-    b = ebvs_hybrid.simulate_batch(paper51, q0=bad, strategy="periodic")
+    b = ebvs_hybrid.simulate_batch(paper51.replace(delay_s=0.04), q0=bad, strategy="periodic")
     assert b.valid.tolist() == [True, False] and b.metrics["outcome"][1] == "invalid_start"

@@ -167,14 +167,14 @@ def test_a_dask_cluster_gives_the_same_rows(in_process):
         cluster.close()
 
 
-def test_the_trigger_rules_run_start_by_start_the_region_rules_in_one_task():
+def test_every_strategy_runs_in_one_task_a_delay_start_by_start():
     from ebvs_hybrid.analysis.compare_tasks import split
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sc = load_scenario("paper-5.1")
     q0s = np.stack([sc.q0] * 3)
     sizes = {s: [len(t[3]) for t in split(0, sc, s, q0s)] for s in ("hold", "ibvs", "periodic", "self-triggered")}
-    assert sizes == {"hold": [3], "ibvs": [3], "periodic": [1, 1, 1], "self-triggered": [1, 1, 1]}
+    assert sizes == {"hold": [3], "ibvs": [3], "periodic": [3], "self-triggered": [3]}  # the image clocks over arrays
     assert [len(t[3]) for t in split(0, sc.replace(delay_s=0.1), "hold", q0s)] == [1, 1, 1]  # a delay: per start
 
 

@@ -116,11 +116,12 @@ def test_a_command_delay_on_the_sampled_engine(paper52, strategy, timing):
     assert select_backend("auto", sc, strategy).name == "compiled"
 
 
-@pytest.mark.parametrize("strategy", ["periodic", "self-triggered"])
+@pytest.mark.parametrize("strategy", TRIGGERS)
 def test_batches_of_trigger_rules(strategy):
-    """simulate_batch runs a trigger rule start by start on the chosen backend: the metrics."""
+    """simulate_batch drives the trigger rules' image clocks over arrays (image_clocks.py), on
+    every backend: the reference batch's metrics and crossings, and the single runs'."""
     sc = ebvs_hybrid.load_scenario("paper-5.1")
-    q0s = np.array([s.q0 for s in _starts("paper-5.1", 3, seed=9)])
+    q0s = np.array([s.q0 for s in _starts("paper-5.1", 5, seed=9)])
     ref = simulate_batch(sc, q0=q0s, strategy=strategy, backend="reference")
     fast = simulate_batch(sc, q0=q0s, strategy=strategy, backend="compiled")
     assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
@@ -130,6 +131,33 @@ def test_batches_of_trigger_rules(strategy):
         else:
             assert np.array_equal(fast.metrics[key], v), key
     assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    for i, q0 in enumerate(q0s):
+        one = run_sampled(sc.replace(q0=q0), strategy, backend="compiled")
+        row = fast.run_metrics(i)
+        for key, value in one.metrics.items():
+            if key == "time_in_mode":
+                for mode, x in value.items():
+                    assert row[f"time_in_mode_{mode}"] == pytest.approx(x, abs=TOL), (i, mode)
+            elif key in row and isinstance(value, float):
+                assert row[key] == pytest.approx(value, abs=TOL, nan_ok=True), (i, key)
+            elif key in row and key != "events":
+                assert row[key] == value, (i, key)
+        assert [c.as_dict() for c in fast.crossings[i]] == [c.as_dict() for c in one.crossings]
+
+
+@pytest.mark.parametrize("strategy", TRIGGERS)
+def test_batches_of_trigger_rules_with_options(paper52, strategy):
+    """The image clocks with the reset run by run (switch smoothing), pixel noise: the batch
+    is its single runs."""
+    for sc in (paper52.replace(smooth_mu=10.0), paper52.replace(uncertainty=Uncertainty(pixel_noise_px=0.5))):
+        q0s = np.array([s.q0 for s in _starts("paper-5.2", 3, seed=12)])
+        b = simulate_batch(sc, q0=q0s, strategy=strategy, backend="compiled")
+        for i, q0 in enumerate(q0s):
+            one = run_sampled(sc.replace(q0=q0), strategy, backend="compiled")
+            assert (b.metrics["outcome"][i], b.metrics["frames"][i]) == (one.outcome, one.frames)
+            assert b.metrics["images_processed"][i] == one.images_processed
+            assert b.metrics["final_error_px"][i] == pytest.approx(one.metrics["final_error_px"], abs=TOL)
+            assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in one.crossings]
 
 
 # ------------------------------------------------------------------------ odometry

@@ -5,10 +5,10 @@ e.g. ``image_every``, ``sigma``, ``delay_s``), a strategy and the starts ``q0s``
 :func:`split` cuts it into the tasks the executors run, following what
 :func:`~ebvs_hybrid.engines.sampled.batch.simulate_batch` does with it:
 
-- the region rules and ``ibvs`` without a delay run all starts in one frame loop over arrays:
-  one task for the job (the array driver's result depends on no split);
-- the trigger rules (an image clock) and every run with a delay or a processing time run
-  start by start (:func:`~ebvs_hybrid.engines.sampled.batch.runs_start_by_start`): one task
+- every strategy without a delay (the region rules, ``ibvs`` and the trigger rules' image
+  clocks) runs all starts in one frame loop over arrays: one task for the job (the array
+  driver's result depends on no split);
+- every run with a delay or a processing time runs start by start (:func:`~ebvs_hybrid.engines.sampled.batch.runs_start_by_start`): one task
   per start.
 
 A task is ``(index, scenario, strategy, q0s)``; :func:`run_task` returns ``(index, metrics,

@@ -149,7 +149,7 @@ def simulate_batch(
             raise ModelError("q0", q0s.shape, f"an (N, {sc.q0.shape[0]}) array of starts")
     cls = select_backend(backend, sc, strategy)
     aut = Automaton(sc, strategy)
-    if runs_start_by_start(sc, strategy, aut):  # an image clock or a delay: run by run
+    if runs_start_by_start(sc, strategy, aut):  # a delay: run by run
         from ebvs_hybrid.engines.sampled.batch_runs import metrics_by_run
 
         metrics, valid, crossings = metrics_by_run(sc, strategy, q0s, getattr(cls, "name", backend))
@@ -162,19 +162,17 @@ def simulate_batch(
 
 
 def runs_start_by_start(sc: Scenario, strategy, aut: Automaton | None = None) -> bool:
-    """Whether :func:`simulate_batch` runs ``strategy`` on ``sc`` start by start (a trigger
-    rule's image clock, or a delay or processing time: the array driver handles neither)
-    rather than all starts in one frame loop. A caller splitting a batch into tasks makes one
+    """Whether :func:`simulate_batch` runs ``strategy`` on ``sc`` start by start (a delay or
+    processing time: the array driver does not queue commands) rather than all starts in one
+    frame loop (a trigger rule's image clock included: :mod:`~ebvs_hybrid.engines.sampled.image_clocks`). A caller splitting a batch into tasks makes one
     task per start then (the same metrics, start by start), else one task for all starts.
 
     >>> from ebvs_hybrid.scenario.definition import load_scenario
     >>> sc = load_scenario("paper-5.1")
     >>> runs_start_by_start(sc, "hold"), runs_start_by_start(sc, "periodic"), runs_start_by_start(sc.replace(delay_s=0.1), "hold")
-    (False, True, True)
+    (False, False, True)
     """
-    if aut is None:
-        aut = Automaton(sc, Strategy(getattr(strategy, "value", strategy)))
-    return aut.plugin.sampler(aut) is not None or Latency.of(sc).active
+    return Latency.of(sc).active
 
 
 def batch_metrics(record: MetricsRecord, valid, sc) -> dict:

@@ -1,9 +1,9 @@
 """``simulate_batch`` for the strategies the array driver does not drive: run by run.
 
 The frame loop over arrays (:class:`~ebvs_hybrid.engines.sampled.frame_loop.FrameLoop`) applies
-the region detector's rules to every column at once; a strategy with its own image clock (a
-trigger rule, :meth:`StrategyPlugin.sampler <ebvs_hybrid.hybrid.strategies.base.StrategyPlugin.sampler>`)
-is run start by start through the single-run driver instead, and its metrics are gathered into
+the region detector's rules and the trigger rules' image clocks to every column at once; a run
+with a delay or processing time (the single-run driver's queue of commands) is run start by
+start through the single-run driver instead, and its metrics are gathered into
 the same :class:`~ebvs_hybrid.engines.sampled.batch.BatchResult` columns (a start the scenario
 rejects is ``invalid_start``, as in the array driver).
 

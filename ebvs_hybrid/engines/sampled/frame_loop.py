@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.engines.sampled.image_clocks import ImageClocks
 from ebvs_hybrid.engines.sampled.runs import RunStates, apply_jumps, vector_resets_cover
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.modes import Outcome
@@ -50,7 +51,11 @@ class FrameLoop:
         sc = aut.scenario
         self.aut, self.record = aut, record
         self.states = RunStates(aut, np.asarray(q0s, dtype=float))
-        self.backend = backend_cls(aut, self.states, full=False)  # the metrics need no controller features
+        # a trigger rule's image clock per run (the sampler's switches after the frame's verdicts)
+        self.clocks = ImageClocks(aut, self.states.size) if aut.plugin.sampler(aut) is not None else None
+        # the metrics need no controller features (nor points, but for a clock that reads the image's depths)
+        full = self.clocks is not None and self.clocks.needs_points
+        self.backend = backend_cls(aut, self.states, full=full)
         # the resets over arrays where they are the plug-in's (else Automaton.enter, run by run)
         # (and with smoothing: the ON reset's offset is Automaton.enter's, from the state there)
         self.vector_resets = self.backend.vector_resets and vector_resets_cover(aut.plugin) and not sc.smooth_mu
@@ -95,6 +100,8 @@ class FrameLoop:
         out = self.backend.evaluate(t)
         last = k >= self.k_max
         if out.routine and k > 0:  # nothing to decide but the clock (no run has converged)
+            if self.clocks is not None:
+                out = self.clocks.apply(st, self.backend, k, t, out, np.ones(st.size, bool))
             code = terminal_codes(t=k, t_max=self.k_max, v_norm=np.linalg.norm(out.v, axis=0)) if last else None
             ended = None
         else:
@@ -106,17 +113,13 @@ class FrameLoop:
             code = np.where(finite, 0, CODES[Outcome.NON_FINITE]).astype(np.int8)
             if k > 0:
                 out = self._jumps(k, t, out, code)
-            code = terminal_codes(
-                out.margins,
-                self.tolerance - out.err,
-                finite,
-                code == _VVS,
-                code == _ZENO,
-                k,
-                self.k_max,
-                np.linalg.norm(out.v, axis=0) if last else np.inf,
-            )
+            jumped = code
+            code = self._codes(k, out, finite, jumped, last)
             ended = _AT_STATE[code]
+            if self.clocks is not None:  # the runs that go on sample (SingleRun._sample), then the end of time
+                out = self.clocks.apply(st, self.backend, k, t, out, ~ended)
+                if last:
+                    code = self._codes(k, out, finite, jumped, last)
         alive = None if ended is None or not ended.any() else ~ended
         st.record_images(t, out.meas, out.v, alive)
         self.record.sample(k, self.sel, st, out, None if alive is None else ended)
@@ -127,6 +130,19 @@ class FrameLoop:
         np.copyto(st.q, out.qn, where=~done)
         if done.any():
             self._leave(k, code, done, out)
+
+    def _codes(self, k, out, finite, jumped, last):
+        """The outcome codes of the frame in the one order (the jumps' verdicts in ``jumped``)."""
+        return terminal_codes(
+            out.margins,
+            self.tolerance - out.err,
+            finite,
+            jumped == _VVS,
+            jumped == _ZENO,
+            k,
+            self.k_max,
+            np.linalg.norm(out.v, axis=0) if last else np.inf,
+        )
 
     def _jumps(self, k, t, out, code):
         """Step 2 of the frame: memberships, the jumps that are due, the new modes' values."""
@@ -153,6 +169,8 @@ class FrameLoop:
         """Keep the columns ``keep`` of the arrays (the other runs have ended)."""
         self.states.take(keep)
         self.zeno.take(keep)
+        if self.clocks is not None:
+            self.clocks.take(keep)
         self.sel = self.states.run.copy()
         if keep.size:
             self.backend.resize()
