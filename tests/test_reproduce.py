@@ -20,8 +20,8 @@ from ebvs_hybrid.report.reproduce import ROBUSTNESS_COLUMNS, reproduce, robustne
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPERIMENTS = ("paper-5.1", "paper-5.2")
 STRATEGIES = tuple(s.value for s in ebvs_hybrid.Strategy)
-# The sweep, robustness and falsification sections study the strategies of the array path
-STUDIED = ("ibvs", "hold", "predict", "odometry", "predict-fov")
+# The sweep, robustness and falsification sections study the strategies of the array path: all
+STUDIED = STRATEGIES
 # A tiny report: the sections beyond the paper with the fewest runs that still show them.
 TINY = dict(
     sweep_runs=2,

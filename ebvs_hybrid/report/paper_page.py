@@ -121,7 +121,7 @@ def sweep_section(rows_by_scenario: dict, runs: int, seed: int, strategies, inva
         f"<p>{runs} perturbed starts per scenario (joint perturbation N(0, σ²) with the "
         f"scenario's σ, seed {seed}; <code>ebvs_hybrid.analysis.sweep</code>) × "
         + ", ".join(escape(s) for s in strategies)
-        + " on the sampled engine (the trigger rules are compared in their own section above). A draw the scenario rejects (a joint beyond its limits, a feature outside "
+        + " on the sampled engine (the trigger rules at the same image budget: their own section above). A draw the scenario rejects (a joint beyond its limits, a feature outside "
         "the image, a point behind the camera) is redrawn, at most 20 draws per start; a start still "
         "invalid is counted apart and left out of the rates. Rows in "
         + ", ".join(f"<code>sweep_{escape(n)}.csv</code>" for n in rows_by_scenario)

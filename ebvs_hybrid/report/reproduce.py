@@ -18,7 +18,7 @@ Beyond the paper, the report has more sections:
   :mod:`ebvs_hybrid.report.compare_page`; rows in ``compare_<scenario>.csv``;
 - ``sweep``: a small Monte Carlo sweep (:func:`ebvs_hybrid.analysis.sweep.sweep`, ``sweep_runs``
   perturbed starts × the strategies the batch runs in one frame loop, :func:`array_path_strategies`
-  (the trigger rules have the ``triggers`` section), sampled engine) per paper scenario,
+  (every strategy, the trigger rules included), sampled engine) per paper scenario,
   summarised per strategy; the rows are written to ``sweep_<scenario>.csv``;
 - ``robustness``: pixel noise × focal-length error (:mod:`ebvs_hybrid.servo.uncertainty`) on
   ``paper-5.2`` (:func:`robustness_rows`, sampled engine): success rate and final error per
@@ -388,8 +388,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     # The sweep, robustness and falsification sections study the strategies the array path
-    # runs (the paper's rules and ibvs); the trigger rules, run start by start, have their
-    # own section (compare_runs) and would triple the time.
+    # runs: every strategy (the trigger rules' image clocks included) but on a delayed scenario.
     studied = array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)
