@@ -113,7 +113,9 @@ DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
 
 def _fresh_kernels():
     from ebvs_hybrid.engines.codegen import flow_library, frame_kernel
+    from ebvs_hybrid.servo import vvs
 
+    vvs.VVSStep._cache.clear()  # its projection and interaction rows are the pieces' too
     frame_kernel._kernel_for.cache_clear()
     frame_kernel._BY_SCENARIO.clear()
     flow_library._kernel_for.cache_clear()
