@@ -13,7 +13,9 @@ All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active ru
 3. the fault margins (the first negative one in ``FAULTS`` order ends the run; the verdicts of
    steps 1-3 and 6 are one call of :func:`~ebvs_hybrid.hybrid.termination.terminal_codes`, the
    one order);
-4. ON: the image is processed (``Automaton.record_image``);
+4. a trigger rule's image clock (:class:`~ebvs_hybrid.engines.sampled.image_clocks.ImageClocks`,
+   the runs that go on): the check, the switch to ON or the held command, the next check; then
+   ON: the image is processed (``Automaton.record_image``);
 5. the sample is recorded (a run that ended above records its state with a NaN twist);
 6. ``‖s - s*‖∞`` below the tolerance: ``converged``; at ``t_max``: ``local_minimum`` or
    ``timeout``;
