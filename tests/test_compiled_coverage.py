@@ -60,15 +60,16 @@ def _same_frames(a, b):
 # ------------------------------------------------------------------ what is covered
 def test_coverage_follows_the_flows_each_plugin_declares():
     covered = {p.name for p in plugins() if strategy_not_covered(p.name) is None}
-    assert covered == {"ibvs", "hold", "predict", "periodic", "threshold", "self-triggered"}
+    assert covered == {p.name for p in plugins()}  # every built-in strategy
     for p in plugins():
         assert (p.name in covered) == (p.flows() <= KERNEL_FLOWS)
     assert ebvs_hybrid.hybrid.strategies.plugin("predict").flows() == {Flow.IBVS, Flow.STRAIGHT_PATH}
-    for name in ("odometry", "predict-fov"):  # their own views: the reference backends only
-        assert "own-view" in strategy_not_covered(name)
-        sc = ebvs_hybrid.load_scenario("paper-5.1")
-        assert select_backend("auto", sc, name).name == "reference"
-        assert select_model("auto", Automaton(sc, name)).name == "reference"
+    assert ebvs_hybrid.hybrid.strategies.plugin("odometry").flows() == {Flow.IBVS, Flow.ODOMETRY}
+    assert ebvs_hybrid.hybrid.strategies.plugin("predict-fov").flows() == {Flow.IBVS, Flow.PLANNED_PATH}
+    sc = ebvs_hybrid.load_scenario("paper-5.1")
+    for name in covered:
+        assert select_backend("auto", sc, name).name == "compiled"
+        assert select_model("auto", Automaton(sc, name)).name == "compiled"
 
 
 def test_an_off_flow_of_another_mode_is_a_one_line_error():
@@ -115,11 +116,12 @@ def test_a_command_delay_on_the_sampled_engine(paper52, strategy, timing):
     assert select_backend("auto", sc, strategy).name == "compiled"
 
 
-@pytest.mark.parametrize("strategy", ["periodic", "self-triggered"])
+@pytest.mark.parametrize("strategy", TRIGGERS)
 def test_batches_of_trigger_rules(strategy):
-    """simulate_batch runs a trigger rule start by start on the chosen backend: the metrics."""
+    """simulate_batch drives the trigger rules' image clocks over arrays (image_clocks.py), on
+    every backend: the reference batch's metrics and crossings, and the single runs'."""
     sc = ebvs_hybrid.load_scenario("paper-5.1")
-    q0s = np.array([s.q0 for s in _starts("paper-5.1", 3, seed=9)])
+    q0s = np.array([s.q0 for s in _starts("paper-5.1", 5, seed=9)])
     ref = simulate_batch(sc, q0=q0s, strategy=strategy, backend="reference")
     fast = simulate_batch(sc, q0=q0s, strategy=strategy, backend="compiled")
     assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
@@ -129,6 +131,113 @@ def test_batches_of_trigger_rules(strategy):
         else:
             assert np.array_equal(fast.metrics[key], v), key
     assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    for i, q0 in enumerate(q0s):
+        one = run_sampled(sc.replace(q0=q0), strategy, backend="compiled")
+        row = fast.run_metrics(i)
+        for key, value in one.metrics.items():
+            if key == "time_in_mode":
+                for mode, x in value.items():
+                    assert row[f"time_in_mode_{mode}"] == pytest.approx(x, abs=TOL), (i, mode)
+            elif key in row and isinstance(value, float):
+                assert row[key] == pytest.approx(value, abs=TOL, nan_ok=True), (i, key)
+            elif key in row and key != "events":
+                assert row[key] == value, (i, key)
+        assert [c.as_dict() for c in fast.crossings[i]] == [c.as_dict() for c in one.crossings]
+
+
+@pytest.mark.parametrize("strategy", TRIGGERS)
+def test_batches_of_trigger_rules_with_options(paper52, strategy):
+    """The image clocks with the reset run by run (switch smoothing), pixel noise: the batch
+    is its single runs."""
+    for sc in (paper52.replace(smooth_mu=10.0), paper52.replace(uncertainty=Uncertainty(pixel_noise_px=0.5))):
+        q0s = np.array([s.q0 for s in _starts("paper-5.2", 3, seed=12)])
+        b = simulate_batch(sc, q0=q0s, strategy=strategy, backend="compiled")
+        for i, q0 in enumerate(q0s):
+            one = run_sampled(sc.replace(q0=q0), strategy, backend="compiled")
+            assert (b.metrics["outcome"][i], b.metrics["frames"][i]) == (one.outcome, one.frames)
+            assert b.metrics["images_processed"][i] == one.images_processed
+            assert b.metrics["final_error_px"][i] == pytest.approx(one.metrics["final_error_px"], abs=TOL)
+            assert [c.as_dict() for c in b.crossings[i]] == [c.as_dict() for c in one.crossings]
+
+
+# ------------------------------------------------------------------------ odometry
+ODOMETRY_OPTIONS = {
+    "default": {},
+    "hand-eye-error": dict(
+        uncertainty=Uncertainty(emc_translation_error_m=(0.004, -0.002, 0.003), emc_rpy_error_deg=(1.0, -0.5, 0.8))
+    ),
+    "focal-depth-error": dict(uncertainty=Uncertainty(focal_error=0.05, depth_error=0.2)),
+}
+
+
+@pytest.mark.parametrize("option", ODOMETRY_OPTIONS)
+@pytest.mark.parametrize("name", PAPER)
+def test_odometry_on_the_sampled_engine(name, option):
+    """The law on servo.odometry's prediction (the estimate its reset leaves, the kernel's input
+    pe): the paper start and random ones, compiled and vm against the reference."""
+    for i, sc in enumerate(_starts(name, 3 if option == "default" else 1)):
+        sc = sc.replace(**ODOMETRY_OPTIONS[option])
+        assert select_backend("auto", sc, "odometry").name == "compiled"
+        ref = run_sampled(sc, "odometry", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_ODOMETRY"] > 0 or i > 0  # the paper start goes blind
+        for backend in ("compiled", "vm"):
+            _same_frames(run_sampled(sc, "odometry", backend=backend), ref)
+
+
+def test_odometry_in_a_batch(paper51):
+    """simulate_batch on the compiled kernel: the reference batch's metrics (OFF_ODOMETRY's time
+    included) and crossings, and those of the single runs."""
+    q0s = np.array([s.q0 for s in _starts("paper-5.1", 4, seed=6)])
+    ref = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="reference")
+    fast = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="compiled")
+    assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
+    for key, v in ref.metrics.items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(fast.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
+        else:
+            assert np.array_equal(fast.metrics[key], v), key
+    assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    assert np.nanmax(fast.metrics["time_in_mode_OFF_ODOMETRY"]) > 0
+    for i, q0 in enumerate(q0s[:2]):
+        one = run_sampled(paper51.replace(q0=q0), "odometry", backend="compiled")
+        assert fast.metrics["outcome"][i] == one.outcome and fast.metrics["frames"][i] == one.frames
+
+
+@pytest.mark.parametrize("option", ODOMETRY_OPTIONS)
+@pytest.mark.parametrize("name", PAPER)
+def test_odometry_on_the_continuous_engine(name, option):
+    starts = _starts(name, 1) if option == "default" else [ebvs_hybrid.load_scenario(name)]
+    for i, sc in enumerate(starts):
+        sc = sc.replace(**ODOMETRY_OPTIONS[option])
+        aut = Automaton(sc, "odometry")
+        assert select_model("auto", aut).name == "compiled"
+        ref = run_continuous(sc, "odometry", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_ODOMETRY"] > 0 or i > 0  # the paper start goes blind
+        for fast in (
+            run_continuous(sc, "odometry"),
+            run_continuous(sc, "odometry", backend="compiled", integrator="solve_ivp"),
+        ):
+            assert_same_arc(ref, fast, aut)  # events located by root finding: their times to 1e-9
+            assert fast.images_processed == ref.images_processed
+
+
+# --------------------------------------------------------------------- predict-fov
+@pytest.mark.parametrize("name", PAPER)
+def test_predict_fov_on_both_engines(name):
+    """The plan is the reset's (IPOPT, on every backend); the prediction along it the kernels'
+    planned path: the paper start (on paper-5.1 the plan bends the path) and a random one."""
+    for i, sc in enumerate(_starts(name, 1, seed=8)):
+        ref = run_sampled(sc, "predict-fov", backend="reference")
+        assert ref.metrics["time_in_mode"]["OFF_PREDICT"] > 0 or i > 0
+        _same_frames(run_sampled(sc, "predict-fov", backend="compiled"), ref)
+        aut = Automaton(sc, "predict-fov")
+        cref = run_continuous(sc, "predict-fov", backend="reference")
+        fast = run_continuous(sc, "predict-fov")
+        assert_same_arc(cref, fast, aut)
+        assert fast.images_processed == cref.images_processed
+        for a, b in zip(fast.diagnostics["fov_plans"], cref.diagnostics["fov_plans"], strict=True):
+            assert a["planned"] == b["planned"] and a["planned_margin_px"] == pytest.approx(b["planned_margin_px"])
+    assert Automaton(sc, "predict-fov").plugin.off_flow is Flow.PLANNED_PATH
 
 
 # ---------------------------------------------------------- a user's plug-in (docs/extending.md)

@@ -65,6 +65,18 @@ PIECES = (
     ),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(
+        "planned path",
+        "exp(δ(α)^) cMo_line(α), δ linear between the planner's waypoints (predict-fov)",
+        "ebvs_hybrid.servo.fov_path",
+        "planned_path_pose",
+    ),
+    Piece(
+        "odometry prediction",
+        "P̂_c = cMw(q) ŵMo oP with the controller's kinematics (odometry)",
+        "ebvs_hybrid.servo.odometry",
+        "odometry_points",
+    ),
+    Piece(
         "held twist",
         "the camera twist of a flange twist held in the base frame",
         "ebvs_hybrid.model.geometry",

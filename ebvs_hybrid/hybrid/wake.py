@@ -41,7 +41,9 @@ import numpy as np
 
 from ebvs_hybrid.hybrid.modes import Mode
 from ebvs_hybrid.hybrid.regions import Crossing
+from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
+from ebvs_hybrid.servo import odometry
 from ebvs_hybrid.servo.vvs import estimate_pose
 
 __all__ = ["WAKE_REGION", "WAKE_FRAMES", "target_estimate", "ego_features", "motion_gap", "wake_jump"]
@@ -57,11 +59,20 @@ def target_estimate(aut, uv, q) -> np.ndarray:
     return aut.scenario.robot.fkine(q) @ aut.eMc_model @ start.cMo
 
 
+def controller_cMe(aut) -> tuple:
+    """``(R rows, p)`` of ``inv(eMc)`` for the controller's hand-eye model."""
+    cMe = sm.inv(aut.eMc_model)
+    return cMe[:3, :3].tolist(), cMe[:3, 3].tolist()
+
+
 def ego_features(aut, wMo_est, q):
     """``(s, Z)``: the features and depths the controller expects at joints ``q`` if the
-    target is where ``wMo_est`` says (``(2, N)``, ``(N,)``)."""
-    cMw = sm.inv(aut.scenario.robot.fkine(q) @ aut.eMc_model)
-    P_c = sm.transform_points(cMw @ wMo_est, aut.scenario.P_o)
+    target is where ``wMo_est`` says (``(2, N)``, ``(N,)``): the odometry prediction's piece
+    (:func:`~ebvs_hybrid.servo.odometry.odometry_points`, what the kernels trace), projected
+    with the controller's camera."""
+    wP = odometry.world_points(wMo_est, aut.scenario.P_o).tolist()
+    qs = np.asarray(q, dtype=float).tolist()
+    P_c = np.array(odometry.odometry_points(NUMPY, aut.scenario.robot.links, controller_cMe(aut), qs, wP), float)
     return aut.camera_model.project(P_c), P_c[2]
 
 

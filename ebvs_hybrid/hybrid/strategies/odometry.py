@@ -1,8 +1,9 @@
 """``odometry``: IBVS on features predicted from the joint readings (beyond the paper).
 
 At entry ``ŵMo = wMe(q_s) eMc VVS(p_s)`` (the target in the world, estimated once at the
-last image); while blind ``s = pr(inv(wMe(q) eMc) ŵMo oP)``: closed loop on the kinematics
-instead of open loop in time.
+last image); while blind ``s = pr(cMw(q) ŵMo oP)`` with the controller's kinematics
+(:func:`~ebvs_hybrid.servo.odometry.odometry_points`): closed loop on the kinematics instead
+of open loop in time. Its flow is ``Flow.ODOMETRY``, which the compiled kernels have.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.hybrid.strategies.base import StrategyPlugin
+from ebvs_hybrid.hybrid.strategies.base import Flow, StrategyPlugin
 from ebvs_hybrid.hybrid.wake import ego_features, target_estimate
 
 
@@ -34,4 +35,5 @@ ODOMETRY = Odometry(
     predicts=True,
     help="IBVS on features predicted from the joint readings",
     marker="D",
+    off_flow=Flow.ODOMETRY,  # its view is servo.odometry's, which the kernels trace
 )
