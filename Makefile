@@ -26,12 +26,15 @@ $(VENV)/.installed-test: pyproject.toml setup.py | $(BIN)/python
 demo: $(VENV)/.installed
 	$(BIN)/ebvs demo
 
-# The linter, the formatter's check and the type checker first (seconds), then the tests.
+# The linter, the formatter's check and the type checker first (seconds), then the tests on
+# every core (pytest-xdist), a test file to a worker so that a module's shared fixture (the
+# reproduce report, a batch) is built once; the workers share the kernel cache, where each
+# kernel is compiled once (jit.runtime.cache_lock) and loaded by the others.
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 # Speed figures, each also a ratio against the Machine Vision Toolbox's IBVS step measured in
 # the same process: benchmarks/results.json and a table (a few minutes; --smoke for seconds).

@@ -89,3 +89,69 @@ def test_column_loop_is_the_single_call():
     assert all(np.all(o[:, untouched] == -7.0) for o in outs)
     kern.columns(ins, outs)
     assert_columns_match_scalar(kern, ins, outs, M)
+
+
+def test_the_cache_lock_lets_one_holder_in_at_a_time(tmp_path):
+    """Two holders of one library's lock (two processes of ``pytest -n 2`` sharing the cache,
+    here two threads with their own open file) never overlap: the second waits for the first."""
+    import threading
+    import time
+
+    from ebvs_hybrid.jit.runtime import cache_lock
+
+    so = str(tmp_path / "ebvs_kernel_x.so")
+    spans = []
+
+    def hold():
+        with cache_lock(so):
+            t0 = time.monotonic()
+            time.sleep(0.2)
+            spans.append((t0, time.monotonic()))
+
+    threads = [threading.Thread(target=hold) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    (a0, a1), (b0, b1) = sorted(spans)
+    assert a1 <= b0
+
+
+def test_two_processes_compiling_one_kernel_run_the_compiler_once(tmp_path):
+    """Concurrent writers of the kernel cache: both get a working kernel, and the C compiler
+    runs as often as for one process alone (the second waits on the lock, then loads)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    log = tmp_path / "cc.log"
+    wrapper = tmp_path / "cc.sh"
+    wrapper.write_text(f'#!/bin/sh\necho run >> "{log}"\nexec "{cc}" "$@"\n')
+    wrapper.chmod(0o755)
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); from helpers import every_op_function;"
+        "from ebvs_hybrid.jit.runtime import compile_function;"
+        "print(compile_function(every_op_function())[1] is not None)"
+    )
+    tests = os.path.dirname(__file__)
+
+    def run(n, cache):
+        env = {**os.environ, "EBVS_KERNEL_CACHE": str(cache), "CC": str(wrapper)}
+        ps = [
+            subprocess.Popen([sys.executable, "-c", code, tests], env=env, stdout=subprocess.PIPE, text=True)
+            for _ in range(n)
+        ]
+        return [p.communicate(timeout=300)[0].strip() for p in ps]
+
+    assert run(1, tmp_path / "alone") == ["True"]
+    alone = len(log.read_text().splitlines())
+    log.unlink()
+    assert run(2, tmp_path / "shared") == ["True", "True"]
+    assert len(log.read_text().splitlines()) == alone
+    assert len(list((tmp_path / "shared").glob("ebvs_kernel_*.so"))) == len(
+        list((tmp_path / "alone").glob("ebvs_kernel_*.so"))
+    )

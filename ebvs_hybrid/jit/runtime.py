@@ -11,6 +11,8 @@ compiler). Every path gives the same bits.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from ebvs_hybrid.jit.c_source import COLUMN_BLOCK, columns_source, lanes_source
@@ -124,6 +126,33 @@ class ColumnLoop:
             raise RuntimeError("ColumnLoop: the kernel failed")
 
 
+@contextlib.contextmanager
+def cache_lock(so_path):
+    """Holds an exclusive lock on ``so_path + ".lock"`` while the body runs, so that the
+    processes sharing a kernel cache (``pytest -n 2``, a sweep's worker processes) build each
+    kernel once: the others wait, then find the library and load it. The library itself is
+    written by ``os.replace`` (atomic), so where there is no ``fcntl`` (Windows) the lock is
+    skipped and a concurrent build only costs the duplicated work.
+
+    >>> import os, tempfile
+    >>> so = os.path.join(tempfile.mkdtemp(), "ebvs_kernel_x.so")
+    >>> with cache_lock(so):
+    ...     os.path.exists(so + ".lock")
+    True
+    """
+    try:
+        import fcntl
+    except ImportError:  # no advisory locks here: the atomic rename is the safety
+        yield
+        return
+    with open(so_path + ".lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file closes, or when the process dies
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def compile_function(function):
     """``(external, columns)``: the function as C compiled by the system's C compiler
     (``cc -O2 -ffp-contract=off``: IEEE operations one by one, so bit for bit the SX virtual
@@ -164,22 +193,25 @@ def compile_function(function):
                 so = os.path.join(cache, f"ebvs_kernel_{key}.so")
                 if os.path.exists(so):
                     break
-                with open(os.path.join(tmp, "kernel.c"), "wb") as fh:
-                    fh.write(src)
-                out = os.path.join(tmp, "kernel.so")
-                try:
-                    subprocess.run(
-                        [cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
-                        check=True,
-                        capture_output=True,
-                        timeout=120,
-                    )
-                except subprocess.CalledProcessError:
-                    if n_try + 1 < len(variants):
-                        continue
-                    raise
-                os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
-                break
+                with cache_lock(so):
+                    if os.path.exists(so):  # built by another process while this one waited
+                        break
+                    with open(os.path.join(tmp, "kernel.c"), "wb") as fh:
+                        fh.write(src)
+                    out = os.path.join(tmp, "kernel.so")
+                    try:
+                        subprocess.run(
+                            [cc, *flags, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
+                            check=True,
+                            capture_output=True,
+                            timeout=120,
+                        )
+                    except subprocess.CalledProcessError:
+                        if n_try + 1 < len(variants):
+                            continue
+                        raise
+                    os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+                    break
         ext = ca.external(function.name(), so)
     except Exception:  # no usable compiler or cache: the virtual machine is exact too
         return None, None

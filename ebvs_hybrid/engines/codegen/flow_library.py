@@ -163,6 +163,30 @@ def _library_key(spec: ContinuousSpec) -> str:
     return h.hexdigest()[:24]
 
 
+def _build(spec: ContinuousSpec, cc: str, cache: str, so: str) -> None:
+    """The traced functions of ``spec`` compiled into the shared library ``so``."""
+    import os
+    import subprocess
+    import tempfile
+
+    import casadi as ca
+
+    functions = trace(spec)
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        cg = ca.CodeGenerator("kernel.c", {"with_header": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        out = os.path.join(tmp, "kernel.so")
+        subprocess.run(
+            [cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
+            check=True,
+            capture_output=True,
+            timeout=600,
+        )
+        os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+
+
 def library(spec: ContinuousSpec):
     """``(point, step, dense)``: loaded from the cached shared library, or traced, compiled by the
     system C compiler into one library and cached (``$EBVS_KERNEL_CACHE``, default
@@ -170,10 +194,10 @@ def library(spec: ContinuousSpec):
     functions themselves (CasADi's virtual machine: the same numbers, slower)."""
     import os
     import shutil
-    import subprocess
-    import tempfile
 
     import casadi as ca
+
+    from ebvs_hybrid.jit import runtime
 
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if os.environ.get("EBVS_JIT", "1") == "0" or cc is None:
@@ -182,21 +206,10 @@ def library(spec: ContinuousSpec):
     so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
     try:
         if not os.path.exists(so):
-            functions = trace(spec)
             os.makedirs(cache, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=cache) as tmp:
-                cg = ca.CodeGenerator("kernel.c", {"with_header": False})
-                for f in functions:
-                    cg.add(f)
-                cg.generate(tmp + os.sep)
-                out = os.path.join(tmp, "kernel.so")
-                subprocess.run(
-                    [cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
-                    check=True,
-                    capture_output=True,
-                    timeout=600,
-                )
-                os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
+            with runtime.cache_lock(so):  # one process builds it, the others wait and load it
+                if not os.path.exists(so):
+                    _build(spec, cc, cache, so)
         return tuple(ca.external(name, so) for name in ("ebvs_cpoint", "ebvs_cstep", "ebvs_cdense"))
     except Exception:
         return trace(spec)
