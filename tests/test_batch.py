@@ -192,10 +192,11 @@ def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
 # --------------------------------------------------------------------- the kernel itself
 def test_the_numpy_vm_is_the_compiled_kernel_bit_for_bit():
     """The kernel's instruction interpreter and the compiled kernel give the same bits on
-    random inputs, NaN joints included."""
+    random inputs, NaN joints included. (paper-5.1: its three kernels are those of the batch
+    tests above, compiled once.)"""
     rng = np.random.default_rng(0)
     for inter in ("current", "mean", "desired"):
-        sc = load_scenario("paper-5.2").replace(interaction=inter)
+        sc = load_scenario("paper-5.1").replace(interaction=inter)
         kern = kernels.CasadiKernel(kernels.KernelSpec.from_scenario(sc))
         vm = NumpyVM(kern.function)
         M = 60
