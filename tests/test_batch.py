@@ -173,18 +173,24 @@ def test_batch_rows_are_the_run_one_rows():
 
 def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
     from ebvs_hybrid.analysis import sweep as sweep_mod
+    from ebvs_hybrid.analysis.sweep_files import write_results
 
     calls = []
-    real = sweep_mod._run_batch_task
-    monkeypatch.setattr(sweep_mod, "_run_batch_task", lambda task: calls.append(len(task[1])) or real(task))
-    monkeypatch.setattr(sweep_mod, "BATCH_CHUNK", 16)
+    real = sweep_mod.run_chunk
+
+    def run(task):
+        calls.extend(len(runs) for _, runs, _ in task[2])
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_chunk", run)
     out = tmp_path / "b.csv"
     rows = sweep_mod.sweep("paper-5.2", 40, 1, "ibvs,hold", out, sweep_mod.LocalExecutor(1), progress=False)
-    assert sorted(calls) == [8, 8, 16, 16, 16, 16]
-    monkeypatch.setattr(sweep_mod, "BATCH_MIN", 10**9)  # the per-run path
-    out2 = tmp_path / "r.csv"
-    rows2 = sweep_mod.sweep("paper-5.2", 40, 1, "ibvs,hold", out2, sweep_mod.LocalExecutor(1), progress=False)
-    assert out.read_bytes() == out2.read_bytes() and len(rows) == len(rows2) == 80
+    assert calls == [5] * 16  # 8 chunks of 5 runs, each strategy a batch
+    sc = load_scenario("paper-5.2")
+    q0s = sc.q0 + np.radians(draw_valid_perturbations("paper-5.2", 40, 1).dq)  # the sweep's starts
+    single = [run_one("paper-5.2", i, q0s[i], s) for i in range(40) for s in ("ibvs", "hold")]
+    write_results(single, tmp_path / "r.csv")
+    assert out.read_bytes() == (tmp_path / "r.csv").read_bytes() and len(rows) == 80
 
 
 # --------------------------------------------------------------------- the kernel itself

@@ -21,7 +21,8 @@ from arcs import assert_same_arc
 from helpers import random_starts
 
 import ebvs_hybrid
-from ebvs_hybrid import ModelError
+from ebvs_hybrid import ModelError, load_scenario
+from ebvs_hybrid.analysis.sweep_rows import run_one
 from ebvs_hybrid.engines.continuous.backends import why_not
 from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.hybrid.automaton import Automaton
@@ -203,18 +204,23 @@ def test_bad_backend_and_integrator(paper51):
 
 
 def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp_path, monkeypatch):
-    """``ebvs sweep --engine continuous``: tasks of CONTINUOUS_CHUNK runs through the same
-    executor and journal; the file is the per-run path's, byte for byte, and a journal cut
-    short (a killed sweep) resumes to the same file."""
+    """``ebvs sweep --engine continuous``: chunks of runs through the same executor and
+    journal; the file is the single runs' (run_one), byte for byte, and a journal cut short
+    in the middle of a chunk (a killed sweep) resumes to the same file."""
     from ebvs_hybrid.analysis import sweep as sweep_mod
+    from ebvs_hybrid.analysis.sweep_files import write_results
+    from ebvs_hybrid.analysis.sweep_stream import chunk_tasks
+    from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
-    todo = [("paper-5.2", i, [0.0] * 7, s, "continuous", "auto", False) for i in range(40) for s in ("ibvs", "hold")]
-    assert sorted(len(t[1]) for t in sweep_mod._batch_tasks(todo)) == [8, 8, 32, 32]
+    sc = load_scenario("paper-5.2")
+    q0s = sc.q0 + np.radians(draw_valid_perturbations("paper-5.2", 40, 3).dq)  # the sweep's starts
+    tasks = chunk_tasks("paper-5.2", q0s, ["ibvs", "hold"], "continuous", "auto", False, None)
+    assert [len(runs) for t in tasks for _, runs, _ in t[2]] == [5] * 16
     ex = sweep_mod.LocalExecutor(1)
     a, b, c = tmp_path / "batch.csv", tmp_path / "single.csv", tmp_path / "resumed.csv"
     rows = sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", a, ex, progress=False, engine="continuous")
-    monkeypatch.setattr(sweep_mod, "BATCH_MIN", 10**9)  # the per-run path
-    sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", b, ex, progress=False, engine="continuous")
+    single = [run_one("paper-5.2", i, q0s[i], s, "continuous") for i in range(40) for s in ("ibvs", "hold")]
+    write_results(single, b)
     assert a.read_bytes() == b.read_bytes() and len(rows) == 80
     lines = a.read_text().splitlines(keepends=True)
 
@@ -222,9 +228,9 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
         raise KeyboardInterrupt
 
     with monkeypatch.context() as m, pytest.raises(KeyboardInterrupt):  # a journal with no rows yet
-        m.setattr(sweep_mod, "_collect", killed)
+        m.setattr(sweep_mod, "_stream", killed)
         sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous")
-    with open(sweep_mod.journal_path(c), "a") as fh:  # 29 whole rows and a row cut short
+    with open(sweep_mod.journal_path(c), "a") as fh:  # 29 whole rows (chunk 2 begun) and a row cut short
         fh.write("".join(lines[1:30]) + lines[30][:17])
     sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", c, ex, progress=False, engine="continuous", resume=True)
     assert c.read_bytes() == a.read_bytes()

@@ -162,22 +162,34 @@ def test_workers_are_capped_by_cores_and_memory(capsys, tmp_path, monkeypatch):
     assert rc == 2 and f"1..{max_workers()}" in err and "core" in err and len(err.splitlines()) == 1
 
 
-def test_at_most_twice_the_workers_tasks_are_in_flight():
-    from ebvs_hybrid.analysis.executors import _bounded
+@pytest.mark.parametrize("ahead", [None, 1, 6])
+def test_windowed_bounds_the_tasks_in_flight_and_how_far_ahead(ahead):
+    """At most 4 tasks in flight; with ``ahead``, task k is submitted only when every task
+    before k - ahead + 1 has been yielded (a caller putting results back in order holds fewer
+    than ``ahead``)."""
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    lock, state = threading.Lock(), {"now": 0, "most": 0}
+    from ebvs_hybrid.analysis.executors import windowed
+
+    lock, state, yielded = threading.Lock(), {"now": 0, "most": 0}, set()
 
     def task(x):
         with lock:
             state["now"] += 1
             state["most"] = max(state["most"], state["now"])
-        time.sleep(0.001)
+        time.sleep(0.001 * (x % 3))  # out of order
         return x
+
+    def submit(x):
+        low = min(set(range(50)) - yielded)
+        assert ahead is None or x < low + ahead
+        return pool.submit(task, x)
 
     with ThreadPoolExecutor(2) as pool:
         got = []
-        for x in _bounded(pool, task, list(range(50)), 4):
-            got.append(x)
+        for f in windowed(range(50), submit, lambda p: wait(p, return_when=FIRST_COMPLETED)[0], 4, ahead):
+            got.append(f.result())
+            yielded.add(got[-1])
             with lock:
                 state["now"] -= 1
     assert sorted(got) == list(range(50)) and state["most"] <= 4
@@ -219,8 +231,8 @@ def _sweep_then(ex, action):
     """An executor that runs ``action()`` once the first row has arrived."""
 
     class Then:
-        def imap_unordered(self, fn, tasks):
-            for k, row in enumerate(ex.imap_unordered(fn, tasks)):
+        def imap_unordered(self, fn, tasks, **kw):
+            for k, row in enumerate(ex.imap_unordered(fn, tasks, **kw)):
                 yield row
                 if k == 0:
                     action()

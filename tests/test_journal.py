@@ -21,13 +21,14 @@ STRATEGIES = ["hold", "ibvs"]
 
 
 class StopAfter:
-    """An in-process executor interrupted (as by Ctrl-C) after ``k`` rows reached the journal."""
+    """An in-process executor interrupted (as by Ctrl-C) after ``k`` chunks (one run of every
+    strategy each, in these small sweeps) reached the journal."""
 
     def __init__(self, k):
         self.k = k
 
-    def imap_unordered(self, fn, tasks):
-        for i, row in enumerate(LocalExecutor(1).imap_unordered(fn, tasks)):
+    def imap_unordered(self, fn, tasks, **kw):
+        for i, row in enumerate(LocalExecutor(1).imap_unordered(fn, tasks, **kw)):
             if i == self.k:
                 raise KeyboardInterrupt
             yield row
@@ -36,7 +37,7 @@ class StopAfter:
 def interrupted(scenario, out, k=2, n=3, seed=1):
     with pytest.raises(KeyboardInterrupt):
         sweep(scenario, n, seed, STRATEGIES, out, StopAfter(k), progress=False)
-    assert len(read_results(journal_path(out))) == k
+    assert len(read_results(journal_path(out))) == k * len(STRATEGIES)
 
 
 def one_error_line(argv, capsys) -> str:

@@ -27,14 +27,15 @@ def keys(rows):
 
 
 class Watch:
-    """An in-process executor that calls ``after(k)`` when the sweep asks for the row after
-    the k-th one, i.e. once the sweep has appended rows 1..k to its journal."""
+    """An in-process executor that calls ``after(k)`` when the sweep asks for the chunk after
+    the k-th one, i.e. once the sweep has appended chunks 1..k to its journal (a chunk is one
+    run of every strategy in these small sweeps)."""
 
     def __init__(self, after):
         self.inner, self.after = LocalExecutor(1), after
 
-    def imap_unordered(self, fn, tasks):
-        for k, row in enumerate(self.inner.imap_unordered(fn, tasks), start=1):
+    def imap_unordered(self, fn, tasks, **kw):
+        for k, row in enumerate(self.inner.imap_unordered(fn, tasks, **kw), start=1):
             yield row
             self.after(k)
 
@@ -50,19 +51,18 @@ def reference(tmp_path_factory):
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
-def test_each_row_is_in_the_file_as_soon_as_it_is_finished(tmp_path, reference, suffix):
+def test_each_chunk_is_in_the_journal_as_soon_as_it_is_finished(tmp_path, reference, suffix):
     out = tmp_path / f"inc{suffix}"
     seen = []
 
     def after(k):
         rows = read_results(journal_path(out))  # readable at every moment
         seen.append(len(rows))
-        assert len(rows) == k
-        if suffix == ".parquet":
-            assert not out.exists()  # written whole at the end
+        assert len(rows) == 2 * k
+        assert not out.exists()  # renamed onto the output at the end
 
     rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, Watch(after), progress=False)
-    assert seen == list(range(1, 13))
+    assert seen == list(range(2, 13, 2))
     assert same(rows, reference) and same(read_results(out), reference)
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name, meta_path(out).name]  # the journal is gone
 
@@ -72,19 +72,27 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference, suff
     out = tmp_path / f"int{suffix}"
 
     def stop(k):
-        if k == 5:
+        if k == 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         sweep(SCENARIO, 6, 5, STRATEGIES, out, Watch(stop), progress=False)
+    # A kill in the middle of a chunk's write leaves some of its lines and half a row:
+    # resume drops the half row and runs the chunk's missing pair only.
+    text = journal_path(out).read_text()
+    journal_path(out).write_text(text[: text.rstrip("\n").rfind("\n") + 1])
     partial = read_results(journal_path(out))
     assert len(partial) == 5
-    # A kill in the middle of a line leaves half a row: resume drops it.
     with open(journal_path(out), "a") as fh:
-        fh.write("5,hold,tr")
+        fh.write("2,ibvs,tr")
     ran = []
-    real = sweep_mod._run_task
-    monkeypatch.setattr(sweep_mod, "_run_task", lambda task: ran.append(task[1:4:2]) or real(task))
+    real = sweep_mod.run_chunk
+
+    def run(task):
+        ran.extend((int(r), s) for s, runs, _ in task[2] for r in runs)
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_chunk", run)
     rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False, resume=True)
     assert same(rows, reference) and same(read_results(out), reference)
     assert len(ran) == 12 - 5 and not set(ran) & set(keys(partial))  # only the missing pairs ran
@@ -167,8 +175,8 @@ class KillOneWorker:
     def __init__(self, inner):
         self.inner, self.killed = inner, None
 
-    def imap_unordered(self, fn, tasks):
-        for row in self.inner.imap_unordered(fn, tasks):
+    def imap_unordered(self, fn, tasks, **kw):
+        for row in self.inner.imap_unordered(fn, tasks, **kw):
             yield row
             if self.killed is None:
                 client = self.inner.client
@@ -254,7 +262,7 @@ def test_a_worker_refuses_a_scenario_edited_during_the_sweep(tmp_path):
 def test_cli_sweep_stops_with_one_line_when_the_scenario_is_edited(tmp_path, monkeypatch, capsys):
     path = _scenario_file(tmp_path)
     out = tmp_path / "cli.csv"
-    real, ran = sweep_mod._run_task, []
+    real, ran = sweep_mod.run_chunk, []
 
     def run_then_edit(task):
         row = real(task)
@@ -263,9 +271,9 @@ def test_cli_sweep_stops_with_one_line_when_the_scenario_is_edited(tmp_path, mon
             _edit(path)
         return row
 
-    monkeypatch.setattr(sweep_mod, "_run_task", run_then_edit)
+    monkeypatch.setattr(sweep_mod, "run_chunk", run_then_edit)
     rc = cli.main(["sweep", str(path), "--n", "3", "--strategies", "hold,ibvs", "--workers", "1", "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and err[0].startswith("ebvs: error: scenario")
     assert "changed during the sweep" in err[0] and "--resume" in err[0]
-    assert len(read_results(journal_path(out))) == 1 and not out.exists()
+    assert len(read_results(journal_path(out))) == 2 and not out.exists()  # the first chunk: run 0, both strategies

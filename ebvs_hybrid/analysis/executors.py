@@ -1,8 +1,9 @@
 """Where a sweep's tasks run: :class:`LocalExecutor` (a process pool, or in-process) and :class:`DaskExecutor`.
 
 Both yield ``fn(task)`` for every task *as they complete*, with a bounded number of tasks in
-flight (memory does not grow with the number of tasks beyond the task list itself); the
-sweep sorts the rows, so one seed gives the same file whatever executed it.
+flight (memory does not grow with the number of tasks beyond the task list itself) and, with
+``ahead=k``, no task submitted ``k`` or more places after the earliest one not yet yielded
+(:func:`windowed`): a caller that writes results in task order holds fewer than ``k`` of them.
 
 No orphans: a local worker process asks the kernel to kill it when the sweep's process dies
 (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux) and runs a watchdog thread that exits when
@@ -25,7 +26,7 @@ from collections.abc import Callable, Iterable, Iterator
 from ebvs_hybrid.engines.work import available_bytes
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["DaskExecutor", "LocalExecutor", "die_with_parent", "max_workers", "probe_scheduler"]
+__all__ = ["DaskExecutor", "LocalExecutor", "die_with_parent", "max_workers", "probe_scheduler", "windowed"]
 
 WORKER_BYTES = 300 * 2**20  # what a worker process holds once it has simulated (measured ~200 MB)
 SCHEDULER_TIMEOUT = 10.0  # seconds: connecting, the handshake, a liveness probe
@@ -88,9 +89,15 @@ class LocalExecutor:
     def __repr__(self):
         return f"LocalExecutor(workers={self.workers})"
 
-    def imap_unordered(self, fn: Callable, tasks: Iterable) -> Iterator:
+    @property
+    def slots(self) -> int:
+        """How many tasks run at once."""
+        return self.workers
+
+    def imap_unordered(self, fn: Callable, tasks: Iterable, ahead: int | None = None) -> Iterator:
         """``fn(task)`` for every task, yielded in completion order; at most twice as many
-        tasks in flight as there are workers."""
+        tasks in flight as there are workers, none ``ahead`` or more places after the earliest
+        unfinished one."""
         tasks = list(tasks)
         if self.workers == 1 or len(tasks) <= 1:
             for t in tasks:
@@ -104,7 +111,8 @@ class LocalExecutor:
         pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),))
         clean = False
         try:
-            yield from _bounded(pool, fn, tasks, 2 * workers)
+            for f in windowed(tasks, lambda t: pool.submit(fn, t), _first_done, 2 * workers, ahead):
+                yield f.result()
             clean = True
         finally:
             _stop(pool, clean)
@@ -125,22 +133,47 @@ def worker_limits() -> str:
     return f"{_cores()} core(s){mem}"
 
 
-def _bounded(pool, fn, tasks: list, in_flight: int) -> Iterator:
+def windowed(tasks, submit: Callable, wait_some: Callable, in_flight: int, ahead: int | None = None) -> Iterator:
+    """The futures ``submit(task)`` of every task, yielded as ``wait_some(pending)`` (a set of
+    done futures, possibly empty) reports them done. At most ``in_flight`` are pending, and
+    task ``k`` is submitted only when ``k < low + ahead``, ``low`` the earliest task not yet
+    yielded: a caller that puts the results back in task order holds fewer than ``ahead``.
+
+    >>> from concurrent.futures import Future
+    >>> def now(t):
+    ...     f = Future(); f.set_result(t * 10); return f
+    >>> [f.result() for f in windowed([1, 2, 3], now, set, 2, ahead=1)]
+    [10, 20, 30]
+    """
+    it, finished = iter(tasks), set()
+    pending: dict = {}
+    nxt = low = 0
+    more = True
+    while True:
+        while more and len(pending) < in_flight and (ahead is None or nxt < low + ahead):
+            t = next(it, _END)
+            if t is _END:
+                more = False
+                break
+            pending[submit(t)] = nxt
+            nxt += 1
+        if not pending:
+            return
+        for f in wait_some(set(pending)):
+            finished.add(pending.pop(f))
+            while low in finished:  # the window slides past every finished task
+                finished.remove(low)
+                low += 1
+            yield f
+
+
+_END = object()
+
+
+def _first_done(pending: set) -> set:
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    it = iter(tasks)
-    pending = set()
-    for t in it:
-        pending.add(pool.submit(fn, t))
-        if len(pending) >= in_flight:
-            break
-    while pending:
-        done, pending = wait(pending, return_when=FIRST_COMPLETED)
-        for f in done:
-            yield f.result()
-            nxt = next(it, None)
-            if nxt is not None:
-                pending.add(pool.submit(fn, nxt))
+    return wait(pending, return_when=FIRST_COMPLETED)[0]
 
 
 def _stop(pool, clean: bool) -> None:
@@ -231,19 +264,33 @@ class DaskExecutor:
     def __repr__(self):
         return f"DaskExecutor({self.client.scheduler.address!r})"
 
-    def imap_unordered(self, fn: Callable, tasks: Iterable) -> Iterator:
-        """``fn(task)`` for every task, yielded as they complete; a scheduler silent for
-        ``probe_after`` seconds is probed, and one that is gone raises :class:`ModelError`."""
-        futures = [self.client.submit(fn, t, pure=False, retries=self.retries) for t in tasks]
-        pending = set(futures)
+    @property
+    def slots(self) -> int:
+        """How many tasks the cluster runs at once (its workers' threads; at least 1)."""
         try:
-            while pending:
-                done, pending = self._wait(pending)
-                for f in done:
-                    yield self._result(f)
-                    f.release()
+            return max(1, sum(self.client.nthreads().values()))
+        except Exception:  # a scheduler that does not answer: the sweep's next call says so
+            return 1
+
+    def imap_unordered(self, fn: Callable, tasks: Iterable, ahead: int | None = None) -> Iterator:
+        """``fn(task)`` for every task, yielded as they complete, at most twice the cluster's
+        :attr:`slots` in flight (none ``ahead`` or more places after the earliest unfinished);
+        a scheduler silent for ``probe_after`` seconds is probed, and one that is gone raises
+        :class:`ModelError`."""
+        live = set()  # submitted, not yet yielded
+
+        def submit(t):
+            f = self.client.submit(fn, t, pure=False, retries=self.retries)
+            live.add(f)
+            return f
+
+        try:
+            for f in windowed(tasks, submit, lambda pending: self._wait(pending)[0], 2 * self.slots, ahead):
+                live.discard(f)
+                yield self._result(f)
+                f.release()
         finally:
-            left = [f for f in futures if not f.done()]
+            left = [f for f in live if not f.done()]
             if left and self.client.status == "running":
                 with contextlib.suppress(Exception):
                     self.client.cancel(left)

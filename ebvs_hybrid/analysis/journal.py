@@ -5,9 +5,9 @@ Beside an output ``<name>`` (``.csv`` or ``.parquet``) a running sweep keeps
 - ``<name>.lock``: an exclusive ``flock`` held for the whole sweep (the kernel drops it when
   the process dies, however it dies); a second sweep on the same output is refused;
 - ``<name>.partial.csv``, the journal: a first line ``# ebvs sweep {json}`` holding the
-  sweep's :func:`fingerprint`, the CSV header, then one whole row per line, appended and
-  flushed as each finishes (one ``write`` per line: a kill leaves whole lines and at most
-  one line cut short);
+  sweep's :func:`fingerprint`, the CSV header, then one whole row per line, appended
+  as each chunk of runs finishes, in the order they finish (one ``write`` per chunk: a kill
+  leaves whole lines and at most one line cut short);
 - when it has finished, ``<name>.sweep.json``: the fingerprint of the rows in ``<name>``.
 
 The fingerprint is what defines the rows: the scenario as simulated (its name and the
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results, write_results
+from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS, scenario_fingerprint
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
@@ -178,6 +178,10 @@ class Journal:
     def append(self, row: dict):
         self._write(csv_line_cells(row))
 
+    def append_text(self, text: str):
+        """Whole CSV lines (a finished chunk's rows) in one write."""
+        self._write_text(text)
+
     def __exit__(self, *exc):
         os.close(self.fd)
 
@@ -261,9 +265,9 @@ def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str])
     return rows
 
 
-def finish(out: Path, rows: list[dict], fp: dict) -> None:
-    """Replace ``out`` by the complete sorted rows (atomically), record their fingerprint,
-    then drop the journal: a kill at any point leaves either the journal or a finished file."""
-    write_results(rows, out)
+def finish(out: Path, fp: dict) -> None:
+    """Once the complete sorted rows have replaced ``out`` (atomically: the sweep's
+    :class:`~ebvs_hybrid.analysis.sweep_stream.ChunkWriter`), record their fingerprint, then
+    drop the journal: a kill at any point leaves either the journal or a finished file."""
     write_atomic(meta_path(out), json.dumps(fp, sort_keys=True, indent=1) + "\n")
     journal_path(out).unlink(missing_ok=True)

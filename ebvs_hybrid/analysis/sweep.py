@@ -43,20 +43,25 @@ raised by a simulation is a bug and propagates (it stops the sweep).
 Executors
 ---------
 :class:`LocalExecutor` (a process pool, or in-process with ``workers=1``) and
-:class:`DaskExecutor` (a ``dask.distributed`` scheduler) both yield rows *as they complete*;
-:func:`sweep` sorts them by (run, position of the strategy in ``strategies``) before writing,
-so one seed gives the same file whatever executed it.
+:class:`DaskExecutor` (a ``dask.distributed`` scheduler) both yield results *as they
+complete*. A task is a chunk of consecutive runs with every strategy
+(:mod:`ebvs_hybrid.analysis.sweep_stream`); the file holds the rows sorted by (run, position of
+the strategy in ``strategies``), each chunk written as soon as the chunks before it are, so
+one seed gives the same file, byte for byte, whatever executed it, and the sweep holds a few
+chunks in memory, whatever ``n`` (:func:`sweep_to_file`; :func:`sweep` then reads the file
+back for its return value).
 
 Output: CSV (floats written with ``repr``, so they read back bit-identical; NaN as ``nan``,
 empty counts as an empty field) or Parquet when the file name ends in ``.parquet``.
 :func:`read_results` reads either back into the same typed rows.
 
-Nothing is lost or mixed when a sweep is killed. Each finished row is appended to a CSV
-*journal* ``<name>.partial.csv`` beside the output and flushed at once; its first line is
+Nothing is lost or mixed when a sweep is killed. The rows of each finished chunk are appended
+to a CSV *journal* ``<name>.partial.csv`` beside the output at once; its first line is
 the sweep's fingerprint (:func:`ebvs_hybrid.analysis.journal.fingerprint`: the scenario as
-simulated, engine, backend, seed, n, scale, strategies, specs, version). When the sweep
-finishes, the sorted rows replace the output atomically (temporary file, fsync, then
-:func:`os.replace`: a finished file is replaced only by a complete one), ``<name>.sweep.json``
+simulated, engine, backend, seed, n, scale, strategies, specs, version). The sorted rows are
+written to a temporary file beside the output as they come; when the sweep finishes it
+replaces the output atomically (fsync, then :func:`os.replace`: a finished file is replaced
+only by a complete one), ``<name>.sweep.json``
 records their fingerprint and the journal is removed. A sweep holds ``<name>.lock``
 (:class:`~ebvs_hybrid.analysis.journal.OutputLock`) from start to end: one writer per output.
 ``sweep(..., resume=True)`` (``ebvs sweep ... --resume``) reads the journal (or a finished
@@ -66,8 +71,8 @@ perturbation) and runs only the missing pairs: the final file equals an uninterr
 sweep's. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
 sweep refuses to start over an unfinished sweep's journal.
 
-Work is bounded up front: a sweep whose rows would not fit in half the available memory
-(:func:`check_sweep_size`) or whose runs could not finish
+Work is bounded up front: a sweep whose starts (drawn at once, ~0.2 kB a run) would not fit
+in half the available memory (:func:`check_sweep_size`) or whose runs could not finish
 (:func:`ebvs_hybrid.engines.work.check_work`) is refused before any run.
 """
 
@@ -97,6 +102,7 @@ from ebvs_hybrid.analysis.sweep_rows import (
     scenario_key,
 )
 from ebvs_hybrid.analysis.sweep_rows import cached_scenario as _cached_scenario
+from ebvs_hybrid.analysis.sweep_stream import ChunkWriter, Tally, chunk_size, chunk_tasks, csv_text, run_chunk
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -120,42 +126,9 @@ __all__ = [
     "run_one",
     "scenario_key",
     "sweep",
+    "sweep_to_file",
     "write_results",
 ]
-
-
-# --------------------------------------------------------------------------- tasks
-def _run_task(task: tuple) -> dict:
-    return run_one(*task)
-
-
-# A sweep of at least BATCH_MIN (run, strategy) pairs runs them in batch tasks of at most
-# BATCH_CHUNK runs (sampled engine) or CONTINUOUS_CHUNK runs (continuous engine), each
-# giving the same rows, bit for bit, as run_one; each batch's rows reach the journal when
-# the batch ends. Smaller sweeps run pair by pair.
-BATCH_MIN = 64
-BATCH_CHUNK = 2048
-CONTINUOUS_CHUNK = 32  # ~0.3 s of work a task: the pool's workers stay busy to the end
-
-
-def _run_batch_task(task: tuple) -> list[dict]:
-    return run_batch_rows(*task)
-
-
-def _batch_tasks(todo: list) -> list[tuple]:
-    """Group ``run_one`` tasks ``(key, run, q0, strategy, engine, backend, specs, expect)`` into batch
-    tasks ``(key, runs, q0s, strategy, engine, backend, specs, expect)`` of at most :data:`BATCH_CHUNK`
-    (sampled) or :data:`CONTINUOUS_CHUNK` (continuous) runs per strategy."""
-    by_strategy: dict = {}
-    for key, run, q0, strategy, *rest in todo:
-        by_strategy.setdefault((key, strategy, *rest), []).append((run, q0))
-    out = []
-    for (key, strategy, engine, *rest), items in by_strategy.items():
-        size = CONTINUOUS_CHUNK if engine == Engine.CONTINUOUS.value else BATCH_CHUNK
-        for a in range(0, len(items), size):
-            chunk = items[a : a + size]
-            out.append((key, [r for r, _ in chunk], [q for _, q in chunk], strategy, engine, *rest))
-    return out
 
 
 # ----------------------------------------------------------------------------- sweep
@@ -197,24 +170,22 @@ def _check_backend(sc, strategies, engine: str, backend: str):
             select_backend(backend, sc, Strategy(s))
 
 
-SWEEP_BYTES_PER_ROW = 3072  # a row, its task and its journal key in memory (measured ~1.6 kB, rounded up)
+SWEEP_BYTES_PER_RUN = 256  # a run's start, its draws and its done flags (the rows are streamed, not held)
 
 
-def check_sweep_size(n, n_strategies: int, field: str = "n") -> None:
-    """Refuse up front a sweep whose rows (all held, sorted at the end) would not fit in half
-    the available memory."""
+def check_sweep_size(n, n_strategies: int = 1, field: str = "n") -> None:
+    """Refuse up front a sweep whose starts (drawn at once: ~0.2 kB a run, whatever the
+    strategies; the rows are streamed to the file, never all held) would not fit in half the
+    available memory."""
     from ebvs_hybrid.engines.work import available_bytes
 
     avail = available_bytes()
     if avail is None or isinstance(n, bool) or not isinstance(n, (int, np.integer)):
         return
-    most = max(1, avail // 2 // (SWEEP_BYTES_PER_ROW * max(1, n_strategies)))
+    most = max(1, avail // 2 // SWEEP_BYTES_PER_RUN)
     if n > most:
         raise ModelError(
-            field,
-            int(n),
-            f"at most {most} runs with {n_strategies} strategies ({avail / 2**30:.1f} GiB available; "
-            "split the sweep by seed)",
+            field, int(n), f"at most {most} runs ({avail / 2**30:.1f} GiB available; split the sweep by seed)"
         )
 
 
@@ -231,7 +202,7 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     out = check_out(out_path)
     if sc.q0.shape[0] != N_JOINTS:
         raise ModelError("scenario", sc.name, f"a robot with {N_JOINTS} joints (the sweep's dq columns)")
-    check_sweep_size(n, len(strategies))
+    check_sweep_size(n)
     from ebvs_hybrid.engines.work import check_work
 
     check_work(sc, engine)
@@ -241,41 +212,42 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     fp = fingerprint(
         sc, engine=engine, backend=backend, seed=seed, n=n, scale=scale, strategies=strategies, specs=bool(specs)
     )
-    # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
-    expect = fp["scenario"]
-    tasks = [
-        (key, i, q0s[i].tolist(), s, engine, backend, bool(specs), expect) for i in range(len(q0s)) for s in strategies
-    ]
-    return sc, strategies, out, q0s, tasks, fp
+    return sc, strategies, out, q0s, fp
 
 
-def _collect(executor, todo, journal, have, rows, bar):
-    """Run ``todo`` on ``executor``, appending each new row to the journal and ``rows``."""
-    # Chunks of runs per task (run_batch_rows: the same rows).
-    batched = len(todo) >= BATCH_MIN
-    work, fn = (_batch_tasks(todo), _run_batch_task) if batched else (todo, _run_task)
-    for result in executor.imap_unordered(fn, work):
-        for row in result if batched else (result,):
-            k = (row["run"], row["strategy"])
-            if k in have:  # delivered twice (a retried task): keep the first
-                continue
-            journal.append(row)
-            have.add(k)
-            rows.append(row)
-            bar.update(1)
+def _chunk_index(rows: list[dict], size: int, order: dict) -> dict:
+    """Resumed rows grouped by chunk, each group sorted by (run, strategy order)."""
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r["run"] // size, []).append(r)
+    for c in out:
+        out[c].sort(key=lambda r: (r["run"], order[r["strategy"]]))
+    return out
 
 
-def _run_rest(executor, tasks, done, fp, journal, resume, progress, name) -> list[dict]:
-    """Run the tasks whose rows are not in ``done``, journalling each row; all the rows."""
-    from tqdm import tqdm
-
-    have = {(r["run"], r["strategy"]) for r in done}
-    todo = [t for t in tasks if (t[1], t[3]) not in have]
-    rows = list(done)
-    bar_args = dict(total=len(tasks), initial=len(done), desc=f"sweep {name}", unit="run", file=sys.stderr)
-    with Journal(journal, fp, append=resume) as j, tqdm(disable=not progress, **bar_args) as bar:
-        _collect(executor, todo, j, have, rows, bar)
-    return rows
+def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally) -> None:
+    """Run ``tasks`` (one a chunk), journal each chunk's rows as it finishes and hand the
+    chunks to ``writer`` (which writes them in order); the resumed rows join their chunks."""
+    order = {s: k for k, s in enumerate(names)}
+    partial = _chunk_index(done_rows, size, order)
+    todo = {t[1] for t in tasks}
+    for c in sorted(set(partial) - todo):  # chunks wholly in the journal
+        tally.add(partial[c])
+        writer.add(c, partial.pop(c))
+    received = set()
+    ahead = 4 * getattr(executor, "slots", 2)
+    for c, rows in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
+        if c in received:  # delivered twice (a retried task): keep the first
+            continue
+        received.add(c)
+        text: str | None = csv_text(rows)
+        journal.append_text(text)
+        tally.add(rows)
+        bar.update(len(rows))
+        if c in partial:  # a chunk begun before the kill: merged with its journalled rows
+            rows = sorted(partial.pop(c) + rows, key=lambda r: (r["run"], order[r["strategy"]]))
+            text = None
+        writer.add(c, rows, text)
 
 
 def sweep(
@@ -311,11 +283,35 @@ def sweep(
 
     >>> rows = sweep("paper-5.2", 2, 0, "hold", "out/s.csv", LocalExecutor(1))  # doctest: +SKIP
     """
-    sc, names, out, q0s, tasks, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
+    sweep_to_file(scenario, n, seed, strategies, out_path, executor, scale, progress, engine, resume, backend, specs)
+    return read_results(out_path)
+
+
+def sweep_to_file(
+    scenario,
+    n: int,
+    seed: int,
+    strategies: Iterable[str] | str,
+    out_path,
+    executor=None,
+    scale: float = 1.0,
+    progress: bool | None = None,
+    engine: str = "sampled",
+    resume: bool = False,
+    backend: str = "auto",
+    specs: bool = False,
+) -> Tally:
+    """:func:`sweep` without reading the rows back: they are streamed to ``out_path`` and a
+    :class:`~ebvs_hybrid.analysis.sweep_stream.Tally` of them is returned (what ``ebvs
+    sweep`` prints). The memory it holds does not grow with the rows."""
+    from tqdm import tqdm
+
+    sc, names, out, q0s, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
     if executor is None:
         executor = LocalExecutor()
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    tally = Tally(names)
     with OutputLock(out):
         journal = journal_path(out)
         if not resume and (journal.exists() or journal.is_symlink()):
@@ -324,9 +320,23 @@ def sweep(
                 str(out),
                 f"an output without an unfinished sweep ({journal.name} holds one: resume it or delete it)",
             )
-        done = resume_rows(out, fp, sc, q0s, names) if resume else []
-        rows = _run_rest(executor, tasks, done, fp, journal, resume, progress, sc.name)
-        order = {s: k for k, s in enumerate(names)}
-        rows.sort(key=lambda r: (r["run"], order[r["strategy"]]))
-        finish(out, rows, fp)
-    return rows
+        done_rows = resume_rows(out, fp, sc, q0s, names) if resume else []
+        done = np.zeros((len(q0s), len(names)), dtype=bool)
+        for r in done_rows:
+            done[r["run"], names.index(r["strategy"])] = True
+        # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
+        key, eng = scenario_key(scenario), Engine(engine).value
+        tasks = chunk_tasks(key, q0s, names, eng, backend, bool(specs), fp["scenario"], done)
+        size = chunk_size(len(q0s), eng)
+        n_chunks = -(-len(q0s) // size)
+        bar_args = dict(total=done.size, initial=len(done_rows), desc=f"sweep {sc.name}", unit="run", file=sys.stderr)
+        with (
+            Journal(journal, fp, append=resume) as j,
+            ChunkWriter(out, n_chunks) as writer,
+            tqdm(disable=not progress, **bar_args) as bar,
+        ):
+            _stream(executor, tasks, done_rows, size, names, j, writer, bar, tally)
+            del done_rows
+            writer.commit()
+        finish(out, fp)
+    return tally

@@ -33,6 +33,8 @@ from ebvs_hybrid.files import atomic_path
 
 __all__ = [
     "SUFFIXES",
+    "arrow_schema",
+    "arrow_table",
     "atomic_write",
     "cell",
     "check_out",
@@ -139,13 +141,23 @@ def atomic_write(path: Path, write: Callable[[str], None]):
         write(tmp)
 
 
-def _arrow_table(rows):
+def arrow_schema():
+    """The Parquet schema of a sweep file: :data:`COLUMNS` with their types."""
     import pyarrow as pa
 
     types = {c: pa.int64() for c in INT_COLUMNS} | {c: pa.bool_() for c in BOOL_COLUMNS}
     types |= {c: pa.string() for c in STR_COLUMNS} | {c: pa.float64() for c in FLOAT_COLUMNS}
-    schema = pa.schema([(c, types[c]) for c in COLUMNS])
-    return pa.table({c: pa.array([cell(r, c) for r in rows], type=types[c]) for c in COLUMNS}, schema=schema)
+    return pa.schema([(c, types[c]) for c in COLUMNS])
+
+
+def arrow_table(rows):
+    """``rows`` as a :class:`pyarrow.Table` of :func:`arrow_schema`."""
+    import pyarrow as pa
+
+    schema = arrow_schema()
+    return pa.table(
+        {c: pa.array([cell(r, c) for r in rows], type=schema.field(c).type) for c in COLUMNS}, schema=schema
+    )
 
 
 def write_results(rows: Sequence[dict], out_path):
@@ -154,7 +166,7 @@ def write_results(rows: Sequence[dict], out_path):
     if out.suffix.lower() == ".parquet":
         import pyarrow.parquet as pq
 
-        table = _arrow_table(rows)
+        table = arrow_table(rows)
         atomic_write(out, lambda tmp: pq.write_table(table, tmp))
         return
 

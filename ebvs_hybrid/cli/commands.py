@@ -117,7 +117,7 @@ def cmd_sweep(a):
         check_sweep_size,
         parse_strategies,
         scenario_key,
-        sweep,
+        sweep_to_file,
     )
     from ebvs_hybrid.scenario.definition import load_scenario
     from ebvs_hybrid.scenario.perturbation import check_scale, draw_valid_perturbations
@@ -125,7 +125,7 @@ def cmd_sweep(a):
     n = int_arg("--n", a.n, 1)
     seed = int_arg("--seed", a.seed, 0)
     strategies = parse_strategies(a.strategies)
-    check_sweep_size(n, len(strategies), "--n")
+    check_sweep_size(n, len(strategies), "--n")  # the starts are drawn at once; the rows are streamed
     try:
         scale = check_scale(a.scale)
     except ModelError:
@@ -139,7 +139,7 @@ def cmd_sweep(a):
     executor = _executor(a)
     t0 = time.perf_counter()
     try:
-        rows = sweep(
+        tally = sweep_to_file(
             key,
             n,
             seed,
@@ -160,16 +160,13 @@ def cmd_sweep(a):
     finally:
         executor.close()
     dt = time.perf_counter() - t0
-    invalid = len({r["run"] for r in rows if r["outcome"] == "invalid_start"})
-    runs = len({r["run"] for r in rows})  # runs 0 … runs-1; their draws are the sweep's, kept
-    redrawn = draw_valid_perturbations(key, runs, seed, scale).redraws
+    redrawn = draw_valid_perturbations(key, n, seed, scale).redraws  # the sweep's draws, kept
     parts = []
     for st in strategies:
-        valid = [r for r in rows if r["strategy"] == st and r["outcome"] != "invalid_start"]
-        k = sum(1 for r in valid if r["converged"])
-        parts.append(f"{st} {k}/{len(valid)}" + (f" ({k / len(valid):.1%})" if valid else ""))
+        valid, k = tally.valid.get(st, 0), tally.converged.get(st, 0)
+        parts.append(f"{st} {k}/{valid}" + (f" ({k / valid:.1%})" if valid else ""))
     print(
-        f"{printable(sc.name)}: {n} runs x {len(strategies)} strategies, {invalid} invalid start(s) "
+        f"{printable(sc.name)}: {n} runs x {len(strategies)} strategies, {tally.invalid} invalid start(s) "
         f"({redrawn} invalid draw(s) redrawn); "
         f"success {', '.join(parts)}; wrote {printable(a.out)} in {dt:.1f} s"
     )

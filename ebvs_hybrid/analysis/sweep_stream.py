@@ -1,0 +1,157 @@
+"""A sweep's rows streamed to its file: chunks of runs, written in run order as they finish.
+
+The runs ``0 … n-1`` are cut into chunks of :func:`chunk_size` consecutive runs (a function of
+``n`` and the engine alone, never of the executor). A chunk is one task
+(:func:`run_chunk`): every strategy's batch over its runs
+(:func:`~ebvs_hybrid.analysis.sweep_rows.run_batch_rows`), its rows sorted by (run, position
+of the strategy). Chunk ``c``'s rows are therefore rows ``c·size·S … `` of the sorted file, and
+:class:`ChunkWriter` writes each chunk as soon as the chunks before it are written (CSV lines;
+a Parquet row group per chunk, :class:`pyarrow.parquet.ParquetWriter`) into a temporary file
+beside the output, renamed onto it when the last chunk is in. The file is the same, byte for
+byte, whatever ran the tasks and in whatever order they finished; the memory a sweep holds is
+a few chunks (the executor submits no chunk ``ahead`` or more places past the earliest one
+not yet finished), whatever ``n``.
+
+>>> chunk_size(200_000, "sampled"), chunk_size(40, "continuous"), chunk_size(3, "sampled")
+(2048, 5, 1)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ebvs_hybrid.analysis.sweep_files import arrow_schema, arrow_table, csv_line_cells
+from ebvs_hybrid.analysis.sweep_rows import COLUMNS, INVALID_START, run_batch_rows
+
+__all__ = ["CHUNK", "ChunkWriter", "Tally", "chunk_size", "chunk_tasks", "csv_text", "run_chunk"]
+
+#: The most runs in a chunk: a sampled batch of 2048 runs fills the compiled kernel's columns;
+#: a continuous chunk of 32 runs is ~0.3 s of work, so the workers stay busy to the end.
+CHUNK = {"sampled": 2048, "continuous": 32}
+CHUNKS_AT_LEAST = 8  # a small sweep is still cut into this many tasks (workers share it)
+
+
+def chunk_size(n: int, engine: str) -> int:
+    """Runs per chunk: ``max(1, min(CHUNK[engine], ⌈n / 8⌉))``."""
+    return max(1, min(CHUNK[engine], -(-int(n) // CHUNKS_AT_LEAST)))
+
+
+def chunk_tasks(key, q0s: np.ndarray, strategies, engine, backend, specs, expect, done=None) -> list[tuple]:
+    """The tasks ``(key, c, entries, engine, backend, specs, expect)`` of the chunks with a
+    (run, strategy) pair to run, ``entries`` a list of ``(strategy, runs, q0s)`` in strategy
+    order; ``done`` ``(n, S)`` marks the pairs already in the journal (a resumed sweep)."""
+    n = len(q0s)
+    size = chunk_size(n, engine)
+    tasks = []
+    for c, a in enumerate(range(0, n, size)):
+        b = min(n, a + size)
+        entries = []
+        for j, s in enumerate(strategies):
+            if done is None or not done[a:b, j].any():  # the whole chunk: a view, no copy
+                entries.append((s, np.arange(a, b), q0s[a:b]))
+            elif not done[a:b, j].all():
+                runs = a + np.flatnonzero(~done[a:b, j])
+                entries.append((s, runs, q0s[runs]))
+        if entries:
+            tasks.append((key, c, entries, engine, backend, specs, expect))
+    return tasks
+
+
+def run_chunk(task: tuple) -> tuple[int, list[dict]]:
+    """``(c, rows)``: the rows of chunk ``c``'s entries, sorted by (run, strategy order)."""
+    key, c, entries, engine, backend, specs, expect = task
+    rows = []
+    for j, (strategy, runs, q0s) in enumerate(entries):
+        got = run_batch_rows(key, [int(r) for r in runs], q0s, strategy, engine, backend, specs, expect)
+        rows += [(r["run"], j, r) for r in got]
+    rows.sort(key=lambda x: x[:2])
+    return c, [r for _, _, r in rows]
+
+
+def csv_text(rows) -> str:
+    """The CSV lines of ``rows`` (:data:`COLUMNS` order), as the journal and a CSV output hold them."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    for r in rows:
+        w.writerow(csv_line_cells(r))
+    return buf.getvalue()
+
+
+@dataclass
+class Tally:
+    """What ``ebvs sweep`` says of the rows it wrote: per strategy the valid and the converged
+    runs, and the runs whose start the scenario rejected."""
+
+    strategies: list
+    invalid: int = 0
+    valid: dict = field(default_factory=dict)
+    converged: dict = field(default_factory=dict)
+
+    def add(self, rows) -> None:
+        for r in rows:
+            s = r["strategy"]
+            if r["outcome"] == INVALID_START:
+                self.invalid += s == self.strategies[0]  # a run's start is rejected for every strategy
+                continue
+            self.valid[s] = self.valid.get(s, 0) + 1
+            self.converged[s] = self.converged.get(s, 0) + bool(r["converged"])
+
+
+class ChunkWriter:
+    """Chunks ``0, 1, …, n_chunks-1`` written in order into a temporary file beside ``out``
+    (a chunk that arrives early is held, encoded, until its turn); :meth:`commit` renames the
+    complete file onto ``out`` (after ``fsync``), leaving the file untouched otherwise."""
+
+    def __init__(self, out: Path, n_chunks: int):
+        self.out, self.n_chunks, self.next = Path(out), n_chunks, 0
+        self.held: dict = {}
+        self.parquet = self.out.suffix.lower() == ".parquet"
+        self.tmp = self.out.parent / f".{self.out.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp"
+
+    def __enter__(self):
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        if self.parquet:
+            import pyarrow.parquet as pq
+
+            self.fh = pq.ParquetWriter(str(self.tmp), arrow_schema())
+        else:
+            self.fh = open(self.tmp, "x", newline="", encoding="utf-8")
+            csv.writer(self.fh).writerow(COLUMNS)
+        return self
+
+    def add(self, c: int, rows: list[dict], text: str | None = None) -> None:
+        """Chunk ``c``'s sorted rows (``text``: their CSV lines, when already made)."""
+        if self.parquet:
+            self.held[c] = arrow_table(rows)
+        else:
+            self.held[c] = csv_text(rows) if text is None else text
+        while self.next in self.held:
+            data = self.held.pop(self.next)
+            if self.parquet:
+                self.fh.write_table(data, row_group_size=max(1, data.num_rows))
+            else:
+                self.fh.write(data)
+            self.next += 1
+
+    def commit(self) -> None:
+        if self.next != self.n_chunks or self.held:  # pragma: no cover - the sweep ran every chunk
+            raise RuntimeError(f"chunks {self.next} of {self.n_chunks} written")
+        self.fh.close()
+        fd = os.open(self.tmp, os.O_RDONLY | os.O_NOFOLLOW)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(self.tmp, self.out)
+
+    def __exit__(self, exc_type, *exc):
+        if exc_type is not None:
+            self.fh.close()
+            self.tmp.unlink(missing_ok=True)
