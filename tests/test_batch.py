@@ -179,7 +179,7 @@ def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
     real = sweep_mod.run_chunk
 
     def run(task):
-        calls.extend(len(runs) for _, runs, _ in task[2])
+        calls.extend(task[3] - task[2] if runs is None else len(runs) for _, runs in task[4])
         return real(task)
 
     monkeypatch.setattr(sweep_mod, "run_chunk", run)

@@ -214,8 +214,8 @@ def test_a_continuous_sweep_runs_in_batch_tasks_with_the_rows_of_single_runs(tmp
 
     sc = load_scenario("paper-5.2")
     q0s = sc.q0 + np.radians(draw_valid_perturbations("paper-5.2", 40, 3).dq)  # the sweep's starts
-    tasks = chunk_tasks("paper-5.2", q0s, ["ibvs", "hold"], "continuous", "auto", False, None)
-    assert [len(runs) for t in tasks for _, runs, _ in t[2]] == [5] * 16
+    tasks = list(chunk_tasks("paper-5.2", 40, ["ibvs", "hold"], "continuous", "auto", False, None, 3, 1.0))
+    assert [(t[2], t[3]) for t in tasks] == [(a, a + 5) for a in range(0, 40, 5)]
     ex = sweep_mod.LocalExecutor(1)
     a, b, c = tmp_path / "batch.csv", tmp_path / "single.csv", tmp_path / "resumed.csv"
     rows = sweep_mod.sweep("paper-5.2", 40, 3, "ibvs,hold", a, ex, progress=False, engine="continuous")

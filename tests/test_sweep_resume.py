@@ -89,7 +89,8 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, reference, suff
     real = sweep_mod.run_chunk
 
     def run(task):
-        ran.extend((int(r), s) for s, runs, _ in task[2] for r in runs)
+        _, _, a, b, entries = task[:5]
+        ran.extend((int(r), s) for s, runs in entries for r in (range(a, b) if runs is None else runs))
         return real(task)
 
     monkeypatch.setattr(sweep_mod, "run_chunk", run)

@@ -17,6 +17,7 @@ workers running. No hang: every scheduler interaction has a deadline (:data:`SCH
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import re
 import sys
@@ -98,16 +99,18 @@ class LocalExecutor:
         """``fn(task)`` for every task, yielded in completion order; at most twice as many
         tasks in flight as there are workers, none ``ahead`` or more places after the earliest
         unfinished one."""
-        tasks = list(tasks)
-        if self.workers == 1 or len(tasks) <= 1:
-            for t in tasks:
+        it = iter(tasks)
+        first = list(itertools.islice(it, self.workers))  # the tasks are taken as they run (never listed)
+        if self.workers == 1 or len(first) <= 1:
+            for t in itertools.chain(first, it):
                 yield fn(t)
             return
+        tasks = itertools.chain(first, it)
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = multiprocessing.get_context("spawn")
-        workers = min(self.workers, len(tasks))
+        workers = len(first)  # no more processes than tasks
         pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),))
         clean = False
         try:

@@ -234,13 +234,14 @@ def _finished_rows(out: Path, fp: dict) -> list[dict]:
     return read_results(out)
 
 
-def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
+def resume_rows(out: Path, fp: dict, sc, n: int, strategies: list[str], starts) -> list[dict]:
     """The rows a killed (or finished) sweep already wrote, checked against this sweep.
 
     Reads the journal (:func:`journal_path`), else a finished output file; its fingerprint
     must be ``fp``, and every row a (run, strategy) of this sweep, once, with this sweep's
-    perturbation of its run; otherwise resuming is refused. Rows of a finished file start
-    a new journal the rest appends to."""
+    perturbation of its run (``starts(a, b)``: the starts of runs ``a … b-1``, radians, drawn
+    block by block); otherwise resuming is refused. Rows of a finished file start a new
+    journal the rest appends to."""
     journal = journal_path(out)
     if journal.exists() or journal.is_symlink():
         rows, source = _read_journal(journal, fp), journal
@@ -250,10 +251,10 @@ def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str])
         return []
     allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
     seen = set()
-    dq_cols = np.degrees(q0s - sc.q0[None, :])
+    dq_cols = _DqOf(sc, starts, n)
     for r in rows:
         k = (r["run"], r["strategy"])
-        if r["strategy"] not in strategies or not 0 <= r["run"] < len(q0s) or k in seen:
+        if r["strategy"] not in strategies or not 0 <= r["run"] < n or k in seen:
             raise ModelError("resume", f"{source} (run {r['run']}, {r['strategy']})", allowed)
         if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
             raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
@@ -263,6 +264,24 @@ def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str])
             for r in rows:
                 j.append(r)
     return rows
+
+
+class _DqOf:
+    """``dq[run]`` [deg] of a sweep's runs, drawn block by block as the rows ask for them
+    (``starts(a, b)``: the ``(b - a, n)`` starts of runs ``a … b-1``, radians)."""
+
+    BLOCK = 8192
+
+    def __init__(self, sc, starts, n: int):
+        self.sc, self.starts, self.n = sc, starts, n
+        self.blocks: dict = {}
+
+    def __getitem__(self, run: int) -> np.ndarray:
+        k = run // self.BLOCK
+        if k not in self.blocks:
+            a = k * self.BLOCK
+            self.blocks[k] = np.degrees(self.starts(a, min(self.n, a + self.BLOCK)) - self.sc.q0[None, :])
+        return self.blocks[k][run - k * self.BLOCK]
 
 
 def finish(out: Path, fp: dict) -> None:

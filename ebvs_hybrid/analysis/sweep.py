@@ -102,11 +102,19 @@ from ebvs_hybrid.analysis.sweep_rows import (
     scenario_key,
 )
 from ebvs_hybrid.analysis.sweep_rows import cached_scenario as _cached_scenario
-from ebvs_hybrid.analysis.sweep_stream import ChunkWriter, Tally, chunk_size, chunk_tasks, csv_text, run_chunk
+from ebvs_hybrid.analysis.sweep_stream import (
+    ChunkWriter,
+    Tally,
+    chunk_size,
+    chunk_starts,
+    chunk_tasks,
+    csv_text,
+    run_chunk,
+)
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Strategy
-from ebvs_hybrid.scenario.perturbation import draw_perturbations, draw_valid_perturbations
+from ebvs_hybrid.scenario.perturbation import check_scale, draw_perturbations
 
 __all__ = [
     "COLUMNS",
@@ -190,8 +198,8 @@ def check_sweep_size(n, n_strategies: int = 1, field: str = "n") -> None:
 
 
 def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs):
-    """Everything a sweep checks before any work: the scenario's key, the scenario, the
-    strategies, the engine, the output path, the starts (radians) and the tasks."""
+    """Everything a sweep checks before any work: the scenario, the strategies, the output
+    path and the fingerprint (the starts are drawn chunk by chunk where they run)."""
     key = scenario_key(scenario)
     sc = _cached_scenario(key)
     strategies = parse_strategies(strategies)
@@ -206,13 +214,12 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     from ebvs_hybrid.engines.work import check_work
 
     check_work(sc, engine)
-    draws = draw_valid_perturbations(key, n, seed, scale)  # invalid starts redrawn, run i from (seed, i) alone
-    q0s = sc.q0[None, :] + np.radians(draws.dq)
+    check_scale(scale)
     _check_backend(sc, strategies, engine, backend)
     fp = fingerprint(
         sc, engine=engine, backend=backend, seed=seed, n=n, scale=scale, strategies=strategies, specs=bool(specs)
     )
-    return sc, strategies, out, q0s, fp
+    return sc, strategies, out, fp
 
 
 def _chunk_index(rows: list[dict], size: int, order: dict) -> dict:
@@ -225,21 +232,26 @@ def _chunk_index(rows: list[dict], size: int, order: dict) -> dict:
     return out
 
 
-def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally) -> None:
+def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally, redraws_of) -> None:
     """Run ``tasks`` (one a chunk), journal each chunk's rows as it finishes and hand the
-    chunks to ``writer`` (which writes them in order); the resumed rows join their chunks."""
+    chunks to ``writer`` (which writes them in order); the resumed rows join their chunks
+    (``redraws_of(c)``: the redraws of a chunk wholly in the journal)."""
     order = {s: k for k, s in enumerate(names)}
     partial = _chunk_index(done_rows, size, order)
-    todo = {t[1] for t in tasks}
-    for c in sorted(set(partial) - todo):  # chunks wholly in the journal
+    whole = {
+        c for c, rows in partial.items() if len(rows) == len(names) * (min(writer.n_runs, (c + 1) * size) - c * size)
+    }
+    for c in sorted(whole):  # chunks wholly in the journal
         tally.add(partial[c])
+        tally.redraws += redraws_of(c)
         writer.add(c, partial.pop(c))
-    received = set()
+    received = bytearray(writer.n_chunks)  # one byte a chunk: the memory does not grow with the rows
     ahead = 4 * getattr(executor, "slots", 2)
-    for c, rows in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
-        if c in received:  # delivered twice (a retried task): keep the first
+    for c, rows, redraws in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
+        if received[c]:  # delivered twice (a retried task): keep the first
             continue
-        received.add(c)
+        received[c] = 1
+        tally.redraws += redraws
         text: str | None = csv_text(rows)
         journal.append_text(text)
         tally.add(rows)
@@ -306,7 +318,16 @@ def sweep_to_file(
     sweep`` prints). The memory it holds does not grow with the rows."""
     from tqdm import tqdm
 
-    sc, names, out, q0s, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
+    sc, names, out, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
+    key, eng = scenario_key(scenario), Engine(engine).value
+    size = chunk_size(n, eng)
+
+    def starts(a, b):
+        return chunk_starts(sc, a, b, seed, scale)[0]
+
+    def redraws_of(c):
+        return chunk_starts(sc, c * size, min(n, (c + 1) * size), seed, scale)[1]
+
     if executor is None:
         executor = LocalExecutor()
     if progress is None:
@@ -320,22 +341,24 @@ def sweep_to_file(
                 str(out),
                 f"an output without an unfinished sweep ({journal.name} holds one: resume it or delete it)",
             )
-        done_rows = resume_rows(out, fp, sc, q0s, names) if resume else []
-        done = np.zeros((len(q0s), len(names)), dtype=bool)
-        for r in done_rows:
-            done[r["run"], names.index(r["strategy"])] = True
+        done_rows = resume_rows(out, fp, sc, n, names, starts) if resume else []
+        done = None
+        if done_rows:
+            done = np.zeros((n, len(names)), dtype=bool)
+            for r in done_rows:
+                done[r["run"], names.index(r["strategy"])] = True
         # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
-        key, eng = scenario_key(scenario), Engine(engine).value
-        tasks = chunk_tasks(key, q0s, names, eng, backend, bool(specs), fp["scenario"], done)
-        size = chunk_size(len(q0s), eng)
-        n_chunks = -(-len(q0s) // size)
-        bar_args = dict(total=done.size, initial=len(done_rows), desc=f"sweep {sc.name}", unit="run", file=sys.stderr)
+        tasks = chunk_tasks(key, n, names, eng, backend, bool(specs), fp["scenario"], seed, scale, done)
+        n_chunks = -(-n // size)
+        bar_args = dict(
+            total=n * len(names), initial=len(done_rows), desc=f"sweep {sc.name}", unit="run", file=sys.stderr
+        )
         with (
             Journal(journal, fp, append=resume) as j,
-            ChunkWriter(out, n_chunks) as writer,
+            ChunkWriter(out, n_chunks, n) as writer,
             tqdm(disable=not progress, **bar_args) as bar,
         ):
-            _stream(executor, tasks, done_rows, size, names, j, writer, bar, tally)
+            _stream(executor, tasks, done_rows, size, names, j, writer, bar, tally, redraws_of)
             del done_rows
             writer.commit()
         finish(out, fp)

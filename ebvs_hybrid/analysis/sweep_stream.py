@@ -22,6 +22,7 @@ import csv
 import io
 import os
 import secrets
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +31,7 @@ import numpy as np
 from ebvs_hybrid.analysis.sweep_files import arrow_schema, arrow_table, csv_line_cells
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, INVALID_START, run_batch_rows
 
-__all__ = ["CHUNK", "ChunkWriter", "Tally", "chunk_size", "chunk_tasks", "csv_text", "run_chunk"]
+__all__ = ["CHUNK", "ChunkWriter", "Tally", "chunk_size", "chunk_starts", "chunk_tasks", "csv_text", "run_chunk"]
 
 #: The most runs in a chunk: a sampled batch of 2048 runs fills the compiled kernel's columns;
 #: a continuous chunk of 32 runs is ~0.3 s of work, so the workers stay busy to the end.
@@ -43,36 +44,48 @@ def chunk_size(n: int, engine: str) -> int:
     return max(1, min(CHUNK[engine], -(-int(n) // CHUNKS_AT_LEAST)))
 
 
-def chunk_tasks(key, q0s: np.ndarray, strategies, engine, backend, specs, expect, done=None) -> list[tuple]:
-    """The tasks ``(key, c, entries, engine, backend, specs, expect)`` of the chunks with a
-    (run, strategy) pair to run, ``entries`` a list of ``(strategy, runs, q0s)`` in strategy
-    order; ``done`` ``(n, S)`` marks the pairs already in the journal (a resumed sweep)."""
-    n = len(q0s)
+def chunk_starts(sc, a: int, b: int, seed: int, scale: float) -> tuple[np.ndarray, int]:
+    """The starts [rad] of runs ``a … b-1`` (:func:`~ebvs_hybrid.scenario.perturbation.draw_valid_range`:
+    run ``i`` from ``(seed, i)`` alone, whatever the chunks) and the draws redrawn for them."""
+    from ebvs_hybrid.scenario.perturbation import draw_valid_range
+
+    d = draw_valid_range(sc, a, b, seed, scale)
+    return sc.q0[None, :] + np.radians(d.dq), d.redraws
+
+
+def chunk_tasks(key, n: int, strategies, engine, backend, specs, expect, seed, scale, done=None) -> Iterator[tuple]:
+    """The tasks ``(key, c, a, b, entries, seed, scale, engine, backend, specs, expect)`` of the
+    chunks (runs ``a … b-1``) with a (run, strategy) pair to run, ``entries`` a list of
+    ``(strategy, runs)`` in strategy order (``runs`` None: all the chunk's); ``done`` ``(n, S)``
+    marks the pairs already in the journal (a resumed sweep). A task carries no start: its
+    worker draws them; the tasks are made as the executor takes them (none is held)."""
     size = chunk_size(n, engine)
-    tasks = []
     for c, a in enumerate(range(0, n, size)):
         b = min(n, a + size)
-        entries = []
+        entries: list = []
         for j, s in enumerate(strategies):
-            if done is None or not done[a:b, j].any():  # the whole chunk: a view, no copy
-                entries.append((s, np.arange(a, b), q0s[a:b]))
+            if done is None or not done[a:b, j].any():
+                entries.append((s, None))
             elif not done[a:b, j].all():
-                runs = a + np.flatnonzero(~done[a:b, j])
-                entries.append((s, runs, q0s[runs]))
+                entries.append((s, a + np.flatnonzero(~done[a:b, j])))
         if entries:
-            tasks.append((key, c, entries, engine, backend, specs, expect))
-    return tasks
+            yield (key, c, a, b, entries, seed, scale, engine, backend, specs, expect)
 
 
-def run_chunk(task: tuple) -> tuple[int, list[dict]]:
-    """``(c, rows)``: the rows of chunk ``c``'s entries, sorted by (run, strategy order)."""
-    key, c, entries, engine, backend, specs, expect = task
+def run_chunk(task: tuple) -> tuple[int, list[dict], int]:
+    """``(c, rows, redraws)``: the rows of chunk ``c``'s entries, sorted by (run, strategy
+    order), and the draws its starts took beyond the first."""
+    from ebvs_hybrid.analysis.sweep_rows import cached_scenario
+
+    key, c, a, b, entries, seed, scale, engine, backend, specs, expect = task
+    q0s, redraws = chunk_starts(cached_scenario(key, expect), a, b, seed, scale)
     rows = []
-    for j, (strategy, runs, q0s) in enumerate(entries):
-        got = run_batch_rows(key, [int(r) for r in runs], q0s, strategy, engine, backend, specs, expect)
+    for j, (strategy, runs) in enumerate(entries):
+        runs = np.arange(a, b) if runs is None else np.asarray(runs)
+        got = run_batch_rows(key, [int(r) for r in runs], q0s[runs - a], strategy, engine, backend, specs, expect)
         rows += [(r["run"], j, r) for r in got]
     rows.sort(key=lambda x: x[:2])
-    return c, [r for _, _, r in rows]
+    return c, [r for _, _, r in rows], redraws
 
 
 def csv_text(rows) -> str:
@@ -87,10 +100,11 @@ def csv_text(rows) -> str:
 @dataclass
 class Tally:
     """What ``ebvs sweep`` says of the rows it wrote: per strategy the valid and the converged
-    runs, and the runs whose start the scenario rejected."""
+    runs, the runs whose start the scenario rejected, and the draws redrawn."""
 
     strategies: list
     invalid: int = 0
+    redraws: int = 0
     valid: dict = field(default_factory=dict)
     converged: dict = field(default_factory=dict)
 
@@ -109,8 +123,8 @@ class ChunkWriter:
     (a chunk that arrives early is held, encoded, until its turn); :meth:`commit` renames the
     complete file onto ``out`` (after ``fsync``), leaving the file untouched otherwise."""
 
-    def __init__(self, out: Path, n_chunks: int):
-        self.out, self.n_chunks, self.next = Path(out), n_chunks, 0
+    def __init__(self, out: Path, n_chunks: int, n_runs: int | None = None):
+        self.out, self.n_chunks, self.n_runs, self.next = Path(out), n_chunks, n_runs, 0
         self.held: dict = {}
         self.parquet = self.out.suffix.lower() == ".parquet"
         self.tmp = self.out.parent / f".{self.out.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp"

@@ -120,7 +120,7 @@ def cmd_sweep(a):
         sweep_to_file,
     )
     from ebvs_hybrid.scenario.definition import load_scenario
-    from ebvs_hybrid.scenario.perturbation import check_scale, draw_valid_perturbations
+    from ebvs_hybrid.scenario.perturbation import check_scale
 
     n = int_arg("--n", a.n, 1)
     seed = int_arg("--seed", a.seed, 0)
@@ -160,7 +160,7 @@ def cmd_sweep(a):
     finally:
         executor.close()
     dt = time.perf_counter() - t0
-    redrawn = draw_valid_perturbations(key, n, seed, scale).redraws  # the sweep's draws, kept
+    redrawn = tally.redraws
     parts = []
     for st in strategies:
         valid, k = tally.valid.get(st, 0), tally.converged.get(st, 0)

@@ -13,6 +13,7 @@ from ebvs_hybrid.cli.args import (
     add_uncertainty_arguments,
     strategy_help,
 )
+from ebvs_hybrid.cli.basin import add_basin
 from ebvs_hybrid.cli.specs import add_commands
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -31,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_reproduce(sub)
     _add_sweep(sub)
+    add_basin(sub)
     _add_report(sub)
     _add_compare(sub)
     return p

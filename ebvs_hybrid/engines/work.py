@@ -18,7 +18,7 @@ import math
 
 from ebvs_hybrid.errors import ModelError
 
-__all__ = ["MAX_FRAMES", "MAX_STEPS", "available_bytes", "check_batch", "check_work", "frames"]
+__all__ = ["MAX_FRAMES", "MAX_STEPS", "available_bytes", "batch_capacity", "check_batch", "check_work", "frames"]
 
 MAX_FRAMES = 1_000_000  # e.g. t_max = 3600 s at T = 3.6 ms
 MAX_STEPS = 1_000_000  # the continuous engine does ~6k steps/s on the paper scenarios: minutes, not hours
@@ -62,12 +62,19 @@ def check_work(sc, engine: str) -> None:
             )
 
 
+def batch_capacity() -> int | None:
+    """The most runs a batch holds at once: half the available memory at
+    :data:`BATCH_BYTES_PER_RUN` a run (None where the memory is unknown)."""
+    avail = available_bytes()
+    return None if avail is None else max(1, avail // 2 // BATCH_BYTES_PER_RUN)
+
+
 def check_batch(n_runs: int, field: str = "n") -> None:
     """Refuse a batch of ``n_runs`` runs held at once that would not fit in half the memory."""
-    avail = available_bytes()
-    if avail is None:
+    most = batch_capacity()
+    if most is None:
         return
-    most = max(1, avail // 2 // BATCH_BYTES_PER_RUN)
+    avail = available_bytes() or 0
     if n_runs > most:
         raise ModelError(
             field, n_runs, f"at most {most} runs at once ({avail / 2**30:.1f} GiB available; split the batch)"

@@ -21,6 +21,11 @@ from ebvs_hybrid.report.figures import plain, strategy_style
 from ebvs_hybrid.report.stats import wilson_interval
 
 __all__ = [
+    "CONVERGED_COLOUR",
+    "FAILED_COLOUR",
+    "INVALID_COLOUR",
+    "OUTCOME_COLOURS",
+    "outcome_colour",
     "colour",
     "style",
     "figure",
@@ -33,6 +38,30 @@ __all__ = [
 ]
 
 FONT = 11  # the sweep page's base font size [pt]
+
+#: Outcomes' colours, on every figure that shows how runs end (the sweep page's scatter: converged,
+#: failed, invalid start; the basin maps, one colour per outcome): converged green, a feature
+#: lost red (the scatter's "failed"), an invalid start grey, the other failures their own.
+CONVERGED_COLOUR, FAILED_COLOUR, INVALID_COLOUR = "#2ca02c", "#d62728", "0.6"
+OUTCOME_COLOURS = {
+    "converged": CONVERGED_COLOUR,
+    "feature_left_image": FAILED_COLOUR,
+    "point_behind_camera": "#9467bd",
+    "joint_limit": "#ff7f0e",
+    "singularity": "#8c564b",
+    "local_minimum": "#e377c2",
+    "camera_retreat": "#bcbd22",
+    "vvs_failure": "#17becf",
+    "zeno": "#1f77b4",
+    "non_finite_state": "#000000",
+    "timeout": "#393b79",
+    "invalid_start": INVALID_COLOUR,
+}
+
+
+def outcome_colour(outcome: str) -> str:
+    """An outcome's colour (:data:`OUTCOME_COLOURS`; a failure it does not name: the scatter's red)."""
+    return OUTCOME_COLOURS.get(str(outcome), FAILED_COLOUR)
 
 
 def colour(s, k: int) -> str:

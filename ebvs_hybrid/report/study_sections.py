@@ -23,7 +23,10 @@ from ebvs_hybrid.report.figures import plain
 from ebvs_hybrid.report.html import fmt, img_html, text_table
 from ebvs_hybrid.report.stats import wilson_interval
 from ebvs_hybrid.report.study_plots import (
+    CONVERGED_COLOUR,
+    FAILED_COLOUR,
     FONT,
+    INVALID_COLOUR,
     basin_panel,
     colour,
     figure,
@@ -156,9 +159,9 @@ def scatter(rows, by: dict, strategies, components) -> list[str]:
     xlim = _limits(np.array([r[cx] for r in rows], dtype=float))
     ylim = _limits(np.array([r[cy] for r in rows], dtype=float))
     kinds = (
-        ("converged", lambda r: r["outcome"] != INVALID_START and r["converged"], dict(c="#2ca02c", marker="o")),
-        ("failed", lambda r: r["outcome"] != INVALID_START and not r["converged"], dict(c="#d62728", marker="o")),
-        ("invalid start", lambda r: r["outcome"] == INVALID_START, dict(c="0.6", marker="x")),
+        ("converged", lambda r: r["outcome"] != INVALID_START and r["converged"], dict(c=CONVERGED_COLOUR, marker="o")),
+        ("failed", lambda r: r["outcome"] != INVALID_START and not r["converged"], dict(c=FAILED_COLOUR, marker="o")),
+        ("invalid start", lambda r: r["outcome"] == INVALID_START, dict(c=INVALID_COLOUR, marker="x")),
     )
     legend: dict = {}
     for ax in axs.flat[len(strategies) :]:

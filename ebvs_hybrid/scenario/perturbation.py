@@ -39,16 +39,16 @@ import numpy as np
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.model import geometry as sm
 
-__all__ = ["draw_perturbations", "draw_valid_perturbations", "invalid_reason", "Draws", "ATTEMPTS"]
+__all__ = ["draw_perturbations", "draw_valid_perturbations", "draw_valid_range", "invalid_reason", "Draws", "ATTEMPTS"]
 
 #: Draws per run, the first included, before a sweep keeps an invalid start (as a row that
 #: says why): with a third of the draws invalid, 20 leave one run in ~3·10⁹ invalid.
 ATTEMPTS = 20
 
 
-def _check_n(n):
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ModelError("n", n, "an integer >= 1")
+def _check_n(n, lo: int = 1, field: str = "n"):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < lo:
+        raise ModelError(field, n, f"an integer >= {lo}")
     return int(n)
 
 
@@ -158,26 +158,46 @@ def _cached_draws(key: str, stamp: int, n: int, seed: int, scale: float, attempt
     return d
 
 
-def _draw_valid(scenario, n: int, seed: int, scale: float, attempts: int) -> Draws:
-    """The redraws of :func:`draw_valid_perturbations`, attempt by attempt over all the runs
-    still invalid (attempt ``a`` of run ``i`` from ``SeedSequence(seed, spawn_key=(i, a))``,
-    as run by run: the same starts)."""
+def draw_valid_range(scenario, start: int, stop: int, seed: int, scale: float = 1.0, attempts: int = ATTEMPTS) -> Draws:
+    """Rows ``start … stop-1`` of :func:`draw_valid_perturbations` (of any ``n >= stop``),
+    drawn on their own: a sweep draws each chunk of runs where it runs it, never all at once.
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> sc = load_scenario("paper-5.1")
+    >>> bool(np.array_equal(draw_valid_range(sc, 5, 9, 1).dq, draw_valid_perturbations(sc, 20, 1).dq[5:9]))
+    True
+    """
     from ebvs_hybrid.scenario.definition import load_scenario
 
-    sc = load_scenario(scenario)
-    dq = draw_perturbations(sc, n, seed, scale)
+    start, stop = _check_n(start, 0, "start"), _check_n(stop, 0, "stop")
+    if stop < start:
+        raise ModelError("stop", stop, f"an integer >= start ({start})")
+    return _draw_runs(load_scenario(scenario), np.arange(start, stop), _check_seed(seed), check_scale(scale), attempts)
+
+
+def _draw_valid(scenario, n: int, seed: int, scale: float, attempts: int) -> Draws:
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    return _draw_runs(load_scenario(scenario), np.arange(n), seed, scale, attempts)
+
+
+def _draw_runs(sc, runs: np.ndarray, seed: int, scale: float, attempts: int) -> Draws:
+    """The redraws of :func:`draw_valid_perturbations` for the runs ``runs``, attempt by
+    attempt over all the runs still invalid (attempt ``a`` of run ``i`` from
+    ``SeedSequence(seed, spawn_key=(i, a))``, as run by run: the same starts)."""
     sigma = scale * float(sc.joint_sigma_deg)
-    tries = np.ones(n, dtype=int)
+    dq = _normals(seed, runs[:, None], sc.q0.shape[0]) * sigma
+    tries = np.ones(len(runs), dtype=int)
     todo = np.flatnonzero(~_accepted(sc, sc.q0 + np.radians(dq)))
     for a in range(1, attempts):
         if not todo.size:
             break
         tries[todo] += 1
-        d = _normals(seed, np.stack([todo, np.full_like(todo, a)], axis=1), dq.shape[1]) * sigma
+        d = _normals(seed, np.stack([runs[todo], np.full_like(todo, a)], axis=1), dq.shape[1]) * sigma
         ok = _accepted(sc, sc.q0 + np.radians(d))
         dq[todo[ok]] = d[ok]
         todo = todo[~ok]
-    bad = np.zeros(n, dtype=bool)
+    bad = np.zeros(len(runs), dtype=bool)
     bad[todo] = True
     return Draws(dq, tries, bad)
 
