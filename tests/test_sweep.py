@@ -125,6 +125,26 @@ def test_dask_cluster_gives_the_local_rows(dask_cluster, local_rows, tmp_path):
     assert same(read_results(tmp_path / "dask.parquet"), local_rows)
 
 
+def test_the_file_is_the_same_bytes_whatever_ran_it(dask_cluster, tmp_path):
+    """Streamed chunk by chunk in run order: one worker, two, a Dask cluster of two give the
+    same Parquet file (a row group per chunk) and the same CSV file, byte for byte."""
+    n = 40  # 8 chunks of 5 runs
+    for suffix in (".parquet", ".csv"):
+        files = []
+        for name, ex in (("one", LocalExecutor(1)), ("two", LocalExecutor(2)), ("dask", None)):
+            out = tmp_path / f"{name}{suffix}"
+            if ex is None:
+                with DaskExecutor(dask_cluster.scheduler_address) as dx:
+                    sweep(SCENARIO, n, SEED, "ibvs,hold", out, dx, progress=False)
+            else:
+                sweep(SCENARIO, n, SEED, "ibvs,hold", out, ex, progress=False)
+            files.append(out.read_bytes())
+        assert files[0] == files[1] == files[2], suffix
+    import pyarrow.parquet as pq
+
+    assert pq.ParquetFile(tmp_path / "one.parquet").metadata.num_row_groups == 8
+
+
 def test_cli_sweep_writes_and_summarises(tmp_path, capsys):
     out = tmp_path / "cli.csv"
     rc = cli.main(
