@@ -31,6 +31,7 @@ TINY = dict(
     focal_errors=(0.0, 0.1),
     falsify_budget=10,
     compare_runs=2,
+    basin_grid=3,
 )
 
 
@@ -98,6 +99,7 @@ def test_pngs_exist_and_are_valid(report):
         ]
         + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
         + [f"compare_{n}.png" for n in EXPERIMENTS]
+        + [f"basin_{n}_{s}.png" for n, own in zip(EXPERIMENTS, ("hold", "predict")) for s in ("ibvs", own)]
     )
     for f in expected:
         data = (out / f).read_bytes()
@@ -277,6 +279,19 @@ def test_robustness_section_and_file(report):
     }
 
 
+def test_basin_section_and_files(report):
+    out, _, html = report
+    sec = _section(html, "basin-map")
+    for exp, own in (("paper-5.1", "hold"), ("paper-5.2", "predict")):
+        for s in ("ibvs", own):
+            assert f'id="basin_{exp}_{s}"' in sec and (out / f"basin_{exp}_{s}.png").read_bytes().startswith(
+                PNG_SIGNATURE
+            )
+        with open(out / f"basin_{exp}.csv") as fh:
+            assert len(list(csv.DictReader(fh))) == 2 * 9
+    assert "--grid 3" in sec
+
+
 def test_moving_target_section(report):
     _, _, html = report
     sec = _section(html, "moving-target")
@@ -300,6 +315,8 @@ def test_reproduce_rejects_bad_sizes(tmp_path):
         reproduce(tmp_path, engine="sampled", sweep_runs=-1)
     with pytest.raises(ModelError, match="^robustness_runs: got 1.5"):
         reproduce(tmp_path, engine="sampled", robustness_runs=1.5)
+    with pytest.raises(ModelError, match="^basin_grid: got 1"):
+        reproduce(tmp_path, engine="sampled", basin_grid=1)
 
 
 def test_robustness_rows_apply_the_uncertainty():

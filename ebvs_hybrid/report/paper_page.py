@@ -285,7 +285,7 @@ def page(engine: str, strategies, sections) -> str:
         f'flip "some feature is in an ON region" (E1…En as in the seed). After the experiments: all '
         f"strategies side by side with their data load, the trigger rules against periodic IBVS at the same "
         f"image budget, a small sweep, robustness to pixel noise and "
-        f"focal-length error, a moving target and the least robust start per strategy.</p>\n"
+        f"focal-length error, basin maps of both scenarios, a moving target and the least robust start per strategy.</p>\n"
         f'<p class="note"><b>Deviations from the seed.</b> {DEVIATIONS}</p>\n'
         + "\n".join(sections)
         + "\n</body></html>\n"

@@ -23,6 +23,9 @@ Beyond the paper, the report has more sections:
 - ``robustness``: pixel noise × focal-length error (:mod:`ebvs_hybrid.servo.uncertainty`) on
   ``paper-5.2`` (:func:`robustness_rows`, sampled engine): success rate and final error per
   strategy of the sweep and condition; rows in ``robustness_<scenario>.csv``;
+- ``basin-map``: the basin map of each paper scenario (:mod:`ebvs_hybrid.analysis.basin`):
+  how ``ibvs`` and the seed's strategy end over a small grid of offsets of two joints;
+  cells in ``basin_<scenario>.csv``;
 - ``moving-target``: the scenario whose plate is pushed during OFF_PREDICT
   (:mod:`ebvs_hybrid.model.moving_target`), every strategy with its prediction error.
 
@@ -278,6 +281,28 @@ def _moving(out: Path, name: str, engine: str, strategies, bar) -> str:
     return paper_page.moving_section(sc, results, engine, shots)
 
 
+def _basins(out: Path, grid: int, range_deg: float, joints, bar) -> str:
+    """The basin map of each paper scenario (:mod:`ebvs_hybrid.analysis.basin`, sampled engine):
+    ``ibvs`` and the seed's strategy over a ``grid × grid`` grid of offsets of ``joints``; per
+    scenario the figures ``basin_<scenario>_<strategy>.png`` and the cells ``basin_<scenario>.csv``."""
+    from ebvs_hybrid.analysis.basin import basin, basin_csv
+    from ebvs_hybrid.report.basin_map import basin_pngs, basin_section
+
+    maps = []
+    for exp in EXPERIMENTS:
+        bar.set_description(f"reproduce basin {exp.scenario}")
+        strategies = list(dict.fromkeys(["ibvs", exp.seed_strategy]))
+        b = basin(exp.scenario, joints, range_deg, grid, strategies, engine="sampled")
+        shots = {s: (f"basin_{exp.scenario}_{s}.png", png) for s, png in basin_pngs(b).items()}
+        for file, png in shots.values():
+            write_atomic(out / file, png)
+        csv_file = f"basin_{exp.scenario}.csv"
+        write_atomic(out / csv_file, basin_csv(b))
+        maps.append((exp.section, b, shots, csv_file))
+        bar.update(grid * grid * len(strategies))
+    return basin_section(maps, grid, range_deg, joints)
+
+
 def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int) -> list[dict]:
     """Per strategy, the least robust start for ``spec`` that CMA-ES finds in ``budget`` runs
     (:func:`ebvs_hybrid.analysis.falsify.falsify`, sampled engine, the default box of ±3 σ per
@@ -355,6 +380,9 @@ def reproduce(
     falsify_spec: str = "visible",
     compare_runs: int = 4,
     compare_seed: int = 0,
+    basin_grid: int = 20,
+    basin_range_deg: float = 25.0,
+    basin_joints=(2, 4),
     workers: int = 1,
     progress: bool = False,
     paper_results: dict | None = None,
@@ -375,7 +403,9 @@ def reproduce(
     ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
-    each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: a tqdm bar on
+    each written as ``falsified_<scenario>_<strategy>.toml``; the basin map of each paper
+    scenario, ``ibvs`` and the seed's strategy, over a ``basin_grid × basin_grid`` grid of
+    offsets of ``basin_joints`` within ``±basin_range_deg`` (sampled engine; 0: none). ``progress``: a tqdm bar on
     stderr naming the section. ``paper_results``: scenario name → strategy → the result of
     ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
     used instead of running it again. Returns the path of the report.
@@ -385,6 +415,14 @@ def reproduce(
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
     engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
+    if basin_grid != 0:
+        from ebvs_hybrid.analysis.basin import check_grid, check_joints, check_range
+
+        basin_grid, basin_range_deg = (
+            check_grid(basin_grid, "basin_grid"),
+            check_range(basin_range_deg, "basin_range_deg"),
+        )
+        basin_joints = check_joints(basin_joints, 7, "basin_joints")
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     # The sweep, robustness and falsification sections study the strategies the array path
@@ -397,6 +435,7 @@ def reproduce(
     total += do_sweep * sweep_runs * len(studied) * len(sweep_scenarios)
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
     total += falsify_budget * len(studied)
+    total += basin_grid**2 * 2 * len(EXPERIMENTS)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
         sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
         if compare_runs:
@@ -408,6 +447,8 @@ def reproduce(
             args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, studied, sweep_seed)
             own = paper.get(robustness_scenario) if engine == Engine.SAMPLED.value else None  # run once
             sections.append(_robustness(out, *args, bar, None if own is None else own[2]))
+        if basin_grid:
+            sections.append(_basins(out, basin_grid, basin_range_deg, basin_joints, bar))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
