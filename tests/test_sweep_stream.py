@@ -12,7 +12,15 @@ from helpers import rows_equal as same
 from ebvs_hybrid.analysis import sweep_stream
 from ebvs_hybrid.analysis.sweep import LocalExecutor, read_results, sweep, sweep_to_file
 from ebvs_hybrid.analysis.sweep_files import write_results
-from ebvs_hybrid.analysis.sweep_stream import ChunkWriter, Tally, chunk_size, chunk_starts, chunk_tasks, run_chunk
+from ebvs_hybrid.analysis.sweep_stream import (
+    ChunkWriter,
+    Tally,
+    chunk_rows,
+    chunk_size,
+    chunk_starts,
+    chunk_tasks,
+    run_chunk,
+)
 from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
 from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
 
@@ -40,10 +48,13 @@ def test_a_chunk_draws_the_sweeps_starts():
     d = draw_valid_perturbations(sc, 12, 3)
     np.testing.assert_array_equal(q0s, sc.q0[None, :] + np.radians(d.dq[4:9]))
     assert redraws == int(d.attempts[4:9].sum() - 5)
-    c, rows, _ = run_chunk(
-        ("paper-5.1", 1, 4, 9, [("hold", None), ("ibvs", np.array([5]))], 3, 1.0, "sampled", "auto", False, None)
-    )
-    assert c == 1 and [(r["run"], r["strategy"]) for r in rows] == [(4, "hold"), (5, "hold"), (5, "ibvs")] + [
+    task = ("paper-5.1", 1, 4, 9, [("hold", None), ("ibvs", np.array([5]))], 3, 1.0, "sampled", "auto", False, None)
+    chunk = run_chunk((*task, True))  # encoded where it ran: CSV lines, an Arrow table, its tally
+    rows = chunk.rows()
+    assert same(rows, chunk_rows(task)[0]) and chunk.table.num_rows == chunk.n_rows == 6
+    assert chunk.tally.redraws == redraws
+    assert sum(chunk.tally.valid.values()) + 6 * chunk.tally.invalid == 6
+    assert chunk.c == 1 and [(r["run"], r["strategy"]) for r in rows] == [(4, "hold"), (5, "hold"), (5, "ibvs")] + [
         (i, "hold") for i in (6, 7, 8)
     ]
 
@@ -91,6 +102,9 @@ def test_tally_counts_valid_converged_and_invalid_runs():
         ]
     )
     assert (t.invalid, t.valid, t.converged) == (1, {"a": 1, "b": 1}, {"a": 1, "b": 0})
+    t.merge(Tally(["a"], invalid=2, redraws=3, valid={"a": 4}, converged={"a": 4}))
+    t.merge(Tally(["b"], invalid=5, valid={"b": 1}, converged={"b": 1}))  # its invalid runs: counted on "a"
+    assert (t.invalid, t.redraws, t.valid, t.converged) == (3, 3, {"a": 5, "b": 2}, {"a": 5, "b": 1})
 
 
 def _peak(path, n, tmp_path) -> int:

@@ -108,7 +108,6 @@ from ebvs_hybrid.analysis.sweep_stream import (
     chunk_size,
     chunk_starts,
     chunk_tasks,
-    csv_text,
     run_chunk,
 )
 from ebvs_hybrid.engines import Engine
@@ -247,19 +246,21 @@ def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally
         writer.add(c, partial.pop(c))
     received = bytearray(writer.n_chunks)  # one byte a chunk: the memory does not grow with the rows
     ahead = 4 * getattr(executor, "slots", 2)
-    for c, rows, redraws in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
+    for chunk in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
+        c = chunk.c
         if received[c]:  # delivered twice (a retried task): keep the first
             continue
         received[c] = 1
-        tally.redraws += redraws
-        text: str | None = csv_text(rows)
-        journal.append_text(text)
-        tally.add(rows)
-        bar.update(len(rows))
+        journal.append_text(chunk.text)
+        tally.merge(chunk.tally)
+        bar.update(chunk.n_rows)
         if c in partial:  # a chunk begun before the kill: merged with its journalled rows
-            rows = sorted(partial.pop(c) + rows, key=lambda r: (r["run"], order[r["strategy"]]))
-            text = None
-        writer.add(c, rows, text)
+            old = partial.pop(c)
+            tally.add(old)
+            rows = sorted(old + chunk.rows(), key=lambda r: (r["run"], order[r["strategy"]]))
+            writer.add(c, rows)
+        else:
+            writer.add_encoded(c, chunk.table if writer.parquet else chunk.text)
 
 
 def sweep(
@@ -348,7 +349,8 @@ def sweep_to_file(
             for r in done_rows:
                 done[r["run"], names.index(r["strategy"])] = True
         # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
-        tasks = chunk_tasks(key, n, names, eng, backend, bool(specs), fp["scenario"], seed, scale, done)
+        parquet = out.suffix.lower() == ".parquet"
+        tasks = chunk_tasks(key, n, names, eng, backend, bool(specs), fp["scenario"], seed, scale, done, parquet)
         n_chunks = -(-n // size)
         bar_args = dict(
             total=n * len(names), initial=len(done_rows), desc=f"sweep {sc.name}", unit="run", file=sys.stderr

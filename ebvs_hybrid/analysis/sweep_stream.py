@@ -28,10 +28,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.sweep_files import arrow_schema, arrow_table, csv_line_cells
+from ebvs_hybrid.analysis.sweep_files import Lines, arrow_schema, arrow_table, csv_line_cells, parse_csv_rows
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, INVALID_START, run_batch_rows
 
-__all__ = ["CHUNK", "ChunkWriter", "Tally", "chunk_size", "chunk_starts", "chunk_tasks", "csv_text", "run_chunk"]
+__all__ = [
+    "CHUNK",
+    "Chunk",
+    "ChunkWriter",
+    "chunk_rows",
+    "Tally",
+    "chunk_size",
+    "chunk_starts",
+    "chunk_tasks",
+    "csv_text",
+    "run_chunk",
+]
 
 #: The most runs in a chunk: a sampled batch of 2048 runs fills the compiled kernel's columns;
 #: a continuous chunk of 32 runs is ~0.3 s of work, so the workers stay busy to the end.
@@ -53,8 +64,10 @@ def chunk_starts(sc, a: int, b: int, seed: int, scale: float) -> tuple[np.ndarra
     return sc.q0[None, :] + np.radians(d.dq), d.redraws
 
 
-def chunk_tasks(key, n: int, strategies, engine, backend, specs, expect, seed, scale, done=None) -> Iterator[tuple]:
-    """The tasks ``(key, c, a, b, entries, seed, scale, engine, backend, specs, expect)`` of the
+def chunk_tasks(
+    key, n: int, strategies, engine, backend, specs, expect, seed, scale, done=None, parquet: bool = False
+) -> Iterator[tuple]:
+    """The tasks ``(key, c, a, b, entries, seed, scale, engine, backend, specs, expect, parquet)`` of the
     chunks (runs ``a … b-1``) with a (run, strategy) pair to run, ``entries`` a list of
     ``(strategy, runs)`` in strategy order (``runs`` None: all the chunk's); ``done`` ``(n, S)``
     marks the pairs already in the journal (a resumed sweep). A task carries no start: its
@@ -69,15 +82,33 @@ def chunk_tasks(key, n: int, strategies, engine, backend, specs, expect, seed, s
             elif not done[a:b, j].all():
                 entries.append((s, a + np.flatnonzero(~done[a:b, j])))
         if entries:
-            yield (key, c, a, b, entries, seed, scale, engine, backend, specs, expect)
+            yield (key, c, a, b, entries, seed, scale, engine, backend, specs, expect, parquet)
 
 
-def run_chunk(task: tuple) -> tuple[int, list[dict], int]:
-    """``(c, rows, redraws)``: the rows of chunk ``c``'s entries, sorted by (run, strategy
-    order), and the draws its starts took beyond the first."""
+@dataclass(frozen=True)
+class Chunk:
+    """A finished chunk as its worker hands it back, encoded (the sweep's process only writes
+    it): its CSV lines (the journal's, and a CSV output's), its Arrow table for a Parquet
+    output (else None), the :class:`Tally` of its rows, its rows' count."""
+
+    c: int
+    text: str
+    table: object
+    tally: Tally
+    n_rows: int
+
+    def rows(self) -> list[dict]:
+        """The rows back from the CSV lines (bit-identical floats: ``repr``)."""
+        lines = (",".join(COLUMNS) + "\n" + self.text).encode("utf-8")
+        return parse_csv_rows(Lines(io.BytesIO(lines), f"chunk {self.c}"))
+
+
+def chunk_rows(task: tuple) -> tuple[list[dict], int]:
+    """The rows of a task's entries, sorted by (run, strategy order), and the draws its
+    starts took beyond the first."""
     from ebvs_hybrid.analysis.sweep_rows import cached_scenario
 
-    key, c, a, b, entries, seed, scale, engine, backend, specs, expect = task
+    key, c, a, b, entries, seed, scale, engine, backend, specs, expect = task[:11]
     q0s, redraws = chunk_starts(cached_scenario(key, expect), a, b, seed, scale)
     rows = []
     for j, (strategy, runs) in enumerate(entries):
@@ -85,7 +116,16 @@ def run_chunk(task: tuple) -> tuple[int, list[dict], int]:
         got = run_batch_rows(key, [int(r) for r in runs], q0s[runs - a], strategy, engine, backend, specs, expect)
         rows += [(r["run"], j, r) for r in got]
     rows.sort(key=lambda x: x[:2])
-    return c, [r for _, _, r in rows], redraws
+    return [r for _, _, r in rows], redraws
+
+
+def run_chunk(task: tuple) -> Chunk:
+    """Run a task (:func:`chunk_tasks`; its last item: whether the output is Parquet) and
+    encode its rows where it ran."""
+    rows, redraws = chunk_rows(task)
+    tally = Tally(list(dict.fromkeys(s for s, _ in task[4])), redraws=redraws)
+    tally.add(rows)
+    return Chunk(task[1], csv_text(rows), arrow_table(rows) if task[11] else None, tally, len(rows))
 
 
 def csv_text(rows) -> str:
@@ -117,6 +157,16 @@ class Tally:
             self.valid[s] = self.valid.get(s, 0) + 1
             self.converged[s] = self.converged.get(s, 0) + bool(r["converged"])
 
+    def merge(self, other: Tally) -> None:
+        """Add another tally's counts (a chunk's, counted where it ran)."""
+        first = other.strategies[:1] == self.strategies[:1]  # its invalid runs counted on our first strategy
+        self.invalid += other.invalid if first else 0
+        self.redraws += other.redraws
+        for s, k in other.valid.items():
+            self.valid[s] = self.valid.get(s, 0) + k
+        for s, k in other.converged.items():
+            self.converged[s] = self.converged.get(s, 0) + k
+
 
 class ChunkWriter:
     """Chunks ``0, 1, …, n_chunks-1`` written in order into a temporary file beside ``out``
@@ -140,12 +190,13 @@ class ChunkWriter:
             csv.writer(self.fh).writerow(COLUMNS)
         return self
 
-    def add(self, c: int, rows: list[dict], text: str | None = None) -> None:
-        """Chunk ``c``'s sorted rows (``text``: their CSV lines, when already made)."""
-        if self.parquet:
-            self.held[c] = arrow_table(rows)
-        else:
-            self.held[c] = csv_text(rows) if text is None else text
+    def add(self, c: int, rows: list[dict]) -> None:
+        """Chunk ``c``'s sorted rows."""
+        self.add_encoded(c, arrow_table(rows) if self.parquet else csv_text(rows))
+
+    def add_encoded(self, c: int, data) -> None:
+        """Chunk ``c`` already encoded: its CSV lines, or its Arrow table for Parquet."""
+        self.held[c] = data
         while self.next in self.held:
             data = self.held.pop(self.next)
             if self.parquet:
