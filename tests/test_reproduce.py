@@ -31,7 +31,7 @@ TINY = dict(
     focal_errors=(0.0, 0.1),
     falsify_budget=10,
     compare_runs=2,
-    basin_grid=3,
+    basin=(3, 25.0, (2, 4)),
 )
 
 
@@ -315,8 +315,8 @@ def test_reproduce_rejects_bad_sizes(tmp_path):
         reproduce(tmp_path, engine="sampled", sweep_runs=-1)
     with pytest.raises(ModelError, match="^robustness_runs: got 1.5"):
         reproduce(tmp_path, engine="sampled", robustness_runs=1.5)
-    with pytest.raises(ModelError, match="^basin_grid: got 1"):
-        reproduce(tmp_path, engine="sampled", basin_grid=1)
+    with pytest.raises(ModelError, match="^basin grid: got 1"):
+        reproduce(tmp_path, engine="sampled", basin=(1, 25.0, (2, 4)))
 
 
 def test_robustness_rows_apply_the_uncertainty():

@@ -217,9 +217,12 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare
     return engine, out
 
 
-def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tuple[list[str], dict]:
-    """The paper experiments and the side-by-side comparison; their PNGs written. ``given``:
-    scenario name → strategy → result already run on ``engine`` (taken, not run again)."""
+def _paper_sections(
+    out: Path, engine: str, strategies, bar, given=None, basin: tuple | None = None
+) -> tuple[list[str], dict]:
+    """The paper experiments, the side-by-side comparison and (``basin``: the arguments of
+    :func:`_basins`) the basin maps; their PNGs written. ``given``: scenario name → strategy
+    → result already run on ``engine`` (taken, not run again)."""
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sections, paper = [], {}
@@ -231,6 +234,9 @@ def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tupl
         sections.append(paper_page.experiment_section(exp, sc, results, engine, shots))
         paper[exp.scenario] = (exp.section, sc, results)
     sections.append(paper_page.comparison_section(paper, engine))
+    if basin is not None:
+        grid, range_deg, joints = basin
+        sections.append(_basins(out, grid, range_deg, joints, bar))
     return sections, paper
 
 
@@ -281,6 +287,20 @@ def _moving(out: Path, name: str, engine: str, strategies, bar) -> str:
     return paper_page.moving_section(sc, results, engine, shots)
 
 
+def _basin_args(basin):
+    """``basin`` = (G, ±deg, joints) checked (before any work), or None."""
+    if basin is None:
+        return None
+    from ebvs_hybrid.analysis.basin import check_grid, check_joints, check_range
+
+    grid, range_deg, joints = basin
+    return (
+        check_grid(grid, "basin grid"),
+        check_range(range_deg, "basin range"),
+        check_joints(joints, 7, "basin joints"),
+    )
+
+
 def _basins(out: Path, grid: int, range_deg: float, joints, bar) -> str:
     """The basin map of each paper scenario (:mod:`ebvs_hybrid.analysis.basin`, sampled engine):
     ``ibvs`` and the seed's strategy over a ``grid × grid`` grid of offsets of ``joints``; per
@@ -299,6 +319,7 @@ def _basins(out: Path, grid: int, range_deg: float, joints, bar) -> str:
         csv_file = f"basin_{exp.scenario}.csv"
         write_atomic(out / csv_file, basin_csv(b))
         maps.append((exp.section, b, shots, csv_file))
+        bar.total += grid * grid * len(strategies)  # the runs counted as they are made
         bar.update(grid * grid * len(strategies))
     return basin_section(maps, grid, range_deg, joints)
 
@@ -380,9 +401,7 @@ def reproduce(
     falsify_spec: str = "visible",
     compare_runs: int = 4,
     compare_seed: int = 0,
-    basin_grid: int = 20,
-    basin_range_deg: float = 25.0,
-    basin_joints=(2, 4),
+    basin=(20, 25.0, (2, 4)),
     workers: int = 1,
     progress: bool = False,
     paper_results: dict | None = None,
@@ -403,9 +422,7 @@ def reproduce(
     ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
-    each written as ``falsified_<scenario>_<strategy>.toml``; the basin map of each paper
-    scenario, ``ibvs`` and the seed's strategy, over a ``basin_grid × basin_grid`` grid of
-    offsets of ``basin_joints`` within ``±basin_range_deg`` (sampled engine; 0: none). ``progress``: a tqdm bar on
+    each written as ``falsified_<scenario>_<strategy>.toml``; ``basin``: (G, ±deg, joints) of :func:`_basins` (None: none). ``progress``: a tqdm bar on
     stderr naming the section. ``paper_results``: scenario name → strategy → the result of
     ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
     used instead of running it again. Returns the path of the report.
@@ -415,19 +432,10 @@ def reproduce(
     from ebvs_hybrid.analysis.sweep import INVALID_START
 
     engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
-    if basin_grid != 0:
-        from ebvs_hybrid.analysis.basin import check_grid, check_joints, check_range
-
-        basin_grid, basin_range_deg = (
-            check_grid(basin_grid, "basin_grid"),
-            check_range(basin_range_deg, "basin_range_deg"),
-        )
-        basin_joints = check_joints(basin_joints, 7, "basin_joints")
+    basin = _basin_args(basin)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
-    # The sweep, robustness and falsification sections study the strategies the array path
-    # runs (the paper's rules and ibvs); the trigger rules, run start by start, have their
-    # own section (compare_runs) and would triple the time.
+    # The array path's strategies (the trigger rules, run start by start, have their own section: compare_runs).
     studied = array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)
@@ -435,9 +443,8 @@ def reproduce(
     total += do_sweep * sweep_runs * len(studied) * len(sweep_scenarios)
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
     total += falsify_budget * len(studied)
-    total += basin_grid**2 * 2 * len(EXPERIMENTS)
     with tqdm(total=total, desc="reproduce", unit="run", disable=not progress, file=sys.stderr, leave=False) as bar:
-        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
+        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results, basin)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
@@ -447,8 +454,6 @@ def reproduce(
             args = (robustness_scenario, robustness_runs, noise_levels, focal_errors, studied, sweep_seed)
             own = paper.get(robustness_scenario) if engine == Engine.SAMPLED.value else None  # run once
             sections.append(_robustness(out, *args, bar, None if own is None else own[2]))
-        if basin_grid:
-            sections.append(_basins(out, basin_grid, basin_range_deg, basin_joints, bar))
         if moving_target is not None:
             sections.append(_moving(out, moving_target, engine, strategies, bar))
         if falsify_budget:
