@@ -176,6 +176,7 @@ def test_cli_sweep_writes_and_summarises(tmp_path, capsys):
     [
         (["--n", "0"], "--n"),
         (["--n", "three"], "--n"),
+        (["--n", str(10**15)], "--n"),  # the done flags alone would not fit
         (["--strategies", "ibvs,teleport"], "strategies"),
         (["--out", "{tmp}/r.xlsx"], "--out"),
         (["--scale", "-1"], "--scale"),

@@ -71,8 +71,9 @@ perturbation) and runs only the missing pairs: the final file equals an uninterr
 sweep's. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
 sweep refuses to start over an unfinished sweep's journal.
 
-Work is bounded up front: a sweep whose starts (drawn at once, ~0.2 kB a run) would not fit
-in half the available memory (:func:`check_sweep_size`) or whose runs could not finish
+Work is bounded up front: a sweep whose per-run bookkeeping (a resumed sweep's done flags,
+:data:`SWEEP_BYTES_PER_RUN`; the starts are drawn and the rows written chunk by chunk) would
+not fit in half the available memory (:func:`check_sweep_size`) or whose runs could not finish
 (:func:`ebvs_hybrid.engines.work.check_work`) is refused before any run.
 """
 
@@ -177,13 +178,13 @@ def _check_backend(sc, strategies, engine: str, backend: str):
             select_backend(backend, sc, Strategy(s))
 
 
-SWEEP_BYTES_PER_RUN = 256  # a run's start, its draws and its done flags (the rows are streamed, not held)
+SWEEP_BYTES_PER_RUN = 16  # a resumed sweep's done flags (a byte per pair, rounded up); nothing else grows with n
 
 
 def check_sweep_size(n, n_strategies: int = 1, field: str = "n") -> None:
-    """Refuse up front a sweep whose starts (drawn at once: ~0.2 kB a run, whatever the
-    strategies; the rows are streamed to the file, never all held) would not fit in half the
-    available memory."""
+    """Refuse up front a sweep whose per-run bookkeeping (:data:`SWEEP_BYTES_PER_RUN`; the
+    starts are drawn and the rows streamed chunk by chunk, never all held) would not fit in
+    half the available memory: ~3·10⁷ runs a GiB available."""
     from ebvs_hybrid.engines.work import available_bytes
 
     avail = available_bytes()

@@ -125,7 +125,7 @@ def cmd_sweep(a):
     n = int_arg("--n", a.n, 1)
     seed = int_arg("--seed", a.seed, 0)
     strategies = parse_strategies(a.strategies)
-    check_sweep_size(n, len(strategies), "--n")  # the starts are drawn at once; the rows are streamed
+    check_sweep_size(n, len(strategies), "--n")  # only the done flags grow with n
     try:
         scale = check_scale(a.scale)
     except ModelError:
