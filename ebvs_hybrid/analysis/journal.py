@@ -5,9 +5,9 @@ Beside an output ``<name>`` (``.csv`` or ``.parquet``) a running sweep keeps
 - ``<name>.lock``: an exclusive ``flock`` held for the whole sweep (the kernel drops it when
   the process dies, however it dies); a second sweep on the same output is refused;
 - ``<name>.partial.csv``, the journal: a first line ``# ebvs sweep {json}`` holding the
-  sweep's :func:`fingerprint`, the CSV header, then one whole row per line, appended and
-  flushed as each finishes (one ``write`` per line: a kill leaves whole lines and at most
-  one line cut short);
+  sweep's :func:`fingerprint`, the CSV header, then one whole row per line, appended
+  as each chunk of runs finishes, in the order they finish (one ``write`` per chunk: a kill
+  leaves whole lines and at most one line cut short);
 - when it has finished, ``<name>.sweep.json``: the fingerprint of the rows in ``<name>``.
 
 The fingerprint is what defines the rows: the scenario as simulated (its name and the
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results, write_results
+from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results
 from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS, scenario_fingerprint
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
@@ -178,6 +178,10 @@ class Journal:
     def append(self, row: dict):
         self._write(csv_line_cells(row))
 
+    def append_text(self, text: str):
+        """Whole CSV lines (a finished chunk's rows) in one write."""
+        self._write_text(text)
+
     def __exit__(self, *exc):
         os.close(self.fd)
 
@@ -230,13 +234,14 @@ def _finished_rows(out: Path, fp: dict) -> list[dict]:
     return read_results(out)
 
 
-def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str]) -> list[dict]:
+def resume_rows(out: Path, fp: dict, sc, n: int, strategies: list[str], starts) -> list[dict]:
     """The rows a killed (or finished) sweep already wrote, checked against this sweep.
 
     Reads the journal (:func:`journal_path`), else a finished output file; its fingerprint
     must be ``fp``, and every row a (run, strategy) of this sweep, once, with this sweep's
-    perturbation of its run; otherwise resuming is refused. Rows of a finished file start
-    a new journal the rest appends to."""
+    perturbation of its run (``starts(a, b)``: the starts of runs ``a … b-1``, radians, drawn
+    block by block); otherwise resuming is refused. Rows of a finished file start a new
+    journal the rest appends to."""
     journal = journal_path(out)
     if journal.exists() or journal.is_symlink():
         rows, source = _read_journal(journal, fp), journal
@@ -246,10 +251,10 @@ def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str])
         return []
     allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
     seen = set()
-    dq_cols = np.degrees(q0s - sc.q0[None, :])
+    dq_cols = _DqOf(sc, starts, n)
     for r in rows:
         k = (r["run"], r["strategy"])
-        if r["strategy"] not in strategies or not 0 <= r["run"] < len(q0s) or k in seen:
+        if r["strategy"] not in strategies or not 0 <= r["run"] < n or k in seen:
             raise ModelError("resume", f"{source} (run {r['run']}, {r['strategy']})", allowed)
         if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
             raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
@@ -261,9 +266,27 @@ def resume_rows(out: Path, fp: dict, sc, q0s: np.ndarray, strategies: list[str])
     return rows
 
 
-def finish(out: Path, rows: list[dict], fp: dict) -> None:
-    """Replace ``out`` by the complete sorted rows (atomically), record their fingerprint,
-    then drop the journal: a kill at any point leaves either the journal or a finished file."""
-    write_results(rows, out)
+class _DqOf:
+    """``dq[run]`` [deg] of a sweep's runs, drawn block by block as the rows ask for them
+    (``starts(a, b)``: the ``(b - a, n)`` starts of runs ``a … b-1``, radians)."""
+
+    BLOCK = 8192
+
+    def __init__(self, sc, starts, n: int):
+        self.sc, self.starts, self.n = sc, starts, n
+        self.blocks: dict = {}
+
+    def __getitem__(self, run: int) -> np.ndarray:
+        k = run // self.BLOCK
+        if k not in self.blocks:
+            a = k * self.BLOCK
+            self.blocks[k] = np.degrees(self.starts(a, min(self.n, a + self.BLOCK)) - self.sc.q0[None, :])
+        return self.blocks[k][run - k * self.BLOCK]
+
+
+def finish(out: Path, fp: dict) -> None:
+    """Once the complete sorted rows have replaced ``out`` (atomically: the sweep's
+    :class:`~ebvs_hybrid.analysis.sweep_stream.ChunkWriter`), record their fingerprint, then
+    drop the journal: a kill at any point leaves either the journal or a finished file."""
     write_atomic(meta_path(out), json.dumps(fp, sort_keys=True, indent=1) + "\n")
     journal_path(out).unlink(missing_ok=True)

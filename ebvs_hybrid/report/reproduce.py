@@ -23,6 +23,9 @@ Beyond the paper, the report has more sections:
 - ``robustness``: pixel noise × focal-length error (:mod:`ebvs_hybrid.servo.uncertainty`) on
   ``paper-5.2`` (:func:`robustness_rows`, sampled engine): success rate and final error per
   strategy of the sweep and condition; rows in ``robustness_<scenario>.csv``;
+- ``basin-map``: the basin map of each paper scenario (:mod:`ebvs_hybrid.analysis.basin`):
+  how ``ibvs`` and the seed's strategy end over a small grid of offsets of two joints;
+  cells in ``basin_<scenario>.csv``;
 - ``moving-target``: the scenario whose plate is pushed during OFF_PREDICT
   (:mod:`ebvs_hybrid.model.moving_target`), every strategy with its prediction error.
 
@@ -213,9 +216,12 @@ def _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare
     return engine, out
 
 
-def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tuple[list[str], dict]:
-    """The paper experiments and the side-by-side comparison; their PNGs written. ``given``:
-    scenario name → strategy → result already run on ``engine`` (taken, not run again)."""
+def _paper_sections(
+    out: Path, engine: str, strategies, bar, given=None, basin: tuple | None = None
+) -> tuple[list[str], dict]:
+    """The paper experiments, the side-by-side comparison and (``basin``: the arguments of
+    :func:`_basins`) the basin maps; their PNGs written. ``given``: scenario name → strategy
+    → result already run on ``engine`` (taken, not run again)."""
     from ebvs_hybrid.scenario.definition import load_scenario
 
     sections, paper = [], {}
@@ -227,6 +233,9 @@ def _paper_sections(out: Path, engine: str, strategies, bar, given=None) -> tupl
         sections.append(paper_page.experiment_section(exp, sc, results, engine, shots))
         paper[exp.scenario] = (exp.section, sc, results)
     sections.append(paper_page.comparison_section(paper, engine))
+    if basin is not None:
+        grid, range_deg, joints = basin
+        sections.append(_basins(out, grid, range_deg, joints, bar))
     return sections, paper
 
 
@@ -275,6 +284,43 @@ def _moving(out: Path, name: str, engine: str, strategies, bar) -> str:
     shots = moving_figures(results, sc)
     _write_shots(out, shots)
     return paper_page.moving_section(sc, results, engine, shots)
+
+
+def _basin_args(basin):
+    """``basin`` = (G, ±deg, joints) checked (before any work), or None."""
+    if basin is None:
+        return None
+    from ebvs_hybrid.analysis.basin import check_grid, check_joints, check_range
+
+    grid, range_deg, joints = basin
+    return (
+        check_grid(grid, "basin grid"),
+        check_range(range_deg, "basin range"),
+        check_joints(joints, 7, "basin joints"),
+    )
+
+
+def _basins(out: Path, grid: int, range_deg: float, joints, bar) -> str:
+    """The basin map of each paper scenario (:mod:`ebvs_hybrid.analysis.basin`, sampled engine):
+    ``ibvs`` and the seed's strategy over a ``grid × grid`` grid of offsets of ``joints``; per
+    scenario the figures ``basin_<scenario>_<strategy>.png`` and the cells ``basin_<scenario>.csv``."""
+    from ebvs_hybrid.analysis.basin import basin, basin_csv
+    from ebvs_hybrid.report.basin_map import basin_pngs, basin_section
+
+    maps = []
+    for exp in EXPERIMENTS:
+        bar.set_description(f"reproduce basin {exp.scenario}")
+        strategies = list(dict.fromkeys(["ibvs", exp.seed_strategy]))
+        b = basin(exp.scenario, joints, range_deg, grid, strategies, engine="sampled")
+        shots = {s: (f"basin_{exp.scenario}_{s}.png", png) for s, png in basin_pngs(b).items()}
+        for file, png in shots.values():
+            write_atomic(out / file, png)
+        csv_file = f"basin_{exp.scenario}.csv"
+        write_atomic(out / csv_file, basin_csv(b))
+        maps.append((exp.section, b, shots, csv_file))
+        bar.total += grid * grid * len(strategies)  # the runs counted as they are made
+        bar.update(grid * grid * len(strategies))
+    return basin_section(maps, grid, range_deg, joints)
 
 
 def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int) -> list[dict]:
@@ -354,6 +400,7 @@ def reproduce(
     falsify_spec: str = "visible",
     compare_runs: int = 4,
     compare_seed: int = 0,
+    basin=(20, 25.0, (2, 4)),
     workers: int = 1,
     progress: bool = False,
     paper_results: dict | None = None,
@@ -374,8 +421,10 @@ def reproduce(
     ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
-    each written as ``falsified_<scenario>_<strategy>.toml``. ``progress``: on stderr, naming
-    the section (:func:`ebvs_hybrid.progress.bar`: a bar on a terminal, else a line every few seconds). ``paper_results``: scenario name → strategy → the result of
+    each written as ``falsified_<scenario>_<strategy>.toml``; ``basin``: (G, ±deg, joints) of
+    :func:`_basins` (None: none). ``progress``: on stderr, naming the section
+    (:func:`ebvs_hybrid.progress.bar`: a bar on a terminal, else a line every few seconds).
+    ``paper_results``: scenario name → strategy → the result of
     ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
     used instead of running it again. Returns the path of the report.
     """
@@ -383,6 +432,7 @@ def reproduce(
     from ebvs_hybrid.progress import bar as progress_bar
 
     engine, out = _check(engine, out_dir, sweep_runs, robustness_runs, falsify_budget, compare_runs)
+    basin = _basin_args(basin)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
     # The sweep, robustness and falsification sections study the strategies the array path
@@ -395,7 +445,7 @@ def reproduce(
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
     total += falsify_budget * len(studied)
     with progress_bar(total=total, desc="reproduce", unit="run", show=progress) as bar:
-        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results)
+        sections, paper = _paper_sections(out, engine, strategies, bar, paper_results, basin)
         if compare_runs:
             sections.append(_triggers(out, compare_runs, compare_seed, workers, bar))
         if do_sweep:
