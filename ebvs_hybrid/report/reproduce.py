@@ -422,9 +422,8 @@ def reproduce(
     ``engine`` (None: none); the least robust start for ``falsify_spec`` of
     ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
     each written as ``falsified_<scenario>_<strategy>.toml``; ``basin``: (G, ±deg, joints) of
-    :func:`_basins` (None: none). ``progress``: on stderr, naming the section
-    (:func:`ebvs_hybrid.progress.bar`: a bar on a terminal, else a line every few seconds).
-    ``paper_results``: scenario name → strategy → the result of
+    :func:`_basins` (None: none). ``progress``: on stderr (:func:`ebvs_hybrid.progress.bar`),
+    naming the section. ``paper_results``: scenario name → strategy → the result of
     ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
     used instead of running it again. Returns the path of the report.
     """
