@@ -16,9 +16,10 @@ def test_experiment_figures_per_strategy():
     shots = experiment_figures(exp, sc, results)
     # ibvs has no OFF span (no Fig. 9) and is not the seed's strategy (no hybrid time domain)
     assert sorted(shots) == sorted(
-        ["trajectory3d", "visibility", "ibvs_image", "ibvs_velocity"]
-        + ["predict_image", "predict_velocity", "predict_fig9", "predict_hybrid_time"]
+        ["trajectory3d", "visibility", "ibvs_image", "ibvs_velocity", "ibvs_joint_rates"]
+        + ["predict_image", "predict_velocity", "predict_fig9", "predict_hybrid_time", "predict_joint_rates"]
     )
+    assert "speed limit" in shots["predict_joint_rates"].caption
     assert shots["predict_fig9"].file == "paper-5.2_predict_fig9.png" and "Fig. 9" in shots["predict_fig9"].caption
     assert "seed Fig. 10" in shots["trajectory3d"].caption
     for shot in shots.values():

@@ -88,7 +88,7 @@ def test_pngs_exist_and_are_valid(report):
     out, _, _ = report
     expected = (
         [f"{n}_{k}.png" for n in EXPERIMENTS for k in ("trajectory3d", "visibility")]
-        + [f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity")]
+        + [f"{n}_{s}_{k}.png" for n in EXPERIMENTS for s in STRATEGIES for k in ("image", "velocity", "joint_rates")]
         + ["moving-target_motion.png", "moving-target_predict_image.png"]
         # Fig. 9 zooms on the OFF spans: drawn for each run that has one
         + [
