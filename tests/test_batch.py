@@ -129,6 +129,8 @@ def test_batch_zeno_windows_are_the_single_runs(jumps, window):
     """The Zeno test over windows of one frame, several frames (the ring of jump counts) and
     more frames than the ring holds (per-run lists)."""
     sc = load_scenario("zeno-edge").replace(min_dwell=0.0, zeno_jumps=jumps, zeno_window=window, t_max=3.0)
+    # zeno-edge's start before the speed limits, on the ideal arm (where these windows were set)
+    sc = sc.replace(q0=np.radians([12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]), limits=False)
     q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 8, 1, 0.5))
     seen = assert_batch_is_the_single_runs(sc, q0s, "hold", "compiled")
     assert "zeno" in seen

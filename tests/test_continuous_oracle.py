@@ -78,7 +78,7 @@ FIRST_51 = dict(
 def test_the_oracle_sees_the_visit_step_end_events_miss(paper51):
     # Not vacuous: with the scan off (step-end events only, max_step T/2) the engine strides
     # over feature 2's 1.4 ms visit into its square at t = 0.405 s, and the oracle lists it.
-    sc = paper51.replace(**FIRST_51)
+    sc = paper51.replace(**FIRST_51, limits=False)  # the ideal arm, where the visit was found
     r = run_continuous(sc, "hold", certify=False)
     engine, oracle = check_arc(Automaton(sc, "hold"), r, dt=DT_OFF, t_until=0.6, off_only=True)
     missed = [c for c in oracle if c[1:] == (2, "square", "in")]

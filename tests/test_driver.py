@@ -34,12 +34,14 @@ ENGINES = {"continuous": run_continuous, "sampled": run_sampled}
 
 def case(name):
     """``(scenario, strategy)`` of the runs checked here."""
-    if name == "paper-5.1 camera hold, left image":
-        sc = load_scenario("paper-5.1").replace(hold_frame="camera")
+    if name == "paper-5.1 camera hold, left image":  # on the ideal arm (under the limits it converges)
+        sc = load_scenario("paper-5.1").replace(hold_frame="camera", limits=False)
         q0 = np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3])
         return sc.replace(q0=q0), "hold"
-    if name == "zeno-edge, no dwell":
-        z = load_scenario("zeno-edge")
+    if name == "zeno-edge, no dwell":  # its start before the speed limits, on the ideal arm
+        z = load_scenario("zeno-edge").replace(
+            q0=np.radians([12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]), limits=False
+        )
         return z.replace(min_dwell=0.0, zeno_jumps=2, zeno_window=0.05, t_max=3.0), "hold"
     if name == "paper-5.1 timeout":
         return load_scenario("paper-5.1").replace(t_max=1.0), "predict"

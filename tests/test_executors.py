@@ -53,7 +53,7 @@ def alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_workers_die_with_the_sweep(tmp_path, sig):
     out = tmp_path / "o.csv"
-    argv = ["sweep", "paper-5.1", "--n", "2000", "--strategies", "hold,ibvs", "--engine", "continuous"]
+    argv = ["sweep", "paper-5.1", "--n", "2000", "--strategies", "hold,ibvs", "--engine", "continuous", "--quiet"]
     argv += ["--workers", "2", "--out", str(out)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE

@@ -120,9 +120,10 @@ def test_the_end_effector_velocity_is_the_flange_motion(runs):
 
 def test_base_frame_hold_is_constant_in_fig9(runs):
     """Seed Fig. 9: with the base-frame hold the end-effector's linear velocity is constant
-    in every red (OFF) span; the zoom frames the OFF spans."""
-    sc, rs = runs["paper-5.1"]
-    r = rs["hold"]
+    in every red (OFF) span (the ideal arm: under the speed limits only its direction is kept);
+    the zoom frames the OFF spans."""
+    sc, _ = runs["paper-5.1"]
+    r = ebvs_hybrid.simulate(sc.replace(limits=False), strategy="hold", engine="sampled")
     fig = figures.fig9(r)
     (ax,) = fig.axes
     assert (

@@ -84,7 +84,7 @@ def test_ctrl_c_in_the_planner_stops_the_command(tmp_path, sig, status, line):
     import sys
 
     out = tmp_path / "run"
-    argv = ["simulate", "paper-5.2", "--strategy", "predict-fov", "--engine", "sampled", "--out", str(out)]
+    argv = ["simulate", "paper-5.1", "--strategy", "predict-fov", "--engine", "sampled", "--out", str(out)]
     env = {**os.environ, "SIGNAL": sig}
     cmd = [sys.executable, "-c", _INTERRUPT_IN_IPOPT, *argv]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)

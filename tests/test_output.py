@@ -62,6 +62,7 @@ def test_the_trajectory_csv_is_the_result_exactly(short_run):
     N = r.features.shape[2]
     header = ["t", "j", "mode", *[f"q{i}" for i in range(1, 8)]]
     header += [f"{c}{i}" for i in range(1, N + 1) for c in "uv"] + ["vx", "vy", "vz", "wx", "wy", "wz"]
+    header += [f"qd_cmd{i}" for i in range(1, 8)] + [f"qd{i}" for i in range(1, 8)]
     assert rows[0] == header and len(rows) == len(r.t) + 1
     body = rows[1:]
     assert [float(x[0]) for x in body] == list(r.t)  # repr: every float read back exactly
@@ -70,7 +71,10 @@ def test_the_trajectory_csv_is_the_result_exactly(short_run):
     np.testing.assert_array_equal(num[:, :7], r.q)
     np.testing.assert_array_equal(num[:, 7 : 7 + 2 * N : 2], r.features[:, 0, :])  # u1, u2, ...
     np.testing.assert_array_equal(num[:, 8 : 8 + 2 * N : 2], r.features[:, 1, :])
-    np.testing.assert_array_equal(num[:, -6:], r.twist)
+    np.testing.assert_array_equal(num[:, -20:-14], r.twist)
+    commanded, performed = r.joint_rates()
+    np.testing.assert_array_equal(num[:, -14:-7], commanded)
+    np.testing.assert_array_equal(num[:, -7:], performed)
 
 
 def test_the_crossings_csv_and_the_metrics_json(short_run):

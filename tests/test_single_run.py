@@ -59,7 +59,7 @@ def test_a_delay_of_a_fraction_of_a_frame_moves_by_that_fraction():
 def test_a_run_that_ends_before_its_command_records_none():
     """A fault at the last frame: the run stops before its command (NaN twist and controller
     features there); a converged run's last frame has its command."""
-    sc = load_scenario("paper-5.1").replace(hold_frame="camera")
+    sc = load_scenario("paper-5.1").replace(hold_frame="camera", limits=False)  # the ideal arm leaves the image
     q0 = np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3])
     left = run_sampled(sc.replace(q0=q0), "hold")
     assert left.outcome == "feature_left_image"

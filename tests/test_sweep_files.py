@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from ebvs_hybrid.analysis.sweep import LocalExecutor, sweep
@@ -70,8 +72,9 @@ def test_leading_comment_lines_are_skipped_and_counted(tmp_path, rows):
         read_results(p)
 
 
-def test_a_file_name_that_is_not_utf8_is_one_line(tmp_path, rows, capsys):
-    name = tmp_path / "bad\udcff.csv"  # an undecodable byte, as os.fsdecode gives it
+def test_a_file_name_that_is_not_utf8_is_one_line(tmp_path, rows, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a short path: a value over 80 characters is shortened in the message
+    name = Path("bad\udcff.csv")  # an undecodable byte, as os.fsdecode gives it
     write_results(rows, name)
     rc = cli.main(["report", str(name), "--out", str(tmp_path / "r.html")])
     err = capsys.readouterr().err

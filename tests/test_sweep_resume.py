@@ -252,7 +252,8 @@ def test_a_worker_refuses_a_scenario_edited_during_the_sweep(tmp_path):
 
     with pytest.raises(ModelError, match="changed during the sweep") as err:
         sweep(path, 3, 1, STRATEGIES, out, WatchPool(after), progress=False)
-    assert "\n" not in str(err.value) and str(path) in str(err.value)
+    # one line naming the field and the file (a value over 80 characters is shortened, so only its start)
+    assert "\n" not in str(err.value) and str(err.value).startswith(f"scenario: got '{str(path)[:40]}")
     kept = read_results(journal_path(out))
     assert 1 <= len(kept) < 6 and not out.exists()
     reference = sweep(SCENARIO, 3, 1, STRATEGIES, tmp_path / "ref.csv", LocalExecutor(1), progress=False)

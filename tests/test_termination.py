@@ -223,6 +223,7 @@ def test_the_engines_end_random_starts_alike():
     done = {Outcome.CONVERGED.value, *(f.value for f in FAULTS)}
     pairs = []
     for sc in random_starts("paper-5.1", 30, scale=3.0):
+        sc = sc.replace(limits=False)  # the ideal arm, where these starts were chosen
         c = ebvs_hybrid.simulate(sc, engine="continuous").outcome
         s = ebvs_hybrid.simulate(sc.with_frame_period(0.004), engine="sampled").outcome
         if c in done and s in done:

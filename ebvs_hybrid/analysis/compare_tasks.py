@@ -25,7 +25,9 @@ Example
 >>> sc = load_scenario("paper-5.1")
 >>> q0s = np.stack([sc.q0, sc.q0])
 >>> [len(split(0, sc, s, q0s)) for s in ("hold", "periodic")]
-[1, 2]
+[1, 1]
+>>> len(split(0, sc.replace(delay_s=0.04), "hold", q0s))  # a delay: start by start
+2
 >>> (metrics, valid), = run_jobs(LocalExecutor(1), [(sc, "periodic", q0s)])
 >>> metrics["images_processed"].tolist(), valid.tolist()
 ([13, 13], [True, True])

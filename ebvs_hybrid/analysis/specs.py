@@ -66,7 +66,7 @@ Example
 >>> sc = load_scenario("paper-5.1")
 >>> r = ebvs_hybrid.simulate(sc, strategy="hold", engine="sampled")
 >>> [(c["name"], round(c["robustness"], 3), c["satisfied"]) for c in check(r, sc)][:2]
-[('visible', 23.006, True), ('converges', 0.048, True)]
+[('visible', 23.006, True), ('converges', 0.02, True)]
 """
 
 from __future__ import annotations

@@ -145,8 +145,8 @@ def rate_metrics(t: np.ndarray, ratio: np.ndarray) -> tuple[float, float]:
     next), the largest ratio and the time it was above 1 (the command beyond the speed limits,
     saturated when the actuators have them). NaN, NaN without limits data.
 
-    >>> rate_metrics(np.array([0.0, 0.1, 0.2, 0.3]), np.array([0.5, 1.4, 2.0, 9.0]))
-    (2.0, 0.2)
+    >>> rate_metrics(np.array([0.0, 0.5, 1.0, 1.5]), np.array([0.5, 1.4, 2.0, 9.0]))
+    (2.0, 1.0)
     """
     r, dt = np.asarray(ratio, dtype=float)[:-1], np.diff(t)
     if r.size == 0 or np.all(np.isnan(r)):

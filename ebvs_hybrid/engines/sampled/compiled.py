@@ -76,6 +76,7 @@ MODELLED_FIELDS = frozenset(
         "target_motion_spec",  # wMo(t) P_o: the input pw, each frame (the continuous engine refuses it)
         "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
         "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
+        "sensor",  # the single-run driver's event camera between frames (engines/sampled/event_sensor.py)
         "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
         "saturation",
         # not the frame's: the draws, the continuous engine, the STL specs checked after the run
