@@ -70,7 +70,7 @@ def test_the_frame_loop_tends_to_the_arc_on_random_starts(name, strategy):
     its own frames of the arc's at T/4 and at T/16 alike: the gap shrinks in proportion to T."""
     agree = 0
     starts = [s.replace(limits=False) for s in _random_starts(name, 3, 11)]  # the ideal arm (see below)
-    # (Under the speed limits one paper-5.1/hold start's events are 0.17 s apart at T/16:
+    # (Under the speed limits one paper-5.1/hold start's events are 0.17 s apart at T/4:
     # docs/results.md, issue "The arm's own limits" notes it.)
     for sc in starts:
         ref = ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous")
