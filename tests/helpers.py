@@ -38,6 +38,10 @@ def assert_columns_match_scalar(kern, ins, outs, M):
 # one OFF span) and a 1.4 ms visit hides inside one step. Tests of those effects pin it.
 FIRST_51_Q0_DEG = (13.3791, 29.2001, -12.9575, 69.7261, -13.3051, 79.1201, 59.7273)
 
+# zeno-edge's start before the PA-10's speed limits: with the ideal arm and no dwell it chatters
+# in the ways the Zeno tests count (the shipped start was searched again under the limits).
+ZENO_EDGE_IDEAL_Q0_DEG = (12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343)
+
 
 def random_starts(name: str, n: int, scale: float = 1.0):
     """The first ``n`` valid starts of scenario ``name`` among the sweep's draws (seed 11, the

@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers import assert_columns_match_scalar
+from helpers import ZENO_EDGE_IDEAL_Q0_DEG, assert_columns_match_scalar
 
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
@@ -130,7 +130,7 @@ def test_batch_zeno_windows_are_the_single_runs(jumps, window):
     more frames than the ring holds (per-run lists)."""
     sc = load_scenario("zeno-edge").replace(min_dwell=0.0, zeno_jumps=jumps, zeno_window=window, t_max=3.0)
     # zeno-edge's start before the speed limits, on the ideal arm (where these windows were set)
-    sc = sc.replace(q0=np.radians([12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]), limits=False)
+    sc = sc.replace(q0=np.radians(ZENO_EDGE_IDEAL_Q0_DEG), limits=False)
     q0s = sc.q0[None] + np.radians(draw_perturbations(sc, 8, 1, 0.5))
     seen = assert_batch_is_the_single_runs(sc, q0s, "hold", "compiled")
     assert "zeno" in seen

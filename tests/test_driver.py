@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import FIRST_51_Q0_DEG
+from helpers import FIRST_51_Q0_DEG, ZENO_EDGE_IDEAL_Q0_DEG
 
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import draw_perturbations
@@ -39,9 +39,7 @@ def case(name):
         q0 = np.radians(FIRST_51_Q0_DEG) + np.radians(draw_perturbations(sc, 60, 0, 5)[3])
         return sc.replace(q0=q0), "hold"
     if name == "zeno-edge, no dwell":  # its start before the speed limits, on the ideal arm
-        z = load_scenario("zeno-edge").replace(
-            q0=np.radians([12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]), limits=False
-        )
+        z = load_scenario("zeno-edge").replace(q0=np.radians(ZENO_EDGE_IDEAL_Q0_DEG), limits=False)
         return z.replace(min_dwell=0.0, zeno_jumps=2, zeno_window=0.05, t_max=3.0), "hold"
     if name == "paper-5.1 timeout":
         return load_scenario("paper-5.1").replace(t_max=1.0), "predict"

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import ZENO_EDGE_IDEAL_Q0_DEG
 
 import ebvs_hybrid
 from ebvs_hybrid import Outcome, load_scenario
@@ -65,7 +66,6 @@ SC = load_scenario("paper-5.1").replace(
     min_dwell=None,
     limits=False,
 )
-ZENO_Q0_DEG = [12.1716, -9.5703, 4.0022, 117.9837, -3.8994, 76.1439, 59.1343]  # zeno-edge's start before the limits
 
 
 def _square(half: float) -> np.ndarray:
@@ -105,7 +105,7 @@ def scenario(outcome: str):
     if outcome == "vvs_failure":
         return SC.replace(q0=_turned(170), t_max=2.0), "predict"
     if outcome == "zeno":
-        z = load_scenario("zeno-edge").replace(q0=np.radians(ZENO_Q0_DEG), limits=False)
+        z = load_scenario("zeno-edge").replace(q0=np.radians(ZENO_EDGE_IDEAL_Q0_DEG), limits=False)
         return z.replace(min_dwell=0.0, zeno_jumps=2, zeno_window=0.05, t_max=3.0), "hold"
     raise KeyError(outcome)
 
