@@ -32,6 +32,7 @@ TINY = dict(
     falsify_budget=10,
     compare_runs=2,
     basin=(3, 25.0, (2, 4)),
+    event_camera=("paper-5.2", ("ibvs",), ("predict",)),
 )
 
 
@@ -100,6 +101,8 @@ def test_pngs_exist_and_are_valid(report):
         + ["paper-5.1_hold_hybrid_time.png", "paper-5.2_predict_hybrid_time.png"]
         + [f"compare_{n}.png" for n in EXPERIMENTS]
         + [f"basin_{n}_{s}.png" for n, own in zip(EXPERIMENTS, ("hold", "predict")) for s in ("ibvs", own)]
+        + [f"events_paper-5.2_predict_{k}.png" for k in ("rate", "accumulated")]
+        + ["events_moving-target_predict_rate.png"]
     )
     for f in expected:
         data = (out / f).read_bytes()
@@ -173,7 +176,13 @@ def test_the_robustness_grid_takes_the_scenarios_own_run_when_given():
 def test_cli_reproduce(tmp_path, capsys, monkeypatch):
     # The command's plumbing only: the sections beyond the paper are tested on the fixture.
     tiny = functools.partial(
-        reproduce, sweep_runs=0, robustness_runs=0, moving_target=None, falsify_budget=0, compare_runs=0
+        reproduce,
+        sweep_runs=0,
+        robustness_runs=0,
+        moving_target=None,
+        falsify_budget=0,
+        compare_runs=0,
+        event_camera=None,
     )
     monkeypatch.setattr(report_module, "reproduce", tiny)
     out = tmp_path / "rep"
@@ -349,3 +358,26 @@ def test_falsification_section_states_its_budget_and_its_starts_reproduce(report
         rho = check(r, sc, resolve_specs(sc, ["visible"], "spec"))[0]["robustness"]
         assert rho == pytest.approx(stated, rel=1e-3, abs=1e-3)  # the page shows 4 digits
         assert (rho < 0) == ("violated" in rows[f"strategy-{s}"][1])
+
+
+def test_event_camera_section_measures_the_data_load_and_the_wake(report):
+    """Issue 21.5: the three channels per strategy with the analytic estimate and their ratio,
+    the moving target woken by the event camera, and the figures embedded and written."""
+    from ebvs_hybrid.analysis.event_load import event_load_row
+
+    out, _, html = report
+    sec = _section(html, "event-camera")
+    row = event_load_row("paper-5.2", "ibvs")  # recomputed: the table must show these numbers
+    assert f"<td>{row['event_camera_events']}</td>" in sec
+    assert f"<td>{row['events_ratio']:.3f}</td>" in sec
+    assert sec.count('class="strategy-') == 2  # ibvs and the seed's predict
+    wake = re.search(r'<tr class="wake-predict">(.*?)</tr>', sec, re.S).group(1)
+    cells = re.findall(r"<td>(.*?)</td>", wake)
+    assert cells[1] == "local_minimum" and cells[3] == "converged" and int(cells[5]) >= 1, cells
+    for png in (
+        "events_paper-5.2_predict_rate",
+        "events_paper-5.2_predict_accumulated",
+        "events_moving-target_predict_rate",
+    ):
+        assert f'id="{png}"' in sec
+        assert (out / f"{png}.png").read_bytes().startswith(PNG_SIGNATURE)

@@ -50,7 +50,7 @@ def accumulated_events(result, t0: float, t1: float) -> Figure:
     top = max(float(on.max()), float(off.max()), 1.0)
     a_on, a_off = on / top, off / top
     img = np.stack([1 - a_off, 1 - np.maximum(a_on, a_off), 1 - a_on], axis=2)
-    fig = Figure(figsize=(8.0, 6.4))
+    fig = Figure(figsize=(12.5, 8.0))  # as wide as the report's other figures
     ax = fig.add_subplot()
     ax.imshow(img, interpolation="nearest", gid="accumulated")
     k = max(int(np.searchsorted(result.t, t1, side="right")) - 1, 0)  # the last frame by t1

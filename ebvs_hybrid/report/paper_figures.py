@@ -50,7 +50,7 @@ class Shot(NamedTuple):
     png: bytes
 
 
-def _shot(fig: Figure, file: str, caption: str) -> Shot:
+def shot(fig: Figure, file: str, caption: str) -> Shot:
     png = png_bytes(fig)
     fig.clear()  # free the artists now: a report draws ~40 figures
     return Shot(file, caption, png)
@@ -62,44 +62,44 @@ def experiment_figures(exp: Experiment, sc, results) -> dict[str, Shot]:
     ``<strategy>_hybrid_time`` (the seed's strategy)."""
     name, sec, figs = exp.scenario, exp.section, exp.seed_figs
     shots = {
-        "trajectory3d": _shot(
+        "trajectory3d": shot(
             figures.trajectory_3d(results, sc),
             f"{name}_trajectory3d.png",
             f"{sec}: 3D trajectory of the end-effector, all strategies, OFF pieces in red (seed Fig. {figs[0]})",
         ),
-        "visibility": _shot(
+        "visibility": shot(
             figures.border_margins(results, sc),
             f"{name}_visibility.png",
             f"{sec}: smallest distance of any feature to the image border, all strategies",
         ),
     }
     for s, r in results.items():
-        shots[f"{s}_image"] = _shot(
+        shots[f"{s}_image"] = shot(
             figures.image_trajectories(r, sc),
             f"{name}_{s}_image.png",
             f"{sec}, {s}: features in the image (seed Fig. {figs[1]})",
         )
-        shots[f"{s}_velocity"] = _shot(
+        shots[f"{s}_velocity"] = shot(
             figures.velocities(r),
             f"{name}_{s}_velocity.png",
             f"{sec}, {s}: end-effector velocity (base frame) beside the camera twist, ON/OFF decisions "
             f"(seed Fig. {figs[2]})",
         )
         if r.metrics["off_intervals"]:
-            shots[f"{s}_fig9"] = _shot(
+            shots[f"{s}_fig9"] = shot(
                 figures.fig9(r),
                 f"{name}_{s}_fig9.png",
                 f"{sec}, {s}: zoom on the end-effector's linear velocity with the detector's decisions (seed Fig. 9)",
             )
         if sc.robot.qd_max is not None:
-            shots[f"{s}_joint_rates"] = _shot(
+            shots[f"{s}_joint_rates"] = shot(
                 joint_rates_figure(r, sc),
                 f"{name}_{s}_joint_rates.png",
                 f"{sec}, {s}: each joint's commanded and performed rate against its speed limit "
                 f"({'limits on, ' + sc.saturation.value if sc.limits else 'the ideal arm'})",
             )
         if s == exp.seed_strategy:
-            shots[f"{s}_hybrid_time"] = _shot(
+            shots[f"{s}_hybrid_time"] = shot(
                 figures.hybrid_time_domain(r),
                 f"{name}_{s}_hybrid_time.png",
                 f"{sec}, {s}: the hybrid time domain of the arc, j against t (flows and jumps, as HyEQ draws it)",
@@ -182,12 +182,12 @@ def motion_figure(results, sc) -> Figure:
 def moving_figures(results, sc) -> list[Shot]:
     """The moving-target section's figures: the plate and the prediction error; predict's image."""
     return [
-        _shot(
+        shot(
             motion_figure(results, sc),
             f"{sc.name}_motion.png",
             f"{sc.name}: the plate's displacement and the prediction error over time",
         ),
-        _shot(
+        shot(
             figures.image_trajectories(results["predict"], sc),
             f"{sc.name}_predict_image.png",
             f"{sc.name}, predict: features in the image (the plate moved while the controller predicted)",

@@ -209,9 +209,10 @@ def moving_section(sc, results, engine: str, shots: list[Shot]) -> str:
         f"<p>{escape(sc.description)}</p>",
         _plate(sc),
         moving_table(results),
-        "<p>A real event camera would see the plate move (its marks' edges fire events even in OFF); "
-        "the modelled event generator only reports region crossings, so a strategy that predicts "
-        "a static target and stops with every feature in OFF is never woken up.</p>",
+        "<p>With the frame camera the event generator only reports region crossings, so a strategy that "
+        "predicts a static target and stops with every feature in OFF is never woken up; an event camera "
+        'sees the plate move and wakes it (the section <a href="#event-camera">An event camera in the '
+        "loop</a>).</p>",
         *(figure_html(s.png, s.file, s.caption) for s in shots),
     ]
     return (

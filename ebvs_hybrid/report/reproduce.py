@@ -54,6 +54,7 @@ from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
 from ebvs_hybrid.hybrid.automaton import Strategy
 from ebvs_hybrid.report import paper_page
+from ebvs_hybrid.report.event_page import event_camera_section
 from ebvs_hybrid.report.paper_figures import Experiment, Shot, experiment_figures, moving_figures
 from ebvs_hybrid.report.stats import prediction_error
 from ebvs_hybrid.scenario.perturbation import draw_valid_perturbations
@@ -323,6 +324,29 @@ def _basins(out: Path, grid: int, range_deg: float, joints, bar) -> str:
     return basin_section(maps, grid, range_deg, joints)
 
 
+def _event_args(event_camera, strategies, moving_target) -> tuple | None:
+    """``event_camera`` = (scenario, strategies or None, moving strategies) checked before any work."""
+    if event_camera is None:
+        return None
+    from ebvs_hybrid.analysis.sweep import parse_strategies
+    from ebvs_hybrid.scenario.definition import load_scenario
+
+    scenario, mine, moving = event_camera
+    load_scenario(scenario)
+    mine = strategies if mine is None else parse_strategies(list(mine))
+    moving = [] if moving_target is None else parse_strategies(list(moving))
+    return scenario, list(mine), list(moving)
+
+
+def _event_camera(out: Path, events: tuple, moving_target, bar) -> str:
+    scenario, strategies, moving = events
+    bar.set_description(f"reproduce event camera {scenario}")
+    seed = {e.scenario: e.seed_strategy for e in EXPERIMENTS}.get(scenario, strategies[0])
+    html = event_camera_section(out, scenario, strategies, seed, moving_target, moving)
+    bar.update(len(strategies) + 2 * len(moving))
+    return html
+
+
 def falsified_rows(scenario: str, strategies, spec: str, budget: int, seed: int) -> list[dict]:
     """Per strategy, the least robust start for ``spec`` that CMA-ES finds in ``budget`` runs
     (:func:`ebvs_hybrid.analysis.falsify.falsify`, sampled engine, the default box of ±3 σ per
@@ -401,6 +425,7 @@ def reproduce(
     compare_runs: int = 4,
     compare_seed: int = 0,
     basin=(20, 25.0, (2, 4)),
+    event_camera: tuple | None = ("paper-5.2", None, ("predict", "odometry")),
     workers: int = 1,
     progress: bool = False,
     paper_results: dict | None = None,
@@ -408,24 +433,21 @@ def reproduce(
     """Run ``paper-5.1`` and ``paper-5.2`` × every strategy on ``engine``, save every figure as
     PNG in ``out_dir`` and write ``out_dir/report.html`` (self-contained).
 
-    Figures per experiment: the 3D end-effector paths of all strategies (seed Fig. 6 / 10)
-    and, per strategy, the features in the image (Fig. 7 / 11), the end-effector velocity
-    beside the camera twist (Fig. 8), the zoom with the detector's decisions (Fig. 9) and, for
-    the seed's strategy, the hybrid time domain. Then the sections beyond the paper (module
-    docstring): the side-by-side comparison with the data load; ``ebvs compare``'s rows for
-    ``compare_runs`` perturbed starts of both paper scenarios (seed ``compare_seed``, sampled
-    engine, no delay sweep; 0: none); a sweep of ``sweep_runs``
-    perturbed starts of each of ``sweep_scenarios`` (seed ``sweep_seed``, sampled engine,
-    ``workers`` processes; 0 runs or no scenarios: no sweep); the robustness grid
-    ``noise_levels`` (px) × ``focal_errors`` (relative) with ``robustness_runs`` starts of
-    ``robustness_scenario`` (sampled engine; 0 runs: none); the ``moving_target`` scenario on
-    ``engine`` (None: none); the least robust start for ``falsify_spec`` of
-    ``falsify_scenario`` per strategy that CMA-ES finds in ``falsify_budget`` runs (0: none),
-    each written as ``falsified_<scenario>_<strategy>.toml``; ``basin``: (G, ±deg, joints) of
-    :func:`_basins` (None: none). ``progress``: on stderr (:func:`ebvs_hybrid.progress.bar`),
-    naming the section. ``paper_results``: scenario name → strategy → the result of
-    ``simulate(scenario, strategy, engine=engine)`` already at hand (``ebvs demo`` has them),
-    used instead of running it again. Returns the path of the report.
+    Figures per experiment: the 3D paths (seed Fig. 6 / 10) and, per strategy, Fig. 7 / 11,
+    8, 9 and, for the seed's strategy, the hybrid time domain; then the sections beyond the
+    paper (module docstring), each left out by a size of 0 or None: ``compare_runs`` starts
+    (seed ``compare_seed``); a sweep of ``sweep_runs`` starts of each of ``sweep_scenarios``
+    (seed ``sweep_seed``, ``workers`` processes); ``noise_levels`` (px) × ``focal_errors``
+    with ``robustness_runs`` starts of ``robustness_scenario``; ``moving_target`` on
+    ``engine``; per strategy the least robust start for ``falsify_spec`` of
+    ``falsify_scenario`` in ``falsify_budget`` runs (``falsified_<scenario>_<strategy>.toml``);
+    ``basin``: (G, ±deg, joints) of :func:`_basins`; ``event_camera``: (scenario, its
+    strategies or None for all, the strategies run on ``moving_target`` with both sensors) of
+    :func:`~ebvs_hybrid.report.event_page.event_camera_section`. All but the paper runs and
+    the moving target on the sampled engine. ``progress``: on stderr, naming the section.
+    ``paper_results``: scenario name → strategy → the result of ``simulate(scenario,
+    strategy, engine=engine)`` already at hand (``ebvs demo`` has them), not run again.
+    Returns the path of the report.
     """
     from ebvs_hybrid.analysis.sweep import INVALID_START
     from ebvs_hybrid.progress import bar as progress_bar
@@ -434,8 +456,7 @@ def reproduce(
     basin = _basin_args(basin)
     out.mkdir(parents=True, exist_ok=True)
     strategies = [s.value for s in Strategy]
-    # The sweep, robustness and falsification sections study the strategies the array path
-    # runs: every strategy (the trigger rules' image clocks included) but on a delayed scenario.
+    # The sweep, robustness and falsification study what the array path runs (all but delays).
     studied = array_path_strategies(strategies)
     do_sweep = bool(sweep_runs and sweep_scenarios)
     do_robust = bool(robustness_runs and noise_levels and focal_errors)
@@ -443,6 +464,8 @@ def reproduce(
     total += do_sweep * sweep_runs * len(studied) * len(sweep_scenarios)
     total += do_robust * robustness_runs * len(noise_levels) * len(focal_errors) * len(studied)
     total += falsify_budget * len(studied)
+    events = _event_args(event_camera, strategies, moving_target)
+    total += 0 if events is None else len(events[1]) + 2 * len(events[2])
     with progress_bar(total=total, desc="reproduce", unit="run", show=progress) as bar:
         sections, paper = _paper_sections(out, engine, strategies, bar, paper_results, basin)
         if compare_runs:
@@ -460,6 +483,7 @@ def reproduce(
             sections.append(
                 _falsification(out, falsify_scenario, studied, falsify_spec, falsify_budget, sweep_seed, bar)
             )
-    report = out / "report.html"
-    write_atomic(report, paper_page.page(engine, strategies, sections).encode("utf-8"))
-    return report
+        if events is not None:
+            sections.append(_event_camera(out, events, moving_target, bar))
+    write_atomic(out / "report.html", paper_page.page(engine, strategies, sections).encode("utf-8"))
+    return out / "report.html"
