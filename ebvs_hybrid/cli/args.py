@@ -105,6 +105,17 @@ def add_actuator_arguments(p):
         choices=[x.value for x in Saturation],
         help="scale the whole joint-rate vector (direction kept) or clip each joint; default: the scenario's",
     )
+    g.add_argument(
+        "--lag",
+        default=None,
+        metavar="S",
+        help="the joint-velocity servo's first-order lag τ in s (0: none); default: the scenario's actuator.lag_s",
+    )
+    g.add_argument(
+        "--acceleration",
+        action="store_true",
+        help="clip the joint accelerations at the robot's qdd_max_deg_s2 (assumed figures; default: the scenario's)",
+    )
 
 
 def _triple(flag: str, text: str | None, lim: float):
@@ -133,12 +144,15 @@ def scenario_from_args(a):
         ("--trigger-safety", "trigger_safety"),
         ("--delay", "delay_s"),
         ("--processing", "processing_s"),
+        ("--lag", "lag_s"),
     ):
         val = field_flag(flag, getattr(a, flag[2:].replace("-", "_"), None), attr, sc)
         if val is not None:
             changes[attr] = val
     if getattr(a, "no_limits", False):
         changes["limits"] = False
+    if getattr(a, "acceleration", False):
+        changes["acceleration"] = True
     for key in ("hold_frame", "prediction_path", "saturation"):
         if getattr(a, key, None) is not None:
             changes[key] = getattr(a, key)

@@ -116,26 +116,29 @@ class SimulationResult:
         out = np.full((len(self.t), 6), np.nan)
         if plant is None:
             return out
+        state = self.extra.get("joint_rate")  # the servo's rate state w, when the arm has one
         for k, (q, v) in enumerate(zip(self.q, self.twist)):
             if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
-                out[k] = plant.robot.jacob0(q) @ plant.joint_rates(q, v)
+                out[k] = plant.robot.jacob0(q) @ (plant.joint_rates(q, v) if state is None else state[k])
         return out
 
     def joint_rates(self) -> tuple[np.ndarray, np.ndarray]:
         """``(commanded, performed)``, each (K, n) rad/s: the rate controller's command
         ``q̇_c = cJ(q)⁺ v_c`` for the commanded twist at each sample, and the rates the joints
         perform, ``q̇_c`` saturated at the robot's speed limits when the scenario's are on
-        (``Plant.actuated``; the same as the command for the ideal arm). NaN where the
-        state or the command is."""
+        (``Plant.actuated``; the same as the command for the ideal arm), or with a servo lag
+        or the acceleration limit the rate state ``w`` itself (``extra["joint_rate"]``,
+        :func:`~ebvs_hybrid.model.actuator.servo_step`). NaN where the state or the command is."""
         plant = self.extra.get("plant")
         n = self.q.shape[1] if self.q.ndim == 2 else 0
         cmd, done = np.full((len(self.t), n), np.nan), np.full((len(self.t), n), np.nan)
         if plant is None:
             return cmd, done
+        state = self.extra.get("joint_rate")  # the servo's rate state w, when the arm has one
         for k, (q, v) in enumerate(zip(self.q, self.twist)):
             if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
                 cmd[k] = plant.commanded_rates(q, v)
-                done[k] = plant.actuated(cmd[k])
+                done[k] = plant.actuated(cmd[k]) if state is None else state[k]
         return cmd, done
 
     @property

@@ -85,6 +85,8 @@ class Scenario:
     joint_sigma_deg: float = 2.0  # Monte Carlo perturbation of q0
     limits: bool = False  # saturate the joint rates at robot.qd_max (model/actuator.py); built-ins: true
     saturation: Saturation = Saturation.SCALE  # how: the whole vector scaled, or each joint clipped
+    lag_s: float = 0.0  # s: the joint-velocity servo's first-order lag τ (model/actuator.py: servo_step); 0 = none
+    acceleration: bool = False  # clip the joint accelerations at robot.qdd_max (assumed figures: off by default)
     description: str = ""
     strategy: str = "predict"  # the strategy the scenario is meant for (the CLI's default)
     engine: str = Engine.CONTINUOUS.value  # the engine it is meant for (simulate's and check's default)
@@ -127,6 +129,10 @@ class Scenario:
         self._check_adaptive_gain()
         if self.limits and self.robot.qd_max is None:
             raise ModelError("actuator.limits", True, f"false for robot {self.robot.name!r}, which has no qd_max_deg_s")
+        if self.acceleration and self.robot.qdd_max is None:
+            raise ModelError(
+                "actuator.acceleration", True, f"false for robot {self.robot.name!r}, which has no qdd_max_deg_s2"
+            )
         if not isinstance(self.uncertainty, Uncertainty):
             raise ModelError("uncertainty", self.uncertainty, "an Uncertainty")
         if not isinstance(self.sensor, SensorModel):

@@ -61,10 +61,13 @@ class Plant:
     motion: Any = None  # a TargetMotion (model/moving_target.py) or None
     qd_max: tuple | None = None  # the joints' speed limits (rad/s) when the actuators saturate, else None
     saturation: Saturation = Saturation.SCALE
+    lag_s: float = 0.0  # the joint-velocity servo's lag τ (s); 0: none
+    qdd_max: tuple | None = None  # the joints' acceleration limits (rad/s²) when they are applied, else None
 
     @classmethod
     def from_scenario(cls, sc) -> Plant:
         qd_max = tuple(sc.robot.qd_max.tolist()) if sc.limits else None
+        qdd_max = tuple(sc.robot.qdd_max.tolist()) if sc.acceleration else None
         return cls(
             sc.robot,
             sc.camera,
@@ -75,7 +78,16 @@ class Plant:
             sc.target_motion,
             qd_max,
             sc.saturation,
+            sc.lag_s,
+            qdd_max,
         )
+
+    @property
+    def rate_state(self) -> bool:
+        """Whether the joint rate ``w`` is a state of the arm (a servo lag or the acceleration
+        limit on: :func:`~ebvs_hybrid.model.actuator.servo_step`), rather than the saturated
+        command itself. The state starts at 0 (the arm at rest) and a jump keeps it."""
+        return self.lag_s > 0.0 or self.qdd_max is not None
 
     @property
     def time_varying(self) -> bool:
@@ -117,6 +129,19 @@ class Plant:
         if self.qd_max is None:
             return qd_c
         return np.array(actuator.saturate(NUMPY, list(qd_c), self.qd_max, self.saturation))
+
+    def servo_step(self, w, qd_c, h: float):
+        """``(w(h), Δq)`` (numpy, one a joint or ``(n, A)`` columns): the servo's rates after
+        ``h`` s of the held command ``qd_c`` (:meth:`actuated` first) from the rates ``w``, and
+        the joints' motion over it (:func:`~ebvs_hybrid.model.actuator.servo_step`)."""
+        c = self.actuated(qd_c)
+        w_h, dq = actuator.servo_step(NUMPY, list(w), list(c), h, self.lag_s, self.qdd_max)
+        return np.array(w_h, dtype=float), np.array(dq, dtype=float)
+
+    def servo_rate(self, w, qd_c) -> np.ndarray:
+        """``ẇ`` for the rates ``w`` under the command ``qd_c`` (:func:`~ebvs_hybrid.model.actuator.servo_rate`;
+        ``lag_s > 0``): the continuous engine's flow of the rate state."""
+        return np.array(actuator.servo_rate(NUMPY, list(w), list(self.actuated(qd_c)), self.lag_s, self.qdd_max))
 
     def command_ratio(self, qd_c) -> float:
         """``maxᵢ |q̇_c,i| / q̇_max,i`` of the command ``qd_c`` (above 1: beyond the robot's speed

@@ -126,13 +126,27 @@ def run_continuous(
     aut = Automaton(scenario, strategy)
     if q0 is not None:  # the run's own start (its retreat depth), as each run of the sampled engine
         aut.set_start(q0)
+    y0 = np.array(scenario.q0 if q0 is None else q0, dtype=float)
+    if aut.plant.rate_state:  # y = [q; w], the arm at rest at the start (models.ReferenceModel.flow)
+        _check_servo(scenario, integrator)
+        y0 = np.concatenate([y0, np.zeros_like(y0)])
     clock = image_clock(aut)  # a trigger rule's image instants (and delayed commands), or None
     model = select_model(backend, aut)
     arc = _Arc(
         aut, model, _integrator(integrator, method, model), dict(rtol=rtol, atol=atol, method=method, certify=certify)
     )
     arc.clock = clock
-    return arc.run(np.array(scenario.q0 if q0 is None else q0, dtype=float))
+    return arc.run(y0)
+
+
+def _check_servo(scenario, integrator: str) -> None:
+    """The continuous engine's servo needs ``τ > 0`` (``τ = 0`` with the acceleration limit is a
+    switched ramp, the sampled engine's closed form, not an ODE) and solve_ivp (the rk45
+    loop's rows are the joints')."""
+    if scenario.lag_s == 0.0:
+        raise ModelError("actuator.lag_s", 0.0, "> 0 on the continuous engine with actuator.acceleration on")
+    if integrator == "rk45":
+        raise ModelError("integrator", integrator, "solve_ivp or auto with a servo lag or acceleration limit")
 
 
 class _Arc:
@@ -283,8 +297,12 @@ class _Arc:
         image (the one that showed the event that opened it, even for a span of zero length)."""
         T = self.sc.frame_period
         cols = self.rec.columns(self.sc.s_star.shape[1])
+        n = self.sc.q0.shape[0]
+        rates = None
+        if cols["q"].shape[1] > n:  # y = [q; w]: the servo's rate state, recorded as performed
+            rates, cols["q"] = cols["q"][:, n:], cols["q"][:, :n]
         images = sum(max(1, int(round((t1 - t0) / T))) for t0, t1, _ in on_spans(cols["t"], cols["mode"]))
-        return SimulationResult.of_run(
+        res = SimulationResult.of_run(
             self.aut,
             "continuous",
             crossings=self.logged,
@@ -294,6 +312,9 @@ class _Arc:
             frames=int(round(t / T)) + 1,
             **cols,
         )
+        if rates is not None:
+            res.extra["joint_rate"] = rates
+        return res
 
 
 class _Record:

@@ -38,7 +38,9 @@ over the step, with
 the interaction matrix of the true image times the true camera Jacobian (``cJ q̇`` is the
 camera twist in the camera frame); ``∂s/∂t`` is nonzero only for a moving target. Along
 one step, ``q̇(t)`` is the derivative of the dense-output polynomial itself (exact, no flow
-evaluation), and ``A`` is known at the step's ends (``A_a``, ``A_b``; the Jacobian comes
+evaluation; with the servo's rate state, ``y = [q; w]``, that of ``q``'s rows: the rate the
+joints actually perform, the integral of ``w``, never the command, so the bound holds as it
+did), and ``A`` is known at the step's ends (``A_a``, ``A_b``; the Jacobian comes
 from the fault margins' evaluation there). With ``A_lin`` its linear interpolation, the
 range of ``ṡ_r`` is that of the polynomial ``(A_lin q̇)_r`` (rigorously, by its Bernstein
 coefficients ``[l, u]``), widened::
@@ -276,6 +278,7 @@ class GuardScan:
         self.n = sc.s_star.shape[1]
         self.eMc = sc.eMc
         self.robot = sc.robot
+        self.nq = sc.q0.shape[0]  # the joints: the state's first rows (the servo's rates follow, when a state)
         self.camera = sc.camera
         self._pieces_key: bytes | None = None
 
@@ -320,7 +323,7 @@ class GuardScan:
     def jacobian(self, p: ScanPoint) -> np.ndarray:
         """``A = L(s, Z) cJ(q)`` (2N × n), rows ``u1, v1, u2, ...``: ``ṡ = A q̇`` (static target)."""
         if p.A is None:
-            J = p.J if p.J is not None else self.robot.jacobc(p.y, self.eMc)
+            J = p.J if p.J is not None else self.robot.jacobc(p.y[: self.nq], self.eMc)
             p.A = self.camera.interaction_matrix(p.obs.uv, p.obs.Z) @ J
         return p.A
 
@@ -329,8 +332,9 @@ class GuardScan:
         target's image velocity; its trajectory is piecewise linear in t)."""
         if p.s_t is None:
             d = _DT_TARGET * max(1.0, abs(p.t))
-            fwd = (self.plant.observe(p.y, p.t + d).uv - p.obs.uv) / d
-            bwd = (p.obs.uv - self.plant.observe(p.y, p.t - d).uv) / d
+            q = p.y[: self.nq]
+            fwd = (self.plant.observe(q, p.t + d).uv - p.obs.uv) / d
+            bwd = (p.obs.uv - self.plant.observe(q, p.t - d).uv) / d
             p.s_t = np.maximum(np.abs(fwd), np.abs(bwd)).T.ravel()
         return p.s_t
 
@@ -406,7 +410,7 @@ class GuardScan:
             ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
         if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
             return None
-        rates = self.step_rates(interp, dense_coefficients(interp), pa, pb, point)
+        rates = self.step_rates(interp, dense_coefficients(interp)[: self.nq], pa, pb, point)  # q's rows
         lo, hi = rates.range()
         M = self.margin_rates(lo, hi)
         if not np.all(np.isfinite(M)):

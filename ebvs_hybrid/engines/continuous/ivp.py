@@ -120,7 +120,7 @@ def _scan_solution(model, sol, spec: SegmentSpec):
         if p.m is None:
             p.m = scan.margins(spec.member, p.obs)
     A = np.array([scan.jacobian(p) for p in pts])
-    Q = np.array([i.Q for i in interps])
+    Q = np.array([i.Q for i in interps])[:, : scan.nq]  # q's rows (the servo's rates follow, when a state)
     settled = cheap_settled(ts, Q, A, np.array([p.m for p in pts]), spec.t0, scan.eps)
     return first_crossing(
         scan, spec.member, spec.t0, settled, lambda k: (interps[k], pts[k], pts[k + 1]), model.point, model.light_point

@@ -5,6 +5,9 @@ outcomes. A model evaluates, for the discrete state of the current segment
 (:meth:`set_state`), at any ``(t, q)``:
 
 - ``flow(t, q)``: ``q̇ = Automaton.flow_map(d, t, q)`` (``Plant.joint_rates`` of ``Automaton.twist``);
+  with the servo's rate state (``Plant.rate_state``: a lag or the acceleration limit) the
+  state is ``y = [q; w]`` and the flow ``[w; sat_{q̈_max}((saturate(q̇_c) - w)/τ)]``
+  (``Plant.servo_rate``; the reference model only), every other function reading ``q = y[:n]``;
 - ``values(t, q)``: the region guards ``(N, 2)`` and the extras ``[tolerance - ‖s - s*‖∞,
   fault margins in FAULTS order]`` (solve_ivp's event functions read them);
 - ``command(t, q)``: ``Automaton.command`` (the recorded twist and controller features);
@@ -45,20 +48,31 @@ class ReferenceModel:
         self.scan = GuardScan(aut, self.sc.guard_resolution_px)
         self.points: dict = {}  # (t, q bytes) -> ScanPoint: this segment's step ends
         self.d = None
+        self.n = self.sc.q0.shape[0]
+        self.rate_state = self.plant.rate_state  # y = [q; w]: the joint rates are a state (7 more)
         self.reached = 0.0  # the latest time a flow evaluation succeeded
         self._key, self._obs, self._vals = None, None, None
 
     def set_state(self, d):
         self.d = d
 
+    def joints(self, y):
+        """``q`` of the state ``y`` (``y[:n]`` with the rate state, else ``y`` itself)."""
+        return y[: self.n] if self.rate_state else y
+
     def observe(self, t, y) -> Observation:
         key = (t, y.tobytes())
         if key != self._key:
-            self._key, self._obs, self._vals = key, self.plant.observe(y, t), None
+            self._key, self._obs, self._vals = key, self.plant.observe(self.joints(y), t), None
         return self._obs
 
     def flow(self, t, y):
-        qd = self.aut.flow_map(self.d, t, y, self.observe(t, y))
+        if self.rate_state:
+            q, w = y[: self.n], y[self.n :]
+            qd_c = self.plant.commanded_rates(q, self.aut.twist(self.d, t, self.observe(t, y)))
+            qd = np.concatenate([w, self.plant.servo_rate(w, qd_c)])
+        else:
+            qd = self.aut.flow_map(self.d, t, y, self.observe(t, y))
         self.reached = max(self.reached, t)
         return qd
 
@@ -66,8 +80,9 @@ class ReferenceModel:
         """``(guards (N, 2), extras (6,))``; the step end is kept for the scan with its ``cJ``."""
         o = self.observe(t, y)
         if self._vals is None:
-            J = self.sc.robot.jacobc(y, self.sc.eMc)
-            extras = np.concatenate([[self.aut.convergence_margin(o)], self.aut.fault_margins(y, o, J)])
+            q = self.joints(y)
+            J = self.sc.robot.jacobc(q, self.sc.eMc)
+            extras = np.concatenate([[self.aut.convergence_margin(o)], self.aut.fault_margins(q, o, J)])
             self._vals = (self.aut.regions.guards(o.uv), extras)
             self.points[self._key] = ScanPoint(float(t), np.array(y, dtype=float), o, J)
         return self._vals
@@ -100,15 +115,15 @@ class ReferenceModel:
         """A step end (or a cut) for the scan's rate bound: cached, with its Jacobian."""
         p = self.points.get((t, y.tobytes()))
         if p is None:
-            p = ScanPoint(float(t), np.array(y, dtype=float), self.plant.observe(y, t))
+            p = ScanPoint(float(t), np.array(y, dtype=float), self.plant.observe(self.joints(y), t))
             self.points[(t, p.y.tobytes())] = p
         return p
 
     def light_point(self, t, y) -> ScanPoint:
         """A bisection or root-finding point: the observation only."""
-        return ScanPoint(float(t), y, self.plant.observe(y, t))
+        return ScanPoint(float(t), y, self.plant.observe(self.joints(y), t))
 
     def done_at(self, t, q, vvs_failed: bool = False, zeno: bool = False) -> Outcome | None:
         """The outcome of the state ``(t, q)`` (``Automaton.terminal``: non-finite, the
         verdicts of the jump taken there, a fault, convergence), else None."""
-        return self.aut.terminal(q, self.observe(t, q), vvs_failed=vvs_failed, zeno=zeno)
+        return self.aut.terminal(self.joints(q), self.observe(t, q), vvs_failed=vvs_failed, zeno=zeno)

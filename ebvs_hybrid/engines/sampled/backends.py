@@ -70,7 +70,11 @@ class ReferenceBackend(FrameBackend):
         v, s_ctrl = aut.command(st.state_of(c), t, obs)
         out.v[:, c], out.s_ctrl[:, c] = v, np.asarray(s_ctrl, dtype=float).ravel()
         qd_c = aut.plant.commanded_rates(q, v)
-        out.qn[:, c] = q + aut.scenario.frame_period * aut.plant.actuated(qd_c)
+        if st.qd is None:
+            out.qn[:, c] = q + aut.scenario.frame_period * aut.plant.actuated(qd_c)
+        else:  # the servo's rate state over the frame (Plant.servo_step)
+            out.qdn[:, c], dq = aut.plant.servo_step(st.qd[:, c], qd_c, aut.scenario.frame_period)
+            out.qn[:, c] = q + dq
         out.ratio[c] = aut.plant.command_ratio(qd_c)
 
 

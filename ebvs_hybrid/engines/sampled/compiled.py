@@ -119,6 +119,10 @@ def _why_not(scenario, strategy) -> str | None:
             "a robot whose joints are not its DH rows",
         ),
         (
+            scenario.lag_s > 0 or scenario.acceleration,
+            "the joint-velocity servo (actuator.lag_s, actuator.acceleration): the reference backend's",
+        ),
+        (
             uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
             uncertainty_not_covered(scenario.uncertainty, "sampled"),
         ),

@@ -15,7 +15,7 @@ class FrameOutputs:
     :class:`ReferenceOutputs` (what :meth:`allocate` returns), a property reading the
     kernel's flags in :class:`~ebvs_hybrid.engines.sampled.compiled.KernelOutputs`."""
 
-    __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "meas", "ratio", "routine")
+    __slots__ = ("uv", "Pc", "guards", "margins", "err", "v", "s_ctrl", "qn", "qdn", "meas", "ratio", "routine")
     uv: np.ndarray
     Pc: np.ndarray
     guards: np.ndarray
@@ -24,6 +24,7 @@ class FrameOutputs:
     v: np.ndarray
     s_ctrl: np.ndarray
     qn: np.ndarray
+    qdn: np.ndarray
     meas: np.ndarray
     ratio: np.ndarray
     routine: bool
@@ -38,7 +39,7 @@ class FrameOutputs:
         o.margins = np.full((5, A), np.nan)
         o.err, o.ratio = np.full(A, np.nan), np.full(A, np.nan)
         o.v = np.full((6, A), np.nan)
-        o.qn = np.full((n, A), np.nan)
+        o.qn, o.qdn = np.full((n, A), np.nan), np.full((n, A), np.nan)
         o.routine = False
         return o
 
@@ -92,6 +93,9 @@ class FrameBackend:
        ``v`` (``Plant.joint_rates``: damped least squares, saturated at the speed limits when
        the scenario's are on), and ``ratio`` ``(A,)`` the command's rate ratio
        ``maxᵢ |q̇_c,i| / q̇_max,i`` before saturation (``Plant.rate_ratio``; NaN without limits data);
+       when the joint rate is a state (``states.qd``, ``Plant.rate_state``: a servo lag or the
+       acceleration limit), ``qn = q + ∫ w`` and ``qdn`` the rates ``w`` at the next frame over
+       the frame's held command (``Plant.servo_step``);
     8. ``meas`` ``(2N, A)`` the features as the controller measures them (what an ON frame's
        ``Automaton.record_image`` keeps);
     9. ``routine`` (bool): no run needs the driver this frame (every value finite, no

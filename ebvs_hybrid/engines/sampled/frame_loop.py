@@ -127,9 +127,13 @@ class FrameLoop:
         self.record.sample(k, self.sel, st, out, None if alive is None else ended)
         if code is None:
             np.copyto(st.q, out.qn)
+            if st.qd is not None:
+                np.copyto(st.qd, out.qdn)
             return
         done = code != 0
         np.copyto(st.q, out.qn, where=~done)
+        if st.qd is not None:
+            np.copyto(st.qd, out.qdn, where=~done)
         if done.any():
             self._leave(k, code, done, out)
 

@@ -102,6 +102,7 @@ class RunRecord:
         self.MEAS = np.empty((cap, 2 * npts)) if aut.noise.sigma else self.UV
         self.J, self.M = np.empty(cap, np.int64), np.empty(cap, np.int8)
         self.RATIO = np.empty(cap)  # the command's rate ratio (FrameOutputs.ratio), as the batch records it
+        self.QD = np.empty((cap, n)) if aut.plant.rate_state else None  # the servo's rate state w, when it has one
         self.crossings: list = []
         self.images, self.frames, self.outcome = 0, 0, None
         self.sensor = None  # the run's event camera (EventSensorLoop), when it has one
@@ -109,7 +110,11 @@ class RunRecord:
     def _grow(self, k: int):
         cap = min(self.K, max(2 * len(self.J), k + 1))
         shared = self.MEAS is self.UV
-        for name in ("Q", "UV", "V", "SC", "J", "M", "RATIO") + (() if shared else ("MEAS",)):
+        for name in (
+            ("Q", "UV", "V", "SC", "J", "M", "RATIO")
+            + (() if shared else ("MEAS",))
+            + (("QD",) if self.QD is not None else ())
+        ):
             old = getattr(self, name)
             new = np.empty((cap, *old.shape[1:]), old.dtype)
             new[: len(old)] = old
@@ -117,9 +122,11 @@ class RunRecord:
         if shared:
             self.MEAS = self.UV
 
-    def bind(self, q, out):
-        """Record from these one-column arrays: the joints and the backend's outputs."""
+    def bind(self, q, out, qd=None):
+        """Record from these one-column arrays: the joints, the backend's outputs and the rate
+        state ``qd`` (when the servo has one)."""
         self.src = (q[:, 0], out.uv[:, 0], out.meas[:, 0], out.v[:, 0], out.s_ctrl[:, 0], out.ratio)
+        self.src_qd = None if qd is None else qd[:, 0]
 
     def sample(self, k, j, mode, ended=False):
         """Frame ``k`` (from the bound arrays); ``ended``: the run stopped before its command
@@ -135,6 +142,8 @@ class RunRecord:
         self.SC[k] = np.nan if ended else s_ctrl
         self.RATIO[k] = np.nan if ended else ratio[0]
         self.J[k], self.M[k] = j, mode
+        if self.QD is not None:
+            self.QD[k] = self.src_qd
 
     def finish(self, k, outcome):
         self.frames, self.outcome = k + 1, outcome
@@ -163,6 +172,8 @@ class RunRecord:
             controller_features=self.SC[:K].reshape(K, 2, npts),
             rate_ratio=self.RATIO[:K].copy(),
         )
+        if self.QD is not None:
+            res.extra["joint_rate"] = self.QD[:K].copy()  # the rates performed: the servo's state w
         if self.sensor is not None:
             res.extra["event_camera"] = self.sensor
         return res

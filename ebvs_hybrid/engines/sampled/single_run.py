@@ -83,6 +83,8 @@ class SingleRun:
             q_prev = st.q[:, 0].copy()
             if self.queue is None:
                 np.copyto(st.q, out.qn)
+                if st.qd is not None:
+                    np.copyto(st.qd, out.qdn)
             else:
                 self._delayed_step(k, out)
         return rec
@@ -95,8 +97,14 @@ class SingleRun:
             self.queue.push(k + lat.image_frames(out.meas[:, 0].reshape(2, self.npts)), v)
         elif not (self.mode == jumps.HOLD and self.d.v_hold is None):  # a held camera twist is no new command
             self.queue.push(k + lat.command_frames(), v)
-        q = self.states.q[:, 0].copy()
-        self.states.q[:, 0] = q + self.T * aut.plant.joint_rates(q, self.queue.average(float(k), k + 1.0))
+        st = self.states
+        q = st.q[:, 0].copy()
+        v_acting = self.queue.average(float(k), k + 1.0)
+        if st.qd is None:
+            st.q[:, 0] = q + self.T * aut.plant.joint_rates(q, v_acting)
+            return
+        st.qd[:, 0], dq = aut.plant.servo_step(st.qd[:, 0], aut.plant.commanded_rates(q, v_acting), self.T)
+        st.q[:, 0] = q + dq
 
     def _start(self):
         """Frame 0: ``Automaton.initial_state`` (its membership and first lock)."""
@@ -110,7 +118,7 @@ class SingleRun:
             t=0.0,
         )
         self.d = aut.initial_state(obs)
-        self.record.bind(st.q, out)
+        self.record.bind(st.q, out, st.qd)
         st.start(self.d, self.d.member.reshape(-1, 1), aut.retreat_depth(out.Pc[2 * npts :]))
         st.current[0], st.objects = self.d, True  # the reference backend reads the automaton's state itself
         self.mode = int(st.mode[0])
