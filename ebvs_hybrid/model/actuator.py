@@ -99,7 +99,7 @@ def servo_step(ops, w0, c, h: float, lag_s: float, qdd_max):
             e1 = c_i - w1
             decay = ops.exp(-r / lag_s)
             w_out.append(c_i - e1 * decay)
-            dq.append(moved + c_i * r + e1 * lag_s * ops.expm1(-r / lag_s))
+            dq.append(moved + c_i * r - e1 * lag_s * (1.0 - decay))  # exp, not expm1: the C kernels' op set
         else:  # τ = 0: the rate is the command once the ramp has reached it
             w_out.append(ops.where(r > 0.0, c_i, w1))
             dq.append(moved + c_i * r)

@@ -55,7 +55,7 @@ world points ``wMo(t) P_o`` at the frame, ``X1..XN, Y1..YN, Z1..ZN``, when the s
 the planned path's waypoints ``δ_k`` row by row, when the spec has ``planned = K``: the path
 is then :func:`~ebvs_hybrid.servo.fov_path.planned_path_points` of ``pp`` and ``pd``). Outputs (:data:`OUTPUTS`): ``uv`` (2N: ``u1..uN,
 v1..vN``), ``s_ctrl`` (2N, the features the law used), ``z_ctrl`` (N, their depths), ``Pc``
-(3N: ``X1..XN, Y1..YN, Z1..ZN``), ``v`` (6), ``qn`` (n, ``q + T q̇``), ``guards`` (2N,
+(3N: ``X1..XN, Y1..YN, Z1..ZN``), ``v`` (6), ``qn`` (n, ``q + T q̇``; with the servo's rate state, 2n: ``[q + ∫w; w(T)]``, ``w`` the input ``qd``), ``guards`` (2N,
 feature-major ``[band, square]``), ``flags`` (:class:`Flag`) and ``J`` (6n, the camera
 Jacobian row-major).
 """
@@ -76,7 +76,7 @@ from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.hybrid import jumps, regions
 from ebvs_hybrid.jit.ops import CasadiOps, all_of, any_of, fmin_all, is_const
 from ebvs_hybrid.jit.runtime import compile_function
-from ebvs_hybrid.model import geometry, robot
+from ebvs_hybrid.model import actuator, geometry, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
@@ -98,15 +98,18 @@ DLS_DAMPING = 0.05  # robot.dls_inverse's damping_max
 INPUTS = ("q", "mem", "sel", "vh", "pp", "alpha", "zr")  # and the options' (input_names)
 
 
-def input_names(smooth: bool, noise: bool, moving: bool = False, odometry: bool = False, planned: int = 0) -> tuple:
+def input_names(
+    smooth: bool, noise: bool, moving: bool = False, odometry: bool = False, planned: int = 0, servo: bool = False
+) -> tuple:
     """The kernel's inputs: :data:`INPUTS`, then ``sm`` with switch smoothing, ``nz`` with
-    pixel noise, ``pw`` with a moving target, ``pe`` with the odometry flow and ``pd`` with the
-    planned path (absent otherwise: the default kernel copies no unused rows).
+    pixel noise, ``pw`` with a moving target, ``pe`` with the odometry flow, ``pd`` with the
+    planned path and ``qd`` (the joint rates' state ``w``) with the servo's lag or acceleration
+    limit (absent otherwise: the default kernel copies no unused rows).
 
     >>> input_names(False, True)[-2:]
     ('zr', 'nz')
     """
-    opts = (("sm", smooth), ("nz", noise), ("pw", moving), ("pe", odometry), ("pd", planned))
+    opts = (("sm", smooth), ("nz", noise), ("pw", moving), ("pe", odometry), ("pd", planned), ("qd", servo))
     return INPUTS + tuple(name for name, on in opts if on)
 
 
@@ -164,6 +167,8 @@ class KernelSpec:
     saturation: str | None = None  # "scale" | "clip" when the limits are on, None: the ideal arm
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from pe, not the path
     planned: int = 0  # K of the planned path (predict-fov): the path bent by the waypoints pd; 0: the straight one
+    lag_s: float = 0.0  # the joint-velocity servo's lag τ (s); with qdd_max: the rate state w (input qd)
+    qdd_max: tuple | None = None  # the joints' acceleration limits (rad/s²) when applied, None: not
 
     @classmethod
     def from_scenario(cls, sc, law=None, odometry: bool = False, planned: int = 0) -> KernelSpec:
@@ -225,12 +230,19 @@ class KernelSpec:
             **kp.actuator_fields(sc),
             odometry=bool(odometry),
             planned=int(planned),
+            lag_s=float(sc.lag_s),
+            qdd_max=tuple(sc.robot.qdd_max.tolist()) if sc.acceleration else None,
         )
+
+    @property
+    def servo(self) -> bool:
+        """The joint rates are a state (``Plant.rate_state``): ``qn`` is then ``[q + ∫w; w(T)]``."""
+        return self.lag_s > 0.0 or self.qdd_max is not None
 
     @property
     def inputs(self) -> tuple:
         """The kernel's input names (:func:`input_names`)."""
-        return input_names(bool(self.smooth_mu), self.noise, self.moving, self.odometry, self.planned)
+        return input_names(bool(self.smooth_mu), self.noise, self.moving, self.odometry, self.planned, self.servo)
 
     @property
     def ctl_cam(self) -> tuple:
@@ -293,7 +305,7 @@ def _predicted_points(ops, spec, q, pp, alpha, pe, pd):
 
 
 def frame_math(
-    ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None, pe=None, pd=None
+    ops, spec: KernelSpec, q, mem, sel, vh, pp, alpha, z_retreat, sm=None, nz=None, pw=None, pe=None, pd=None, qd=None
 ) -> dict:
     """One frame (the inputs and outputs of the module docstring; lists of scalars)."""
     N = spec.npts
@@ -324,8 +336,12 @@ def frame_math(
     if spec.smooth_mu:  # sm = [t, t_s, v_offset]; the offset is zero outside ON (RunStates.store): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, sm[0] - sm[1], vel, sm[2:8])
     qd_c, cert_j = kp.rates(ops, spec, cols, cols_m, vel, False)
-    qd, ratio = kp.actuate(ops, spec, qd_c)
-    qn = [q[i] + spec.T * qd[i] for i in range(spec.n)]
+    performed, ratio = kp.actuate(ops, spec, qd_c)
+    if spec.servo:  # the rate state over the frame (actuator.servo_step): qn = [q + ∫w; w(T)]
+        w_T, dq = actuator.servo_step(ops, qd, performed, spec.T, spec.lag_s, spec.qdd_max)
+        qn = [q[i] + dq[i] for i in range(spec.n)] + w_T
+    else:
+        qn = [q[i] + spec.T * performed[i] for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     mode_on = (hold + pred) == 0.0
     wants_switch = ops.and_(has_off, ops.ne(mode_on, any_on))
@@ -373,13 +389,14 @@ class CasadiKernel:
             "pw": 3 * N,
             "pe": 3 * N,
             "pd": 6 * (spec.planned + 1),
+            "qd": n,
         }
         names = spec.inputs
         syms = [ca.SX.sym(k, sizes[k]) for k in names]
         el = lambda x: [x[i] for i in range(x.numel())]
         sym = dict(zip(names, syms))
         q, mem, sel, vh, pp, al, zr = (sym[k] for k in INPUTS)
-        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw", "pe", "pd")}
+        opt = {k: el(sym[k]) if k in sym else None for k in ("sm", "nz", "pw", "pe", "pd", "qd")}
         out = frame_math(ops, spec, el(q), el(mem), el(sel), el(vh), el(pp), al, zr, **opt)
         outs = [ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in out[k]]) for k in OUTPUTS]
         self.function = ca.Function("ebvs_frame", syms, outs, list(names), list(OUTPUTS), {"cse": True})

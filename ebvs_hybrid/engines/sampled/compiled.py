@@ -35,6 +35,7 @@ from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
 from ebvs_hybrid.hybrid.automaton import SIGMA_SINGULAR
 from ebvs_hybrid.jit.ops import NUMPY
+from ebvs_hybrid.model import actuator
 from ebvs_hybrid.model.geometry import transform_points
 from ebvs_hybrid.servo import control, uncertainty
 
@@ -119,10 +120,6 @@ def _why_not(scenario, strategy) -> str | None:
             "a robot whose joints are not its DH rows",
         ),
         (
-            scenario.lag_s > 0 or scenario.acceleration,
-            "the joint-velocity servo (actuator.lag_s, actuator.acceleration): the reference backend's",
-        ),
-        (
             uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
             uncertainty_not_covered(scenario.uncertainty, "sampled"),
         ),
@@ -185,6 +182,8 @@ class CompiledBackend(FrameBackend):
     def _views(self):
         b, o = self.bufs, self.out
         o.uv, o.Pc, o.guards, o.v, o.qn, o.s_ctrl = (b[_O[k]] for k in ("uv", "Pc", "guards", "v", "qn", "s_ctrl"))
+        if self.spec.servo:  # qn's rows: [q + ∫w; w(T)] (frame_math)
+            o.qn, o.qdn = o.qn[: self.spec.n], o.qn[self.spec.n :]
         o.ratio = b[_O["ratio"]][0]
         o.meas = np.empty_like(o.uv) if self.spec.noise else o.uv  # without noise the true image
         fl = b[_O["flags"]]
@@ -266,7 +265,13 @@ class CompiledBackend(FrameBackend):
         if redo.size:  # one SVD: damped least squares, and σ_min for the singularity's margin
             rates, smin = self._redo_rates(J, redo, out.v[:, redo])
             performed, ratio = kp.actuate(NUMPY, self.spec, list(rates))
-            out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * np.array(performed)
+            if self.spec.servo:  # the rate state over the frame, as the kernel (actuator.servo_step)
+                w_T, dq = actuator.servo_step(
+                    NUMPY, list(st.qd[:, redo]), performed, self.spec.T, self.spec.lag_s, self.spec.qdd_max
+                )
+                out.qn[:, redo], out.qdn[:, redo] = st.q[:, redo] + np.array(dq), np.array(w_T)
+            else:
+                out.qn[:, redo] = st.q[:, redo] + aut.scenario.frame_period * np.array(performed)
             out.ratio[redo] = ratio
             out.margins[3, redo] = np.where(unc[redo], smin - SIGMA_SINGULAR, out.margins[3, redo])
 

@@ -99,6 +99,7 @@ class RunStates:
             sc.target_motion is not None,
             odometry_flow(aut),
             planned_waypoints(aut),
+            aut.plant.rate_state,
         )
         # the float rows in one block (views: one allocation for a single run)
         rows = {
@@ -117,12 +118,17 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
-        # the joint rates' state w (n, A) when the servo has a lag or an acceleration limit
+        # qd: the joint rates' state w (n, A) when the servo has a lag or an acceleration limit
         # (Plant.rate_state): the arm at rest at the start, kept across jumps; else None
-        self.state_rows = ("qd",) if aut.plant.rate_state else ()
-        rows.update({k: n for k in self.state_rows})
         self.qd = None
-        opts = (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts), ("pe", 3 * npts), ("pd", 6 * planned_waypoints(aut) + 6))
+        opts = (
+            ("sm", 8),
+            ("nz", 2 * npts),
+            ("pw", 3 * npts),
+            ("pe", 3 * npts),
+            ("pd", 6 * planned_waypoints(aut) + 6),
+            ("qd", n),
+        )
         rows.update({k: z for k, z in opts if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
@@ -175,7 +181,7 @@ class RunStates:
         if keep.size == 0:  # every run has ended
             self.run, self.size = self.run[:0], 0
             return
-        for name in self.inputs + _COLUMNS + self.state_rows:
+        for name in self.inputs + _COLUMNS:
             setattr(self, name, np.take(getattr(self, name), keep, axis=1))
         for name in _ARRAYS:
             setattr(self, name, getattr(self, name)[keep])
