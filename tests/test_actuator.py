@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ebvs_hybrid import ModelError, load_scenario, simulate, simulate_batch
+from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES
 from ebvs_hybrid.jit.ops import NUMPY, CasadiOps
 from ebvs_hybrid.model.actuator import Saturation, rate_ratio, saturate, servo_rate, servo_step
-from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES
 from tests.helpers import random_starts
 
 QD_MAX = (1.0, 1.0, 2.0, 2.0, 6.283185307179586, 6.283185307179586, 6.283185307179586)
