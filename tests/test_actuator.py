@@ -316,3 +316,15 @@ def test_cli_lag_flag(capsys):
     err = capsys.readouterr().err
     assert "--lag" in err and len(err.strip().splitlines()) == 1
     assert main(["simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--lag", "0.02", "--json"]) == 0
+
+
+def test_the_continuous_servo_runs_on_the_reference_model():
+    """The compiled flow kernel does not model the servo: ``auto`` takes the reference model,
+    an explicit ``compiled`` is a one-line error naming the field."""
+    from ebvs_hybrid.engines.continuous.backends import select_model
+    from ebvs_hybrid.hybrid.automaton import Automaton
+
+    sc = load_scenario("paper-5.1").replace(lag_s=0.02)
+    assert select_model("auto", Automaton(sc, "hold")).name == "reference"
+    with pytest.raises(ModelError, match="lag_s"):
+        select_model("compiled", Automaton(sc, "hold"))

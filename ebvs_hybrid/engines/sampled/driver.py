@@ -9,7 +9,9 @@ A camera frame every ``T`` s. At frame ``k`` (time ``t_k = kT``):
 3. the law gives ``v_c``: from the real image in ON (one image processed), from the held
    command in OFF_HOLD, from the prediction at ``τ = t_k - t_0`` in OFF_PREDICT (``t_0`` its start);
 4. the robot's controller turns ``v_c`` into ``q̇ = cJ(q_k)⁺ v_c`` and holds it for the
-   frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``.
+   frame (zero-order hold on the joint rates): ``q_{k+1} = q_k + T q̇``; with a servo lag or
+   the acceleration limit (``Plant.rate_state``) the held command drives the rate state ``w``
+   instead, integrated exactly over the frame: ``q_{k+1} = q_k + ∫ w`` (``Plant.servo_step``).
 
 A driver runs it (:class:`~ebvs_hybrid.engines.sampled.single_run.SingleRun`, the sequence of
 :class:`~ebvs_hybrid.engines.sampled.frame_loop.FrameLoop` on one run) on a backend that computes each

@@ -19,7 +19,8 @@ All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active ru
 5. the sample is recorded (a run that ended above records its state with a NaN twist);
 6. ``‖s - s*‖∞`` below the tolerance: ``converged``; at ``t_max``: ``local_minimum`` or
    ``timeout``;
-7. the joints step: ``q ← q + T cJ(q)⁺ v`` (the backend's ``qn``).
+7. the joints step: ``q ← q + T cJ(q)⁺ v`` (the backend's ``qn``; with the servo's rate state
+   also ``w ← qdn``, :func:`~ebvs_hybrid.model.actuator.servo_step`).
 
 When the backend reports a *routine* frame (nothing to decide for any run) steps 1–3 and 6
 reduce to the frame's recording and the step. Runs that end leave the arrays.
