@@ -19,7 +19,8 @@ All runs share the frame clock ``t_k = kT``. At frame ``k``, for every active ru
 5. the sample is recorded (a run that ended above records its state with a NaN twist);
 6. ``‖s - s*‖∞`` below the tolerance: ``converged``; at ``t_max``: ``local_minimum`` or
    ``timeout``;
-7. the joints step: ``q ← q + T cJ(q)⁺ v`` (the backend's ``qn``).
+7. the joints step: ``q ← q + T cJ(q)⁺ v`` (the backend's ``qn``; with the servo's rate state
+   also ``w ← qdn``, :func:`~ebvs_hybrid.model.actuator.servo_step`).
 
 When the backend reports a *routine* frame (nothing to decide for any run) steps 1–3 and 6
 reduce to the frame's recording and the step. Runs that end leave the arrays.
@@ -127,9 +128,13 @@ class FrameLoop:
         self.record.sample(k, self.sel, st, out, None if alive is None else ended)
         if code is None:
             np.copyto(st.q, out.qn)
+            if st.qd is not None:
+                np.copyto(st.qd, out.qdn)
             return
         done = code != 0
         np.copyto(st.q, out.qn, where=~done)
+        if st.qd is not None:
+            np.copyto(st.qd, out.qdn, where=~done)
         if done.any():
             self._leave(k, code, done, out)
 

@@ -80,6 +80,7 @@ class RunStates:
     t_entry: np.ndarray
     pred_t0: np.ndarray
     last_t: np.ndarray
+    qd: np.ndarray | None
     # Per-column Python objects (None where unused)
     predictor: list
     wMo_est: list
@@ -98,6 +99,7 @@ class RunStates:
             sc.target_motion is not None,
             odometry_flow(aut),
             planned_waypoints(aut),
+            aut.plant.rate_state,
         )
         # the float rows in one block (views: one allocation for a single run)
         rows = {
@@ -116,7 +118,17 @@ class RunStates:
             "pred_t0": 1,
             "last_t": 1,
         }
-        opts = (("sm", 8), ("nz", 2 * npts), ("pw", 3 * npts), ("pe", 3 * npts), ("pd", 6 * planned_waypoints(aut) + 6))
+        # qd: the joint rates' state w (n, A) when the servo has a lag or an acceleration limit
+        # (Plant.rate_state): the arm at rest at the start, kept across jumps; else None
+        self.qd = None
+        opts = (
+            ("sm", 8),
+            ("nz", 2 * npts),
+            ("pw", 3 * npts),
+            ("pe", 3 * npts),
+            ("pd", 6 * planned_waypoints(aut) + 6),
+            ("qd", n),
+        )
         rows.update({k: z for k, z in opts if k in self.inputs})
         block = np.zeros((sum(rows.values()), A))
         r = 0
