@@ -273,5 +273,7 @@ def test_a_scheduler_that_stays_connected_but_falls_silent_is_caught_by_the_prob
         t0 = time.monotonic()
         with pytest.raises(ModelError, match="lost mid-sweep") as err:
             sweep("paper-5.1", 40, 1, "hold,ibvs", out, stop, progress=False, engine="continuous")
-        assert time.monotonic() - t0 < 30 and "\n" not in str(err.value)
+        # Without the probe this would wait forever; the bound is generous for a loaded machine
+        # (it once took over 30 s when six agents shared the two cores).
+        assert time.monotonic() - t0 < 120 and "\n" not in str(err.value)
         assert len(read_results(journal_path(out))) >= 1 and not out.exists()
