@@ -1,5 +1,7 @@
 """Benchmarks of the engines, each figure also a ratio against the Machine Vision Toolbox's
-IBVS step measured in the same process (``make bench``; ``--smoke`` for a tiny run).
+IBVS step measured in the same process (``make bench``; ``--smoke`` for a tiny run). The
+batch and continuous figures are also timed with the PA-10's speed limits off (``limits``:
+the cost of the limits, limited over ideal, in the same run).
 
 Timings on a shared machine are noisy: every figure is the best of a few repeats (three;
 one in ``--smoke``), and the MVTB reference is measured before and after the rest (the
@@ -95,9 +97,12 @@ def batch_runs(n: int, repeat: int) -> dict:
         # The starts are drawn (and the rejected ones redrawn) once, outside the engine's timing.
         t_draw, draws = best(lambda: draw_valid_perturbations(sc, n, 0, 1.0), 1)
         q0s = sc.q0[None, :] + np.radians(draws.dq)
+        ideal = sc.replace(limits=False)  # the PA-10's speed limits off: what they cost
         for st in STRATEGIES:
             t, b = best(lambda: ebvs_hybrid.simulate_batch(sc, q0=q0s, strategy=st), repeat)
+            t_i, b_i = best(lambda: ebvs_hybrid.simulate_batch(ideal, q0=q0s, strategy=st), repeat)
             frames = int(b.metrics["frames"][b.valid].sum())
+            frames_i = int(b_i.metrics["frames"][b_i.valid].sum())
             out[f"{name}/{st}"] = {
                 "n": n,
                 "valid": int(b.valid.sum()),
@@ -105,6 +110,8 @@ def batch_runs(n: int, repeat: int) -> dict:
                 "s": t,
                 "s_per_run_frame": t / max(frames, 1),
                 "draw_s": t_draw,
+                "ideal_s_per_run_frame": t_i / max(frames_i, 1),
+                "limits_cost": (t / max(frames, 1)) / (t_i / max(frames_i, 1)),
             }
         # The scenario's own batch with its starts drawn inside (simulate_batch(n=...)) against
         # q0=the same starts: what drawing the valid starts adds, as a ratio of the two.
@@ -171,8 +178,13 @@ def continuous_runs(repeat: int) -> dict:
             t_ivp, _ = best(
                 lambda: run_continuous(sc, st, backend="compiled", integrator="solve_ivp"), max(1, repeat // 2)
             )
+            ideal = sc.replace(limits=False)
+            run_continuous(ideal, st)
+            t_i, _ = best(lambda: run_continuous(ideal, st), repeat)
             out[f"{name}/{st}"] = {
                 "s": t,
+                "ideal_s": t_i,
+                "limits_cost": t / t_i,
                 "reference_s": t_ref,
                 "compiled_solve_ivp_s": t_ivp,
                 "outcome": r.outcome,
@@ -469,20 +481,20 @@ def main(argv=None) -> int:
         )
     print(
         f"\n{f'batch (N={a.n_batch})':28s} {'run-frames':>10s} {'s':>7s} {'us/run-frame':>12s} {'x MVTB':>7s} "
-        f"{'n= / q0=':>8s}"
+        f"{'n= / q0=':>8s} {'limits':>6s}"
     )
     for k, v in batch.items():
         drawn = f"{v['drawn_over_given']:8.2f}" if "drawn_over_given" in v else ""
         print(
-            f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f} {drawn}"
+            f"{k:28s} {v['run_frames']:10d} {v['s']:7.2f} {v['s_per_run_frame'] * us:12.3f} {v['speedup_vs_mvtb_step']:7.1f} {drawn:>8s} {v['limits_cost']:6.2f}"
         )
     print(
-        f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s}"
+        f"\n{'continuous engine, one run':28s} {'ms':>7s} {'MVTB steps':>10s} {'ref ms':>8s} {'ref steps':>9s} {'ivp ms':>7s} {'limits':>6s}"
     )
     for k, v in cont.items():
         print(
             f"{k:28s} {v['s'] * 1e3:7.1f} {v['in_mvtb_steps']:10.0f} {v['reference_s'] * 1e3:8.0f} "
-            f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f}"
+            f"{v['reference_in_mvtb_steps']:9.0f} {v['compiled_solve_ivp_s'] * 1e3:7.1f} {v['limits_cost']:6.2f}"
         )
     print(f"\n{'trigger rules and delay, one run':44s} {'ms':>7s} {'ref ms':>8s} {'x ref':>6s} {'images':>6s}")
     for k, v in trig.items():
