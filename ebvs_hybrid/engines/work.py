@@ -44,13 +44,10 @@ def available_bytes() -> int | None:
 
 def check_work(sc, engine: str, batch: bool = False) -> None:
     """Refuse a run of ``sc`` on ``engine`` whose frames or solver steps exceed the bounds,
-    and an event camera where it is not emulated (the continuous engine, a batch)."""
-    if sc.sensor.is_event_camera and (batch or str(getattr(engine, "value", engine)) != "sampled"):
-        raise ModelError(
-            "sensor.kind",
-            sc.sensor.kind.value,
-            "frame, or event-camera on single runs of the sampled engine (engine sampled, not a batch)",
-        )
+    and an event camera on a batch (the sampled engine emulates it on single runs, the
+    continuous engine's ideal sensor is its wake guard)."""
+    if sc.sensor.is_event_camera and batch:
+        raise ModelError("sensor.kind", sc.sensor.kind.value, "frame, or event-camera on single runs (not a batch)")
     k = frames(sc)
     if k > MAX_FRAMES:
         raise ModelError(

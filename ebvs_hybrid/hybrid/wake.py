@@ -23,6 +23,18 @@ image motion turns sharply, at a switch on a violent start: hence the two frames
 (the predicted ``s(τ)`` of eq. 10 drifts from the real ones as the arm follows it:
 ``prediction_error_px`` reaches tens of pixels on paper-5.2, and would wake it at once).
 
+**The wake margin**, written once (:func:`wake_margin`, against :mod:`~ebvs_hybrid.jit.ops`)::
+
+    g_wake = wake_px - ‖s - s_ego‖∞         (a wake where it is negative)
+
+The sampled engine's rule reads it on the tracked marks at every frame (``s`` the tracker's);
+the continuous engine's ideal sensor is the guard ``g_wake(q, t)`` on the true features in a
+free OFF mode (:class:`WakeWatch`, armed by :func:`wake_watch`): its crossing from above is
+located on the arc and certified like the region guards
+(:mod:`~ebvs_hybrid.engines.continuous.guard_scan`). On a static target and the true
+calibration ``s_ego(q) = s(q)``: ``g_wake = wake_px`` all along, no wake (the ideal sensor has
+no tracker error, so no second frame is needed either).
+
 Example
 -------
 >>> from ebvs_hybrid.scenario.definition import load_scenario
@@ -39,14 +51,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.modes import Mode
 from ebvs_hybrid.hybrid.regions import Crossing
-from ebvs_hybrid.jit.ops import NUMPY
+from ebvs_hybrid.jit.ops import NUMPY, fmax_all
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo import odometry
 from ebvs_hybrid.servo.vvs import estimate_pose
 
-__all__ = ["WAKE_REGION", "WAKE_FRAMES", "target_estimate", "ego_features", "motion_gap", "wake_jump"]
+__all__ = [
+    "WAKE_REGION",
+    "WAKE_FRAMES",
+    "target_estimate",
+    "ego_features",
+    "motion_gap",
+    "wake_margin",
+    "belief",
+    "WakeWatch",
+    "wake_watch",
+    "wake_jump",
+]
 
 WAKE_REGION = "motion"  # the region a wake is logged with
 WAKE_FRAMES = 2  # frames in a row the gap must stay above wake_px (a tracker's one-frame slip does not wake)
@@ -85,6 +109,78 @@ def motion_gap(tracked: np.ndarray, believed: np.ndarray) -> tuple[float, int]:
     g = np.max(np.abs(np.asarray(tracked, dtype=float) - believed), axis=0)
     i = int(np.argmax(g))
     return float(g[i]), i
+
+
+def wake_margin(ops, wake_px, s, s_ego):
+    """``g_wake = wake_px - max_r |s_r - s_ego,r|`` over the coordinates ``s`` and ``s_ego``
+    (sequences of the same length and order, e.g. ``u1, v1, u2, ...``): positive while the
+    marks are where the controller believes them, negative is a wake.
+
+    >>> wake_margin(NUMPY, 4.0, [1.0, 5.0, 0.0], [0.0, 0.0, 0.0])
+    -1.0
+    """
+    return wake_px - fmax_all(ops, [ops.fabs(a - b) for a, b in zip(s, s_ego)])
+
+
+def belief(aut, d):
+    """``ŵMo`` the OFF mode ``d`` believes: odometry's estimate, else :func:`target_estimate`
+    from its last image; None when it has no image or VVS finds no pose there (nothing is
+    tested then)."""
+    if d.last_uv is None or d.last_q is None:
+        return None
+    if d.wMo_est is not None:
+        return d.wMo_est
+    try:
+        return target_estimate(aut, d.last_uv, d.last_q)
+    except VVSError:  # a hold run's last image may not give one
+        return None
+
+
+class WakeWatch:
+    """The continuous engine's ideal event sensor over one free OFF segment: the believed
+    target ``ŵMo`` (:func:`belief`), its features at any joints and the wake margin.
+
+    The margin's rate (the scan's bound): ``ġ_wake`` is at most ``max_r |ḋ_r|`` with
+    ``d = s - s_ego`` and ``ḋ = (A - A_ego) q̇ + ∂s/∂t``, ``A = L(s, Z) cJ(q)`` the true
+    image's Jacobian, ``A_ego = L̂(s_ego, Z_ego) cĴ(q)`` the believed one (the controller's
+    intrinsics and hand-eye: ``s_ego`` is a static world point seen through them), :meth:`jacobian`.
+    """
+
+    def __init__(self, aut, wMo_est):
+        self.aut, self.wake_px = aut, float(aut.scenario.sensor.wake_px)
+        self.wMo = np.asarray(wMo_est, dtype=float)
+
+    def believed(self, q):
+        """``(s_ego (2, N), Z_ego (N,))`` at joints ``q``."""
+        return ego_features(self.aut, self.wMo, q)
+
+    def gap(self, uv, q) -> np.ndarray:
+        """``d = s - s_ego`` (2N,), rows ``u1, v1, u2, ...``, ``uv`` the true features ``(2, N)``."""
+        return (np.asarray(uv, dtype=float) - self.believed(q)[0]).T.ravel()
+
+    def margin(self, uv, q) -> float:
+        """``g_wake`` at the true features ``uv`` seen at joints ``q``."""
+        s_ego = self.believed(q)[0]
+        return float(wake_margin(NUMPY, self.wake_px, np.ravel(np.asarray(uv, dtype=float).T), np.ravel(s_ego.T)))
+
+    def feature(self, uv, q) -> int:
+        """The 0-based mark with the largest gap (the one a wake is logged with)."""
+        return motion_gap(uv, self.believed(q)[0])[1]
+
+    def jacobian(self, q) -> np.ndarray:
+        """``A_ego = L̂(s_ego, Z_ego) cĴ(q)`` (2N × n): ``ṡ_ego = A_ego q̇``."""
+        aut = self.aut
+        s, Z = self.believed(q)
+        return aut.camera_model.interaction_matrix(s, Z) @ aut.scenario.robot.jacobc(q, aut.eMc_model)
+
+
+def wake_watch(aut, d, t: float) -> WakeWatch | None:
+    """The ideal sensor armed for a segment starting at ``t`` in ``d``: an event camera, a
+    free OFF mode (not ON, not locked) with a belief; else None."""
+    if not aut.scenario.sensor.is_event_camera or d.mode is Mode.ON or aut.locked(d, t):
+        return None
+    w = belief(aut, d)
+    return None if w is None else WakeWatch(aut, w)
 
 
 def wake_jump(aut, d, t: float, feature: int, obs=None):

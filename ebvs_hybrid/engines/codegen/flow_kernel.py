@@ -28,7 +28,13 @@ each called through its zero-copy buffer interface (~1-2 µs of Python a call):
   max(|u - u*|, |v - v*|)`` (feature-major), the *extras* ``[tol - ‖s - s*‖∞, min Z - Z_min,
   min border margin, joint-limit margin, σ-margin, z_retreat - mean Z]`` (the σ-margin is
   1.0 when ``cert_j`` holds, else NaN: the caller computes ``σ_min(cJ) - 1e-3``);
-- the scan's image Jacobian ``A = L(s, Z) cJ(q)`` (2N × n, rows ``u1, v1, ...``).
+- the scan's image Jacobian ``A = L(s, Z) cJ(q)`` (2N × n, rows ``u1, v1, ...``);
+- with an event camera (the spec's ``wake_px``), the wake guard of :mod:`~ebvs_hybrid.hybrid.wake`
+  on the believed world points ``ŵP`` at the mode vector's end (:func:`wake_offset`): the
+  features they give through the controller's chain and intrinsics, ``s_ego``, the margin
+  ``g_wake = wake_px - ‖s - s_ego‖∞`` (:func:`~ebvs_hybrid.hybrid.wake.wake_margin`), the gaps
+  ``d = s - s_ego`` and their Jacobian ``A - A_ego``, ``A_ego = L̂(s_ego, Z_ego) cĴ(q)`` (the
+  scan's rate bound of the wake margin); empty outputs for a frame camera.
 
 ``step(t, h, prev, m, ...)`` — one Dormand–Prince 5(4) step exactly as scipy's ``RK45``
 (its tableau ``A, B, C, E`` read from the class): ``K_0 = f``, ``K_s = F(t + c_s h, y + h
@@ -56,7 +62,7 @@ import numpy as np
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
-from ebvs_hybrid.hybrid import regions
+from ebvs_hybrid.hybrid import regions, wake
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
 from ebvs_hybrid.model import geometry, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
@@ -76,6 +82,7 @@ __all__ = [
     "mode_size",
     "N_EXTRAS",
     "SIGMA_DLS",
+    "wake_offset",
 ]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
@@ -101,7 +108,18 @@ def mode_size(spec) -> int:
     """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
     flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
     ``6(K + 1)`` (its waypoints ``δ_k`` row by row)."""
-    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0) + (6 * (spec.planned + 1) if spec.planned else 0)
+    return (
+        MODE_SIZE
+        + (3 * spec.npts if spec.odometry else 0)
+        + (6 * (spec.planned + 1) if spec.planned else 0)
+        + (3 * spec.npts if spec.wake_px is not None else 0)
+    )
+
+
+def wake_offset(spec) -> int:
+    """Where the wake guard's believed world points ``ŵP`` (``X1..XN, Y1..YN, Z1..ZN``) start
+    in the mode vector: its last ``3N`` entries (a spec with ``wake_px``)."""
+    return mode_size(spec) - 3 * spec.npts
 
 
 POINT_OUTPUTS = (
@@ -115,7 +133,10 @@ POINT_OUTPUTS = (
     "A",
     "J",
     "flags",
-)  # flags: cert_j, cert_l, finite
+    "wake",
+    "gap",
+    "Aw",
+)  # flags: cert_j, cert_l, finite; wake, gap, Aw: the wake guard's (empty without an event camera)
 
 
 # ------------------------------------------------------------------------------ the spec
@@ -148,6 +169,7 @@ class ContinuousSpec:
     saturation: str | None = None  # "scale" | "clip" when the limits are on, None: the ideal arm
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
     planned: int = 0  # K of the planned path (predict-fov): the line bent by m's waypoints; 0: the straight one
+    wake_px: float | None = None  # the event camera's wake guard (hybrid/wake.py) on m's ŵP; None: a frame camera
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -195,6 +217,7 @@ class ContinuousSpec:
             **kp.actuator_fields(sc),
             odometry=odometry_flow(aut),
             planned=planned_waypoints(aut),
+            wake_px=float(sc.sensor.wake_px) if sc.sensor.is_event_camera else None,
         )
 
     @property
@@ -274,6 +297,7 @@ def flow_math(ops, spec, t, q, m) -> dict:
         "uv": u + v,
         "Pc": X + Y + Z,
         "cols": cols,
+        "R": R,
         "u": u,
         "vv": v,
         "Z": Z,
@@ -298,6 +322,24 @@ def _image_values(ops, spec, u, v):
     return guards, fmax_all(ops, errs), fmin_all(ops, border)
 
 
+def _wake_values(ops, spec, q, m, u, v, A, R, cols) -> dict:
+    """The wake guard at ``q`` (module docstring): ``wake`` ``[g_wake]``, ``gap`` ``d = s -
+    s_ego`` (rows ``u1, v1, ...``) and ``Aw = A - A_ego`` (2N × n, row-major)."""
+    if spec.wake_px is None:
+        return {"wake": [], "gap": [], "Aw": []}
+    N, n, at = spec.npts, spec.n, wake_offset(spec)
+    pe = m[at : at + 3 * N]
+    cMe = spec.cMe if spec.cMe_model is None else spec.cMe_model
+    Xb, Yb, Zb = odometry.odometry_points(ops, spec.links, cMe, q, [pe[:N], pe[N : 2 * N], pe[2 * N :]])
+    ub, vb = kp.project(spec.ctl_cam, Xb, Yb, Zb)
+    s = [c for j in range(N) for c in (u[j], v[j])]
+    sb = [c for j in range(N) for c in (ub[j], vb[j])]
+    _, _, cols_m = kp.controller_chain(ops, spec, q, R, cols)
+    Lb = kp.interaction(spec.ctl_cam, ub, vb, Zb)
+    Aw = [A[r * n + i] - dot(Lb[r], [cols_m[i][c] for c in range(6)]) for r in range(2 * N) for i in range(n)]
+    return {"wake": [wake.wake_margin(ops, spec.wake_px, s, sb)], "gap": [a - b for a, b in zip(s, sb)], "Aw": Aw}
+
+
 def point_math(ops, spec, t, q, m) -> dict:
     """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
     f = flow_math(ops, spec, t, q, m)
@@ -319,7 +361,8 @@ def point_math(ops, spec, t, q, m) -> dict:
     A = [dot(Lrows[r], [cols[i][c] for c in range(6)]) for r in range(len(Lrows)) for i in range(spec.n)]
     J = [cols[i][a] for a in range(6) for i in range(spec.n)]
     flags = [f["cert_j"], f["cert_l"], f["fin"]]
-    return {**f, "guards": guards, "extras": extras, "A": A, "J": J, "flags": flags}
+    wk = _wake_values(ops, spec, q, m, u, v, A, f["R"], cols)
+    return {**f, "guards": guards, "extras": extras, "A": A, "J": J, "flags": flags, **wk}
 
 
 def dense_math(ops, spec, din) -> list:

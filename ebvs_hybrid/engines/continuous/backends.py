@@ -60,6 +60,7 @@ _HANDLED = {
     "smooth_mu",  # the spec's μ, the mode vector's t_s and offset: control.smoothed_twist
     "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
     "saturation",
+    "sensor",  # the spec's wake_px: the wake guard's margin, gaps and A - A_ego in the flow kernel (hybrid/wake.py)
     "specs",  # read from the finished arc, never by the dynamics
     # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
     # delayed activations of its held commands (refused for any other strategy, on every model)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, ContinuousSpec, wake_offset
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
@@ -81,12 +81,32 @@ class CompiledModel:
                 hit = self._pp[id(pred)] = (pred, pred.params)
             m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
             if self.kern.spec.planned:  # a FovPredictor: the waypoints of its plan
-                m[MODE_SIZE:] = pred.delta.ravel()
+                m[MODE_SIZE : MODE_SIZE + pred.delta.size] = pred.delta.ravel()
         elif d.mode is Mode.OFF_ODOMETRY:  # the law on the odometry prediction of the estimate
-            m[L["pred"]], m[MODE_SIZE:] = 1.0, odometry.world_points(d.wMo_est, self.sc.P_o).ravel()
+            m[L["pred"]], m[MODE_SIZE : MODE_SIZE + 3 * self.N] = (
+                1.0,
+                odometry.world_points(d.wMo_est, self.sc.P_o).ravel(),
+            )
         elif d.mode is Mode.ON and d.v_offset is not None:  # after a smoothed switch (Automaton.command)
             m[L["ts"]], m[L["vo"]] = d.t_entry, d.v_offset
         self._key = None
+
+    def arm(self, d, t):
+        """The wake guard of the segment (the reference model's rule; the scan is shared),
+        its believed world points ``ŵP`` written at the mode vector's end (:func:`wake_offset`)."""
+        watch = self.ref.arm(d, t)
+        if watch is not None:
+            at = wake_offset(self.kern.spec)
+            self.kern.m[at : at + 3 * self.N] = odometry.world_points(watch.wMo, self.sc.P_o).ravel()
+            self._key = None
+        return watch
+
+    def wake_value(self, t, y) -> float:
+        """``g_wake`` at ``(t, y)``: the kernel's (the reference's where it is not finite)."""
+        p = self._eval(t, y)
+        if not p["flags"][_FIN]:
+            return self.ref.wake_value(t, y)
+        return float(p["wake"][0])
 
     # ------------------------------------------------------------------ evaluations
     def _eval(self, t, y) -> dict:
@@ -145,7 +165,10 @@ class CompiledModel:
         obs = KernelObservation(
             p["uv"].reshape(2, N).copy(), p["Pc"].reshape(3, N).copy(), p["guards"].copy(), p["extras"].copy()
         )
-        return ScanPoint(float(t), np.array(y, dtype=float), obs, A=p["A"].reshape(2 * N, self.n).copy())
+        pt = ScanPoint(float(t), np.array(y, dtype=float), obs, A=p["A"].reshape(2 * N, self.n).copy())
+        if self.scan.wake is not None:  # the wake guard's margin, gaps and A - A_ego, the kernel's
+            obs.wake, obs.gap, pt.Aw = float(p["wake"][0]), p["gap"].copy(), p["Aw"].reshape(2 * N, self.n).copy()
+        return pt
 
     def command(self, t, y):
         p = self._eval(t, y)
@@ -182,11 +205,10 @@ class CompiledModel:
         p = self._eval(t, y)
         if not p["flags"][_FIN]:
             return self.ref.light_point(t, y)
-        return ScanPoint(
-            float(t),
-            y,
-            KernelObservation(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy()),
-        )
+        obs = KernelObservation(p["uv"].reshape(2, self.N).copy(), None, p["guards"].copy(), p["extras"].copy())
+        if self.scan.wake is not None:
+            obs.wake, obs.gap = float(p["wake"][0]), p["gap"].copy()
+        return ScanPoint(float(t), y, obs)
 
     def done_at(self, t, q, vvs_failed: bool = False, zeno: bool = False) -> Outcome | None:
         p = self._eval(t, q)
@@ -198,12 +220,14 @@ class CompiledModel:
 
 class KernelObservation:
     """The part of an observation the scan reads: pixels ``uv`` (2, N), points ``P_c``, and
-    the guards (2N) and extras the margins are made of (GuardScan.margins)."""
+    the guards (2N) and extras the margins are made of (GuardScan.margins), and in an armed
+    segment the wake margin and the gaps ``s - s_ego`` (GuardScan.point_margins, coordinates)."""
 
-    __slots__ = ("uv", "P_c", "guards", "extras")
+    __slots__ = ("uv", "P_c", "guards", "extras", "wake", "gap")
 
     def __init__(self, uv, P_c, guards=None, extras=None):
         self.uv, self.P_c, self.guards, self.extras = uv, P_c, guards, extras
+        self.wake = self.gap = None
 
     @property
     def Z(self):

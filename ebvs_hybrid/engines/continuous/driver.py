@@ -79,6 +79,7 @@ from ebvs_hybrid.hybrid.automaton import Automaton, Mode, Outcome, is_zeno
 from ebvs_hybrid.hybrid.results import SimulationResult
 from ebvs_hybrid.hybrid.spans import on_spans
 from ebvs_hybrid.hybrid.termination import EXTRAS, terminal
+from ebvs_hybrid.hybrid.wake import wake_jump
 
 __all__ = ["run_continuous", "INTEGRATORS"]
 
@@ -102,7 +103,8 @@ def _integrator(integrator: str, method: str, model):
         return integrate_solve_ivp
 
     def integrate(model, spec):
-        if spec.t0 >= spec.t_end:  # no step to take: solve_ivp's corner cases
+        # no step to take (solve_ivp's corner cases), or an armed wake guard (the fused step has no row for it)
+        if spec.t0 >= spec.t_end or model.scan.wake is not None:
             return integrate_solve_ivp(model, spec)
         return integrate_rk45(model, spec)
 
@@ -170,6 +172,10 @@ class _Arc:
             outcome = terminal(finite=False) if not np.all(np.isfinite(q)) else model.done_at(t, q, **verdicts)
             if outcome is not None:
                 break
+            if model.arm(d, t) is not None and model.wake_value(t, q) < 0:
+                # The gap is already past wake_px where the sensor is armed (a lock ended): wake now.
+                d, t, outcome, verdicts = self.after(d, t, q, [("wake",)])
+                continue
             model.reached = t  # the latest time the flow was evaluated (where a failure is reported)
             spec = SegmentSpec(
                 t,
@@ -215,6 +221,8 @@ class _Arc:
             self.record(t, q, d)
             if hit.index in (scan.conv_index, scan.border_index):  # a located root of a terminal margin
                 return t, q, fired, Outcome.CONVERGED if hit.index == scan.conv_index else Outcome.LEFT_IMAGE
+            if hit.index == scan.wake_index:
+                return t, q, [("wake",)], None
             return t, q, [("guard", *scan.region_of(hit.index))], None
         K = len(seg.t)
         self.rec.add_block(seg.t[1:], d.j, seg.y[1:], *seg.samples(1, K), d.mode)
@@ -238,6 +246,8 @@ class _Arc:
             tag = fired[0]
             if tag[0] == "extra":  # a located root of a terminal margin
                 return d, t, EXTRAS[tag[1]], {}
+            if tag[0] == "wake":
+                return self.wake(d, t, q)
             tag = (tag[1], tag[2])
         j_before = d.j
         try:
@@ -249,6 +259,20 @@ class _Arc:
         if tag is None and d.j == j_before:  # the end of a lock without a crossing: no jump to count
             return d, t, None, {}
         self.jump_times.extend([t] * (d.j - j_before))
+        self.record(t, q, d)
+        return d, t, None, {"zeno": is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window)}
+
+    def wake(self, d, t, q):
+        """The wake jump at ``t`` (:func:`~ebvs_hybrid.hybrid.wake.wake_jump`): into ON, logged
+        with region ``motion`` and the mark of the largest gap; as :meth:`after`'s return."""
+        model, sc = self.model, self.sc
+        obs = model.observe(t, q)
+        feature = model.scan.wake.feature(obs.uv, q)
+        d, logged = wake_jump(self.aut, d, t, feature, self.aut.plant.observe(q, t) if sc.smooth_mu > 0 else None)
+        model.set_state(d)
+        model.arm(d, t)  # disarmed in ON
+        self.logged.extend(logged)
+        self.jump_times.append(t)
         self.record(t, q, d)
         return d, t, None, {"zeno": is_zeno(self.jump_times, sc.zeno_jumps, sc.zeno_window)}
 

@@ -184,6 +184,13 @@ def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
     return out
 
 
+def wake_piece(n: int, wake_px: float):
+    """The wake margin as :func:`margin_pieces` gives the others: ``wake_px - max_r |d_r| =
+    min_r min(wake_px - d_r, wake_px + d_r)``, the gaps ``d`` read at coordinates ``2N + r``."""
+    rows = 2 * n + np.repeat(np.arange(2 * n), 2)
+    return (rows, np.tile([-1.0, 1.0], 2 * n), np.full(4 * n, float(wake_px)), True)
+
+
 def derivative_range(piece, xa: np.ndarray, xb: np.ndarray, lo: np.ndarray, hi: np.ndarray, h: float):
     """``[ṁ_lo, ṁ_hi]`` on a piece of length ``h`` for a margin given by ``piece`` (see
     :func:`margin_pieces`), the coordinates ``x`` at its ends and ``ẋ_r ∈ [lo_r, hi_r]``.
@@ -214,6 +221,7 @@ class ScanPoint:
     A: np.ndarray | None = None
     s_t: np.ndarray | None = None  # |∂s/∂t| (2N,), moving target only
     m: np.ndarray | None = None  # the watched margins (one segment, one membership)
+    Aw: np.ndarray | None = None  # A - A_ego, the wake margin's Jacobian (an armed segment only)
 
 
 class _StepRates:
@@ -278,6 +286,9 @@ class GuardScan:
         self.robot = sc.robot
         self.camera = sc.camera
         self._pieces_key: bytes | None = None
+        # The ideal event sensor of the segment (hybrid.wake.WakeWatch), armed by the model's
+        # arm(): the wake margin is then watched too, as margin 2N + 2.
+        self.wake: Any = None
 
     # indices
     @property
@@ -288,6 +299,10 @@ class GuardScan:
     def border_index(self) -> int:
         return 2 * self.n + 1
 
+    @property
+    def wake_index(self) -> int:
+        return 2 * self.n + 2
+
     @staticmethod
     def region_of(index: int) -> tuple[int, int]:
         return divmod(index, 2)
@@ -297,7 +312,32 @@ class GuardScan:
         if key != self._pieces_key:
             self._pieces = margin_pieces(self.aut.regions, member, self.half_h, self.aut.scenario.tolerance_px)
             self._pieces_key = key
-        return self._pieces
+        if self.wake is None:
+            return self._pieces
+        return [*self._pieces, wake_piece(self.n, self.wake.wake_px)]
+
+    def point_margins(self, member: np.ndarray, p: ScanPoint) -> np.ndarray:
+        """:meth:`margins` at the point ``p``, and the wake margin after them when armed."""
+        m = self.margins(member, p.obs)
+        if self.wake is None:
+            return m
+        pre = getattr(p.obs, "wake", None)  # the compiled model's points carry it
+        return np.append(m, self.wake.margin(p.obs.uv, p.y) if pre is None else pre)
+
+    def coordinates(self, p: ScanPoint) -> np.ndarray:
+        """What the margins' pieces read (:func:`margin_pieces`): ``u1, v1, u2, ...``, and
+        when armed the gaps ``d = s - s_ego`` in the same order after them."""
+        x = np.ravel(np.asarray(p.obs.uv).T)
+        if self.wake is None:
+            return x
+        pre = getattr(p.obs, "gap", None)  # the compiled model's points carry it
+        return np.concatenate([x, self.wake.gap(p.obs.uv, p.y) if pre is None else pre])
+
+    def wake_jacobian(self, p: ScanPoint) -> np.ndarray:
+        """``A - A_ego`` (2N × n): ``ḋ = (A - A_ego) q̇ + ∂s/∂t`` (:class:`~ebvs_hybrid.hybrid.wake.WakeWatch`)."""
+        if p.Aw is None:
+            p.Aw = self.jacobian(p) - self.wake.jacobian(p.y)
+        return p.Aw
 
     # margins and rates at one point
     def margins(self, member: np.ndarray, obs) -> np.ndarray:
@@ -343,9 +383,11 @@ class GuardScan:
         point,
         rates: _StepRates | None = None,
         splits: int = 0,
+        wrates: _StepRates | None = None,
     ) -> _StepRates:
         """The :class:`_StepRates` of ``[pa.t, pb.t]`` inside the step of ``interp``
-        (dense-output coefficients ``C``)."""
+        (dense-output coefficients ``C``); ``wrates``, when given, gets those of the wake
+        gaps ``ḋ`` on the same parts (``A - A_ego`` in place of ``A``)."""
         h = float(interp.t) - float(interp.t_old)
         rates = _StepRates(float(interp.t_old), h) if rates is None else rates
         A0, A1 = self.jacobian(pa), self.jacobian(pb)
@@ -355,22 +397,29 @@ class GuardScan:
             # A changes fast over this piece: cut it, with A evaluated at the cut.
             tm = 0.5 * (pa.t + pb.t)
             pm = point(tm, interp(tm))
-            self.step_rates(interp, C, pa, pm, point, rates, splits + 1)
-            return self.step_rates(interp, C, pm, pb, point, rates, splits + 1)
+            self.step_rates(interp, C, pa, pm, point, rates, splits + 1, wrates)
+            return self.step_rates(interp, C, pm, pb, point, rates, splits + 1, wrates)
         x0, x1 = (pa.t - interp.t_old) / h, (pb.t - interp.t_old) / h
         Dq = reparametrize(derivative_coefficients(C, h), x0, x1)
-        pad = 0.5 * nA * float(np.linalg.norm(bernstein_abs_bound(Dq)))
-        if self.plant.time_varying:
-            pad = pad + np.maximum(self.target_rate(pa), self.target_rate(pb))
-        rates.add(x0, x1, linear_times(A0, dA, Dq), SAFETY * np.broadcast_to(pad, (A0.shape[0],)))
+        qmax = float(np.linalg.norm(bernstein_abs_bound(Dq)))
+        s_t = np.maximum(self.target_rate(pa), self.target_rate(pb)) if self.plant.time_varying else 0.0
+        rates.add(x0, x1, linear_times(A0, dA, Dq), SAFETY * np.broadcast_to(0.5 * nA * qmax + s_t, (A0.shape[0],)))
+        if wrates is not None:  # the wake gaps: A - A_ego on the same parts, the target's own motion is s's alone
+            W0, W1 = self.wake_jacobian(pa), self.wake_jacobian(pb)
+            pad_w = 0.5 * float(np.linalg.norm(W1 - W0)) * qmax + s_t
+            wrates.add(x0, x1, linear_times(W0, W1 - W0, Dq), SAFETY * np.broadcast_to(pad_w, (W0.shape[0],)))
         return rates
 
     def margin_rates(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Per-margin bound on ``|ṁ|`` from the per-row ranges: feature i's ``‖ẋ_i‖∞`` for
-        its two regions, the largest over all features for convergence and border."""
+        its two regions, the largest over all features for convergence and border, and
+        (rows ``2N ..``, armed) the largest gap rate ``max_r |ḋ_r|`` for the wake margin."""
         rows = np.maximum(np.abs(lo), np.abs(hi))
-        feat = np.maximum(rows[0::2], rows[1::2])
-        return np.concatenate([np.repeat(feat, 2), [rows.max(), rows.max()]])
+        n2 = 2 * self.n
+        img, gaps = rows[:n2], rows[n2:]
+        feat = np.maximum(img[0::2], img[1::2])
+        out = np.concatenate([np.repeat(feat, 2), [img.max(), img.max()]])
+        return out if not gaps.size else np.append(out, gaps.max())
 
     # the scan of a segment
     def first_crossing(self, sol, member: np.ndarray, t0: float, point, light_point) -> Hit | None:
@@ -400,14 +449,23 @@ class GuardScan:
         compiled model's), instead of ``light_point`` and :meth:`margins`."""
         for p in (pa, pb):  # a step's end is the next one's start: computed once
             if p.m is None:
-                p.m = self.margins(member, p.obs)
+                p.m = self.point_margins(member, p)
         ma, mb = pa.m, pb.m
         if pa.t == t0:
             ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
         if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
             return None
-        rates = self.step_rates(interp, dense_coefficients(interp), pa, pb, point)
-        lo, hi = rates.range()
+        wrates = None if self.wake is None else _StepRates(float(interp.t_old), float(interp.t) - float(interp.t_old))
+        rates = self.step_rates(interp, dense_coefficients(interp), pa, pb, point, wrates=wrates)
+
+        def ranges(a=None, b=None):  # the rows' rate bounds, the gaps' after them when armed
+            lo, hi = rates.range(a, b)
+            if wrates is None:
+                return lo, hi
+            wlo, whi = wrates.range(a, b)
+            return np.concatenate([lo, wlo]), np.concatenate([hi, whi])
+
+        lo, hi = ranges()
         M = self.margin_rates(lo, hi)
         if not np.all(np.isfinite(M)):
             return None
@@ -416,7 +474,7 @@ class GuardScan:
         if settled.all():
             return None
         pieces = self.pieces(member)
-        memo: dict[float, tuple] = {pa.t: (ma, pa.obs.uv.T.ravel()), pb.t: (mb, pb.obs.uv.T.ravel())}
+        memo: dict[float, tuple] = {pa.t: (ma, self.coordinates(pa)), pb.t: (mb, self.coordinates(pb))}
 
         def at(t: float):
             v = memo.get(t)
@@ -424,10 +482,9 @@ class GuardScan:
                 m, x = margins_at(t)
                 v = memo[t] = (np.abs(m) if t == t0 else m, x)
             elif v is None:
-                obs = light_point(t, interp(t)).obs
-                uv = obs.uv
-                m = self.margins(member, obs)
-                v = memo[t] = (np.abs(m) if t == t0 else m, uv.T.ravel())
+                p = light_point(t, interp(t))
+                m = self.point_margins(member, p)
+                v = memo[t] = (np.abs(m) if t == t0 else m, self.coordinates(p))
             return v
 
         budget = [BUDGET]
@@ -437,7 +494,7 @@ class GuardScan:
 
             def settled_j(a, fa, b, fb, piece=piece):
                 # The refined test: ṁ's range from the pieces active on [a, b].
-                lo_ab, hi_ab = rates.range(a, b)
+                lo_ab, hi_ab = ranges(a, b)
                 d_lo, d_hi = derivative_range(piece, at(a)[1], at(b)[1], lo_ab, hi_ab, b - a)
                 return excluded(fa, fb, d_lo, d_hi, self.eps, b - a)
 

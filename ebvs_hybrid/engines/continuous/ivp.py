@@ -72,6 +72,17 @@ class SegmentSpec:
     certify: bool
 
 
+def wake_event(model, t0: float):
+    """The wake guard ``g_wake`` as a terminal event watching ``+ → -`` (tag ``("wake",)``),
+    with the restart mask at ``t0``."""
+
+    def ev(t, y):
+        g = model.wake_value(t, y)
+        return abs(g) if t == t0 else g
+
+    return _tagged(ev, -1.0, ("wake",))
+
+
 # The terminal margins' events (termination.EXTRAS): convergence on its rise, a fault on its fall.
 WATCHED_EXTRAS = tuple((i, 1.0 if o is Outcome.CONVERGED else -1.0) for i, o in enumerate(EXTRAS))
 
@@ -80,6 +91,8 @@ def integrate_solve_ivp(model, spec: SegmentSpec) -> Segment:
     """One segment by ``solve_ivp`` with the guards as terminal events, then the certified
     scan of its dense output (module docstring)."""
     events = segment_events(model.values, spec.member, spec.t0, WATCHED_EXTRAS, spec.hysteresis)
+    if model.scan.wake is not None:  # the event camera's wake guard (armed by the driver)
+        events.append(wake_event(model, spec.t0))
     model.points.clear()
     sol = solve_ivp(
         model.flow,
@@ -110,7 +123,8 @@ def _scan_solution(model, sol, spec: SegmentSpec):
     if sol.sol is None:
         return None
     interps = sol.sol.interpolants
-    if not all(type(i).__name__ == "RkDenseOutput" for i in interps) or model.aut.plant.time_varying:
+    per_step = model.aut.plant.time_varying or scan.wake is not None  # ∂s/∂t, the wake margin: _scan_step's
+    if per_step or not all(type(i).__name__ == "RkDenseOutput" for i in interps):
         return scan.first_crossing(sol, spec.member, spec.t0, model.point, model.light_point)
     ts = np.append(sol.sol.ts[:-1], float(interps[-1].t_max))
     last = ts[-1] == sol.t[-1]

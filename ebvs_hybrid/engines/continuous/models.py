@@ -12,7 +12,10 @@ outcomes. A model evaluates, for the discrete state of the current segment
 - ``done_at(t, q)``: ``Automaton.terminal`` at a segment's start (the one termination order);
 - ``end(t, q)``: all of the above for a step end in one dict (the rows of the RK45 loop),
   with the scan's image Jacobian ``A = L(s, Z) cJ(q)``;
-- ``point`` / ``light_point``: the certified scan's points (:mod:`~ebvs_hybrid.engines.continuous.guard_scan`).
+- ``point`` / ``light_point``: the certified scan's points (:mod:`~ebvs_hybrid.engines.continuous.guard_scan`);
+- ``arm(d, t)``: the event camera's ideal sensor for the segment starting at ``t``
+  (:func:`~ebvs_hybrid.hybrid.wake.wake_watch`, None when not armed), and ``wake_value(t, q)``
+  its margin ``g_wake`` (the segment's wake event and the scan's margin ``2N + 2``).
 
 Two models: :class:`ReferenceModel` (the automaton's numpy functions; every scenario and
 strategy) and :class:`CompiledModel` (one call of the compiled kernel of
@@ -30,6 +33,7 @@ import numpy as np
 
 from ebvs_hybrid.engines.continuous.guard_scan import GuardScan, ScanPoint
 from ebvs_hybrid.hybrid.automaton import Outcome
+from ebvs_hybrid.hybrid.wake import wake_watch
 from ebvs_hybrid.servo.plant import Observation
 
 __all__ = ["ReferenceModel"]
@@ -61,6 +65,15 @@ class ReferenceModel:
         qd = self.aut.flow_map(self.d, t, y, self.observe(t, y))
         self.reached = max(self.reached, t)
         return qd
+
+    def arm(self, d, t):
+        """Arm the wake guard for the segment starting at ``t`` in ``d`` (or disarm it)."""
+        self.scan.wake = wake_watch(self.aut, d, t)
+        return self.scan.wake
+
+    def wake_value(self, t, y) -> float:
+        """``g_wake`` at ``(t, y)`` (the segment's armed sensor)."""
+        return self.scan.wake.margin(self.observe(t, y).uv, y)
 
     def values(self, t, y):
         """``(guards (N, 2), extras (6,))``; the step end is kept for the scan with its ``cJ``."""

@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.errors import VVSError
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.hybrid.wake import WAKE_FRAMES, ego_features, motion_gap, target_estimate
+from ebvs_hybrid.hybrid.wake import WAKE_FRAMES, belief, ego_features, motion_gap, wake_margin
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.event_camera import EVENT_DTYPE, EventCamera
@@ -111,21 +110,17 @@ class EventSensorLoop:
             self.over = 0
             return None
         if self._belief[0] != d.last_t:
-            try:
-                w = d.wMo_est if d.wMo_est is not None else target_estimate(aut, d.last_uv, d.last_q)
-            except VVSError:  # no pose from the last image: no belief to test, no wake
-                w = None
-            self._belief = (d.last_t, w)
+            self._belief = (d.last_t, belief(aut, d))
         if self._belief[1] is None:
             self.over = 0
             return None
         believed = ego_features(aut, self._belief[1], q)[0]
-        gap, i = motion_gap(self.tracked, believed)
-        self.over = self.over + 1 if gap > self.model.wake_px else 0
+        margin = wake_margin(NUMPY, self.model.wake_px, self.tracked.T.ravel(), believed.T.ravel())
+        self.over = self.over + 1 if margin < 0 else 0
         if self.over >= WAKE_FRAMES:
             self.wakes += 1
             self.over = 0
-            return i
+            return motion_gap(self.tracked, believed)[1]
         return None
 
     def summary(self) -> dict:
