@@ -19,6 +19,7 @@ import pytest
 import ebvs_hybrid
 from ebvs_hybrid.hybrid import automaton, pieces
 from ebvs_hybrid.jit.ops import mul
+from ebvs_hybrid.model.sensor import SensorModel
 from ebvs_hybrid.servo import control
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
@@ -93,12 +94,18 @@ def _perturbed(name, f):
         )
     if name == "membership":
         return lambda ops, member, guard, eps: f(ops, member, guard, eps + 4.0)
+    if name == "wake margin":
+        return lambda ops, wake_px, s, s_ego: f(ops, wake_px, s, s_ego) - 1.0  # wakes 1 px earlier
     raise AssertionError(f"no perturbation for piece {name!r}")
 
 
 # The run that exercises each piece (its strategy and options use it) and the engines it acts
 # on: the membership's dead zone is the sampled engine's (the continuous engine locates roots).
 ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
+WAKE_RUN = {
+    "sensor": SensorModel(kind="event-camera", wake_px=2.0),
+    "uncertainty": Uncertainty(emc_translation_error_m=(0.01, 0.0, 0.0)),
+}
 RUNS = {
     "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
     "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
@@ -109,6 +116,8 @@ RUNS = {
     "odometry prediction": ("paper-5.1", "odometry", ("sampled", "continuous")),
     "planned path": ("paper-5.1", "predict-fov", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),
+    # a wake on a static target: the controller's hand-eye is 1 cm off, so its belief drifts
+    "wake margin": ("paper-5.2", "predict", ("sampled", "continuous"), WAKE_RUN),
 }
 DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
 

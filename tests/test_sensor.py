@@ -62,10 +62,9 @@ def test_a_frame_camera_renders_nothing():
         sc.replace(sensor=SensorModel(kind="event-camera", render_step_s=0.05))
 
 
-def test_event_camera_only_on_single_sampled_runs(capsys):
-    code = main(["simulate", "paper-5.2", "--sensor", "event-camera"])  # the continuous engine
-    err = capsys.readouterr().err
-    assert code == 2 and "sensor.kind" in err and len(err.strip().splitlines()) == 1
+def test_event_camera_on_the_continuous_engine(capsys):
+    code = main(["simulate", "paper-5.2", "--sensor", "event-camera", "--strategy", "predict"])  # its wake guard
+    assert code == 0 and "converged" in capsys.readouterr().out
 
 
 def test_export_keeps_the_sensor():

@@ -84,6 +84,12 @@ PIECES = (
     ),
     Piece("guards", "g_band, g_square and the border margin", "ebvs_hybrid.hybrid.regions", "guard_values"),
     Piece("membership", "the Schmitt rule with its dead zone", "ebvs_hybrid.hybrid.jumps", "schmitt"),
+    Piece(
+        "wake margin",
+        "g_wake = wake_px - ‖s - s_ego‖∞ (the event camera's wake of an OFF mode)",
+        "ebvs_hybrid.hybrid.wake",
+        "wake_margin",
+    ),
 )
 
 
