@@ -2,13 +2,15 @@
 
 On a static target every wake (``region = "motion"``, :mod:`ebvs_hybrid.hybrid.wake`) is false:
 nothing but the arm moved. For each scenario × strategy, ``--n`` seeded random starts (the
-sweeps' perturbation draws, invalid starts redrawn) run on the sampled engine with the frame
-camera and with the event camera; the table gives the runs with a wake, the wakes, and the
-runs whose outcome or region-event sequence (feature, region, direction) differs from the
-frame camera's (the paper stories kept), the runs converged with each camera, and the
-tracker's largest error. On ``moving-target`` the wakes are true ones (the plate is pushed).
+sweeps' perturbation draws, invalid starts redrawn) run on ``--engine`` (sampled: the full
+emulation; continuous: the ideal sensor, the wake guard) with the frame camera and with the
+event camera; the table gives the runs with a wake, the wakes, and the runs whose outcome or
+region-event sequence (feature, region, direction) differs from the frame camera's (the
+paper stories kept), the runs converged with each camera, and the tracker's largest error
+(the sampled engine's; none for the ideal sensor). On ``moving-target`` the wakes are true
+ones (the plate is pushed).
 
-    .venv/bin/python analysis/event_camera_wakes.py --n 50 [--scenarios paper-5.1,paper-5.2]
+    .venv/bin/python analysis/event_camera_wakes.py --n 50 [--scenarios paper-5.1,paper-5.2] [--engine continuous]
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def story(r):
     return r.outcome, [(c.feature, c.region, c.direction) for c in r.events if c.region != WAKE_REGION]
 
 
-def row(name: str, strategy: str, n: int, seed: int) -> dict:
+def row(name: str, strategy: str, n: int, seed: int, engine: str = "sampled") -> dict:
     sc = ebvs_hybrid.load_scenario(name)
     ev = sc.replace(sensor=SensorModel(kind="event-camera"))
     draws = draw_valid_perturbations(name, n, seed)
@@ -36,19 +38,21 @@ def row(name: str, strategy: str, n: int, seed: int) -> dict:
     woke = wakes = differ = conv_frame = conv_event = 0
     err = []
     for q0 in starts:
-        a = ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled", q0=q0)
-        b = ebvs_hybrid.simulate(ev, strategy=strategy, engine="sampled", q0=q0)
-        s = b.extra["event_camera"].summary()
-        woke += s["motion_wakes"] > 0
-        wakes += s["motion_wakes"]
+        a = ebvs_hybrid.simulate(sc, strategy=strategy, engine=engine, q0=q0)
+        b = ebvs_hybrid.simulate(ev, strategy=strategy, engine=engine, q0=q0)
+        n_wakes = sum(c.region == WAKE_REGION for c in b.crossings)
+        woke += n_wakes > 0
+        wakes += n_wakes
         differ += story(a) != story(b)
         conv_frame += a.converged
         conv_event += b.converged
-        if s["tracker_error_px"]["max"] is not None:
-            err.append(s["tracker_error_px"]["max"])
+        tracker = b.extra["event_camera"].summary()["tracker_error_px"] if "event_camera" in b.extra else {}
+        if tracker.get("max") is not None:
+            err.append(tracker["max"])
     return {
         "scenario": name,
         "strategy": strategy,
+        "engine": engine,
         "runs": len(starts),
         "runs_woken": int(woke),
         "wakes": int(wakes),
@@ -60,12 +64,19 @@ def row(name: str, strategy: str, n: int, seed: int) -> dict:
     }
 
 
+def tracker(r) -> str:
+    if r["tracker_max_px"] is None:
+        return "- (ideal sensor)"
+    return f"{r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f})"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scenarios", default="paper-5.1,paper-5.2")
     p.add_argument("--strategies", default="hold,predict,odometry")
+    p.add_argument("--engine", default="sampled", choices=["sampled", "continuous"])
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     print(
@@ -75,11 +86,11 @@ def main(argv=None):
     rows = []
     for name in a.scenarios.split(","):
         for s in a.strategies.split(","):
-            r = row(name, s, a.n, a.seed)
+            r = row(name, s, a.n, a.seed, a.engine)
             rows.append(r)
             print(
                 f"| {r['scenario']} | {r['strategy']} | {r['runs']} | {r['runs_woken']} | {r['wakes']} | "
-                f"{r['story_differs']} | {r['converged_frame']} / {r['converged_event']} | {r['tracker_max_px']:.2f} ({r['tracker_max_median_px']:.2f}) |",
+                f"{r['story_differs']} | {r['converged_frame']} / {r['converged_event']} | {tracker(r)} |",
                 flush=True,
             )
     if a.json:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ebvs_hybrid.hybrid.automaton import Automaton, Mode
 from ebvs_hybrid.hybrid.regions import REGION_NAMES
+from ebvs_hybrid.hybrid.wake import WAKE_REGION, wake_jump
 
 
 @dataclass(frozen=True)
@@ -61,10 +62,15 @@ def segments(aut: Automaton, r) -> list[Segment]:
                 float(t[start]), float(t[k]), q[start], d, tuple((c.t, c.feature, c.region, c.direction) for c in cs)
             )
         )
+        obs = plant.observe(q[k], float(t[k]))
+        if cs and cs[0].region == WAKE_REGION:  # the event camera's wake (hybrid/wake.py): into ON
+            d, _ = wake_jump(aut, d, float(t[k]), cs[0].feature - 1, obs if aut.scenario.smooth_mu > 0 else None)
+            assert d.j == j[k], "replay disagrees with the recorded jump counter"
+            start = k
+            continue
         member = d.member.copy()
         for c in cs:
             member[c.feature - 1, REGION_NAMES.index(c.region)] = c.direction == "in"
-        obs = plant.observe(q[k], float(t[k]))
         if d.mode is Mode.ON and t[k] > d.t_entry:
             # The model's held command is the last command an ON image gave.
             d = aut.record_image(d, obs, aut.twist(d, float(t[k]), obs))

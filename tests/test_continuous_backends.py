@@ -28,6 +28,8 @@ from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
+from ebvs_hybrid.hybrid.wake import WAKE_REGION
+from ebvs_hybrid.model.sensor import SensorModel
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
@@ -149,6 +151,24 @@ def test_model_variants(paper51, variant):
             assert_same_until_chattering(ref, fast)
         else:
             assert_same_arc(ref, fast, Automaton(sc, st))
+
+
+@pytest.mark.parametrize("strategy", ["hold", "predict", "odometry"])
+def test_a_wake_run_is_one_arc_on_both_models(strategy):
+    """The event camera's wake guard on the compiled kernel (its ``wake``, ``gap`` and ``Aw``
+    outputs) and on the reference functions: a static target whose controller has its
+    hand-eye 1 cm off (its belief drifts as the arm moves: a wake at 2 px), to 1e-9."""
+    sc = load_scenario("paper-5.2").replace(
+        t_max=1.5,
+        sensor=SensorModel(kind="event-camera", wake_px=2.0),
+        uncertainty=Uncertainty(emc_translation_error_m=(0.01, 0.0, 0.0)),
+    )
+    assert why_not(sc, strategy) is None  # coverage by the spec's wake guard, not by a list
+    ref, fast, comp_ivp = _runs(sc, strategy)
+    assert any(c.region == WAKE_REGION for c in ref.crossings)
+    aut = Automaton(sc, strategy)
+    assert_same_arc(ref, fast, aut)
+    assert_same_arc(ref, comp_ivp, aut)
 
 
 def assert_same_until_chattering(a, b):

@@ -149,6 +149,47 @@ def test_rate_bounds_hold_along_the_dense_output(paper51, strategy):
             assert np.all(lo - 1e-6 <= rate) and np.all(rate <= hi + 1e-6)
 
 
+@pytest.mark.parametrize("case", ["moving-target", "hand-eye"])
+def test_wake_rate_bounds_hold_along_the_dense_output(case):
+    # The wake gaps d = s - s_ego: their signed rate bounds over each step (A - A_ego, and the
+    # target's own image velocity) contain the dense output's own (central differences), where
+    # d moves: the plate pushed at 0.2 s, or a static one seen with a hand-eye 1 cm off.
+    from ebvs_hybrid.hybrid.wake import WakeWatch, target_estimate
+    from ebvs_hybrid.model.sensor import SensorModel
+    from ebvs_hybrid.servo.uncertainty import Uncertainty
+
+    sc = ebvs_hybrid.load_scenario("moving-target" if case == "moving-target" else "paper-5.2")
+    sc = sc.replace(sensor=SensorModel(kind="event-camera"))
+    if case == "hand-eye":
+        sc = sc.replace(uncertainty=Uncertainty(emc_translation_error_m=(0.01, 0.0, 0.0)))
+    aut = Automaton(sc, "hold")
+    plant, scan = aut.plant, gs.GuardScan(aut, 1e-6)
+    scan.wake = WakeWatch(aut, target_estimate(aut, plant.observe(sc.q0).uv, sc.q0))
+    d = aut.initial_state(plant.observe(sc.q0)).replace(
+        v_last=np.array([0.05, -0.02, 0.03, 0.1, -0.1, 0.2]), mode=ebvs_hybrid.Mode.OFF_HOLD
+    )
+    flow = lambda t, y: plant.joint_rates(y, aut.twist(d, t, plant.observe(y, t)))
+    sol = solve_ivp(flow, (0, 0.4), sc.q0, dense_output=True, max_step=sc.step_bound, rtol=1e-8, atol=1e-10)
+    point = lambda t, y: gs.ScanPoint(float(t), np.asarray(y, float), plant.observe(y, t))
+    gap = lambda t: scan.wake.gap(plant.observe(sol.sol(t), t).uv, sol.sol(t))
+    moved = 0.0
+    for k, interp in enumerate(sol.sol.interpolants):
+        ta, tb = sol.t[k], sol.t[k + 1]
+        w = gs._StepRates(float(interp.t_old), float(interp.t) - float(interp.t_old))
+        pa, pb = point(ta, sol.y[:, k]), point(tb, sol.y[:, k + 1])
+        scan.step_rates(interp, gs.dense_coefficients(interp), pa, pb, point, wrates=w)
+        lo, hi = w.range()
+        dt = (tb - ta) * 1e-5
+        for t in np.linspace(ta + dt, tb - dt, 21):
+            if case == "moving-target" and abs(t - 0.2) < 2 * dt:
+                continue  # the push: the plate's velocity jumps there (the one-sided bound's kink)
+            rate = (gap(t + dt) - gap(t - dt)) / (2 * dt)
+            # 1e-4 px/s: the differences' rounding where d ≈ 1e-13 px (a static target's gap)
+            assert np.all(lo - 1e-4 <= rate) and np.all(rate <= hi + 1e-4), (t, lo, rate, hi)
+        moved = max(moved, float(np.abs(gap(tb)).max()))
+    assert moved > 0.5  # the gaps did move (px)
+
+
 # ------------------------------------------------------------------ random polynomials
 def _values(c, t):
     """``Σ_k c_k t^k`` at ``t``."""

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebvs_hybrid.hybrid import wake
 from ebvs_hybrid.hybrid.modes import Mode
-from ebvs_hybrid.hybrid.wake import WAKE_FRAMES, belief, ego_features, motion_gap, wake_margin
+from ebvs_hybrid.hybrid.wake import WAKE_FRAMES, belief, ego_features, motion_gap
 from ebvs_hybrid.jit.ops import NUMPY
 from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.model.event_camera import EVENT_DTYPE, EventCamera
@@ -115,7 +116,12 @@ class EventSensorLoop:
             self.over = 0
             return None
         believed = ego_features(aut, self._belief[1], q)[0]
-        margin = wake_margin(NUMPY, self.model.wake_px, self.tracked.T.ravel(), believed.T.ravel())
+        margin = wake.wake_margin(
+            NUMPY,  # through its module: the one definition (hybrid/pieces.py)
+            self.model.wake_px,
+            self.tracked.T.ravel(),
+            believed.T.ravel(),
+        )
         self.over = self.over + 1 if margin < 0 else 0
         if self.over >= WAKE_FRAMES:
             self.wakes += 1
