@@ -90,7 +90,7 @@ def _add_simulate(sub) -> None:
         "--sensor",
         default=None,
         choices=[x.value for x in Sensor],
-        help="frame, or event-camera (emulated from the [sensor] table; sampled engine): default the scenario's",
+        help="frame, or event-camera (the [sensor] table: emulated on the sampled engine, the ideal sensor's wake guard on the continuous one): default the scenario's",
     )
     add_uncertainty_arguments(s)
     add_trigger_arguments(s)

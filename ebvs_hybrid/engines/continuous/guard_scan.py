@@ -14,6 +14,7 @@ Watched margins (positive on the side the discrete state says, a crossing when n
 
     m_(i,k) = g_(i,k) + h/2   (feature i inside region k)     m_(i,k) = h/2 - g_(i,k)   (outside)
     m_conv  = ‖s - s*‖∞ - tolerance                           m_border = min_i border_margin(s_i)
+    m_wake  = wake_px - ‖s - s_ego‖∞   (an event camera's armed OFF segment, :mod:`~ebvs_hybrid.hybrid.wake`)
 
 **The exclusion test.** If ``ṁ ∈ [lo, hi]`` on ``[a, b]`` (``lo ≤ 0 ≤ hi``), a visit to the
 other side deeper than ``ε`` and back takes at least ``(m(a) + ε)/(-lo)`` to go down and
@@ -58,6 +59,21 @@ mild violations of (1). (3) For a moving target, the target's own image velocity
 the push and at a wall contact, where the later end sees the larger speed).
 ``tests/test_guard_scan.py`` checks the ranges against the dense output's own velocity.
 
+*The wake margin* (margin ``2N + 2``, :attr:`GuardScan.wake` set) is 1-Lipschitz in the gaps
+``d = s - s_ego`` (the true features less those the controller expects from the arm's own
+motion), so its rate is at most ``max_r |ḋ_r|`` with
+
+    ḋ = (A - A_ego) q̇ + ∂s/∂t,      A_ego = L̂(s_ego, Z_ego) cĴ(q)
+
+(``s_ego`` is a static world point seen through the controller's chain and intrinsics:
+:meth:`~ebvs_hybrid.hybrid.wake.WakeWatch.jacobian`). ``ḋ`` is bounded as ``ṡ`` is, with
+``A - A_ego`` for ``A`` (its Bernstein range, the same widening and ``½ ‖ΔD‖ max ‖q̇‖`` pad,
+and ``|∂s/∂t|``) on the same parts of the step (the cuts of ``A``): assumption (1) for
+``A - A_ego`` holds where it holds for ``A`` and ``A_ego`` (while the margin is positive the
+believed points are within ``wake_px`` of the true ones, and ``A_ego`` changes as ``A`` does).
+Its affine pieces (:func:`wake_piece`) read the gaps as coordinates ``2N + r``. A segment
+with the wake armed is scanned step by step (``_scan_step``), as for a moving target.
+
 Not scanned: the depth, joint-limit, singularity and camera-retreat faults (checked at
 step ends by solve_ivp's events, as before). A step whose bisection needs more than
 ``BUDGET`` evaluations is accepted with a warning.
@@ -65,13 +81,13 @@ step ends by solve_ivp's events, as before). A step whose bisection needs more t
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
+from ebvs_hybrid.engines.continuous.brackets import excluded, first_bracket
 from ebvs_hybrid.engines.continuous.polynomials import (
     bernstein_abs_bound,
     bernstein_matrix,
@@ -89,58 +105,6 @@ MAX_SPLITS = 6
 BUDGET = 20_000  # margin evaluations per step before the scan gives up on it (with a warning)
 _EPS = np.finfo(float).eps
 _DT_TARGET = 1e-7  # s: one-sided difference step for a moving target's ∂s/∂t
-
-
-# ----------------------------------------------------------------------- the bracket
-def first_bracket(m, ta: float, fa: float, tb: float, fb: float, settled, budget: list):
-    """The first bracket ``(c, m(c), d, m(d))`` with ``m(c) ≥ 0 > m(d)`` such that no visit
-    of ``m`` below ``-ε`` lies in ``[ta, c]``, or None when ``[ta, tb]`` holds no such visit;
-    ``fa = m(ta) ≥ 0``, ``fb = m(tb)``.
-
-    ``settled(a, fa, b, fb)`` is the exclusion test on a piece (True: no visit deeper than
-    ``ε`` on ``[a, b]`` when ``fb ≥ 0``; none before the last sign change when ``fb < 0``).
-    Depth first, left half first; a piece too short to cut counts as settled.
-    ``budget[0]`` counts the evaluations left (shared by the caller's margins)."""
-    stack = [(ta, fa, tb, fb)]
-    while stack:
-        a, fa_, b, fb_ = stack.pop()
-        if b - a <= 16 * _EPS * max(1.0, abs(a), abs(b)) or settled(a, fa_, b, fb_):
-            if fb_ < 0:
-                return a, fa_, b, fb_
-            continue
-        if budget[0] <= 0:
-            warnings.warn(
-                f"guard scan: evaluation budget exhausted on [{ta:.9g}, {tb:.9g}] s; step accepted uncertified",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        budget[0] -= 1
-        mid = 0.5 * (a + b)
-        fm = m(mid)
-        if not np.isfinite(fm):
-            return None  # a non-finite state inside the step: the engine's own checks end the run
-        stack.append((mid, fm, b, fb_))
-        stack.append((a, fa_, mid, fm))
-    return None
-
-
-def excluded(fa: float, fb: float, lo: float, hi: float, eps: float, h: float) -> bool:
-    """The exclusion test with ``ṁ ∈ [lo, hi]`` on a piece of length ``h``, ``fa ≥ 0``.
-
-    Same side (``fb ≥ 0``): a visit below ``-ε`` needs ``(fa + ε)/(-lo)`` to get there and
-    ``(fb + ε)/hi`` to come back; impossible when the two exceed ``h`` (or when ``m`` is
-    monotone). A bracket (``fb < 0``): an earlier visit deeper than ``ε`` needs
-    ``(fa + ε + |fb|)/(-lo) + ε/hi > h``. With ``lo = -M``, ``hi = M`` this is
-    ``|fa| + |fb| + 2ε > M h``."""
-    down, up = max(-lo, 0.0), max(hi, 0.0)
-    if fb >= 0:
-        if down == 0.0 or up == 0.0:
-            return True
-        return (fa + eps) * up + (fb + eps) * down > h * down * up
-    if up == 0.0 or down == 0.0:
-        return True
-    return (fa + eps - fb) * up + eps * down > h * down * up
 
 
 # ----------------------------------------------------------------------- the margins
