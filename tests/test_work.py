@@ -99,3 +99,46 @@ def test_a_start_past_a_joint_limit_names_the_joint_its_value_and_limits():
     lo, hi = np.degrees(SC.robot.qlim[:, 3])
     assert msg.startswith("initial.q_deg[3]: got ") and repr(deg) in msg and "joint 4" in msg
     assert repr(float(lo)) in msg and repr(float(hi)) in msg and float(repr(deg)) > hi
+
+
+def test_an_event_camera_is_refused_by_a_sampled_batch_only():
+    from ebvs_hybrid.model.sensor import SensorModel
+
+    ev = load_scenario("paper-5.2").replace(sensor=SensorModel(kind="event-camera"))
+    check_work(ev, "sampled")  # the emulation, on a single run
+    check_work(ev, "continuous")  # the wake guard
+    check_work(ev, "continuous", batch=True)  # a continuous sweep's rows are single runs
+    with pytest.raises(ModelError, match="sensor.kind"):
+        check_work(ev, "sampled", batch=True)
+
+
+def test_a_continuous_sweep_with_the_event_camera(tmp_path):
+    from ebvs_hybrid.analysis import sweep as sweep_mod
+    from ebvs_hybrid.model.sensor import SensorModel
+    from ebvs_hybrid.scenario.definition import scenario_to_toml
+
+    sc = load_scenario("moving-target").replace(sensor=SensorModel(kind="event-camera"))
+    path = tmp_path / "moving-target-ev.toml"
+    path.write_text(scenario_to_toml(sc))
+    rows = sweep_mod.sweep(
+        str(path),
+        2,
+        0,
+        "predict",
+        tmp_path / "out.csv",
+        sweep_mod.LocalExecutor(1),
+        progress=False,
+        engine="continuous",
+    )
+    assert [r["outcome"] for r in rows] == ["converged", "converged"]  # woken by the push
+    blind = sweep_mod.sweep(
+        "moving-target",
+        2,
+        0,
+        "predict",
+        tmp_path / "frame.csv",
+        sweep_mod.LocalExecutor(1),
+        progress=False,
+        engine="continuous",
+    )
+    assert [r["outcome"] for r in blind] == ["local_minimum", "local_minimum"]  # the same starts, a frame camera

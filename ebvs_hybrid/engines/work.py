@@ -44,10 +44,15 @@ def available_bytes() -> int | None:
 
 def check_work(sc, engine: str, batch: bool = False) -> None:
     """Refuse a run of ``sc`` on ``engine`` whose frames or solver steps exceed the bounds,
-    and an event camera on a batch (the sampled engine emulates it on single runs, the
-    continuous engine's ideal sensor is its wake guard)."""
-    if sc.sensor.is_event_camera and batch:
-        raise ModelError("sensor.kind", sc.sensor.kind.value, "frame, or event-camera on single runs (not a batch)")
+    and an event camera on a sampled batch (the sampled engine emulates it on single runs; the
+    continuous engine's ideal sensor is its wake guard, on single runs and in sweeps, whose
+    continuous rows are single runs)."""
+    if sc.sensor.is_event_camera and batch and str(getattr(engine, "value", engine)) != "continuous":
+        raise ModelError(
+            "sensor.kind",
+            sc.sensor.kind.value,
+            "frame, or event-camera on single sampled runs and on the continuous engine (not a sampled batch)",
+        )
     k = frames(sc)
     if k > MAX_FRAMES:
         raise ModelError(
