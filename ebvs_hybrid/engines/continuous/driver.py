@@ -42,6 +42,13 @@ The pitfalls of solve_ivp's event handling (the own RK45 loop handles events as 
   changed by sign changes, so it stays consistent with the guards after a touch.
 - *Accumulating jumps* (Zeno) end the run: ``k`` jumps within ``Δt``.
 
+**The event camera** (``[sensor] kind = "event-camera"``): in a free OFF mode the model arms
+the ideal sensor at each segment's start (``model.arm``, :func:`~ebvs_hybrid.hybrid.wake.wake_watch`);
+its wake margin ``g_wake = wake_px - ‖s - s_ego‖∞`` is then one more terminal event and
+scanned margin, and its crossing the wake jump (:meth:`_Arc.wake`); a margin already
+negative where it is armed (at a lock's end) wakes at once. An armed segment is integrated
+by solve_ivp on either model (the fused RK45 step has no row for it).
+
 **Backends and integrators.** The numbers come from a *model*
 (:mod:`ebvs_hybrid.engines.continuous.models`): ``backend="reference"`` the automaton's
 numpy functions (every scenario and strategy), ``"compiled"`` one call of a compiled

@@ -91,7 +91,9 @@ def integrate_solve_ivp(model, spec: SegmentSpec) -> Segment:
     """One segment by ``solve_ivp`` with the guards as terminal events, then the certified
     scan of its dense output (module docstring)."""
     events = segment_events(model.values, spec.member, spec.t0, WATCHED_EXTRAS, spec.hysteresis)
-    if model.scan.wake is not None:  # the event camera's wake guard (armed by the driver)
+    if (
+        getattr(getattr(model, "scan", None), "wake", None) is not None
+    ):  # the event camera's wake guard (armed by the driver)
         events.append(wake_event(model, spec.t0))
     model.points.clear()
     sol = solve_ivp(
