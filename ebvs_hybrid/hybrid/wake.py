@@ -116,7 +116,7 @@ def wake_margin(ops, wake_px, s, s_ego):
     (sequences of the same length and order, e.g. ``u1, v1, u2, ...``): positive while the
     marks are where the controller believes them, negative is a wake.
 
-    >>> wake_margin(NUMPY, 4.0, [1.0, 5.0, 0.0], [0.0, 0.0, 0.0])
+    >>> float(wake_margin(NUMPY, 4.0, [1.0, 5.0, 0.0], [0.0, 0.0, 0.0]))
     -1.0
     """
     return wake_px - fmax_all(ops, [ops.fabs(a - b) for a, b in zip(s, s_ego)])
