@@ -14,6 +14,7 @@ Watched margins (positive on the side the discrete state says, a crossing when n
 
     m_(i,k) = g_(i,k) + h/2   (feature i inside region k)     m_(i,k) = h/2 - g_(i,k)   (outside)
     m_conv  = ‖s - s*‖∞ - tolerance                           m_border = min_i border_margin(s_i)
+    m_wake  = wake_px - ‖s - s_ego‖∞   (an event camera's armed OFF segment, :mod:`~ebvs_hybrid.hybrid.wake`)
 
 **The exclusion test.** If ``ṁ ∈ [lo, hi]`` on ``[a, b]`` (``lo ≤ 0 ≤ hi``), a visit to the
 other side deeper than ``ε`` and back takes at least ``(m(a) + ε)/(-lo)`` to go down and
@@ -60,6 +61,21 @@ mild violations of (1). (3) For a moving target, the target's own image velocity
 the push and at a wall contact, where the later end sees the larger speed).
 ``tests/test_guard_scan.py`` checks the ranges against the dense output's own velocity.
 
+*The wake margin* (margin ``2N + 2``, :attr:`GuardScan.wake` set) is 1-Lipschitz in the gaps
+``d = s - s_ego`` (the true features less those the controller expects from the arm's own
+motion), so its rate is at most ``max_r |ḋ_r|`` with
+
+    ḋ = (A - A_ego) q̇ + ∂s/∂t,      A_ego = L̂(s_ego, Z_ego) cĴ(q)
+
+(``s_ego`` is a static world point seen through the controller's chain and intrinsics:
+:meth:`~ebvs_hybrid.hybrid.wake.WakeWatch.jacobian`). ``ḋ`` is bounded as ``ṡ`` is, with
+``A - A_ego`` for ``A`` (its Bernstein range, the same widening and ``½ ‖ΔD‖ max ‖q̇‖`` pad,
+and ``|∂s/∂t|``) on the same parts of the step (the cuts of ``A``): assumption (1) for
+``A - A_ego`` holds where it holds for ``A`` and ``A_ego`` (while the margin is positive the
+believed points are within ``wake_px`` of the true ones, and ``A_ego`` changes as ``A`` does).
+Its affine pieces (:func:`wake_piece`) read the gaps as coordinates ``2N + r``. A segment
+with the wake armed is scanned step by step (``_scan_step``), as for a moving target.
+
 Not scanned: the depth, joint-limit, singularity and camera-retreat faults (checked at
 step ends by solve_ivp's events, as before). A step whose bisection needs more than
 ``BUDGET`` evaluations is accepted with a warning.
@@ -67,13 +83,13 @@ step ends by solve_ivp's events, as before). A step whose bisection needs more t
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
+from ebvs_hybrid.engines.continuous.brackets import excluded, first_bracket
 from ebvs_hybrid.engines.continuous.polynomials import (
     bernstein_abs_bound,
     bernstein_matrix,
@@ -91,58 +107,6 @@ MAX_SPLITS = 6
 BUDGET = 20_000  # margin evaluations per step before the scan gives up on it (with a warning)
 _EPS = np.finfo(float).eps
 _DT_TARGET = 1e-7  # s: one-sided difference step for a moving target's ∂s/∂t
-
-
-# ----------------------------------------------------------------------- the bracket
-def first_bracket(m, ta: float, fa: float, tb: float, fb: float, settled, budget: list):
-    """The first bracket ``(c, m(c), d, m(d))`` with ``m(c) ≥ 0 > m(d)`` such that no visit
-    of ``m`` below ``-ε`` lies in ``[ta, c]``, or None when ``[ta, tb]`` holds no such visit;
-    ``fa = m(ta) ≥ 0``, ``fb = m(tb)``.
-
-    ``settled(a, fa, b, fb)`` is the exclusion test on a piece (True: no visit deeper than
-    ``ε`` on ``[a, b]`` when ``fb ≥ 0``; none before the last sign change when ``fb < 0``).
-    Depth first, left half first; a piece too short to cut counts as settled.
-    ``budget[0]`` counts the evaluations left (shared by the caller's margins)."""
-    stack = [(ta, fa, tb, fb)]
-    while stack:
-        a, fa_, b, fb_ = stack.pop()
-        if b - a <= 16 * _EPS * max(1.0, abs(a), abs(b)) or settled(a, fa_, b, fb_):
-            if fb_ < 0:
-                return a, fa_, b, fb_
-            continue
-        if budget[0] <= 0:
-            warnings.warn(
-                f"guard scan: evaluation budget exhausted on [{ta:.9g}, {tb:.9g}] s; step accepted uncertified",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        budget[0] -= 1
-        mid = 0.5 * (a + b)
-        fm = m(mid)
-        if not np.isfinite(fm):
-            return None  # a non-finite state inside the step: the engine's own checks end the run
-        stack.append((mid, fm, b, fb_))
-        stack.append((a, fa_, mid, fm))
-    return None
-
-
-def excluded(fa: float, fb: float, lo: float, hi: float, eps: float, h: float) -> bool:
-    """The exclusion test with ``ṁ ∈ [lo, hi]`` on a piece of length ``h``, ``fa ≥ 0``.
-
-    Same side (``fb ≥ 0``): a visit below ``-ε`` needs ``(fa + ε)/(-lo)`` to get there and
-    ``(fb + ε)/hi`` to come back; impossible when the two exceed ``h`` (or when ``m`` is
-    monotone). A bracket (``fb < 0``): an earlier visit deeper than ``ε`` needs
-    ``(fa + ε + |fb|)/(-lo) + ε/hi > h``. With ``lo = -M``, ``hi = M`` this is
-    ``|fa| + |fb| + 2ε > M h``."""
-    down, up = max(-lo, 0.0), max(hi, 0.0)
-    if fb >= 0:
-        if down == 0.0 or up == 0.0:
-            return True
-        return (fa + eps) * up + (fb + eps) * down > h * down * up
-    if up == 0.0 or down == 0.0:
-        return True
-    return (fa + eps - fb) * up + eps * down > h * down * up
 
 
 # ----------------------------------------------------------------------- the margins
@@ -186,6 +150,13 @@ def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
     return out
 
 
+def wake_piece(n: int, wake_px: float):
+    """The wake margin as :func:`margin_pieces` gives the others: ``wake_px - max_r |d_r| =
+    min_r min(wake_px - d_r, wake_px + d_r)``, the gaps ``d`` read at coordinates ``2N + r``."""
+    rows = 2 * n + np.repeat(np.arange(2 * n), 2)
+    return (rows, np.tile([-1.0, 1.0], 2 * n), np.full(4 * n, float(wake_px)), True)
+
+
 def derivative_range(piece, xa: np.ndarray, xb: np.ndarray, lo: np.ndarray, hi: np.ndarray, h: float):
     """``[ṁ_lo, ṁ_hi]`` on a piece of length ``h`` for a margin given by ``piece`` (see
     :func:`margin_pieces`), the coordinates ``x`` at its ends and ``ẋ_r ∈ [lo_r, hi_r]``.
@@ -216,6 +187,7 @@ class ScanPoint:
     A: np.ndarray | None = None
     s_t: np.ndarray | None = None  # |∂s/∂t| (2N,), moving target only
     m: np.ndarray | None = None  # the watched margins (one segment, one membership)
+    Aw: np.ndarray | None = None  # A - A_ego, the wake margin's Jacobian (an armed segment only)
 
 
 class _StepRates:
@@ -281,6 +253,9 @@ class GuardScan:
         self.nq = sc.q0.shape[0]  # the joints: the state's first rows (the servo's rates follow, when a state)
         self.camera = sc.camera
         self._pieces_key: bytes | None = None
+        # The ideal event sensor of the segment (hybrid.wake.WakeWatch), armed by the model's
+        # arm(): the wake margin is then watched too, as margin 2N + 2.
+        self.wake: Any = None
 
     # indices
     @property
@@ -291,6 +266,10 @@ class GuardScan:
     def border_index(self) -> int:
         return 2 * self.n + 1
 
+    @property
+    def wake_index(self) -> int:
+        return 2 * self.n + 2
+
     @staticmethod
     def region_of(index: int) -> tuple[int, int]:
         return divmod(index, 2)
@@ -300,7 +279,32 @@ class GuardScan:
         if key != self._pieces_key:
             self._pieces = margin_pieces(self.aut.regions, member, self.half_h, self.aut.scenario.tolerance_px)
             self._pieces_key = key
-        return self._pieces
+        if self.wake is None:
+            return self._pieces
+        return [*self._pieces, wake_piece(self.n, self.wake.wake_px)]
+
+    def point_margins(self, member: np.ndarray, p: ScanPoint) -> np.ndarray:
+        """:meth:`margins` at the point ``p``, and the wake margin after them when armed."""
+        m = self.margins(member, p.obs)
+        if self.wake is None:
+            return m
+        pre = getattr(p.obs, "wake", None)  # the compiled model's points carry it
+        return np.append(m, self.wake.margin(p.obs.uv, p.y) if pre is None else pre)
+
+    def coordinates(self, p: ScanPoint) -> np.ndarray:
+        """What the margins' pieces read (:func:`margin_pieces`): ``u1, v1, u2, ...``, and
+        when armed the gaps ``d = s - s_ego`` in the same order after them."""
+        x = np.ravel(np.asarray(p.obs.uv).T)
+        if self.wake is None:
+            return x
+        pre = getattr(p.obs, "gap", None)  # the compiled model's points carry it
+        return np.concatenate([x, self.wake.gap(p.obs.uv, p.y) if pre is None else pre])
+
+    def wake_jacobian(self, p: ScanPoint) -> np.ndarray:
+        """``A - A_ego`` (2N × n): ``ḋ = (A - A_ego) q̇ + ∂s/∂t`` (:class:`~ebvs_hybrid.hybrid.wake.WakeWatch`)."""
+        if p.Aw is None:
+            p.Aw = self.jacobian(p) - self.wake.jacobian(p.y)
+        return p.Aw
 
     # margins and rates at one point
     def margins(self, member: np.ndarray, obs) -> np.ndarray:
@@ -347,9 +351,11 @@ class GuardScan:
         point,
         rates: _StepRates | None = None,
         splits: int = 0,
+        wrates: _StepRates | None = None,
     ) -> _StepRates:
         """The :class:`_StepRates` of ``[pa.t, pb.t]`` inside the step of ``interp``
-        (dense-output coefficients ``C``)."""
+        (dense-output coefficients ``C``); ``wrates``, when given, gets those of the wake
+        gaps ``ḋ`` on the same parts (``A - A_ego`` in place of ``A``)."""
         h = float(interp.t) - float(interp.t_old)
         rates = _StepRates(float(interp.t_old), h) if rates is None else rates
         A0, A1 = self.jacobian(pa), self.jacobian(pb)
@@ -359,22 +365,29 @@ class GuardScan:
             # A changes fast over this piece: cut it, with A evaluated at the cut.
             tm = 0.5 * (pa.t + pb.t)
             pm = point(tm, interp(tm))
-            self.step_rates(interp, C, pa, pm, point, rates, splits + 1)
-            return self.step_rates(interp, C, pm, pb, point, rates, splits + 1)
+            self.step_rates(interp, C, pa, pm, point, rates, splits + 1, wrates)
+            return self.step_rates(interp, C, pm, pb, point, rates, splits + 1, wrates)
         x0, x1 = (pa.t - interp.t_old) / h, (pb.t - interp.t_old) / h
         Dq = reparametrize(derivative_coefficients(C, h), x0, x1)
-        pad = 0.5 * nA * float(np.linalg.norm(bernstein_abs_bound(Dq)))
-        if self.plant.time_varying:
-            pad = pad + np.maximum(self.target_rate(pa), self.target_rate(pb))
-        rates.add(x0, x1, linear_times(A0, dA, Dq), SAFETY * np.broadcast_to(pad, (A0.shape[0],)))
+        qmax = float(np.linalg.norm(bernstein_abs_bound(Dq)))
+        s_t = np.maximum(self.target_rate(pa), self.target_rate(pb)) if self.plant.time_varying else 0.0
+        rates.add(x0, x1, linear_times(A0, dA, Dq), SAFETY * np.broadcast_to(0.5 * nA * qmax + s_t, (A0.shape[0],)))
+        if wrates is not None:  # the wake gaps: A - A_ego on the same parts, the target's own motion is s's alone
+            W0, W1 = self.wake_jacobian(pa), self.wake_jacobian(pb)
+            pad_w = 0.5 * float(np.linalg.norm(W1 - W0)) * qmax + s_t
+            wrates.add(x0, x1, linear_times(W0, W1 - W0, Dq), SAFETY * np.broadcast_to(pad_w, (W0.shape[0],)))
         return rates
 
     def margin_rates(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Per-margin bound on ``|ṁ|`` from the per-row ranges: feature i's ``‖ẋ_i‖∞`` for
-        its two regions, the largest over all features for convergence and border."""
+        its two regions, the largest over all features for convergence and border, and
+        (rows ``2N ..``, armed) the largest gap rate ``max_r |ḋ_r|`` for the wake margin."""
         rows = np.maximum(np.abs(lo), np.abs(hi))
-        feat = np.maximum(rows[0::2], rows[1::2])
-        return np.concatenate([np.repeat(feat, 2), [rows.max(), rows.max()]])
+        n2 = 2 * self.n
+        img, gaps = rows[:n2], rows[n2:]
+        feat = np.maximum(img[0::2], img[1::2])
+        out = np.concatenate([np.repeat(feat, 2), [img.max(), img.max()]])
+        return out if not gaps.size else np.append(out, gaps.max())
 
     # the scan of a segment
     def first_crossing(self, sol, member: np.ndarray, t0: float, point, light_point) -> Hit | None:
@@ -404,14 +417,23 @@ class GuardScan:
         compiled model's), instead of ``light_point`` and :meth:`margins`."""
         for p in (pa, pb):  # a step's end is the next one's start: computed once
             if p.m is None:
-                p.m = self.margins(member, p.obs)
+                p.m = self.point_margins(member, p)
         ma, mb = pa.m, pb.m
         if pa.t == t0:
             ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
         if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
             return None
-        rates = self.step_rates(interp, dense_coefficients(interp)[: self.nq], pa, pb, point)  # q's rows
-        lo, hi = rates.range()
+        wrates = None if self.wake is None else _StepRates(float(interp.t_old), float(interp.t) - float(interp.t_old))
+        rates = self.step_rates(interp, dense_coefficients(interp)[: self.nq], pa, pb, point, wrates=wrates)  # q's rows
+
+        def ranges(a=None, b=None):  # the rows' rate bounds, the gaps' after them when armed
+            lo, hi = rates.range(a, b)
+            if wrates is None:
+                return lo, hi
+            wlo, whi = wrates.range(a, b)
+            return np.concatenate([lo, wlo]), np.concatenate([hi, whi])
+
+        lo, hi = ranges()
         M = self.margin_rates(lo, hi)
         if not np.all(np.isfinite(M)):
             return None
@@ -420,7 +442,7 @@ class GuardScan:
         if settled.all():
             return None
         pieces = self.pieces(member)
-        memo: dict[float, tuple] = {pa.t: (ma, pa.obs.uv.T.ravel()), pb.t: (mb, pb.obs.uv.T.ravel())}
+        memo: dict[float, tuple] = {pa.t: (ma, self.coordinates(pa)), pb.t: (mb, self.coordinates(pb))}
 
         def at(t: float):
             v = memo.get(t)
@@ -428,10 +450,9 @@ class GuardScan:
                 m, x = margins_at(t)
                 v = memo[t] = (np.abs(m) if t == t0 else m, x)
             elif v is None:
-                obs = light_point(t, interp(t)).obs
-                uv = obs.uv
-                m = self.margins(member, obs)
-                v = memo[t] = (np.abs(m) if t == t0 else m, uv.T.ravel())
+                p = light_point(t, interp(t))
+                m = self.point_margins(member, p)
+                v = memo[t] = (np.abs(m) if t == t0 else m, self.coordinates(p))
             return v
 
         budget = [BUDGET]
@@ -441,7 +462,7 @@ class GuardScan:
 
             def settled_j(a, fa, b, fb, piece=piece):
                 # The refined test: ṁ's range from the pieces active on [a, b].
-                lo_ab, hi_ab = rates.range(a, b)
+                lo_ab, hi_ab = ranges(a, b)
                 d_lo, d_hi = derivative_range(piece, at(a)[1], at(b)[1], lo_ab, hi_ab, b - a)
                 return excluded(fa, fb, d_lo, d_hi, self.eps, b - a)
 
