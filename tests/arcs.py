@@ -113,3 +113,39 @@ def assert_same_arc(a, b, aut, tol: float = 1e-9, t_tol: float = 1e-6, px_tol: f
     assert gaps["t"] <= t_tol, gaps
     assert gaps["q"] <= tol and gaps["twist"] <= tol and gaps["features"] <= px_tol, gaps
     return gaps
+
+
+def assert_same_ends(a, b, tol: float = 1e-7):
+    """Same outcome, events (feature, region, direction, j, event flag), integer metrics and
+    mode times, and event times, final time, final joints and float metrics to ``tol``: two
+    arcs whose step sequences differ. On a moving target's C0 trajectory (the plate's pose
+    is linear between pymunk samples 1 ms apart) the RK45 error estimate of a step depends
+    on where its stages fall between the kinks, so a rounding difference in the flow moves
+    the step sizes by ~10× per step while ON's law sees the plate move: the reference
+    itself, started one ulp away, ends ~1e-9 s off (moving-target ibvs: 7e-10 s; the compiled
+    model 5e-9 s). The arcs then cannot be compared sample by sample (:func:`assert_same_arc`)."""
+    assert a.outcome == b.outcome, (a.outcome, b.outcome)
+    assert _events(a) == _events(b), (_events(a), _events(b))
+    np.testing.assert_allclose([c.t for c in a.crossings], [c.t for c in b.crossings], rtol=0, atol=tol)
+    assert abs(a.t_final - b.t_final) <= tol, (a.t_final, b.t_final)
+    np.testing.assert_allclose(a.q[-1], b.q[-1], rtol=0, atol=tol)
+    ma, mb = a.metrics, b.metrics
+    for k in _INT_METRICS:
+        assert ma[k] == mb[k], (k, ma[k], mb[k])
+    for k in ("final_error_px", "min_border_margin_px", "min_inter_event_time", "t_final"):
+        x, y = ma[k], mb[k]
+        assert (math.isnan(x) and math.isnan(y)) or abs(x - y) <= tol, (k, x, y)
+    for m, x in ma["time_in_mode"].items():
+        assert abs(x - mb["time_in_mode"][m]) <= tol, (m, x, mb["time_in_mode"][m])
+
+
+def assert_same_model(a, b, sc, aut):
+    """:func:`assert_same_arc`, or where ON's law sees a moving target's plate move
+    :func:`assert_same_ends` (the RK45 step control is then rounding-sensitive: its
+    docstring). ``sc``: the scenario both ran."""
+    m = sc.target_motion
+    if m is not None:
+        end = m.t_stop if m.t_stop is not None else sc.t_max
+        if np.any((np.asarray(a.t) > m.t_push) & (np.asarray(a.t) < end) & (np.asarray(a.mode) == "ON")):
+            return assert_same_ends(a, b)
+    return assert_same_arc(a, b, aut)

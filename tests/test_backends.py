@@ -16,10 +16,9 @@ from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import draw_perturbations
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
-from ebvs_hybrid.engines.sampled.compiled import CHECKED_FIELDS, MODELLED_FIELDS, CompiledBackend
+from ebvs_hybrid.engines.sampled.compiled import CompiledBackend
 from ebvs_hybrid.engines.sampled.driver import run_sampled
 from ebvs_hybrid.errors import ModelError
-from ebvs_hybrid.scenario.definition import Scenario
 
 FAST = ("compiled", "vm")
 CASES = [(n, s) for n in ("paper-5.1", "paper-5.2", "zeno-edge") for s in ("ibvs", "hold", "predict")]
@@ -189,13 +188,6 @@ def test_a_user_plugin_is_covered_by_its_flows_not_its_name():
     finally:
         REGISTRY.pop("hold-again")
         Strategy._members.pop("hold-again")
-
-
-def test_the_compiled_backend_knows_every_scenario_field():
-    """A new Scenario field must be declared modelled by the kernel or checked by its
-    coverage test (else a non-default value would silently run on the kernel)."""
-    fields = {f.name for f in dataclasses.fields(Scenario) if f.init}
-    assert fields == MODELLED_FIELDS | CHECKED_FIELDS and not (MODELLED_FIELDS & CHECKED_FIELDS)
 
 
 def test_the_compiled_margins_are_the_automatons_in_faults_order():

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from arcs import assert_same_arc
+from arcs import assert_same_arc, assert_same_model
 from helpers import random_starts
 
 import ebvs_hybrid
@@ -32,11 +32,6 @@ from ebvs_hybrid.servo.uncertainty import Uncertainty
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge", "moving-target")
 STRATEGIES = ("ibvs", "hold", "predict", "odometry", "predict-fov")
-COVERED = {
-    (s, st)
-    for s in ("paper-5.1", "paper-5.2", "zeno-edge")
-    for st in ("ibvs", "hold", "predict", "odometry", "predict-fov")
-}
 
 
 def _runs(sc, st):
@@ -56,21 +51,40 @@ def test_every_shipped_scenario_and_strategy(name, strategy):
     ref = run_continuous(sc, strategy, backend="reference")
     # The engine's own RK45 loop is solve_ivp's integrator, on any model.
     assert_same_arc(ref, run_continuous(sc, strategy, backend="reference", integrator="rk45"), aut)
-    if (name, strategy) in COVERED:
-        assert why_not(sc, strategy) is None
-        fast, ivp = (
-            run_continuous(sc, strategy),
-            run_continuous(sc, strategy, backend="compiled", integrator="solve_ivp"),
-        )
-        assert_same_arc(ref, fast, aut)
-        assert_same_arc(ivp, fast, aut)
-    else:
-        assert why_not(sc, strategy) is not None
-        auto = run_continuous(sc, strategy)
-        assert np.array_equal(auto.q, ref.q) and auto.crossings == ref.crossings  # auto is the reference
-        with pytest.raises(ModelError, match=r"^backend: ") as exc:
-            run_continuous(sc, strategy, backend="compiled")
-        assert len(str(exc.value).splitlines()) == 1
+    assert why_not(sc, strategy) is None
+    fast, ivp = (
+        run_continuous(sc, strategy),
+        run_continuous(sc, strategy, backend="compiled", integrator="solve_ivp"),
+    )
+    assert_same_model(ref, fast, sc, aut)
+    assert_same_model(ivp, fast, sc, aut)
+
+
+# coverage_count's options on the moving target, each with the strategies that read it (one
+# compiled kernel per flow, path and smoothing: five in all, three shared with the test above)
+MOVING_OPTIONS = [
+    (st, {})
+    for st in REGISTRY
+    if st not in STRATEGIES  # the trigger rules (ibvs & co. above)
+] + [
+    ("hold", {"hold_frame": "camera"}),
+    ("ibvs", {"hold_frame": "camera"}),
+    ("predict", {"prediction_path": "camera-line"}),
+    ("hold", {"smooth_mu": 10.0}),
+    ("periodic", {"delay_s": 0.04}),
+    ("self-triggered", {"delay_s": 0.04}),
+]
+
+
+@pytest.mark.parametrize("strategy, change", MOVING_OPTIONS, ids=[f"{s}-{list(c) or ''}" for s, c in MOVING_OPTIONS])
+def test_the_moving_target_with_every_strategy_and_option(strategy, change):
+    """The compiled model on the moving target (its plate's pose an input at each evaluation
+    time: flow_kernel.target_slot) with the strategies and options of
+    analysis/coverage_count.py not run above, to t = 1.5 s (the plate stops at 0.34 s)."""
+    sc = ebvs_hybrid.load_scenario("moving-target").replace(t_max=1.5, **change)
+    assert why_not(sc, strategy) is None
+    ref = run_continuous(sc, strategy, backend="reference")
+    assert_same_model(ref, run_continuous(sc, strategy, backend="compiled"), sc, Automaton(sc, strategy))
 
 
 STARTS = [(name, i) for name in ("paper-5.1", "paper-5.2") for i in range(10)]

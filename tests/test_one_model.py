@@ -85,6 +85,8 @@ def _perturbed(name, f):
         return lambda ops, links, cMe, q, wP: (lambda P: ([P[0][0] + 2e-3, *P[0][1:]], P[1], P[2]))(
             f(ops, links, cMe, q, wP)
         )
+    if name == "target pose":
+        return lambda ops, R0, p0, x, y, theta: f(ops, R0, p0, mul(1.5, x), mul(1.5, y), theta)
     if name == "held twist":
         return lambda cRw, c_pe, v_e: _scale(f(cRw, c_pe, v_e), 0.85)
     if name == "guards":
@@ -109,6 +111,7 @@ RUNS = {
     "odometry prediction": ("paper-5.1", "odometry", ("sampled", "continuous")),
     "planned path": ("paper-5.1", "predict-fov", ("sampled", "continuous")),
     "membership": ("paper-5.1", "hold", ("sampled",)),
+    "target pose": ("moving-target", "ibvs", ("sampled", "continuous")),  # ON while the plate slides
 }
 DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
 

@@ -77,6 +77,12 @@ PIECES = (
         "odometry_points",
     ),
     Piece(
+        "target pose",
+        "wMo(t) = wMo0 transl(x, y, 0) Rz(θ) of the pushed plate's planar pose (a moving target)",
+        "ebvs_hybrid.model.moving_target",
+        "target_pose",
+    ),
+    Piece(
         "held twist",
         "the camera twist of a flange twist held in the base frame",
         "ebvs_hybrid.model.geometry",

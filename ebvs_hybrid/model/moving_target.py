@@ -59,9 +59,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.jit.ops import NUMPY, add, mul
 from ebvs_hybrid.model.model_files import Fields
 
-__all__ = ["build_motion", "parse_spec", "simulate_plate", "MotionSpec", "WallSpec", "PlateTrajectory", "TargetMotion"]
+__all__ = [
+    "build_motion",
+    "parse_spec",
+    "simulate_plate",
+    "target_pose",
+    "MotionSpec",
+    "WallSpec",
+    "PlateTrajectory",
+    "TargetMotion",
+]
 
 FIELD = "target.motion"
 WALL_RADIUS_M = 0.005  # half the wall's thickness
@@ -240,19 +250,32 @@ def simulate_plate(ms: MotionSpec, t_max: float) -> PlateTrajectory:
     return out
 
 
-def planar(x: float, y: float, theta: float) -> np.ndarray:
-    """``transl(x, y, 0) · Rz(θ)`` as a 4×4 matrix."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+def target_pose(ops, R0, p0, x, y, theta):
+    """The target's pose ``wMo = wMo0 · transl(x, y, 0) · Rz(θ)`` as ``(R rows, p)`` from the
+    rest pose ``wMo0 = [R0, p0]`` and the plate's planar pose ``(x, y, θ)`` (the one definition
+    of a moving target's pose: the reference's :meth:`TargetMotion.wMo` and the flow kernel's
+    world points, :mod:`~ebvs_hybrid.engines.codegen.flow_kernel`)::
+
+        R = R0 Rz(θ),   p = R0 [x, y, 0]ᵀ + p0
+
+    >>> R, p = target_pose(NUMPY, ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (0.0, 0.0, 1.0), 0.1, 0.0, 0.0)
+    >>> [float(x) for x in p], [float(x) for x in R[0]]
+    ([0.1, 0.0, 1.0], [1.0, 0.0, 0.0])
+    """
+    c, s = ops.cos(theta), ops.sin(theta)
+    R = [[add(mul(r[0], c), mul(r[1], s)), add(mul(r[0], -s), mul(r[1], c)), r[2]] for r in R0]
+    p = [add(add(mul(r[0], x), mul(r[1], y)), p0[i]) for i, r in enumerate(R0)]
+    return R, p
 
 
 class TargetMotion:
-    """The target's pose over time: ``wMo(t) = wMo0 · planar(x(t), y(t), θ(t))``."""
+    """The target's pose over time: ``wMo(t) = wMo0 · transl(x(t), y(t), 0) · Rz(θ(t))`` (:func:`target_pose`)."""
 
     def __init__(self, spec: MotionSpec, wMo0: np.ndarray, trajectory: PlateTrajectory):
         self.spec = spec
         self.wMo0 = np.array(wMo0, dtype=float)
         self.trajectory = trajectory
+        self.rest = (tuple(map(tuple, self.wMo0[:3, :3].tolist())), tuple(self.wMo0[:3, 3].tolist()))  # (R0, p0)
 
     @property
     def t_push(self) -> float:
@@ -269,9 +292,13 @@ class TargetMotion:
         return x, y, th
 
     def wMo(self, t: float) -> np.ndarray:
+        """The target's pose at ``t`` (:func:`target_pose` of the plate's :meth:`planar` pose)."""
         if t <= self.spec.push_time:
             return self.wMo0
-        return self.wMo0 @ planar(*self.planar(t))
+        R, p = target_pose(NUMPY, *self.rest, *self.planar(t))
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = R, p
+        return out
 
     def bounces(self) -> list[float]:
         """Times at which the plate's velocity towards the wall reversed."""

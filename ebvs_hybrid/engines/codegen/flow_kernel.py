@@ -57,8 +57,9 @@ from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
 from ebvs_hybrid.hybrid import regions
+from ebvs_hybrid.hybrid.strategies.base import Flow
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
-from ebvs_hybrid.model import geometry, robot
+from ebvs_hybrid.model import geometry, moving_target, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
@@ -74,6 +75,9 @@ __all__ = [
     "MODE_LAYOUT",
     "MODE_SIZE",
     "mode_size",
+    "target_slot",
+    "dense_size",
+    "TARGET_SLOTS",
     "N_EXTRAS",
     "SIGMA_DLS",
 ]
@@ -97,11 +101,30 @@ MODE_LAYOUT = {
 MODE_SIZE = 44  # and after it the inputs of the flow a spec has (mode_size)
 
 
+TARGET_SLOTS = 7  # a moving target's plate poses: at the point's t, the step's six stage times and its end
+
+
+def _target_at(spec) -> int:
+    """Where the moving target's plate poses start in the mode vector (after the flow's inputs)."""
+    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0) + (6 * (spec.planned + 1) if spec.planned else 0)
+
+
 def mode_size(spec) -> int:
     """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
     flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
-    ``6(K + 1)`` (its waypoints ``δ_k`` row by row)."""
-    return MODE_SIZE + (3 * spec.npts if spec.odometry else 0) + (6 * (spec.planned + 1) if spec.planned else 0)
+    ``6(K + 1)`` (its waypoints ``δ_k`` row by row), with a moving target ``3`` ×
+    :data:`TARGET_SLOTS` (the plate's planar pose ``(x, y, θ)`` at each evaluation time,
+    :func:`target_slot`)."""
+    return _target_at(spec) + (3 * TARGET_SLOTS if spec.target0 is not None else 0)
+
+
+def target_slot(spec, slot: int) -> slice:
+    """Where the plate's pose ``(x, y, θ)`` of evaluation ``slot`` sits in the mode vector of a
+    spec with a moving target: slot 0 the ``point`` function's time ``t``, slots 1..5 the
+    step's stage times ``t + c_s h``, slot 6 its end ``t + h`` (written by the caller before
+    each call, from :meth:`~ebvs_hybrid.model.moving_target.TargetMotion.planar`)."""
+    at = _target_at(spec) + 3 * slot
+    return slice(at, at + 3)
 
 
 POINT_OUTPUTS = (
@@ -148,6 +171,7 @@ class ContinuousSpec:
     saturation: str | None = None  # "scale" | "clip" when the limits are on, None: the ideal arm
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
     planned: int = 0  # K of the planned path (predict-fov): the line bent by m's waypoints; 0: the straight one
+    target0: tuple | None = None  # (R rows, p) of a moving target's rest pose wMo0 (its plate's pose in m); None: P_w
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -161,6 +185,7 @@ class ContinuousSpec:
 
         links = robot.link_table(sc.robot.dh)
         cMe, cam = sm.inv(sc.eMc), sc.camera
+        straight = Flow.STRAIGHT_PATH in aut.plugin.flows()
         return cls(
             links=links,
             cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())),
@@ -177,9 +202,10 @@ class ContinuousSpec:
             L_star=rows(law._L_star),
             L_star_pinv=rows(law._L_star_pinv),
             z_min=float(Z_MIN),
-            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+            # what the strategy's flows never read is left at its default (one kernel for all)
+            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)) if straight else "seed",
             adaptive=None if law.adaptive is None else law.adaptive.constants,
-            smooth_mu=float(sc.smooth_mu),
+            smooth_mu=float(sc.smooth_mu) if aut.off_mode is not None else 0.0,
             cam_model=None
             if aut.camera_model is cam
             else (
@@ -195,6 +221,7 @@ class ContinuousSpec:
             **kp.actuator_fields(sc),
             odometry=odometry_flow(aut),
             planned=planned_waypoints(aut),
+            target0=None if sc.target_motion is None else sc.target_motion.rest,
         )
 
     @property
@@ -219,6 +246,15 @@ class ContinuousSpec:
 
 
 # ------------------------------------------------------------------------ flow and point
+def _world_points(ops, spec, plate):
+    """The target's points in the world frame: the constants ``P_w``, or for a moving target
+    ``wMo(t) P_o`` with ``wMo(t)`` :func:`~ebvs_hybrid.model.moving_target.target_pose` of the
+    plate's pose ``plate = (x, y, θ)`` at the evaluation's time."""
+    if spec.target0 is None:
+        return spec.P_w
+    return kp.transform(*moving_target.target_pose(ops, *spec.target0, *plate), spec.P_o)
+
+
 def _predicted_points(ops, spec, t, q, m):
     """The camera-frame points of the law where ``pred`` is set: the straight path's at ``α =
     1 - exp(-max(t - t_0, 0)/β)`` (OFF_PREDICT), or with the spec's ``odometry`` those of the
@@ -238,13 +274,15 @@ def _predicted_points(ops, spec, t, q, m):
     return path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
 
 
-def flow_math(ops, spec, t, q, m) -> dict:
+def flow_math(ops, spec, t, q, m, slot: int = 0) -> dict:
     """The flow at ``(t, q)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it computed on
-    the way (kinematics, true image)."""
+    the way (kinematics, true image); ``slot``: which of a moving target's plate poses in
+    ``m`` is the one at ``t`` (:func:`target_slot`)."""
     L = MODE_LAYOUT
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = kp.transform(R, p, spec.P_w)
+    plate = m[target_slot(spec, slot)] if spec.target0 is not None else None
+    X, Y, Z = kp.transform(R, p, _world_points(ops, spec, plate))
     u, v = kp.project(spec.cam, X, Y, Z)
     Xp, Yp, Zp = _predicted_points(ops, spec, t, q, m)
     up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
@@ -298,9 +336,9 @@ def _image_values(ops, spec, u, v):
     return guards, fmax_all(ops, errs), fmin_all(ops, border)
 
 
-def point_math(ops, spec, t, q, m) -> dict:
+def point_math(ops, spec, t, q, m, slot: int = 0) -> dict:
     """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
-    f = flow_math(ops, spec, t, q, m)
+    f = flow_math(ops, spec, t, q, m, slot)
     u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
     guards, err, border = _image_values(ops, spec, u, v)
     lo, hi = spec.qlim
@@ -324,21 +362,28 @@ def point_math(ops, spec, t, q, m) -> dict:
 
 def dense_math(ops, spec, din) -> list:
     """The scan's margins on a step's dense output: ``din = [x, h, h/2 (hysteresis), y_a
-    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]``, ``y(x) = y_a + h Σ_j
+    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]`` and with a moving target
+    the plate's pose ``(x, y, θ)`` at the time of ``x``, ``y(x) = y_a + h Σ_j
     Q_j x^(j+1)`` (scipy's ``RkDenseOutput``), then ``[side · g + h/2 (2N), ‖s - s*‖∞ - tol,
     border margin, u1, v1, u2, v2, ...]``."""
     n, N = spec.n, spec.npts
     x, h, hh = din[0], din[1], din[2]
     y0, Q, side = din[3 : 3 + n], din[3 + n : 3 + 5 * n], din[3 + 5 * n : 3 + 5 * n + 2 * N]
+    plate = din[3 + 5 * n + 2 * N : 3 + 5 * n + 2 * N + 3]
     p = [x, x * x]
     p += [p[1] * x, p[1] * x * x]
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = kp.transform(R, pw, spec.P_w)
+    X, Y, Z = kp.transform(R, pw, _world_points(ops, spec, plate))
     u, v = kp.project(spec.cam, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)
     margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
     return margins + [c for j in range(N) for c in (u[j], v[j])]
+
+
+def dense_size(spec) -> int:
+    """The length of :func:`dense_math`'s input ``din``."""
+    return 3 + 5 * spec.n + 2 * spec.npts + (3 if spec.target0 is not None else 0)
 
 
 def row_layout(n: int, N: int) -> dict:
@@ -381,11 +426,11 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
     cert = 1.0
     for s in range(1, len(C)):
         dy = [mul(dot([A[s][j] for j in range(s)], [K[j][i] for j in range(s)]), h) for i in range(n)]
-        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m)
+        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m, s)
         K.append(fs["qd"])
         cert = ops.and_(cert, fs["cert"])
     y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(n)]
-    pt = point_math(ops, spec, t + h, y_new, m)
+    pt = point_math(ops, spec, t + h, y_new, m, TARGET_SLOTS - 1)
     K.append(pt["qd"])
     cert = ops.and_(cert, pt["cert"])
     rtol, atol = par[0], par[1]

@@ -25,6 +25,7 @@ from ebvs_hybrid.engines.codegen.flow_kernel import (
     STEP_OUTPUTS,
     ContinuousSpec,
     dense_math,
+    dense_size,
     mode_size,
     point_math,
     row_layout,
@@ -124,7 +125,7 @@ def trace(spec: ContinuousSpec):
         list(STEP_OUTPUTS),
         {"cse": True},
     )
-    din = ca.SX.sym("din", 3 + 5 * n + 2 * N)
+    din = ca.SX.sym("din", dense_size(spec))
     dense = ca.Function("ebvs_cdense", [din], [vec(dense_math(ops, spec, el(din)))], ["din"], ["dout"], {"cse": True})
     return point, step, dense
 

@@ -12,8 +12,6 @@ True
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
@@ -25,59 +23,20 @@ __all__ = ["BACKENDS", "select_model", "why_not"]
 
 BACKENDS = ("auto", "reference", "compiled")
 
+
 # ----------------------------------------------------------------------- coverage
-_HANDLED = {
-    "name",
-    "robot",
-    "camera",
-    "eMc",
-    "s_star",
-    "Z_star",
-    "q_star",
-    "q0",
-    "band_px",
-    "square_px",
-    "lam",
-    "frame_period",
-    "interaction",
-    "beta",
-    "tolerance_px",
-    "t_max",
-    "zeno_jumps",
-    "zeno_window",
-    "max_step",
-    "guard_resolution_px",
-    "min_dwell",
-    "hysteresis_px",
-    "joint_sigma_deg",
-    "description",
-    "strategy",
-    "engine",  # which engine runs it: the caller's choice, not the dynamics
-    "hold_frame",
-    "prediction_path",
-    "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the flow kernel
-    "uncertainty",  # the spec's focal and depth errors (uncertainty_not_covered: the rest)
-    "smooth_mu",  # the spec's μ, the mode vector's t_s and offset: control.smoothed_twist
-    "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
-    "saturation",
-    "specs",  # read from the finished arc, never by the dynamics
-    # the driver's, for every model (image_clock.py): a trigger rule's image instants and the
-    # delayed activations of its held commands (refused for any other strategy, on every model)
-    "image_every",
-    "sigma",
-    "trigger_safety",
-    "delay_s",
-    "processing_s",
-    "processing_px_s",
-    "roi_margin_px",
-}
-
-
 def why_not(scenario, strategy) -> str | None:
-    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: a
-    plug-in whose flows the kernel lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`),
-    or a scenario field the kernel does not model away from its default (the nominal
-    controller model, a static target)."""
+    """None when the compiled model covers ``scenario`` with ``strategy``, else why not: what
+    the flow kernel cannot model. That is a plug-in whose flows the kernel lacks
+    (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), a robot whose joints
+    are not its DH rows, the controller's beliefs it does not take
+    (:func:`~ebvs_hybrid.engines.compiled_coverage.uncertainty_not_covered`) and an event camera.
+    Every other scenario field is covered by construction: the kernel's spec reads the
+    dynamics' constants from the scenario (:meth:`ContinuousSpec.from_automaton
+    <ebvs_hybrid.engines.codegen.flow_kernel.ContinuousSpec.from_automaton>`: a moving target's
+    rest pose, its plate's pose an input at each evaluation time), the driver owns the rest
+    for every model; ``tests/test_coverage_fields.py`` moves each field off its value and holds the
+    two models together."""
     why = strategy_not_covered(strategy)
     if why is not None:
         return why
@@ -86,21 +45,8 @@ def why_not(scenario, strategy) -> str | None:
     why = uncertainty_not_covered(scenario.uncertainty, "continuous")
     if why is not None:
         return why
-    for f in dataclasses.fields(scenario):
-        if not f.init or f.name in _HANDLED:
-            continue
-        default = (
-            f.default
-            if f.default is not dataclasses.MISSING
-            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
-        )
-        val = getattr(scenario, f.name)
-        try:
-            same = default is not dataclasses.MISSING and not isinstance(val, np.ndarray) and bool(val == default)
-        except Exception:
-            same = False
-        if not same:
-            return f"scenario field {f.name} is not at its default"
+    if scenario.sensor.is_event_camera:
+        return "an event camera (sensor.kind) on the continuous engine"
     return None
 
 

@@ -20,9 +20,10 @@ by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 from __future__ import annotations
 
 import numpy as np
+from scipy.integrate import RK45
 
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, TARGET_SLOTS, ContinuousSpec, target_slot
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
@@ -52,6 +53,10 @@ class CompiledModel:
         self.d = None
         self._key = None
         self._pp: dict = {}  # id(predictor) -> (predictor, its path parameters)
+        self.motion = aut.plant.motion  # a moving target's TargetMotion (its plate's pose at each time), or None
+        if self.motion is not None:
+            spec = self.kern.spec
+            self._slots = [target_slot(spec, k) for k in range(TARGET_SLOTS)]
 
     @property
     def reached(self) -> float:
@@ -81,9 +86,12 @@ class CompiledModel:
                 hit = self._pp[id(pred)] = (pred, pred.params)
             m[L["pred"]], m[L["pp"]], m[L["beta"]], m[L["t0"]] = 1.0, hit[1], pred.beta, d.pred_t0
             if self.kern.spec.planned:  # a FovPredictor: the waypoints of its plan
-                m[MODE_SIZE:] = pred.delta.ravel()
+                m[MODE_SIZE : MODE_SIZE + pred.delta.size] = pred.delta.ravel()
         elif d.mode is Mode.OFF_ODOMETRY:  # the law on the odometry prediction of the estimate
-            m[L["pred"]], m[MODE_SIZE:] = 1.0, odometry.world_points(d.wMo_est, self.sc.P_o).ravel()
+            m[L["pred"]], m[MODE_SIZE : MODE_SIZE + self.sc.P_o.size] = (
+                1.0,
+                odometry.world_points(d.wMo_est, self.sc.P_o).ravel(),
+            )
         elif d.mode is Mode.ON and d.v_offset is not None:  # after a smoothed switch (Automaton.command)
             m[L["ts"]], m[L["vo"]] = d.t_entry, d.v_offset
         self._key = None
@@ -97,9 +105,29 @@ class CompiledModel:
         if key != self._key or k.owner is not self:
             k.t[0] = t
             k.q[:] = y
+            if self.motion is not None:
+                k.m[self._slots[0]] = self.motion.planar(t)
             k.point()
             self._key, k.owner = key, self
         return k.p
+
+    def step(self, t: float, h: float) -> np.ndarray:
+        """The kernel's fused RK45 step from ``t`` by ``h`` (its inputs ``prev``, ``par``, ... set
+        by the caller): a moving target's plate poses at the stage times ``t + c_s h`` (as
+        :func:`~ebvs_hybrid.engines.continuous.rk45.python_step` computes them) and at ``t + h``
+        written first; its ``ctl`` output."""
+        k = self.kern
+        k.s_in["t"][0], k.s_in["h"][0] = t, h
+        if self.motion is not None:
+            for slot, c in zip(self._slots[1:], RK45.C[1:]):
+                k.m[slot] = self.motion.planar(t + c * h)
+            k.m[self._slots[-1]] = self.motion.planar(t + h)
+        k.step()
+        return k.s_out["ctl"]
+
+    def plate(self, t: float):
+        """A moving target's plate pose ``(x, y, θ)`` at ``t`` (the kernel's dense input), or None."""
+        return None if self.motion is None else self.motion.planar(t)
 
     def _certified(self, p) -> bool:
         f = p["flags"]

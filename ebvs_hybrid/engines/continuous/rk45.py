@@ -200,9 +200,7 @@ class _Loop:
             h_abs = abs(h)
             cert = False
             if kern is not None:
-                kern.s_in["t"][0], kern.s_in["h"][0] = t, h
-                kern.step()
-                ctl = kern.s_out["ctl"]
+                ctl = model.step(t, h)
                 err, cert, active = ctl[0], ctl[1], ctl[2]
                 if cert:
                     model.reached = max(model.reached, t + h)
@@ -380,8 +378,9 @@ class _MarginsAt:
         din = self.din = np.empty_like(kern.din)
         din[1], din[2] = interp.h, lp.model.scan.half_h
         din[3 : 3 + n], din[3 + n : 3 + 5 * n] = interp.y_old, interp.Q.ravel()
-        din[3 + 5 * n :] = np.where(lp.inside, 1.0, -1.0)
+        din[3 + 5 * n : 3 + 5 * n + lp.inside.size] = np.where(lp.inside, 1.0, -1.0)
         self.t_old, self.h = interp.t_old, interp.h
+        self.plate = lp.model.plate  # a moving target's plate pose at t (the last three inputs), or None
 
     def _eval(self, t: float):
         kern = self.kern
@@ -389,6 +388,9 @@ class _MarginsAt:
             kern.din[:] = self.din
             kern.dense_owner = self
         kern.din[0] = (t - self.t_old) / self.h
+        plate = self.plate(t)
+        if plate is not None:
+            kern.din[-3:] = plate
         kern.dense()
         return kern.dout
 

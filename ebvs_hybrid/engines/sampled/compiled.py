@@ -45,67 +45,13 @@ _MARGINS = slice(Flag.M_Z, Flag.M_RETREAT + 1)
 _PARTIAL = {_O[k] for k in ("s_ctrl", "z_ctrl", "Pc", "J")}  # written only where needed unless full
 
 
-# Scenario fields the kernel and the driver model, and those _why_not checks.
-MODELLED_FIELDS = frozenset(
-    {
-        "name",
-        "description",
-        "strategy",
-        "engine",  # which engine runs it: the caller's choice, not the dynamics
-        "robot",
-        "camera",
-        "eMc",
-        "s_star",
-        "Z_star",
-        "q_star",
-        "q0",
-        "band_px",
-        "square_px",
-        "lam",
-        "frame_period",
-        "interaction",
-        "beta",
-        "tolerance_px",
-        "t_max",
-        "zeno_jumps",
-        "zeno_window",
-        "min_dwell",
-        "hysteresis_px",
-        "hold_frame",
-        "prediction_path",
-        "target_motion_spec",  # wMo(t) P_o: the input pw, each frame (the continuous engine refuses it)
-        "smooth_mu",  # the spec's μ, the input sm (t, t_s, offset): control.smoothed_twist
-        "adaptive_gain",  # the spec's (k0, k∞, k'0): control.law_gain in the kernel
-        "sensor",  # the single-run driver's event camera between frames (engines/sampled/event_sensor.py)
-        "limits",  # the spec's qd_max and saturation: kernel_parts.actuate
-        "saturation",
-        # not the frame's: the draws, the continuous engine, the STL specs checked after the run
-        "joint_sigma_deg",
-        "max_step",
-        "guard_resolution_px",
-        "specs",
-        # the drivers', for every backend: the trigger rules' image clock (the sampler) and
-        # the command delay (the single-run driver's queue of commands, servo/latency.py)
-        "image_every",
-        "sigma",
-        "trigger_safety",
-        "delay_s",
-        "processing_s",
-        "processing_px_s",
-        "roi_margin_px",
-    }
-)
-CHECKED_FIELDS = frozenset(
-    {
-        "uncertainty",
-    }
-)
-
-
 def _why_not(scenario, strategy) -> str | None:
     """What the kernel does not model in this run (None: it covers it): a strategy whose
-    flows it lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), or a
-    scenario option."""
+    flows it lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), a
+    robot whose joints are not its DH rows, or the controller's beliefs it does not take
+    (:func:`~ebvs_hybrid.engines.compiled_coverage.uncertainty_not_covered`). Every other
+    scenario field is covered by construction (the kernel spec's constants, its per-frame
+    inputs, or the drivers'): ``tests/test_coverage_fields.py`` moves each off its value."""
     try:
         import casadi  # noqa: F401
     except ImportError:
