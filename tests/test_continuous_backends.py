@@ -206,15 +206,16 @@ def test_a_plugin_with_a_builtin_flow_is_compiled(half_hold, paper51):
     assert_same_arc(ref, run_continuous(sc, "half-hold", backend="compiled"), Automaton(sc, "half-hold"))
 
 
-@pytest.mark.parametrize(
-    "change",
-    [dict(uncertainty=Uncertainty(pixel_noise_px=0.5))],
-)
-def test_what_the_kernel_does_not_model_runs_on_the_reference(paper51, change):
-    sc = paper51.replace(**change)
-    assert why_not(sc, "hold") is not None
-    with pytest.raises(ModelError, match=r"^backend: "):
-        run_continuous(sc, "hold", backend="compiled")
+@pytest.mark.parametrize("strategy", ["ibvs", "hold"])
+def test_pixel_noise(paper51, strategy):
+    """Each frame's draw (FrameNoise, piecewise constant in t) an input at each evaluation
+    time (flow_kernel.noise_slot): the stages on either side of a frame boundary see the
+    draws the reference sees, so the arcs agree sample by sample."""
+    sc = paper51.replace(uncertainty=Uncertainty(pixel_noise_px=0.5), t_max=0.6)
+    assert why_not(sc, strategy) is None
+    ref = run_continuous(sc, strategy, backend="reference")
+    assert_same_arc(ref, run_continuous(sc, strategy, backend="compiled"), Automaton(sc, strategy))
+    assert not np.array_equal(ref.q, run_continuous(paper51.replace(t_max=0.6), strategy, backend="reference").q)
 
 
 def test_bad_backend_and_integrator(paper51):

@@ -2,12 +2,12 @@
 compiled and the reference backends of both engines (no whitelist of fields decides it).
 
 ``why_not`` of each engine names only what its kernel cannot model (a plug-in's own flow, a
-robot whose joints are not its DH rows, pixel noise and an event camera on the continuous
-engine). Everything else is the kernel spec's constants, read from the scenario, or the
-drivers'. This file guards that against drift without a list of handled fields: it takes
+robot whose joints are not its DH rows; on the continuous engine an event camera, which the
+engine refuses on every backend). Everything else is the kernel spec's constants, read from
+the scenario, its time-varying inputs, or the drivers'. This file guards that against drift without a list of handled fields: it takes
 every init field of :class:`~ebvs_hybrid.scenario.definition.Scenario` (``dataclasses.fields``:
 a new field is in it the day it is added), gives it another valid value (the scalar ones from
-their :data:`~ebvs_hybrid.scenario.fields.FIELDS` spec, the others from :data:`OTHER`, which a
+their :data:`~ebvs_hybrid.scenario.fields.FIELDS` spec, the others from :func:`_other`, which a
 new non-scalar field must join) and checks:
 
 - on the sampled engine, field by field: the compiled run equals the reference run, and
@@ -83,7 +83,7 @@ def _scalar(spec, sc):
     if spec.kind is bool:
         candidates = [not base]
     elif isinstance(spec.kind, type) and issubclass(spec.kind, enum.Enum):
-        candidates = [m for m in spec.kind if m != base]
+        candidates = [m for m in reversed(spec.kind) if m != base]  # the last: "mean" reads the depths
     elif base is None or base == 0:
         candidates = [0.02, 1.0, 0.5 * spec.bounds(sc)[1] if spec.bounds(sc)[1] else 0.1]
     else:
@@ -179,8 +179,7 @@ def test_every_field_at_once_on_the_continuous_engine(strategy, fresh):
     base = ebvs_hybrid.load_scenario(BASE).replace(t_max=T_MAX)
     every = changes(base)
     # What the continuous engine runs on no backend (an event camera; a delay but for the
-    # trigger rules' held commands) is refused on both; what only its kernel cannot model
-    # (pixel noise) is why_not's and runs on the reference.
+    # trigger rules' held commands) is refused on both.
     kept = dict(every)
     for name, value in every.items():
         one = base.replace(**{name: value})
@@ -188,9 +187,6 @@ def test_every_field_at_once_on_the_continuous_engine(strategy, fresh):
             with pytest.raises(ModelError):
                 ebvs_hybrid.simulate(one, strategy=strategy, engine="continuous", backend="compiled")
             kept.pop(name)
-    noisy = base.replace(uncertainty=every["uncertainty"])
-    assert "pixel noise" in str(continuous_why_not(noisy, strategy))
-    kept["uncertainty"] = dataclasses.replace(every["uncertainty"], pixel_noise_px=0.0)
     sc = base.replace(**kept)
     assert continuous_why_not(sc, strategy) is None
     ref = ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous", backend="reference")

@@ -104,8 +104,13 @@ ADAPTIVE = {"adaptive_gain": (0.3, 0.08, 0.004)}
 RUNS = {
     "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
     "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
-    # the frame kernel takes each frame's noise as an input; the continuous kernels refuse it
-    "pixel noise": ("paper-5.2", "predict", ("sampled",), {"uncertainty": Uncertainty(pixel_noise_px=0.5)}),
+    # each frame's noise an input: of the frame kernel, of the flow kernel at each evaluation time
+    "pixel noise": (
+        "paper-5.2",
+        "predict",
+        ("sampled", "continuous"),
+        {"uncertainty": Uncertainty(pixel_noise_px=0.5)},
+    ),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "odometry prediction": ("paper-5.1", "odometry", ("sampled", "continuous")),

@@ -32,7 +32,7 @@ from ebvs_hybrid.hybrid.strategies import plugin
 from ebvs_hybrid.hybrid.strategies.base import Flow
 from ebvs_hybrid.servo import fov_path
 
-__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "uncertainty_not_covered", "odometry_flow", "planned_waypoints"]
+__all__ = ["KERNEL_FLOWS", "strategy_not_covered", "odometry_flow", "planned_waypoints"]
 
 KERNEL_FLOWS = frozenset(
     {Flow.IBVS, Flow.HELD_TWIST, Flow.STRAIGHT_PATH, Flow.PLANNED_PATH, Flow.ODOMETRY}
@@ -75,21 +75,3 @@ def planned_waypoints(aut) -> int:
     (16, 0)
     """
     return fov_path.WAYPOINTS if Flow.PLANNED_PATH in aut.plugin.flows() else 0
-
-
-def uncertainty_not_covered(unc, engine: str) -> str | None:
-    """None when the kernels of ``engine`` model the controller's beliefs ``unc``
-    (:class:`~ebvs_hybrid.servo.uncertainty.Uncertainty`): the focal and depth errors are
-    constants of their specs and so is the hand-eye estimate (the controller's camera chain
-    for the rates and the held twist); the sampled engine's frame kernel takes each frame's
-    pixel noise as an input (the continuous flow would need it as a function of time).
-
-    >>> from ebvs_hybrid.servo.uncertainty import Uncertainty
-    >>> uncertainty_not_covered(Uncertainty(focal_error=0.05, pixel_noise_px=0.5), "sampled") is None
-    True
-    >>> uncertainty_not_covered(Uncertainty(pixel_noise_px=0.5), "continuous")
-    'pixel noise (uncertainty.pixel_noise_px) on the continuous engine'
-    """
-    if unc.pixel_noise_px and engine == "continuous":
-        return "pixel noise (uncertainty.pixel_noise_px) on the continuous engine"
-    return None

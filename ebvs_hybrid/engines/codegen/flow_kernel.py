@@ -9,7 +9,9 @@ each called through its zero-copy buffer interface (~1-2 µs of Python a call):
 ``point(t, q, m)`` — everything the engine needs at one state, for the mode ``m``:
 
 - the camera-frame kinematics in one backward pass (``cMw`` and the camera Jacobian
-  ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` and pixels
+  ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` (for a moving
+  target ``wP = wMo(t) oP``, :func:`~ebvs_hybrid.model.moving_target.target_pose` of the
+  plate's pose at the evaluation's time, an input: :func:`target_slot`) and pixels
   ``s = (fx X/Z + cx, fy Y/Z + cy)``;
 - the camera twist of the mode (:data:`MODE_LAYOUT`): ON ``v = -k L̂⁺ (s - s*)`` on the true
   features; OFF_HOLD the held camera twist ``v_hold``, or (``hold_base``) the held flange
@@ -76,8 +78,9 @@ __all__ = [
     "MODE_SIZE",
     "mode_size",
     "target_slot",
+    "noise_slot",
     "dense_size",
-    "TARGET_SLOTS",
+    "TIME_SLOTS",
     "N_EXTRAS",
     "SIGMA_DLS",
 ]
@@ -101,21 +104,25 @@ MODE_LAYOUT = {
 MODE_SIZE = 44  # and after it the inputs of the flow a spec has (mode_size)
 
 
-TARGET_SLOTS = 7  # a moving target's plate poses: at the point's t, the step's six stage times and its end
+TIME_SLOTS = 7  # the inputs that vary with time: at the point's t, at the step's five stage times and its end
 
 
-def _target_at(spec) -> int:
-    """Where the moving target's plate poses start in the mode vector (after the flow's inputs)."""
+def _slots_at(spec) -> int:
+    """Where the time-varying inputs start in the mode vector (after the flow's inputs)."""
     return MODE_SIZE + (3 * spec.npts if spec.odometry else 0) + (6 * (spec.planned + 1) if spec.planned else 0)
+
+
+def _slot_size(spec) -> int:
+    """One slot's inputs: a moving target's plate pose (3), the frame's pixel noise (2N)."""
+    return (3 if spec.target0 is not None else 0) + (2 * spec.npts if spec.noise else 0)
 
 
 def mode_size(spec) -> int:
     """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
     flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
-    ``6(K + 1)`` (its waypoints ``δ_k`` row by row), with a moving target ``3`` ×
-    :data:`TARGET_SLOTS` (the plate's planar pose ``(x, y, θ)`` at each evaluation time,
-    :func:`target_slot`)."""
-    return _target_at(spec) + (3 * TARGET_SLOTS if spec.target0 is not None else 0)
+    ``6(K + 1)`` (its waypoints ``δ_k`` row by row), then :data:`TIME_SLOTS` slots of what
+    varies with time (:func:`target_slot`, :func:`noise_slot`)."""
+    return _slots_at(spec) + TIME_SLOTS * _slot_size(spec)
 
 
 def target_slot(spec, slot: int) -> slice:
@@ -123,8 +130,16 @@ def target_slot(spec, slot: int) -> slice:
     spec with a moving target: slot 0 the ``point`` function's time ``t``, slots 1..5 the
     step's stage times ``t + c_s h``, slot 6 its end ``t + h`` (written by the caller before
     each call, from :meth:`~ebvs_hybrid.model.moving_target.TargetMotion.planar`)."""
-    at = _target_at(spec) + 3 * slot
+    at = _slots_at(spec) + _slot_size(spec) * slot
     return slice(at, at + 3)
+
+
+def noise_slot(spec, slot: int) -> slice:
+    """Where the pixel noise ``(u1..uN, v1..vN)`` of evaluation ``slot`` (as :func:`target_slot`)
+    sits in the mode vector of a spec with pixel noise: the draw of the frame the evaluation's
+    time falls in (:class:`~ebvs_hybrid.servo.uncertainty.FrameNoise`, written by the caller)."""
+    at = _slots_at(spec) + _slot_size(spec) * slot + (3 if spec.target0 is not None else 0)
+    return slice(at, at + 2 * spec.npts)
 
 
 POINT_OUTPUTS = (
@@ -172,6 +187,7 @@ class ContinuousSpec:
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
     planned: int = 0  # K of the planned path (predict-fov): the line bent by m's waypoints; 0: the straight one
     target0: tuple | None = None  # (R rows, p) of a moving target's rest pose wMo0 (its plate's pose in m); None: P_w
+    noise: bool = False  # pixel noise: ON's law on u + n, n the frame's draw in m (noise_slot)
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -222,6 +238,7 @@ class ContinuousSpec:
             odometry=odometry_flow(aut),
             planned=planned_waypoints(aut),
             target0=None if sc.target_motion is None else sc.target_motion.rest,
+            noise=bool(sc.uncertainty.pixel_noise_px),
         )
 
     @property
@@ -287,8 +304,9 @@ def flow_math(ops, spec, t, q, m, slot: int = 0) -> dict:
     Xp, Yp, Zp = _predicted_points(ops, spec, t, q, m)
     up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
-    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
-    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
+    um = uncertainty.measured_features(ops, u + v, m[noise_slot(spec, slot)] if spec.noise else None)
+    us = [ops.where(pred, up[j], um[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], um[N + j]) for j in range(N)]
     Zm = uncertainty.depth_estimate(ops, Z, spec.depth_scale)  # the controller's depths
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = kp.law(ops, spec, us, vs, Zs)
@@ -430,7 +448,7 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         K.append(fs["qd"])
         cert = ops.and_(cert, fs["cert"])
     y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(n)]
-    pt = point_math(ops, spec, t + h, y_new, m, TARGET_SLOTS - 1)
+    pt = point_math(ops, spec, t + h, y_new, m, TIME_SLOTS - 1)
     K.append(pt["qd"])
     cert = ops.and_(cert, pt["cert"])
     rtol, atol = par[0], par[1]

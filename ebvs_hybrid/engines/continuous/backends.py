@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered, uncertainty_not_covered
+from ebvs_hybrid.engines.compiled_coverage import strategy_not_covered
 from ebvs_hybrid.engines.continuous.compiled_model import CompiledModel
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
 from ebvs_hybrid.errors import ModelError
@@ -29,12 +29,12 @@ def why_not(scenario, strategy) -> str | None:
     """None when the compiled model covers ``scenario`` with ``strategy``, else why not: what
     the flow kernel cannot model. That is a plug-in whose flows the kernel lacks
     (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), a robot whose joints
-    are not its DH rows, the controller's beliefs it does not take
-    (:func:`~ebvs_hybrid.engines.compiled_coverage.uncertainty_not_covered`) and an event camera.
+    are not its DH rows and an event camera (which the engine refuses on every model).
     Every other scenario field is covered by construction: the kernel's spec reads the
     dynamics' constants from the scenario (:meth:`ContinuousSpec.from_automaton
     <ebvs_hybrid.engines.codegen.flow_kernel.ContinuousSpec.from_automaton>`: a moving target's
-    rest pose, its plate's pose an input at each evaluation time), the driver owns the rest
+    rest pose, its plate's pose and the frame's pixel noise inputs at each evaluation time),
+    the driver owns the rest
     for every model; ``tests/test_coverage_fields.py`` moves each field off its value and holds the
     two models together."""
     why = strategy_not_covered(strategy)
@@ -42,9 +42,6 @@ def why_not(scenario, strategy) -> str | None:
         return why
     if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
         return "robot and start of different sizes"
-    why = uncertainty_not_covered(scenario.uncertainty, "continuous")
-    if why is not None:
-        return why
     if scenario.sensor.is_event_camera:
         return "an event camera (sensor.kind) on the continuous engine"
     return None

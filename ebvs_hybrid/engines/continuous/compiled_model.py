@@ -23,7 +23,7 @@ import numpy as np
 from scipy.integrate import RK45
 
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, TARGET_SLOTS, ContinuousSpec, target_slot
+from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, TIME_SLOTS, ContinuousSpec, noise_slot, target_slot
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
@@ -53,10 +53,13 @@ class CompiledModel:
         self.d = None
         self._key = None
         self._pp: dict = {}  # id(predictor) -> (predictor, its path parameters)
-        self.motion = aut.plant.motion  # a moving target's TargetMotion (its plate's pose at each time), or None
-        if self.motion is not None:
-            spec = self.kern.spec
-            self._slots = [target_slot(spec, k) for k in range(TARGET_SLOTS)]
+        # What varies with time, written into the mode vector's slots before each evaluation:
+        # a moving target's plate pose (TargetMotion.planar) and the frame's pixel noise.
+        spec = self.kern.spec
+        self.motion = aut.plant.motion
+        self.noise = aut.noise if spec.noise else None
+        self._slots = [(target_slot(spec, k), noise_slot(spec, k)) for k in range(TIME_SLOTS)]
+        self._timed = self.motion is not None or self.noise is not None
 
     @property
     def reached(self) -> float:
@@ -105,8 +108,8 @@ class CompiledModel:
         if key != self._key or k.owner is not self:
             k.t[0] = t
             k.q[:] = y
-            if self.motion is not None:
-                k.m[self._slots[0]] = self.motion.planar(t)
+            if self._timed:
+                self._write(0, t)
             k.point()
             self._key, k.owner = key, self
         return k.p
@@ -118,12 +121,20 @@ class CompiledModel:
         written first; its ``ctl`` output."""
         k = self.kern
         k.s_in["t"][0], k.s_in["h"][0] = t, h
-        if self.motion is not None:
-            for slot, c in zip(self._slots[1:], RK45.C[1:]):
-                k.m[slot] = self.motion.planar(t + c * h)
-            k.m[self._slots[-1]] = self.motion.planar(t + h)
+        if self._timed:
+            for slot, c in enumerate(RK45.C[1:], start=1):
+                self._write(slot, t + c * h)
+            self._write(TIME_SLOTS - 1, t + h)
         k.step()
         return k.s_out["ctl"]
+
+    def _write(self, slot: int, t: float):
+        """The time-varying inputs of evaluation ``slot`` at time ``t``."""
+        plate, noise = self._slots[slot]
+        if self.motion is not None:
+            self.kern.m[plate] = self.motion.planar(t)
+        if self.noise is not None:
+            self.kern.m[noise] = self.noise(t).ravel()
 
     def plate(self, t: float):
         """A moving target's plate pose ``(x, y, θ)`` at ``t`` (the kernel's dense input), or None."""

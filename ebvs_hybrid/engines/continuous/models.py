@@ -17,7 +17,7 @@ outcomes. A model evaluates, for the discrete state of the current segment
 Two models: :class:`ReferenceModel` (the automaton's numpy functions; every scenario and
 strategy) and :class:`CompiledModel` (one call of the compiled kernel of
 :mod:`~ebvs_hybrid.engines.codegen.flow_kernel` per evaluation, and the fused RK45 step;
-it covers every strategy plug-in whose flows the kernel has, on nominal scenarios,
+it covers every strategy plug-in whose flows the kernel has, on every scenario option,
 :func:`~ebvs_hybrid.engines.continuous.backends.why_not`). An evaluation the kernel cannot
 certify (near a singularity, ``σ_min(cJ) ≤ 0.02``: damped least squares; a singular
 ``L̂ᵀL̂``; a non-finite value) is redone by the reference functions, so both models are the

@@ -29,7 +29,6 @@ from ebvs_hybrid.engines.compiled_coverage import (
     odometry_flow,
     planned_waypoints,
     strategy_not_covered,
-    uncertainty_not_covered,
 )
 from ebvs_hybrid.engines.sampled.frame_backend import FrameBackend, FrameOutputs
 from ebvs_hybrid.hybrid import jumps
@@ -47,11 +46,10 @@ _PARTIAL = {_O[k] for k in ("s_ctrl", "z_ctrl", "Pc", "J")}  # written only wher
 
 def _why_not(scenario, strategy) -> str | None:
     """What the kernel does not model in this run (None: it covers it): a strategy whose
-    flows it lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), a
-    robot whose joints are not its DH rows, or the controller's beliefs it does not take
-    (:func:`~ebvs_hybrid.engines.compiled_coverage.uncertainty_not_covered`). Every other
-    scenario field is covered by construction (the kernel spec's constants, its per-frame
-    inputs, or the drivers'): ``tests/test_coverage_fields.py`` moves each off its value."""
+    flows it lacks (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`) or a
+    robot whose joints are not its DH rows. Every other scenario field is covered by
+    construction (the kernel spec's constants, its per-frame inputs, or the drivers'):
+    ``tests/test_coverage_fields.py`` moves each off its value."""
     try:
         import casadi  # noqa: F401
     except ImportError:
@@ -59,17 +57,9 @@ def _why_not(scenario, strategy) -> str | None:
     why = strategy_not_covered(strategy)
     if why is not None:
         return why
-    checks = (
-        (
-            np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0],
-            "a robot whose joints are not its DH rows",
-        ),
-        (
-            uncertainty_not_covered(scenario.uncertainty, "sampled") is not None,
-            uncertainty_not_covered(scenario.uncertainty, "sampled"),
-        ),
-    )
-    return next((why for bad, why in checks if bad), None)
+    if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
+        return "a robot whose joints are not its DH rows"
+    return None
 
 
 def dls_rates(J_cols, n, v_cols):
