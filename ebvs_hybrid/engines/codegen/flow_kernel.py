@@ -53,8 +53,6 @@ import dataclasses
 import math
 from typing import Any
 
-import numpy as np
-
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
@@ -191,54 +189,18 @@ class ContinuousSpec:
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
-        from ebvs_hybrid.hybrid.automaton import Z_MIN
-        from ebvs_hybrid.model import geometry as sm
-
-        sc, law = aut.scenario, aut.law
-
-        def rows(x):
-            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
-
-        links = robot.link_table(sc.robot.dh)
-        cMe, cam = sm.inv(sc.eMc), sc.camera
-        straight = Flow.STRAIGHT_PATH in aut.plugin.flows()
+        sc = aut.scenario
+        c = kp.scenario_constants(sc, aut.law)
+        # what the strategy's flows never read is left at its default (one kernel for all)
+        if Flow.STRAIGHT_PATH not in aut.plugin.flows():
+            c["path"] = "seed"
+        if aut.off_mode is None:  # no OFF→ON switch to smooth
+            c["smooth_mu"] = 0.0
         return cls(
-            links=links,
-            cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())),
-            P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
-            P_o=rows(sc.P_o),
-            cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=rows(sc.s_star),
-            band=float(sc.regions.band),
-            half_square=float(sc.regions.square) / 2,
-            qlim=rows(sc.robot.qlim),
-            gain=float(sc.gain),
-            tolerance=float(sc.tolerance_px),
-            interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=rows(law._L_star),
-            L_star_pinv=rows(law._L_star_pinv),
-            z_min=float(Z_MIN),
-            # what the strategy's flows never read is left at its default (one kernel for all)
-            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)) if straight else "seed",
-            adaptive=None if law.adaptive is None else law.adaptive.constants,
-            smooth_mu=float(sc.smooth_mu) if aut.off_mode is not None else 0.0,
-            cam_model=None
-            if aut.camera_model is cam
-            else (
-                float(aut.camera_model.fx),
-                float(aut.camera_model.fy),
-                float(aut.camera_model.cx),
-                float(aut.camera_model.cy),
-                float(aut.camera_model.width),
-                float(aut.camera_model.height),
-            ),
-            depth_scale=float(aut.depth_scale),
-            cMe_model=kp.hand_eye_model(sc),
-            **kp.actuator_fields(sc),
+            **c,
             odometry=odometry_flow(aut),
             planned=planned_waypoints(aut),
             target0=None if sc.target_motion is None else sc.target_motion.rest,
-            noise=bool(sc.uncertainty.pixel_noise_px),
         )
 
     @property

@@ -169,60 +169,13 @@ class KernelSpec:
     def from_scenario(cls, sc, law=None, odometry: bool = False, planned: int = 0) -> KernelSpec:
         """The spec of ``sc`` (``odometry``: the strategy's OFF flow is ``Flow.ODOMETRY``;
         ``planned``: ``Flow.PLANNED_PATH`` with ``K`` segments)."""
-        from ebvs_hybrid.hybrid.automaton import Z_MIN
         from ebvs_hybrid.hybrid.jumps import dead_zone
-        from ebvs_hybrid.model import geometry as sm
-        from ebvs_hybrid.servo.control import IBVSLaw
 
-        def f(x):
-            return tuple(np.asarray(x, dtype=float).ravel().tolist())
-
-        def rows(x):
-            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
-
-        links = robot.link_table(sc.robot.dh)
-        cMe = sm.inv(sc.eMc)
-        cam, unc = sc.camera, sc.uncertainty
-        cam_m = unc.camera_model(cam)
-        if law is None:
-            law = IBVSLaw(cam_m, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
-        L_star, L_star_pinv = law.desired_interaction
         return cls(
-            links=links,
-            cMe=(rows(cMe[:3, :3]), f(cMe[:3, 3])),
-            P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
-            P_o=rows(sc.P_o),
-            cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=rows(sc.s_star),
-            band=float(sc.regions.band),
-            half_square=float(sc.regions.square) / 2,
+            **kp.scenario_constants(sc, law),
             dead_zone=dead_zone(sc.hysteresis_px),
-            qlim=rows(sc.robot.qlim),
-            gain=float(sc.gain),
             T=float(sc.frame_period),
-            tolerance=float(sc.tolerance_px),
-            interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=rows(L_star),
-            L_star_pinv=rows(L_star_pinv),
-            z_min=float(Z_MIN),
-            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
-            adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
-            smooth_mu=float(sc.smooth_mu),
-            cam_model=None
-            if cam_m is cam
-            else (
-                float(cam_m.fx),
-                float(cam_m.fy),
-                float(cam_m.cx),
-                float(cam_m.cy),
-                float(cam_m.width),
-                float(cam_m.height),
-            ),
-            depth_scale=1.0 + float(unc.depth_error),
-            noise=bool(unc.pixel_noise_px),
-            cMe_model=kp.hand_eye_model(sc),
             moving=sc.target_motion is not None,
-            **kp.actuator_fields(sc),
             odometry=bool(odometry),
             planned=int(planned),
         )

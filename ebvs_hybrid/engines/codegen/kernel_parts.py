@@ -12,11 +12,14 @@ the controller's features, the controller's own chain under a hand-eye error and
 
 from __future__ import annotations
 
+import numpy as np
+
 from ebvs_hybrid.jit.ops import add, dot
 from ebvs_hybrid.model import actuator, camera, robot
 from ebvs_hybrid.servo import control
 
 __all__ = [
+    "scenario_constants",
     "hand_eye_model",
     "actuator_fields",
     "transform",
@@ -27,6 +30,64 @@ __all__ = [
     "rates",
     "actuate",
 ]
+
+
+def _rows(x) -> tuple:
+    return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
+
+
+def _intrinsics(cam) -> tuple:
+    return (float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height))
+
+
+def scenario_constants(sc, law=None) -> dict:
+    """The constants of the scenario ``sc`` that both kernels fold in, extracted once for the
+    frame kernel's ``KernelSpec`` and the flow kernel's ``ContinuousSpec`` (the fields they
+    share, as Python floats): the robot's link table and joint limits, the camera chain, the
+    target points, the camera, the goal and regions, the law (gain, ``L̂`` choice, ``L*`` and
+    its pseudo-inverse from ``law``, default the scenario's, an adaptive gain, the switch
+    smoothing), the controller's beliefs (intrinsics, depth scale, hand-eye, pixel noise) and
+    the actuators (:func:`actuator_fields`).
+
+    >>> from ebvs_hybrid.scenario.definition import load_scenario
+    >>> c = scenario_constants(load_scenario("paper-5.1"))
+    >>> c["cam"][:2], c["path"], c["noise"]
+    ((550.0, 550.0), 'seed', False)
+    """
+    from ebvs_hybrid.hybrid.automaton import Z_MIN
+    from ebvs_hybrid.model import geometry as sm
+
+    cam, unc = sc.camera, sc.uncertainty
+    cam_m = unc.camera_model(cam)
+    if law is None:
+        law = control.IBVSLaw(cam_m, sc.s_star, np.full(sc.s_star.shape[1], sc.Z_star), sc.gain, sc.interaction)
+    L_star, L_star_pinv = law.desired_interaction
+    cMe = sm.inv(sc.eMc)
+    return dict(
+        links=robot.link_table(sc.robot.dh),
+        cMe=(_rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())),
+        P_w=_rows(sm.transform_points(sc.wMo, sc.P_o)),
+        P_o=_rows(sc.P_o),
+        cam=_intrinsics(cam),
+        s_star=_rows(sc.s_star),
+        band=float(sc.regions.band),
+        half_square=float(sc.regions.square) / 2,
+        qlim=_rows(sc.robot.qlim),
+        gain=float(sc.gain),
+        tolerance=float(sc.tolerance_px),
+        interaction=str(getattr(sc.interaction, "value", sc.interaction)),
+        L_star=_rows(L_star),
+        L_star_pinv=_rows(L_star_pinv),
+        z_min=float(Z_MIN),
+        path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
+        adaptive=None if sc.gain_schedule is None else sc.gain_schedule.constants,
+        smooth_mu=float(sc.smooth_mu),
+        cam_model=None if cam_m is cam else _intrinsics(cam_m),
+        depth_scale=1.0 + float(unc.depth_error),
+        cMe_model=hand_eye_model(sc),
+        noise=bool(unc.pixel_noise_px),
+        **actuator_fields(sc),
+    )
 
 
 def hand_eye_model(sc) -> tuple | None:
