@@ -367,7 +367,6 @@ def test_a_moving_target_on_the_sampled_engine(name, strategy):
     """wMo(t) P_o is an input of each frame (the same for every run): the single run and a batch."""
     sc = _moving(name)
     assert select_backend("auto", sc, strategy).name == "compiled"
-    assert continuous_why_not(sc, strategy) is not None  # the flow would need wMo(t) as a function of time
     ref = run_sampled(sc, strategy, backend="reference")
     for backend in ("compiled", "vm"):
         _same_frames(run_sampled(sc, strategy, backend=backend), ref)

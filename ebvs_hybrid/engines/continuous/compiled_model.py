@@ -6,7 +6,9 @@ The discrete state of a segment is written once into the kernel's mode vector
 base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
 predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``,
 (and a planned path's waypoints), for OFF_ODOMETRY the estimated world points ``ŵMo P_o`` (:func:`~ebvs_hybrid.servo.odometry.world_points`),
-and in ON after a smoothed switch its time ``t_s`` and offset. What the kernel cannot certify is redone
+and in ON after a smoothed switch its time ``t_s`` and offset; what varies with time (a moving
+target's plate pose, the frame's pixel noise) is written before each evaluation, at its time
+(:func:`~ebvs_hybrid.engines.codegen.flow_kernel.target_slot`). What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
 - ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
@@ -116,7 +118,8 @@ class CompiledModel:
 
     def step(self, t: float, h: float) -> np.ndarray:
         """The kernel's fused RK45 step from ``t`` by ``h`` (its inputs ``prev``, ``par``, ... set
-        by the caller): a moving target's plate poses at the stage times ``t + c_s h`` (as
+        by the caller): what varies with time (a moving target's plate pose, the frame's pixel
+        noise) at the stage times ``t + c_s h`` (as
         :func:`~ebvs_hybrid.engines.continuous.rk45.python_step` computes them) and at ``t + h``
         written first; its ``ctl`` output."""
         k = self.kern
