@@ -86,6 +86,8 @@ def _perturbed(name, f):
         return lambda ops, links, cMe, q, wP: (lambda P: ([P[0][0] + 2e-3, *P[0][1:]], P[1], P[2]))(
             f(ops, links, cMe, q, wP)
         )
+    if name == "target pose":
+        return lambda ops, R0, p0, x, y, theta: f(ops, R0, p0, mul(1.5, x), mul(1.5, y), theta)
     if name == "held twist":
         return lambda cRw, c_pe, v_e: _scale(f(cRw, c_pe, v_e), 0.85)
     if name == "guards":
@@ -109,8 +111,13 @@ WAKE_RUN = {
 RUNS = {
     "adaptive gain": ("paper-5.1", "hold", ("sampled", "continuous"), ADAPTIVE),
     "switch smoothing": ("paper-5.1", "hold", ("sampled", "continuous"), {"smooth_mu": 10.0}),
-    # the frame kernel takes each frame's noise as an input; the continuous kernels refuse it
-    "pixel noise": ("paper-5.2", "predict", ("sampled",), {"uncertainty": Uncertainty(pixel_noise_px=0.5)}),
+    # each frame's noise an input: of the frame kernel, of the flow kernel at each evaluation time
+    "pixel noise": (
+        "paper-5.2",
+        "predict",
+        ("sampled", "continuous"),
+        {"uncertainty": Uncertainty(pixel_noise_px=0.5)},
+    ),
     "prediction path": ("paper-5.2", "predict", ("sampled", "continuous")),
     "held twist": ("paper-5.1", "hold", ("sampled", "continuous")),
     "odometry prediction": ("paper-5.1", "odometry", ("sampled", "continuous")),
@@ -118,6 +125,7 @@ RUNS = {
     "membership": ("paper-5.1", "hold", ("sampled",)),
     # a wake on a static target: the controller's hand-eye is 1 cm off, so its belief drifts
     "wake margin": ("paper-5.2", "predict", ("sampled", "continuous"), WAKE_RUN),
+    "target pose": ("moving-target", "ibvs", ("sampled", "continuous")),  # ON while the plate slides
 }
 DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
 

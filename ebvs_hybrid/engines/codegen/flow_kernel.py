@@ -9,7 +9,9 @@ each called through its zero-copy buffer interface (~1-2 µs of Python a call):
 ``point(t, q, m)`` — everything the engine needs at one state, for the mode ``m``:
 
 - the camera-frame kinematics in one backward pass (``cMw`` and the camera Jacobian
-  ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` and pixels
+  ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` (for a moving
+  target ``wP = wMo(t) oP``, :func:`~ebvs_hybrid.model.moving_target.target_pose` of the
+  plate's pose at the evaluation's time, an input: :func:`target_slot`) and pixels
   ``s = (fx X/Z + cx, fy Y/Z + cy)``;
 - the camera twist of the mode (:data:`MODE_LAYOUT`): ON ``v = -k L̂⁺ (s - s*)`` on the true
   features; OFF_HOLD the held camera twist ``v_hold``, or (``hold_base``) the held flange
@@ -30,7 +32,7 @@ each called through its zero-copy buffer interface (~1-2 µs of Python a call):
   1.0 when ``cert_j`` holds, else NaN: the caller computes ``σ_min(cJ) - 1e-3``);
 - the scan's image Jacobian ``A = L(s, Z) cJ(q)`` (2N × n, rows ``u1, v1, ...``);
 - with an event camera (the spec's ``wake_px``), the wake guard of :mod:`~ebvs_hybrid.hybrid.wake`
-  on the believed world points ``ŵP`` at the mode vector's end (:func:`wake_offset`): the
+  on the believed world points ``ŵP`` before the time slots (:func:`wake_offset`): the
   features they give through the controller's chain and intrinsics, ``s_ego``, the margin
   ``g_wake = wake_px - ‖s - s_ego‖∞`` (:func:`~ebvs_hybrid.hybrid.wake.wake_margin`), the gaps
   ``d = s - s_ego`` and their Jacobian ``A - A_ego``, ``A_ego = L̂(s_ego, Z_ego) cĴ(q)`` (the
@@ -57,14 +59,13 @@ import dataclasses
 import math
 from typing import Any
 
-import numpy as np
-
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
 from ebvs_hybrid.hybrid import regions, wake
+from ebvs_hybrid.hybrid.strategies.base import Flow
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
-from ebvs_hybrid.model import geometry, robot
+from ebvs_hybrid.model import geometry, moving_target, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
@@ -80,6 +81,10 @@ __all__ = [
     "MODE_LAYOUT",
     "MODE_SIZE",
     "mode_size",
+    "target_slot",
+    "noise_slot",
+    "dense_size",
+    "TIME_SLOTS",
     "N_EXTRAS",
     "SIGMA_DLS",
     "wake_offset",
@@ -104,10 +109,11 @@ MODE_LAYOUT = {
 MODE_SIZE = 44  # and after it the inputs of the flow a spec has (mode_size)
 
 
-def mode_size(spec) -> int:
-    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
-    flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
-    ``6(K + 1)`` (its waypoints ``δ_k`` row by row)."""
+TIME_SLOTS = 7  # the inputs that vary with time: at the point's t, at the step's five stage times and its end
+
+
+def _slots_at(spec) -> int:
+    """Where the time-varying inputs start in the mode vector (after the flow's inputs)."""
     return (
         MODE_SIZE
         + (3 * spec.npts if spec.odometry else 0)
@@ -116,10 +122,40 @@ def mode_size(spec) -> int:
     )
 
 
+def _slot_size(spec) -> int:
+    """One slot's inputs: a moving target's plate pose (3), the frame's pixel noise (2N)."""
+    return (3 if spec.target0 is not None else 0) + (2 * spec.npts if spec.noise else 0)
+
+
+def mode_size(spec) -> int:
+    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
+    flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
+    ``6(K + 1)`` (its waypoints ``δ_k`` row by row), with the wake guard ``3N`` (:func:`wake_offset`), then :data:`TIME_SLOTS` slots of what
+    varies with time (:func:`target_slot`, :func:`noise_slot`)."""
+    return _slots_at(spec) + TIME_SLOTS * _slot_size(spec)
+
+
+def target_slot(spec, slot: int) -> slice:
+    """Where the plate's pose ``(x, y, θ)`` of evaluation ``slot`` sits in the mode vector of a
+    spec with a moving target: slot 0 the ``point`` function's time ``t``, slots 1..5 the
+    step's stage times ``t + c_s h``, slot 6 its end ``t + h`` (written by the caller before
+    each call, from :meth:`~ebvs_hybrid.model.moving_target.TargetMotion.planar`)."""
+    at = _slots_at(spec) + _slot_size(spec) * slot
+    return slice(at, at + 3)
+
+
+def noise_slot(spec, slot: int) -> slice:
+    """Where the pixel noise ``(u1..uN, v1..vN)`` of evaluation ``slot`` (as :func:`target_slot`)
+    sits in the mode vector of a spec with pixel noise: the draw of the frame the evaluation's
+    time falls in (:class:`~ebvs_hybrid.servo.uncertainty.FrameNoise`, written by the caller)."""
+    at = _slots_at(spec) + _slot_size(spec) * slot + (3 if spec.target0 is not None else 0)
+    return slice(at, at + 2 * spec.npts)
+
+
 def wake_offset(spec) -> int:
     """Where the wake guard's believed world points ``ŵP`` (``X1..XN, Y1..YN, Z1..ZN``) start
-    in the mode vector: its last ``3N`` entries (a spec with ``wake_px``)."""
-    return mode_size(spec) - 3 * spec.npts
+    in the mode vector: the ``3N`` entries before the time slots (a spec with ``wake_px``)."""
+    return _slots_at(spec) - 3 * spec.npts
 
 
 POINT_OUTPUTS = (
@@ -170,54 +206,24 @@ class ContinuousSpec:
     odometry: bool = False  # the odometry flow: pred selects the law on the prediction from m's ŵP, not the path
     planned: int = 0  # K of the planned path (predict-fov): the line bent by m's waypoints; 0: the straight one
     wake_px: float | None = None  # the event camera's wake guard (hybrid/wake.py) on m's ŵP; None: a frame camera
+    target0: tuple | None = None  # (R rows, p) of a moving target's rest pose wMo0 (its plate's pose in m); None: P_w
+    noise: bool = False  # pixel noise: ON's law on u + n, n the frame's draw in m (noise_slot)
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
-        from ebvs_hybrid.hybrid.automaton import Z_MIN
-        from ebvs_hybrid.model import geometry as sm
-
-        sc, law = aut.scenario, aut.law
-
-        def rows(x):
-            return tuple(map(tuple, np.asarray(x, dtype=float).tolist()))
-
-        links = robot.link_table(sc.robot.dh)
-        cMe, cam = sm.inv(sc.eMc), sc.camera
+        sc = aut.scenario
+        c = kp.scenario_constants(sc, aut.law)
+        # what the strategy's flows never read is left at its default (one kernel for all)
+        if Flow.STRAIGHT_PATH not in aut.plugin.flows():
+            c["path"] = "seed"
+        if aut.off_mode is None:  # no OFF→ON switch to smooth
+            c["smooth_mu"] = 0.0
         return cls(
-            links=links,
-            cMe=(rows(cMe[:3, :3]), tuple(cMe[:3, 3].tolist())),
-            P_w=rows(sm.transform_points(sc.wMo, sc.P_o)),
-            P_o=rows(sc.P_o),
-            cam=(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), float(cam.width), float(cam.height)),
-            s_star=rows(sc.s_star),
-            band=float(sc.regions.band),
-            half_square=float(sc.regions.square) / 2,
-            qlim=rows(sc.robot.qlim),
-            gain=float(sc.gain),
-            tolerance=float(sc.tolerance_px),
-            interaction=str(getattr(sc.interaction, "value", sc.interaction)),
-            L_star=rows(law._L_star),
-            L_star_pinv=rows(law._L_star_pinv),
-            z_min=float(Z_MIN),
-            path=str(getattr(sc.prediction_path, "value", sc.prediction_path)),
-            adaptive=None if law.adaptive is None else law.adaptive.constants,
-            smooth_mu=float(sc.smooth_mu),
-            cam_model=None
-            if aut.camera_model is cam
-            else (
-                float(aut.camera_model.fx),
-                float(aut.camera_model.fy),
-                float(aut.camera_model.cx),
-                float(aut.camera_model.cy),
-                float(aut.camera_model.width),
-                float(aut.camera_model.height),
-            ),
-            depth_scale=float(aut.depth_scale),
-            cMe_model=kp.hand_eye_model(sc),
-            **kp.actuator_fields(sc),
+            **c,
             odometry=odometry_flow(aut),
             planned=planned_waypoints(aut),
             wake_px=float(sc.sensor.wake_px) if sc.sensor.is_event_camera else None,
+            target0=None if sc.target_motion is None else sc.target_motion.rest,
         )
 
     @property
@@ -242,6 +248,15 @@ class ContinuousSpec:
 
 
 # ------------------------------------------------------------------------ flow and point
+def _world_points(ops, spec, plate):
+    """The target's points in the world frame: the constants ``P_w``, or for a moving target
+    ``wMo(t) P_o`` with ``wMo(t)`` :func:`~ebvs_hybrid.model.moving_target.target_pose` of the
+    plate's pose ``plate = (x, y, θ)`` at the evaluation's time."""
+    if spec.target0 is None:
+        return spec.P_w
+    return kp.transform(*moving_target.target_pose(ops, *spec.target0, *plate), spec.P_o)
+
+
 def _predicted_points(ops, spec, t, q, m):
     """The camera-frame points of the law where ``pred`` is set: the straight path's at ``α =
     1 - exp(-max(t - t_0, 0)/β)`` (OFF_PREDICT), or with the spec's ``odometry`` those of the
@@ -261,19 +276,22 @@ def _predicted_points(ops, spec, t, q, m):
     return path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
 
 
-def flow_math(ops, spec, t, q, m) -> dict:
+def flow_math(ops, spec, t, q, m, slot: int = 0) -> dict:
     """The flow at ``(t, q)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it computed on
-    the way (kinematics, true image)."""
+    the way (kinematics, true image); ``slot``: which of a moving target's plate poses in
+    ``m`` is the one at ``t`` (:func:`target_slot`)."""
     L = MODE_LAYOUT
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = kp.transform(R, p, spec.P_w)
+    plate = m[target_slot(spec, slot)] if spec.target0 is not None else None
+    X, Y, Z = kp.transform(R, p, _world_points(ops, spec, plate))
     u, v = kp.project(spec.cam, X, Y, Z)
     Xp, Yp, Zp = _predicted_points(ops, spec, t, q, m)
     up, vp = kp.project(spec.ctl_cam, Xp, Yp, Zp)
     N = len(u)
-    us = [ops.where(pred, up[j], u[j]) for j in range(N)]
-    vs = [ops.where(pred, vp[j], v[j]) for j in range(N)]
+    um = uncertainty.measured_features(ops, u + v, m[noise_slot(spec, slot)] if spec.noise else None)
+    us = [ops.where(pred, up[j], um[j]) for j in range(N)]
+    vs = [ops.where(pred, vp[j], um[N + j]) for j in range(N)]
     Zm = uncertainty.depth_estimate(ops, Z, spec.depth_scale)  # the controller's depths
     Zs = [ops.where(pred, Zp[j], Zm[j]) for j in range(N)]
     v_law, law_ok = kp.law(ops, spec, us, vs, Zs)
@@ -340,9 +358,9 @@ def _wake_values(ops, spec, q, m, u, v, A, R, cols) -> dict:
     return {"wake": [wake.wake_margin(ops, spec.wake_px, s, sb)], "gap": [a - b for a, b in zip(s, sb)], "Aw": Aw}
 
 
-def point_math(ops, spec, t, q, m) -> dict:
+def point_math(ops, spec, t, q, m, slot: int = 0) -> dict:
     """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
-    f = flow_math(ops, spec, t, q, m)
+    f = flow_math(ops, spec, t, q, m, slot)
     u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
     guards, err, border = _image_values(ops, spec, u, v)
     lo, hi = spec.qlim
@@ -367,21 +385,28 @@ def point_math(ops, spec, t, q, m) -> dict:
 
 def dense_math(ops, spec, din) -> list:
     """The scan's margins on a step's dense output: ``din = [x, h, h/2 (hysteresis), y_a
-    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]``, ``y(x) = y_a + h Σ_j
+    (n), Q (n × 4, row-major), side (2N: +1 inside, -1 outside)]`` and with a moving target
+    the plate's pose ``(x, y, θ)`` at the time of ``x``, ``y(x) = y_a + h Σ_j
     Q_j x^(j+1)`` (scipy's ``RkDenseOutput``), then ``[side · g + h/2 (2N), ‖s - s*‖∞ - tol,
     border margin, u1, v1, u2, v2, ...]``."""
     n, N = spec.n, spec.npts
     x, h, hh = din[0], din[1], din[2]
     y0, Q, side = din[3 : 3 + n], din[3 + n : 3 + 5 * n], din[3 + 5 * n : 3 + 5 * n + 2 * N]
+    plate = din[3 + 5 * n + 2 * N : 3 + 5 * n + 2 * N + 3]
     p = [x, x * x]
     p += [p[1] * x, p[1] * x * x]
     q = [add(mul(h, dot(Q[4 * i : 4 * i + 4], p)), y0[i]) for i in range(n)]
     R, pw, _ = robot.camera_chain(ops, spec.links, spec.cMe, q)
-    X, Y, Z = kp.transform(R, pw, spec.P_w)
+    X, Y, Z = kp.transform(R, pw, _world_points(ops, spec, plate))
     u, v = kp.project(spec.cam, X, Y, Z)
     guards, err, border = _image_values(ops, spec, u, v)
     margins = [add(mul(sd, g), hh) for sd, g in zip(side, guards)] + [err - spec.tolerance, border]
     return margins + [c for j in range(N) for c in (u[j], v[j])]
+
+
+def dense_size(spec) -> int:
+    """The length of :func:`dense_math`'s input ``din``."""
+    return 3 + 5 * spec.n + 2 * spec.npts + (3 if spec.target0 is not None else 0)
 
 
 def row_layout(n: int, N: int) -> dict:
@@ -424,11 +449,11 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
     cert = 1.0
     for s in range(1, len(C)):
         dy = [mul(dot([A[s][j] for j in range(s)], [K[j][i] for j in range(s)]), h) for i in range(n)]
-        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m)
+        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m, s)
         K.append(fs["qd"])
         cert = ops.and_(cert, fs["cert"])
     y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(n)]
-    pt = point_math(ops, spec, t + h, y_new, m)
+    pt = point_math(ops, spec, t + h, y_new, m, TIME_SLOTS - 1)
     K.append(pt["qd"])
     cert = ops.and_(cert, pt["cert"])
     rtol, atol = par[0], par[1]

@@ -6,7 +6,9 @@ The discrete state of a segment is written once into the kernel's mode vector
 base-frame flange twist ``v_hold``), and for OFF_PREDICT the path parameters of the
 predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeaturePredictor.params>`), ``β`` and ``t_0``,
 (and a planned path's waypoints), for OFF_ODOMETRY the estimated world points ``ŵMo P_o`` (:func:`~ebvs_hybrid.servo.odometry.world_points`),
-and in ON after a smoothed switch its time ``t_s`` and offset. What the kernel cannot certify is redone
+and in ON after a smoothed switch its time ``t_s`` and offset; what varies with time (a moving
+target's plate pose, the frame's pixel noise) is written before each evaluation, at its time
+(:func:`~ebvs_hybrid.engines.codegen.flow_kernel.target_slot`). What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
 - ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
@@ -20,9 +22,17 @@ by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 from __future__ import annotations
 
 import numpy as np
+from scipy.integrate import RK45
 
 from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_SIZE, ContinuousSpec, wake_offset
+from ebvs_hybrid.engines.codegen.flow_kernel import (
+    MODE_SIZE,
+    TIME_SLOTS,
+    ContinuousSpec,
+    noise_slot,
+    target_slot,
+    wake_offset,
+)
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
@@ -52,6 +62,13 @@ class CompiledModel:
         self.d = None
         self._key = None
         self._pp: dict = {}  # id(predictor) -> (predictor, its path parameters)
+        # What varies with time, written into the mode vector's slots before each evaluation:
+        # a moving target's plate pose (TargetMotion.planar) and the frame's pixel noise.
+        spec = self.kern.spec
+        self.motion = aut.plant.motion
+        self.noise = aut.noise if spec.noise else None
+        self._slots = [(target_slot(spec, k), noise_slot(spec, k)) for k in range(TIME_SLOTS)]
+        self._timed = self.motion is not None or self.noise is not None
 
     @property
     def reached(self) -> float:
@@ -93,7 +110,7 @@ class CompiledModel:
 
     def arm(self, d, t):
         """The wake guard of the segment (the reference model's rule; the scan is shared),
-        its believed world points ``ŵP`` written at the mode vector's end (:func:`wake_offset`)."""
+        its believed world points ``ŵP`` written before the time slots (:func:`wake_offset`)."""
         watch = self.ref.arm(d, t)
         if watch is not None:
             at = wake_offset(self.kern.spec)
@@ -117,9 +134,38 @@ class CompiledModel:
         if key != self._key or k.owner is not self:
             k.t[0] = t
             k.q[:] = y
+            if self._timed:
+                self._write(0, t)
             k.point()
             self._key, k.owner = key, self
         return k.p
+
+    def step(self, t: float, h: float) -> np.ndarray:
+        """The kernel's fused RK45 step from ``t`` by ``h`` (its inputs ``prev``, ``par``, ... set
+        by the caller): what varies with time (a moving target's plate pose, the frame's pixel
+        noise) at the stage times ``t + c_s h`` (as
+        :func:`~ebvs_hybrid.engines.continuous.rk45.python_step` computes them) and at ``t + h``
+        written first; its ``ctl`` output."""
+        k = self.kern
+        k.s_in["t"][0], k.s_in["h"][0] = t, h
+        if self._timed:
+            for slot, c in enumerate(RK45.C[1:], start=1):
+                self._write(slot, t + c * h)
+            self._write(TIME_SLOTS - 1, t + h)
+        k.step()
+        return k.s_out["ctl"]
+
+    def _write(self, slot: int, t: float):
+        """The time-varying inputs of evaluation ``slot`` at time ``t``."""
+        plate, noise = self._slots[slot]
+        if self.motion is not None:
+            self.kern.m[plate] = self.motion.planar(t)
+        if self.noise is not None:
+            self.kern.m[noise] = self.noise(t).ravel()
+
+    def plate(self, t: float):
+        """A moving target's plate pose ``(x, y, θ)`` at ``t`` (the kernel's dense input), or None."""
+        return None if self.motion is None else self.motion.planar(t)
 
     def _certified(self, p) -> bool:
         f = p["flags"]
