@@ -1,8 +1,15 @@
+import os
+
 import matplotlib
 import pytest
 from hypothesis import settings
 
 matplotlib.use("Agg")
+
+# The kernels compiled at -O0: ~4x faster to build than -O2, the same bits
+# (jit.runtime.cc_flags; test_runtime holds both levels to it). A cold run of the suite
+# spends most of its time compiling a few dozen kernels, each used for a few short runs.
+os.environ.setdefault("EBVS_CC_OPT", "-O0")
 
 settings.register_profile("ci", max_examples=30, deadline=None)
 settings.load_profile("ci")

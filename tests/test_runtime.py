@@ -155,3 +155,26 @@ def test_two_processes_compiling_one_kernel_run_the_compiler_once(tmp_path):
     assert len(list((tmp_path / "shared").glob("ebvs_kernel_*.so"))) == len(
         list((tmp_path / "alone").glob("ebvs_kernel_*.so"))
     )
+
+
+def test_every_optimisation_level_gives_the_same_bits(monkeypatch, tmp_path):
+    """cc_flags' promise, which lets the test suite compile at -O0 (conftest): IEEE operations
+    one by one, so -O0 and -O2 kernels give the same bits (every operation, special values)."""
+    from ebvs_hybrid.jit.runtime import cc_flags
+
+    f = every_op_function()
+    rng = np.random.default_rng(11)
+    ins = special_inputs(rng, [f.nnz_in(i) for i in range(f.n_in())], 64)
+    got = {}
+    for opt in ("-O0", "-O2"):
+        monkeypatch.setenv("EBVS_CC_OPT", opt)
+        monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path / opt))
+        assert cc_flags()[0] == opt
+        ext, loop = compile_function(f)
+        assert loop is not None, opt
+        outs = [np.empty((z, 64)) for z in loop.nnz_out]
+        loop(ins, outs)
+        got[opt] = outs
+    assert all(same_bits(a, b) for a, b in zip(got["-O0"], got["-O2"]))
+    monkeypatch.setenv("EBVS_CC_OPT", "-Ofast")  # not a level it takes: the default
+    assert cc_flags()[0] == "-O2"

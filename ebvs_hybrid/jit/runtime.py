@@ -153,9 +153,31 @@ def cache_lock(so_path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def cc_flags() -> list[str]:
+    """The C compiler's flags for every kernel (the frame kernel here, the flow library in
+    :mod:`~ebvs_hybrid.engines.codegen.flow_library`): IEEE operations one by one
+    (``-fno-fast-math -ffp-contract=off``), so any optimisation level gives the same bits;
+    the level is ``-O2`` unless ``$EBVS_CC_OPT`` names another (``-O0`` .. ``-O3``: the test
+    suite takes ``-O0``, which compiles ~4× faster and runs its short runs about as fast).
+
+    >>> cc_flags()[1:]
+    ['-fPIC', '-shared', '-fno-fast-math', '-ffp-contract=off']
+    """
+    import os
+
+    opt = os.environ.get("EBVS_CC_OPT", "-O2")
+    return [
+        opt if opt in ("-O0", "-O1", "-O2", "-O3") else "-O2",
+        "-fPIC",
+        "-shared",
+        "-fno-fast-math",
+        "-ffp-contract=off",
+    ]
+
+
 def compile_function(function):
     """``(external, columns)``: the function as C compiled by the system's C compiler
-    (``cc -O2 -ffp-contract=off``: IEEE operations one by one, so bit for bit the SX virtual
+    (:func:`cc_flags`: IEEE operations one by one, so bit for bit the SX virtual
     machine's results) loaded by CasADi, and its :class:`ColumnLoop` (the same code on many
     columns); cached on disk by the hash of the source (``$EBVS_KERNEL_CACHE``, default
     ``~/.cache/ebvs_hybrid``). ``(None, None)`` when there is no compiler, when it fails, or
@@ -187,7 +209,7 @@ def compile_function(function):
                 variants = [base + lanes_source(function).encode(), base]
             except Exception:
                 variants = [base]
-            flags = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]
+            flags = cc_flags()
             for n_try, src in enumerate(variants):  # with the lane loop; without it if that fails
                 key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()).hexdigest()[:24]
                 so = os.path.join(cache, f"ebvs_kernel_{key}.so")

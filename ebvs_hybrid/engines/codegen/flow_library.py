@@ -130,9 +130,6 @@ def trace(spec: ContinuousSpec):
     return point, step, dense
 
 
-_FLAGS = ["-O2", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off"]  # as jit.runtime.compile_function
-
-
 def _library_key(spec: ContinuousSpec) -> str:
     """A hash of the spec and of everything the traced code depends on: this module, the
     scalar helpers, the scan's constants, the CasADi and scipy versions, the flags."""
@@ -160,7 +157,7 @@ def _library_key(spec: ContinuousSpec) -> str:
         *piece_modules(),
     ):
         h.update(inspect.getsource(mod).encode())
-    h.update(f"{getattr(ca, '__version__', '')} {scipy.__version__} {' '.join(_FLAGS)}".encode())
+    h.update(f"{getattr(ca, '__version__', '')} {scipy.__version__} {' '.join(runtime.cc_flags())}".encode())
     return h.hexdigest()[:24]
 
 
@@ -172,6 +169,8 @@ def _build(spec: ContinuousSpec, cc: str, cache: str, so: str) -> None:
 
     import casadi as ca
 
+    from ebvs_hybrid.jit.runtime import cc_flags
+
     functions = trace(spec)
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         cg = ca.CodeGenerator("kernel.c", {"with_header": False})
@@ -180,7 +179,7 @@ def _build(spec: ContinuousSpec, cc: str, cache: str, so: str) -> None:
         cg.generate(tmp + os.sep)
         out = os.path.join(tmp, "kernel.so")
         subprocess.run(
-            [cc, *_FLAGS, os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
+            [cc, *cc_flags(), os.path.join(tmp, "kernel.c"), "-o", out, "-lm"],
             check=True,
             capture_output=True,
             timeout=600,
