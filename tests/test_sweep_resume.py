@@ -8,13 +8,16 @@ import signal
 import subprocess
 import sys
 import time
+import tracemalloc
 
 import pytest
 from helpers import rows_equal as same
 
 import ebvs_hybrid.analysis.sweep as sweep_mod
+from ebvs_hybrid.analysis import sweep_stream
 from ebvs_hybrid.analysis.journal import meta_path
-from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep
+from ebvs_hybrid.analysis.sweep import COLUMNS, LocalExecutor, journal_path, read_results, sweep, sweep_to_file
+from ebvs_hybrid.analysis.sweep_resume import Resumed, scan
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 
@@ -115,9 +118,11 @@ def test_resume_refuses_the_rows_of_another_sweep(tmp_path):
     assert out.read_bytes() == before  # refused before anything was written
 
 
-def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
-    """The real thing: `ebvs sweep` in a subprocess, SIGKILL after some rows, `--resume`."""
-    out = tmp_path / "k.csv"
+@pytest.mark.parametrize("workers, suffix", [(1, ".csv"), (2, ".parquet")])
+def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys, workers, suffix):
+    """The real thing: `ebvs sweep` in a subprocess, SIGKILL after some rows, `--resume`: the
+    bytes of an uninterrupted sweep, on one worker and on a pool of two."""
+    out = tmp_path / f"k{suffix}"
     argv = [
         "sweep",
         SCENARIO,
@@ -128,7 +133,7 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
         "--strategies",
         ",".join(STRATEGIES),
         "--workers",
-        "1",
+        str(workers),
         "--engine",
         "continuous",
         "--out",
@@ -138,7 +143,7 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
         [sys.executable, "-m", "ebvs_hybrid.cli.main", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
             if (
                 journal_path(out).exists() and journal_path(out).read_bytes().count(b"\n") >= 2 + 3
@@ -154,10 +159,10 @@ def test_cli_sweep_killed_with_sigkill_then_resumed(tmp_path, capsys):
     assert 3 <= len(partial) < 12 and len(set(keys(partial))) == len(partial)
     assert cli.main(argv + ["--resume"]) == 0
     resumed = read_results(out)
-    fresh = tmp_path / "fresh.csv"
+    fresh = tmp_path / f"fresh{suffix}"
     assert cli.main([a if a != str(out) else str(fresh) for a in argv]) == 0
     capsys.readouterr()
-    assert same(resumed, read_results(fresh))
+    assert out.read_bytes() == fresh.read_bytes()
     assert keys(resumed) == [(i, s) for i in range(6) for s in STRATEGIES]  # sorted, none lost or doubled
 
 
@@ -279,3 +284,79 @@ def test_cli_sweep_stops_with_one_line_when_the_scenario_is_edited(tmp_path, mon
     assert rc == 2 and len(err) == 1 and err[0].startswith("ebvs: error: scenario")
     assert "changed during the sweep" in err[0] and "--resume" in err[0]
     assert len(read_results(journal_path(out))) == 2 and not out.exists()  # the first chunk: run 0, both strategies
+
+
+class StopAfter:
+    """An in-process executor interrupted (as by Ctrl-C) once ``k`` chunks reached the journal."""
+
+    def __init__(self, k):
+        self.k = k
+
+    def imap_unordered(self, fn, tasks, **kw):
+        for i, chunk in enumerate(LocalExecutor(1).imap_unordered(fn, tasks, **kw)):
+            if i == self.k:
+                raise KeyboardInterrupt
+            yield chunk
+
+    def close(self):
+        pass
+
+
+def _short_scenario(tmp_path):
+    """paper-5.1 cut to 0.2 s (a few frames a run: cheap)."""
+    from ebvs_hybrid.scenario.definition import load_scenario, scenario_to_toml
+
+    text = scenario_to_toml(load_scenario(SCENARIO))
+    assert "t_max_s = " in text
+    path = tmp_path / "short.toml"
+    path.write_text("\n".join("t_max_s = 0.2" if x.startswith("t_max_s = ") else x for x in text.splitlines()) + "\n")
+    return path
+
+
+def _resume_peak(path, journalled: int, tmp_path) -> int:
+    """The Python-level peak (tracemalloc) of resuming a sweep of ``journalled + 100`` starts
+    killed after ``journalled`` of them (chunks of 100): the resume runs one chunk and writes
+    every row."""
+    n, out = journalled + 100, tmp_path / f"r{journalled}.parquet"
+    with pytest.raises(KeyboardInterrupt):
+        sweep_to_file(str(path), n, 1, "hold", out, StopAfter(journalled // 100), progress=False)
+    assert sum(1 for line in journal_path(out).open()) == 2 + journalled
+    tracemalloc.start()
+    try:
+        tally = sweep_to_file(str(path), n, 1, "hold", out, LocalExecutor(1), progress=False, resume=True)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+        assert sum(tally.valid.values()) + tally.invalid == n
+
+
+def test_resume_memory_does_not_grow_with_the_journalled_rows(tmp_path, monkeypatch):
+    """A resume from a journal of 10⁴ rows peaks within 1.25 × one from 10³ (the journalled
+    rows are read back a chunk at a time, never all held: held, they alone would add ~15 MB),
+    and writes the file of an uninterrupted sweep."""
+    monkeypatch.setitem(sweep_stream.CHUNK, "sampled", 100)
+    path = _short_scenario(tmp_path)
+    _resume_peak(path, 800, tmp_path)  # warm: the kernel compiled, the caches filled
+    small, big = _resume_peak(path, 1000, tmp_path), _resume_peak(path, 10000, tmp_path)
+    assert big <= 1.25 * small, (small, big)
+    fresh = tmp_path / "fresh.parquet"
+    sweep_to_file(str(path), 1100, 1, "hold", fresh, LocalExecutor(1), progress=False)
+    assert (tmp_path / "r1000.parquet").read_bytes() == fresh.read_bytes()
+
+
+def test_scan_keeps_flags_and_byte_ranges_not_rows(tmp_path, reference):
+    """The scan of a journal: a flag per journalled pair, each chunk's lines as byte ranges
+    (one per write), the rows read back from them equal to the journalled ones."""
+    out = tmp_path / "s.csv"
+    with pytest.raises(KeyboardInterrupt):
+        sweep(SCENARIO, 6, 5, STRATEGIES, out, StopAfter(4), progress=False)
+    fp = __import__("json").loads(journal_path(out).read_text().splitlines()[0][len("# ebvs sweep ") :])
+    from ebvs_hybrid.analysis.sweep_rows import cached_scenario
+
+    r = scan(out, fp, cached_scenario(SCENARIO), 6, STRATEGIES, 1, 5, 1.0)
+    assert r.n_rows == 8 and r.done.tolist() == [[True, True]] * 4 + [[False, False]] * 2
+    assert [r.whole(c) for c in range(6)] == [True] * 4 + [False] * 2
+    assert all(len(r.spans(c)) == 1 and r.spans(c)[0][2] == 2 for c in range(4)) and r.spans(4) == []
+    by_key = {(x["run"], x["strategy"]): x for x in reference}
+    assert same([x for c in range(4) for x in r.rows(c)], [by_key[k] for k in keys(read_results(journal_path(out)))])
+    assert Resumed.nothing(journal_path(out), 6, 1).done is None

@@ -32,16 +32,16 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
-
-from ebvs_hybrid.analysis.sweep_files import Lines, csv_line_cells, parse_csv_rows, read_results
-from ebvs_hybrid.analysis.sweep_rows import COLUMNS, DQ_COLUMNS, scenario_fingerprint
+from ebvs_hybrid.analysis.sweep_files import csv_line_cells
+from ebvs_hybrid.analysis.sweep_rows import COLUMNS, scenario_fingerprint
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.files import write_atomic
 
 __all__ = [
+    "MAGIC",
     "Journal",
     "OutputLock",
+    "check_same_sweep",
     "fingerprint",
     "finish",
     "first_difference",
@@ -49,7 +49,6 @@ __all__ = [
     "lock_path",
     "meta_path",
     "open_nofollow",
-    "resume_rows",
 ]
 
 MAGIC = "# ebvs sweep "
@@ -186,102 +185,13 @@ class Journal:
         os.close(self.fd)
 
 
-def _read_journal(journal: Path, fp: dict) -> list[dict]:
-    """The rows of a journal whose fingerprint is ``fp``; a last line cut short is cut off."""
-    fd = open_nofollow(journal, os.O_RDWR, "resume")
-    with os.fdopen(fd, "r+b") as fh:
-        data = fh.read()
-        if data and not data.endswith(b"\n"):  # a row cut short by the kill
-            fh.truncate(data.rfind(b"\n") + 1)
-            data = data[: data.rfind(b"\n") + 1]
-    first, _, rest = data.partition(b"\n")
-    try:
-        theirs = json.loads(first.decode("utf-8")[len(MAGIC) :]) if first.startswith(MAGIC.encode()) else None
-    except (UnicodeDecodeError, ValueError):
-        theirs = None
-    if not isinstance(theirs, dict):
-        raise ModelError(
-            "resume", str(journal), "a sweep journal starting with its fingerprint line '# ebvs sweep {...}'"
-        )
-    _same_sweep(str(journal), theirs, fp)
-    return parse_csv_rows(Lines(io.BytesIO(rest), str(journal), start=1))
-
-
-def _same_sweep(shown: str, theirs: dict, fp: dict) -> None:
+def check_same_sweep(shown: str, theirs: dict, fp: dict) -> None:
+    """Refuse (one :class:`ModelError` naming the first entry that differs) rows whose
+    fingerprint ``theirs`` is not this sweep's ``fp``."""
     diff = first_difference(theirs, fp)
     if diff is not None:
         k, a, b = diff
         raise ModelError("resume", shown, f"the journal of this same sweep (its {k} is {a!r}, this sweep's {b!r})")
-
-
-def _finished_rows(out: Path, fp: dict) -> list[dict]:
-    """The rows of a finished output whose recorded fingerprint is ``fp``."""
-    meta = meta_path(out)
-    try:
-        fd = open_nofollow(meta, os.O_RDONLY, "resume")
-    except FileNotFoundError:
-        raise ModelError(
-            "resume", str(out), f"a sweep file with its fingerprint {meta.name} (run without --resume to replace it)"
-        ) from None
-    with os.fdopen(fd, "rb") as fh:
-        try:
-            theirs = json.loads(fh.read(1 << 16).decode("utf-8"))
-        except (UnicodeDecodeError, ValueError):
-            theirs = None
-    if not isinstance(theirs, dict):
-        raise ModelError("resume", str(meta), "a sweep fingerprint (JSON object)")
-    _same_sweep(str(out), theirs, fp)
-    return read_results(out)
-
-
-def resume_rows(out: Path, fp: dict, sc, n: int, strategies: list[str], starts) -> list[dict]:
-    """The rows a killed (or finished) sweep already wrote, checked against this sweep.
-
-    Reads the journal (:func:`journal_path`), else a finished output file; its fingerprint
-    must be ``fp``, and every row a (run, strategy) of this sweep, once, with this sweep's
-    perturbation of its run (``starts(a, b)``: the starts of runs ``a … b-1``, radians, drawn
-    block by block); otherwise resuming is refused. Rows of a finished file start a new
-    journal the rest appends to."""
-    journal = journal_path(out)
-    if journal.exists() or journal.is_symlink():
-        rows, source = _read_journal(journal, fp), journal
-    elif out.exists():
-        rows, source = _finished_rows(out, fp), out
-    else:
-        return []
-    allowed = "rows of this sweep (same scenario, seed, n, scale and strategies), each once"
-    seen = set()
-    dq_cols = _DqOf(sc, starts, n)
-    for r in rows:
-        k = (r["run"], r["strategy"])
-        if r["strategy"] not in strategies or not 0 <= r["run"] < n or k in seen:
-            raise ModelError("resume", f"{source} (run {r['run']}, {r['strategy']})", allowed)
-        if not np.allclose([r[c] for c in DQ_COLUMNS], dq_cols[r["run"]], rtol=0, atol=1e-9):
-            raise ModelError("resume", f"{source} (run {r['run']}: another perturbation)", allowed)
-        seen.add(k)
-    if source != journal:
-        with Journal(journal, fp, append=False) as j:
-            for r in rows:
-                j.append(r)
-    return rows
-
-
-class _DqOf:
-    """``dq[run]`` [deg] of a sweep's runs, drawn block by block as the rows ask for them
-    (``starts(a, b)``: the ``(b - a, n)`` starts of runs ``a … b-1``, radians)."""
-
-    BLOCK = 8192
-
-    def __init__(self, sc, starts, n: int):
-        self.sc, self.starts, self.n = sc, starts, n
-        self.blocks: dict = {}
-
-    def __getitem__(self, run: int) -> np.ndarray:
-        k = run // self.BLOCK
-        if k not in self.blocks:
-            a = k * self.BLOCK
-            self.blocks[k] = np.degrees(self.starts(a, min(self.n, a + self.BLOCK)) - self.sc.q0[None, :])
-        return self.blocks[k][run - k * self.BLOCK]
 
 
 def finish(out: Path, fp: dict) -> None:

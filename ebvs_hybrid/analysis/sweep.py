@@ -84,7 +84,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ebvs_hybrid.analysis.executors import DaskExecutor, LocalExecutor
-from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path, resume_rows
+from ebvs_hybrid.analysis.journal import Journal, OutputLock, fingerprint, finish, journal_path
 from ebvs_hybrid.analysis.sweep_files import (
     SUFFIXES,
     check_out,
@@ -92,6 +92,7 @@ from ebvs_hybrid.analysis.sweep_files import (
     read_results,
     write_results,
 )
+from ebvs_hybrid.analysis.sweep_resume import Resumed, scan
 from ebvs_hybrid.analysis.sweep_rows import (
     COLUMNS,
     DQ_COLUMNS,
@@ -102,14 +103,7 @@ from ebvs_hybrid.analysis.sweep_rows import (
     scenario_key,
 )
 from ebvs_hybrid.analysis.sweep_rows import cached_scenario as _cached_scenario
-from ebvs_hybrid.analysis.sweep_stream import (
-    ChunkWriter,
-    Tally,
-    chunk_size,
-    chunk_starts,
-    chunk_tasks,
-    run_chunk,
-)
+from ebvs_hybrid.analysis.sweep_stream import ChunkWriter, Tally, chunk_size, chunk_tasks, run_chunk
 from ebvs_hybrid.engines import Engine
 from ebvs_hybrid.errors import ModelError
 from ebvs_hybrid.hybrid.automaton import Strategy
@@ -221,29 +215,26 @@ def _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs
     return sc, strategies, out, fp
 
 
-def _chunk_index(rows: list[dict], size: int, order: dict) -> dict:
-    """Resumed rows grouped by chunk, each group sorted by (run, strategy order)."""
-    out: dict = {}
-    for r in rows:
-        out.setdefault(r["run"] // size, []).append(r)
-    for c in out:
-        out[c].sort(key=lambda r: (r["run"], order[r["strategy"]]))
-    return out
-
-
-def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally, redraws_of) -> None:
+def _stream(executor, tasks, resumed: Resumed, names, journal, writer, bar, tally) -> None:
     """Run ``tasks`` (one a chunk), journal each chunk's rows as it finishes and hand the
-    chunks to ``writer`` (which writes them in order); the resumed rows join their chunks
-    (``redraws_of(c)``: the redraws of a chunk wholly in the journal)."""
+    chunks to ``writer`` (which writes them in order). Of a resumed sweep, a chunk wholly in
+    the journal is read back from it when the file reaches it, one begun before the kill
+    when its task finishes (:class:`~ebvs_hybrid.analysis.sweep_resume.Resumed`): no more
+    rows are held than a fresh sweep holds."""
     order = {s: k for k, s in enumerate(names)}
-    partial = _chunk_index(done_rows, size, order)
-    whole = {
-        c for c, rows in partial.items() if len(rows) == len(names) * (min(writer.n_runs, (c + 1) * size) - c * size)
-    }
-    for c in sorted(whole):  # chunks wholly in the journal
-        tally.add(partial[c])
-        tally.redraws += redraws_of(c)
-        writer.add(c, partial.pop(c))
+
+    def sort(rows):
+        return sorted(rows, key=lambda r: (r["run"], order[r["strategy"]]))
+
+    def journalled():  # the chunks wholly in the journal whose turn it is
+        while writer.next < writer.n_chunks and resumed.whole(writer.next):
+            c = writer.next
+            rows = sort(resumed.rows(c))
+            tally.add(rows)
+            tally.redraws += int(resumed.redraws[c])
+            writer.add(c, rows)
+
+    journalled()
     received = bytearray(writer.n_chunks)  # one byte a chunk: the memory does not grow with the rows
     ahead = 4 * getattr(executor, "slots", 2)
     for chunk in executor.imap_unordered(run_chunk, tasks, ahead=ahead):
@@ -254,13 +245,13 @@ def _stream(executor, tasks, done_rows, size, names, journal, writer, bar, tally
         journal.append_text(chunk.text)
         tally.merge(chunk.tally)
         bar.update(chunk.n_rows)
-        if c in partial:  # a chunk begun before the kill: merged with its journalled rows
-            old = partial.pop(c)
+        if resumed.journalled(c):  # a chunk begun before the kill: merged with its journalled rows
+            old = resumed.rows(c)
             tally.add(old)
-            rows = sorted(old + chunk.rows(), key=lambda r: (r["run"], order[r["strategy"]]))
-            writer.add(c, rows)
+            writer.add(c, sort(old + chunk.rows()))
         else:
             writer.add_encoded(c, chunk.table if writer.parquet else chunk.text)
+        journalled()
 
 
 def sweep(
@@ -322,13 +313,6 @@ def sweep_to_file(
     sc, names, out, fp = _plan(scenario, n, seed, strategies, engine, out_path, scale, backend, specs)
     key, eng = scenario_key(scenario), Engine(engine).value
     size = chunk_size(n, eng)
-
-    def starts(a, b):
-        return chunk_starts(sc, a, b, seed, scale)[0]
-
-    def redraws_of(c):
-        return chunk_starts(sc, c * size, min(n, (c + 1) * size), seed, scale)[1]
-
     if executor is None:
         executor = LocalExecutor()
     progress = progress is not False
@@ -341,24 +325,20 @@ def sweep_to_file(
                 str(out),
                 f"an output without an unfinished sweep ({journal.name} holds one: resume it or delete it)",
             )
-        done_rows = resume_rows(out, fp, sc, n, names, starts) if resume else []
-        done = None
-        if done_rows:
-            done = np.zeros((n, len(names)), dtype=bool)
-            for r in done_rows:
-                done[r["run"], names.index(r["strategy"])] = True
+        resumed = scan(out, fp, sc, n, names, size, seed, scale) if resume else Resumed.nothing(journal, n, size)
         # Each task carries the scenario's fingerprint: a worker refuses the file if it was edited since.
         parquet = out.suffix.lower() == ".parquet"
-        tasks = chunk_tasks(key, n, names, eng, backend, bool(specs), fp["scenario"], seed, scale, done, parquet)
+        tasks = chunk_tasks(
+            key, n, names, eng, backend, bool(specs), fp["scenario"], seed, scale, resumed.done, parquet
+        )
         n_chunks = -(-n // size)
-        bar_args = dict(total=n * len(names), initial=len(done_rows), desc=f"sweep {sc.name}", unit="run")
+        bar_args = dict(total=n * len(names), initial=resumed.n_rows, desc=f"sweep {sc.name}", unit="run")
         with (
             Journal(journal, fp, append=resume) as j,
             ChunkWriter(out, n_chunks, n) as writer,
             progress_bar(show=progress, **bar_args) as bar,
         ):
-            _stream(executor, tasks, done_rows, size, names, j, writer, bar, tally, redraws_of)
-            del done_rows
+            _stream(executor, tasks, resumed, names, j, writer, bar, tally)
             writer.commit()
         finish(out, fp)
     return tally

@@ -16,7 +16,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from ebvs_hybrid.analysis.sweep_rows import (
@@ -39,6 +39,8 @@ __all__ = [
     "cell",
     "check_out",
     "csv_line_cells",
+    "csv_records",
+    "iter_results",
     "Lines",
     "need_parquet",
     "parse_csv_rows",
@@ -180,24 +182,34 @@ def write_results(rows: Sequence[dict], out_path):
     atomic_write(out, write_csv)
 
 
-def _parquet_rows(p: Path, shown: str) -> list[dict]:
+def _parquet_rows(p: Path, shown: str, batch: int = 4096) -> Iterator[dict]:
+    """The typed rows of a Parquet sweep file, ``batch`` rows read at a time (never all held)."""
     import pyarrow.parquet as pq
 
     try:
-        table = pq.read_table(p)
+        pf = pq.ParquetFile(p)
     except Exception as exc:  # pyarrow raises several types for a bad file
         raise ModelError("results", shown, f"a readable Parquet file ({type(exc).__name__})") from None
-    missing = [c for c in COLUMNS if c not in table.column_names and c not in OPTIONAL_COLUMNS]
+    names = pf.schema_arrow.names
+    missing = [c for c in COLUMNS if c not in names and c not in OPTIONAL_COLUMNS]
     if missing:
         raise ModelError("results", shown, "a sweep file with columns " + ", ".join(missing))
-    cols = {c: table.column(c).to_pylist() if c in table.column_names else [None] * table.num_rows for c in COLUMNS}
-    rows = []
-    for k in range(table.num_rows):
+    k = 0
+    batches = pf.iter_batches(batch_size=batch, columns=[c for c in COLUMNS if c in names])
+    while True:
         try:
-            rows.append({c: _typed(c, cols[c][k]) for c in COLUMNS})
-        except (TypeError, ValueError, OverflowError):
-            raise ModelError("results", shown, f"a sweep row of ints, bools, floats, names (row {k})") from None
-    return rows
+            b = next(batches, None)
+        except Exception as exc:  # a file cut short or corrupt past its footer
+            raise ModelError("results", shown, f"a readable Parquet file ({type(exc).__name__})") from None
+        if b is None:
+            return
+        cols = {c: b.column(c).to_pylist() if c in names else [None] * b.num_rows for c in COLUMNS}
+        for i in range(b.num_rows):
+            try:
+                yield {c: _typed(c, cols[c][i]) for c in COLUMNS}
+            except (TypeError, ValueError, OverflowError):
+                raise ModelError("results", shown, f"a sweep row of ints, bools, floats, names (row {k})") from None
+            k += 1
 
 
 def _typed(col: str, v):
@@ -228,10 +240,10 @@ def _typed(col: str, v):
 class Lines:
     """The text lines of a binary file, decoded one by one (a byte that is not UTF-8 is an
     error naming its line), leading ``#`` lines (a journal's fingerprint) skipped; ``n`` is
-    the number of the line last read."""
+    the number of the line last read, ``pos`` the bytes read (from ``pos`` given)."""
 
-    def __init__(self, fh, shown: str, start: int = 0):
-        self.fh, self.shown, self.n, self.started = fh, shown, start, False
+    def __init__(self, fh, shown: str, start: int = 0, pos: int = 0):
+        self.fh, self.shown, self.n, self.started, self.pos = fh, shown, start, False, pos
 
     def __iter__(self):
         return self
@@ -242,6 +254,7 @@ class Lines:
             if not raw:
                 raise StopIteration
             self.n += 1
+            self.pos += len(raw)
             if len(raw) > MAX_LINE:
                 raise ModelError("results", self.shown, f"a sweep row of at most {MAX_LINE} bytes (line {self.n})")
             try:
@@ -257,6 +270,12 @@ class Lines:
 def parse_csv_rows(lines: Lines) -> list[dict]:
     """Typed rows from the lines of a sweep CSV (its header first); one
     :class:`ModelError` naming the file and the line for anything else."""
+    return [row for row, _, _ in csv_records(lines)]
+
+
+def csv_records(lines: Lines) -> Iterator[tuple[dict, int, int]]:
+    """:func:`parse_csv_rows` one row at a time, each with the byte range ``[start, end)`` of
+    its line(s) in the file (``lines.pos`` counts; blank lines before a row are in its range)."""
     csv.field_size_limit(MAX_LINE)
     reader = csv.reader(lines)
     try:
@@ -264,14 +283,16 @@ def parse_csv_rows(lines: Lines) -> list[dict]:
         if header is None or any(c not in header for c in COLUMNS if c not in OPTIONAL_COLUMNS):
             raise ModelError("results", lines.shown, "a sweep CSV with the header " + ",".join(COLUMNS))
         idx = {c: header.index(c) for c in COLUMNS if c in header}
-        rows = []
-        for rec in reader:
+        start = lines.pos
+        for rec in reader:  # the csv reader reads no line past its record: lines.pos is the record's end
             if not rec:
                 continue
             if any(len(x) > MAX_FIELD for x in rec):
                 raise ValueError("field too long")
-            rows.append({c: _parse_cell(c, rec[idx[c]]) if c in idx else cell({}, c) for c in COLUMNS})
-        return rows
+            row = {c: _parse_cell(c, rec[idx[c]]) if c in idx else cell({}, c) for c in COLUMNS}
+            end = lines.pos
+            yield row, start, end
+            start = end
     except ModelError as exc:
         if exc.field == "results":
             raise
@@ -286,6 +307,12 @@ def read_results(path) -> list[dict]:
     """Read a sweep file (CSV or Parquet) back into typed rows (ints, bools, floats with
     NaN, None for empty counts). Lines starting with ``#`` before the header (a journal's
     fingerprint) are skipped."""
+    return list(iter_results(path))
+
+
+def iter_results(path) -> Iterator[dict]:
+    """:func:`read_results` one row at a time (a CSV line by line, a Parquet file a batch of
+    rows at a time): the rows of a file of any size, in the memory of a few."""
     p = Path(path)
     shown = str(path)
     if p.suffix.lower() not in SUFFIXES:
@@ -294,6 +321,7 @@ def read_results(path) -> list[dict]:
         raise ModelError("results", shown, "an existing sweep file")
     if p.suffix.lower() == ".parquet":
         need_parquet("results", path)
-        return _parquet_rows(p, shown)
+        yield from _parquet_rows(p, shown)
+        return
     with open(p, "rb") as fh:
-        return parse_csv_rows(Lines(fh, shown))
+        yield from (row for row, _, _ in csv_records(Lines(fh, shown)))
