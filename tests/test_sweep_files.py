@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from ebvs_hybrid.analysis.sweep import LocalExecutor, sweep
-from ebvs_hybrid.analysis.sweep_files import COLUMNS, read_results, write_results
+from ebvs_hybrid.analysis.sweep_files import COLUMNS, Lines, csv_records, iter_results, read_results, write_results
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 
@@ -79,3 +79,19 @@ def test_a_file_name_that_is_not_utf8_is_one_line(tmp_path, rows, capsys, monkey
     rc = cli.main(["report", str(name), "--out", str(tmp_path / "r.html")])
     err = capsys.readouterr().err
     assert rc == 2 and "\\udcff" in err and len(err.splitlines()) == 1
+
+
+def test_rows_stream_one_at_a_time_with_their_byte_ranges(tmp_path, rows):
+    """iter_results gives read_results' rows (Parquet a batch at a time); csv_records gives
+    each row with the bytes of its line, so a resume can read a chunk's lines again."""
+    from helpers import rows_equal
+
+    write_results(rows, tmp_path / "r.parquet")
+    batched = list(iter_results(tmp_path / "r.parquet", batch=1))
+    assert rows_equal(batched, rows) and rows_equal(list(iter_results(tmp_path / "r.parquet")), rows)
+    write_results(rows, tmp_path / "r.csv")
+    data = (tmp_path / "r.csv").read_bytes()
+    with open(tmp_path / "r.csv", "rb") as fh:
+        got = list(csv_records(Lines(fh, "r.csv")))
+    assert rows_equal([r for r, _, _ in got], rows)
+    assert [data[a:b] for _, a, b in got] == data.splitlines(keepends=True)[1:]

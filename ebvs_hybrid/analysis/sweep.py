@@ -68,7 +68,10 @@ records their fingerprint and the journal is removed. A sweep holds ``<name>.loc
 file), refuses another fingerprint naming what differs, drops a last line cut short by the
 kill, checks every row against this sweep (a (run, strategy) of it, once, with its run's
 perturbation) and runs only the missing pairs: the final file equals an uninterrupted
-sweep's. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
+sweep's. The journal is read in one streaming pass that keeps a flag per pair and each
+chunk's byte ranges; a chunk's journalled rows are read again when the file reaches it
+(:mod:`ebvs_hybrid.analysis.sweep_resume`), so a resume holds no more rows than a fresh
+sweep, however many were journalled. A row delivered twice (a retried Dask task) is kept once. Without ``resume`` a
 sweep refuses to start over an unfinished sweep's journal.
 
 Work is bounded up front: a sweep whose per-run bookkeeping (a resumed sweep's done flags,

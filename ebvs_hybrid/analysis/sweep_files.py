@@ -310,8 +310,8 @@ def read_results(path) -> list[dict]:
     return list(iter_results(path))
 
 
-def iter_results(path) -> Iterator[dict]:
-    """:func:`read_results` one row at a time (a CSV line by line, a Parquet file a batch of
+def iter_results(path, batch: int = 4096) -> Iterator[dict]:
+    """:func:`read_results` one row at a time (a CSV line by line, a Parquet file ``batch``
     rows at a time): the rows of a file of any size, in the memory of a few."""
     p = Path(path)
     shown = str(path)
@@ -321,7 +321,7 @@ def iter_results(path) -> Iterator[dict]:
         raise ModelError("results", shown, "an existing sweep file")
     if p.suffix.lower() == ".parquet":
         need_parquet("results", path)
-        yield from _parquet_rows(p, shown)
+        yield from _parquet_rows(p, shown, batch)
         return
     with open(p, "rb") as fh:
         yield from (row for row, _, _ in csv_records(Lines(fh, shown)))
