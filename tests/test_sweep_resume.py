@@ -360,3 +360,25 @@ def test_scan_keeps_flags_and_byte_ranges_not_rows(tmp_path, reference):
     by_key = {(x["run"], x["strategy"]): x for x in reference}
     assert same([x for c in range(4) for x in r.rows(c)], [by_key[k] for k in keys(read_results(journal_path(out)))])
     assert Resumed.nothing(journal_path(out), 6, 1).done is None
+
+
+def test_a_chunk_journalled_in_two_places_is_read_from_both(tmp_path, reference):
+    """Chunk 2 half written, then chunk 3 (as when a resume on two workers finishes chunk 3
+    before chunk 2's missing pair): the next resume appends chunk 2's other row after chunk
+    3, killed again; the last resume reads chunk 2 from both places."""
+    out = tmp_path / "two.csv"
+    with pytest.raises(KeyboardInterrupt):
+        sweep(SCENARIO, 6, 5, STRATEGIES, out, StopAfter(4), progress=False)
+    lines = journal_path(out).read_text().splitlines(keepends=True)
+    assert len(lines) == 2 + 8
+    journal_path(out).write_text("".join(lines[:7] + lines[8:]))  # chunk 2's second row dropped
+    with pytest.raises(KeyboardInterrupt):
+        sweep(SCENARIO, 6, 5, STRATEGIES, out, StopAfter(1), progress=False, resume=True)
+    fp = __import__("json").loads(lines[0][len("# ebvs sweep ") :])
+    from ebvs_hybrid.analysis.sweep_rows import cached_scenario
+
+    r = scan(out, fp, cached_scenario(SCENARIO), 6, STRATEGIES, 1, 5, 1.0)
+    assert [len(r.spans(c)) for c in range(6)] == [1, 1, 2, 1, 0, 0] and r.whole(2)
+    assert same(sorted(r.rows(2), key=lambda x: STRATEGIES.index(x["strategy"])), reference[4:6])
+    rows = sweep(SCENARIO, 6, 5, STRATEGIES, out, LocalExecutor(1), progress=False, resume=True)
+    assert same(rows, reference)
