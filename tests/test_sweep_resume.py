@@ -255,13 +255,16 @@ def test_a_worker_refuses_a_scenario_edited_during_the_sweep(tmp_path):
         if k == 1:
             _edit(path)
 
+    # 8 runs: when the edit lands (after the second chunk) at most the two workers' chunks
+    # are under way, so some chunk is loaded after it (with 3 runs both workers could already
+    # hold the last ones, and the sweep would finish unrefused).
     with pytest.raises(ModelError, match="changed during the sweep") as err:
-        sweep(path, 3, 1, STRATEGIES, out, WatchPool(after), progress=False)
+        sweep(path, 8, 1, STRATEGIES, out, WatchPool(after), progress=False)
     # one line naming the field and the file (a value over 80 characters is shortened, so only its start)
     assert "\n" not in str(err.value) and str(err.value).startswith(f"scenario: got '{str(path)[:40]}")
     kept = read_results(journal_path(out))
-    assert 1 <= len(kept) < 6 and not out.exists()
-    reference = sweep(SCENARIO, 3, 1, STRATEGIES, tmp_path / "ref.csv", LocalExecutor(1), progress=False)
+    assert 1 <= len(kept) < 16 and not out.exists()
+    reference = sweep(SCENARIO, 8, 1, STRATEGIES, tmp_path / "ref.csv", LocalExecutor(1), progress=False)
     by_key = {(r["run"], r["strategy"]): r for r in reference}
     assert same(kept, [by_key[k] for k in keys(kept)])  # the kept rows are the planned scenario's
 
