@@ -6,7 +6,9 @@ compiled by the system C compiler into one shared library cached on disk under a
 spec and of the tracing code (:func:`library`: a warm process loads it without tracing),
 each called through its zero-copy buffer interface (~1-2 µs of Python a call):
 
-``point(t, q, m)`` — everything the engine needs at one state, for the mode ``m``:
+``point(t, y, m)`` — everything the engine needs at one state ``y``, for the mode ``m``
+(``y = q``, or with the spec's ``servo`` the joints and their rates, ``y = [q; w]``, whose
+flow ``[w; ẇ]`` is :func:`~ebvs_hybrid.model.actuator.servo_rate` of the saturated command):
 
 - the camera-frame kinematics in one backward pass (``cMw`` and the camera Jacobian
   ``cJ(q)``, column ``i`` = ``[o_i × z_i; z_i]``), the points ``P_c = cMw wP`` (for a moving
@@ -57,15 +59,26 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
+from ebvs_hybrid.engines.codegen.flow_layout import (
+    MODE_LAYOUT,
+    MODE_SIZE,
+    N_EXTRAS,
+    TIME_SLOTS,
+    dense_size,
+    mode_size,
+    noise_slot,
+    row_layout,
+    target_slot,
+    wake_offset,
+)
 from ebvs_hybrid.engines.codegen.scan_kernel import step_tests
 from ebvs_hybrid.engines.compiled_coverage import odometry_flow, planned_waypoints
 from ebvs_hybrid.hybrid import regions, wake
 from ebvs_hybrid.hybrid.strategies.base import Flow
 from ebvs_hybrid.jit.ops import add, all_of, dot, fmax_all, fmin_all, mul
-from ebvs_hybrid.model import geometry, moving_target, robot
+from ebvs_hybrid.model import actuator, geometry, moving_target, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
 __all__ = [
@@ -91,73 +104,8 @@ __all__ = [
 ]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
-N_EXTRAS = 6  # [convergence, FAULTS...]
-# The mode vector m: selectors, the held twist, the path parameters, β, t_0, the retreat depth,
-# the smoothing's switch time t_s and offset (zero outside ON and without smoothing).
-MODE_LAYOUT = {
-    "hold": 0,
-    "pred": 1,
-    "hold_base": 2,
-    "vh": slice(3, 9),
-    "pp": slice(9, 34),
-    "beta": 34,
-    "t0": 35,
-    "zr": 36,
-    "ts": 37,
-    "vo": slice(38, 44),
-}
-MODE_SIZE = 44  # and after it the inputs of the flow a spec has (mode_size)
 
-
-TIME_SLOTS = 7  # the inputs that vary with time: at the point's t, at the step's five stage times and its end
-
-
-def _slots_at(spec) -> int:
-    """Where the time-varying inputs start in the mode vector (after the flow's inputs)."""
-    return (
-        MODE_SIZE
-        + (3 * spec.npts if spec.odometry else 0)
-        + (6 * (spec.planned + 1) if spec.planned else 0)
-        + (3 * spec.npts if spec.wake_px is not None else 0)
-    )
-
-
-def _slot_size(spec) -> int:
-    """One slot's inputs: a moving target's plate pose (3), the frame's pixel noise (2N)."""
-    return (3 if spec.target0 is not None else 0) + (2 * spec.npts if spec.noise else 0)
-
-
-def mode_size(spec) -> int:
-    """The length of the mode vector of ``spec``: :data:`MODE_SIZE`, then with the odometry
-    flow ``3N`` (the estimated world points, ``X1..XN, Y1..YN, Z1..ZN``), with a planned path
-    ``6(K + 1)`` (its waypoints ``δ_k`` row by row), with the wake guard ``3N`` (:func:`wake_offset`), then :data:`TIME_SLOTS` slots of what
-    varies with time (:func:`target_slot`, :func:`noise_slot`)."""
-    return _slots_at(spec) + TIME_SLOTS * _slot_size(spec)
-
-
-def target_slot(spec, slot: int) -> slice:
-    """Where the plate's pose ``(x, y, θ)`` of evaluation ``slot`` sits in the mode vector of a
-    spec with a moving target: slot 0 the ``point`` function's time ``t``, slots 1..5 the
-    step's stage times ``t + c_s h``, slot 6 its end ``t + h`` (written by the caller before
-    each call, from :meth:`~ebvs_hybrid.model.moving_target.TargetMotion.planar`)."""
-    at = _slots_at(spec) + _slot_size(spec) * slot
-    return slice(at, at + 3)
-
-
-def noise_slot(spec, slot: int) -> slice:
-    """Where the pixel noise ``(u1..uN, v1..vN)`` of evaluation ``slot`` (as :func:`target_slot`)
-    sits in the mode vector of a spec with pixel noise: the draw of the frame the evaluation's
-    time falls in (:class:`~ebvs_hybrid.servo.uncertainty.FrameNoise`, written by the caller)."""
-    at = _slots_at(spec) + _slot_size(spec) * slot + (3 if spec.target0 is not None else 0)
-    return slice(at, at + 2 * spec.npts)
-
-
-def wake_offset(spec) -> int:
-    """Where the wake guard's believed world points ``ŵP`` (``X1..XN, Y1..YN, Z1..ZN``) start
-    in the mode vector: the ``3N`` entries before the time slots (a spec with ``wake_px``)."""
-    return _slots_at(spec) - 3 * spec.npts
-
-
+SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 POINT_OUTPUTS = (
     "qd",
     "v",
@@ -208,6 +156,7 @@ class ContinuousSpec:
     wake_px: float | None = None  # the event camera's wake guard (hybrid/wake.py) on m's ŵP; None: a frame camera
     target0: tuple | None = None  # (R rows, p) of a moving target's rest pose wMo0 (its plate's pose in m); None: P_w
     noise: bool = False  # pixel noise: ON's law on u + n, n the frame's draw in m (noise_slot)
+    servo: tuple | None = None  # (τ, q̈_max or None) of the joint-velocity servo: the state y = [q; w]; None: y = q
 
     @classmethod
     def from_automaton(cls, aut) -> ContinuousSpec:
@@ -224,6 +173,7 @@ class ContinuousSpec:
             planned=planned_waypoints(aut),
             wake_px=float(sc.sensor.wake_px) if sc.sensor.is_event_camera else None,
             target0=None if sc.target_motion is None else sc.target_motion.rest,
+            servo=(float(aut.plant.lag_s), aut.plant.qdd_max) if aut.plant.rate_state else None,
         )
 
     @property
@@ -234,6 +184,11 @@ class ContinuousSpec:
     @property
     def n(self) -> int:
         return len(self.links)
+
+    @property
+    def ny(self) -> int:
+        """The state's length: the joints, and with the servo their rates (``y = [q; w]``)."""
+        return 2 * self.n if self.servo else self.n
 
     @property
     def npts(self) -> int:
@@ -276,11 +231,14 @@ def _predicted_points(ops, spec, t, q, m):
     return path_params.path_points(ops, m[L["pp"]], alpha, spec.P_o, spec.path == "camera-line")
 
 
-def flow_math(ops, spec, t, q, m, slot: int = 0) -> dict:
-    """The flow at ``(t, q)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it computed on
-    the way (kinematics, true image); ``slot``: which of a moving target's plate poses in
-    ``m`` is the one at ``t`` (:func:`target_slot`)."""
+def flow_math(ops, spec, t, y, m, slot: int = 0) -> dict:
+    """The flow ``ẏ`` (``"qd"``) at ``(t, y)`` in the mode ``m`` (:data:`MODE_LAYOUT`) and what it
+    computed on the way (kinematics, true image); ``slot``: which of a moving target's plate
+    poses in ``m`` is the one at ``t`` (:func:`target_slot`). The state is the joints ``q``
+    (``ẏ = q̇ = saturate(q̇_c)``) or with the servo ``y = [q; w]``, ``ẏ = [w; ẇ]``,
+    ``ẇ`` :func:`~ebvs_hybrid.model.actuator.servo_rate` of the saturated command."""
     L = MODE_LAYOUT
+    q = y[: spec.n]
     hold, pred, hold_base = m[L["hold"]], m[L["pred"]], m[L["hold_base"]]
     R, p, cols = robot.camera_chain(ops, spec.links, spec.cMe, q)
     plate = m[target_slot(spec, slot)] if spec.target0 is not None else None
@@ -304,10 +262,13 @@ def flow_math(ops, spec, t, q, m, slot: int = 0) -> dict:
         vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
     qd_c, cert_j = kp.rates(ops, spec, cols, cols_m, vel, True)
     qd = kp.actuate(ops, spec, qd_c)[0]
+    if spec.servo is not None:  # the rates are a state that follows the command: [w; ẇ]
+        w = list(y[spec.n :])
+        qd = w + actuator.servo_rate(ops, w, qd, *spec.servo)
     s_ctrl = []
     for x in us + vs:
         s_ctrl.append(ops.where(hold, math.nan, x))
-    fin = all_of(ops, [ops.finite(x) for x in list(q) + X + Y + Z + qd])
+    fin = all_of(ops, [ops.finite(x) for x in list(y) + X + Y + Z + qd])
     return {
         "qd": qd,
         "v": vel,
@@ -358,9 +319,10 @@ def _wake_values(ops, spec, q, m, u, v, A, R, cols) -> dict:
     return {"wake": [wake.wake_margin(ops, spec.wake_px, s, sb)], "gap": [a - b for a, b in zip(s, sb)], "Aw": Aw}
 
 
-def point_math(ops, spec, t, q, m, slot: int = 0) -> dict:
+def point_math(ops, spec, t, y, m, slot: int = 0) -> dict:
     """:func:`flow_math` and the guards, extras and ``A = L(s, Z) cJ`` (module docstring)."""
-    f = flow_math(ops, spec, t, q, m, slot)
+    f = flow_math(ops, spec, t, y, m, slot)
+    q = y[: spec.n]
     u, v, Z, cols = f["u"], f["vv"], f["Z"], f["cols"]
     guards, err, border = _image_values(ops, spec, u, v)
     lo, hi = spec.qlim
@@ -404,65 +366,33 @@ def dense_math(ops, spec, din) -> list:
     return margins + [c for j in range(N) for c in (u[j], v[j])]
 
 
-def dense_size(spec) -> int:
-    """The length of :func:`dense_math`'s input ``din``."""
-    return 3 + 5 * spec.n + 2 * spec.npts + (3 if spec.target0 is not None else 0)
-
-
-def row_layout(n: int, N: int) -> dict:
-    """Slices of a step's *row* (the step function's output, and its input ``prev``): the
-    state ``y``, the stages ``K`` (7 × n, ``K_6 = q̇(t_new)``), and at the step end the pixels
-    ``uv``, points ``Pc``, twist ``v``, controller features ``s_ctrl``, the scan's ``A``
-    (2N × n), the ``guards``, the ``extras`` and the event values ``ev``."""
-    sizes = (
-        ("y", n),
-        ("K", 7 * n),
-        ("uv", 2 * N),
-        ("Pc", 3 * N),
-        ("v", 6),
-        ("s_ctrl", 2 * N),
-        ("A", 2 * N * n),
-        ("guards", 2 * N),
-        ("extras", N_EXTRAS),
-        ("ev", 2 * N + N_EXTRAS),
-    )
-    out: dict[str, Any] = {}
-    at = 0
-    for name, z in sizes:
-        out[name] = slice(at, at + z)
-        at += z
-    out["f"] = slice(out["K"].start + 6 * n, out["K"].stop)
-    out["size"] = at
-    return out
-
-
 def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
     """One RK45 step from the row ``prev`` (its ``y``, ``f = K_6`` and ``ev``): the new row
     and ``ctl = [error norm, all seven evaluations certified, an event is active, settled,
     bracketed, crossing margins (2N + 2)]`` (the scan's tests: :mod:`~ebvs_hybrid.engines.codegen.scan_kernel`;
     ``par = [rtol, atol, ε, first step of the segment, h/2]``)."""
     A, B, C, E, P = tableau
-    n, N = spec.n, spec.npts
-    lay = row_layout(n, N)
+    n, N, ny = spec.n, spec.npts, spec.ny  # the joints, the points, the state (2n with the servo)
+    lay = row_layout(n, N, ny)
     y, g_prev = prev[lay["y"]], prev[lay["ev"]]
     K = [list(prev[lay["f"]])]
     cert = 1.0
     for s in range(1, len(C)):
-        dy = [mul(dot([A[s][j] for j in range(s)], [K[j][i] for j in range(s)]), h) for i in range(n)]
-        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(n)], m, s)
+        dy = [mul(dot([A[s][j] for j in range(s)], [K[j][i] for j in range(s)]), h) for i in range(ny)]
+        fs = flow_math(ops, spec, t + mul(C[s], h), [add(y[i], dy[i]) for i in range(ny)], m, s)
         K.append(fs["qd"])
         cert = ops.and_(cert, fs["cert"])
-    y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(n)]
+    y_new = [add(y[i], mul(h, dot(list(B), [K[j][i] for j in range(len(B))]))) for i in range(ny)]
     pt = point_math(ops, spec, t + h, y_new, m, TIME_SLOTS - 1)
     K.append(pt["qd"])
     cert = ops.and_(cert, pt["cert"])
     rtol, atol = par[0], par[1]
     acc = 0.0
-    for i in range(n):
+    for i in range(ny):
         e_i = mul(dot(list(E), [K[j][i] for j in range(len(E))]), h)
         x = e_i / (atol + ops.fmax(ops.fabs(y[i]), ops.fabs(y_new[i])) * rtol)
         acc = add(acc, x * x)
-    err = ops.sqrt(acc) / (n**0.5)
+    err = ops.sqrt(acc) / (ny**0.5)
     ev = [add(g, s) for g, s in zip(pt["guards"], shift)] + pt["extras"]
     active = 0.0
     for gp, g, d in zip(g_prev, ev, direction):
@@ -471,13 +401,13 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         active = ops.or_(active, ops.or_(up, down))
     Q = [
         [dot([K[j][i] for j in range(len(K))], [P[j][c] for j in range(len(K))]) for c in range(len(P[0]))]
-        for i in range(n)
+        for i in range(ny)
     ]
     tests = step_tests(
         ops,
         spec,
         h,
-        Q,
+        Q[:n],  # the joints' rows: the scan bounds the rate q̇ the joints perform
         prev[lay["A"]],
         pt["A"],
         g_prev,
@@ -489,7 +419,7 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         direction,
         par,
     )
-    parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(n)], "ev": ev, **pt}
+    parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(ny)], "ev": ev, **pt}
     row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
     return {"row": row, "ctl": [err, cert, active, *tests]}
 

@@ -48,7 +48,7 @@ class ContinuousKernel:
 
     def __init__(self, spec: ContinuousSpec):
         n, N = spec.n, spec.npts
-        self.spec, self.layout = spec, row_layout(n, N)
+        self.spec, self.layout = spec, row_layout(n, N, spec.ny)
         self.point_fn, self.step_fn, self.dense_fn = library(spec)
         sizes = {
             "t": 1,
@@ -60,7 +60,7 @@ class ContinuousKernel:
             "dir": 2 * N + N_EXTRAS,
         }
         self.m = np.zeros(mode_size(spec))
-        self.t, self.q = np.zeros(1), np.zeros(n)
+        self.t, self.q = np.zeros(1), np.zeros(spec.ny)  # the state: q, or [q; w] with the servo
         self.p = {k: np.zeros(self.point_fn.nnz_out(i)) for i, k in enumerate(POINT_OUTPUTS)}
         self.s_in = {k: (self.m if k == "m" else np.zeros(z)) for k, z in sizes.items()}
         self.s_out = {k: np.zeros(self.step_fn.nnz_out(i)) for i, k in enumerate(STEP_OUTPUTS)}
@@ -93,7 +93,7 @@ def trace(spec: ContinuousSpec):
     n, N = spec.n, spec.npts
     el = lambda x: [x[i] for i in range(x.numel())]
     vec = lambda xs: ca.vertcat(*[ca.SX(x) if is_const(x) else x for x in xs])
-    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", n), ca.SX.sym("m", mode_size(spec))
+    t, q, m = ca.SX.sym("t"), ca.SX.sym("q", spec.ny), ca.SX.sym("m", mode_size(spec))
     pt = point_math(ops, spec, t, el(q), el(m))
     point = ca.Function(
         "ebvs_cpoint",
@@ -106,7 +106,7 @@ def trace(spec: ContinuousSpec):
     sizes = {
         "t": 1,
         "h": 1,
-        "prev": row_layout(n, N)["size"],
+        "prev": row_layout(n, N, spec.ny)["size"],
         "m": mode_size(spec),
         "par": 5,
         "shift": 2 * N,
@@ -142,7 +142,7 @@ def _library_key(spec: ContinuousSpec) -> str:
     import casadi as ca
     import scipy
 
-    from ebvs_hybrid.engines.codegen import kernel_parts, scan_kernel
+    from ebvs_hybrid.engines.codegen import flow_layout, kernel_parts, scan_kernel
     from ebvs_hybrid.engines.continuous import guard_scan
     from ebvs_hybrid.hybrid.pieces import piece_modules
     from ebvs_hybrid.jit import c_source, ops, runtime
@@ -157,6 +157,7 @@ def _library_key(spec: ContinuousSpec) -> str:
         guard_scan,
         scan_kernel,
         kernel_parts,
+        flow_layout,
         *piece_modules(),
     ):
         h.update(inspect.getsource(mod).encode())

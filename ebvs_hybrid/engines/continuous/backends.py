@@ -28,13 +28,12 @@ BACKENDS = ("auto", "reference", "compiled")
 def why_not(scenario, strategy) -> str | None:
     """None when the compiled model covers ``scenario`` with ``strategy``, else why not: what
     the flow kernel cannot model. That is a plug-in whose flows the kernel lacks
-    (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`), a robot whose joints
-    are not its DH rows and the joint-velocity servo (``actuator.lag_s``, ``actuator.acceleration``:
-    its rate state is the reference model's only; the flow kernel's state is the joints).
-    Every other scenario field is covered by construction: the kernel's spec reads the
+    (:func:`~ebvs_hybrid.engines.compiled_coverage.strategy_not_covered`) and a robot whose
+    joints are not its DH rows. Every other scenario field is covered by construction: the kernel's spec reads the
     dynamics' constants from the scenario (:meth:`ContinuousSpec.from_automaton
     <ebvs_hybrid.engines.codegen.flow_kernel.ContinuousSpec.from_automaton>`: a moving target's
-    rest pose, its plate's pose and the frame's pixel noise inputs at each evaluation time),
+    rest pose, its plate's pose and the frame's pixel noise inputs at each evaluation time,
+    the joint-velocity servo's lag and acceleration limits with its rates in the state),
     the driver owns the rest
     for every model; ``tests/test_coverage_fields.py`` moves each field off its value and holds the
     two models together."""
@@ -43,8 +42,6 @@ def why_not(scenario, strategy) -> str | None:
         return why
     if np.asarray(scenario.robot.dh).shape[0] != np.shape(scenario.q0)[0]:
         return "robot and start of different sizes"
-    if scenario.lag_s > 0 or scenario.acceleration:
-        return "the joint-velocity servo (actuator.lag_s, actuator.acceleration) on the continuous engine"
     return None
 
 

@@ -8,7 +8,9 @@ predictor (:attr:`FeaturePredictor.params <ebvs_hybrid.servo.prediction.FeatureP
 (and a planned path's waypoints), for OFF_ODOMETRY the estimated world points ``ŵMo P_o`` (:func:`~ebvs_hybrid.servo.odometry.world_points`),
 and in ON after a smoothed switch its time ``t_s`` and offset; what varies with time (a moving
 target's plate pose, the frame's pixel noise) is written before each evaluation, at its time
-(:func:`~ebvs_hybrid.engines.codegen.flow_kernel.target_slot`). What the kernel cannot certify is redone
+(:func:`~ebvs_hybrid.engines.codegen.flow_layout.target_slot`). With the joint-velocity servo the
+state is ``y = [q; w]`` and the kernel's flow ``[w; ẇ]`` (the spec's ``servo``), as the
+reference model's. What the kernel cannot certify is redone
 by :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`:
 
 - ``cert_j`` false (``σ_min(cJ) ≤ 0.02``: the rates are damped) or ``cert_l`` false
@@ -24,15 +26,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import RK45
 
-from ebvs_hybrid.engines.codegen.flow_kernel import MODE_LAYOUT as L
-from ebvs_hybrid.engines.codegen.flow_kernel import (
-    MODE_SIZE,
-    TIME_SLOTS,
-    ContinuousSpec,
-    noise_slot,
-    target_slot,
-    wake_offset,
-)
+from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_layout import MODE_LAYOUT as L
+from ebvs_hybrid.engines.codegen.flow_layout import MODE_SIZE, TIME_SLOTS, noise_slot, target_slot, wake_offset
 from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.guard_scan import ScanPoint
 from ebvs_hybrid.engines.continuous.models import ReferenceModel
@@ -185,7 +181,7 @@ class CompiledModel:
             cMo=None,  # type: ignore[arg-type]  # the kernel returns no pose; nothing downstream reads it
             P_c=p["Pc"].reshape(3, N).copy(),
             uv=p["uv"].reshape(2, N).copy(),
-            q=np.array(y, dtype=float),
+            q=np.array(self.ref.joints(y), dtype=float),
             t=float(t),
         )
 

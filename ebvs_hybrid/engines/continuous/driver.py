@@ -137,7 +137,7 @@ def run_continuous(
         aut.set_start(q0)
     y0 = np.array(scenario.q0 if q0 is None else q0, dtype=float)
     if aut.plant.rate_state:  # y = [q; w], the arm at rest at the start (models.ReferenceModel.flow)
-        _check_servo(scenario, integrator)
+        _check_servo(scenario)
         y0 = np.concatenate([y0, np.zeros_like(y0)])
     clock = image_clock(aut)  # a trigger rule's image instants (and delayed commands), or None
     model = select_model(backend, aut)
@@ -148,14 +148,11 @@ def run_continuous(
     return arc.run(y0)
 
 
-def _check_servo(scenario, integrator: str) -> None:
+def _check_servo(scenario) -> None:
     """The continuous engine's servo needs ``τ > 0`` (``τ = 0`` with the acceleration limit is a
-    switched ramp, the sampled engine's closed form, not an ODE) and solve_ivp (the rk45
-    loop's rows are the joints')."""
+    switched ramp, the sampled engine's closed form, not an ODE)."""
     if scenario.lag_s == 0.0:
         raise ModelError("actuator.lag_s", 0.0, "> 0 on the continuous engine with actuator.acceleration on")
-    if integrator == "rk45":
-        raise ModelError("integrator", integrator, "solve_ivp or auto with a servo lag or acceleration limit")
 
 
 class _Arc:

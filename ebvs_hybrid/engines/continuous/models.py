@@ -7,7 +7,8 @@ outcomes. A model evaluates, for the discrete state of the current segment
 - ``flow(t, q)``: ``q̇ = Automaton.flow_map(d, t, q)`` (``Plant.joint_rates`` of ``Automaton.twist``);
   with the servo's rate state (``Plant.rate_state``: a lag or the acceleration limit) the
   state is ``y = [q; w]`` and the flow ``[w; sat_{q̈_max}((saturate(q̇_c) - w)/τ)]``
-  (``Plant.servo_rate``; the reference model only), every other function reading ``q = y[:n]``;
+  (``Plant.servo_rate``; the compiled model's kernel traces the same function), every other
+  function reading ``q = y[:n]``;
 - ``values(t, q)``: the region guards ``(N, 2)`` and the extras ``[tolerance - ‖s - s*‖∞,
   fault margins in FAULTS order]`` (solve_ivp's event functions read them);
 - ``command(t, q)``: ``Automaton.command`` (the recorded twist and controller features);

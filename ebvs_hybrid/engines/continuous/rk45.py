@@ -39,7 +39,7 @@ from scipy.integrate._ivp.ivp import find_active_events
 from scipy.integrate._ivp.rk import RkDenseOutput
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.codegen.flow_kernel import row_layout
+from ebvs_hybrid.engines.codegen.flow_layout import row_layout
 from ebvs_hybrid.engines.continuous.scan_steps import bracketed_crossing, cheap_settled, watched_margins
 
 __all__ = ["integrate_rk45", "python_step", "Segment", "model_samples"]
@@ -103,7 +103,8 @@ class _Loop:
         self.model, self.spec = model, spec
         sc = model.sc
         self.n, self.N = sc.q0.shape[0], sc.s_star.shape[1]
-        self.lay = row_layout(self.n, self.N)
+        self.ny = np.size(spec.q0)  # the state: the joints, or [q; w] with the servo's rates
+        self.lay = row_layout(self.n, self.N, self.ny)
         inside = spec.member.ravel()
         self.inside = inside
         self.shift = np.where(inside, 0.5, -0.5) * spec.hysteresis
@@ -145,7 +146,7 @@ class _Loop:
         """scipy's set-up (``f(t_0)``, the first step, the tolerances) and row 0."""
         spec, model = self.spec, self.model
         f0 = self.setup()
-        K0 = np.zeros((RK45.n_stages + 1, self.n))
+        K0 = np.zeros((RK45.n_stages + 1, self.ny))
         K0[-1] = f0
         self.ts[0] = spec.t0
         self.fill_row(self.rows[0], spec.t0, spec.q0, K0)
@@ -263,7 +264,7 @@ def integrate_rk45(model, spec) -> Segment:
 def _dense(lp, k: int) -> RkDenseOutput:
     """Step ``k``'s (from ``ts[k-1]`` to ``ts[k]``) dense output, as ``RK45.dense_output``."""
     lay = lp.lay
-    K = lp.rows[k, lay["K"]].reshape(RK45.n_stages + 1, lp.n)
+    K = lp.rows[k, lay["K"]].reshape(RK45.n_stages + 1, lp.ny)
     return RkDenseOutput(lp.ts[k - 1], lp.ts[k], lp.rows[k - 1, lay["y"]].copy(), K.T.dot(RK45.P))
 
 
@@ -341,7 +342,7 @@ def _scan(lp, n_steps: int):
         code = lp.code[1 : n_steps + 1] if KERNEL_VERDICTS else np.full(n_steps, 2)
     else:
         rows, ts = lp.rows[: n_steps + 1], lp.ts[: n_steps + 1]
-        K = rows[1:, lay["K"]].reshape(n_steps, RK45.n_stages + 1, lp.n)
+        K = rows[1:, lay["K"]].reshape(n_steps, RK45.n_stages + 1, lp.ny)[:, :, : lp.n]  # the joints' rows
         marg = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
         A = rows[:, lay["A"]].reshape(n_steps + 1, 2 * lp.N, lp.n)
         code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps), 0, 2)
@@ -377,7 +378,7 @@ class _MarginsAt:
         self.kern, self.M = kern, 2 * lp.N + 2
         din = self.din = np.empty_like(kern.din)
         din[1], din[2] = interp.h, lp.model.scan.half_h
-        din[3 : 3 + n], din[3 + n : 3 + 5 * n] = interp.y_old, interp.Q.ravel()
+        din[3 : 3 + n], din[3 + n : 3 + 5 * n] = interp.y_old[:n], interp.Q[:n].ravel()  # the joints' rows
         din[3 + 5 * n : 3 + 5 * n + lp.inside.size] = np.where(lp.inside, 1.0, -1.0)
         self.t_old, self.h = interp.t_old, interp.h
         self.plate = lp.model.plate  # a moving target's plate pose at t (the last three inputs), or None
