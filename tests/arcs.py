@@ -59,7 +59,8 @@ def arc_gaps(a, b, aut, ka=None, kb=None) -> dict:
     carried to ``t_a`` by its own flow, ``q_b + Δt Plant.joint_rates(q_b, v_b)`` (``v_b`` the
     recorded command; the error is O(Δt²) ~ 1e-14), and its features and twist are those
     of the automaton there, in the discrete state of the sample's segment (replayed from
-    ``b``'s jumps by :func:`oracle.segments`; for a trigger rule the recorded twist)."""
+    ``b``'s jumps by :func:`oracle.segments`; for a trigger rule the recorded twist). With the
+    joint-velocity servo the joints move at its rate state ``w`` (``b.extra["joint_rate"]``)."""
     from oracle import segments
 
     plant = aut.plant
@@ -70,12 +71,13 @@ def arc_gaps(a, b, aut, ka=None, kb=None) -> dict:
     states = {} if held else {seg.d.j: seg.d for seg in segments(aut, b)}
     ka = np.arange(len(a.t)) if ka is None else ka
     kb = np.arange(len(b.t)) if kb is None else kb
+    w = b.extra.get("joint_rate")  # the servo's rates: q̇ = w
     gaps = {"t": float(np.max(np.abs(a.t[ka] - b.t[kb]), initial=0.0)), "q": 0.0, "features": 0.0, "twist": 0.0}
     for k, m in zip(ka, kb):
         dt = float(a.t[k] - b.t[m])
         q, uv, v = b.q[m], b.features[m], b.twist[m]
         if dt != 0.0 and np.all(np.isfinite(v)):
-            q = q + dt * plant.joint_rates(q, v)
+            q = q + dt * (plant.joint_rates(q, v) if w is None else w[m])
             obs = plant.observe(q, float(a.t[k]))
             uv, v = obs.uv, v if held else aut.twist(states[int(b.j[m])], float(a.t[k]), obs)
         for name, x, y in (("q", a.q[k], q), ("features", a.features[k], uv), ("twist", a.twist[k], v)):

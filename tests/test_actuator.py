@@ -318,13 +318,22 @@ def test_cli_lag_flag(capsys):
     assert main(["simulate", "paper-5.1", "--strategy", "hold", "--engine", "sampled", "--lag", "0.02", "--json"]) == 0
 
 
-def test_the_continuous_servo_runs_on_the_reference_model():
-    """The compiled flow kernel does not model the servo: ``auto`` takes the reference model,
-    an explicit ``compiled`` is a one-line error naming the field."""
+def test_the_continuous_servo_runs_alike_on_both_models():
+    """The compiled flow kernel models the servo (its state ``[q; w]``): ``auto`` takes it, and
+    its arc is the reference model's (a 20 ms lag alone: a smooth flow, so the arcs agree
+    sample by sample to 1e-9; the acceleration limit's run: tests/test_continuous_backends.py)."""
+    from arcs import assert_same_arc
+
     from ebvs_hybrid.engines.continuous.backends import select_model
+    from ebvs_hybrid.engines.continuous.driver import run_continuous
     from ebvs_hybrid.hybrid.automaton import Automaton
 
     sc = load_scenario("paper-5.1").replace(lag_s=0.02)
-    assert select_model("auto", Automaton(sc, "hold")).name == "reference"
-    with pytest.raises(ModelError, match="lag_s"):
-        select_model("compiled", Automaton(sc, "hold"))
+    aut = Automaton(sc, "hold")
+    assert select_model("auto", aut).name == "compiled"
+    ref = run_continuous(sc, "hold", backend="reference")
+    for integrator in ("rk45", "solve_ivp"):
+        r = run_continuous(sc, "hold", backend="compiled", integrator=integrator)
+        assert_same_arc(ref, r, aut)
+        # the arc's samples sit up to ~1e-7 s apart (tests/arcs.py): the rates compared at the end
+        np.testing.assert_allclose(r.extra["joint_rate"][-1], ref.extra["joint_rate"][-1], rtol=0, atol=1e-9)

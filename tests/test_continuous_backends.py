@@ -238,6 +238,26 @@ def test_pixel_noise(paper51, strategy):
     assert not np.array_equal(ref.q, run_continuous(paper51.replace(t_max=0.6), strategy, backend="reference").q)
 
 
+def test_the_servo_with_the_acceleration_limit_on_every_model_and_integrator():
+    """paper-5.1/hold with a 20 ms servo lag and the acceleration limit (issue 20): the state
+    ``y = [q; w]`` on the compiled kernel (rk45's fused step and solve_ivp) and on the
+    reference model (solve_ivp and rk45) gives one arc: outcome, events, metrics, final
+    joints and rates. The limit's clip makes ``ẇ`` only continuous, so the RK45 step control
+    is rounding-sensitive where a joint's clip switches (as on a moving target,
+    :func:`arcs.assert_same_ends`): the reference itself, started one ulp away, ends 4e-8 s
+    off; the models agree as closely (4.9e-8 s, final joints 6e-10 rad)."""
+    from arcs import assert_same_ends
+
+    sc = load_scenario("paper-5.1").replace(lag_s=0.02, acceleration=True)
+    assert why_not(sc, "hold") is None
+    ref, fast, ivp = _runs(sc, "hold")
+    own = run_continuous(sc, "hold", backend="reference", integrator="rk45")
+    assert ref.converged and len(ref.events) == 6
+    for r in (fast, ivp, own):
+        assert_same_ends(ref, r)
+        np.testing.assert_allclose(r.extra["joint_rate"][-1], ref.extra["joint_rate"][-1], rtol=0, atol=1e-7)
+
+
 def test_bad_backend_and_integrator(paper51):
     with pytest.raises(ModelError, match=r"^backend: "):
         ebvs_hybrid.simulate(paper51, engine="continuous", backend="vm")

@@ -181,8 +181,8 @@ def test_every_field_at_once_on_the_continuous_engine(strategy, fresh):
     # What the continuous engine runs on no backend (an event camera; a delay but for the
     # trigger rules' held commands) is refused on both.
     # What the compiled model declines (why_not's reason) runs on the reference model under
-    # auto and is an error under backend="compiled"; today that is only the joint-velocity
-    # servo (issue 20), pinned here so that the day the kernel models it this test says so.
+    # auto and is an error under backend="compiled"; today nothing (the joint-velocity servo,
+    # issue 20, is the flow kernel's since), pinned so that a field the kernel drops says so.
     kept, declined = dict(every), set()
     for name, value in every.items():
         one = base.replace(**{name: value})
@@ -191,7 +191,7 @@ def test_every_field_at_once_on_the_continuous_engine(strategy, fresh):
                 ebvs_hybrid.simulate(one, strategy=strategy, engine="continuous", backend="compiled")
             kept.pop(name)
             declined |= set() if _refused(one, strategy) else {name}
-    assert declined == {"lag_s"}, declined  # acceleration alone (lag_s = 0) is refused on both
+    assert declined == set(), declined  # acceleration alone (lag_s = 0) is refused on both
     sc = base.replace(**kept)
     assert continuous_why_not(sc, strategy) is None
     ref = ebvs_hybrid.simulate(sc, strategy=strategy, engine="continuous", backend="reference")

@@ -190,3 +190,33 @@ def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
         for name in fast.s_out:
             np.testing.assert_allclose(fast.s_out[name], slow.s_out[name], rtol=1e-12, atol=1e-11, equal_nan=True)
         np.testing.assert_allclose(fast.dout, slow.dout, rtol=1e-13, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", [Mode.ON, Mode.OFF_HOLD], ids=["ON", "OFF_HOLD"])
+def test_the_servo_flow_is_the_reference_models(mode):
+    """With the joint-velocity servo (a 20 ms lag and the acceleration limit) the state is
+    ``y = [q; w]`` and the kernel's flow ``[w; ẇ]`` that of
+    :class:`~ebvs_hybrid.engines.continuous.models.ReferenceModel`, on random states whose
+    rates ``w`` are far enough from the command that the clip binds on some joints and not on
+    others; the scan's outputs read ``q``'s rows (the same pixels as at ``q`` alone)."""
+    from ebvs_hybrid.engines.continuous.models import ReferenceModel
+
+    sc = load_scenario("paper-5.1").replace(lag_s=0.02, acceleration=True)
+    aut = Automaton(sc, "hold")
+    d = state_in(aut, mode)
+    model, ref = CompiledModel(aut), ReferenceModel(aut)
+    assert model.kern.spec.servo == (0.02, tuple(sc.robot.qdd_max.tolist())) and model.kern.spec.ny == 14
+    model.set_state(d)
+    ref.set_state(d)
+    rng = np.random.default_rng(7)
+    clipped = free = 0
+    for i, q in enumerate(random_joints(sc, 12, 5)):
+        y = np.concatenate([q, rng.normal(0.0, 0.3, q.size)])
+        t = 0.05 * i
+        f, g = model.flow(t, y), ref.flow(t, y)
+        np.testing.assert_allclose(f, g, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(f[:7], y[7:])  # q̇ = w
+        hit = np.isclose(np.abs(g[7:]), sc.robot.qdd_max, rtol=0, atol=1e-12)
+        clipped, free = clipped + int(hit.sum()), free + int((~hit).sum())
+        np.testing.assert_allclose(model.observe(t, y).uv, ref.observe(t, y).uv, rtol=1e-12, atol=1e-9)
+    assert clipped > 0 and free > 0

@@ -74,6 +74,10 @@ def _perturbed(name, f):
         return rates
     if name == "speed limits":
         return lambda ops, qd, qd_max, mode: _scale(list(f(ops, qd, qd_max, mode)), 0.9)
+    if name == "servo rate":
+        return lambda ops, w, c, lag_s, qdd_max: f(ops, w, c, 1.5 * lag_s, qdd_max)
+    if name == "servo step":
+        return lambda ops, w0, c, h, lag_s, qdd_max: f(ops, w0, c, h, 1.5 * lag_s, qdd_max)
     if name == "prediction path":
         return lambda ops, pp, alpha, cl: (lambda Rt: (Rt[0], [Rt[1][0] + 0.01 * alpha, *Rt[1][1:]]))(
             f(ops, pp, alpha, cl)
@@ -126,6 +130,11 @@ RUNS = {
     # a wake on a static target: the controller's hand-eye is 1 cm off, so its belief drifts
     "wake margin": ("paper-5.2", "predict", ("sampled", "continuous"), WAKE_RUN),
     "target pose": ("moving-target", "ibvs", ("sampled", "continuous")),  # ON while the plate slides
+    # the servo's ODE is the continuous engine's (a lag alone: with the acceleration limit's clip
+    # the step control is rounding-sensitive, tests/test_continuous_backends.py), its exact step
+    # over a held frame the sampled engine's (with the limit)
+    "servo rate": ("paper-5.1", "hold", ("continuous",), {"lag_s": 0.02}),
+    "servo step": ("paper-5.1", "hold", ("sampled",), {"lag_s": 0.02, "acceleration": True}),
 }
 DEFAULT_RUN = ("paper-5.1", "hold", ("sampled", "continuous"))
 

@@ -63,6 +63,18 @@ PIECES = (
         "ebvs_hybrid.model.actuator",
         "saturate",
     ),
+    Piece(
+        "servo rate",
+        "ẇ = sat_q̈max((saturate(q̇_c) - w)/τ), q̇ = w: the joint-velocity servo's flow (continuous engine)",
+        "ebvs_hybrid.model.actuator",
+        "servo_rate",
+    ),
+    Piece(
+        "servo step",
+        "(w(h), ∫w) of the servo under a command held over a frame: servo_rate's exact solution (sampled engine)",
+        "ebvs_hybrid.model.actuator",
+        "servo_step",
+    ),
     Piece("prediction path", "cMo(α), seed and camera-line (eq. 7-8)", "ebvs_hybrid.servo.path_params", "path_pose"),
     Piece(
         "planned path",
