@@ -175,3 +175,26 @@ def test_the_arms_flow_takes_scipys_steps(paper51, strategy, mode, compiled, bou
     tol = 1e-12 if bounded else 1e-9
     np.testing.assert_allclose(steps, ts, rtol=0, atol=tol)
     np.testing.assert_allclose(seg.y[: len(steps)], ys, rtol=0, atol=tol)
+
+
+def test_the_servos_state_takes_scipys_steps(paper51):
+    """With the joint-velocity servo (a 20 ms lag and the acceleration limit) the state is
+    ``y = [q; w]`` (14 rows): the fused step's rows, stages and error norm are sized by it;
+    each of the loop's steps is scipy's step (:func:`python_step`, held to scipy's
+    ``rk_step`` above) of the compiled model's own flow from the same state by the same
+    ``h``. (The step sizes themselves are compared in neither direction: while the clip binds,
+    ``w`` is linear and ``q`` quadratic, RK45 is exact and its error norm is rounding, so the
+    sizes it picks differ in the last bits' way.)"""
+    sc = paper51.replace(lag_s=0.02, acceleration=True)
+    model, d = arm_model(sc, "hold", Mode.ON, True)
+    y0 = np.concatenate([sc.q0, np.zeros(sc.q0.size)])
+    spec = spec_of(y0, d.member, t_end=0.3, max_step=sc.step_bound, rtol=1e-8, atol=1e-10)
+    seg = integrate_rk45(model, spec)
+    assert seg.status in (0, 1) and len(seg.t) >= 3 and seg.y.shape[1] == 14
+    steps = len(seg.t) - 1 if seg.status == 0 else len(seg.t) - 2  # an event's sample is no step end
+    for k in range(steps):
+        t, y = float(seg.t[k]), seg.y[k]
+        y_new, K, err = python_step(model, t, y, model.flow(t, y), float(seg.t[k + 1]) - t, 1e-8, 1e-10)
+        np.testing.assert_allclose(seg.y[k + 1], y_new, rtol=0, atol=1e-13)
+        assert err < 1
+    assert np.max(np.abs(seg.y[-1, 7:])) > 0.01  # the rates moved from rest
