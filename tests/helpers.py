@@ -99,3 +99,13 @@ def same_bits(a, b):
     return np.array_equal(a, b, equal_nan=True) and np.array_equal(
         np.signbit(a) & ~np.isnan(a), np.signbit(b) & ~np.isnan(b)
     )
+
+
+def as_from_a_terminal():
+    """A subprocess's ``preexec_fn``: SIGINT at its default, as in a terminal's foreground
+    process. A shell's background job (``cmd &``, how some CI harnesses start ``make test``)
+    starts with SIGINT ignored, which its children inherit, and the CLI rightly leaves an
+    ignored SIGINT ignored; a Ctrl-C test must not depend on how it was started."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import as_from_a_terminal
 
 from ebvs_hybrid.cli.main import main
 from ebvs_hybrid.hybrid.metrics import METRIC_KEYS
@@ -294,7 +295,12 @@ def test_ctrl_c_mid_sweep_exits_130_in_one_line_and_keeps_the_journal(tmp_path, 
     code = "import sys; from ebvs_hybrid.cli.main import main; sys.exit(main(sys.argv[1:]))"
     env = {**os.environ, "EBVS_PROGRESS_INTERVAL": "0.01"}
     p = subprocess.Popen(
-        [sys.executable, "-c", code, *argv], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+        [sys.executable, "-c", code, *argv],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+        preexec_fn=as_from_a_terminal,
     )
     first = p.stderr.readline()  # the first progress line: a run is done, the others are running
     assert first.startswith("sweep paper-5.2: "), first

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import as_from_a_terminal
 
 import ebvs_hybrid
 from ebvs_hybrid.model import geometry as sm
@@ -87,7 +88,7 @@ def test_ctrl_c_in_the_planner_stops_the_command(tmp_path, sig, status, line):
     argv = ["simulate", "paper-5.1", "--strategy", "predict-fov", "--engine", "sampled", "--out", str(out)]
     env = {**os.environ, "SIGNAL": sig}
     cmd = [sys.executable, "-c", _INTERRUPT_IN_IPOPT, *argv]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, preexec_fn=as_from_a_terminal)
     assert "ipopt: NonIpopt_Exception_Thrown" in p.stdout  # IPOPT caught the signal...
     assert p.returncode == status and p.stderr == f"ebvs: {line}\n"  # ...and the command stopped, in one line
     assert not out.exists() or not any(out.iterdir())

@@ -52,10 +52,15 @@ def max_workers() -> int:
 def die_with_parent(parent: int) -> None:
     """A worker's initializer: die with the process that started it (``parent``), however
     that process dies. On Linux the kernel sends SIGKILL (``PR_SET_PDEATHSIG``); everywhere a
-    daemon thread polls ``os.getppid()`` once a second and exits when it changed."""
+    daemon thread polls ``os.getppid()`` once a second and exits when it changed. A Ctrl-C
+    is the parent's: the terminal sends SIGINT to the whole process group, and a worker that
+    took it would print its own traceback; the worker ignores it, and the parent, interrupted,
+    stops its workers at once."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
-        import signal
 
         with contextlib.suppress(OSError, AttributeError):  # no libc prctl: the watchdog alone
             ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
