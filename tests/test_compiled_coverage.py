@@ -102,6 +102,17 @@ def test_trigger_rules_on_the_sampled_engine(name, strategy):
     assert select_backend("auto", sc, strategy).name == "compiled"
 
 
+def _assert_batches_agree(ref, fast):
+    """Two batches of the same starts: the same valid runs, metrics (floats to TOL) and crossings."""
+    assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
+    for key, v in ref.metrics.items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(fast.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
+        else:
+            assert np.array_equal(fast.metrics[key], v), key
+    assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+
+
 @pytest.mark.parametrize(
     "timing",
     [dict(delay_s=0.04), dict(delay_s=0.05, processing_s=0.01), dict(processing_px_s=2e-7, roi_margin_px=10.0)],
@@ -124,13 +135,7 @@ def test_batches_of_trigger_rules(strategy):
     q0s = np.array([s.q0 for s in _starts("paper-5.1", 5, seed=9)])
     ref = simulate_batch(sc, q0=q0s, strategy=strategy, backend="reference")
     fast = simulate_batch(sc, q0=q0s, strategy=strategy, backend="compiled")
-    assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
-    for key, v in ref.metrics.items():
-        if v.dtype.kind == "f":
-            np.testing.assert_allclose(fast.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
-        else:
-            assert np.array_equal(fast.metrics[key], v), key
-    assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    _assert_batches_agree(ref, fast)
     for i, q0 in enumerate(q0s):
         one = run_sampled(sc.replace(q0=q0), strategy, backend="compiled")
         row = fast.run_metrics(i)
@@ -190,13 +195,7 @@ def test_odometry_in_a_batch(paper51):
     q0s = np.array([s.q0 for s in _starts("paper-5.1", 4, seed=6)])
     ref = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="reference")
     fast = simulate_batch(paper51, q0=q0s, strategy="odometry", backend="compiled")
-    assert np.array_equal(ref.valid, fast.valid) and ref.valid.all()
-    for key, v in ref.metrics.items():
-        if v.dtype.kind == "f":
-            np.testing.assert_allclose(fast.metrics[key], v, rtol=TOL, atol=TOL, err_msg=key)
-        else:
-            assert np.array_equal(fast.metrics[key], v), key
-    assert [list(c) for c in fast.crossings] == [list(c) for c in ref.crossings]
+    _assert_batches_agree(ref, fast)
     assert np.nanmax(fast.metrics["time_in_mode_OFF_ODOMETRY"]) > 0
     for i, q0 in enumerate(q0s[:2]):
         one = run_sampled(paper51.replace(q0=q0), "odometry", backend="compiled")

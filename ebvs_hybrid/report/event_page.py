@@ -89,7 +89,7 @@ def _wake_rows(pairs) -> str:
     cells = []
     for s, frame, event in pairs:
         fm, em = frame.metrics, event.metrics
-        wakes = sum(1 for c in event.events if c.region == "motion")
+        wakes = int(event.extra["event_camera"].wakes)  # the sensor's own count (event_load's too)
         cells.append(
             (
                 f"wake-{s}",
