@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ebvs_hybrid import ModelError, load_scenario, simulate, simulate_batch
+from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES
 from ebvs_hybrid.jit.ops import NUMPY, CasadiOps
 from ebvs_hybrid.model.actuator import Saturation, rate_ratio, saturate, servo_rate, servo_step
@@ -337,3 +338,26 @@ def test_the_continuous_servo_runs_alike_on_both_models():
         assert_same_arc(ref, r, aut)
         # the arc's samples sit up to ~1e-7 s apart (tests/arcs.py): the rates compared at the end
         np.testing.assert_allclose(r.extra["joint_rate"][-1], ref.extra["joint_rate"][-1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "backend, integrator", [("compiled", "rk45"), ("compiled", "solve_ivp"), ("reference", "rk45")]
+)
+@pytest.mark.parametrize("name, strategy", [("paper-5.1", "hold"), ("moving-target", "predict")])
+def test_the_continuous_engines_recorded_rate_ratio_is_the_plants_at_every_sample(name, strategy, backend, integrator):
+    """The continuous engine records the command's rate ratio at each sample as its model
+    computes it (the compiled kernel's ``ratio`` output on the fused rows); the oracle is the
+    plant's numpy recomputation from the recorded joints and twist (``Plant.rate_ratio``)."""
+    sc = load_scenario(name).replace(t_max=2.0)
+    r = run_continuous(sc, strategy, backend=backend, integrator=integrator)
+    plant = r.extra["plant"]
+    oracle = np.array(
+        [
+            plant.rate_ratio(q, v) if np.all(np.isfinite(q)) and np.all(np.isfinite(v)) else np.nan
+            for q, v in zip(r.q, r.twist)
+        ]
+    )
+    assert r.rate_ratio is not None and r.rate_ratio.shape == r.t.shape
+    np.testing.assert_array_equal(np.isnan(r.rate_ratio), np.isnan(oracle))
+    np.testing.assert_allclose(r.rate_ratio, oracle, rtol=1e-9, atol=0.0)
+    assert np.nanmax(r.rate_ratio) > 0.1  # the arm moved: the ratio is not trivially zero

@@ -92,6 +92,7 @@ def test_the_point_outputs_are_the_automatons(paper, mode, hold_frame):
             certified += 1
             assert ex[4] == 1.0 and ref[3] > 0  # the certified stand-in of the singularity margin
             np.testing.assert_allclose(p["qd"], aut.plant.joint_rates(q, v), rtol=1e-9, atol=1e-12)
+            assert p["ratio"][0] == pytest.approx(aut.plant.rate_ratio(q, v), rel=1e-9)
     assert certified >= 15
 
 

@@ -50,11 +50,15 @@ class Decay:
             "Pc": np.zeros(3),
             "v": np.zeros(6),
             "s_ctrl": np.zeros(2),
+            "ratio": math.nan,
             "A": np.zeros((2, 2)),
         }
 
     def command(self, t, y):
         return np.zeros(6), np.zeros((2, 1))
+
+    def rate_ratio(self, t, y, v):
+        return math.nan
 
     def observe(self, t, y):
         return SimpleNamespace(uv=np.zeros((2, 1)))

@@ -116,9 +116,10 @@ def chord_deviations_mm(t: np.ndarray, mode: np.ndarray, centres: np.ndarray) ->
 
 
 def command_ratios(result) -> np.ndarray:
-    """(K,) the rate ratio of the command at each sample: the engine's own (the sampled
-    engine records its backend's, as a batch does), else from the samples' joints and twists
-    (NaN where the state or the twist is not finite, or the result carries no plant)."""
+    """(K,) the rate ratio of the command at each sample: the engine's own record (both
+    engines keep what their backend computed: the frame or flow kernel's ``ratio``, the
+    reference's ``Plant.rate_ratio``), else, for an arc built by hand, from the samples' joints
+    and twists (NaN where the state or the twist is not finite, or the result carries no plant)."""
     if getattr(result, "rate_ratio", None) is not None:
         return result.rate_ratio
     plant = result.extra.get("plant")

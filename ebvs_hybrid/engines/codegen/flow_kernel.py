@@ -27,7 +27,9 @@ flow ``[w; ẇ]`` is :func:`~ebvs_hybrid.model.actuator.servo_rate` of the satur
   :func:`~ebvs_hybrid.model.robot.dls_inverse` exactly when ``σ_min(J) > 0.02``: the certificate
   ``cert_j`` (positive Cholesky pivots of ``J Jᵀ - 0.02² I``); ``cert_l``: ``L̂ᵀL̂`` positive
   definite. An evaluation without both certificates is redone by the caller with the
-  reference functions;
+  reference functions; the command's rate ratio ``r = maxᵢ |q̇_c,i| / q̇_max,i`` before the
+  saturation (``ratio``, :func:`~ebvs_hybrid.model.actuator.rate_ratio`; NaN for a robot
+  without speed limits), which the speed-limit metrics read at the arc's samples;
 - the region guards ``g_band = band - min(u, W - u, v, H - v)``, ``g_square = square/2 -
   max(|u - u*|, |v - v*|)`` (feature-major), the *extras* ``[tol - ‖s - s*‖∞, min Z - Z_min,
   min border margin, joint-limit margin, σ-margin, z_retreat - mean Z]`` (the σ-margin is
@@ -65,6 +67,7 @@ from ebvs_hybrid.engines.codegen.flow_layout import (
     MODE_LAYOUT,
     MODE_SIZE,
     N_EXTRAS,
+    ROW_PARTS,
     TIME_SLOTS,
     dense_size,
     mode_size,
@@ -104,12 +107,11 @@ __all__ = [
 ]
 
 SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
-
-SIGMA_DLS = 0.02  # robot.dls_inverse's sigma_min: no damping above it
 POINT_OUTPUTS = (
     "qd",
     "v",
     "s_ctrl",
+    "ratio",
     "uv",
     "Pc",
     "guards",
@@ -261,7 +263,7 @@ def flow_math(ops, spec, t, y, m, slot: int = 0) -> dict:
     if spec.smooth_mu:  # the offset is zero outside ON (CompiledModel.set_state): v + 0
         vel = control.smoothed_twist(ops, spec.smooth_mu, t - m[L["ts"]], vel, m[L["vo"]])
     qd_c, cert_j = kp.rates(ops, spec, cols, cols_m, vel, True)
-    qd = kp.actuate(ops, spec, qd_c)[0]
+    qd, ratio = kp.actuate(ops, spec, qd_c)
     if spec.servo is not None:  # the rates are a state that follows the command: [w; ẇ]
         w = list(y[spec.n :])
         qd = w + actuator.servo_rate(ops, w, qd, *spec.servo)
@@ -273,6 +275,7 @@ def flow_math(ops, spec, t, y, m, slot: int = 0) -> dict:
         "qd": qd,
         "v": vel,
         "s_ctrl": s_ctrl,
+        "ratio": [ratio],
         "uv": u + v,
         "Pc": X + Y + Z,
         "cols": cols,
@@ -420,7 +423,7 @@ def step_math(ops, spec, tableau, t, h, prev, m, par, shift, direction) -> dict:
         par,
     )
     parts = {"y": y_new, "K": [K[j][i] for j in range(len(K)) for i in range(ny)], "ev": ev, **pt}
-    row = [x for name in ("y", "K", "uv", "Pc", "v", "s_ctrl", "A", "guards", "extras", "ev") for x in parts[name]]
+    row = [x for name in ROW_PARTS for x in parts[name]]
     return {"row": row, "ctl": [err, cert, active, *tests]}
 
 

@@ -27,6 +27,7 @@ __all__ = [
     "noise_slot",
     "wake_offset",
     "dense_size",
+    "ROW_PARTS",
     "row_layout",
 ]
 
@@ -103,30 +104,36 @@ def dense_size(spec) -> int:
     return 3 + 5 * spec.n + 2 * spec.npts + (3 if spec.target0 is not None else 0)
 
 
+ROW_PARTS = ("y", "K", "uv", "Pc", "v", "s_ctrl", "ratio", "A", "guards", "extras", "ev")  # a row's order
+
+
 def row_layout(n: int, N: int, state: int | None = None) -> dict:
-    """Slices of a step's *row* (the step function's output, and its input ``prev``): the
-    state ``y`` (``state`` long, default ``n``: the joints; ``2n`` with the servo's rates),
-    the stages ``K`` (7 × state, ``K_6 = ẏ(t_new)``), and at the step end the pixels
-    ``uv``, points ``Pc``, twist ``v``, controller features ``s_ctrl``, the scan's ``A``
-    (2N × n), the ``guards``, the ``extras`` and the event values ``ev``."""
+    """Slices of a step's *row* (the step function's output, and its input ``prev``), in
+    :data:`ROW_PARTS` order: the state ``y`` (``state`` long, default ``n``: the joints; ``2n``
+    with the servo's rates), the stages ``K`` (7 × state, ``K_6 = ẏ(t_new)``), and at the step
+    end the pixels ``uv``, points ``Pc``, twist ``v``, controller features ``s_ctrl``, the
+    command's rate ratio ``ratio`` (1: :func:`~ebvs_hybrid.model.actuator.rate_ratio`, what
+    the speed-limit metrics read), the scan's ``A`` (2N × n), the ``guards``, the ``extras``
+    and the event values ``ev``."""
     ny = n if state is None else state
-    sizes = (
-        ("y", ny),
-        ("K", 7 * ny),
-        ("uv", 2 * N),
-        ("Pc", 3 * N),
-        ("v", 6),
-        ("s_ctrl", 2 * N),
-        ("A", 2 * N * n),
-        ("guards", 2 * N),
-        ("extras", N_EXTRAS),
-        ("ev", 2 * N + N_EXTRAS),
-    )
+    size = {
+        "y": ny,
+        "K": 7 * ny,
+        "uv": 2 * N,
+        "Pc": 3 * N,
+        "v": 6,
+        "s_ctrl": 2 * N,
+        "ratio": 1,
+        "A": 2 * N * n,
+        "guards": 2 * N,
+        "extras": N_EXTRAS,
+        "ev": 2 * N + N_EXTRAS,
+    }
     out: dict[str, Any] = {}
     at = 0
-    for name, z in sizes:
-        out[name] = slice(at, at + z)
-        at += z
+    for name in ROW_PARTS:
+        out[name] = slice(at, at + size[name])
+        at += size[name]
     out["f"] = slice(out["K"].start + 6 * ny, out["K"].stop)
     out["size"] = at
     return out

@@ -218,6 +218,14 @@ class CompiledModel:
             return self.ref.command(t, y)
         return p["v"].copy(), p["s_ctrl"].reshape(2, self.N).copy()
 
+    def rate_ratio(self, t, y, v) -> float:
+        """The kernel's rate ratio of the command at ``(t, y)`` (the reference's where the
+        kernel's command is not its own: ``v`` is then the reference's twist)."""
+        p = self._eval(t, y)
+        if not (p["flags"][_CERT_J] and p["flags"][_CERT_L] and p["flags"][_FIN]):
+            return self.ref.rate_ratio(t, y, v)
+        return float(p["ratio"][0])
+
     def end(self, t, y) -> dict:
         p = self._eval(t, y)
         if not p["flags"][_FIN]:
@@ -231,6 +239,7 @@ class CompiledModel:
             "Pc": p["Pc"].copy(),
             "v": v,
             "s_ctrl": np.asarray(s, dtype=float).ravel(),
+            "ratio": self.rate_ratio(t, y, v),
             "A": p["A"].reshape(2 * self.N, self.n).copy(),
         }
 

@@ -315,6 +315,7 @@ class _Arc:
                     o2.uv.reshape(1, -1),
                     np.reshape(v, (1, 6)),
                     np.reshape(s_ctrl, (1, -1)),
+                    np.array([model.rate_ratio(t + delta, q2, v)]),
                     d.mode,
                 )
                 return t + delta
@@ -351,7 +352,7 @@ class _Record:
     def __init__(self):
         self.blocks = []
 
-    def add_block(self, t, j, q, uv, v, s_ctrl, mode):
+    def add_block(self, t, j, q, uv, v, s_ctrl, ratio, mode):
         if len(t):
             self.blocks.append(
                 (
@@ -362,6 +363,7 @@ class _Record:
                     np.asarray(v, dtype=float),
                     np.asarray(s_ctrl, dtype=float),
                     mode.value,
+                    np.asarray(ratio, dtype=float),
                 )
             )
 
@@ -385,6 +387,7 @@ class _Record:
             twist=cat(4),
             mode=np.repeat(np.array([b[6] for b in self.blocks]), sizes),
             controller_features=cat(5).reshape(K, 2, N),
+            rate_ratio=cat(7),
         )
 
 

@@ -333,12 +333,15 @@ class GuardScan:
 
     def target_rate(self, p: ScanPoint) -> np.ndarray:
         """``|∂s/∂t|`` at fixed joints, the larger of the two one-sided differences (a moving
-        target's image velocity; its trajectory is piecewise linear in t)."""
+        target's image velocity; its trajectory is piecewise linear in t). All three pixels are
+        the plant's own (not the point's, which may be a kernel's: a difference of two
+        definitions over ``d`` would be their rounding gap amplified by ``1/d``)."""
         if p.s_t is None:
             d = _DT_TARGET * max(1.0, abs(p.t))
             q = p.y[: self.nq]
-            fwd = (self.plant.observe(q, p.t + d).uv - p.obs.uv) / d
-            bwd = (p.obs.uv - self.plant.observe(q, p.t - d).uv) / d
+            uv = self.plant.observe(q, p.t).uv
+            fwd = (self.plant.observe(q, p.t + d).uv - uv) / d
+            bwd = (uv - self.plant.observe(q, p.t - d).uv) / d
             p.s_t = np.maximum(np.abs(fwd), np.abs(bwd)).T.ravel()
         return p.s_t
 

@@ -12,6 +12,8 @@ outcomes. A model evaluates, for the discrete state of the current segment
 - ``values(t, q)``: the region guards ``(N, 2)`` and the extras ``[tolerance - ‖s - s*‖∞,
   fault margins in FAULTS order]`` (solve_ivp's event functions read them);
 - ``command(t, q)``: ``Automaton.command`` (the recorded twist and controller features);
+- ``rate_ratio(t, q, v)``: the rate ratio of the command for that twist (``Plant.rate_ratio``,
+  what the speed-limit metrics read at every sample);
 - ``observe(t, q)``: the :class:`~ebvs_hybrid.servo.plant.Observation` the jumps read;
 - ``done_at(t, q)``: ``Automaton.terminal`` at a segment's start (the one termination order);
 - ``end(t, q)``: all of the above for a step end in one dict (the rows of the RK45 loop),
@@ -108,8 +110,17 @@ class ReferenceModel:
         v, s = self.aut.command(self.d, t, self.observe(t, y))
         return v, s
 
+    def rate_ratio(self, t, y, v) -> float:
+        """``maxᵢ |q̇_c,i| / q̇_max,i`` of the command ``q̇_c = cJ⁺ v`` at ``(t, y)`` for the
+        recorded twist ``v`` (``Plant.rate_ratio``; NaN at a non-finite state or twist, or for
+        a robot without speed limits)."""
+        q = self.joints(y)
+        if self.plant.robot.qd_max is None or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            return float("nan")
+        return self.plant.rate_ratio(q, v)
+
     def end(self, t, y) -> dict:
-        """A step end: guards (2N), extras, uv (2N), Pc (3N), v, s_ctrl (2N), A (2N, n)."""
+        """A step end: guards (2N), extras, uv (2N), Pc (3N), v, s_ctrl (2N), ratio (1), A (2N, n)."""
         guards, extras = self.values(t, y)
         p = self.points[self._key]
         v, s = self.command(t, y)
@@ -122,6 +133,7 @@ class ReferenceModel:
             "Pc": p.obs.P_c.ravel(),
             "v": v,
             "s_ctrl": np.asarray(s, dtype=float).ravel(),
+            "ratio": self.rate_ratio(t, y, v),
             "A": A,
         }
 

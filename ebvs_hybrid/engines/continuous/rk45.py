@@ -59,27 +59,34 @@ class Segment:
     end, the event point), ``fired`` (the tag of the terminal event, as
     :func:`~ebvs_hybrid.engines.continuous.ivp.segment_events` names them), ``status`` (0: the
     segment's end, 1: an event, -1: the step failed), ``hit`` (the scan's first crossing) and
-    :meth:`samples` (what is recorded at samples ``k0 .. k1-1``)."""
+    :meth:`samples` (what is recorded at samples ``k0 .. k1-1``, :func:`model_samples`)."""
 
     def __init__(self, t, y, fired, status, hit, samples):
         self.t, self.y, self.fired, self.status, self.hit, self._samples = t, y, fired, status, hit, samples
 
-    def samples(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(uv (m, 2N), v (m, 6), s_ctrl (m, 2N))`` at samples ``k0 .. k1-1``."""
+    def samples(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(uv (m, 2N), v (m, 6), s_ctrl (m, 2N), ratio (m,))`` at samples ``k0 .. k1-1``."""
         return self._samples(k0, k1)
 
 
 def model_samples(model, t, y):
     """What is recorded at the states ``y[i]`` at times ``t[i]``, from the model (its current
-    mode): pixels, the command and the features it used (NaN in OFF_HOLD)."""
-    uv, v, s = [], [], []
+    mode): pixels, the command, the features it used (NaN in OFF_HOLD) and the command's rate
+    ratio (``model.rate_ratio``)."""
+    uv, v, s, r = [], [], [], []
     for ti, yi in zip(t, y):
         vi, si = model.command(float(ti), yi)
         uv.append(model.observe(float(ti), yi).uv.ravel())
         v.append(vi)
         s.append(np.asarray(si, dtype=float).ravel())
+        r.append(model.rate_ratio(float(ti), yi, vi))
     n2 = 2 * model.sc.s_star.shape[1]
-    return (np.array(uv).reshape(-1, n2), np.array(v).reshape(-1, 6), np.array(s).reshape(-1, n2))
+    return (
+        np.array(uv).reshape(-1, n2),
+        np.array(v).reshape(-1, 6),
+        np.array(s).reshape(-1, n2),
+        np.array(r, dtype=float),
+    )
 
 
 def python_step(model, t, y, f, h, rtol, atol):
@@ -130,7 +137,7 @@ class _Loop:
         """A row from the model's values at a step end (the path without the fused step)."""
         lay, e = self.lay, self.model.end(t, y)
         row[lay["y"]], row[lay["K"]] = y, K.ravel()
-        for name in ("uv", "Pc", "v", "s_ctrl", "guards", "extras"):
+        for name in ("uv", "Pc", "v", "s_ctrl", "ratio", "guards", "extras"):
             row[lay[name]] = e[name]
         row[lay["A"]] = e["A"].ravel()
         row[lay["ev"]] = self.masked(np.concatenate([e["guards"] + self.shift, e["extras"]]), t)
@@ -319,11 +326,11 @@ def _segment(lp, t, y, fired, status, hit, n_rows: int) -> Segment:
 
     def samples(k0: int, k1: int):
         a = min(k1, n_rows)
-        part = (rows[k0:a, lay["uv"]], rows[k0:a, lay["v"]], rows[k0:a, lay["s_ctrl"]])
+        part = (rows[k0:a, lay["uv"]], rows[k0:a, lay["v"]], rows[k0:a, lay["s_ctrl"]], rows[k0:a, lay["ratio"]][:, 0])
         if k1 <= n_rows:
             return part
         extra = model_samples(model, t[max(k0, n_rows) : k1], y[max(k0, n_rows) : k1])
-        return tuple(np.vstack([p, e]) for p, e in zip(part, extra))
+        return tuple(np.concatenate([p, e]) for p, e in zip(part, extra))
 
     return Segment(t, y, fired, status, hit, samples)
 
