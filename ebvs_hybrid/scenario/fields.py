@@ -228,7 +228,10 @@ FIELDS: tuple[FieldSpec, ...] = (
         float,
         1.25,
         "",
-        "self-triggered: ρ, the bound on the feature speed is ρ‖L̂(s_k) v_k‖",
+        (
+            "self-triggered: ρ, the bound on the feature speed is ρ r_k, r_k = ‖L̂(s_k) v_k‖ for the ideal arm"
+            " (docs/model.md, *Trigger rules and delays*)"
+        ),
         1.0,
         1000.0,
     ),

@@ -130,6 +130,13 @@ class Plant:
             return qd_c
         return np.array(actuator.saturate(NUMPY, list(qd_c), self.qd_max, self.saturation))
 
+    def camera_twist(self, q, qd) -> np.ndarray:
+        """``v_c = cJ(q) q̇``: the camera twist (camera frame) of the joint rates ``qd``, with the
+        hand-eye transform the robot's controller believes (that of :meth:`commanded_rates`)."""
+        return self.robot.jacobc(q, self.eMc if self.eMc_model is None else self.eMc_model) @ np.asarray(
+            qd, dtype=float
+        )
+
     def servo_step(self, w, qd_c, h: float):
         """``(w(h), Δq)`` (numpy, one a joint or ``(n, A)`` columns): the servo's rates after
         ``h`` s of the held command ``qd_c`` (:meth:`actuated` first) from the rates ``w``, and

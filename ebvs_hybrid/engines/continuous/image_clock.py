@@ -105,5 +105,6 @@ class ImageClock:
             d = d.replace(v_last=self.queue.acting(t / self.T))
         model.set_state(d)
         arc.record(t, q, d)
-        sm.imaged(aut, k, s, Z, v)
+        w = q[len(obs.q) :] if aut.plant.rate_state else None  # y = [q; w]: the servo's rates in transit
+        sm.imaged(aut, k, s, Z, v, obs.q, w)
         return d

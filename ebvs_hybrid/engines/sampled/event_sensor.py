@@ -1,7 +1,10 @@
 """The event camera between the sampled engine's frames (``[sensor] kind = "event-camera"``).
 
-Between frames ``k`` and ``k+1`` the joints move on the straight line ``q_k → q_{k+1}``
-(the zero-order hold on the joint rates), and the target as its motion says. The marks are
+Between frames ``k`` and ``k+1`` the joints move as the engine stepped them
+(:meth:`EventSensorLoop.path`): on the straight line ``q_k → q_{k+1}`` when the joint rates are
+held over the frame (the zero-order hold), and on the servo's own closed form
+``q_k + ∫ w`` (``Plant.servo_step``) when the rate is a state (``lag_s``, ``acceleration``);
+the target as its motion says. The marks are
 projected at every render step of the interval at once (the camera chain over the steps'
 joints, :func:`~ebvs_hybrid.model.robot.camera_chain`, on arrays), rendered and turned into
 events (:class:`~ebvs_hybrid.model.event_camera.EventCamera`), and the tracker
@@ -79,11 +82,24 @@ class EventSensorLoop:
             r = cam.fx * (self.model.mark_diameter_m / 2) / Z
         return uv, r
 
-    def advance(self, t_a: float, q_a: np.ndarray, t_b: float, q_b: np.ndarray) -> None:
-        """The interval ``t_a → t_b`` with the joints on the line ``q_a → q_b``."""
-        s = np.arange(self.steps + 1) / self.steps
-        times = t_a + (t_b - t_a) * s
-        Q = np.asarray(q_a, dtype=float)[None] + s[:, None] * (np.asarray(q_b, dtype=float) - q_a)[None]
+    def path(self, q_a: np.ndarray, q_b: np.ndarray, h: np.ndarray, servo=None) -> np.ndarray:
+        """The joints ``(m, n)`` at ``h`` ``(m,)`` s into a frame from ``q_a`` to ``q_b``: the line
+        (the rates held over the frame: exact), or with ``servo = (w_a, v)`` (the servo's rates
+        at the frame's start, the frame's camera twist) ``q_a + Δq(h)`` of the servo's closed
+        form (``Plant.servo_step``, the step the engine took; its end is the engine's ``q_b``)."""
+        q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
+        if servo is None:
+            return q_a[None] + (h / h[-1])[:, None] * (q_b - q_a)[None]
+        plant, (w_a, v) = self.aut.plant, servo
+        Q = q_a[None] + plant.servo_step(w_a, plant.commanded_rates(q_a, v), h)[1].T
+        Q[-1] = q_b  # the engine's own end (a compiled kernel's rounding)
+        return Q
+
+    def advance(self, t_a: float, q_a: np.ndarray, t_b: float, q_b: np.ndarray, servo=None) -> None:
+        """The interval ``t_a → t_b`` with the joints on :meth:`path` (``servo``: its argument)."""
+        h = (t_b - t_a) * np.arange(self.steps + 1) / self.steps
+        times = t_a + h
+        Q = self.path(q_a, q_b, h, servo)
         uv, r = self.project(times, Q)
         ev = self.camera.advance(times, uv, r)
         self.chunks.append(ev)

@@ -83,7 +83,9 @@ class ImageClocks:
                 Z = out.Pc[2 * npts :] * self.aut.depth_scale
                 for c in imaged.tolist():
                     s_k = out.meas[:, c].reshape(2, npts)
-                    self.next_check[c] = k + self.rule.frames_after_image(self.aut, s_k, Z[:, c], out.v[:, c])
+                    w = None if states.qd is None else states.qd[:, c]  # the servo's rates, when a state
+                    nxt = self.rule.frames_after_image(self.aut, s_k, Z[:, c], out.v[:, c], states.q[:, c], w)
+                    self.next_check[c] = k + nxt
         return out
 
     def _switch(self, states, cols, to_on, t):

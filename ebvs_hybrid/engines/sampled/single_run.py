@@ -53,11 +53,11 @@ class SingleRun:
         aut, st, rec, T = self.aut, self.states, self.record, self.T
         self._start()
         tol, k_max = aut.scenario.tolerance_px, int(np.ceil(aut.scenario.t_max / T))
-        q_prev = st.q[:, 0].copy()
+        q_prev, servo = st.q[:, 0].copy(), None
         for k in range(k_max + 1):
             t = k * T
             if self.sensor is not None and k > 0 and np.all(np.isfinite(st.q[:, 0])):
-                self.sensor.advance(t - T, q_prev, t, st.q[:, 0])
+                self.sensor.advance(t - T, q_prev, t, st.q[:, 0], servo)
             if self.mode == jumps.PREDICT:
                 st.alpha[0, 0] = path_alpha_one(t - self.d.pred_t0, aut.scenario.beta_s)
             out = self.backend.evaluate(t)
@@ -81,17 +81,21 @@ class SingleRun:
                 rec.finish(k, outcome)
                 return rec
             q_prev = st.q[:, 0].copy()
+            w_prev = None if st.qd is None else st.qd[:, 0].copy()  # the servo's rates at the frame's start
             if self.queue is None:
+                v_step = out.v[:, 0].copy()
                 np.copyto(st.q, out.qn)
                 if st.qd is not None:
                     np.copyto(st.qd, out.qdn)
             else:
-                self._delayed_step(k, out)
+                v_step = self._delayed_step(k, out)
+            servo = None if w_prev is None else (w_prev, v_step)  # the event camera's intra-frame path
         return rec
 
     def _delayed_step(self, k, out):
         """The step with a delay or processing time (:mod:`ebvs_hybrid.servo.latency`): the
-        frame's new command joins the queue, the joints move on the frame's average acting one."""
+        frame's new command joins the queue, the joints move on the frame's average acting one
+        (returned)."""
         aut, lat, v = self.aut, self.latency, out.v[:, 0]
         if self.mode == jumps.ON:
             self.queue.push(k + lat.image_frames(out.meas[:, 0].reshape(2, self.npts)), v)
@@ -102,9 +106,10 @@ class SingleRun:
         v_acting = self.queue.average(float(k), k + 1.0)
         if st.qd is None:
             st.q[:, 0] = q + self.T * aut.plant.joint_rates(q, v_acting)
-            return
+            return v_acting
         st.qd[:, 0], dq = aut.plant.servo_step(st.qd[:, 0], aut.plant.commanded_rates(q, v_acting), self.T)
         st.q[:, 0] = q + dq
+        return v_acting
 
     def _start(self):
         """Frame 0: ``Automaton.initial_state`` (its membership and first lock)."""
@@ -178,7 +183,8 @@ class SingleRun:
             out = self.backend.evaluate(t, [0])
         if image:
             Z = out.Pc[2 * npts :, 0] * aut.depth_scale
-            sm.imaged(aut, k, out.meas[:, 0].reshape(2, npts), Z, out.v[:, 0])
+            w = None if st.qd is None else st.qd[:, 0]  # the servo's rates in transit, when a state
+            sm.imaged(aut, k, out.meas[:, 0].reshape(2, npts), Z, out.v[:, 0], st.q[:, 0], w)
         return out
 
     def _synced(self, d):
