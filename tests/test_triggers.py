@@ -81,6 +81,9 @@ def test_self_triggered_rate_is_the_held_twists_within_the_limits_and_under_scal
         assert (aut.plant.rate_ratio(sc.q0, v) > 1) is saturated
         L = aut.camera_model.interaction_matrix(s, Z)
         assert SelfTriggered.image_rate(aut, s, Z, v, sc.q0) == float(np.linalg.norm(L @ v))
+        performed = aut.plant.camera_twist(sc.q0, aut.plant.joint_rates(sc.q0, v))  # v / r: not longer
+        assert np.linalg.norm(L @ performed) <= np.linalg.norm(L @ v) * (1 + 1e-9)
+        assert not saturated or np.linalg.norm(L @ performed) < 0.5 * np.linalg.norm(L @ v)
     # "clip" at the same command: the turned twist is faster in the image
     sc = paper51.replace(lam=0.5, saturation="clip")
     aut = Automaton(sc, "self-triggered")

@@ -28,8 +28,9 @@ the present frame and ``‖·‖`` the Euclidean norm over the ``2N`` coordinate
   ``cJ a(cJ⁺ v_k)`` when the command is beyond the speed limits, and, when the joint rate is a
   state (the servo, ``Plant.rate_state``), the twist of the rates in transit ``cJ w_k``. With
   the limits off that is ``‖L̂ v_k‖`` (the ideal arm); with ``saturation = "scale"`` the
-  saturated twist is ``v_k / r`` (``r > 1``), so again ``‖L̂ v_k‖``, which also bounds the hold
-  while the ratio changes; with ``"clip"`` the direction changes and ``‖L̂ cJ a(cJ⁺ v_k)‖`` can
+  saturated twist is ``v_k / r`` (``r > 1``; up to the damping of ``cJ⁺`` near a singularity),
+  so again ``‖L̂ v_k‖``, which also bounds the hold while the ratio changes, and it is not
+  computed; with ``"clip"`` the direction changes and ``‖L̂ cJ a(cJ⁺ v_k)‖`` can
   exceed ``‖L̂ v_k‖`` (paper-5.1 at ``λ = 0.5``, commands 2.8× joint 2's limit: the features ran
   up to 1.9–2.2× faster than ``‖L̂ v_k‖``, 2.2–4.0× with a 20 ms servo lag, and at most
   1.04 ``r_k``: tests/test_triggers.py, on both engines' recorded features).
@@ -64,6 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ebvs_hybrid.errors import ModelError
+from ebvs_hybrid.model.actuator import Saturation
 
 __all__ = ["TriggerRule", "Periodic", "Threshold", "SelfTriggered", "Sampler", "error_norm"]
 
@@ -133,7 +135,7 @@ class SelfTriggered(TriggerRule):
         rates when the limits cut it, that of the servo's rates ``w_k`` (None: no rate state)."""
         plant, v_k = aut.plant, np.asarray(v_k, dtype=float)
         twists = [v_k]
-        if plant.qd_max is not None:
+        if plant.qd_max is not None and Saturation(plant.saturation) is Saturation.CLIP:  # scale: v_k / r
             qd_c = plant.commanded_rates(q_k, v_k)
             performed = plant.actuated(qd_c)
             if not np.array_equal(performed, qd_c):  # within the limits: the twist is v_k itself
