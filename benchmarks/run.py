@@ -41,6 +41,21 @@ def best(fn, repeat):
     return min(ts), out
 
 
+def best_pair(fa, fb, repeat):
+    """``((t_a, out_a), (t_b, out_b))``: the fastest of ``repeat`` calls of each, the two
+    alternating, so that a slow spell of the shared machine falls on both (a ratio of two
+    figures timed minutes apart moved by tens of percent)."""
+    ta, tb, oa, ob = [], [], None, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        oa = fa()
+        t1 = time.perf_counter()
+        ob = fb()
+        ta.append(t1 - t0)
+        tb.append(time.perf_counter() - t1)
+    return (min(ta), oa), (min(tb), ob)
+
+
 def mvtb_step(steps: int, repeat: int) -> float:
     """Seconds per ``IBVS.step`` of the MVTB (its documented four-point example, no graphics)."""
     from machinevisiontoolbox import IBVS, CentralCamera
@@ -99,8 +114,11 @@ def batch_runs(n: int, repeat: int) -> dict:
         q0s = sc.q0[None, :] + np.radians(draws.dq)
         ideal = sc.replace(limits=False)  # the PA-10's speed limits off: what they cost
         for st in STRATEGIES:
-            t, b = best(lambda: ebvs_hybrid.simulate_batch(sc, q0=q0s, strategy=st), repeat)
-            t_i, b_i = best(lambda: ebvs_hybrid.simulate_batch(ideal, q0=q0s, strategy=st), repeat)
+            (t, b), (t_i, b_i) = best_pair(
+                lambda: ebvs_hybrid.simulate_batch(sc, q0=q0s, strategy=st),
+                lambda: ebvs_hybrid.simulate_batch(ideal, q0=q0s, strategy=st),
+                repeat,
+            )
             frames = int(b.metrics["frames"][b.valid].sum())
             frames_i = int(b_i.metrics["frames"][b_i.valid].sum())
             out[f"{name}/{st}"] = {
@@ -172,15 +190,15 @@ def continuous_runs(repeat: int) -> dict:
     for name in PAPER:
         sc = ebvs_hybrid.load_scenario(name)
         for st in STRATEGIES:
-            run_continuous(sc, st)  # load / build the kernel
-            t, r = best(lambda: run_continuous(sc, st), repeat)
+            ideal = sc.replace(limits=False)
+            run_continuous(sc, st)  # load / build the kernels
+            run_continuous(ideal, st)
+            # Runs of milliseconds: five times the repeats (a second in all), limited and ideal alternating.
+            (t, r), (t_i, _) = best_pair(lambda: run_continuous(sc, st), lambda: run_continuous(ideal, st), 5 * repeat)
             t_ref, ref = best(lambda: run_continuous(sc, st, backend="reference"), max(1, repeat // 2))
             t_ivp, _ = best(
                 lambda: run_continuous(sc, st, backend="compiled", integrator="solve_ivp"), max(1, repeat // 2)
             )
-            ideal = sc.replace(limits=False)
-            run_continuous(ideal, st)
-            t_i, _ = best(lambda: run_continuous(ideal, st), repeat)
             out[f"{name}/{st}"] = {
                 "s": t,
                 "ideal_s": t_i,
