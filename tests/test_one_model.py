@@ -74,6 +74,8 @@ def _perturbed(name, f):
         return rates
     if name == "speed limits":
         return lambda ops, qd, qd_max, mode: _scale(list(f(ops, qd, qd_max, mode)), 0.9)
+    if name == "rate ratio":
+        return lambda ops, qd, qd_max: mul(1.1, f(ops, qd, qd_max))
     if name == "servo rate":
         return lambda ops, w, c, lag_s, qdd_max: f(ops, w, c, 1.5 * lag_s, qdd_max)
     if name == "servo step":
@@ -168,7 +170,9 @@ _BASE: dict = {}
 
 
 def _fingerprint(r):
-    return np.concatenate([np.ravel(r.q[-1]), np.ravel(r.features[-1]), [r.t_final]])
+    """The run's end and its recorded command rate ratio (what the engine's backend computed
+    at its samples: the speed-limit metrics read it)."""
+    return np.concatenate([np.ravel(r.q[-1]), np.ravel(r.features[-1]), [r.t_final, r.metrics["max_joint_rate_ratio"]]])
 
 
 @pytest.mark.parametrize("piece", pieces.PIECES, ids=[p.name for p in pieces.PIECES])

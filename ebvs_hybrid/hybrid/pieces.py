@@ -64,6 +64,12 @@ PIECES = (
         "saturate",
     ),
     Piece(
+        "rate ratio",
+        "r = maxᵢ |q̇_c,i|/q̇ᵢmax of the command: scale's divisor and the speed-limit metrics' record",
+        "ebvs_hybrid.model.actuator",
+        "rate_ratio",
+    ),
+    Piece(
         "servo rate",
         "ẇ = sat_q̈max((saturate(q̇_c) - w)/τ), q̇ = w: the joint-velocity servo's flow (continuous engine)",
         "ebvs_hybrid.model.actuator",
