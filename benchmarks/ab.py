@@ -35,7 +35,7 @@ PAPER = ("paper-5.1", "paper-5.2")
 STRATEGIES = ("ibvs", "hold", "predict")
 
 
-def probe(out_path: str, limits: str, starts_dir: str) -> None:
+def probe(out_path: str, limits: str, starts_dir: str, builds: int = 5) -> None:
     """One probe in this interpreter: ``{figure: seconds}`` written to ``out_path``."""
     import numpy as np
 
@@ -61,15 +61,15 @@ def probe(out_path: str, limits: str, starts_dir: str) -> None:
             res[f"batch {name}/{st} (ns a run-frame)"] = min(ts) / int(b.metrics["frames"][b.valid].sum())
             run_continuous(sc, st)
             runs.append((sc, st))
-    builds = []
-    for _ in range(5):
+    per_build = []
+    for _ in range(builds):
         t0 = time.process_time()
         for _ in range(8):
             for sc, st in runs:
                 run_continuous(sc, st)
-        builds.append((time.process_time() - t0) / (8 * len(runs)))
-    res["continuous paper run, fastest build (ms)"] = min(builds)
-    res["continuous paper run, median build (ms)"] = sorted(builds)[len(builds) // 2]
+        per_build.append((time.process_time() - t0) / (8 * len(runs)))
+    res["continuous paper run, fastest build (ms)"] = min(per_build)
+    res["continuous paper run, median build (ms)"] = sorted(per_build)[len(per_build) // 2]
     with open(out_path, "w") as fh:
         json.dump(res, fh)
 
@@ -93,10 +93,11 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--n", type=int, default=10_000, help="batch starts per scenario")
     p.add_argument("--after-limits", choices=("on", "off", "both"), default="both")
+    p.add_argument("--builds", type=int, default=5, help="builds of the continuous runs a probe")
     p.add_argument("--probe", nargs=3, metavar=("OUT", "LIMITS", "STARTS"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.probe:
-        probe(*a.probe)
+        probe(*a.probe, builds=a.builds)
         return 0
     if not (a.before and a.after):
         p.error("BEFORE_PYTHON and AFTER_PYTHON are required")
@@ -113,7 +114,11 @@ def main(argv=None) -> int:
             for label, python, limits in configs:
                 out = os.path.join(tmp, "probe.json")
                 # cwd: the temporary folder, so that each install imports its own package
-                subprocess.run([python, os.path.abspath(__file__), "--probe", out, limits, tmp], check=True, cwd=tmp)
+                subprocess.run(
+                    [python, os.path.abspath(__file__), "--probe", out, limits, tmp, "--builds", str(a.builds)],
+                    check=True,
+                    cwd=tmp,
+                )
                 with open(out) as fh:
                     results[label].append(json.load(fh))
             print(f"round {r + 1} of {a.rounds} done", file=sys.stderr)

@@ -1,5 +1,5 @@
-"""`make bench` in smoke mode: the script runs end to end and writes its JSON (no timing
-assertions: the figures of a smoke run mean nothing)."""
+"""`make bench` in smoke mode, and the before/after probe: the scripts run end to end and
+write their figures (no timing assertions: the figures of a smoke run mean nothing)."""
 
 import json
 import subprocess
@@ -27,3 +27,21 @@ def test_benchmark_smoke(tmp_path):
     assert res["event_camera_runs"]["moving-target/predict"]["outcome"] == "converged"
     assert all(v["events"] > 0 and v["bytes"] > 0 for v in res["event_camera_runs"].values())
     assert "MVTB IBVS.step" in proc.stdout
+
+
+def test_before_after_probe_runs_both_installs_alternating():
+    """benchmarks/ab.py with this interpreter as both installs (a tiny run): every figure of
+    the batch and the continuous runs printed for before and for after with the limits on."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "ab.py"), sys.executable, sys.executable]
+        + ["--rounds", "1", "--n", "20", "--builds", "1", "--after-limits", "on"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    assert "after, limits on" in lines[0]
+    rows = {ln.split(" (")[0]: ln.split()[-3:] for ln in lines[1:]}
+    assert {f"batch {sc}/{st}" for sc in ("paper-5.1", "paper-5.2") for st in ("ibvs", "hold", "predict")} <= set(rows)
+    assert all(float(x) > 0 for cells in rows.values() for x in cells)
