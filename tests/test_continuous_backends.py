@@ -171,7 +171,8 @@ def test_model_variants(paper51, variant):
 def test_a_wake_run_is_one_arc_on_both_models(strategy):
     """The event camera's wake guard on the compiled kernel (its ``wake``, ``gap`` and ``Aw``
     outputs) and on the reference functions: a static target whose controller has its
-    hand-eye 1 cm off (its belief drifts as the arm moves: a wake at 2 px), to 1e-9."""
+    hand-eye 1 cm off (its belief drifts as the arm moves: a wake at 2 px), to 1e-9, on both
+    integrators (the engine's RK45 loop watches the margin at its step ends and scans it)."""
     sc = load_scenario("paper-5.2").replace(
         t_max=1.5,
         sensor=SensorModel(kind="event-camera", wake_px=2.0),
@@ -183,6 +184,7 @@ def test_a_wake_run_is_one_arc_on_both_models(strategy):
     aut = Automaton(sc, strategy)
     assert_same_arc(ref, fast, aut)
     assert_same_arc(ref, comp_ivp, aut)
+    assert_same_arc(ref, run_continuous(sc, strategy, backend="reference", integrator="rk45"), aut)
 
 
 def assert_same_until_chattering(a, b):

@@ -46,8 +46,9 @@ The pitfalls of solve_ivp's event handling (the own RK45 loop handles events as 
 the ideal sensor at each segment's start (``model.arm``, :func:`~ebvs_hybrid.hybrid.wake.wake_watch`);
 its wake margin ``g_wake = wake_px - ‖s - s_ego‖∞`` is then one more terminal event and
 scanned margin, and its crossing the wake jump (:meth:`_Arc.wake`); a margin already
-negative where it is armed (at a lock's end) wakes at once. An armed segment is integrated
-by solve_ivp on either model (the fused RK45 step has no row for it).
+negative where it is armed (at a lock's end) wakes at once. On the engine's own RK45 loop
+the margin is the model's at each step end (one point evaluation more a step), its steps
+scanned by ``GuardScan._scan_step`` (the fused step's verdicts have no wake margin).
 
 **Backends and integrators.** The numbers come from a *model*
 (:mod:`ebvs_hybrid.engines.continuous.models`): ``backend="reference"`` the automaton's
@@ -110,8 +111,7 @@ def _integrator(integrator: str, method: str, model):
         return integrate_solve_ivp
 
     def integrate(model, spec):
-        # no step to take (solve_ivp's corner cases), or an armed wake guard (the fused step has no row for it)
-        if spec.t0 >= spec.t_end or model.scan.wake is not None:
+        if spec.t0 >= spec.t_end:  # no step to take (solve_ivp's corner cases)
             return integrate_solve_ivp(model, spec)
         return integrate_rk45(model, spec)
 

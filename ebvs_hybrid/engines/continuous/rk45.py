@@ -120,6 +120,12 @@ class _Loop:
         self.rows = np.empty((cap, self.lay["size"]))
         self.ts = np.empty(cap)
         self.kern = getattr(model, "kern", None)
+        # The event camera's wake guard, when the driver armed it for this segment: its margin
+        # at each step end (the model's point evaluation, with the restart mask at t_0), a
+        # terminal event watching + -> - and the scan's margin 2N + 2 (tag ("wake",)).
+        self.armed = getattr(getattr(model, "scan", None), "wake", None) is not None
+        self.wk = np.empty(cap)
+        self.woke = False  # the last step crossed the wake margin
 
     # ----------------------------------------------------------------- event values
     def masked(self, ev: np.ndarray, t: float) -> np.ndarray:
@@ -133,6 +139,19 @@ class _Loop:
         guards, extras = self.model.values(t, y)
         return self.masked(np.concatenate([guards.ravel() + self.shift, extras]), t)
 
+    @property
+    def wake_event(self) -> int:
+        """The wake guard's index among the events (after the guards and the extras)."""
+        return len(self.dirs)
+
+    def event_value(self, t, y, i: int) -> float:
+        """Event ``i``'s value at ``(t, y)``, the wake guard's at :attr:`wake_event` (with the
+        restart mask at ``t_0``, as :func:`~ebvs_hybrid.engines.continuous.ivp.wake_event`)."""
+        if i == self.wake_event:
+            g = self.model.wake_value(t, y)
+            return abs(g) if t == self.spec.t0 else g
+        return float(self.event_values(t, y)[i])
+
     def fill_row(self, row, t, y, K):
         """A row from the model's values at a step end (the path without the fused step)."""
         lay, e = self.lay, self.model.end(t, y)
@@ -145,6 +164,7 @@ class _Loop:
     def grow(self):
         self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
         self.ts = np.concatenate([self.ts, np.empty_like(self.ts)])
+        self.wk = np.concatenate([self.wk, np.empty_like(self.wk)])
         self.code = np.concatenate([self.code, np.full_like(self.code, 2)])
         self.cross = np.concatenate([self.cross, np.zeros_like(self.cross)])
 
@@ -157,6 +177,8 @@ class _Loop:
         K0[-1] = f0
         self.ts[0] = spec.t0
         self.fill_row(self.rows[0], spec.t0, spec.q0, K0)
+        if self.armed:
+            self.wk[0] = abs(model.wake_value(spec.t0, np.asarray(spec.q0, dtype=float)))
         # The scan's verdict on step k (ending at row k): 0 settled, 1 bracketed (its crossing
         # margins in cross[k]), 2 for GuardScan._scan_step (scan_kernel's docstring).
         self.code = np.full(len(self.ts), 2, dtype=np.int8)
@@ -237,6 +259,10 @@ class _Loop:
             kern.s_in["prev"][:] = row
             kern.s_in["par"][3] = 0.0
         self.ts[k + 1] = t_new
+        if self.armed:
+            self.wk[k + 1] = model.wake_value(t_new, row[lay["y"]].copy())
+            self.woke = _wakes(self.wk[k], self.wk[k + 1])
+            self.active = self.active or self.woke
         return True
 
 
@@ -258,14 +284,25 @@ def integrate_rk45(model, spec) -> Segment:
         if lp.active:
             g, g_new = lp.rows[k - 1, lp.lay["ev"]], lp.rows[k, lp.lay["ev"]]
             active = find_active_events(g, g_new, lp.dirs)
+            if lp.armed and lp.woke:  # the wake margin: scanned, like the region guards
+                active = np.append(active, lp.wake_event)
             if active.size:
                 n_g = lp.inside.size
-                if spec.certify and all(i < n_g or i - n_g in _SCANNED_EXTRAS for i in active):
+                if spec.certify and all(i < n_g or i - n_g in _SCANNED_EXTRAS or i == lp.wake_event for i in active):
                     return _finish(lp, k, 1, None, None)  # located after the scan, if it finds nothing
                 status, fired, t_e = _locate(lp, k)
                 return _finish(lp, k, status, fired, t_e)
         if lp.ts[k] == t_end:
             return _finish(lp, k, 0, [], None)
+
+
+def _wakes(g: float, g_new: float) -> bool:
+    """The wake margin crossed ``+ → -`` over a step (solve_ivp's ``find_active_events``,
+    direction -1)."""
+    return bool(find_active_events(np.array([g]), np.array([g_new]), _DOWN).size)
+
+
+_DOWN = np.array([-1.0])
 
 
 def _dense(lp, k: int) -> RkDenseOutput:
@@ -281,19 +318,23 @@ def _locate(lp, k: int):
     lay = lp.lay
     g, g_new = lp.rows[k - 1, lay["ev"]], lp.rows[k, lay["ev"]]
     active = find_active_events(g, g_new, lp.dirs)
+    if lp.armed and _wakes(lp.wk[k - 1], lp.wk[k]):
+        active = np.append(active, lp.wake_event)
     if not active.size:
         return None, [], None
     sol = _dense(lp, k)
     t_old, t_new = lp.ts[k - 1], lp.ts[k]
     roots = np.array(
         [
-            brentq(lambda tt, i=i: lp.event_values(tt, sol(tt))[i], t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS)
+            brentq(lambda tt, i=i: lp.event_value(tt, sol(tt), i), t_old, t_new, xtol=4 * _EPS, rtol=4 * _EPS)
             for i in active
         ]
     )
     order = np.argsort(roots)
     idx, root = int(active[order][0]), float(roots[order][0])
     n_guards = lp.inside.size
+    if idx == lp.wake_event:
+        return 1, [("wake",)], root
     tag = ("guard", idx // 2, idx % 2) if idx < n_guards else ("extra", idx - n_guards)
     return 1, [tag], root
 
@@ -343,7 +384,7 @@ def _scan(lp, n_steps: int):
     then ``_scan_step``."""
     lay, model, spec = lp.lay, lp.model, lp.spec
     scan = model.scan
-    if model.aut.plant.time_varying:
+    if model.aut.plant.time_varying or lp.armed:  # ∂s/∂t, the wake margin: _scan_step's
         code = np.full(n_steps, 2)
     elif lp.kern is not None:
         code = lp.code[1 : n_steps + 1] if KERNEL_VERDICTS else np.full(n_steps, 2)
@@ -358,7 +399,7 @@ def _scan(lp, n_steps: int):
         ta, tb = float(lp.ts[j]), float(lp.ts[j + 1])
         if tb <= ta:
             continue
-        fast: tuple = () if lp.kern is None else (_MarginsAt(lp, interp),)
+        fast: tuple = () if lp.kern is None or lp.armed else (_MarginsAt(lp, interp),)  # no wake margin in dense
         tiny = tb - ta <= 16 * _EPS * max(1.0, abs(ta), abs(tb))
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if code[j] == 1 and not tiny:
@@ -367,7 +408,11 @@ def _scan(lp, n_steps: int):
                 ma = np.abs(ma) if ta == spec.t0 else ma
                 hit = bracketed_crossing(fast[0].margin, ta, ma, tb, mb, lp.cross[j + 1], spec.t0, interp)
             else:
-                pa, pb = lp_point(lp, j), lp_point(lp, j + 1)
+                pa, pb = (
+                    (_armed_point(lp, j), _armed_point(lp, j + 1))
+                    if lp.armed
+                    else (lp_point(lp, j), lp_point(lp, j + 1))
+                )
                 hit = scan._scan_step(interp, spec.member, spec.t0, pa, pb, model.point, model.light_point, *fast)
         if hit is not None:
             return hit
@@ -408,6 +453,12 @@ class _MarginsAt:
 
     def margin(self, t: float, j: int) -> float:
         return float(self._eval(t)[j])
+
+
+def _armed_point(lp, i: int):
+    """The scan's point at step end ``i`` with the wake guard's margin, gaps and ``A - A_ego``:
+    the model's own (the row carries none of them)."""
+    return lp.model.point(float(lp.ts[i]), lp.rows[i, lp.lay["y"]].copy())
 
 
 def lp_point(lp, i: int):
