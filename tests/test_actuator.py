@@ -120,13 +120,16 @@ def test_200_random_starts_stay_within_the_limits_on_the_sampled_engine():
     assert np.nanmax(batch.metrics["max_joint_rate_ratio"]) > 1.0  # the limits did act
 
 
-def test_random_starts_stay_within_the_limits_on_the_continuous_engine():
-    """Ten random starts on the certified arc (each a second or two: the 200 are the sampled
-    engine's above, where the saturation is the same piece)."""
+def test_200_random_starts_stay_within_the_limits_on_the_continuous_engine():
+    """The same 200 random starts on the certified arc (the compiled model, tens of ms a run):
+    the joints' finite differences within q̇_max, and the limits did act."""
     sc = load_scenario("paper-5.1")
-    for s in random_starts("paper-5.1", 10, scale=3.0):
+    worst_cmd = 0.0
+    for s in random_starts("paper-5.1", 200, scale=3.0):
         r = simulate(s, strategy="hold", engine="continuous")
         assert _performed_ratio(r, sc.robot.qd_max) <= 1.0 + 1e-9
+        worst_cmd = max(worst_cmd, r.metrics["max_joint_rate_ratio"])
+    assert worst_cmd > 1.0
 
 
 @pytest.mark.parametrize("backend", ["reference", "compiled"])
