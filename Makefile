@@ -27,14 +27,17 @@ demo: $(VENV)/.installed
 	$(BIN)/ebvs demo
 
 # The linter, the formatter's check and the type checker first (seconds), then the tests on
-# every core (pytest-xdist), a test file to a worker so that a module's shared fixture (the
-# reproduce report, a batch) is built once; the workers share the kernel cache, where each
-# kernel is compiled once (jit.runtime.cache_lock) and loaded by the others.
+# every core (pytest-xdist), one by one to whichever worker is free, except that the tests of
+# a file sharing a module-scoped fixture (the reproduce report, a batch) go to one worker, so
+# that the fixture is built once (tests/conftest.py groups them: --dist loadgroup). The
+# kernels run on CasADi's VM but for the tests marked compiled_c (tests/conftest.py); the
+# workers share the kernel cache, where each compiled kernel is built once
+# (jit.runtime.cache_lock) and loaded by the others.
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -n auto --dist loadfile
+	$(BIN)/python -m pytest -n auto --dist loadgroup
 
 # Speed figures, each also a ratio against the Machine Vision Toolbox's IBVS step measured in
 # the same process: benchmarks/results.json and a table (a few minutes; --smoke for seconds).

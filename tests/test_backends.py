@@ -14,6 +14,7 @@ from helpers import FIRST_51_Q0_DEG
 import ebvs_hybrid
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.analysis.sweep import draw_perturbations
+from ebvs_hybrid.engines.codegen.frame_kernel import scenario_kernel
 from ebvs_hybrid.engines.sampled.backends import select_backend
 from ebvs_hybrid.engines.sampled.batch import METRIC_NAMES, simulate_batch
 from ebvs_hybrid.engines.sampled.compiled import CompiledBackend
@@ -57,6 +58,7 @@ VARIANTS = {
 }
 
 
+@pytest.mark.compiled_c  # the frame kernel's single runs compiled by the C compiler
 @pytest.mark.parametrize(
     "name,strategy",
     CASES
@@ -74,6 +76,7 @@ def test_every_backend_is_the_reference_on_the_paper_scenarios(name, strategy):
         np.testing.assert_allclose(r.features, ref.features, rtol=0, atol=1e-9)
         np.testing.assert_allclose(r.controller_features, ref.controller_features, rtol=0, atol=1e-9)
     assert ebvs_hybrid.simulate(sc, strategy=strategy, engine="sampled").frames == ref.frames  # auto: compiled
+    assert scenario_kernel(sc).compiled is not None  # the runs above were the C compiler's kernel
 
 
 def test_the_moving_target_runs_on_every_backend():
@@ -85,6 +88,7 @@ def test_the_moving_target_runs_on_every_backend():
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-9)
 
 
+@pytest.mark.compiled_c  # the batch's C column loop
 def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
     """paper-5.1's 200 raw sweep draws (seed 1, before any redraw): the batches on every backend give the reference
     batch's outcomes, event, crossing and mode counts, crossing logs and float metrics to
@@ -117,6 +121,7 @@ def test_200_seeded_starts_agree_on_every_backend_single_runs_and_batches():
         for i in np.flatnonzero(ref.valid)[:8]:  # a few single runs on the fast backend
             r = run_sampled(sc.replace(q0=sc.q0 + np.radians(dq[i])), strategy)
             assert r.outcome == ref.metrics["outcome"][i] and r.frames == ref.metrics["frames"][i]
+    assert scenario_kernel(sc).columns is not None  # the batches above ran the C column loop
 
 
 def test_the_start_that_left_the_image_a_frame_apart_now_leaves_it_on_the_same_frame():

@@ -23,6 +23,8 @@ from ebvs_hybrid.servo.path_params import N_PATH
 
 SCENARIOS = ("paper-5.1", "paper-5.2", "zeno-edge")
 STRATEGIES = ("ibvs", "hold", "predict")
+# The compiled backend on the C compiler's kernel (its column loop), the VM's on the VM.
+BACKENDS = [pytest.param("compiled", marks=pytest.mark.compiled_c), "vm"]
 
 
 def crossing_list(crossings):
@@ -77,7 +79,7 @@ def assert_batch_is_the_single_runs(sc, q0s, strategy, backend):
 
 
 # ------------------------------------------------------------------- batch vs single
-@pytest.mark.parametrize("backend", ["compiled", "vm"])
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_batch_is_the_single_runs(name, backend):
     sc = load_scenario(name)
@@ -198,6 +200,7 @@ def test_sweep_uses_the_batch_path_with_the_same_file(tmp_path, monkeypatch):
 
 
 # --------------------------------------------------------------------- the kernel itself
+@pytest.mark.compiled_c
 def test_the_numpy_vm_is_the_compiled_kernel_bit_for_bit():
     """The kernel's instruction interpreter and the compiled kernel give the same bits on
     random inputs, NaN joints included. (paper-5.1: its three kernels are those of the batch
@@ -206,6 +209,7 @@ def test_the_numpy_vm_is_the_compiled_kernel_bit_for_bit():
     for inter in ("current", "mean", "desired"):
         sc = load_scenario("paper-5.1").replace(interaction=inter)
         kern = kernels.CasadiKernel(kernels.KernelSpec.from_scenario(sc))
+        assert kern.compiled is not None
         vm = NumpyVM(kern.function)
         M = 60
         ins = random_inputs(rng, kern, sc, M)
@@ -237,10 +241,12 @@ def random_inputs(rng, kern, sc, M):
     ]
 
 
+@pytest.mark.compiled_c
 def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch):
     sc = load_scenario("paper-5.1")
     spec = kernels.KernelSpec.from_scenario(sc)
     fast = kernels.casadi_kernel(spec)
+    assert fast.compiled is not None
     monkeypatch.setenv("EBVS_JIT", "0")
     slow = kernels.CasadiKernel(spec)
     assert slow.compiled is None
@@ -253,7 +259,7 @@ def test_without_a_compiler_the_virtual_machine_gives_the_same_bits(monkeypatch)
         assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(fast.outs, slow.outs))
 
 
-@pytest.mark.parametrize("backend", ["vm", "compiled"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_batches_in_two_threads_at_once_equal_the_batches_one_after_the_other(backend):
     # A kernel's bound buffers are its thread's (a dask worker runs tasks in several threads).
     import threading

@@ -12,6 +12,9 @@ from ebvs_hybrid import load_scenario
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.jit.c_source import COLUMN_BLOCK, columns_source, lanes_source
 
+# The C path itself: the kernels compiled by the C compiler (tests/conftest.py).
+pytestmark = pytest.mark.compiled_c
+
 
 def test_the_sources_name_the_functions_and_their_sizes():
     f = every_op_function()

@@ -23,12 +23,15 @@ from helpers import random_starts
 import ebvs_hybrid
 from ebvs_hybrid import ModelError, load_scenario
 from ebvs_hybrid.analysis.sweep_rows import run_one
+from ebvs_hybrid.engines.codegen.flow_kernel import ContinuousSpec
+from ebvs_hybrid.engines.codegen.flow_library import continuous_kernel
 from ebvs_hybrid.engines.continuous.backends import why_not
 from ebvs_hybrid.engines.continuous.driver import run_continuous
 from ebvs_hybrid.hybrid.automaton import Automaton
 from ebvs_hybrid.hybrid.modes import Mode, Strategy
 from ebvs_hybrid.hybrid.strategies import REGISTRY, StrategyPlugin, register
 from ebvs_hybrid.hybrid.wake import WAKE_REGION
+from ebvs_hybrid.jit.runtime import jit_enabled
 from ebvs_hybrid.model.sensor import SensorModel
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
@@ -45,8 +48,13 @@ def _runs(sc, st):
     )
 
 
+# The paper scenarios on the flow library compiled by the C compiler, the others on the VM
+# (the same traced function: tests/conftest.py).
+ON_C = [pytest.param(n, marks=pytest.mark.compiled_c) if n.startswith("paper") else n for n in SCENARIOS]
+
+
 @pytest.mark.parametrize("strategy", STRATEGIES)
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", ON_C)
 def test_every_shipped_scenario_and_strategy(name, strategy):
     sc = ebvs_hybrid.load_scenario(name)
     aut = Automaton(sc, strategy)
@@ -60,6 +68,8 @@ def test_every_shipped_scenario_and_strategy(name, strategy):
     )
     assert_same_model(ref, fast, sc, aut)
     assert_same_model(ivp, fast, sc, aut)
+    kind = continuous_kernel(ContinuousSpec.from_automaton(aut)).step_fn.class_name()
+    assert kind == ("External" if jit_enabled() else "SXFunction")  # the C library where it is asked for
 
 
 # coverage_count's options on the moving target, each with the strategies that read it (one

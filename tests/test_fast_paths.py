@@ -17,6 +17,9 @@ from ebvs_hybrid.model import geometry as sm
 from ebvs_hybrid.servo import path_params, vvs
 from ebvs_hybrid.servo.prediction import FeaturePredictor
 
+# The C path itself: the kernels compiled by the C compiler (tests/conftest.py).
+pytestmark = pytest.mark.compiled_c
+
 
 def _images(n, seed=0, spread=0.12):
     sc = load_scenario("paper-5.1")

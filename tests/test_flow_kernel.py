@@ -145,6 +145,7 @@ def test_the_mode_layout_covers_the_mode_vector():
     assert np.all(used == 1)
 
 
+@pytest.mark.compiled_c
 def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
     """EBVS_JIT=0 (or no C compiler): the traced functions on CasADi's virtual machine give
     the compiled library's numbers at random states, in every mode."""
@@ -154,8 +155,10 @@ def test_the_kernel_without_a_compiler_is_the_same(paper51, monkeypatch):
 
     spec = ContinuousSpec.from_automaton(Automaton(paper51, "predict"))
     fast = continuous_kernel(spec)
+    assert fast.point_fn.class_name() == "External"  # the compiled library
     monkeypatch.setenv("EBVS_JIT", "0")
     slow = ContinuousKernel(spec)
+    assert slow.point_fn.class_name() == "SXFunction"  # the traced function on the VM
     rng = np.random.default_rng(5)
     for trial in range(30):
         for k in (fast, slow):

@@ -183,6 +183,7 @@ def test_cli_reproduce(tmp_path, capsys, monkeypatch):
         falsify_budget=0,
         compare_runs=0,
         event_camera=None,
+        basin=None,  # its default 20 x 20 grid per paper scenario took ~60 s of this test
     )
     monkeypatch.setattr(report_module, "reproduce", tiny)
     out = tmp_path / "rep"

@@ -13,6 +13,9 @@ from ebvs_hybrid.engines.codegen import frame_kernel as kernels
 from ebvs_hybrid.jit.runtime import NumpyVM, compile_function
 from ebvs_hybrid.servo.path_params import N_PATH
 
+# The C path itself: the kernels compiled by the C compiler (tests/conftest.py).
+pytestmark = pytest.mark.compiled_c
+
 
 def test_without_jit_there_is_no_compiled_function(monkeypatch):
     monkeypatch.setenv("EBVS_JIT", "0")

@@ -153,6 +153,20 @@ def cache_lock(so_path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def jit_enabled() -> bool:
+    """Whether kernels are compiled to C (when there is a compiler): not when ``$EBVS_JIT``
+    is ``0``, then CasADi's virtual machine runs the traced function (the same bits). The
+    kernel caches of a process key on it, so switching it takes effect at the next kernel.
+
+    >>> import os
+    >>> jit_enabled() == (os.environ.get("EBVS_JIT", "1") != "0")
+    True
+    """
+    import os
+
+    return os.environ.get("EBVS_JIT", "1") != "0"
+
+
 def cc_flags() -> list[str]:
     """The C compiler's flags for every kernel (the frame kernel here, the flow library in
     :mod:`~ebvs_hybrid.engines.codegen.flow_library`): IEEE operations one by one
@@ -191,7 +205,7 @@ def compile_function(function):
 
     import casadi as ca
 
-    if os.environ.get("EBVS_JIT", "1") == "0":
+    if not jit_enabled():
         return None, None
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:

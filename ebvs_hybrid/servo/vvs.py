@@ -255,14 +255,17 @@ class VVSStep:
 
     @classmethod
     def get(cls, n):
-        if n not in cls._cache:
+        from ebvs_hybrid.jit.runtime import jit_enabled
+
+        key = (n, jit_enabled())  # a process that switches $EBVS_JIT gets the step it asks for
+        if key not in cls._cache:
             try:
                 import casadi  # noqa: F401
             except ImportError:
-                cls._cache[n] = None
+                cls._cache[key] = None
             else:
-                cls._cache[n] = cls(n)
-        return cls._cache[n]
+                cls._cache[key] = cls(n)
+        return cls._cache[key]
 
     def __init__(self, n):
         import threading

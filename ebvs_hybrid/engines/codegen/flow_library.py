@@ -32,6 +32,7 @@ from ebvs_hybrid.engines.codegen.flow_kernel import (
     step_math,
 )
 from ebvs_hybrid.jit.ops import CasadiOps, is_const
+from ebvs_hybrid.jit.runtime import jit_enabled
 
 __all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace"]
 
@@ -201,7 +202,7 @@ def library(spec: ContinuousSpec):
     from ebvs_hybrid.jit import runtime
 
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if os.environ.get("EBVS_JIT", "1") == "0" or cc is None:
+    if not jit_enabled() or cc is None:
         return trace(spec)
     cache = os.environ.get("EBVS_KERNEL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "ebvs_hybrid")
     so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
@@ -217,12 +218,13 @@ def library(spec: ContinuousSpec):
 
 
 # A kernel holds its bound buffers, so it is one thread's: two threads integrating at once (a
-# dask worker with several threads) each get their own, keyed by the thread's id.
+# dask worker with several threads) each get their own, keyed by the thread's id; and by
+# jit_enabled(), so that a process which switches $EBVS_JIT gets the kernel it asks for.
 @functools.lru_cache(maxsize=16)
-def _kernel_for(spec: ContinuousSpec, thread: int) -> ContinuousKernel:
+def _kernel_for(spec: ContinuousSpec, thread: int, jit: bool) -> ContinuousKernel:
     return ContinuousKernel(spec)
 
 
 def continuous_kernel(spec: ContinuousSpec) -> ContinuousKernel:
     """The kernel of ``spec`` (one per process, thread and spec)."""
-    return _kernel_for(spec, threading.get_ident())
+    return _kernel_for(spec, threading.get_ident(), jit_enabled())

@@ -75,7 +75,7 @@ import numpy as np
 from ebvs_hybrid.engines.codegen import kernel_parts as kp
 from ebvs_hybrid.hybrid import jumps, regions
 from ebvs_hybrid.jit.ops import CasadiOps, all_of, any_of, fmin_all, is_const
-from ebvs_hybrid.jit.runtime import compile_function
+from ebvs_hybrid.jit.runtime import compile_function, jit_enabled
 from ebvs_hybrid.model import actuator, geometry, robot
 from ebvs_hybrid.servo import control, fov_path, odometry, path_params, uncertainty
 
@@ -372,19 +372,20 @@ class CasadiKernel:
 
 
 # A kernel holds its bound buffers (bind), so it is one thread's: two threads running batches
-# at once (a dask worker with several threads) each get their own, keyed by the thread's id.
+# at once (a dask worker with several threads) each get their own, keyed by the thread's id;
+# and by jit_enabled(), so that a process which switches $EBVS_JIT gets the kernel it asks for.
 @functools.lru_cache(maxsize=32)
-def _kernel_for(spec: KernelSpec, thread: int) -> CasadiKernel:
+def _kernel_for(spec: KernelSpec, thread: int, jit: bool) -> CasadiKernel:
     return CasadiKernel(spec)
 
 
-_BY_SCENARIO: dict = {}  # (id(scenario), thread) -> (weak reference, kernel): a run's set-up without the spec's hash
+_BY_SCENARIO: dict = {}  # (id(scenario), thread, ..., jit) -> (weak reference, kernel): a run's set-up without the spec's hash
 
 
 def scenario_kernel(sc, odometry: bool = False, planned: int = 0) -> CasadiKernel | None:
     """:func:`casadi_kernel` of ``KernelSpec.from_scenario(sc, odometry=odometry,
     planned=planned)``, remembered for the scenario object (and this thread)."""
-    key = (id(sc), threading.get_ident(), bool(odometry), int(planned))
+    key = (id(sc), threading.get_ident(), bool(odometry), int(planned), jit_enabled())
     hit = _BY_SCENARIO.get(key)
     if hit is not None and hit[0]() is sc:
         return hit[1]
@@ -402,4 +403,4 @@ def casadi_kernel(spec: KernelSpec) -> CasadiKernel | None:
         import casadi  # noqa: F401
     except ImportError:
         return None
-    return _kernel_for(spec, threading.get_ident())
+    return _kernel_for(spec, threading.get_ident(), jit_enabled())
