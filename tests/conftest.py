@@ -28,6 +28,7 @@ settings.load_profile("ci")
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "compiled_c: the test runs the kernels compiled by the C compiler (EBVS_JIT=1)")
+    config.addinivalue_line("markers", "xdist_group(name): the tests one worker runs together (also without xdist)")
 
 
 @pytest.hookimpl(tryfirst=True)

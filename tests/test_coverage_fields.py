@@ -39,6 +39,9 @@ from ebvs_hybrid.scenario.definition import Scenario
 from ebvs_hybrid.scenario.fields import FIELD
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
+# One worker runs the file: the unperturbed sampled runs (_SAMPLED_BASE) are made once.
+pytestmark = pytest.mark.xdist_group("test_coverage_fields")
+
 BASE = "paper-5.1"
 T_MAX = 0.8  # the first band crossing is at ~0.1 s; OFF and back before 0.8 s
 STRATEGIES = ("hold", "predict", "self-triggered", "periodic")  # the OFF flows, and the trigger rules' fields

@@ -25,6 +25,10 @@ from ebvs_hybrid.analysis.sweep import read_results
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 
+# The sweeps' worker processes load the C compiler's kernels from the shared cache (on the
+# VM each process would trace them again: tests/conftest.py).
+pytestmark = pytest.mark.compiled_c
+
 
 def children(pid: int) -> list[int]:
     """The live processes whose parent is ``pid`` (Linux /proc)."""

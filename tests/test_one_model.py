@@ -23,6 +23,9 @@ from ebvs_hybrid.model.sensor import SensorModel
 from ebvs_hybrid.servo import control
 from ebvs_hybrid.servo.uncertainty import Uncertainty
 
+# One worker runs the file: the unperturbed runs (_BASE) are made once.
+pytestmark = pytest.mark.xdist_group("test_one_model")
+
 
 def _scale(x, c):
     """``c x`` for a scalar, an array, or nested lists of them (CasADi's rows)."""

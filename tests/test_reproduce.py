@@ -1,8 +1,11 @@
 """ebvs_hybrid.report.reproduce.reproduce and the `ebvs reproduce` command (sampled engine: fast)."""
 
+import contextlib
 import csv
 import functools
+import io
 import re
+from pathlib import Path
 
 import matplotlib
 
@@ -37,9 +40,21 @@ TINY = dict(
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    path = reproduce(out, engine="sampled", **TINY)
+def cli_run(tmp_path_factory):
+    """The tiny report made by ``ebvs reproduce --out <dir> --engine sampled``, the command
+    calling a ``reproduce`` that passes TINY on: ``(out, exit code, printed line)``."""
+    out = tmp_path_factory.mktemp("reproduce") / "rep"
+    printed = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(printed):
+        mp.setattr(report_module, "reproduce", functools.partial(reproduce, **TINY))
+        code = cli.main(["reproduce", "--out", str(out), "--engine", "sampled"])
+    return out, code, printed.getvalue().strip()
+
+
+@pytest.fixture(scope="module")
+def report(cli_run):
+    out, _, printed = cli_run
+    path = Path(printed)
     return out, path, path.read_text(encoding="utf-8")
 
 
@@ -173,22 +188,11 @@ def test_the_robustness_grid_takes_the_scenarios_own_run_when_given():
     assert with_own[0]["t_converge"] == own["hold"].t_final and with_own[0]["pixel_noise_px"] == 0.0
 
 
-def test_cli_reproduce(tmp_path, capsys, monkeypatch):
-    # The command's plumbing only: the sections beyond the paper are tested on the fixture.
-    tiny = functools.partial(
-        reproduce,
-        sweep_runs=0,
-        robustness_runs=0,
-        moving_target=None,
-        falsify_budget=0,
-        compare_runs=0,
-        event_camera=None,
-        basin=None,  # its default 20 x 20 grid per paper scenario took ~60 s of this test
-    )
-    monkeypatch.setattr(report_module, "reproduce", tiny)
-    out = tmp_path / "rep"
-    assert cli.main(["reproduce", "--out", str(out), "--engine", "sampled"]) == 0
-    printed = capsys.readouterr().out.strip()
+def test_cli_reproduce(cli_run):
+    # The command's plumbing: the module's report is the command's (the fixture), whose
+    # sections the other tests check.
+    out, code, printed = cli_run
+    assert code == 0
     assert printed == str(out / "report.html")
     assert (out / "report.html").is_file()
 

@@ -21,6 +21,11 @@ from ebvs_hybrid.analysis.sweep_resume import Resumed, scan
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.errors import ModelError
 
+# The sweeps' worker processes load the C compiler's kernels from the shared cache (on the
+# VM each process would trace them again), and the memory test measures the production
+# path, the C column loop (tests/conftest.py).
+pytestmark = pytest.mark.compiled_c
+
 SCENARIO = "paper-5.1"
 STRATEGIES = ["hold", "ibvs"]
 

@@ -118,6 +118,7 @@ def _peak(path, n, tmp_path) -> int:
         assert sum(tally.valid.values()) + tally.invalid == n
 
 
+@pytest.mark.compiled_c  # the production path, the C column loop (on the VM under tracemalloc: 2x the time)
 def test_memory_does_not_grow_with_n(tmp_path, monkeypatch):
     """Chunks of 100 runs; a scenario of 6 frames (cheap): the peak of 10000 starts is within
     1.25 × that of 1000 (the rows, the starts and the tasks are not held; held, the rows

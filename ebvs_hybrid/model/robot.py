@@ -256,13 +256,30 @@ class DHRobot:
         return hit
 
     def camera_chain(self, q, eMc: np.ndarray):
-        """:func:`camera_chain` for a camera at ``eMc``: ``(cMw, cJ)`` as arrays."""
+        """:func:`camera_chain` for a camera at ``eMc``: ``(cMw, cJ)`` as arrays (new ones at
+        each call). The last call's are kept: a flow evaluation asks for ``cMw`` (the image)
+        and ``cJ`` (the rates) at the same joints, and over half the calls of a reference run
+        repeat the one before (the same inputs, so the same bits).
+
+        >>> from ebvs_hybrid.model.model_files import pa10
+        >>> r, q = pa10(), np.full(7, 0.1)
+        >>> a, b = r.camera_chain(q, np.eye(4)), r.camera_chain(q, np.eye(4))
+        >>> all(np.array_equal(x, y) and x is not y for x, y in zip(a, b))
+        True
+        """
         q = self._check_q(q)
-        cMe = sm.inv(np.asarray(eMc, dtype=float))
+        eMc = np.asarray(eMc, dtype=float)
+        key = (q.tobytes(), eMc.tobytes())
+        hit = self._cache.get("chain")  # (key, cMw, cJ) of the last call: one tuple, so thread-safe
+        if hit is not None and hit[0] == key:
+            return hit[1].copy(), hit[2].copy()
+        cMe = sm.inv(eMc)
         R, p, cols = camera_chain(NUMPY, self.links, (cMe[:3, :3].tolist(), cMe[:3, 3].tolist()), q.tolist())
         cMw = np.eye(4)
         cMw[:3, :3], cMw[:3, 3] = np.array(R, dtype=float), np.array(p, dtype=float)
-        return cMw, np.array(cols, dtype=float).T
+        cJ = np.array(cols, dtype=float).T
+        self._cache["chain"] = (key, cMw.copy(), cJ.copy())
+        return cMw, cJ
 
     def jacobc(self, q, eMc: np.ndarray) -> np.ndarray:
         """Camera-frame Jacobian ``cJ = cVe · eJe`` for a camera mounted at ``eMc``: the
