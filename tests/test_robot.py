@@ -259,3 +259,34 @@ def test_the_camera_chain_is_the_forward_product():
         cMw, cJ = r.camera_chain(q, eMc)
         np.testing.assert_allclose(cMw, sm.inv(r.fkine(q) @ eMc), rtol=0, atol=1e-12)
         np.testing.assert_allclose(cJ, sm.twist_transform(sm.inv(eMc)) @ r.jacobe(q), rtol=0, atol=1e-12)
+
+
+def test_the_camera_chain_kept_from_the_last_call_is_that_calls_bits():
+    """DHRobot.camera_chain keeps its last call: the same joints and mount give that call's
+    bits in new arrays (a caller writing into them changes nothing), other joints or another
+    mount (-0.0 too) the chain computed afresh."""
+    from ebvs_hybrid.jit.ops import NUMPY
+    from ebvs_hybrid.model.robot import camera_chain as chain
+
+    r = pa10()
+    eMc = sm.transl(0.01, -0.02, 0.06) @ sm.rpy2tr(0.1, -0.2, 0.3)
+
+    def fresh(q, e):
+        cMe = sm.inv(e)
+        R, p, cols = chain(NUMPY, r.links, (cMe[:3, :3].tolist(), cMe[:3, 3].tolist()), list(map(float, q)))
+        return np.array(R), np.array(p), np.array(cols).T
+
+    q = np.full(7, 0.3)
+    first = r.camera_chain(q, eMc)
+    first[0][:] = np.nan  # the caller's arrays are its own
+    first[1][:] = np.nan
+    again = r.camera_chain(q.copy(), eMc.copy())
+    R, p, cJ = fresh(q, eMc)
+    assert np.array_equal(again[0][:3, :3], R) and np.array_equal(again[0][:3, 3], p) and np.array_equal(again[1], cJ)
+    for q2, e2 in ((q + 1e-9, eMc), (q, np.eye(4)), (q, eMc)):
+        got = r.camera_chain(q2, e2)
+        R, p, cJ = fresh(q2, e2)
+        assert np.array_equal(got[0][:3, :3], R) and np.array_equal(got[1], cJ)
+    zero, neg = np.zeros(7), -np.zeros(7)
+    assert np.array_equal(r.camera_chain(neg, eMc)[1], fresh(neg, eMc)[2])
+    assert np.array_equal(r.camera_chain(zero, eMc)[1], fresh(zero, eMc)[2])
