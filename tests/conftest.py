@@ -8,15 +8,18 @@ matplotlib.use("Agg")
 
 # The kernels on CasADi's virtual machine unless a test is marked `compiled_c`. Every
 # scenario variant a test builds folds its constants into a new kernel (a frame kernel, a
-# flow library): compiling it costs 1-9 s and it then serves a few short runs, which the VM
-# runs about as fast. The guarantee is kept because there is one source, the traced SX
-# function: the VM runs its instructions, the C compiler gets the same instructions
+# flow library): compiling it costs 1-9 s at -O0 and it then serves a few short runs, which
+# the VM runs about as fast. The guarantee is kept because there is one source, the traced
+# SX function: the VM runs its instructions, the C compiler gets the same instructions
 # (IEEE operations one by one, jit.runtime.cc_flags), and the tests marked `compiled_c`
 # hold the two to the same bits (test_runtime, test_c_source, test_batch, test_fast_paths,
 # test_flow_kernel) and run the C path end to end against the reference on the paper
-# scenarios (a frame kernel's single runs and the batch's column loop in test_backends, the
-# flow library's fused step in test_continuous_backends), in the wheel (test_packaging)
-# and in the benchmark smoke. `EBVS_JIT=1 make test` runs the whole suite compiled.
+# scenarios (the frame kernel's single runs and the batch's C column loop in test_backends
+# and test_batch, the flow library's fused step in test_continuous_backends), and in the
+# benchmark smoke. Also compiled: the sweeps whose worker processes would each trace the
+# kernels again on the VM (test_executors, test_sweep_resume; the compiled ones are loaded
+# from the shared cache) and the memory tests of the sweeps' C path. `EBVS_JIT=1 make test`
+# runs the whole suite compiled.
 os.environ.setdefault("EBVS_JIT", "0")
 # The kernels that are compiled, at -O0: ~4x faster to build than -O2, the same bits
 # (jit.runtime.cc_flags; test_runtime holds both levels to it).
