@@ -33,7 +33,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import ebvs_hybrid
-from ebvs_hybrid import EbvsError, Outcome, Scenario, load_scenario
+from ebvs_hybrid import EbvsError, ModelError, Outcome, Scenario, load_scenario
 from ebvs_hybrid.cli import main as cli
 from ebvs_hybrid.cli.args import out_dir
 
@@ -171,7 +171,15 @@ def test_from_dict_returns_a_scenario_or_raises_ebvs_error(d):
         _check_error(exc)
         return
     for engine in ("sampled", "continuous"):
-        r = ebvs_hybrid.simulate(short, engine=engine)
+        try:
+            r = ebvs_hybrid.simulate(short, engine=engine)
+        except ModelError as exc:
+            # The one refusal by design: a delay (or processing time) with a strategy that has
+            # no image clock on the continuous engine (engines/continuous/image_clock.py; the
+            # sampled engine runs it, above). Found by hypothesis: paper-5.1, hold, delay_s = 1.
+            assert engine == "continuous" and exc.field == "timing.delay_s", exc
+            _check_error(exc)
+            continue
         assert r.outcome in OUTCOMES
         assert r.metrics["t_final"] <= short.t_max + short.frame_period + 1e-9
 
