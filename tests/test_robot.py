@@ -290,3 +290,22 @@ def test_the_camera_chain_kept_from_the_last_call_is_that_calls_bits():
     zero, neg = np.zeros(7), -np.zeros(7)
     assert np.array_equal(r.camera_chain(neg, eMc)[1], fresh(neg, eMc)[2])
     assert np.array_equal(r.camera_chain(zero, eMc)[1], fresh(zero, eMc)[2])
+
+
+def test_a_replaced_dh_table_is_not_answered_from_the_old_robots_caches():
+    """dataclasses.replace passes the old robot's cache dict on: the new robot must compute
+    its own link table and camera chain, and the old one keep its own."""
+    import dataclasses
+
+    r, q, eMc = pa10(), np.full(7, 0.2), np.eye(4)
+    before = r.camera_chain(q, eMc)
+    dh = r.dh.copy()
+    dh[1, 1] += 0.05  # another link length
+    r2 = dataclasses.replace(r, dh=dh)
+    fresh = DHRobot(r.name, dh, r.qlim)
+    for a, b in zip(r2.camera_chain(q, eMc), fresh.camera_chain(q, eMc)):
+        np.testing.assert_array_equal(a, b)
+    assert not np.allclose(r2.camera_chain(q, eMc)[0], before[0])
+    for a, b in zip(r.camera_chain(q, eMc), before):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(r.fkine(q), DHRobot(r.name, r.dh, r.qlim).fkine(q))

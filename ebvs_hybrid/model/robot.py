@@ -124,6 +124,9 @@ class DHRobot:
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
+        # A cache of its own: dataclasses.replace passes the old robot's dict on, whose link
+        # table and last camera chain are the old DH table's.
+        object.__setattr__(self, "_cache", {})
         dh = np.asarray(self.dh, dtype=float)
         qlim = np.asarray(self.qlim, dtype=float)
         if dh.ndim != 2 or dh.shape[1] != 4 or dh.shape[0] < 1:
