@@ -222,7 +222,7 @@ class CompiledModel:
         """The kernel's rate ratio of the command at ``(t, y)`` (the reference's where the
         kernel's command is not its own: ``v`` is then the reference's twist)."""
         p = self._eval(t, y)
-        if not (p["flags"][_CERT_J] and p["flags"][_CERT_L] and p["flags"][_FIN]):
+        if not self._certified(p):
             return self.ref.rate_ratio(t, y, v)
         return float(p["ratio"][0])
 
