@@ -68,7 +68,10 @@ def test_each_run_of_the_loop_is_the_single_run(name, strategy, backend, n):
             r.frames,
             r.images_processed,
         ), i
-        modes = [MODE_CODES[c] for c in rec.mode_rec[i, : r.frames]]
+        codes, beyond = rec.modes([i], r.frames)
+        modes = [MODE_CODES[c] for c in codes[0]]
+        # the samples whose command acts (the last one's never does; saturated_time_s counts these)
+        assert beyond[0][:-1].tolist() == (r.rate_ratio[:-1] > 1.0).tolist(), i
         assert modes == list(r.mode), i
         assert [c.as_dict() for c in rec.crossings[i]] == [c.as_dict() for c in r.crossings], i
     assert {"converged", "feature_left_image", "non_finite_state"} <= outcomes

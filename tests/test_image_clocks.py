@@ -25,7 +25,7 @@ def _modes_in_a_batch(sc, strategy, q0s, backend):
     K = int(np.ceil(sc.t_max / sc.frame_period)) + 1
     rec = MetricsRecord(len(q0s), K, sc.s_star.shape[1])
     FrameLoop(aut, select_backend(backend, sc, strategy), q0s, rec).run()
-    return [rec.mode_rec[i, : rec.frames[i]].tolist() for i in range(len(q0s))]
+    return [rec.modes([i], rec.frames[i])[0][0].tolist() for i in range(len(q0s))]
 
 
 def _single_modes(sc, strategy, q0, backend):

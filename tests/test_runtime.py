@@ -10,7 +10,7 @@ from helpers import assert_columns_match_scalar, every_op_function, same_bits, s
 
 from ebvs_hybrid import load_scenario
 from ebvs_hybrid.engines.codegen import frame_kernel as kernels
-from ebvs_hybrid.jit.runtime import NumpyVM, compile_function
+from ebvs_hybrid.jit.runtime import ColumnLoop, NumpyVM, compile_function
 from ebvs_hybrid.servo.path_params import N_PATH
 
 # The C path itself: the kernels compiled by the C compiler (tests/conftest.py).
@@ -59,6 +59,40 @@ def test_a_column_subset_writes_only_those_columns_and_bad_arrays_are_refused(ev
         loop([ins[0].astype(np.float32), ins[1]], full)
     with pytest.raises(ValueError, match="different widths"):
         loop(ins, [o[:, :-1] for o in full])
+
+
+def test_a_second_call_reads_the_arrays_it_is_given(every_op_compiled):
+    """The loop keeps the last call's pointers: a call on other arrays (the frame loop's
+    arrays after runs leave, into the same or other outputs), on the same arrays changed in
+    place, or on views of another width computes from what it is given."""
+    f, _, loop = every_op_compiled
+    rng = np.random.default_rng(4)
+    m = 23
+    ins = special_inputs(rng, loop.nnz_in, m)
+
+    def fresh(arrays):
+        out = [np.empty((z, arrays[0].shape[1])) for z in loop.nnz_out]
+        ColumnLoop(loop._lib._name, f)(arrays, out)  # a loop that never saw them
+        return out
+
+    first = [np.empty((z, m)) for z in loop.nnz_out]
+    loop(ins, first)
+    ins[0][:] = rng.normal(0.0, 2.0, ins[0].shape)  # in place: the same arrays, new values
+    again = [np.empty((z, m)) for z in loop.nnz_out]
+    loop(ins, again)
+    assert all(same_bits(a, b) for a, b in zip(again, fresh(ins)))
+    assert not all(same_bits(a, b) for a, b in zip(again, first))
+    keep = np.array([3, 0, 22, 9])
+    taken = [np.take(a, keep, axis=1) for a in ins]  # new arrays, as RunStates.take makes
+    out = [np.empty((z, keep.size)) for z in loop.nnz_out]
+    loop(taken, out)
+    assert all(same_bits(a, b[:, keep]) for a, b in zip(out, again))
+    loop([np.take(a, keep[::-1], axis=1) for a in ins], out)  # other inputs, the same outputs
+    assert all(same_bits(a, b[:, keep[::-1]]) for a, b in zip(out, again))
+    narrow = [a[:, :5] for a in ins]  # views of other widths and strides
+    out = [np.empty((z, 5)) for z in loop.nnz_out]
+    loop(narrow, out)
+    assert all(same_bits(a, b[:, :5]) for a, b in zip(out, again))
 
 
 def test_column_loop_is_the_single_call():

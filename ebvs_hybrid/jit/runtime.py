@@ -12,6 +12,7 @@ compiler). Every path gives the same bits.
 from __future__ import annotations
 
 import contextlib
+import operator
 
 import numpy as np
 
@@ -39,6 +40,7 @@ class ColumnLoop:
         self._Pin, self._Iin = P * self.n_in, I * self.n_in
         self._Pout, self._Iout = P * self.n_out, I * self.n_out
         self.scalar_fn, self.lanes = fn, False
+        self._bound = None  # (ins, outs, width, the C arguments) of the last call (_bind)
         try:
             vfn = getattr(self._lib, function.name() + "_vcolumns")
             check = getattr(self._lib, function.name() + "_vcheck")
@@ -100,9 +102,16 @@ class ColumnLoop:
         return a.strides[0] // 8
 
     def __call__(self, ins, outs, cols=None):
-        in_ld = [self._ld(a, z) for a, z in zip(ins, self.nnz_in)]
-        out_ld = [0 if o is None else self._ld(o, z) for o, z in zip(outs, self.nnz_out)]
-        width = min([a.shape[1] for a in ins] + [o.shape[1] for o in outs if o is not None])
+        bound = self._bound
+        if not (  # the same arrays as the last call: their pointers and strides (a frame loop's steady state)
+            bound is not None
+            and len(ins) == len(bound[0])
+            and len(outs) == len(bound[1])
+            and all(map(operator.is_, ins, bound[0]))
+            and all(map(operator.is_, outs, bound[1]))
+        ):
+            bound = self._bind(list(ins), list(outs))
+        width = bound[2]
         if cols is None:
             m = ins[0].shape[1]
             if width < m:
@@ -114,16 +123,26 @@ class ColumnLoop:
                 raise IndexError("ColumnLoop: column out of range")
         if m == 0:
             return
-        rc = self._fn(
-            m,
-            None if cols is None else cols.ctypes.data,
+        rc = self._fn(m, None if cols is None else cols.ctypes.data, *bound[3])
+        if rc:
+            raise RuntimeError("ColumnLoop: the kernel failed")
+
+    def _bind(self, ins, outs):
+        """The arrays' checked strides and pointers, kept with the arrays themselves: holding
+        them, no array of the last call can be freed (its id reused) or resized in place
+        (numpy refuses while it is referenced), so ``is`` on the next call says whether the
+        pointers still hold."""
+        in_ld = [self._ld(a, z) for a, z in zip(ins, self.nnz_in)]
+        out_ld = [0 if o is None else self._ld(o, z) for o, z in zip(outs, self.nnz_out)]
+        width = min([a.shape[1] for a in ins] + [o.shape[1] for o in outs if o is not None])
+        args = (
             self._Pin(*[a.ctypes.data for a in ins]),
             self._Iin(*in_ld),
             self._Pout(*[None if o is None else o.ctypes.data for o in outs]),
             self._Iout(*out_ld),
         )
-        if rc:
-            raise RuntimeError("ColumnLoop: the kernel failed")
+        self._bound = (ins, outs, width, args)
+        return self._bound
 
 
 @contextlib.contextmanager

@@ -201,24 +201,24 @@ def batch_metrics(record: MetricsRecord, valid, sc) -> dict:
     metrics["n_crossings"][runs] = n_cross[runs]
     metrics["n_events"][runs] = n_ev[runs]
     metrics["min_inter_event_time"][runs] = min_iet[runs]
-    _mode_metrics(metrics, record.mode_rec, record.frames, runs, T, record.sat_rec)
+    _mode_metrics(metrics, record, runs, T)
     metrics["max_joint_rate_ratio"][runs] = record.ratio_max[runs]
     if sc.robot.qd_max is None:
         metrics["saturated_time_s"][runs] = np.nan
     return metrics
 
 
-def _mode_metrics(metrics, mode_rec, frames, runs, T, sat_rec):
+def _mode_metrics(metrics, record, runs, T):
     """Mode switches, OFF intervals, the time in each mode and the time the command was beyond
     a speed limit from the records of each run's samples (as ``compute_metrics`` computes them)."""
+    frames = record.frames
     Kmax = int(frames[runs].max()) if runs.size else 1  # the samples any run reached
-    mode_rec = mode_rec[:, :Kmax]
     dt_all = np.diff(np.arange(Kmax) * T)
     step = max(1, (1 << 22) // max(Kmax, 1))
     kk = np.arange(Kmax)
     for a in range(0, runs.size, step):
         rr = runs[a : a + step]
-        codes = mode_rec[rr]
+        codes, beyond = record.modes(rr, Kmax)
         n = frames[rr]
         inside = kk[None, :] < n[:, None]
         pair = kk[None, :-1] < (n - 1)[:, None]  # samples k and k+1 both inside
@@ -229,7 +229,7 @@ def _mode_metrics(metrics, mode_rec, frames, runs, T, sat_rec):
         for m in Mode:  # every mode (hybrid.metrics), each by its code in the records
             sel = (head == MODES.index(m)) & pair
             metrics[mode_time_key(m)][rr] = masked_row_sums(dt_all, sel) if sel.any() else 0.0
-        sat = sat_rec[rr, : Kmax - 1] & pair
+        sat = beyond[:, :-1] & pair
         metrics["saturated_time_s"][rr] = masked_row_sums(dt_all, sat) if sat.any() else 0.0
 
 

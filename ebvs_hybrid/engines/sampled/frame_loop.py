@@ -175,6 +175,7 @@ class FrameLoop:
     def _drop(self, keep):
         """Keep the columns ``keep`` of the arrays (the other runs have ended)."""
         self.states.take(keep)
+        self.record.take(keep)
         self.zeno.take(keep)
         if self.clocks is not None:
             self.clocks.take(keep)

@@ -18,6 +18,8 @@ __all__ = ["CrossingLogs", "RunRecord", "MetricsRecord"]
 
 
 GROW_FROM = 256  # frames the records hold before they first grow
+SATURATED = 64  # added to a sample's mode code in MetricsRecord.mode_rec: its command is beyond a limit
+assert len(MODES) < SATURATED
 
 
 class CrossingLogs(Sequence):
@@ -180,7 +182,14 @@ class RunRecord:
 
 
 class MetricsRecord:
-    """What the batch metrics need of ``N0`` runs of at most ``K`` frames."""
+    """What the batch metrics need of ``N0`` runs of at most ``K`` frames.
+
+    ``mode_rec[i, k]`` is run i's mode code at sample k (``MODES`` order), plus
+    :data:`SATURATED` when that sample's command is beyond a speed limit (one write a frame for
+    both). What the metrics fold over a run (the border margin, the largest rate ratio) is
+    folded in the active runs' order, as the frame loop's arrays, and moved to the run's slot
+    when it ends; the frame loop calls :meth:`take` when runs leave.
+    """
 
     def __init__(self, N0: int, K: int, npts: int):
         self.K = K
@@ -189,12 +198,14 @@ class MetricsRecord:
         self.final_uv = np.full((2 * npts, N0), np.nan)
         self.frames, self.code = np.full(N0, -1, np.int64), np.zeros(N0, np.int8)
         self.images = np.full(N0, -1, np.int64)
-        self.crossings = CrossingLogs(N0)
-        # the command's rate ratio (metrics.rate_metrics): a frame's counts once the run goes on
-        # to the next (the last frame's command never acts), so its max waits in `pending`
-        self.pending = np.full(N0, np.nan)
         self.ratio_max = np.full(N0, np.nan)
-        self.sat_rec = np.zeros_like(self.mode_rec, bool)  # each frame's command beyond a limit
+        self.crossings = CrossingLogs(N0)
+        # per active run: the border so far, and the command's rate ratio (metrics.rate_metrics):
+        # a frame's counts once the run goes on to the next (the last frame's command never
+        # acts), so its max waits in `_pending`
+        self._border = np.full(N0, np.inf)
+        self._ratio_max = np.full(N0, np.nan)
+        self._pending = np.full(N0, np.nan)
 
     def sample(self, k, sel, states, out, ended=None):
         if k >= self.mode_rec.shape[1]:
@@ -202,20 +213,29 @@ class MetricsRecord:
             grown = np.zeros((self.mode_rec.shape[0], cap), np.int8)
             grown[:, : self.mode_rec.shape[1]] = self.mode_rec
             self.mode_rec = grown
-            sat = np.zeros(grown.shape, bool)
-            sat[:, : self.sat_rec.shape[1]] = self.sat_rec
-            self.sat_rec = sat
-        self.mode_rec[sel, k] = states.mode
-        self.sat_rec[sel, k] = out.ratio > 1.0
+        self.mode_rec[sel, k] = states.mode + SATURATED * (out.ratio > 1.0).view(np.int8)
         if k > 0:
-            self.ratio_max[sel] = np.fmax(self.ratio_max[sel], self.pending[sel])
-        self.pending[sel] = out.ratio
+            np.fmax(self._ratio_max, self._pending, out=self._ratio_max)
+        np.copyto(self._pending, out.ratio)
         # the sample's border margin, finite samples only (metrics.border_margin, then the finite
         # ones): the margin of FAULTS' feature_left_image, NaN with any non-finite pixel
         b = out.margins[1]
-        self.border[sel] = np.fmin(self.border[sel], np.where(np.isfinite(b), b, np.inf))
+        np.fmin(self._border, np.where(np.isfinite(b), b, np.inf), out=self._border)
+
+    def modes(self, rows, K: int):
+        """``(codes, beyond)`` of the runs ``rows``' first ``K`` samples: the mode codes
+        (``MODES`` order) and whether the command was beyond a speed limit."""
+        rec = self.mode_rec[rows, :K]
+        beyond = rec >= SATURATED
+        return np.where(beyond, rec - SATURATED, rec), beyond
+
+    def take(self, keep: np.ndarray):
+        """Keep the active runs ``keep`` (as ``RunStates.take``)."""
+        self._border, self._ratio_max, self._pending = self._border[keep], self._ratio_max[keep], self._pending[keep]
 
     def finish(self, k, runs, idx, code, states, out):
+        self.border[runs] = self._border[idx]
+        self.ratio_max[runs] = self._ratio_max[idx]
         self.frames[runs] = k + 1
         self.code[runs] = code[idx]
         self.images[runs] = states.images[idx]
