@@ -99,7 +99,16 @@ from ebvs_hybrid.engines.continuous.polynomials import (
     reparametrize,
 )
 
-__all__ = ["GuardScan", "Hit", "first_bracket", "bernstein_abs_bound", "dense_coefficients", "reparametrize"]
+__all__ = [
+    "GuardScan",
+    "Hit",
+    "first_bracket",
+    "bernstein_abs_bound",
+    "dense_coefficients",
+    "reparametrize",
+    "restart_mask",
+    "restart_event",
+]
 
 SAFETY = 1.25
 RHO_MAX = 0.1  # largest relative change of A over a piece before the piece is cut
@@ -110,6 +119,30 @@ _DT_TARGET = 1e-7  # s: one-sided difference step for a moving target's ∂s/∂
 
 
 # ----------------------------------------------------------------------- the margins
+def restart_mask(m, t, t0: float):
+    """The restart mask (solve_ivp's): at the segment's start ``t == t0`` a margin (positive on
+    the discrete state's side) counts as ``|m|``, so the crossing the jump there just took is
+    not found again. ``t`` a time, or times that broadcast against ``m`` (e.g. ``(K, 1)``).
+
+    >>> float(restart_mask(-0.0, 1.0, 1.0)), float(restart_mask(-2.0, 1.5, 1.0))
+    (0.0, -2.0)
+    """
+    if np.ndim(t) == 0:
+        return np.abs(m) if t == t0 else m
+    return np.where(t == t0, np.abs(m), m)
+
+
+def restart_event(g, direction, t: float, t0: float):
+    """:func:`restart_mask` on an event value watched in ``direction`` (solve_ivp's: -1 for
+    ``+ → -``, whose margin is ``g``; +1 for ``- → +``, whose margin is ``-g``): at ``t0``
+    ``-direction · |g|``.
+
+    >>> float(restart_event(-3.0, -1.0, 0.0, 0.0)), float(restart_event(3.0, 1.0, 0.0, 0.0))
+    (3.0, -3.0)
+    """
+    return -direction * np.abs(g) if t == t0 else g
+
+
 def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
     """Each watched margin as an extremum of affine pieces of one feature coordinate,
     ``m_j = ext_p (c_p + σ_p x_{r_p})`` with ``x = (u1, v1, u2, v2, ...)``. Returns
@@ -421,9 +454,7 @@ class GuardScan:
         for p in (pa, pb):  # a step's end is the next one's start: computed once
             if p.m is None:
                 p.m = self.point_margins(member, p)
-        ma, mb = pa.m, pb.m
-        if pa.t == t0:
-            ma = np.abs(ma)  # the restart mask: at the restart a margin is on its side
+        ma, mb = restart_mask(pa.m, pa.t, t0), pb.m
         if not (np.all(np.isfinite(ma)) and np.all(np.isfinite(mb))):
             return None
         wrates = None if self.wake is None else _StepRates(float(interp.t_old), float(interp.t) - float(interp.t_old))
@@ -451,11 +482,11 @@ class GuardScan:
             v = memo.get(t)
             if v is None and margins_at is not None:
                 m, x = margins_at(t)
-                v = memo[t] = (np.abs(m) if t == t0 else m, x)
+                v = memo[t] = (restart_mask(m, t, t0), x)
             elif v is None:
                 p = light_point(t, interp(t))
                 m = self.point_margins(member, p)
-                v = memo[t] = (np.abs(m) if t == t0 else m, self.coordinates(p))
+                v = memo[t] = (restart_mask(m, t, t0), self.coordinates(p))
             return v
 
         budget = [BUDGET]

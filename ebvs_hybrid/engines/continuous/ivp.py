@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ebvs_hybrid.engines.continuous.guard_scan import restart_event
 from ebvs_hybrid.engines.continuous.rk45 import Segment, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
 from ebvs_hybrid.hybrid.modes import Outcome
@@ -38,13 +39,12 @@ def segment_events(values, member: np.ndarray, t0: float, extra=(), hysteresis: 
             inside = bool(member[i, k])
             shift = 0.5 * hysteresis if inside else -0.5 * hysteresis
 
-            def ev(t, y, i=i, k=k, inside=inside, shift=shift):
-                g = values(t, y)[0][i, k] + shift
-                if t == t0:
-                    return abs(g) if inside else -abs(g)
-                return g
+            direction = -1.0 if inside else 1.0
 
-            events.append(_tagged(ev, -1.0 if inside else 1.0, ("guard", i, k)))
+            def ev(t, y, i=i, k=k, direction=direction, shift=shift):
+                return restart_event(values(t, y)[0][i, k] + shift, direction, t, t0)
+
+            events.append(_tagged(ev, direction, ("guard", i, k)))
     for idx, direction in extra:
 
         def extra_ev(t, y, idx=idx):
@@ -77,8 +77,7 @@ def wake_event(model, t0: float):
     with the restart mask at ``t0``."""
 
     def ev(t, y):
-        g = model.wake_value(t, y)
-        return abs(g) if t == t0 else g
+        return restart_event(model.wake_value(t, y), -1.0, t, t0)
 
     return _tagged(ev, -1.0, ("wake",))
 

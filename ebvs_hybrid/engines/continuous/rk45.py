@@ -40,6 +40,7 @@ from scipy.integrate._ivp.rk import RkDenseOutput
 from scipy.optimize import brentq
 
 from ebvs_hybrid.engines.codegen.flow_layout import row_layout
+from ebvs_hybrid.engines.continuous.guard_scan import restart_event, restart_mask
 from ebvs_hybrid.engines.continuous.scan_steps import bracketed_crossing, cheap_settled, watched_margins
 
 __all__ = ["integrate_rk45", "python_step", "Segment", "model_samples"]
@@ -130,10 +131,10 @@ class _Loop:
     # ----------------------------------------------------------------- event values
     def masked(self, ev: np.ndarray, t: float) -> np.ndarray:
         """Event values with solve_ivp's restart mask at ``t == t_0``."""
-        if t == self.spec.t0:
-            g = np.abs(ev[: self.inside.size])
-            ev = np.concatenate([np.where(self.inside, g, -g), ev[self.inside.size :]])
-        return ev
+        if t != self.spec.t0:
+            return ev
+        n = self.inside.size
+        return np.concatenate([restart_event(ev[:n], self.dirs[:n], t, self.spec.t0), ev[n:]])
 
     def event_values(self, t, y) -> np.ndarray:
         guards, extras = self.model.values(t, y)
@@ -148,8 +149,7 @@ class _Loop:
         """Event ``i``'s value at ``(t, y)``, the wake guard's at :attr:`wake_event` (with the
         restart mask at ``t_0``, as :func:`~ebvs_hybrid.engines.continuous.ivp.wake_event`)."""
         if i == self.wake_event:
-            g = self.model.wake_value(t, y)
-            return abs(g) if t == self.spec.t0 else g
+            return restart_event(self.model.wake_value(t, y), -1.0, t, self.spec.t0)
         return float(self.event_values(t, y)[i])
 
     def fill_row(self, row, t, y, K):
@@ -178,7 +178,9 @@ class _Loop:
         self.ts[0] = spec.t0
         self.fill_row(self.rows[0], spec.t0, spec.q0, K0)
         if self.armed:
-            self.wk[0] = abs(model.wake_value(spec.t0, np.asarray(spec.q0, dtype=float)))
+            self.wk[0] = restart_event(
+                model.wake_value(spec.t0, np.asarray(spec.q0, dtype=float)), -1.0, spec.t0, spec.t0
+            )
         # The scan's verdict on step k (ending at row k): 0 settled, 1 bracketed (its crossing
         # margins in cross[k]), 2 for GuardScan._scan_step (scan_kernel's docstring).
         self.code = np.full(len(self.ts), 2, dtype=np.int8)
@@ -405,7 +407,7 @@ def _scan(lp, n_steps: int):
             if code[j] == 1 and not tiny:
                 rows = lp.rows[j : j + 2]
                 ma, mb = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
-                ma = np.abs(ma) if ta == spec.t0 else ma
+                ma = restart_mask(ma, ta, spec.t0)
                 hit = bracketed_crossing(fast[0].margin, ta, ma, tb, mb, lp.cross[j + 1], spec.t0, interp)
             else:
                 pa, pb = (

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit
+from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, restart_mask
 from ebvs_hybrid.engines.continuous.polynomials import bernstein_matrix
 
 __all__ = ["watched_margins", "cheap_settled", "first_crossing", "bracketed_crossing"]
@@ -70,8 +70,7 @@ def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray
         feat = np.maximum(rows[:, 0::2], rows[:, 1::2])
         top = rows.max(axis=1, keepdims=True)
         M = np.concatenate([np.repeat(feat, 2, axis=1), top, top], axis=1)
-        ma, mb = marg[:-1].copy(), marg[1:]
-        ma[ts[:-1] == t0] = np.abs(ma[ts[:-1] == t0])
+        ma, mb = restart_mask(marg[:-1], ts[:-1, None], t0), marg[1:]
         ok = (mb >= 0) & (np.abs(ma) + np.abs(mb) + 2 * eps > M * h[:, None])
         finite = np.isfinite(ma).all(axis=1) & np.isfinite(mb).all(axis=1) & np.isfinite(M).all(axis=1)
     return ok.all(axis=1) & ~split & finite
@@ -109,7 +108,7 @@ def bracketed_crossing(
             if t == tb:
                 return float(mb[j])
             v = margin_at(t, j)
-            return abs(v) if t == t0 else v
+            return restart_mask(v, t, t0)
 
         root = ta if ma[j] == 0 else brentq(m, ta, tb, xtol=4 * _EPS, rtol=4 * _EPS)
         if best is None or root < best[0]:
