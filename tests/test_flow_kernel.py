@@ -224,3 +224,38 @@ def test_the_servo_flow_is_the_reference_models(mode):
         clipped, free = clipped + int(hit.sum()), free + int((~hit).sum())
         np.testing.assert_allclose(model.observe(t, y).uv, ref.observe(t, y).uv, rtol=1e-12, atol=1e-9)
     assert clipped > 0 and free > 0
+
+
+def test_the_traced_functions_kept_in_the_cache_are_the_trace(paper, tmp_path, monkeypatch):
+    """flow_library.traced: the first call traces and keeps the functions, the next loads them
+    without tracing; the loaded functions are the trace's instructions (the same bits at
+    random inputs); a damaged file is traced again and rewritten."""
+    from helpers import same_bits
+
+    from ebvs_hybrid.engines.codegen import flow_library
+
+    spec = ContinuousSpec.from_automaton(paper[1])
+    first = flow_library.traced(spec, str(tmp_path))
+    kept = list(tmp_path.glob("*.sx.z"))
+    assert len(kept) == 1
+    real_trace = flow_library.trace
+
+    def no_trace(spec):
+        raise AssertionError("traced again")
+
+    monkeypatch.setattr(flow_library, "trace", no_trace)
+    loaded = flow_library.traced(spec, str(tmp_path))
+    assert [f.class_name() for f in loaded] == ["SXFunction"] * 3
+    rng = np.random.default_rng(8)
+    for f, g in zip(loaded, real_trace(spec)):
+        assert f.name() == g.name() and f.n_instructions() == g.n_instructions()
+        for _ in range(3):
+            args = [rng.normal(0.0, 1.0, f.size_in(i)) for i in range(f.n_in())]
+            for a, b in zip(f.call(args), g.call(args)):
+                assert same_bits(np.array(a).ravel(), np.array(b).ravel())
+    kept[0].write_bytes(kept[0].read_bytes()[:1000])  # damaged: traced again and rewritten
+    monkeypatch.setattr(flow_library, "trace", real_trace)
+    again = flow_library.traced(spec, str(tmp_path))
+    assert [f.n_instructions() for f in again] == [f.n_instructions() for f in first]
+    monkeypatch.setattr(flow_library, "trace", no_trace)
+    assert [f.n_instructions() for f in flow_library.traced(spec, str(tmp_path))] == [f.n_instructions() for f in first]

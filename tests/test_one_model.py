@@ -190,6 +190,8 @@ def test_every_backend_changes_alike(piece, monkeypatch, tmp_path):
     base = _BASE[key]
     module = __import__(piece.module, fromlist=[piece.function])
     monkeypatch.setattr(module, piece.function, _perturbed(piece.name, piece.resolve()))
+    # a cache of its own: the kept traces' key reads the sources, not what a monkeypatch replaced
+    monkeypatch.setenv("EBVS_KERNEL_CACHE", str(tmp_path / "perturbed"))
     _fresh_kernels()
     try:
         new = _runs(scenario, strategy, engines, *options)

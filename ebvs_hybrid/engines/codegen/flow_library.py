@@ -34,7 +34,7 @@ from ebvs_hybrid.engines.codegen.flow_kernel import (
 from ebvs_hybrid.jit.ops import CasadiOps, is_const
 from ebvs_hybrid.jit.runtime import jit_enabled
 
-__all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace"]
+__all__ = ["ContinuousKernel", "continuous_kernel", "library", "trace", "traced"]
 
 
 class ContinuousKernel:
@@ -189,6 +189,57 @@ def _build(spec: ContinuousSpec, cc: str, cache: str, so: str) -> None:
         os.replace(out, so)  # atomic: a concurrent process sees the whole file or none
 
 
+def traced(spec: ContinuousSpec, cache: str):
+    """:func:`trace` of ``spec``, kept in ``cache`` in CasADi's own serialization (zlib-packed)
+    under the library's key (:func:`_library_key`: the spec and every source the trace reads):
+    a process that finds it deserializes the functions (~0.07 s) instead of tracing them
+    (~2 s), the same SX instructions, so the same numbers. The virtual machine's path (no
+    compiler, or ``EBVS_JIT=0``: the test suite's workers); one process traces, the others
+    wait for it (:func:`~ebvs_hybrid.jit.runtime.cache_lock`). The key reads the sources, so a
+    function replaced at run time (a monkeypatch) needs a cache of its own, as the compiled
+    library does."""
+    import json
+    import os
+    import tempfile
+    import zlib
+
+    import casadi as ca
+
+    from ebvs_hybrid.jit import runtime
+
+    path = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.sx.z")
+
+    def load():  # None: no file, or a damaged one (traced again and rewritten)
+        try:
+            with open(path, "rb") as fh:
+                return tuple(ca.Function.deserialize(s) for s in json.loads(zlib.decompress(fh.read())))
+        except Exception:
+            return None
+
+    try:
+        functions = load() if os.path.exists(path) else None
+        if functions is not None:
+            return functions
+        os.makedirs(cache, exist_ok=True)
+        with runtime.cache_lock(path):
+            functions = load() if os.path.exists(path) else None  # traced by another process while this one waited
+            if functions is not None:
+                return functions
+            functions = trace(spec)
+            packed = zlib.compress(json.dumps([f.serialize() for f in functions]).encode(), 1)
+            fd, tmp = tempfile.mkstemp(dir=cache, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(packed)
+                os.replace(tmp, path)  # atomic: a concurrent reader sees the whole file or none
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            return functions
+    except Exception:  # an unwritable or damaged cache: the trace itself
+        return trace(spec)
+
+
 def library(spec: ContinuousSpec):
     """``(point, step, dense)``: loaded from the cached shared library, or traced, compiled by the
     system C compiler into one library and cached (``$EBVS_KERNEL_CACHE``, default
@@ -202,9 +253,9 @@ def library(spec: ContinuousSpec):
     from ebvs_hybrid.jit import runtime
 
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if not jit_enabled() or cc is None:
-        return trace(spec)
     cache = os.environ.get("EBVS_KERNEL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "ebvs_hybrid")
+    if not jit_enabled() or cc is None:
+        return traced(spec, cache)
     so = os.path.join(cache, f"ebvs_continuous_{_library_key(spec)}.so")
     try:
         if not os.path.exists(so):
