@@ -1,5 +1,7 @@
 """The certified scan's bisection (:mod:`~ebvs_hybrid.engines.continuous.guard_scan`): the first
-bracket of a margin's crossing on a step, and the exclusion test that settles a piece.
+bracket of a margin's crossing on a step, the exclusion test that settles a piece, and the
+restart mask every margin and event value takes at a segment's start (:func:`restart_mask`,
+:func:`restart_event`: the scan's, the RK45 loop's and solve_ivp's events).
 
 A margin ``m`` with ``ṁ ∈ [lo, hi]`` on a piece of length ``h`` cannot visit the other side
 deeper than ``ε`` and come back when the way down and the way back take longer than ``h``
@@ -18,7 +20,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["first_bracket", "excluded"]
+__all__ = ["first_bracket", "excluded", "restart_mask", "restart_event"]
 
 _EPS = np.finfo(float).eps
 
@@ -72,3 +74,25 @@ def excluded(fa: float, fb: float, lo: float, hi: float, eps: float, h: float) -
     if up == 0.0 or down == 0.0:
         return True
     return (fa + eps - fb) * up + eps * down > h * down * up
+
+
+def restart_mask(m, t, t0: float):
+    """The restart mask (solve_ivp's): at the segment's start ``t == t0`` a margin (positive on
+    the discrete state's side) counts as ``|m|``, so the crossing the jump there just took is
+    not found again.
+
+    >>> float(restart_mask(-0.0, 1.0, 1.0)), float(restart_mask(-2.0, 1.5, 1.0))
+    (0.0, -2.0)
+    """
+    return np.abs(m) if t == t0 else m
+
+
+def restart_event(g, direction, t: float, t0: float):
+    """:func:`restart_mask` on an event value watched in ``direction`` (solve_ivp's: -1 for
+    ``+ → -``, whose margin is ``g``; +1 for ``- → +``, whose margin is ``-g``): at ``t0``
+    ``-direction · |g|``.
+
+    >>> float(restart_event(-3.0, -1.0, 0.0, 0.0)), float(restart_event(3.0, 1.0, 0.0, 0.0))
+    (3.0, -3.0)
+    """
+    return -direction * np.abs(g) if t == t0 else g

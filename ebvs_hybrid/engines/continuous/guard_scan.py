@@ -89,7 +89,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.continuous.brackets import excluded, first_bracket
+from ebvs_hybrid.engines.continuous.brackets import excluded, first_bracket, restart_mask
 from ebvs_hybrid.engines.continuous.polynomials import (
     bernstein_abs_bound,
     bernstein_matrix,
@@ -106,8 +106,6 @@ __all__ = [
     "bernstein_abs_bound",
     "dense_coefficients",
     "reparametrize",
-    "restart_mask",
-    "restart_event",
 ]
 
 SAFETY = 1.25
@@ -119,30 +117,6 @@ _DT_TARGET = 1e-7  # s: one-sided difference step for a moving target's ∂s/∂
 
 
 # ----------------------------------------------------------------------- the margins
-def restart_mask(m, t, t0: float):
-    """The restart mask (solve_ivp's): at the segment's start ``t == t0`` a margin (positive on
-    the discrete state's side) counts as ``|m|``, so the crossing the jump there just took is
-    not found again. ``t`` a time, or times that broadcast against ``m`` (e.g. ``(K, 1)``).
-
-    >>> float(restart_mask(-0.0, 1.0, 1.0)), float(restart_mask(-2.0, 1.5, 1.0))
-    (0.0, -2.0)
-    """
-    if np.ndim(t) == 0:
-        return np.abs(m) if t == t0 else m
-    return np.where(t == t0, np.abs(m), m)
-
-
-def restart_event(g, direction, t: float, t0: float):
-    """:func:`restart_mask` on an event value watched in ``direction`` (solve_ivp's: -1 for
-    ``+ → -``, whose margin is ``g``; +1 for ``- → +``, whose margin is ``-g``): at ``t0``
-    ``-direction · |g|``.
-
-    >>> float(restart_event(-3.0, -1.0, 0.0, 0.0)), float(restart_event(3.0, 1.0, 0.0, 0.0))
-    (3.0, -3.0)
-    """
-    return -direction * np.abs(g) if t == t0 else g
-
-
 def margin_pieces(regions, member: np.ndarray, half_h: float, tolerance: float):
     """Each watched margin as an extremum of affine pieces of one feature coordinate,
     ``m_j = ext_p (c_p + σ_p x_{r_p})`` with ``x = (u1, v1, u2, v2, ...)``. Returns

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ebvs_hybrid.engines.continuous.guard_scan import restart_event
+from ebvs_hybrid.engines.continuous.brackets import restart_event
 from ebvs_hybrid.engines.continuous.rk45 import Segment, model_samples
 from ebvs_hybrid.engines.continuous.scan_steps import cheap_settled, first_crossing
 from ebvs_hybrid.hybrid.modes import Outcome
@@ -136,7 +136,7 @@ def _scan_solution(model, sol, spec: SegmentSpec):
             p.m = scan.margins(spec.member, p.obs)
     A = np.array([scan.jacobian(p) for p in pts])
     Q = np.array([i.Q for i in interps])[:, : scan.nq]  # q's rows (the servo's rates follow, when a state)
-    settled = cheap_settled(ts, Q, A, np.array([p.m for p in pts]), spec.t0, scan.eps)
+    settled = cheap_settled(ts, Q, A, np.array([p.m for p in pts]), scan.eps)
     return first_crossing(
         scan, spec.member, spec.t0, settled, lambda k: (interps[k], pts[k], pts[k + 1]), model.point, model.light_point
     )

@@ -40,7 +40,7 @@ from scipy.integrate._ivp.rk import RkDenseOutput
 from scipy.optimize import brentq
 
 from ebvs_hybrid.engines.codegen.flow_layout import row_layout
-from ebvs_hybrid.engines.continuous.guard_scan import restart_event, restart_mask
+from ebvs_hybrid.engines.continuous.brackets import restart_event, restart_mask
 from ebvs_hybrid.engines.continuous.scan_steps import bracketed_crossing, cheap_settled, watched_margins
 
 __all__ = ["integrate_rk45", "python_step", "Segment", "model_samples"]
@@ -395,7 +395,7 @@ def _scan(lp, n_steps: int):
         K = rows[1:, lay["K"]].reshape(n_steps, RK45.n_stages + 1, lp.ny)[:, :, : lp.n]  # the joints' rows
         marg = watched_margins(rows[:, lay["guards"]], rows[:, lay["extras"]], spec.member, scan.half_h)
         A = rows[:, lay["A"]].reshape(n_steps + 1, 2 * lp.N, lp.n)
-        code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, spec.t0, scan.eps), 0, 2)
+        code = np.where(cheap_settled(ts, np.matmul(K.transpose(0, 2, 1), RK45.P), A, marg, scan.eps), 0, 2)
     for j in np.flatnonzero(code).tolist():
         interp = _dense(lp, j + 1)
         ta, tb = float(lp.ts[j]), float(lp.ts[j + 1])

@@ -17,7 +17,7 @@ with the dense output ``y(x) = y_a + h Σ_j Q_j x^j`` (RK45: ``Q = Kᵀ P``), ``
     M_(i,k) = max(|lo|, |hi|) over feature i's rows,  M_conv = M_border = over all rows
     settled ⇔ m(b) ≥ 0  ∧  |m(a)| + |m(b)| + 2ε > M (b - a)       (every margin)
 
-(``m(a)`` taken as ``|m(a)|`` at the restart time, the restart mask.) A step is handed on
+(The test reads ``m(a)`` only as ``|m(a)|``, so the restart mask changes nothing here.) A step is handed on
 when it is not settled, when ``‖A_b - A_a‖_F > RHO_MAX ‖A_a‖_F`` (``_scan_step`` cuts it),
 when anything is non-finite, or always for a moving target (its ``∂s/∂t`` term is
 ``_scan_step``'s).
@@ -28,7 +28,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit, restart_mask
+from ebvs_hybrid.engines.continuous.brackets import restart_mask
+from ebvs_hybrid.engines.continuous.guard_scan import RHO_MAX, SAFETY, Hit
 from ebvs_hybrid.engines.continuous.polynomials import bernstein_matrix
 
 __all__ = ["watched_margins", "cheap_settled", "first_crossing", "bracketed_crossing"]
@@ -46,7 +47,7 @@ def watched_margins(guards: np.ndarray, extras: np.ndarray, member: np.ndarray, 
     return np.concatenate([side, -extras[:, :1], extras[:, 2:3]], axis=1)
 
 
-def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray, t0: float, eps: float) -> np.ndarray:
+def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray, eps: float) -> np.ndarray:
     """``(K,)`` booleans: step ``k`` (``[ts[k], ts[k+1]]``, dense-output coefficients
     ``Q[k]`` ``(n, D)``, image Jacobians ``A[k]``, ``A[k+1]`` ``(2N, n)``, margins ``marg``
     at its ends) passes the cheap test and needs nothing else (module docstring)."""
@@ -70,7 +71,7 @@ def cheap_settled(ts: np.ndarray, Q: np.ndarray, A: np.ndarray, marg: np.ndarray
         feat = np.maximum(rows[:, 0::2], rows[:, 1::2])
         top = rows.max(axis=1, keepdims=True)
         M = np.concatenate([np.repeat(feat, 2, axis=1), top, top], axis=1)
-        ma, mb = restart_mask(marg[:-1], ts[:-1, None], t0), marg[1:]
+        ma, mb = marg[:-1], marg[1:]  # (the restart mask would change no |m(a)| read here)
         ok = (mb >= 0) & (np.abs(ma) + np.abs(mb) + 2 * eps > M * h[:, None])
         finite = np.isfinite(ma).all(axis=1) & np.isfinite(mb).all(axis=1) & np.isfinite(M).all(axis=1)
     return ok.all(axis=1) & ~split & finite
