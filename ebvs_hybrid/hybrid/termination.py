@@ -38,6 +38,9 @@ Example
 
 from __future__ import annotations
 
+import functools
+import operator
+
 import numpy as np
 
 from ebvs_hybrid.hybrid.modes import Outcome
@@ -86,6 +89,26 @@ EXTRAS = (Outcome.CONVERGED, *FAULTS)
 _NO_FAULT = np.ones(len(FAULTS))
 
 
+def _conditions(margins, conv, finite, vvs_failed, zeno, t, t_max, v_norm) -> tuple:
+    """The condition of each outcome of :data:`ORDER`, in that order (bools or arrays; numpy's
+    comparisons are quiet on NaN: a NaN value holds no condition). The one statement of the
+    order: :func:`terminal_codes` and :func:`terminal` both read it."""
+    neg = np.asarray(margins, dtype=float) < 0.0
+    at_end = np.greater_equal(t, t_max)
+    return (
+        np.logical_not(finite),
+        vvs_failed,
+        zeno,
+        *neg,
+        np.greater(conv, 0.0),
+        at_end & np.less(v_norm, V_LOCAL_MIN),
+        at_end,
+    )
+
+
+_ORDER_CODES = tuple(_C[o] for o in ORDER)
+
+
 def terminal_codes(
     margins=_NO_FAULT,
     conv=np.nan,
@@ -104,24 +127,14 @@ def terminal_codes(
     ``t_max`` (any one unit, e.g. frames); ``v_norm``: ``‖v_c‖``, read at the end of time only.
     Scalars or ``(A,)`` arrays, broadcast together; the codes have their shape.
     """
-    # (numpy's comparisons are quiet on NaN: a NaN value holds no condition)
-    neg = np.asarray(margins, dtype=float) < 0.0
-    converged, at_end, lost = np.greater(conv, 0.0), np.greater_equal(t, t_max), np.logical_not(finite)
-    held = neg.any(axis=0) | converged | at_end | lost | zeno | vvs_failed
-    code = np.zeros(np.broadcast(held, v_norm).shape, np.int8)
-    if not held.any():
+    conds = _conditions(margins, conv, finite, vvs_failed, zeno, t, t_max, v_norm)
+    held = functools.reduce(operator.or_, conds)
+    code = np.zeros(np.shape(held), np.int8)
+    if not np.asarray(held).any():
         return code  # nothing holds (most frames of a batch)
-    # From the lowest priority up: each condition overrides the verdicts below it.
-    if at_end.any():
-        np.copyto(
-            code, np.where(np.less(v_norm, V_LOCAL_MIN), _C[Outcome.LOCAL_MINIMUM], _C[Outcome.TIMEOUT]), where=at_end
-        )
-    np.copyto(code, _C[Outcome.CONVERGED], where=converged)
-    for row, c in zip(neg[::-1], _FAULT_CODES[::-1]):
-        np.copyto(code, c, where=row)
-    np.copyto(code, _C[Outcome.ZENO], where=zeno)
-    np.copyto(code, _C[Outcome.VVS_FAILURE], where=vvs_failed)
-    np.copyto(code, _C[Outcome.NON_FINITE], where=lost)
+    for cond, c in zip(conds[::-1], _ORDER_CODES[::-1]):  # the lowest priority first: each overrides those below
+        if np.ndim(cond) or cond:  # (a scalar that does not hold changes nothing)
+            np.copyto(code, c, where=cond)
     return code
 
 
@@ -135,5 +148,7 @@ def terminal(
     t_max=np.inf,
     v_norm=np.inf,
 ) -> Outcome | None:
-    """:func:`terminal_codes` of one state: its :class:`Outcome`, or None (the run goes on)."""
-    return OUTCOMES[int(terminal_codes(margins, conv, finite, vvs_failed, zeno, t, t_max, v_norm))]
+    """:func:`terminal_codes` of one state: its :class:`Outcome`, or None (the run goes on):
+    the first outcome of :data:`ORDER` whose condition holds (on scalars, without arrays)."""
+    conds = _conditions(margins, conv, finite, vvs_failed, zeno, t, t_max, v_norm)
+    return next((o for cond, o in zip(conds, ORDER) if cond), None)
