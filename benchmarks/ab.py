@@ -13,6 +13,13 @@ and prints the fastest of the rounds side by side:
 ``--after-limits off`` runs the after install with ``limits = false`` (the model of an
 install from before the speed limits); ``both`` runs it twice, off and on.
 
+``--count`` counts instructions instead of timing (valgrind's callgrind, needs ``valgrind``
+and ``callgrind_control`` on the path): each install once, the batch on the first
+``--count-n`` (2000) of the saved starts and 20 of each continuous paper run, counted between
+``callgrind_control -i on`` and ``-i off``. The count does not depend on what else the
+machine runs (two runs of one install agree to < 0.1 %), so one round settles a few per cent
+that timing here cannot; it is about 50 times slower than the code itself (~10 min).
+
 Usage::
 
     python benchmarks/ab.py BEFORE_PYTHON AFTER_PYTHON [--rounds 5] [--after-limits both]
@@ -26,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -74,6 +82,47 @@ def probe(out_path: str, limits: str, starts_dir: str, builds: int = 5) -> None:
         json.dump(res, fh)
 
 
+def count_probe(out_path: str, limits: str, starts_dir: str, n: int, runs: int = 20) -> None:
+    """:func:`probe`'s figures as instruction counts, in this interpreter running under
+    callgrind with ``--instr-atstart=no``: ``{figure: instructions}`` a run-frame (batch) or a
+    run (continuous), written to ``out_path``."""
+    import numpy as np
+
+    import ebvs_hybrid
+    from ebvs_hybrid.engines.continuous.driver import run_continuous
+
+    pid = str(os.getpid())
+
+    def control(*args) -> str:
+        return subprocess.run(["callgrind_control", *args, pid], check=True, capture_output=True, text=True).stdout
+
+    def counted(work) -> float:
+        control("-z")
+        control("-i", "on")
+        value = work()
+        totals = control("-e")  # read while on (off, callgrind reports nothing)
+        control("-i", "off")
+        return int(totals.split()[-1].replace(",", "")), value
+
+    empty, _ = counted(lambda: None)  # the on/off calls themselves
+    res: dict = {}
+    for name in PAPER:
+        sc = ebvs_hybrid.load_scenario(name)
+        sc = sc.replace(limits=False) if limits == "off" else sc
+        q0 = np.load(os.path.join(starts_dir, f"{name}.npy"))[:n]
+        for st in STRATEGIES:
+            ebvs_hybrid.simulate_batch(sc, q0=q0[:50], strategy=st)  # load the kernel
+            ir, b = counted(lambda: ebvs_hybrid.simulate_batch(sc, q0=q0, strategy=st))
+            res[f"batch {name}/{st} (instructions a run-frame)"] = (ir - empty) / int(
+                b.metrics["frames"][b.valid].sum()
+            )
+            run_continuous(sc, st)
+            ir, _ = counted(lambda: [run_continuous(sc, st) for _ in range(runs)])
+            res[f"continuous {name}/{st} (M instructions a run)"] = (ir - empty) / runs / 1e6
+    with open(out_path, "w") as fh:
+        json.dump(res, fh)
+
+
 def draw_starts(python: str, starts_dir: str, n: int) -> None:
     code = (
         "import numpy as np, ebvs_hybrid\n"
@@ -94,10 +143,17 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, default=10_000, help="batch starts per scenario")
     p.add_argument("--after-limits", choices=("on", "off", "both"), default="both")
     p.add_argument("--builds", type=int, default=5, help="builds of the continuous runs a probe")
+    p.add_argument("--count", action="store_true", help="count instructions (callgrind) instead of timing")
+    p.add_argument("--count-n", type=int, default=2000, help="batch starts per scenario when counting")
+    p.add_argument("--count-runs", type=int, default=20, help="runs of each continuous figure when counting")
     p.add_argument("--probe", nargs=3, metavar=("OUT", "LIMITS", "STARTS"), help=argparse.SUPPRESS)
+    p.add_argument("--count-probe", nargs=3, metavar=("OUT", "LIMITS", "STARTS"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.probe:
         probe(*a.probe, builds=a.builds)
+        return 0
+    if a.count_probe:
+        count_probe(*a.count_probe, n=a.count_n, runs=a.count_runs)
         return 0
     if not (a.before and a.after):
         p.error("BEFORE_PYTHON and AFTER_PYTHON are required")
@@ -107,26 +163,32 @@ def main(argv=None) -> int:
         (f"after, limits {lim}", a.after, lim)
         for lim in (("off", "on") if a.after_limits == "both" else (a.after_limits,))
     ]
+    if a.count and not (shutil.which("valgrind") and shutil.which("callgrind_control")):
+        print("ab.py: --count needs valgrind and callgrind_control on the path", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory() as tmp:
-        draw_starts(a.after, tmp, a.n)
+        draw_starts(a.after, tmp, a.n if not a.count else a.count_n)
         results: dict = {c[0]: [] for c in configs}
-        for r in range(a.rounds):
+        for r in range(1 if a.count else a.rounds):
             for label, python, limits in configs:
                 out = os.path.join(tmp, "probe.json")
+                me = [python, os.path.abspath(__file__)]
+                if a.count:
+                    grind = ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--callgrind-out-file=/dev/null"]
+                    cmd = grind + me + ["--count-probe", out, limits, tmp]
+                    cmd += ["--count-n", str(a.count_n), "--count-runs", str(a.count_runs)]
+                else:
+                    cmd = me + ["--probe", out, limits, tmp, "--builds", str(a.builds)]
                 # cwd: the temporary folder, so that each install imports its own package
-                subprocess.run(
-                    [python, os.path.abspath(__file__), "--probe", out, limits, tmp, "--builds", str(a.builds)],
-                    check=True,
-                    cwd=tmp,
-                )
+                subprocess.run(cmd, check=True, cwd=tmp, stderr=subprocess.DEVNULL if a.count else None)
                 with open(out) as fh:
                     results[label].append(json.load(fh))
-            print(f"round {r + 1} of {a.rounds} done", file=sys.stderr)
+            print(f"round {r + 1} done", file=sys.stderr)
     keys = list(results["before"][0])
     labels = [c[0] for c in configs]
     print(f"{'figure':48s} " + " ".join(f"{lb:>18s}" for lb in labels) + "   after/before")
     for k in keys:
-        scale = 1e9 if k.startswith("batch") else 1e3
+        scale = 1.0 if a.count else 1e9 if k.startswith("batch") else 1e3
         best = [min(r[k] for r in results[lb]) for lb in labels]
         ratios = " ".join(f"{b / best[0]:.3f}" for b in best[1:])
         print(f"{k:48s} " + " ".join(f"{b * scale:18.2f}" for b in best) + f"   {ratios}")

@@ -2,6 +2,7 @@
 write their figures (no timing assertions: the figures of a smoke run mean nothing)."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -48,3 +49,16 @@ def test_before_after_probe_runs_both_installs_alternating():
     rows = {ln.split(" (")[0]: ln.split()[-3:] for ln in lines[1:]}
     assert {f"batch {sc}/{st}" for sc in ("paper-5.1", "paper-5.2") for st in ("ibvs", "hold", "predict")} <= set(rows)
     assert all(float(x) > 0 for cells in rows.values() for x in cells)
+
+
+def test_counting_without_valgrind_is_a_one_line_error(tmp_path):
+    """benchmarks/ab.py --count where valgrind is not on the path: exit 2 and one line."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "ab.py"), sys.executable, sys.executable, "--count"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PATH": str(tmp_path)},
+    )
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines() == ["ab.py: --count needs valgrind and callgrind_control on the path"]
