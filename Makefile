@@ -32,7 +32,8 @@ demo: $(VENV)/.installed
 # that the fixture is built once (tests/conftest.py groups them: --dist loadgroup). The
 # kernels run on CasADi's VM but for the tests marked compiled_c (tests/conftest.py); the
 # workers share the kernel cache, where each compiled kernel is built once
-# (jit.runtime.cache_lock) and loaded by the others.
+# (jit.runtime.cache_lock) and loaded by the others, and so is each traced continuous
+# kernel the VM runs (engines.codegen.flow_library.traced).
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
