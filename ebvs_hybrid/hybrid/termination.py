@@ -79,7 +79,6 @@ AT_STATE = ORDER[: ORDER.index(Outcome.CONVERGED)]
 CODES = {o: i + 1 for i, o in enumerate(Outcome)}
 OUTCOMES = (None, *Outcome)  # OUTCOMES[code]
 _C = {o: np.int8(c) for o, c in CODES.items()}
-_FAULT_CODES = np.array([CODES[o] for o in FAULTS], np.int8)
 
 # The continuous engine's terminal margins ("extras"), in the order of its extras vector: the
 # convergence margin (an event on its rise), then the fault margins (on their fall). A located

@@ -217,12 +217,12 @@ def traced(spec: ContinuousSpec, cache: str):
             return None
 
     try:
-        functions = load() if os.path.exists(path) else None
+        functions = load()
         if functions is not None:
             return functions
         os.makedirs(cache, exist_ok=True)
         with runtime.cache_lock(path):
-            functions = load() if os.path.exists(path) else None  # traced by another process while this one waited
+            functions = load()  # traced by another process while this one waited
             if functions is not None:
                 return functions
             functions = trace(spec)
